@@ -1,0 +1,300 @@
+//! Assembly loops. A kernel computes the element residual and Jacobian *together* (one
+//! routine, so they cannot disagree); the loops gather the element state, call the kernel
+//! and scatter into the global residual and the matrix on its fixed pattern.
+//!
+//! Also: interpolation into the velocity space, local L2 projection onto the discontinuous
+//! pressure space, and L2 norms computed by quadrature.
+
+use crate::dofmap::DofMap;
+use crate::fe::{CellValues, FacetValues};
+use crate::mesh::{BoundaryFacet, Mesh};
+use crate::sparse::SparseMatrix;
+use crate::Error;
+
+/// Element-level work arrays handed to a kernel.
+pub struct Local<'a> {
+    /// Element state in element-local DOF order (velocity `i*dim+c`, then pressure).
+    pub state: &'a [f64],
+    /// Element Jacobian, row-major `n x n` (zeroed before the call).
+    pub ke: &'a mut [f64],
+    /// Element residual (zeroed before the call).
+    pub re: &'a mut [f64],
+}
+
+/// Assemble residual (and Jacobian if `mat` is given) over all cells.
+pub fn assemble_cells<K>(
+    mesh: &Mesh,
+    dm: &DofMap,
+    cv: &mut CellValues,
+    state: &[f64],
+    mut mat: Option<&mut SparseMatrix>,
+    residual: &mut [f64],
+    mut kernel: K,
+) -> Result<(), Error>
+where
+    K: FnMut(&CellValues, &mut Local),
+{
+    let n = dm.dofs_per_cell();
+    let mut dofs = Vec::with_capacity(n);
+    let mut local = vec![0.0; n];
+    let mut ke = vec![0.0; n * n];
+    let mut re = vec![0.0; n];
+    for c in 0..mesh.num_cells() {
+        cv.reinit(mesh, c)?;
+        dm.cell_dofs(c, &mut dofs);
+        for (l, &g) in local.iter_mut().zip(&dofs) {
+            *l = state[g];
+        }
+        ke.fill(0.0);
+        re.fill(0.0);
+        kernel(
+            cv,
+            &mut Local {
+                state: &local,
+                ke: &mut ke,
+                re: &mut re,
+            },
+        );
+        for (a, &g) in dofs.iter().enumerate() {
+            residual[g] += re[a];
+        }
+        if let Some(m) = mat.as_deref_mut() {
+            m.add_element(&dofs, &ke);
+        }
+    }
+    Ok(())
+}
+
+/// Assemble a boundary term over the given facets; the kernel sees the cell's DOFs.
+pub fn assemble_facets<K>(
+    mesh: &Mesh,
+    dm: &DofMap,
+    fv: &mut FacetValues,
+    facets: &[BoundaryFacet],
+    state: &[f64],
+    mut mat: Option<&mut SparseMatrix>,
+    residual: &mut [f64],
+    mut kernel: K,
+) -> Result<(), Error>
+where
+    K: FnMut(&FacetValues, &mut Local),
+{
+    let n = dm.dofs_per_cell();
+    let mut dofs = Vec::with_capacity(n);
+    let mut local = vec![0.0; n];
+    let mut ke = vec![0.0; n * n];
+    let mut re = vec![0.0; n];
+    for f in facets {
+        fv.reinit(mesh, f.cell, f.facet)?;
+        dm.cell_dofs(f.cell, &mut dofs);
+        for (l, &g) in local.iter_mut().zip(&dofs) {
+            *l = state[g];
+        }
+        ke.fill(0.0);
+        re.fill(0.0);
+        kernel(
+            fv,
+            &mut Local {
+                state: &local,
+                ke: &mut ke,
+                re: &mut re,
+            },
+        );
+        for (a, &g) in dofs.iter().enumerate() {
+            residual[g] += re[a];
+        }
+        if let Some(m) = mat.as_deref_mut() {
+            m.add_element(&dofs, &ke);
+        }
+    }
+    Ok(())
+}
+
+/// Nodal interpolation of a vector field into the velocity space.
+pub fn interpolate_velocity(dm: &DofMap, f: impl Fn([f64; 3]) -> [f64; 3], u: &mut [f64]) {
+    for (n, x) in dm.vnode_coords.iter().enumerate() {
+        let v = f(*x);
+        for c in 0..dm.dim {
+            u[dm.velocity_dof(n, c)] = v[c];
+        }
+    }
+}
+
+/// Cell-wise L2 projection of a scalar field onto the discontinuous linear pressure space.
+pub fn project_pressure(
+    mesh: &Mesh,
+    dm: &DofMap,
+    cv: &mut CellValues,
+    p: impl Fn([f64; 3]) -> f64,
+    u: &mut [f64],
+) -> Result<(), Error> {
+    let np = dm.pressure_per_cell();
+    for c in 0..mesh.num_cells() {
+        cv.reinit(mesh, c)?;
+        let mut m = nalgebra::DMatrix::<f64>::zeros(np, np);
+        let mut b = nalgebra::DVector::<f64>::zeros(np);
+        for q in 0..cv.nq() {
+            let psi = &cv.psi[q * np..(q + 1) * np];
+            let pv = p(cv.x[q]);
+            for a in 0..np {
+                b[a] += cv.jxw[q] * psi[a] * pv;
+                for k in 0..np {
+                    m[(a, k)] += cv.jxw[q] * psi[a] * psi[k];
+                }
+            }
+        }
+        let x = m
+            .lu()
+            .solve(&b)
+            .ok_or_else(|| Error::new(format!("cell {c}: singular pressure mass matrix")))?;
+        for k in 0..np {
+            u[dm.pressure_dof(c, k)] = x[k];
+        }
+    }
+    Ok(())
+}
+
+/// L2 errors of a mixed solution against exact fields, computed by quadrature.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct L2Errors {
+    /// ‖u_h − u‖
+    pub velocity: f64,
+    /// ‖u‖
+    pub velocity_norm: f64,
+    /// ‖(p_h − mean p_h) − (p − mean p)‖: pressures compared with the same mean
+    pub pressure: f64,
+    /// ‖p − mean p‖
+    pub pressure_norm: f64,
+    pub volume: f64,
+}
+
+impl L2Errors {
+    pub fn velocity_rel(&self) -> f64 {
+        self.velocity / self.velocity_norm
+    }
+    pub fn pressure_rel(&self) -> f64 {
+        self.pressure / self.pressure_norm
+    }
+}
+
+pub fn l2_errors(
+    mesh: &Mesh,
+    dm: &DofMap,
+    cv: &mut CellValues,
+    sol: &[f64],
+    u: impl Fn([f64; 3]) -> [f64; 3],
+    p: impl Fn([f64; 3]) -> f64,
+) -> Result<L2Errors, Error> {
+    let (dim, np, nv) = (dm.dim, dm.pressure_per_cell(), dm.nodes_per_cell);
+    // pass 1: means of p_h and p
+    let (mut vol, mut mph, mut mp) = (0.0, 0.0, 0.0);
+    let ph_at = |cv: &CellValues, c: usize, q: usize| -> f64 {
+        (0..np)
+            .map(|k| cv.psi[q * np + k] * sol[dm.pressure_dof(c, k)])
+            .sum()
+    };
+    for c in 0..mesh.num_cells() {
+        cv.reinit(mesh, c)?;
+        for q in 0..cv.nq() {
+            vol += cv.jxw[q];
+            mph += cv.jxw[q] * ph_at(cv, c, q);
+            mp += cv.jxw[q] * p(cv.x[q]);
+        }
+    }
+    mph /= vol;
+    mp /= vol;
+    let mut e = L2Errors {
+        volume: vol,
+        ..Default::default()
+    };
+    for c in 0..mesh.num_cells() {
+        cv.reinit(mesh, c)?;
+        let vn = dm.cell_vnodes(c);
+        for q in 0..cv.nq() {
+            let ue = u(cv.x[q]);
+            for k in 0..dim {
+                let uh: f64 = (0..nv)
+                    .map(|i| cv.phi(q, i) * sol[dm.velocity_dof(vn[i], k)])
+                    .sum();
+                e.velocity += cv.jxw[q] * (uh - ue[k]).powi(2);
+                e.velocity_norm += cv.jxw[q] * ue[k].powi(2);
+            }
+            let pe = p(cv.x[q]) - mp;
+            e.pressure += cv.jxw[q] * (ph_at(cv, c, q) - mph - pe).powi(2);
+            e.pressure_norm += cv.jxw[q] * pe * pe;
+        }
+    }
+    e.velocity = e.velocity.sqrt();
+    e.velocity_norm = e.velocity_norm.sqrt();
+    e.pressure = e.pressure.sqrt();
+    e.pressure_norm = e.pressure_norm.sqrt();
+    Ok(e)
+}
+
+/// Velocity-node normals of a boundary region: Nanson normals `det F F^{-T} N` of every
+/// facet of the region evaluated at the node, summed (weighted by the local surface
+/// Jacobian) and normalised. On curved isoparametric boundaries these are the normals of
+/// the curved surface.
+pub fn nodal_normals(
+    mesh: &Mesh,
+    dm: &DofMap,
+    facets: &[BoundaryFacet],
+) -> Result<std::collections::BTreeMap<usize, [f64; 3]>, Error> {
+    let shape = mesh.shape;
+    let dim = shape.dim();
+    let geo = &dm.geometry;
+    let mut gv = vec![0.0; geo.len()];
+    let mut gg = vec![[0.0; 3]; geo.len()];
+    let mut out: std::collections::BTreeMap<usize, [f64; 3]> = Default::default();
+    for f in facets {
+        let map = shape.facet_map(f.facet);
+        let cn = mesh.cell_nodes(f.cell);
+        let vn = dm.cell_vnodes(f.cell);
+        for local in dm.element.facet_nodes(f.facet) {
+            geo.eval(dm.element.nodes[local], &mut gv, &mut gg);
+            let mut fm = [[0.0; 3]; 3];
+            for (i, &n) in cn.iter().enumerate() {
+                for a in 0..dim {
+                    for b in 0..dim {
+                        fm[a][b] += mesh.nodes[n][a] * gg[i][b];
+                    }
+                }
+            }
+            let (inv, det) = crate::fe::inverse(dim, &fm);
+            if !(det > 0.0) {
+                return Err(Error::new(format!(
+                    "cell {} has a non-positive Jacobian",
+                    f.cell
+                )));
+            }
+            let e = out.entry(vn[local]).or_insert([0.0; 3]);
+            for a in 0..dim {
+                for b in 0..dim {
+                    e[a] += det * inv[b][a] * map.normal[b];
+                }
+            }
+        }
+    }
+    for v in out.values_mut() {
+        let l = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        *v = v.map(|x| x / l);
+    }
+    Ok(out)
+}
+
+/// Velocity nodes on the given facets, sorted.
+pub fn facet_vnodes(dm: &DofMap, facets: &[BoundaryFacet]) -> Vec<usize> {
+    let mut out: Vec<usize> = facets
+        .iter()
+        .flat_map(|f| {
+            let vn = dm.cell_vnodes(f.cell);
+            dm.element
+                .facet_nodes(f.facet)
+                .into_iter()
+                .map(move |l| vn[l])
+        })
+        .collect();
+    out.sort_unstable();
+    out.dedup();
+    out
+}

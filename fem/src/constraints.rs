@@ -1,0 +1,202 @@
+//! Essential boundary conditions per velocity node (eq. 4 of the paper): prescribed
+//! components, and normal or tangential components on inclined or curved boundaries.
+//!
+//! At a node the constrained directions `c_1..c_k` (orthonormal, from Gram–Schmidt of what
+//! was prescribed) carry `u·c_j = g_j`; the momentum equations are kept only along the
+//! complement `t_1..t_{d-k}`. In the node's `d` rows of the system `A du = r` this is
+//! `c_j·du = g_j − c_j·u` and `Σ_c t_{j,c} row_c`, done in place: every component row of
+//! a node has the same columns (see [`crate::sparse`]), so the pattern is unchanged and the
+//! symbolic factorization stays valid. Unknowns remain Cartesian. Scalar DOFs (a pressure
+//! coefficient fixing the pressure level) get an identity row.
+//!
+//! When two prescriptions at a node are (nearly) parallel the first one holds.
+
+use crate::dofmap::DofMap;
+use crate::sparse::SparseMatrix;
+use std::collections::BTreeMap;
+
+#[derive(Clone, Debug, Default)]
+struct NodeConstraint {
+    dirs: Vec<[f64; 3]>,
+    values: Vec<f64>,
+}
+
+#[derive(Clone, Debug)]
+pub struct Constraints {
+    dim: usize,
+    nodes: BTreeMap<usize, NodeConstraint>,
+    scalars: BTreeMap<usize, f64>,
+}
+
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+impl Constraints {
+    pub fn new(dim: usize) -> Constraints {
+        Constraints {
+            dim,
+            nodes: BTreeMap::new(),
+            scalars: BTreeMap::new(),
+        }
+    }
+
+    /// Prescribe `u·d = value` at velocity node `node` (`d` need not be unit).
+    pub fn direction(&mut self, node: usize, d: [f64; 3], value: f64) {
+        let len = dot(d, d).sqrt();
+        assert!(len > 0.0, "constraint direction must be non-zero");
+        let mut d = d.map(|x| x / len);
+        let mut g = value / len;
+        let nc = self.nodes.entry(node).or_default();
+        for (c, &gc) in nc.dirs.iter().zip(&nc.values) {
+            let s = dot(d, *c);
+            for k in 0..3 {
+                d[k] -= s * c[k];
+            }
+            g -= s * gc;
+        }
+        let r = dot(d, d).sqrt();
+        if r < 1e-8 || nc.dirs.len() >= self.dim {
+            return;
+        }
+        nc.dirs.push(d.map(|x| x / r));
+        nc.values.push(g / r);
+    }
+
+    /// Prescribe Cartesian component `comp`.
+    pub fn component(&mut self, node: usize, comp: usize, value: f64) {
+        let mut d = [0.0; 3];
+        d[comp] = 1.0;
+        self.direction(node, d, value);
+    }
+
+    /// Prescribe the whole vector.
+    pub fn vector(&mut self, node: usize, value: [f64; 3]) {
+        for c in 0..self.dim {
+            self.component(node, c, value[c]);
+        }
+    }
+
+    /// Prescribe the normal component `u·n = value`; the tangential ones stay free.
+    pub fn normal(&mut self, node: usize, n: [f64; 3], value: f64) {
+        self.direction(node, n, value);
+    }
+
+    /// Prescribe the tangential part of `u` equal to that of `value`; the normal
+    /// component stays free.
+    pub fn tangential(&mut self, node: usize, n: [f64; 3], value: [f64; 3]) {
+        for t in complement(self.dim, &[n.map(|x| x / dot(n, n).sqrt())]) {
+            self.direction(node, t, dot(t, value));
+        }
+    }
+
+    /// Prescribe a scalar DOF (for example one pressure coefficient).
+    pub fn dof(&mut self, dof: usize, value: f64) {
+        self.scalars.insert(dof, value);
+    }
+
+    pub fn num_constrained(&self) -> usize {
+        self.nodes.values().map(|n| n.dirs.len()).sum::<usize>() + self.scalars.len()
+    }
+
+    /// Project `u` onto the constraints: afterwards every prescribed value holds exactly.
+    pub fn set_values(&self, dm: &DofMap, u: &mut [f64]) {
+        let d = self.dim;
+        for (&node, nc) in &self.nodes {
+            let base = dm.velocity_dof(node, 0);
+            for (c, &g) in nc.dirs.iter().zip(&nc.values) {
+                let cu: f64 = (0..d).map(|k| c[k] * u[base + k]).sum();
+                for k in 0..d {
+                    u[base + k] += (g - cu) * c[k];
+                }
+            }
+        }
+        for (&dof, &g) in &self.scalars {
+            u[dof] = g;
+        }
+    }
+
+    /// Impose the constraints on the Newton system `A du = r` at the state `u`, so that
+    /// `u + du` satisfies them.
+    pub fn apply(&self, dm: &DofMap, a: &mut SparseMatrix, r: &mut [f64], u: &[f64]) {
+        let d = self.dim;
+        let p = a.pattern.clone();
+        let mut old: Vec<Vec<f64>> = vec![Vec::new(); d];
+        for (&node, nc) in &self.nodes {
+            let base = dm.velocity_dof(node, 0);
+            let len = p.row_ptr[base + 1] - p.row_ptr[base];
+            for (c, o) in old.iter_mut().enumerate() {
+                let s = p.row_ptr[base + c];
+                o.clear();
+                o.extend_from_slice(&a.values[s..s + len]);
+            }
+            let old_r: Vec<f64> = (0..d).map(|c| r[base + c]).collect();
+            let tang = complement(d, &nc.dirs);
+            for (j, (cdir, &g)) in nc.dirs.iter().zip(&nc.values).enumerate() {
+                let s = p.row_ptr[base + j];
+                a.values[s..s + len].fill(0.0);
+                for k in 0..d {
+                    let pos = p.find(base + j, base + k).expect("node block in pattern");
+                    a.values[pos] = cdir[k];
+                }
+                let cu: f64 = (0..d).map(|k| cdir[k] * u[base + k]).sum();
+                r[base + j] = g - cu;
+            }
+            for (j, t) in tang.iter().enumerate() {
+                let row = nc.dirs.len() + j;
+                let s = p.row_ptr[base + row];
+                for m in 0..len {
+                    a.values[s + m] = (0..d).map(|c| t[c] * old[c][m]).sum();
+                }
+                r[base + row] = (0..d).map(|c| t[c] * old_r[c]).sum();
+            }
+        }
+        for (&dof, &g) in &self.scalars {
+            let (s, e) = (p.row_ptr[dof], p.row_ptr[dof + 1]);
+            a.values[s..e].fill(0.0);
+            let pos = p.find(dof, dof).expect("diagonal in pattern");
+            a.values[pos] = 1.0;
+            r[dof] = g - u[dof];
+        }
+    }
+}
+
+/// Orthonormal basis of the complement of the orthonormal `dirs` in R^dim.
+fn complement(dim: usize, dirs: &[[f64; 3]]) -> Vec<[f64; 3]> {
+    let mut basis: Vec<[f64; 3]> = dirs.to_vec();
+    let mut out = Vec::new();
+    for e in 0..dim {
+        let mut v = [0.0; 3];
+        v[e] = 1.0;
+        for b in &basis {
+            let s = dot(v, *b);
+            for k in 0..3 {
+                v[k] -= s * b[k];
+            }
+        }
+        let r = dot(v, v).sqrt();
+        if r > 1e-6 && basis.len() < dim {
+            let v = v.map(|x| x / r);
+            basis.push(v);
+            out.push(v);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn complement_is_orthonormal() {
+        let n = [1.0f64, 2.0, 2.0].map(|x| x / 3.0);
+        let t = complement(3, &[n]);
+        assert_eq!(t.len(), 2);
+        for a in &t {
+            assert!(dot(*a, n).abs() < 1e-14);
+            assert!((dot(*a, *a) - 1.0).abs() < 1e-14);
+        }
+        assert!(dot(t[0], t[1]).abs() < 1e-14);
+    }
+}

@@ -1,0 +1,132 @@
+//! Sparse direct solver facade over faer (the only module that names faer).
+//!
+//! The symbolic LU (fill-reducing ordering, elimination structure) is computed once per
+//! [`Pattern`] and reused by every numeric factorization, across Newton iterations and time
+//! steps. The CSR arrays of our structurally symmetric pattern are the CSC arrays of the
+//! transpose, so faer factors `Aᵀ` without a copy and `A x = b` is solved with the
+//! transposed solve.
+
+use crate::sparse::{Pattern, SparseMatrix};
+use crate::Error;
+use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
+use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
+use faer::{Conj, MatMut, Par};
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Time spent in the solver, for reports.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct LuStats {
+    pub symbolic_s: f64,
+    pub factor_s: f64,
+    pub solve_s: f64,
+    pub factorizations: usize,
+    pub solves: usize,
+}
+
+pub struct SparseLu {
+    pattern: Arc<Pattern>,
+    symbolic: SymbolicLu<usize>,
+    numeric: NumericLu<usize, f64>,
+    factored: bool,
+    factor_scratch: MemBuffer,
+    solve_scratch: MemBuffer,
+    pub stats: LuStats,
+}
+
+/// Run faer single-threaded (on two cores its threads cost more than they gain at our
+/// sizes, DEPENDENCIES.md).
+pub fn set_sequential() {
+    faer::set_global_parallelism(Par::Seq);
+}
+
+impl SparseLu {
+    /// Symbolic factorization of `pattern` (must be structurally symmetric).
+    pub fn new(pattern: Arc<Pattern>) -> Result<SparseLu, Error> {
+        set_sequential();
+        let t = Instant::now();
+        let n = pattern.n;
+        let sym =
+            SymbolicSparseColMatRef::new_checked(n, n, &pattern.row_ptr, None, &pattern.col_idx);
+        let symbolic = factorize_symbolic_lu(sym, Default::default())
+            .map_err(|e| Error::new(format!("symbolic LU of a {n}x{n} pattern failed: {e:?}")))?;
+        let factor_scratch = MemBuffer::new(
+            symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
+        );
+        let solve_scratch = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
+        Ok(SparseLu {
+            pattern,
+            symbolic,
+            numeric: NumericLu::new(),
+            factored: false,
+            factor_scratch,
+            solve_scratch,
+            stats: LuStats {
+                symbolic_s: t.elapsed().as_secs_f64(),
+                ..Default::default()
+            },
+        })
+    }
+
+    /// Numeric factorization of `a` (same pattern); fails on a singular matrix.
+    pub fn factor(&mut self, a: &SparseMatrix) -> Result<(), Error> {
+        assert!(Arc::ptr_eq(&a.pattern, &self.pattern) || *a.pattern == *self.pattern);
+        if let Some(k) = a.values.iter().position(|v| !v.is_finite()) {
+            return Err(Error::new(format!(
+                "matrix entry {k} is not finite ({}): refusing to factor",
+                a.values[k]
+            )));
+        }
+        let t = Instant::now();
+        let n = self.pattern.n;
+        let sym = SymbolicSparseColMatRef::new_checked(
+            n,
+            n,
+            &self.pattern.row_ptr,
+            None,
+            &self.pattern.col_idx,
+        );
+        let mat = SparseColMatRef::new(sym, &a.values);
+        self.factored = false;
+        self.symbolic
+            .factorize_numeric_lu(
+                &mut self.numeric,
+                mat,
+                Par::Seq,
+                MemStack::new(&mut self.factor_scratch),
+                Default::default(),
+            )
+            .map_err(|e| {
+                Error::new(format!("LU factorization failed (singular matrix?): {e:?}"))
+            })?;
+        self.factored = true;
+        self.stats.factor_s += t.elapsed().as_secs_f64();
+        self.stats.factorizations += 1;
+        Ok(())
+    }
+
+    /// Solve `A x = b` in place with the last factorization.
+    pub fn solve_in_place(&mut self, b: &mut [f64]) -> Result<(), Error> {
+        if !self.factored {
+            return Err(Error::new("solve before a successful factorization"));
+        }
+        let t = Instant::now();
+        let n = self.pattern.n;
+        let rhs = MatMut::from_column_major_slice_mut(b, n, 1);
+        LuRef::new_unchecked(&self.symbolic, &self.numeric).solve_transpose_in_place_with_conj(
+            Conj::No,
+            rhs,
+            Par::Seq,
+            MemStack::new(&mut self.solve_scratch),
+        );
+        self.stats.solve_s += t.elapsed().as_secs_f64();
+        self.stats.solves += 1;
+        if let Some(k) = b.iter().position(|v| !v.is_finite()) {
+            return Err(Error::new(format!(
+                "linear solve produced a non-finite value at DOF {k} (singular or ill-conditioned matrix)"
+            )));
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,151 @@
+//! Sparsity pattern (computed once per mesh and DOF map) and the assembled matrix.
+//!
+//! The pattern is node-blocked: every component row of a velocity node has the same
+//! columns (all DOFs of the cells around the node), and it is structurally symmetric. Both
+//! facts are used: constraints combine the component rows of a node in place
+//! ([`crate::constraints`]), and the CSR arrays are handed to the LU as the CSC arrays of
+//! the transpose ([`crate::linsolve`]).
+
+use crate::dofmap::DofMap;
+use std::sync::Arc;
+
+/// Compressed sparse row pattern, columns sorted in each row.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Pattern {
+    pub n: usize,
+    pub row_ptr: Vec<usize>,
+    pub col_idx: Vec<usize>,
+}
+
+impl Pattern {
+    /// Pattern of the mixed system on a DOF map.
+    pub fn from_dofmap(dm: &DofMap) -> Pattern {
+        let nvn = dm.num_vnodes();
+        let ncell = dm.num_cells;
+        // cells around each velocity node
+        let mut count = vec![0usize; nvn + 1];
+        for &n in &dm.cell_vnodes {
+            count[n + 1] += 1;
+        }
+        for i in 0..nvn {
+            count[i + 1] += count[i];
+        }
+        let mut node_cells = vec![0usize; dm.cell_vnodes.len()];
+        let mut fill = count.clone();
+        for c in 0..ncell {
+            for &n in dm.cell_vnodes(c) {
+                node_cells[fill[n]] = c;
+                fill[n] += 1;
+            }
+        }
+        let n = dm.num_dofs();
+        let mut row_ptr = Vec::with_capacity(n + 1);
+        row_ptr.push(0);
+        let mut col_idx = Vec::new();
+        let mut cols = Vec::new();
+        let mut cd = Vec::new();
+        for node in 0..nvn {
+            cols.clear();
+            for &c in &node_cells[count[node]..count[node + 1]] {
+                dm.cell_dofs(c, &mut cd);
+                cols.extend_from_slice(&cd);
+            }
+            cols.sort_unstable();
+            cols.dedup();
+            for _ in 0..dm.dim {
+                col_idx.extend_from_slice(&cols);
+                row_ptr.push(col_idx.len());
+            }
+        }
+        for c in 0..ncell {
+            dm.cell_dofs(c, &mut cd);
+            cols.clear();
+            cols.extend_from_slice(&cd);
+            cols.sort_unstable();
+            for _ in 0..dm.pressure_per_cell() {
+                col_idx.extend_from_slice(&cols);
+                row_ptr.push(col_idx.len());
+            }
+        }
+        Pattern {
+            n,
+            row_ptr,
+            col_idx,
+        }
+    }
+
+    pub fn nnz(&self) -> usize {
+        self.col_idx.len()
+    }
+
+    pub fn row(&self, i: usize) -> &[usize] {
+        &self.col_idx[self.row_ptr[i]..self.row_ptr[i + 1]]
+    }
+
+    /// Position of entry (i, j) in the value array.
+    #[inline]
+    pub fn find(&self, i: usize, j: usize) -> Option<usize> {
+        let start = self.row_ptr[i];
+        self.row(i).binary_search(&j).ok().map(|k| start + k)
+    }
+
+    pub fn is_structurally_symmetric(&self) -> bool {
+        (0..self.n).all(|i| self.row(i).iter().all(|&j| self.find(j, i).is_some()))
+    }
+}
+
+/// A sparse matrix on a shared [`Pattern`].
+#[derive(Clone, Debug)]
+pub struct SparseMatrix {
+    pub pattern: Arc<Pattern>,
+    pub values: Vec<f64>,
+}
+
+impl SparseMatrix {
+    pub fn zeros(pattern: Arc<Pattern>) -> SparseMatrix {
+        let values = vec![0.0; pattern.nnz()];
+        SparseMatrix { pattern, values }
+    }
+
+    pub fn n(&self) -> usize {
+        self.pattern.n
+    }
+
+    pub fn clear(&mut self) {
+        self.values.fill(0.0);
+    }
+
+    /// Add a dense element matrix `ke` (row-major, `dofs.len()` square).
+    pub fn add_element(&mut self, dofs: &[usize], ke: &[f64]) {
+        let m = dofs.len();
+        let p = &*self.pattern;
+        for (a, &i) in dofs.iter().enumerate() {
+            let start = p.row_ptr[i];
+            let row = &p.col_idx[start..p.row_ptr[i + 1]];
+            let kr = &ke[a * m..(a + 1) * m];
+            for (b, &j) in dofs.iter().enumerate() {
+                let k = row
+                    .binary_search(&j)
+                    .expect("element DOF pair is in the pattern");
+                self.values[start + k] += kr[b];
+            }
+        }
+    }
+
+    /// Entry (i, j), zero outside the pattern.
+    pub fn get(&self, i: usize, j: usize) -> f64 {
+        self.pattern.find(i, j).map_or(0.0, |k| self.values[k])
+    }
+
+    /// y = A x
+    pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
+        let p = &*self.pattern;
+        for (i, yi) in y.iter_mut().enumerate().take(p.n) {
+            let mut s = 0.0;
+            for k in p.row_ptr[i]..p.row_ptr[i + 1] {
+                s += self.values[k] * x[p.col_idx[k]];
+            }
+            *yi = s;
+        }
+    }
+}

@@ -1,0 +1,503 @@
+//! Mesh generators for the geometries of the paper.
+//!
+//! Every generator builds a structured quadratic lattice on the parameter cube `[0,1]^d`,
+//! cuts it into cells (quadrilaterals/hexahedra, or 2 triangles / 6 tetrahedra per cell as
+//! in section 4.1.1), and maps *all* lattice nodes, midside nodes included, through a
+//! smooth map: curved boundaries (the tube) are represented isoparametrically, not
+//! faceted.
+//!
+//! * [`box_mesh`]: rectangle/box, faces `xmin xmax ymin ymax zmin zmax`;
+//! * [`skewed_box`]: the box with its vertical edges leaning by α (Figure 11);
+//! * [`beam`]: the slender beam 10×1×1 of section 4.2.2, faces `fixed` (x=0) and `loaded`
+//!   (x=L) and `ymin ymax zmin zmax`;
+//! * [`quarter_tube`]: the quarter thick-walled tube (Figure 17), faces `inner outer ysym
+//!   (y=0) xsym (x=0) zmin zmax`, radial wall layers as cell regions;
+//! * [`wavy_box`]: a box with curved interior cells (for convergence tests on curved cells).
+
+use fem::element::CellShape;
+use fem::mesh::{BoundaryFacet, Mesh, Region};
+use fem::Error;
+
+/// Names of the parameter faces `s_0 = 0, s_0 = 1, s_1 = 0, ...`.
+pub type FaceNames = [&'static str; 6];
+
+pub const BOX_FACES: FaceNames = ["xmin", "xmax", "ymin", "ymax", "zmin", "zmax"];
+
+/// Structured mesh of `shape` with `counts` cells per parameter direction, mapped by
+/// `map` from `[0,1]^d`. `layer(s)` gives the cell-region index of a cell from the
+/// parameter coordinates of its centre; `layers` names them.
+pub fn structured(
+    shape: CellShape,
+    counts: [usize; 3],
+    map: &dyn Fn([f64; 3]) -> [f64; 3],
+    faces: &FaceNames,
+    layer: &dyn Fn([f64; 3]) -> usize,
+    layers: &[String],
+) -> Result<Mesh, Error> {
+    let dim = shape.dim();
+    if dim < 2 {
+        return Err(Error::new("structured meshes are 2D or 3D"));
+    }
+    for (k, &n) in counts.iter().enumerate().take(dim) {
+        if n == 0 {
+            return Err(Error::new(format!(
+                "cell count in direction {k} is 0; at least 1 is needed"
+            )));
+        }
+    }
+    let n = [
+        2 * counts[0] + 1,
+        2 * counts[1] + 1,
+        if dim == 3 { 2 * counts[2] + 1 } else { 1 },
+    ];
+    let id = |i: [usize; 3]| i[0] + n[0] * (i[1] + n[1] * i[2]);
+    let param = |i: [usize; 3]| {
+        let mut s = [0.0; 3];
+        for k in 0..dim {
+            s[k] = i[k] as f64 / (n[k] - 1) as f64;
+        }
+        s
+    };
+    // cells as lattice offsets of their nodes, relative to the cell's base corner
+    let templates: Vec<Vec<[usize; 3]>> = match shape {
+        CellShape::Quad | CellShape::Hex => vec![shape
+            .reference_nodes()
+            .iter()
+            .map(|x| [0, 1, 2].map(|k| if k < dim { (x[k] + 1.0) as usize } else { 0 }))
+            .collect()],
+        CellShape::Tri => vec![
+            simplex(shape, &[[0, 0, 0], [2, 0, 0], [2, 2, 0]]),
+            simplex(shape, &[[0, 0, 0], [2, 2, 0], [0, 2, 0]]),
+        ],
+        CellShape::Tet => {
+            let mut t = Vec::new();
+            for p in [
+                [0, 1, 2],
+                [0, 2, 1],
+                [1, 0, 2],
+                [1, 2, 0],
+                [2, 0, 1],
+                [2, 1, 0],
+            ] {
+                let mut v = [[0usize; 3]; 4];
+                for m in 0..3 {
+                    v[m + 1] = v[m];
+                    v[m + 1][p[m]] += 2;
+                }
+                t.push(simplex(shape, &v));
+            }
+            t
+        }
+        CellShape::Line => unreachable!(),
+    };
+    let mut nodes_used = vec![usize::MAX; n[0] * n[1] * n[2]];
+    let mut nodes = Vec::new();
+    let mut cells = Vec::new();
+    let mut cell_tags = Vec::new();
+    let mut boundary = Vec::new();
+    let nz = if dim == 3 { counts[2] } else { 1 };
+    for c2 in 0..nz {
+        for c1 in 0..counts[1] {
+            for c0 in 0..counts[0] {
+                let base = [2 * c0, 2 * c1, if dim == 3 { 2 * c2 } else { 0 }];
+                let centre = param([base[0] + 1, base[1] + 1, base[2] + usize::from(dim == 3)]);
+                let tag = layer(centre) as u32 + 1;
+                for t in &templates {
+                    let lat: Vec<[usize; 3]> = t
+                        .iter()
+                        .map(|o| [base[0] + o[0], base[1] + o[1], base[2] + o[2]])
+                        .collect();
+                    let mut ids: Vec<usize> = Vec::with_capacity(lat.len());
+                    for l in &lat {
+                        let g = id(*l);
+                        if nodes_used[g] == usize::MAX {
+                            nodes_used[g] = nodes.len();
+                            nodes.push(map(param(*l)));
+                        }
+                        ids.push(nodes_used[g]);
+                    }
+                    let cell = cells.len() / shape.num_nodes();
+                    for (f, fv) in shape.facet_vertices().iter().enumerate() {
+                        for k in 0..dim {
+                            for (side, extreme) in [(0, 0), (1, n[k] - 1)] {
+                                if fv.iter().all(|&v| lat[v][k] == extreme) {
+                                    boundary.push(BoundaryFacet {
+                                        cell,
+                                        facet: f,
+                                        tag: (2 * k + side + 1) as u32,
+                                    });
+                                }
+                            }
+                        }
+                    }
+                    cells.extend(ids);
+                    cell_tags.push(tag);
+                }
+            }
+        }
+    }
+    let mut mesh = Mesh {
+        shape,
+        nodes,
+        cells,
+        cell_tags,
+        cell_regions: layers
+            .iter()
+            .enumerate()
+            .map(|(i, name)| Region {
+                tag: i as u32 + 1,
+                name: name.clone(),
+            })
+            .collect(),
+        boundary,
+        boundary_regions: (0..2 * dim)
+            .map(|k| Region {
+                tag: k as u32 + 1,
+                name: faces[k].to_string(),
+            })
+            .collect(),
+    };
+    if shape.is_simplex() {
+        orient_simplices(&mut mesh);
+    }
+    mesh.validate()?;
+    Ok(mesh)
+}
+
+/// Quadratic simplex from vertex lattice offsets (even), edge nodes at midpoints.
+fn simplex(shape: CellShape, v: &[[usize; 3]]) -> Vec<[usize; 3]> {
+    let mut out = v.to_vec();
+    for e in shape.edges() {
+        let (a, b) = (v[e[0]], v[e[1]]);
+        out.push([0, 1, 2].map(|k| (a[k] + b[k]) / 2));
+    }
+    out
+}
+
+/// Make every simplex positively oriented (the map may mirror some of the Kuhn
+/// tetrahedra): swap vertices 1 and 2 together with their edge nodes.
+fn orient_simplices(mesh: &mut Mesh) {
+    let nn = mesh.shape.num_nodes();
+    let swap: &[(usize, usize)] = match mesh.shape {
+        CellShape::Tri => &[(1, 2), (3, 5)],
+        CellShape::Tet => &[(1, 2), (4, 6), (8, 9)],
+        _ => return,
+    };
+    for c in 0..mesh.num_cells() {
+        let cn = &mesh.cells[c * nn..(c + 1) * nn];
+        let p = |i: usize| mesh.nodes[cn[i]];
+        let d = |i: usize| [0, 1, 2].map(|k| p(i)[k] - p(0)[k]);
+        let vol = if mesh.shape == CellShape::Tri {
+            d(1)[0] * d(2)[1] - d(1)[1] * d(2)[0]
+        } else {
+            let (a, b, e) = (d(1), d(2), d(3));
+            a[0] * (b[1] * e[2] - b[2] * e[1]) - a[1] * (b[0] * e[2] - b[2] * e[0])
+                + a[2] * (b[0] * e[1] - b[1] * e[0])
+        };
+        if vol < 0.0 {
+            for &(i, j) in swap {
+                mesh.cells.swap(c * nn + i, c * nn + j);
+            }
+            // facet indices of the boundary change with the vertex swap
+            for f in mesh.boundary.iter_mut().filter(|f| f.cell == c) {
+                f.facet = swapped_facet(mesh.shape, f.facet);
+            }
+        }
+    }
+}
+
+/// Local facet index after swapping vertices 1 and 2.
+fn swapped_facet(shape: CellShape, f: usize) -> usize {
+    let fv = shape.facet_vertices()[f];
+    let mut key: Vec<usize> = fv
+        .iter()
+        .map(|&v| match v {
+            1 => 2,
+            2 => 1,
+            v => v,
+        })
+        .collect();
+    key.sort_unstable();
+    shape
+        .facet_vertices()
+        .iter()
+        .position(|g| {
+            let mut k = g.to_vec();
+            k.sort_unstable();
+            k == key
+        })
+        .expect("facet exists after the swap")
+}
+
+fn check_shape_dim(shape: CellShape, dim: usize) -> Result<(), Error> {
+    let ok = match dim {
+        2 => matches!(shape, CellShape::Tri | CellShape::Quad),
+        3 => matches!(shape, CellShape::Tet | CellShape::Hex),
+        _ => false,
+    };
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::new(format!(
+            "shape '{}' does not fit dimension {dim} (allowed: quad, tri in 2D; hex, tet in 3D)",
+            shape.name()
+        )))
+    }
+}
+
+fn counts3(counts: &[usize], dim: usize) -> Result<[usize; 3], Error> {
+    match counts.len() {
+        1 => Ok([counts[0], counts[0], if dim == 3 { counts[0] } else { 1 }]),
+        n if n == dim => Ok([counts[0], counts[1], if dim == 3 { counts[2] } else { 1 }]),
+        n => Err(Error::new(format!(
+            "{n} cell counts given for dimension {dim} (allowed: 1 or {dim})"
+        ))),
+    }
+}
+
+fn one_layer() -> Vec<String> {
+    vec!["domain".to_string()]
+}
+
+/// Box `[lo,hi]^d` with `counts` cells per direction (1 value, or one per direction).
+pub fn box_mesh(
+    shape: CellShape,
+    counts: &[usize],
+    lo: [f64; 3],
+    hi: [f64; 3],
+) -> Result<Mesh, Error> {
+    let dim = shape.dim();
+    check_shape_dim(shape, dim)?;
+    let c = counts3(counts, dim)?;
+    let map = move |s: [f64; 3]| {
+        [0, 1, 2].map(|k| {
+            if k < dim {
+                lo[k] + s[k] * (hi[k] - lo[k])
+            } else {
+                0.0
+            }
+        })
+    };
+    structured(shape, c, &map, &BOX_FACES, &|_| 0, &one_layer())
+}
+
+/// Box whose vertical edges (along y in 2D, z in 3D) lean by `angle_deg` towards +x:
+/// `x ← x + tan(α) (z − z_lo)`. The domain becomes a parallelepiped; faces keep the box
+/// names.
+pub fn skewed_box(
+    shape: CellShape,
+    counts: &[usize],
+    lo: [f64; 3],
+    hi: [f64; 3],
+    angle_deg: f64,
+) -> Result<Mesh, Error> {
+    if !(angle_deg.abs() < 89.0) {
+        return Err(Error::new(format!(
+            "angle {angle_deg} degrees is out of range (allowed: -89 < angle < 89)"
+        )));
+    }
+    let dim = shape.dim();
+    check_shape_dim(shape, dim)?;
+    let c = counts3(counts, dim)?;
+    let t = angle_deg.to_radians().tan();
+    let up = dim - 1;
+    let map = move |s: [f64; 3]| {
+        let mut x = [0, 1, 2].map(|k| {
+            if k < dim {
+                lo[k] + s[k] * (hi[k] - lo[k])
+            } else {
+                0.0
+            }
+        });
+        x[0] += t * (x[up] - lo[up]);
+        x
+    };
+    structured(shape, c, &map, &BOX_FACES, &|_| 0, &one_layer())
+}
+
+/// Unit box with curved interior cells: `x_k ← x_k + ε Π_j sin(π s_j) sin(2π s_(k+1))` bends every interior cell
+/// while the boundary stays the straight box `[0,1]^d`.
+pub fn wavy_box(shape: CellShape, n: usize, eps: f64) -> Result<Mesh, Error> {
+    let dim = shape.dim();
+    check_shape_dim(shape, dim)?;
+    let c = counts3(&[n], dim)?;
+    let map = move |s: [f64; 3]| {
+        let bump: f64 = (0..dim)
+            .map(|k| (std::f64::consts::PI * s[k]).sin())
+            .product();
+        let mut x = [0.0; 3];
+        for k in 0..dim {
+            let shift = (2.0 * std::f64::consts::PI * s[(k + 1) % dim]).sin();
+            x[k] = s[k] + eps * bump * shift;
+        }
+        x
+    };
+    structured(shape, c, &map, &BOX_FACES, &|_| 0, &one_layer())
+}
+
+/// Beam `[0,L] x [0,H] (x [0,W])` with `n_len` cells along and `n_cross` across.
+pub fn beam(shape: CellShape, n_len: usize, n_cross: usize, size: [f64; 3]) -> Result<Mesh, Error> {
+    let dim = shape.dim();
+    check_shape_dim(shape, dim)?;
+    let map = move |s: [f64; 3]| [0, 1, 2].map(|k| if k < dim { s[k] * size[k] } else { 0.0 });
+    let faces: FaceNames = ["fixed", "loaded", "ymin", "ymax", "zmin", "zmax"];
+    structured(
+        shape,
+        [n_len, n_cross, if dim == 3 { n_cross } else { 1 }],
+        &map,
+        &faces,
+        &|_| 0,
+        &one_layer(),
+    )
+}
+
+/// A radial wall layer of the tube.
+#[derive(Clone, Debug)]
+pub struct Layer {
+    pub name: String,
+    pub thickness: f64,
+}
+
+/// Quarter of a thick-walled tube, `r ∈ [r_i, r_o]`, `θ ∈ [0, π/2]`, `z ∈ [0, L]` (3D).
+/// `cells = [radial, circumferential, axial]`; radial cells are shared among `layers`
+/// in proportion to their thickness (at least one each), and each layer is a cell region.
+pub fn quarter_tube(
+    shape: CellShape,
+    inner_radius: f64,
+    length: f64,
+    cells: [usize; 3],
+    layers: &[Layer],
+) -> Result<Mesh, Error> {
+    let dim = shape.dim();
+    check_shape_dim(shape, dim)?;
+    if !(inner_radius > 0.0) {
+        return Err(Error::new(format!(
+            "inner radius {inner_radius} must be positive"
+        )));
+    }
+    if layers.is_empty() || layers.iter().any(|l| !(l.thickness > 0.0)) {
+        return Err(Error::new("every wall layer needs a positive thickness"));
+    }
+    if cells[0] < layers.len() {
+        return Err(Error::new(format!(
+            "{} radial cells for {} layers: each layer needs at least one",
+            cells[0],
+            layers.len()
+        )));
+    }
+    let total: f64 = layers.iter().map(|l| l.thickness).sum();
+    // radial cells per layer, proportional to thickness, at least one
+    let mut per: Vec<usize> = layers
+        .iter()
+        .map(|l| ((l.thickness / total * cells[0] as f64).round() as usize).max(1))
+        .collect();
+    while per.iter().sum::<usize>() > cells[0] {
+        let k = (0..per.len()).max_by_key(|&k| per[k]).expect("layers");
+        per[k] -= 1;
+    }
+    while per.iter().sum::<usize>() < cells[0] {
+        let k = (0..per.len())
+            .max_by(|&a, &b| {
+                (layers[a].thickness / per[a] as f64)
+                    .total_cmp(&(layers[b].thickness / per[b] as f64))
+            })
+            .expect("layers");
+        per[k] += 1;
+    }
+    // radii of the radial cell boundaries
+    let mut radii = vec![inner_radius];
+    let mut layer_of_cell = Vec::new();
+    for (l, layer) in layers.iter().enumerate() {
+        let r0 = *radii.last().expect("radii");
+        for k in 1..=per[l] {
+            radii.push(r0 + layer.thickness * k as f64 / per[l] as f64);
+            layer_of_cell.push(l);
+        }
+    }
+    let nr = cells[0];
+    let radius = move |s: f64| {
+        let t = s * nr as f64;
+        let i = (t.floor() as usize).min(nr - 1);
+        radii[i] + (t - i as f64) * (radii[i + 1] - radii[i])
+    };
+    let map = move |s: [f64; 3]| {
+        let r = radius(s[0]);
+        let th = s[1] * std::f64::consts::FRAC_PI_2;
+        [
+            r * th.cos(),
+            r * th.sin(),
+            if dim == 3 { s[2] * length } else { 0.0 },
+        ]
+    };
+    let layer = move |s: [f64; 3]| layer_of_cell[((s[0] * nr as f64) as usize).min(nr - 1)];
+    let names: Vec<String> = layers.iter().map(|l| l.name.clone()).collect();
+    let faces: FaceNames = ["inner", "outer", "ysym", "xsym", "zmin", "zmax"];
+    structured(shape, cells, &map, &faces, &layer, &names)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn tetrahedra_counts_match_section_4_1_1() {
+        for (n, cells) in [(2, 48), (10, 6000)] {
+            let m = box_mesh(CellShape::Tet, &[n], [-1.0; 3], [1.0; 3]).unwrap();
+            assert_eq!(m.num_cells(), cells);
+        }
+        let m = box_mesh(CellShape::Hex, &[2], [-1.0; 3], [1.0; 3]).unwrap();
+        assert_eq!(m.num_cells(), 8);
+        assert_eq!(m.nodes.len(), 125);
+    }
+
+    #[test]
+    fn boundary_facets_cover_the_exterior_exactly() {
+        for shape in [
+            CellShape::Tri,
+            CellShape::Quad,
+            CellShape::Tet,
+            CellShape::Hex,
+        ] {
+            let dim = shape.dim();
+            let m = box_mesh(shape, &[3], [0.0; 3], [1.0; 3]).unwrap();
+            let mut ext = m.exterior_facets();
+            let mut tagged: Vec<_> = m.boundary.iter().map(|f| (f.cell, f.facet)).collect();
+            ext.sort_unstable();
+            tagged.sort_unstable();
+            assert_eq!(ext, tagged, "{shape:?}");
+            let per_face = if shape.is_simplex() { 2 } else { 1 } * 3usize.pow(dim as u32 - 1);
+            let per_face = if dim == 2 { 3 } else { per_face };
+            for r in &m.boundary_regions {
+                assert_eq!(
+                    m.facets_of(&r.name).unwrap().len(),
+                    per_face,
+                    "{shape:?} {}",
+                    r.name
+                );
+            }
+        }
+    }
+
+    #[test]
+    fn tube_layers_follow_thickness() {
+        let layers = [
+            Layer {
+                name: "media".into(),
+                thickness: 0.26,
+            },
+            Layer {
+                name: "adventitia".into(),
+                thickness: 0.13,
+            },
+        ];
+        let m = quarter_tube(CellShape::Hex, 0.71, 1.0, [6, 4, 1], &layers).unwrap();
+        let media = m.cell_tag("media").unwrap();
+        let n_media = m.cell_tags.iter().filter(|&&t| t == media).count();
+        assert_eq!(n_media, 4 * 4);
+        // all nodes between the radii
+        for p in &m.nodes {
+            let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
+            assert!(r > 0.71 - 1e-12 && r < 0.71 + 0.39 + 1e-12);
+        }
+    }
+}

@@ -1,0 +1,98 @@
+//! Shared helpers of the verification tests: manufactured solutions, observed orders,
+//! and how to reach the workspace binaries and the Python checkers.
+
+use std::f64::consts::PI;
+use std::path::PathBuf;
+
+/// Observed order between two meshes of spacing ratio `h1/h2`.
+pub fn order(e1: f64, e2: f64, h1: f64, h2: f64) -> f64 {
+    (e1 / e2).ln() / (h1 / h2).ln()
+}
+
+/// Divergence-free manufactured Stokes solution on `[0,1]^d` with `−μΔu = 2π²μ u`
+/// (2D) or `3π²μ u` (3D), and a smooth pressure.
+pub struct Manufactured {
+    pub dim: usize,
+    pub mu: f64,
+}
+
+impl Manufactured {
+    pub fn u(&self, x: [f64; 3]) -> [f64; 3] {
+        let (s, c) = (|t: f64| (PI * t).sin(), |t: f64| (PI * t).cos());
+        if self.dim == 2 {
+            [s(x[0]) * c(x[1]), -c(x[0]) * s(x[1]), 0.0]
+        } else {
+            [
+                2.0 * s(x[0]) * c(x[1]) * c(x[2]),
+                -c(x[0]) * s(x[1]) * c(x[2]),
+                -c(x[0]) * c(x[1]) * s(x[2]),
+            ]
+        }
+    }
+
+    pub fn p(&self, x: [f64; 3]) -> f64 {
+        (PI * x[0]).cos() * (PI * x[1]).sin() + if self.dim == 3 { x[2] * x[2] } else { 0.0 }
+    }
+
+    fn grad_p(&self, x: [f64; 3]) -> [f64; 3] {
+        [
+            -PI * (PI * x[0]).sin() * (PI * x[1]).sin(),
+            PI * (PI * x[0]).cos() * (PI * x[1]).cos(),
+            if self.dim == 3 { 2.0 * x[2] } else { 0.0 },
+        ]
+    }
+
+    /// Body force `f = −μΔu + ∇p`.
+    pub fn f(&self, x: [f64; 3]) -> [f64; 3] {
+        let k = self.dim as f64 * PI * PI * self.mu;
+        let u = self.u(x);
+        let g = self.grad_p(x);
+        [k * u[0] + g[0], k * u[1] + g[1], k * u[2] + g[2]]
+    }
+}
+
+/// Workspace root (the parent of this crate).
+pub fn workspace_root() -> PathBuf {
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("workspace root")
+        .to_path_buf()
+}
+
+/// Path of a workspace binary built by cargo for the integration tests.
+pub fn binary(name: &str) -> PathBuf {
+    let exe = std::env::current_exe().expect("test executable");
+    // target/<profile>/deps/test-xxxx -> target/<profile>/<name>
+    let dir = exe.parent().and_then(|d| d.parent()).expect("target dir");
+    let p = dir.join(name);
+    assert!(
+        p.exists(),
+        "{} not built: run the tests with `cargo nextest run --workspace` (or build the workspace first)",
+        p.display()
+    );
+    p
+}
+
+/// Python interpreter that has meshio (and gmsh): `$FSI_PYTHON`, else the workspace
+/// `.venv` made by `.ci/run`, else `python3`.
+pub fn python() -> PathBuf {
+    if let Ok(p) = std::env::var("FSI_PYTHON") {
+        return PathBuf::from(p);
+    }
+    let venv = workspace_root().join(".venv/bin/python");
+    if venv.exists() {
+        return venv;
+    }
+    PathBuf::from("python3")
+}
+
+/// A fresh scratch directory under the target directory.
+pub fn scratch(name: &str) -> PathBuf {
+    let d = workspace_root()
+        .join("target")
+        .join("test-scratch")
+        .join(format!("{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).expect("scratch dir");
+    d
+}
