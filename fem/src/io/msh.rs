@@ -136,46 +136,42 @@ pub fn to_string(mesh: &Mesh) -> Result<String, Error> {
         let _ = writeln!(s, "{} {} {}", p[0], p[1], p[2]);
     }
     s.push_str("$EndNodes\n$Elements\n");
-    let nel = mesh.num_cells() + mesh.boundary.len();
-    let _ = writeln!(s, "{} {nel} 1 {nel}", nb + nc);
-    let mut id = 1;
-    let fperm = vtk_to_gmsh(fshape);
-    for r in &mesh.boundary_regions {
-        let facets: Vec<_> = mesh.boundary.iter().filter(|f| f.tag == r.tag).collect();
-        let _ = writeln!(
-            s,
-            "{} {} {} {}",
-            dim - 1,
-            r.tag,
-            fshape.gmsh_type(),
-            facets.len()
-        );
-        for f in facets {
-            let nodes = mesh.facet_node_ids(f);
-            let _ = write!(s, "{id}");
-            id += 1;
-            for k in 0..nodes.len() {
-                let v = fperm.map_or(nodes[k], |p| nodes[p[k]]);
-                let _ = write!(s, " {}", v + 1);
+    // element blocks are runs of equal tags, so that the cell and facet order is kept
+    let runs = |tags: &[u32]| -> Vec<(u32, std::ops::Range<usize>)> {
+        let mut out: Vec<(u32, std::ops::Range<usize>)> = Vec::new();
+        for (i, &t) in tags.iter().enumerate() {
+            match out.last_mut() {
+                Some((lt, r)) if *lt == t => r.end = i + 1,
+                _ => out.push((t, i..i + 1)),
             }
-            s.push('\n');
+        }
+        out
+    };
+    let facet_tags: Vec<u32> = mesh.boundary.iter().map(|f| f.tag).collect();
+    let facet_runs = runs(&facet_tags);
+    let cell_runs = runs(&mesh.cell_tags);
+    let nel = mesh.num_cells() + mesh.boundary.len();
+    let _ = writeln!(s, "{} {nel} 1 {nel}", facet_runs.len() + cell_runs.len());
+    let mut id = 1;
+    let mut element = |s: &mut String, nodes: &[usize], perm: Option<&[usize]>| {
+        let _ = write!(s, "{id}");
+        id += 1;
+        for k in 0..nodes.len() {
+            let v = perm.map_or(nodes[k], |p| nodes[p[k]]);
+            let _ = write!(s, " {}", v + 1);
+        }
+        s.push('\n');
+    };
+    for (tag, r) in facet_runs {
+        let _ = writeln!(s, "{} {tag} {} {}", dim - 1, fshape.gmsh_type(), r.len());
+        for f in &mesh.boundary[r] {
+            element(&mut s, &mesh.facet_node_ids(f), vtk_to_gmsh(fshape));
         }
     }
-    let perm = vtk_to_gmsh(shape);
-    for r in &mesh.cell_regions {
-        let cells: Vec<usize> = (0..mesh.num_cells())
-            .filter(|&c| mesh.cell_tags[c] == r.tag)
-            .collect();
-        let _ = writeln!(s, "{dim} {} {} {}", r.tag, shape.gmsh_type(), cells.len());
-        for c in cells {
-            let nodes = mesh.cell_nodes(c);
-            let _ = write!(s, "{id}");
-            id += 1;
-            for k in 0..nodes.len() {
-                let v = perm.map_or(nodes[k], |p| nodes[p[k]]);
-                let _ = write!(s, " {}", v + 1);
-            }
-            s.push('\n');
+    for (tag, r) in cell_runs {
+        let _ = writeln!(s, "{dim} {tag} {} {}", shape.gmsh_type(), r.len());
+        for c in r {
+            element(&mut s, mesh.cell_nodes(c), vtk_to_gmsh(shape));
         }
     }
     s.push_str("$EndElements\n");

@@ -30,10 +30,16 @@ fn check_finite(f: &Field, what: &str) -> Result<(), Error> {
 }
 
 fn data_array(s: &mut String, f: &Field) {
+    // scalars without NumberOfComponents, so that readers give them one dimension
+    let comps = if f.ncomp == 1 {
+        String::new()
+    } else {
+        format!(" NumberOfComponents=\"{}\"", f.ncomp)
+    };
     let _ = writeln!(
         s,
-        "<DataArray type=\"Float64\" Name=\"{}\" NumberOfComponents=\"{}\" format=\"ascii\">",
-        f.name, f.ncomp
+        "<DataArray type=\"Float64\" Name=\"{}\"{comps} format=\"ascii\">",
+        f.name
     );
     for chunk in f.values.chunks(f.ncomp.max(1)) {
         for v in chunk {
