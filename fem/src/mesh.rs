@@ -134,7 +134,7 @@ impl Mesh {
     /// Check connectivity, tags and names; returns the first problem found.
     pub fn validate(&self) -> Result<(), Error> {
         let nn = self.shape.num_nodes();
-        if self.cells.len() % nn != 0 {
+        if !self.cells.len().is_multiple_of(nn) {
             return Err(Error::new(format!(
                 "connectivity length {} is not a multiple of {nn} nodes per {} cell",
                 self.cells.len(),

@@ -348,6 +348,10 @@ fn run(cli: Cli) -> Result<(), Failure> {
             )))
         }
     }
+    if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Failure::Run(format!("mesher: cannot create {}: {e}", dir.display())))?;
+    }
     fem::io::write_mesh(&out, &mesh).map_err(|e| Failure::Run(format!("mesher: {e}")))?;
     println!("wrote {}: {}", out.display(), describe(&mesh));
     Ok(())

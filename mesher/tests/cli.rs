@@ -274,3 +274,96 @@ fn bad_arguments_give_one_line_and_exit_code_2() {
     assert_eq!(r.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&r.stderr).contains("/nonexistent.msh"));
 }
+
+const GMSH_CHECK: &str = r#"
+import sys, gmsh
+path, volume = sys.argv[1], float(sys.argv[2])
+gmsh.initialize()
+gmsh.option.setNumber("General.Terminal", 0)
+gmsh.open(path)
+total, worst = 0.0, float("inf")
+for etype in gmsh.model.mesh.getElementTypes(dim=gmsh.model.getDimension()):
+    pts, w = gmsh.model.mesh.getIntegrationPoints(etype, "Gauss6")
+    _, dets, _ = gmsh.model.mesh.getJacobians(etype, pts)
+    nq = len(w)
+    for k, d in enumerate(dets):
+        total += d * w[k % nq]
+        worst = min(worst, d)
+gmsh.finalize()
+assert worst > 0, f"non-positive Jacobian {worst}: node order wrong"
+assert abs(total - volume) < 1e-10 * volume, (total, volume)
+print("ok", path, total)
+"#;
+
+/// Our volume of a mesh file, by quadrature on the isoparametric cells.
+fn volume(path: &std::path::Path) -> f64 {
+    let mesh = fem::io::read_mesh(path).unwrap();
+    let dm = fem::DofMap::new(&mesh);
+    let q = fem::quadrature::Quadrature::for_shape(mesh.shape, 6);
+    let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
+    (0..mesh.num_cells())
+        .map(|c| {
+            cv.reinit(&mesh, c).unwrap();
+            cv.jxw.iter().sum::<f64>()
+        })
+        .sum()
+}
+
+/// Gmsh itself reads our MSH 4.1 files: positive Jacobians at its own quadrature points
+/// (so our tetra10/hexahedron27 node order is Gmsh's), the same volume as ours, and the
+/// exact volume of the box and, to the isoparametric error, of the quarter annulus.
+#[test]
+fn gmsh_reads_what_mesher_writes_with_positive_jacobians() {
+    let dir = scratch("gmsh");
+    let quarter_annulus = std::f64::consts::PI / 4.0 * (4.0 - 1.0);
+    for (args, exact) in [
+        (
+            vec!["box", "--dim", "3", "--cells", "2", "--shape", "tet"],
+            1.0,
+        ),
+        (
+            vec![
+                "skewed", "--dim", "3", "--cells", "2", "--shape", "hex", "--angle", "20",
+            ],
+            1.0,
+        ),
+        (
+            vec!["box", "--dim", "2", "--cells", "3", "--shape", "quad"],
+            1.0,
+        ),
+        (
+            vec!["tube", "--shape", "hex", "--cells-circ", "8"],
+            quarter_annulus,
+        ),
+        (
+            vec!["tube", "--shape", "tet", "--cells-circ", "8"],
+            quarter_annulus,
+        ),
+        (
+            vec!["tube", "--dim", "2", "--shape", "tri", "--cells-circ", "8"],
+            quarter_annulus,
+        ),
+    ] {
+        let exact: f64 = exact;
+        let out = dir.join(format!("{}-{}.msh", args[0], args.len()));
+        let mut a = args.clone();
+        let o = out.to_str().unwrap().to_string();
+        a.extend(["--out", &o]);
+        assert!(mesher(&a).status.success());
+        let ours = volume(&out);
+        assert!(
+            (ours - exact).abs() < 1e-5 * exact,
+            "{a:?}: {ours} vs {exact}"
+        );
+        let r = Command::new(python())
+            .args(["-c", GMSH_CHECK, &o, &ours.to_string()])
+            .output()
+            .expect("run python with gmsh (see .ci/run)");
+        assert!(
+            r.status.success(),
+            "gmsh check of {o} ({a:?}): {}{}",
+            String::from_utf8_lossy(&r.stdout),
+            String::from_utf8_lossy(&r.stderr)
+        );
+    }
+}

@@ -186,6 +186,9 @@ pub fn to_string(mesh: &Mesh) -> Result<String, Error> {
     Ok(s)
 }
 
+/// An element as read: (dimension, shape, quadratic, physical tag, node tags).
+type Element = (usize, CellShape, bool, Option<u32>, Vec<u64>);
+
 struct Lines<'a> {
     it: std::iter::Enumerate<std::str::Lines<'a>>,
     path: &'a str,
@@ -242,7 +245,7 @@ pub fn from_str(text: &str, name: &str) -> Result<Mesh, Error> {
     let mut node_index: HashMap<u64, usize> = HashMap::new();
     let mut nodes: Vec<[f64; 3]> = Vec::new();
     // (dim, shape, physical tag, node ids)
-    let mut elements: Vec<(usize, CellShape, bool, Option<u32>, Vec<u64>)> = Vec::new();
+    let mut elements: Vec<Element> = Vec::new();
     let mut saw_format = false;
     while let Some((i, l)) = lines.it.next() {
         lines.line = i + 1;
