@@ -137,3 +137,87 @@ fn gmsh_bent_tube_is_imported_and_used() {
     );
     assert!(e.velocity_rel() < 1e-10 && e.pressure_rel() < 1e-9);
 }
+
+/// Result files: point and cell data on a quadratic mesh, a PVD series that names them,
+/// read back by meshio; a non-finite value is refused and no file is left behind.
+#[test]
+fn result_vtu_and_pvd_series() {
+    use fem::io::vtu::{write_fields, write_pvd, Field};
+    let dir = scratch("results");
+    let mesh = mesher::box_mesh(CellShape::Hex, &[2], [0.0; 3], [1.0; 3]).unwrap();
+    let nn = mesh.nodes.len();
+    let mut entries = Vec::new();
+    for step in 0..3 {
+        let t = 0.1 * step as f64;
+        let vel: Vec<f64> = mesh
+            .nodes
+            .iter()
+            .flat_map(|x| [x[1] * t, -x[0], x[2]])
+            .collect();
+        let p: Vec<f64> = mesh.nodes.iter().map(|x| x[0] + t).collect();
+        let tags: Vec<f64> = mesh.cell_tags.iter().map(|&t| t as f64).collect();
+        let name = format!("flow-{step:04}.vtu");
+        write_fields(
+            &dir.join(&name),
+            &mesh,
+            &[
+                Field {
+                    name: "velocity",
+                    ncomp: 3,
+                    values: &vel,
+                },
+                Field {
+                    name: "pressure",
+                    ncomp: 1,
+                    values: &p,
+                },
+            ],
+            &[Field {
+                name: "region",
+                ncomp: 1,
+                values: &tags,
+            }],
+        )
+        .unwrap();
+        entries.push((t, name));
+    }
+    write_pvd(&dir.join("flow.pvd"), &entries).unwrap();
+    let pvd = std::fs::read_to_string(dir.join("flow.pvd")).unwrap();
+    assert_eq!(pvd.matches("<DataSet").count(), 3);
+    assert!(pvd.contains("timestep=\"0.2\"") && pvd.contains("file=\"flow-0002.vtu\""));
+    let check = r#"
+import sys, meshio, numpy
+m = meshio.read(sys.argv[1])
+assert m.cells[0].type == "hexahedron27" and len(m.cells[0].data) == 8
+v, p = m.point_data["velocity"], m.point_data["pressure"]
+assert v.shape == (125, 3) and p.shape == (125,)
+x = m.points
+assert numpy.allclose(v[:, 0], 0.2 * x[:, 1]) and numpy.allclose(v[:, 1], -x[:, 0])
+assert numpy.allclose(p, x[:, 0] + 0.2)
+print("ok")
+"#;
+    let r = std::process::Command::new(fsi_tests::python())
+        .args(["-c", check, dir.join("flow-0002.vtu").to_str().unwrap()])
+        .output()
+        .expect("python with meshio");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    // NaN: refused with the field named, nothing written
+    let mut bad = vec![0.0; nn];
+    bad[7] = f64::NAN;
+    let e = write_fields(
+        &dir.join("bad.vtu"),
+        &mesh,
+        &[Field {
+            name: "pressure",
+            ncomp: 1,
+            values: &bad,
+        }],
+        &[],
+    )
+    .unwrap_err();
+    assert!(
+        e.to_string().contains("'pressure'") && e.to_string().contains("entry 7"),
+        "{e}"
+    );
+    assert!(!dir.join("bad.vtu").exists());
+}
