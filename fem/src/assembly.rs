@@ -21,6 +21,54 @@ pub struct Local<'a> {
     pub re: &'a mut [f64],
 }
 
+/// Work arrays of one element: gather the state, call the kernel, scatter the result.
+struct ElementWork {
+    dofs: Vec<usize>,
+    local: Vec<f64>,
+    ke: Vec<f64>,
+    re: Vec<f64>,
+}
+
+impl ElementWork {
+    fn new(dm: &DofMap) -> ElementWork {
+        let n = dm.dofs_per_cell();
+        ElementWork {
+            dofs: Vec::with_capacity(n),
+            local: vec![0.0; n],
+            ke: vec![0.0; n * n],
+            re: vec![0.0; n],
+        }
+    }
+
+    fn run(
+        &mut self,
+        dm: &DofMap,
+        cell: usize,
+        state: &[f64],
+        mat: Option<&mut SparseMatrix>,
+        residual: &mut [f64],
+        kernel: impl FnOnce(&mut Local),
+    ) {
+        dm.cell_dofs(cell, &mut self.dofs);
+        for (l, &g) in self.local.iter_mut().zip(&self.dofs) {
+            *l = state[g];
+        }
+        self.ke.fill(0.0);
+        self.re.fill(0.0);
+        kernel(&mut Local {
+            state: &self.local,
+            ke: &mut self.ke,
+            re: &mut self.re,
+        });
+        for (a, &g) in self.dofs.iter().enumerate() {
+            residual[g] += self.re[a];
+        }
+        if let Some(m) = mat {
+            m.add_element(&self.dofs, &self.ke);
+        }
+    }
+}
+
 /// Assemble residual (and Jacobian if `mat` is given) over all cells.
 pub fn assemble_cells<K>(
     mesh: &Mesh,
@@ -34,33 +82,12 @@ pub fn assemble_cells<K>(
 where
     K: FnMut(&CellValues, &mut Local),
 {
-    let n = dm.dofs_per_cell();
-    let mut dofs = Vec::with_capacity(n);
-    let mut local = vec![0.0; n];
-    let mut ke = vec![0.0; n * n];
-    let mut re = vec![0.0; n];
+    let mut work = ElementWork::new(dm);
     for c in 0..mesh.num_cells() {
         cv.reinit(mesh, c)?;
-        dm.cell_dofs(c, &mut dofs);
-        for (l, &g) in local.iter_mut().zip(&dofs) {
-            *l = state[g];
-        }
-        ke.fill(0.0);
-        re.fill(0.0);
-        kernel(
-            cv,
-            &mut Local {
-                state: &local,
-                ke: &mut ke,
-                re: &mut re,
-            },
-        );
-        for (a, &g) in dofs.iter().enumerate() {
-            residual[g] += re[a];
-        }
-        if let Some(m) = mat.as_deref_mut() {
-            m.add_element(&dofs, &ke);
-        }
+        work.run(dm, c, state, mat.as_deref_mut(), residual, |l| {
+            kernel(cv, l)
+        });
     }
     Ok(())
 }
@@ -79,33 +106,12 @@ pub fn assemble_facets<K>(
 where
     K: FnMut(&FacetValues, &mut Local),
 {
-    let n = dm.dofs_per_cell();
-    let mut dofs = Vec::with_capacity(n);
-    let mut local = vec![0.0; n];
-    let mut ke = vec![0.0; n * n];
-    let mut re = vec![0.0; n];
+    let mut work = ElementWork::new(dm);
     for f in facets {
         fv.reinit(mesh, f.cell, f.facet)?;
-        dm.cell_dofs(f.cell, &mut dofs);
-        for (l, &g) in local.iter_mut().zip(&dofs) {
-            *l = state[g];
-        }
-        ke.fill(0.0);
-        re.fill(0.0);
-        kernel(
-            fv,
-            &mut Local {
-                state: &local,
-                ke: &mut ke,
-                re: &mut re,
-            },
-        );
-        for (a, &g) in dofs.iter().enumerate() {
-            residual[g] += re[a];
-        }
-        if let Some(m) = mat.as_deref_mut() {
-            m.add_element(&dofs, &ke);
-        }
+        work.run(dm, f.cell, state, mat.as_deref_mut(), residual, |l| {
+            kernel(fv, l)
+        });
     }
     Ok(())
 }
@@ -252,14 +258,7 @@ pub fn nodal_normals(
         let vn = dm.cell_vnodes(f.cell);
         for local in dm.element.facet_nodes(f.facet) {
             geo.eval(dm.element.nodes[local], &mut gv, &mut gg);
-            let mut fm = [[0.0; 3]; 3];
-            for (i, &n) in cn.iter().enumerate() {
-                for a in 0..dim {
-                    for b in 0..dim {
-                        fm[a][b] += mesh.nodes[n][a] * gg[i][b];
-                    }
-                }
-            }
+            let (_, fm) = crate::fe::isoparametric(&gv, &gg, cn, &mesh.nodes, dim);
             let (inv, det) = crate::fe::inverse(dim, &fm);
             if !(det > 0.0) {
                 return Err(Error::new(format!(
@@ -267,11 +266,10 @@ pub fn nodal_normals(
                     f.cell
                 )));
             }
+            let m = crate::fe::push_forward(&inv, dim, map.normal);
             let e = out.entry(vn[local]).or_insert([0.0; 3]);
             for a in 0..dim {
-                for b in 0..dim {
-                    e[a] += det * inv[b][a] * map.normal[b];
-                }
+                e[a] += det * m[a];
             }
         }
     }

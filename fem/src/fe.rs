@@ -62,6 +62,41 @@ impl Tabulation {
     }
 }
 
+/// Point `x = Σ N_i x_i` and Jacobian `F = Σ x_i ⊗ ∇_ξ N_i` of the isoparametric map, from
+/// the geometry basis values and reference gradients at one point.
+pub fn isoparametric(
+    vals: &[f64],
+    grads: &[[f64; 3]],
+    cell_nodes: &[usize],
+    coords: &[[f64; 3]],
+    dim: usize,
+) -> ([f64; 3], [[f64; 3]; 3]) {
+    let mut x = [0.0; 3];
+    let mut f = [[0.0; 3]; 3];
+    for (i, &n) in cell_nodes.iter().enumerate() {
+        let p = coords[n];
+        for a in 0..dim {
+            x[a] += vals[i] * p[a];
+            for b in 0..dim {
+                f[a][b] += p[a] * grads[i][b];
+            }
+        }
+    }
+    (x, f)
+}
+
+/// `F^{-T} g`: a reference gradient (or normal) pushed to physical coordinates.
+#[inline]
+pub fn push_forward(inv: &[[f64; 3]; 3], dim: usize, g: [f64; 3]) -> [f64; 3] {
+    let mut out = [0.0; 3];
+    for a in 0..dim {
+        for b in 0..dim {
+            out[a] += inv[b][a] * g[b];
+        }
+    }
+    out
+}
+
 /// Inverse and determinant of the leading `dim x dim` block.
 pub fn inverse(dim: usize, f: &[[f64; 3]; 3]) -> ([[f64; 3]; 3], f64) {
     let mut inv = [[0.0; 3]; 3];
@@ -174,19 +209,14 @@ impl CellValues {
         self.centroid = centroid;
         let mut volume = 0.0;
         for q in 0..self.tab.len() {
-            let mut x = [0.0; 3];
-            let mut f = [[0.0; 3]; 3];
-            for (i, &n) in cn.iter().enumerate() {
-                let p = mesh.nodes[n];
-                let v = self.tab.geo_vals[q * ng + i];
-                let g = self.tab.geo_grads[q * ng + i];
-                for a in 0..dim {
-                    x[a] += v * p[a];
-                    for b in 0..dim {
-                        f[a][b] += p[a] * g[b];
-                    }
-                }
-            }
+            let g = q * ng..(q + 1) * ng;
+            let (x, f) = isoparametric(
+                &self.tab.geo_vals[g.clone()],
+                &self.tab.geo_grads[g],
+                cn,
+                &mesh.nodes,
+                dim,
+            );
             let (inv, det) = inverse(dim, &f);
             if !(det > 0.0) {
                 return Err(Error::new(format!(
@@ -197,14 +227,7 @@ impl CellValues {
             self.jxw[q] = det * self.tab.weights[q];
             volume += self.jxw[q];
             for i in 0..nv {
-                let gr = self.tab.grads[q * nv + i];
-                let mut gp = [0.0; 3];
-                for a in 0..dim {
-                    for b in 0..dim {
-                        gp[a] += inv[b][a] * gr[b];
-                    }
-                }
-                self.grads[q * nv + i] = gp;
+                self.grads[q * nv + i] = push_forward(&inv, dim, self.tab.grads[q * nv + i]);
             }
         }
         self.volume = volume;
@@ -300,19 +323,14 @@ impl FacetValues {
         let (ng, nv, dim) = (tab.ng, tab.nv, self.dim);
         let nref = self.ref_normals[facet];
         for q in 0..tab.len() {
-            let mut x = [0.0; 3];
-            let mut f = [[0.0; 3]; 3];
-            for (i, &n) in cn.iter().enumerate() {
-                let p = mesh.nodes[n];
-                let v = tab.geo_vals[q * ng + i];
-                let g = tab.geo_grads[q * ng + i];
-                for a in 0..dim {
-                    x[a] += v * p[a];
-                    for b in 0..dim {
-                        f[a][b] += p[a] * g[b];
-                    }
-                }
-            }
+            let g = q * ng..(q + 1) * ng;
+            let (x, f) = isoparametric(
+                &tab.geo_vals[g.clone()],
+                &tab.geo_grads[g],
+                cn,
+                &mesh.nodes,
+                dim,
+            );
             let (inv, det) = inverse(dim, &f);
             if !(det > 0.0) {
                 return Err(Error::new(format!(
@@ -320,25 +338,13 @@ impl FacetValues {
                 )));
             }
             // m = det F F^{-T} N
-            let mut m = [0.0; 3];
-            for a in 0..dim {
-                for b in 0..dim {
-                    m[a] += det * inv[b][a] * nref[b];
-                }
-            }
+            let m = push_forward(&inv, dim, nref).map(|v| det * v);
             let len = (m[0] * m[0] + m[1] * m[1] + m[2] * m[2]).sqrt();
             self.x[q] = x;
             self.normals[q] = [m[0] / len, m[1] / len, m[2] / len];
             self.jxw[q] = len * self.ref_area[facet] * tab.weights[q];
             for i in 0..nv {
-                let gr = tab.grads[q * nv + i];
-                let mut gp = [0.0; 3];
-                for a in 0..dim {
-                    for b in 0..dim {
-                        gp[a] += inv[b][a] * gr[b];
-                    }
-                }
-                self.grads[q * nv + i] = gp;
+                self.grads[q * nv + i] = push_forward(&inv, dim, tab.grads[q * nv + i]);
             }
         }
         Ok(())

@@ -229,7 +229,8 @@ fn swapped_facet(shape: CellShape, f: usize) -> usize {
         .expect("facet exists after the swap")
 }
 
-fn check_shape_dim(shape: CellShape, dim: usize) -> Result<(), Error> {
+/// The shape fits the dimension: quad or tri in 2D, hex or tet in 3D.
+pub fn check_shape_dim(shape: CellShape, dim: usize) -> Result<(), Error> {
     let ok = match dim {
         2 => matches!(shape, CellShape::Tri | CellShape::Quad),
         3 => matches!(shape, CellShape::Tet | CellShape::Hex),
@@ -239,7 +240,7 @@ fn check_shape_dim(shape: CellShape, dim: usize) -> Result<(), Error> {
         Ok(())
     } else {
         Err(Error::new(format!(
-            "shape '{}' does not fit dimension {dim} (allowed: quad, tri in 2D; hex, tet in 3D)",
+            "--shape {} does not fit --dim {dim} (allowed: quad, tri with --dim 2; hex, tet with --dim 3)",
             shape.name()
         )))
     }

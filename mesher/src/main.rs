@@ -358,16 +358,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
 }
 
 fn check_dim(shape: CellShape, dim: usize) -> Result<(), Failure> {
-    let ok = (dim == 2 && !matches!(shape, CellShape::Hex | CellShape::Tet))
-        || (dim == 3 && matches!(shape, CellShape::Hex | CellShape::Tet));
-    if ok {
-        Ok(())
-    } else {
-        Err(Failure::Usage(format!(
-            "mesher: --shape {} does not fit --dim {dim} (allowed: quad, tri with --dim 2; hex, tet with --dim 3)",
-            shape.name()
-        )))
-    }
+    mesher::check_shape_dim(shape, dim).map_err(|e| Failure::Usage(format!("mesher: {e}")))
 }
 
 fn main() -> ExitCode {
