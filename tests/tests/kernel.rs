@@ -391,3 +391,92 @@ fn lu_reuses_the_symbolic_factorization_and_reports_singular_systems() {
     let e = lu.factor(&a).unwrap_err();
     assert!(e.to_string().contains("not finite"), "{e}");
 }
+
+/// A traction boundary (the outlet of a Poiseuille channel, `t = σ·n` of the exact
+/// solution) assembled with `assemble_facets`: the pressure level is then fixed by the
+/// traction and the exact solution is reproduced to round-off, pressure included.
+#[test]
+fn traction_outlet_by_facet_assembly_reproduces_poiseuille() {
+    use fem::assembly::assemble_facets;
+    for shape in SHAPES {
+        let dim = shape.dim();
+        let (len, mu, p_out) = (2.0, 0.7, 3.0);
+        let mesh = mesher::box_mesh(shape, &[3], [0.0; 3], [1.0; 3]).unwrap();
+        // stretch to the channel [0, len] x [0, 1] (x [0, 1])
+        let mut mesh = mesh;
+        mesh.nodes.iter_mut().for_each(|x| x[0] *= len);
+        let dm = DofMap::new(&mesh);
+        let u_exact = |x: [f64; 3]| [1.0 - x[1] * x[1], 0.0, 0.0];
+        let p_exact = move |x: [f64; 3]| p_out + 2.0 * mu * (len - x[0]);
+        // traction σ·n at x = len, n = e_x: (−p + 2μ ∂u/∂x, μ ∂u/∂y, 0) = (−p, −2μy, 0)
+        let traction = move |x: [f64; 3]| [-p_exact(x), -2.0 * mu * x[1], 0.0];
+        let pattern = Arc::new(Pattern::from_dofmap(&dm));
+        let mut a = SparseMatrix::zeros(pattern.clone());
+        let n = dm.num_dofs();
+        let u = vec![0.0; n];
+        let mut r = vec![0.0; n];
+        let q = Quadrature::for_shape(shape, default_degree(shape));
+        let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
+        assemble_cells(&mesh, &dm, &mut cv, &u, Some(&mut a), &mut r, |cv, l| {
+            fem::stokes::element(mu, &|_| [0.0; 3], cv, l)
+        })
+        .unwrap();
+        let mut fv = FacetValues::new(&dm.geometry, &dm.element, 6);
+        let outlet = mesh.facets_of("xmax").unwrap();
+        assemble_facets(&mesh, &dm, &mut fv, &outlet, &u, None, &mut r, |fv, l| {
+            // residual −∫ t·w dΓ
+            let d = fv.dim;
+            for qp in 0..fv.nq() {
+                let t = traction(fv.x[qp]);
+                for i in 0..fv.tab().nv {
+                    for c in 0..d {
+                        l.re[i * d + c] -= fv.jxw[qp] * t[c] * fv.phi(qp, i);
+                    }
+                }
+            }
+        })
+        .unwrap();
+        let mut cons = Constraints::new(dim);
+        let mut walls = vec!["xmin", "ymin", "ymax"];
+        if dim == 3 {
+            walls.extend(["zmin", "zmax"]);
+        }
+        for name in walls {
+            for node in facet_vnodes(&dm, &mesh.facets_of(name).unwrap()) {
+                let x = dm.vnode_coords[node];
+                if name.starts_with('z') {
+                    cons.component(node, 2, 0.0); // slip side walls: only w = 0
+                } else {
+                    cons.vector(node, u_exact(x));
+                }
+            }
+        }
+        r.iter_mut().for_each(|v| *v = -*v);
+        cons.apply(&dm, &mut a, &mut r, &u);
+        let mut lu = SparseLu::new(pattern).unwrap();
+        lu.factor(&a).unwrap();
+        lu.solve_in_place(&mut r).unwrap();
+        // absolute pressure (no mean adjustment): compare the constant coefficients
+        let mut worst: f64 = 0.0;
+        for c in 0..mesh.num_cells() {
+            cv.reinit(&mesh, c).unwrap();
+            for qp in 0..cv.nq() {
+                let ph: f64 = (0..cv.np())
+                    .map(|k| cv.psi[qp * cv.np() + k] * r[dm.pressure_dof(c, k)])
+                    .sum();
+                worst = worst.max((ph - p_exact(cv.x[qp])).abs());
+            }
+        }
+        let e = l2_errors(&mesh, &dm, &mut cv, &r, u_exact, p_exact).unwrap();
+        println!(
+            "traction outlet {:4}: velocity {:.2e}, max |p_h - p| {worst:.2e}",
+            shape.name(),
+            e.velocity_rel()
+        );
+        assert!(
+            e.velocity_rel() < 1e-11 && worst < 1e-10,
+            "{shape:?}: {} {worst}",
+            e.velocity_rel()
+        );
+    }
+}
