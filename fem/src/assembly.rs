@@ -15,7 +15,8 @@ use crate::Error;
 pub struct Local<'a> {
     /// Element state in element-local DOF order (velocity `i*dim+c`, then pressure).
     pub state: &'a [f64],
-    /// Element Jacobian, row-major `n x n` (zeroed before the call).
+    /// Element Jacobian, row-major `n x n` (zeroed before the call when a matrix is
+    /// assembled; otherwise its contents are unspecified and ignored).
     pub ke: &'a mut [f64],
     /// Element residual (zeroed before the call).
     pub re: &'a mut [f64],
@@ -53,7 +54,10 @@ impl ElementWork {
         for (l, &g) in self.local.iter_mut().zip(&self.dofs) {
             *l = state[g];
         }
-        self.ke.fill(0.0);
+        // the Jacobian is zeroed (and scattered) only when one is assembled
+        if mat.is_some() {
+            self.ke.fill(0.0);
+        }
         self.re.fill(0.0);
         kernel(&mut Local {
             state: &self.local,
@@ -85,6 +89,52 @@ where
     let mut work = ElementWork::new(dm);
     for c in 0..mesh.num_cells() {
         cv.reinit(mesh, c)?;
+        work.run(dm, c, state, mat.as_deref_mut(), residual, |l| {
+            kernel(cv, l)
+        });
+    }
+    Ok(())
+}
+
+/// Cell values of every cell, computed once for a mesh that does not move (or again
+/// with [`CellCache::update`] after it moved): assembly then skips the geometry.
+pub struct CellCache {
+    pub cells: Vec<CellValues>,
+}
+
+impl CellCache {
+    pub fn new(mesh: &Mesh, template: &CellValues) -> Result<CellCache, Error> {
+        let mut cells = Vec::with_capacity(mesh.num_cells());
+        for c in 0..mesh.num_cells() {
+            let mut cv = template.clone();
+            cv.reinit(mesh, c)?;
+            cells.push(cv);
+        }
+        Ok(CellCache { cells })
+    }
+
+    pub fn update(&mut self, mesh: &Mesh) -> Result<(), Error> {
+        for (c, cv) in self.cells.iter_mut().enumerate() {
+            cv.reinit(mesh, c)?;
+        }
+        Ok(())
+    }
+}
+
+/// [`assemble_cells`] with the cell values taken from a cache.
+pub fn assemble_cached<K>(
+    cache: &CellCache,
+    dm: &DofMap,
+    state: &[f64],
+    mut mat: Option<&mut SparseMatrix>,
+    residual: &mut [f64],
+    mut kernel: K,
+) -> Result<(), Error>
+where
+    K: FnMut(&CellValues, &mut Local),
+{
+    let mut work = ElementWork::new(dm);
+    for (c, cv) in cache.cells.iter().enumerate() {
         work.run(dm, c, state, mat.as_deref_mut(), residual, |l| {
             kernel(cv, l)
         });

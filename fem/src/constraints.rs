@@ -119,6 +119,12 @@ impl Constraints {
     /// Impose the constraints on the Newton system `A du = r` at the state `u`, so that
     /// `u + du` satisfies them.
     pub fn apply(&self, dm: &DofMap, a: &mut SparseMatrix, r: &mut [f64], u: &[f64]) {
+        self.apply_matrix(dm, a);
+        self.apply_rhs(dm, r, u);
+    }
+
+    /// The row operations on the matrix alone (a matrix factored once and reused).
+    pub fn apply_matrix(&self, dm: &DofMap, a: &mut SparseMatrix) {
         let d = self.dim;
         let p = a.pattern.clone();
         let mut old: Vec<Vec<f64>> = vec![Vec::new(); d];
@@ -130,34 +136,109 @@ impl Constraints {
                 o.clear();
                 o.extend_from_slice(&a.values[s..s + len]);
             }
-            let old_r: Vec<f64> = (0..d).map(|c| r[base + c]).collect();
-            let tang = complement(d, &nc.dirs);
-            for (j, (cdir, &g)) in nc.dirs.iter().zip(&nc.values).enumerate() {
+            for (j, cdir) in nc.dirs.iter().enumerate() {
                 let s = p.row_ptr[base + j];
                 a.values[s..s + len].fill(0.0);
                 for k in 0..d {
                     let pos = p.find(base + j, base + k).expect("node block in pattern");
                     a.values[pos] = cdir[k];
                 }
-                let cu: f64 = (0..d).map(|k| cdir[k] * u[base + k]).sum();
-                r[base + j] = g - cu;
             }
-            for (j, t) in tang.iter().enumerate() {
-                let row = nc.dirs.len() + j;
-                let s = p.row_ptr[base + row];
+            for (j, t) in complement(d, &nc.dirs).iter().enumerate() {
+                let s = p.row_ptr[base + nc.dirs.len() + j];
                 for m in 0..len {
                     a.values[s + m] = (0..d).map(|c| t[c] * old[c][m]).sum();
                 }
-                r[base + row] = (0..d).map(|c| t[c] * old_r[c]).sum();
             }
         }
-        for (&dof, &g) in &self.scalars {
+        for &dof in self.scalars.keys() {
             let (s, e) = (p.row_ptr[dof], p.row_ptr[dof + 1]);
             a.values[s..e].fill(0.0);
             let pos = p.find(dof, dof).expect("diagonal in pattern");
             a.values[pos] = 1.0;
+        }
+    }
+
+    /// The same row operations on a right-hand side `r` at the state `u`: constrained rows
+    /// become `g − c·u`, the others the projected momentum residuals.
+    pub fn apply_rhs(&self, dm: &DofMap, r: &mut [f64], u: &[f64]) {
+        let d = self.dim;
+        for (&node, nc) in &self.nodes {
+            let base = dm.velocity_dof(node, 0);
+            let old_r: Vec<f64> = (0..d).map(|c| r[base + c]).collect();
+            for (j, (cdir, &g)) in nc.dirs.iter().zip(&nc.values).enumerate() {
+                let cu: f64 = (0..d).map(|k| cdir[k] * u[base + k]).sum();
+                r[base + j] = g - cu;
+            }
+            for (j, t) in complement(d, &nc.dirs).iter().enumerate() {
+                r[base + nc.dirs.len() + j] = (0..d).map(|c| t[c] * old_r[c]).sum();
+            }
+        }
+        for (&dof, &g) in &self.scalars {
             r[dof] = g - u[dof];
         }
+    }
+
+    /// Whether every constrained direction is a Cartesian axis, so that the constraints can
+    /// be imposed symmetrically ([`Constraints::apply_matrix_symmetric`]).
+    pub fn is_cartesian(&self) -> bool {
+        self.nodes.values().all(|nc| {
+            nc.dirs
+                .iter()
+                .all(|d| d.iter().filter(|v| v.abs() > 1e-14).count() == 1)
+        })
+    }
+
+    /// Constrained global DOFs (Cartesian constraints only).
+    pub fn cartesian_dofs(&self, dm: &DofMap) -> Vec<usize> {
+        let mut out: Vec<usize> = self.scalars.keys().copied().collect();
+        for (&node, nc) in &self.nodes {
+            for d in &nc.dirs {
+                let c = (0..3).position(|k| d[k].abs() > 1e-14).expect("cartesian");
+                out.push(dm.velocity_dof(node, c));
+            }
+        }
+        out.sort_unstable();
+        out
+    }
+
+    /// Symmetric elimination for Cartesian constraints: rows and columns of constrained
+    /// DOFs zeroed, unit diagonal. With a state that satisfies the constraints the right-
+    /// hand side of those rows is zero and no column correction is needed.
+    pub fn apply_matrix_symmetric(
+        &self,
+        dm: &DofMap,
+        a: &mut SparseMatrix,
+    ) -> Result<(), crate::Error> {
+        if !self.is_cartesian() {
+            return Err(crate::Error::new(
+                "normal/tangential constraints cannot be imposed symmetrically; use the Jacobian",
+            ));
+        }
+        let p = a.pattern.clone();
+        let dofs = self.cartesian_dofs(dm);
+        let mut mark = vec![false; p.n];
+        for &d in &dofs {
+            mark[d] = true;
+        }
+        for &d in &dofs {
+            for k in p.row_ptr[d]..p.row_ptr[d + 1] {
+                let j = p.col_idx[k];
+                a.values[k] = if j == d { 1.0 } else { 0.0 };
+                if j != d && !mark[j] {
+                    let pos = p.find(j, d).expect("symmetric pattern");
+                    a.values[pos] = 0.0;
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Reset the prescribed values (same directions) — for time-dependent data: call
+    /// [`Constraints::direction`] etc. on a fresh set instead when directions change.
+    pub fn clear(&mut self) {
+        self.nodes.clear();
+        self.scalars.clear();
     }
 }
 

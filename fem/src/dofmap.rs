@@ -137,3 +137,46 @@ impl DofMap {
         }
     }
 }
+
+impl DofMap {
+    /// Recompute the velocity-node coordinates after the mesh nodes moved (ALE); the
+    /// numbering and the pattern stay.
+    pub fn update_coords(&mut self, mesh: &Mesh) {
+        let ng = self.shape.num_nodes();
+        let nv = self.nodes_per_cell;
+        let mut gv = vec![0.0; ng];
+        let mut gg = vec![[0.0; 3]; ng];
+        self.vnode_coords[..mesh.nodes.len()].copy_from_slice(&mesh.nodes);
+        for c in 0..self.num_cells {
+            let cn = mesh.cell_nodes(c);
+            for local in ng..nv {
+                self.geometry
+                    .eval(self.element.nodes[local], &mut gv, &mut gg);
+                let (x, _) = crate::fe::isoparametric(&gv, &gg, cn, &mesh.nodes, self.dim);
+                let id = self.cell_vnodes[c * nv + local];
+                self.vnode_coords[id] = x;
+            }
+        }
+    }
+
+    /// Interpolate a nodal field given at the mesh (geometry) nodes to all velocity nodes
+    /// through the isoparametric map (`values` has `dim` components per mesh node; the
+    /// result has `dim` per velocity node).
+    pub fn extend_from_mesh_nodes(&self, mesh: &Mesh, values: &[f64], out: &mut [f64]) {
+        let (d, ng, nv) = (self.dim, self.shape.num_nodes(), self.nodes_per_cell);
+        out[..values.len()].copy_from_slice(values);
+        let mut gv = vec![0.0; ng];
+        let mut gg = vec![[0.0; 3]; ng];
+        for c in 0..self.num_cells {
+            let cn = mesh.cell_nodes(c);
+            for local in ng..nv {
+                self.geometry
+                    .eval(self.element.nodes[local], &mut gv, &mut gg);
+                let id = self.cell_vnodes[c * nv + local];
+                for k in 0..d {
+                    out[id * d + k] = (0..ng).map(|i| gv[i] * values[cn[i] * d + k]).sum();
+                }
+            }
+        }
+    }
+}

@@ -135,7 +135,8 @@ pub fn inverse(dim: usize, f: &[[f64; 3]; 3]) -> ([[f64; 3]; 3], f64) {
 /// Physical values on one cell at the quadrature points of a [`Tabulation`].
 #[derive(Clone, Debug)]
 pub struct CellValues {
-    pub tab: Tabulation,
+    /// reference tabulation, shared by all clones (a per-cell cache clones these values)
+    pub tab: std::sync::Arc<Tabulation>,
     pub dim: usize,
     /// Quadrature points in physical space.
     pub x: Vec<[f64; 3]>,
@@ -155,7 +156,12 @@ pub struct CellValues {
 
 impl CellValues {
     pub fn new(geometry: &RefElement, element: &RefElement, quad: &Quadrature) -> CellValues {
-        let tab = Tabulation::new(geometry, element, &quad.points, &quad.weights);
+        let tab = std::sync::Arc::new(Tabulation::new(
+            geometry,
+            element,
+            &quad.points,
+            &quad.weights,
+        ));
         let dim = geometry.shape.dim();
         let nq = tab.len();
         let mut centre_geo = vec![0.0; geometry.len()];

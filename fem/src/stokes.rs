@@ -26,6 +26,7 @@ pub fn element(mu: f64, f: &dyn Fn([f64; 3]) -> [f64; 3], cv: &CellValues, l: &m
     let n = nv * d + np;
     let pofs = nv * d;
     let ke = &mut *l.ke;
+    ke.fill(0.0);
     let mut fe = vec![0.0; n];
     for q in 0..cv.nq() {
         let w = cv.jxw[q];

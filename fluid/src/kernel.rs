@@ -1,0 +1,227 @@
+//! The Navier–Stokes element: residual and Jacobian from one routine.
+//!
+//! Weak form (paper eq. 9 with the ALE convective velocity of eq. 39–41 and the time
+//! discretization of eq. 10): find `(v, p)` with, for all `(w, q)`,
+//!
+//! `R_w = ∫ w·ρ(c₀ v + h + (c·∇)v − f) dΩ + ∫ ∇w : 2η(γ̇)D(v) dΩ − ∫ p ∇·w dΩ (− ∫_Γ w·s dΓ) = 0`,
+//! `R_q = −∫ q ∇·v dΩ = 0`,
+//!
+//! where `c = v − v_g` is the convective velocity relative to the grid velocity `v_g`
+//! (zero on a fixed mesh), `c₀ v + h` the time derivative (backward Euler
+//! `c₀ = 1/Δt, h = −vⁿ/Δt`; BDF2 `c₀ = 3/(2Δt), h = −(4vⁿ − vⁿ⁻¹)/(2Δt)`; steady
+//! `c₀ = 0, h = 0`) and `η(γ̇)` the Carreau–Yasuda viscosity (eq. 7–8). The continuity
+//! equation carries a minus sign so that the Stokes part of the Jacobian is symmetric.
+//!
+//! Jacobian (eq. 11–14): the Newton linearization of the convective term,
+//! `ρ[(c·∇)δv + (δv·∇)v]`, the viscous term with the viscosity of the current iterate
+//! (successive substitution, eq. 14) and, when `full_newton_viscosity` is set, the
+//! tangent of the viscosity `4 (η'/γ̇) (D∇φ_j)(D∇φ_i)` for strongly shear-thinning flow.
+
+use crate::viscosity::CarreauYasuda;
+use fem::assembly::Local;
+use fem::fe::CellValues;
+
+pub struct Params<'a> {
+    pub rho: f64,
+    pub viscosity: CarreauYasuda,
+    /// coefficient of v in the discrete time derivative
+    pub c0: f64,
+    pub full_newton_viscosity: bool,
+    /// compute the Jacobian (otherwise only the residual)
+    pub jacobian: bool,
+    /// in place of the Jacobian, its symmetric Stokes-like part `ρc₀M + viscous + pressure`
+    /// (no convection, viscosity frozen): the matrix of the symmetric corrections
+    pub symmetric_only: bool,
+    pub body_force: &'a (dyn Fn([f64; 3]) -> [f64; 3] + Sync),
+}
+
+/// Element residual (and Jacobian). `hist` and `grid` are the history term `h` and the
+/// grid velocity at the element's velocity nodes (`i * dim + c`).
+pub fn element(p: &Params, cv: &CellValues, hist: &[f64], grid: &[f64], l: &mut Local) {
+    let (d, nv, np) = (cv.dim, cv.nv(), cv.np());
+    let n = nv * d + np;
+    let pofs = nv * d;
+    let st = l.state;
+    let mut cgrad = vec![0.0; nv];
+    let mut dgrad = vec![[0.0; 3]; nv];
+    for q in 0..cv.nq() {
+        let w = cv.jxw[q];
+        let g = &cv.grads[q * nv..(q + 1) * nv];
+        let psi = &cv.psi[q * np..(q + 1) * np];
+        let (mut u, mut h, mut ug, mut gu) = ([0.0; 3], [0.0; 3], [0.0; 3], [[0.0; 3]; 3]);
+        for i in 0..nv {
+            let phi = cv.phi(q, i);
+            for a in 0..d {
+                let ui = st[i * d + a];
+                u[a] += phi * ui;
+                h[a] += phi * hist[i * d + a];
+                ug[a] += phi * grid[i * d + a];
+                for b in 0..d {
+                    gu[a][b] += ui * g[i][b];
+                }
+            }
+        }
+        let pr: f64 = (0..np).map(|k| psi[k] * st[pofs + k]).sum();
+        let mut dv = [[0.0; 3]; 3];
+        let mut dd = 0.0;
+        for a in 0..d {
+            for b in 0..d {
+                dv[a][b] = 0.5 * (gu[a][b] + gu[b][a]);
+                dd += dv[a][b] * dv[a][b];
+            }
+        }
+        let gamma = (2.0 * dd).sqrt();
+        let (eta, deta) = p.viscosity.eval(gamma);
+        let c = [u[0] - ug[0], u[1] - ug[1], u[2] - ug[2]];
+        let f = (p.body_force)(cv.x[q]);
+        let div = gu[0][0] + gu[1][1] + gu[2][2];
+        // pointwise momentum "strong part" multiplying φ_i
+        let mut m = [0.0; 3];
+        for a in 0..d {
+            let conv: f64 = (0..d).map(|b| c[b] * gu[a][b]).sum();
+            m[a] = p.rho * (p.c0 * u[a] + h[a] + conv - f[a]);
+        }
+        for i in 0..nv {
+            let phi = cv.phi(q, i);
+            for a in 0..d {
+                let visc: f64 = (0..d).map(|b| 2.0 * eta * dv[a][b] * g[i][b]).sum();
+                l.re[i * d + a] += w * (m[a] * phi + visc - pr * g[i][a]);
+            }
+        }
+        for k in 0..np {
+            l.re[pofs + k] -= w * psi[k] * div;
+        }
+        if !p.jacobian {
+            continue;
+        }
+        let newton_visc = p.full_newton_viscosity && deta != 0.0 && !p.symmetric_only;
+        let rho_conv = if p.symmetric_only { 0.0 } else { p.rho };
+        for i in 0..nv {
+            cgrad[i] = (0..d).map(|b| c[b] * g[i][b]).sum();
+            if newton_visc {
+                for a in 0..d {
+                    dgrad[i][a] = (0..d).map(|b| dv[a][b] * g[i][b]).sum();
+                }
+            }
+        }
+        let ke = &mut *l.ke;
+        for i in 0..nv {
+            let phi_i = cv.phi(q, i);
+            for j in 0..nv {
+                let phi_j = cv.phi(q, j);
+                let gij = g[i][0] * g[j][0] + g[i][1] * g[j][1] + g[i][2] * g[j][2];
+                let s = w * ((p.rho * p.c0 * phi_j + rho_conv * cgrad[j]) * phi_i + eta * gij);
+                let rr = w * rho_conv * phi_i * phi_j;
+                for a in 0..d {
+                    let row = (i * d + a) * n + j * d;
+                    ke[row + a] += s;
+                    for b in 0..d {
+                        let mut v = rr * gu[a][b] + w * eta * g[j][a] * g[i][b];
+                        if newton_visc {
+                            v += w * 4.0 * deta * dgrad[j][b] * dgrad[i][a];
+                        }
+                        ke[row + b] += v;
+                    }
+                }
+            }
+            for a in 0..d {
+                for k in 0..np {
+                    let v = -w * psi[k] * g[i][a];
+                    ke[(i * d + a) * n + pofs + k] += v;
+                    ke[(pofs + k) * n + i * d + a] += v;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fem::fe::{default_degree, CellValues};
+    use fem::quadrature::Quadrature;
+    use fem::{CellShape, DofMap};
+
+    /// The Jacobian is the derivative of the residual: directional finite differences on
+    /// a curved cell, with convection, a moving grid, BDF2-like time terms and a strongly
+    /// shear-thinning Carreau–Yasuda viscosity with the full Newton tangent.
+    #[test]
+    fn jacobian_matches_finite_differences_of_the_residual() {
+        for shape in [
+            CellShape::Tri,
+            CellShape::Quad,
+            CellShape::Tet,
+            CellShape::Hex,
+        ] {
+            let mesh = mesher::wavy_box(shape, 2, 0.05).unwrap();
+            let dm = DofMap::new(&mesh);
+            let q = Quadrature::for_shape(shape, default_degree(shape));
+            let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
+            cv.reinit(&mesh, 1).unwrap();
+            let n = dm.dofs_per_cell();
+            let nvd = dm.nodes_per_cell * dm.dim;
+            let hist: Vec<f64> = (0..nvd).map(|i| (i as f64 * 0.37).sin()).collect();
+            let grid: Vec<f64> = (0..nvd).map(|i| 0.3 * (i as f64 * 0.11).cos()).collect();
+            let state: Vec<f64> = (0..n)
+                .map(|i| ((i * 7919) % 13) as f64 / 6.0 - 1.0)
+                .collect();
+            let dir: Vec<f64> = (0..n)
+                .map(|i| ((i * 104729) % 17) as f64 / 17.0 - 0.5)
+                .collect();
+            let f = |x: [f64; 3]| [x[1], -x[0], 0.5];
+            for (visc, full) in [
+                (CarreauYasuda::newtonian(0.8), false),
+                (
+                    CarreauYasuda {
+                        eta0: 0.5,
+                        eta_inf: 0.05,
+                        lambda: 3.0,
+                        a: 0.644,
+                        n: 0.392,
+                    },
+                    true,
+                ),
+            ] {
+                let p = Params {
+                    rho: 1.3,
+                    viscosity: visc,
+                    c0: 20.0,
+                    full_newton_viscosity: full,
+                    jacobian: true,
+                    symmetric_only: false,
+                    body_force: &f,
+                };
+                let eval = |s: &[f64]| {
+                    let (mut ke, mut re) = (vec![0.0; n * n], vec![0.0; n]);
+                    element(
+                        &p,
+                        &cv,
+                        &hist,
+                        &grid,
+                        &mut Local {
+                            state: s,
+                            ke: &mut ke,
+                            re: &mut re,
+                        },
+                    );
+                    (ke, re)
+                };
+                let (ke, _) = eval(&state);
+                let eps = 1e-6;
+                let sp: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s + eps * d).collect();
+                let sm: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s - eps * d).collect();
+                let (rp, rm) = (eval(&sp).1, eval(&sm).1);
+                let scale = ke.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let mut worst: f64 = 0.0;
+                for a in 0..n {
+                    let jd: f64 = (0..n).map(|b| ke[a * n + b] * dir[b]).sum();
+                    worst = worst.max((jd - (rp[a] - rm[a]) / (2.0 * eps)).abs() / scale);
+                }
+                assert!(
+                    worst < 1e-7,
+                    "{shape:?} full={full}: relative mismatch {worst:.2e}"
+                );
+            }
+        }
+    }
+}

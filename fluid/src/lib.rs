@@ -1,0 +1,15 @@
+//! Fluid process: unsteady ALE Navier–Stokes with generalized-Newtonian (Carreau–Yasuda)
+//! blood on the Crouzeix–Raviart pairs of `fem` (paper sections 2.1, 2.3, 4.1).
+//!
+//! * [`kernel`]: element residual and Jacobian (weak form eq. 9, Newton eq. 11–14, ALE
+//!   convective velocity eq. 39–41);
+//! * [`viscosity`]: Carreau–Yasuda (eq. 7–8);
+//! * [`solver`]: backward Euler (eq. 10) or BDF2, Newton with reuse of the factorization,
+//!   boundary conditions (eq. 4), output;
+//! * [`scene`]: TOML scenes; [`exact`]: Beltrami flow (eq. 66–67).
+
+pub mod exact;
+pub mod kernel;
+pub mod scene;
+pub mod solver;
+pub mod viscosity;

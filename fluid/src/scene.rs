@@ -1,0 +1,487 @@
+//! Fluid scenes: the `[scene]` and `[fluid]` sections of a TOML scene file (other
+//! sections belong to other processes and are ignored here).
+//!
+//! ```toml
+//! [scene]
+//! name = "beltrami"
+//! dim = 3
+//! t_end = 0.1
+//! steps = 100
+//!
+//! [fluid]
+//! density = 1.0
+//! time_scheme = "backward_euler"      # or "bdf2", "steady"
+//! viscosity = { eta0 = 1.0 }          # Carreau–Yasuda: eta0, eta_inf, lambda, a, n
+//! exact = { beltrami = { a = 0.7853981633974483, d = 1.5707963267948966 } }
+//! mesh = { generator = "box", shape = "hex", cells = 4, min = -1.0, max = 1.0 }
+//! [[fluid.boundary]]
+//! regions = ["all"]
+//! type = "velocity"                   # "velocity", "normal_velocity", "traction"
+//! value = "exact"                     # or [vx, vy, vz], or { parabolic = .. }, or { pressure = p }
+//! ```
+//!
+//! `--set key=value` overrides any key by its full path (`fluid.mesh.cells=8`); values
+//! are TOML (`8`, `"tet"`, `[1, 0, 0]`).
+
+use crate::viscosity::CarreauYasuda;
+use fem::Error;
+use serde::Deserialize;
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Header {
+    pub name: String,
+    pub dim: usize,
+    /// end time (steady scenes: ignored)
+    #[serde(default)]
+    pub t_end: f64,
+    /// number of time steps (steady scenes: ignored)
+    #[serde(default = "one")]
+    pub steps: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum TimeScheme {
+    BackwardEuler,
+    Bdf2,
+    Steady,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Exact {
+    /// Ethier–Steinman flow with parameters a, d (3D)
+    Beltrami { a: f64, d: f64 },
+    /// Taylor–Green vortices with wave number k (2D)
+    TaylorGreen { k: f64 },
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSpec {
+    /// "box", "skewed", "beam", "tube" (or leave out and give `file`)
+    pub generator: Option<String>,
+    /// a .msh or .vtu file (relative to the scene file)
+    pub file: Option<String>,
+    pub shape: Option<String>,
+    /// cells per edge: one number or one per direction
+    #[serde(default)]
+    pub cells: Cells,
+    #[serde(default)]
+    pub min: f64,
+    #[serde(default = "unit")]
+    pub max: f64,
+    /// lean of the vertical edges in degrees (generator "skewed")
+    #[serde(default)]
+    pub angle: f64,
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+pub enum Cells {
+    One(usize),
+    Each(Vec<usize>),
+}
+
+impl Default for Cells {
+    fn default() -> Self {
+        Cells::One(4)
+    }
+}
+
+impl Cells {
+    pub fn to_vec(&self) -> Vec<usize> {
+        match self {
+            Cells::One(n) => vec![*n],
+            Cells::Each(v) => v.clone(),
+        }
+    }
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum BcType {
+    /// all velocity components prescribed
+    Velocity,
+    /// normal component prescribed (value: the normal velocity, a number), tangential free
+    NormalVelocity,
+    /// tangential components prescribed (value: a vector whose tangential part is taken,
+    /// or "zero"), normal component free — with a traction on the same region this is the
+    /// fully developed outflow of eq. 4
+    TangentialVelocity,
+    /// traction s = σ·n prescribed (value: vector, or { pressure = p } for s = −p n)
+    Traction,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum Value {
+    Name(String),
+    Number(f64),
+    Vector(Vec<f64>),
+    Profile(Profile),
+}
+
+/// Time-dependent profiles: `u = peak (1 − r²/R²) cos(ω t) e` (parabolic, r the distance
+/// from the centre line/plane through `centre` along `direction`), `u = peak cos(ω t) e`
+/// (plug), `s = −pressure n` (pressure).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Profile {
+    pub parabolic: Option<f64>,
+    pub plug: Option<f64>,
+    pub pressure: Option<f64>,
+    #[serde(default)]
+    pub direction: Option<[f64; 3]>,
+    #[serde(default)]
+    pub centre: Option<[f64; 3]>,
+    #[serde(default)]
+    pub radius: Option<f64>,
+    #[serde(default)]
+    pub omega: f64,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Boundary {
+    /// boundary-region names, or ["all"] for the whole boundary
+    pub regions: Vec<String>,
+    #[serde(rename = "type")]
+    pub kind: BcType,
+    pub value: Value,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ViscosityTangent {
+    /// successive substitution (eq. 14)
+    Picard,
+    /// full Newton tangent of η(γ̇)
+    Newton,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Newton {
+    #[serde(default = "rtol")]
+    pub rtol: f64,
+    #[serde(default = "atol")]
+    pub atol: f64,
+    /// converged when a correction (after the first) is below `utol` times the state
+    #[serde(default = "utol")]
+    pub utol: f64,
+    #[serde(default = "max_it")]
+    pub max_iterations: usize,
+    #[serde(default = "picard")]
+    pub viscosity: ViscosityTangent,
+    /// reuse the LU factorization across iterations and steps while Newton contracts
+    /// by at least `reuse_ratio` per iteration (modified Newton)
+    #[serde(default = "yes")]
+    pub reuse_factorization: bool,
+    #[serde(default = "ratio")]
+    pub reuse_ratio: f64,
+    #[serde(default = "backtracks")]
+    pub max_backtracks: usize,
+    /// matrix of the Newton corrections: "symmetric" (LDLᵀ of the symmetric Stokes-like
+    /// part, factored once, falling back to the Jacobian when it contracts slower than
+    /// `reuse_ratio`) or "jacobian" (LU of the Newton Jacobian)
+    #[serde(default = "symmetric")]
+    pub matrix: CorrectionMatrix,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum CorrectionMatrix {
+    Symmetric,
+    Jacobian,
+}
+
+fn symmetric() -> CorrectionMatrix {
+    CorrectionMatrix::Symmetric
+}
+
+fn rtol() -> f64 {
+    1e-8
+}
+fn atol() -> f64 {
+    1e-12
+}
+fn utol() -> f64 {
+    1e-8
+}
+fn max_it() -> usize {
+    30
+}
+fn picard() -> ViscosityTangent {
+    ViscosityTangent::Picard
+}
+fn yes() -> bool {
+    true
+}
+fn ratio() -> f64 {
+    0.1
+}
+fn backtracks() -> usize {
+    6
+}
+
+impl Default for Newton {
+    fn default() -> Self {
+        toml::from_str("").expect("defaults")
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// write VTU every this many steps (0: only the last step)
+    #[serde(default)]
+    pub interval: usize,
+    /// write VTU/PVD at all
+    #[serde(default = "yes")]
+    pub vtu: bool,
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        toml::from_str("").expect("defaults")
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FluidSection {
+    pub density: f64,
+    pub viscosity: CarreauYasuda,
+    #[serde(default = "be")]
+    pub time_scheme: TimeScheme,
+    pub exact: Option<Exact>,
+    pub mesh: MeshSpec,
+    #[serde(default)]
+    pub boundary: Vec<Boundary>,
+    #[serde(default)]
+    pub body_force: Option<[f64; 3]>,
+    #[serde(default)]
+    pub newton: Newton,
+    #[serde(default)]
+    pub output: Output,
+    /// quadrature degree (default: the element's default)
+    pub quadrature: Option<usize>,
+}
+
+fn be() -> TimeScheme {
+    TimeScheme::BackwardEuler
+}
+
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub scene: Header,
+    pub fluid: FluidSection,
+    /// directory of the scene file (mesh files are relative to it)
+    pub base: std::path::PathBuf,
+}
+
+/// Set `path = value` in a TOML table, creating tables on the way.
+pub fn set_key(table: &mut toml::Table, path: &str, value: &str) -> Result<(), Error> {
+    let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
+        Ok(mut t) => t.remove("v").expect("v"),
+        Err(_) => toml::Value::String(value.to_string()),
+    };
+    let keys: Vec<&str> = path.split('.').collect();
+    let mut t = table;
+    for (i, k) in keys.iter().enumerate() {
+        if i + 1 == keys.len() {
+            t.insert(k.to_string(), parsed);
+            return Ok(());
+        }
+        let entry = t
+            .entry(k.to_string())
+            .or_insert_with(|| toml::Value::Table(Default::default()));
+        t = entry.as_table_mut().ok_or_else(|| {
+            Error::new(format!(
+                "--set {path}: '{}' is not a table",
+                keys[..=i].join(".")
+            ))
+        })?;
+    }
+    Ok(())
+}
+
+impl Scene {
+    /// Parse scene text, apply `--set` overrides, validate.
+    pub fn parse(text: &str, name: &str, sets: &[(String, String)]) -> Result<Scene, Error> {
+        let mut table: toml::Table = toml::from_str(text)
+            .map_err(|e| Error::new(format!("{name}: {}", e.to_string().trim())))?;
+        for (k, v) in sets {
+            set_key(&mut table, k, v)?;
+        }
+        let get = |key: &str| {
+            table
+                .get(key)
+                .cloned()
+                .ok_or_else(|| Error::new(format!("{name}: missing section [{key}]")))
+        };
+        let scene: Header = get("scene")?.try_into().map_err(|e: toml::de::Error| {
+            Error::new(format!("{name}: [scene]: {}", e.message()))
+        })?;
+        let fluid: FluidSection = get("fluid")?.try_into().map_err(|e: toml::de::Error| {
+            Error::new(format!("{name}: [fluid]: {}", e.message()))
+        })?;
+        let s = Scene {
+            scene,
+            fluid,
+            base: std::path::Path::new(name)
+                .parent()
+                .map(|p| p.to_path_buf())
+                .unwrap_or_default(),
+        };
+        s.validate()
+            .map_err(|e| Error::new(format!("{name}: {e}")))?;
+        Ok(s)
+    }
+
+    pub fn read(path: &std::path::Path, sets: &[(String, String)]) -> Result<Scene, Error> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+        Scene::parse(&text, &path.display().to_string(), sets)
+    }
+
+    /// Semantic checks; the message names the key, the value and what is allowed.
+    pub fn validate(&self) -> Result<(), String> {
+        let s = &self.scene;
+        let f = &self.fluid;
+        if s.dim != 2 && s.dim != 3 {
+            return Err(format!("scene.dim = {}: allowed 2 or 3", s.dim));
+        }
+        if f.time_scheme != TimeScheme::Steady {
+            if !(s.t_end > 0.0) {
+                return Err(format!(
+                    "scene.t_end = {}: must be positive for a time-dependent scene",
+                    s.t_end
+                ));
+            }
+            if s.steps == 0 {
+                return Err("scene.steps = 0: at least 1".into());
+            }
+        }
+        if !(f.density > 0.0) {
+            return Err(format!("fluid.density = {}: must be positive", f.density));
+        }
+        f.viscosity.validate("fluid.viscosity")?;
+        let m = &f.mesh;
+        match (&m.generator, &m.file) {
+            (None, None) => {
+                return Err("fluid.mesh: give generator (box, skewed, beam, tube) or file".into())
+            }
+            (Some(_), Some(_)) => return Err("fluid.mesh: give generator or file, not both".into()),
+            (Some(g), None) => {
+                if !["box", "skewed", "beam", "tube"].contains(&g.as_str()) {
+                    return Err(format!(
+                        "fluid.mesh.generator = \"{g}\": allowed box, skewed, beam, tube"
+                    ));
+                }
+                let shape = m.shape.as_deref().unwrap_or("");
+                let ok = match s.dim {
+                    2 => ["quad", "tri"].contains(&shape),
+                    _ => ["hex", "tet"].contains(&shape),
+                };
+                if !ok {
+                    return Err(format!(
+                        "fluid.mesh.shape = \"{shape}\": allowed {} for scene.dim = {}",
+                        if s.dim == 2 { "quad, tri" } else { "hex, tet" },
+                        s.dim
+                    ));
+                }
+                let cells = m.cells.to_vec();
+                if cells.is_empty() || cells.iter().any(|&c| c == 0 || c > 1000) {
+                    return Err(format!(
+                        "fluid.mesh.cells = {cells:?}: each count in 1..=1000"
+                    ));
+                }
+                if !(m.max > m.min) {
+                    return Err(format!(
+                        "fluid.mesh.max = {}: must exceed fluid.mesh.min = {}",
+                        m.max, m.min
+                    ));
+                }
+            }
+            (None, Some(_)) => {}
+        }
+        if let Some(q) = f.quadrature {
+            if !(2..=20).contains(&q) {
+                return Err(format!("fluid.quadrature = {q}: allowed 2..=20"));
+            }
+        }
+        for (i, b) in f.boundary.iter().enumerate() {
+            let key = format!("fluid.boundary[{i}].value");
+            let ok = match (b.kind, &b.value) {
+                (BcType::Velocity, Value::Name(n)) => n == "exact" || n == "zero",
+                (BcType::Velocity, Value::Vector(v)) => v.len() == s.dim,
+                (BcType::Velocity, Value::Profile(p)) => {
+                    p.parabolic.is_some() != p.plug.is_some() && p.pressure.is_none()
+                }
+                (BcType::NormalVelocity, Value::Number(_)) => true,
+                (BcType::TangentialVelocity, Value::Name(n)) => n == "zero" || n == "exact",
+                (BcType::TangentialVelocity, Value::Vector(v)) => v.len() == s.dim,
+                (BcType::Traction, Value::Vector(v)) => v.len() == s.dim,
+                (BcType::Traction, Value::Profile(p)) => {
+                    p.pressure.is_some() && p.parabolic.is_none() && p.plug.is_none()
+                }
+                _ => false,
+            };
+            if !ok {
+                return Err(format!(
+                    "{key} = {:?} does not fit type {:?}: velocity takes \"exact\", \"zero\", [{}], {{ parabolic = U, .. }} or {{ plug = U, .. }}; normal_velocity a number; tangential_velocity \"zero\", \"exact\" or a vector; traction [{}] or {{ pressure = p }}",
+                    b.value,
+                    b.kind,
+                    if s.dim == 2 { "vx, vy" } else { "vx, vy, vz" },
+                    if s.dim == 2 { "sx, sy" } else { "sx, sy, sz" }
+                ));
+            }
+            if matches!(&b.value, Value::Name(n) if n == "exact") && f.exact.is_none() {
+                return Err(format!("{key} = \"exact\" needs fluid.exact"));
+            }
+            if b.regions.is_empty() {
+                return Err(format!("fluid.boundary[{i}].regions is empty"));
+            }
+        }
+        match f.exact {
+            Some(Exact::Beltrami { .. }) if s.dim != 3 => {
+                return Err(format!(
+                    "fluid.exact = beltrami needs scene.dim = 3, not {}",
+                    s.dim
+                ));
+            }
+            Some(Exact::TaylorGreen { .. }) if s.dim != 2 => {
+                return Err(format!(
+                    "fluid.exact = taylor_green needs scene.dim = 2, not {}",
+                    s.dim
+                ));
+            }
+            _ => {}
+        }
+        let n = &f.newton;
+        if !(n.rtol > 0.0 && n.rtol < 1.0) {
+            return Err(format!("fluid.newton.rtol = {}: allowed (0, 1)", n.rtol));
+        }
+        if !(n.utol >= 0.0 && n.utol < 1.0) {
+            return Err(format!("fluid.newton.utol = {}: allowed [0, 1)", n.utol));
+        }
+        if !(n.atol >= 0.0) {
+            return Err(format!("fluid.newton.atol = {}: must be >= 0", n.atol));
+        }
+        if n.max_iterations == 0 {
+            return Err("fluid.newton.max_iterations = 0: at least 1".into());
+        }
+        Ok(())
+    }
+}

@@ -1,0 +1,884 @@
+//! Time stepping and Newton iteration for the fluid (shape `setup -> assemble -> solve ->
+//! output -> run`).
+//!
+//! Per step: boundary data at `t^{n+1}`, a predictor `2vⁿ − vⁿ⁻¹`, then Newton on the
+//! element residual/Jacobian of [`crate::kernel`]. The Jacobian's LU is reused across
+//! iterations and steps (modified Newton) while the residual contracts by at least
+//! `reuse_ratio` per iteration; otherwise it is refactored (the symbolic factorization
+//! is computed once per mesh). A residual that grows is backtracked (step halved); a step
+//! that does not converge, or a non-finite residual, stops the run with the step, the
+//! time and the residual history — nothing non-finite is written.
+
+use crate::exact::ExactSolution;
+use crate::kernel::{element, Params};
+use crate::scene::{
+    BcType, CorrectionMatrix, Exact, Profile, Scene, TimeScheme, Value, ViscosityTangent,
+};
+use fem::assembly::{assemble_cached, assemble_facets, facet_vnodes, nodal_normals, CellCache};
+use fem::constraints::Constraints;
+use fem::fe::{default_degree, CellValues, FacetValues};
+use fem::linsolve::{SparseLu, SymmetricLdlt};
+use fem::mesh::BoundaryFacet;
+use fem::quadrature::Quadrature;
+use fem::sparse::{Pattern, SparseMatrix};
+use fem::{CellShape, DofMap, Error, Mesh};
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Errors against an exact solution (paper eq. 68–69 and continuous L2 norms).
+#[derive(Clone, Copy, Debug, Serialize, Default)]
+pub struct Errors {
+    /// max over components of the discrete L2 error over all velocity nodes, relative (eq. 68)
+    pub eps_v: f64,
+    /// discrete L2 error of the pressure at the cell centroids, means matched, relative to ‖p‖
+    pub eps_p: f64,
+    /// continuous ‖v_h − v‖/‖v‖
+    pub l2_v: f64,
+    /// continuous ‖p_h − p‖/‖p − mean p‖, means matched
+    pub l2_p: f64,
+}
+
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct Summary {
+    pub scene: String,
+    pub shape: String,
+    pub cells: usize,
+    pub dofs: usize,
+    pub steps: usize,
+    pub newton_iterations: usize,
+    pub factorizations: usize,
+    pub wall_s: f64,
+    pub assembly_s: f64,
+    pub linear_solve_s: f64,
+    pub factor_s: f64,
+    pub solve_s: f64,
+    /// wall time per DOF per step [µs]
+    pub us_per_dof_step: f64,
+    pub t_end: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub errors: Option<Errors>,
+}
+
+/// Build the scene's mesh.
+pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
+    let m = &scene.fluid.mesh;
+    if let Some(file) = &m.file {
+        let path = scene.base.join(file);
+        let mesh = fem::io::read_mesh(&path).map_err(|e| e.context("fluid.mesh.file"))?;
+        if mesh.dim() != scene.scene.dim {
+            return Err(Error::new(format!(
+                "fluid.mesh.file = {file}: a {}D mesh for scene.dim = {}",
+                mesh.dim(),
+                scene.scene.dim
+            )));
+        }
+        return Ok(mesh);
+    }
+    let shape = CellShape::parse(m.shape.as_deref().unwrap_or("")).expect("validated");
+    let cells = m.cells.to_vec();
+    let lo = [m.min; 3];
+    let hi = [m.max; 3];
+    let gen = m.generator.as_deref().expect("validated");
+    match gen {
+        "box" => mesher::box_mesh(shape, &cells, lo, hi),
+        "skewed" => mesher::skewed_box(shape, &cells, lo, hi, m.angle),
+        "beam" => mesher::beam(
+            shape,
+            cells[0],
+            *cells.get(1).unwrap_or(&1),
+            [m.max - m.min, 1.0, 1.0],
+        ),
+        _ => {
+            let c = |i: usize| *cells.get(i).unwrap_or(&cells[0]);
+            mesher::quarter_tube(
+                shape,
+                m.min.max(1e-3),
+                1.0,
+                [c(0), c(1), c(2)],
+                &[mesher::Layer {
+                    name: "fluid".into(),
+                    thickness: m.max - m.min.max(1e-3),
+                }],
+            )
+        }
+    }
+    .map_err(|e| e.context("fluid.mesh"))
+}
+
+/// A boundary condition resolved on the mesh.
+struct Bc {
+    kind: BcType,
+    value: Value,
+    facets: Vec<BoundaryFacet>,
+}
+
+pub struct FluidSolver {
+    pub mesh: Mesh,
+    pub dm: DofMap,
+    pub dim: usize,
+    scheme: TimeScheme,
+    rho: f64,
+    params_visc: crate::viscosity::CarreauYasuda,
+    viscosity_tangent: ViscosityTangent,
+    exact: Option<ExactSolution>,
+    body_force: [f64; 3],
+    bcs: Vec<Bc>,
+    /// the cell whose constant pressure coefficient fixes the level, and its centroid
+    fix_pressure: Option<(usize, [f64; 3])>,
+    matrix: SparseMatrix,
+    lu: SparseLu,
+    factored: bool,
+    /// symmetric corrections: the LDLᵀ, the c₀ it was factored for, pivot signs
+    ldlt: Option<SymmetricLdlt>,
+    ldlt_c0: f64,
+    signs: Vec<i8>,
+    use_symmetric: bool,
+    cv: CellValues,
+    /// cell values of the (fixed) mesh, computed once
+    cache: CellCache,
+    fv: FacetValues,
+    newton: crate::scene::Newton,
+    /// current iterate / solution at tⁿ⁺¹, and the two previous solutions
+    pub u: Vec<f64>,
+    pub u_n: Vec<f64>,
+    pub u_nm1: Vec<f64>,
+    /// grid velocity at the velocity nodes (velocity-DOF layout), zero on a fixed mesh
+    pub grid: Vec<f64>,
+    /// mesh node positions one step back (for the BDF2 grid velocity)
+    x_prev: Vec<[f64; 3]>,
+    pub t: f64,
+    pub steps_done: usize,
+    pub newton_iterations: usize,
+    pub assembly_s: f64,
+}
+
+fn fmt_history(h: &[f64]) -> String {
+    h.iter()
+        .map(|v| format!("{v:.3e}"))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+fn profile_velocity(p: &Profile, x: [f64; 3], t: f64, dim: usize) -> [f64; 3] {
+    let e = p.direction.unwrap_or([1.0, 0.0, 0.0]);
+    let len = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
+    let e = e.map(|v| v / len);
+    let amp = (p.omega * t).cos();
+    let speed = if let Some(peak) = p.parabolic {
+        let c = p.centre.unwrap_or([0.0; 3]);
+        let d = [
+            x[0] - c[0],
+            x[1] - c[1],
+            if dim == 3 { x[2] - c[2] } else { 0.0 },
+        ];
+        let along = d[0] * e[0] + d[1] * e[1] + d[2] * e[2];
+        let r2 = d.iter().map(|v| v * v).sum::<f64>() - along * along;
+        let r = p.radius.unwrap_or(1.0);
+        peak * (1.0 - r2 / (r * r))
+    } else {
+        p.plug.unwrap_or(0.0)
+    };
+    e.map(|v| v * speed * amp)
+}
+
+impl FluidSolver {
+    pub fn new(scene: &Scene) -> Result<FluidSolver, Error> {
+        let mesh = build_mesh(scene)?;
+        let f = &scene.fluid;
+        let dim = mesh.dim();
+        let dm = DofMap::new(&mesh);
+        let pattern = Arc::new(Pattern::from_dofmap(&dm));
+        let lu = SparseLu::new(pattern.clone())?;
+        let matrix = SparseMatrix::zeros(pattern.clone());
+        let nvel_dofs = dm.num_velocity_dofs();
+        let signs: Vec<i8> = (0..dm.num_dofs())
+            .map(|i| if i < nvel_dofs { 1 } else { -1 })
+            .collect();
+        let degree = f.quadrature.unwrap_or(default_degree(mesh.shape));
+        let quad = Quadrature::for_shape(mesh.shape, degree);
+        let cv = CellValues::new(&dm.geometry, &dm.element, &quad);
+        let fv = FacetValues::new(&dm.geometry, &dm.element, degree);
+        let exterior: Vec<BoundaryFacet> = mesh
+            .exterior_facets()
+            .into_iter()
+            .map(|(cell, facet)| BoundaryFacet {
+                cell,
+                facet,
+                tag: 0,
+            })
+            .collect();
+        let mut bcs = Vec::new();
+        for (i, b) in f.boundary.iter().enumerate() {
+            let mut facets = Vec::new();
+            for r in &b.regions {
+                if r == "all" {
+                    facets.extend(exterior.iter().copied());
+                } else {
+                    facets.extend(
+                        mesh.facets_of(r)
+                            .map_err(|e| e.context(format!("fluid.boundary[{i}].regions")))?,
+                    );
+                }
+            }
+            bcs.push(Bc {
+                kind: b.kind,
+                value: b.value.clone(),
+                facets,
+            });
+        }
+        // pressure level: fixed in the cell nearest the domain centre when the normal
+        // velocity is prescribed on the whole boundary (no natural boundary determines it;
+        // the paper fixes it in one central node)
+        let mut covered: std::collections::HashSet<(usize, usize)> = Default::default();
+        for b in bcs
+            .iter()
+            .filter(|b| matches!(b.kind, BcType::Velocity | BcType::NormalVelocity))
+        {
+            covered.extend(b.facets.iter().map(|f| (f.cell, f.facet)));
+        }
+        let enclosed = exterior
+            .iter()
+            .all(|f| covered.contains(&(f.cell, f.facet)));
+        let fix_pressure = if !enclosed {
+            None
+        } else {
+            let (lo, hi) = mesh.bounding_box();
+            let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+            let mut probe = cv.clone();
+            let mut best = (f64::INFINITY, 0, [0.0; 3]);
+            for c in 0..mesh.num_cells() {
+                probe.reinit(&mesh, c)?;
+                let m = probe.centroid;
+                let d: f64 = (0..3).map(|k| (m[k] - centre[k]).powi(2)).sum();
+                if d < best.0 {
+                    best = (d, c, m);
+                }
+            }
+            Some((best.1, best.2))
+        };
+        let nu = f.viscosity.eta0 / f.density;
+        let exact = f.exact.map(|e| match e {
+            Exact::Beltrami { a, d } => ExactSolution::Beltrami(crate::exact::Beltrami {
+                a,
+                d,
+                nu,
+                rho: f.density,
+            }),
+            Exact::TaylorGreen { k } => ExactSolution::TaylorGreen(crate::exact::TaylorGreen {
+                k,
+                nu,
+                rho: f.density,
+            }),
+        });
+        let n = dm.num_dofs();
+        let nvel = dm.num_velocity_dofs();
+        let mut s = FluidSolver {
+            dim,
+            scheme: f.time_scheme,
+            rho: f.density,
+            params_visc: f.viscosity,
+            viscosity_tangent: f.newton.viscosity,
+            exact,
+            body_force: f.body_force.unwrap_or([0.0; 3]),
+            bcs,
+            fix_pressure,
+            ldlt: if f.newton.matrix == CorrectionMatrix::Symmetric {
+                Some(SymmetricLdlt::new(pattern.clone())?)
+            } else {
+                None
+            },
+            ldlt_c0: f64::NAN,
+            signs,
+            use_symmetric: f.newton.matrix == CorrectionMatrix::Symmetric,
+            matrix,
+            lu,
+            factored: false,
+            cache: CellCache::new(&mesh, &cv)?,
+            cv,
+            fv,
+            newton: f.newton.clone(),
+            u: vec![0.0; n],
+            u_n: vec![0.0; n],
+            u_nm1: vec![0.0; n],
+            grid: vec![0.0; nvel],
+            x_prev: mesh.nodes.clone(),
+            t: 0.0,
+            steps_done: 0,
+            newton_iterations: 0,
+            assembly_s: 0.0,
+            mesh,
+            dm,
+        };
+        // initial condition: the exact solution where there is one
+        if let Some(b) = s.exact {
+            s.u = s.exact_state(&b, 0.0)?;
+        }
+        s.u_n.clone_from(&s.u);
+        s.u_nm1.clone_from(&s.u);
+        if let (Some(b), TimeScheme::Bdf2) = (s.exact, s.scheme) {
+            let dt = scene.scene.t_end / scene.scene.steps as f64;
+            s.u_nm1 = s.exact_state(&b, -dt)?;
+        }
+        Ok(s)
+    }
+
+    /// Exact velocity at the nodes and pressure projected, at time t.
+    fn exact_state(&mut self, b: &ExactSolution, t: f64) -> Result<Vec<f64>, Error> {
+        let mut u = vec![0.0; self.dm.num_dofs()];
+        fem::assembly::interpolate_velocity(&self.dm, |x| b.velocity(x, t), &mut u);
+        fem::assembly::project_pressure(
+            &self.mesh,
+            &self.dm,
+            &mut self.cv,
+            |x| b.pressure(x, t),
+            &mut u,
+        )?;
+        Ok(u)
+    }
+
+    fn velocity_value(&self, v: &Value, x: [f64; 3], t: f64) -> [f64; 3] {
+        match v {
+            Value::Name(n) if n == "exact" => self.exact.expect("validated").velocity(x, t),
+            Value::Vector(c) => [c[0], c[1], *c.get(2).unwrap_or(&0.0)],
+            Value::Profile(p) => profile_velocity(p, x, t, self.dim),
+            _ => [0.0; 3],
+        }
+    }
+
+    /// Essential conditions at time t.
+    fn constraints(&self, t: f64) -> Result<Constraints, Error> {
+        let mut cons = Constraints::new(self.dim);
+        // normal components first (they hold where a node is also on a velocity region)
+        for b in self.bcs.iter().filter(|b| b.kind == BcType::NormalVelocity) {
+            let vn = if let Value::Number(v) = b.value {
+                v
+            } else {
+                0.0
+            };
+            for (node, n) in nodal_normals(&self.mesh, &self.dm, &b.facets)? {
+                cons.normal(node, n, vn);
+            }
+        }
+        for b in self
+            .bcs
+            .iter()
+            .filter(|b| b.kind == BcType::TangentialVelocity)
+        {
+            for (node, n) in nodal_normals(&self.mesh, &self.dm, &b.facets)? {
+                let v = self.velocity_value(&b.value, self.dm.vnode_coords[node], t);
+                cons.tangential(node, n, v);
+            }
+        }
+        for b in self.bcs.iter().filter(|b| b.kind == BcType::Velocity) {
+            for node in facet_vnodes(&self.dm, &b.facets) {
+                cons.vector(
+                    node,
+                    self.velocity_value(&b.value, self.dm.vnode_coords[node], t),
+                );
+            }
+        }
+        if let Some((c, centroid)) = self.fix_pressure {
+            // the constant coefficient is the value at the centroid
+            let p = self.exact.map_or(0.0, |b| b.pressure(centroid, t));
+            cons.dof(self.dm.pressure_dof(c, 0), p);
+        }
+        Ok(cons)
+    }
+
+    /// Residual R(u) at time t (and the Jacobian into `self.matrix` if `jacobian`).
+    fn assemble(
+        &mut self,
+        t: f64,
+        c0: f64,
+        hist: &[f64],
+        jacobian: bool,
+        r: &mut [f64],
+    ) -> Result<(), Error> {
+        self.assemble_with(t, c0, hist, jacobian, false, r)
+    }
+
+    fn assemble_with(
+        &mut self,
+        t: f64,
+        c0: f64,
+        hist: &[f64],
+        jacobian: bool,
+        symmetric_only: bool,
+        r: &mut [f64],
+    ) -> Result<(), Error> {
+        let start = Instant::now();
+        r.fill(0.0);
+        if jacobian {
+            self.matrix.clear();
+        }
+        let bf = self.body_force;
+        let body = move |_: [f64; 3]| bf;
+        let params = Params {
+            rho: self.rho,
+            viscosity: self.params_visc,
+            c0,
+            full_newton_viscosity: self.viscosity_tangent == ViscosityTangent::Newton,
+            jacobian,
+            symmetric_only,
+            body_force: &body,
+        };
+        let d = self.dim;
+        let nvd = self.dm.nodes_per_cell * d;
+        let mut lh = vec![0.0; nvd];
+        let mut lg = vec![0.0; nvd];
+        let dm = &self.dm;
+        let grid = &self.grid;
+        assemble_cached(
+            &self.cache,
+            dm,
+            &self.u,
+            if jacobian {
+                Some(&mut self.matrix)
+            } else {
+                None
+            },
+            r,
+            |cv, l| {
+                for (i, &n) in dm.cell_vnodes(cv.cell).iter().enumerate() {
+                    for c in 0..d {
+                        lh[i * d + c] = hist[n * d + c];
+                        lg[i * d + c] = grid[n * d + c];
+                    }
+                }
+                element(&params, cv, &lh, &lg, l)
+            },
+        )?;
+        // traction boundaries: −∫ w·s dΓ
+        for b in self.bcs.iter().filter(|b| b.kind == BcType::Traction) {
+            let value = b.value.clone();
+            assemble_facets(
+                &self.mesh,
+                dm,
+                &mut self.fv,
+                &b.facets,
+                &self.u,
+                None,
+                r,
+                |fv, l| {
+                    for q in 0..fv.nq() {
+                        let s = match &value {
+                            Value::Vector(v) => [v[0], v[1], *v.get(2).unwrap_or(&0.0)],
+                            Value::Profile(p) => {
+                                let pr = p.pressure.unwrap_or(0.0) * (p.omega * t).cos();
+                                fv.normals[q].map(|n| -pr * n)
+                            }
+                            _ => [0.0; 3],
+                        };
+                        for i in 0..fv.tab().nv {
+                            let w = fv.jxw[q] * fv.phi(q, i);
+                            for c in 0..fv.dim {
+                                l.re[i * fv.dim + c] -= w * s[c];
+                            }
+                        }
+                    }
+                },
+            )?;
+        }
+        self.assembly_s += start.elapsed().as_secs_f64();
+        if let Some(k) = r.iter().position(|v| !v.is_finite()) {
+            return Err(Error::new(format!(
+                "residual is not finite at DOF {k} (t = {t})"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Advance to `t + dt`. Returns the Newton iterations used.
+    pub fn step(&mut self, dt: f64) -> Result<usize, Error> {
+        let t = self.t + dt;
+        let first = self.steps_done == 0;
+        let (c0, hist): (f64, Vec<f64>) = match self.scheme {
+            TimeScheme::Steady => (0.0, vec![0.0; self.dm.num_velocity_dofs()]),
+            TimeScheme::BackwardEuler => (
+                1.0 / dt,
+                self.u_n[..self.dm.num_velocity_dofs()]
+                    .iter()
+                    .map(|v| -v / dt)
+                    .collect(),
+            ),
+            TimeScheme::Bdf2 => {
+                if first && self.exact.is_none() {
+                    (
+                        1.0 / dt,
+                        self.u_n[..self.dm.num_velocity_dofs()]
+                            .iter()
+                            .map(|v| -v / dt)
+                            .collect(),
+                    )
+                } else {
+                    let nv = self.dm.num_velocity_dofs();
+                    (
+                        1.5 / dt,
+                        (0..nv)
+                            .map(|i| -(4.0 * self.u_n[i] - self.u_nm1[i]) / (2.0 * dt))
+                            .collect(),
+                    )
+                }
+            }
+        };
+        // predictor
+        if self.steps_done >= 1 && self.scheme != TimeScheme::Steady {
+            for i in 0..self.u.len() {
+                self.u[i] = 2.0 * self.u_n[i] - self.u_nm1[i];
+            }
+        }
+        let cons = self.constraints(t)?;
+        cons.set_values(&self.dm, &mut self.u);
+        let n = self.u.len();
+        let mut r = vec![0.0; n];
+        let mut history = Vec::new();
+        let mut reference = 0.0f64;
+        // symmetric corrections need Cartesian constraints (symmetric elimination)
+        if self.use_symmetric && !cons.is_cartesian() {
+            self.use_symmetric = false;
+        }
+        if self.use_symmetric && (self.ldlt_c0 != c0 || !self.params_visc.is_newtonian()) {
+            self.factor_symmetric(t, c0, &hist, &cons)?;
+        }
+        let mut need_jacobian =
+            !self.use_symmetric && (!self.factored || !self.newton.reuse_factorization);
+        let mut prev_norm = f64::INFINITY;
+        let mut du = vec![0.0; n];
+        for it in 0..=self.newton.max_iterations {
+            self.assemble(t, c0, &hist, need_jacobian, &mut r)?;
+            r.iter_mut().for_each(|v| *v = -*v);
+            cons.apply_rhs(&self.dm, &mut r, &self.u);
+            let mut norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            history.push(norm);
+            if it == 0 {
+                reference = norm;
+            }
+            if norm <= self.newton.atol.max(self.newton.rtol * reference) || norm == 0.0 {
+                self.newton_iterations += it;
+                self.finish_step(t);
+                return Ok(it);
+            }
+            if it > 0 && norm >= prev_norm {
+                // the residual grew: backtrack along the last correction
+                let mut lambda = 0.5;
+                let mut accepted = false;
+                for _ in 0..self.newton.max_backtracks {
+                    for i in 0..n {
+                        self.u[i] -= lambda * du[i];
+                    }
+                    self.assemble(t, c0, &hist, false, &mut r)?;
+                    r.iter_mut().for_each(|v| *v = -*v);
+                    cons.apply_rhs(&self.dm, &mut r, &self.u);
+                    norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+                    if norm < prev_norm {
+                        accepted = true;
+                        break;
+                    }
+                    lambda *= 0.5;
+                }
+                // no reduction along the correction: go on from the shortest step (the
+                // Jacobian is refreshed below); the step fails at max_iterations
+                let _ = accepted;
+            }
+            if it > 0 && norm > self.newton.reuse_ratio * prev_norm {
+                // slow contraction: the symmetric corrections give way to the Jacobian,
+                // a stale Jacobian is refactored
+                self.use_symmetric = false;
+                if !need_jacobian {
+                    need_jacobian = true;
+                    self.assemble(t, c0, &hist, true, &mut r)?;
+                    r.iter_mut().for_each(|v| *v = -*v);
+                    cons.apply_rhs(&self.dm, &mut r, &self.u);
+                }
+            }
+            prev_norm = norm;
+            du.copy_from_slice(&r);
+            if self.use_symmetric {
+                self.ldlt
+                    .as_mut()
+                    .expect("symmetric factorization")
+                    .solve_in_place(&mut du)?;
+            } else {
+                if need_jacobian {
+                    cons.apply_matrix(&self.dm, &mut self.matrix);
+                    self.lu.factor(&self.matrix)?;
+                    self.factored = true;
+                    need_jacobian = false;
+                }
+                self.lu.solve_in_place(&mut du)?;
+            }
+            for i in 0..n {
+                self.u[i] += du[i];
+            }
+            // converged on the update: the correction is below utol of the state
+            let dnorm = du.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let unorm = self.u.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if it > 0 && dnorm <= self.newton.utol * unorm {
+                self.newton_iterations += it + 1;
+                self.finish_step(t);
+                return Ok(it + 1);
+            }
+        }
+        Err(Error::new(format!(
+            "step {} (t = {t}): Newton did not converge in {} iterations; residual history {}",
+            self.steps_done + 1,
+            self.newton.max_iterations,
+            fmt_history(&history)
+        )))
+    }
+
+    /// Assemble and factor the symmetric part at the current state.
+    fn factor_symmetric(
+        &mut self,
+        t: f64,
+        c0: f64,
+        hist: &[f64],
+        cons: &Constraints,
+    ) -> Result<(), Error> {
+        let mut r = vec![0.0; self.u.len()];
+        self.assemble_with(t, c0, hist, true, true, &mut r)?;
+        cons.apply_matrix_symmetric(&self.dm, &mut self.matrix)?;
+        let mut signs = self.signs.clone();
+        for d in cons.cartesian_dofs(&self.dm) {
+            signs[d] = 1;
+        }
+        self.ldlt
+            .as_mut()
+            .expect("symmetric factorization")
+            .factor(&self.matrix, &signs)?;
+        self.ldlt_c0 = c0;
+        // the Jacobian LU, if any, no longer matches self.matrix
+        self.factored = false;
+        Ok(())
+    }
+
+    /// Move the mesh nodes to `nodes` over the next step of length `dt` (ALE): the grid
+    /// velocity at the mesh nodes — the time scheme's derivative of the node positions,
+    /// `(xⁿ⁺¹ − xⁿ)/Δt` (backward Euler) or `(3xⁿ⁺¹ − 4xⁿ + xⁿ⁻¹)/(2Δt)` (BDF2) —
+    /// extended isoparametrically to all velocity nodes, enters the convective velocity
+    /// `v − v_g` (eq. 39–41).
+    pub fn move_mesh(&mut self, nodes: &[[f64; 3]], dt: f64) -> Result<(), Error> {
+        if nodes.len() != self.mesh.nodes.len() {
+            return Err(Error::new(format!(
+                "move_mesh: {} node positions for {} nodes",
+                nodes.len(),
+                self.mesh.nodes.len()
+            )));
+        }
+        let d = self.dim;
+        let bdf2 = self.scheme == TimeScheme::Bdf2 && self.steps_done >= 1;
+        let mut vg = vec![0.0; nodes.len() * d];
+        for (i, (new, old)) in nodes.iter().zip(&self.mesh.nodes).enumerate() {
+            for k in 0..d {
+                vg[i * d + k] = if bdf2 {
+                    (3.0 * new[k] - 4.0 * old[k] + self.x_prev[i][k]) / (2.0 * dt)
+                } else {
+                    (new[k] - old[k]) / dt
+                };
+            }
+        }
+        self.x_prev.copy_from_slice(&self.mesh.nodes);
+        self.mesh.nodes.copy_from_slice(nodes);
+        self.dm
+            .extend_from_mesh_nodes(&self.mesh, &vg, &mut self.grid);
+        self.dm.update_coords(&self.mesh);
+        self.cache.update(&self.mesh)?;
+        if let Some((c, centroid)) = self.fix_pressure.as_mut() {
+            *centroid = self.cache.cells[*c].centroid;
+        }
+        // the matrices depend on the geometry
+        self.factored = false;
+        self.ldlt_c0 = f64::NAN;
+        Ok(())
+    }
+
+    fn finish_step(&mut self, t: f64) {
+        self.t = t;
+        self.steps_done += 1;
+        std::mem::swap(&mut self.u_nm1, &mut self.u_n);
+        self.u_n.clone_from(&self.u);
+    }
+
+    /// Errors against the exact solution at the current time.
+    pub fn errors(&mut self) -> Result<Option<Errors>, Error> {
+        let Some(b) = self.exact else { return Ok(None) };
+        let t = self.t;
+        let d = self.dim;
+        let mut eps_v: f64 = 0.0;
+        for k in 0..d {
+            let (mut num, mut den) = (0.0, 0.0);
+            for (node, x) in self.dm.vnode_coords.iter().enumerate() {
+                let ue = b.velocity(*x, t)[k];
+                num += (self.u[node * d + k] - ue).powi(2);
+                den += ue * ue;
+            }
+            eps_v = eps_v.max((num / den).sqrt());
+        }
+        let nc = self.mesh.num_cells();
+        let (mut ph, mut pe) = (vec![0.0; nc], vec![0.0; nc]);
+        for c in 0..nc {
+            self.cv.reinit(&self.mesh, c)?;
+            ph[c] = self.u[self.dm.pressure_dof(c, 0)];
+            pe[c] = b.pressure(self.cv.centroid, t);
+        }
+        let shift = (pe.iter().sum::<f64>() - ph.iter().sum::<f64>()) / nc as f64;
+        let num: f64 = ph
+            .iter()
+            .zip(&pe)
+            .map(|(h, e)| (h + shift - e).powi(2))
+            .sum();
+        let den: f64 = pe.iter().map(|e| e * e).sum();
+        let l2 = fem::assembly::l2_errors(
+            &self.mesh,
+            &self.dm,
+            &mut self.cv,
+            &self.u,
+            |x| b.velocity(x, t),
+            |x| b.pressure(x, t),
+        )?;
+        Ok(Some(Errors {
+            eps_v,
+            eps_p: (num / den).sqrt(),
+            l2_v: l2.velocity_rel(),
+            l2_p: l2.pressure_rel(),
+        }))
+    }
+
+    /// Write velocity (point data on the mesh nodes), pressure (cell data at the centroid
+    /// and point data averaged over the cells around a node) to a VTU file.
+    pub fn write_vtu(&mut self, path: &Path) -> Result<(), Error> {
+        use fem::io::vtu::{write_fields, Field};
+        let d = self.dim;
+        let nn = self.mesh.nodes.len();
+        let vel: Vec<f64> = (0..nn)
+            .flat_map(|i| [0, 1, 2].map(|k| if k < d { self.u[i * d + k] } else { 0.0 }))
+            .collect();
+        let nc = self.mesh.num_cells();
+        let np = self.dm.pressure_per_cell();
+        let mut pc = vec![0.0; nc];
+        let mut pn = vec![0.0; nn];
+        let mut count = vec![0.0; nn];
+        let mut psi = vec![0.0; np];
+        for c in 0..nc {
+            self.cv.reinit(&self.mesh, c)?;
+            pc[c] = self.u[self.dm.pressure_dof(c, 0)];
+            for &n in self.mesh.cell_nodes(c) {
+                self.cv.psi_at(self.mesh.nodes[n], &mut psi);
+                pn[n] += (0..np)
+                    .map(|k| psi[k] * self.u[self.dm.pressure_dof(c, k)])
+                    .sum::<f64>();
+                count[n] += 1.0;
+            }
+        }
+        for (p, c) in pn.iter_mut().zip(&count) {
+            *p /= c;
+        }
+        write_fields(
+            path,
+            &self.mesh,
+            &[
+                Field {
+                    name: "velocity",
+                    ncomp: 3,
+                    values: &vel,
+                },
+                Field {
+                    name: "pressure",
+                    ncomp: 1,
+                    values: &pn,
+                },
+            ],
+            &[Field {
+                name: "pressure",
+                ncomp: 1,
+                values: &pc,
+            }],
+        )
+    }
+
+    /// Solver time of the LU and the LDLᵀ together.
+    pub fn lu_stats(&self) -> fem::linsolve::LuStats {
+        let mut s = self.lu.stats;
+        if let Some(l) = &self.ldlt {
+            s.symbolic_s += l.stats.symbolic_s;
+            s.factor_s += l.stats.factor_s;
+            s.solve_s += l.stats.solve_s;
+            s.factorizations += l.stats.factorizations;
+            s.solves += l.stats.solves;
+        }
+        s
+    }
+
+    pub fn num_dofs(&self) -> usize {
+        self.dm.num_dofs()
+    }
+}
+
+/// Run a fluid scene; writes `summary.json` and VTU/PVD into `out` when given.
+pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
+    let start = Instant::now();
+    let mut s = FluidSolver::new(scene)?;
+    let steady = scene.fluid.time_scheme == TimeScheme::Steady;
+    let steps = if steady { 1 } else { scene.scene.steps };
+    let dt = if steady {
+        1.0
+    } else {
+        scene.scene.t_end / steps as f64
+    };
+    if let Some(dir) = out {
+        std::fs::create_dir_all(dir)
+            .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
+    }
+    let tty = std::io::stderr().is_terminal();
+    let mut pvd = Vec::new();
+    let interval = scene.fluid.output.interval;
+    for k in 1..=steps {
+        let its = s.step(dt)?;
+        if tty {
+            eprint!("\r[fluid] step {k}/{steps} t = {:.4e} Newton {its}   ", s.t);
+        }
+        let write = scene.fluid.output.vtu && (k == steps || (interval > 0 && k % interval == 0));
+        if let (Some(dir), true) = (out, write) {
+            let name = format!("fluid-{k:05}.vtu");
+            s.write_vtu(&dir.join(&name))?;
+            pvd.push((s.t, name));
+            fem::io::vtu::write_pvd(&dir.join("fluid.pvd"), &pvd)?;
+        }
+    }
+    if tty {
+        eprintln!();
+    }
+    let errors = s.errors()?;
+    let lu = s.lu_stats();
+    let wall_s = start.elapsed().as_secs_f64();
+    let summary = Summary {
+        scene: scene.scene.name.clone(),
+        shape: s.mesh.shape.name().to_string(),
+        cells: s.mesh.num_cells(),
+        dofs: s.num_dofs(),
+        steps,
+        newton_iterations: s.newton_iterations,
+        factorizations: lu.factorizations,
+        wall_s,
+        assembly_s: s.assembly_s,
+        linear_solve_s: lu.factor_s + lu.solve_s + lu.symbolic_s,
+        factor_s: lu.factor_s,
+        solve_s: lu.solve_s,
+        us_per_dof_step: wall_s * 1e6 / (s.num_dofs() as f64 * steps as f64),
+        t_end: s.t,
+        errors,
+    };
+    if let Some(e) = &summary.errors {
+        if !(e.eps_v.is_finite() && e.eps_p.is_finite()) {
+            return Err(Error::new("errors are not finite"));
+        }
+    }
+    if let Some(dir) = out {
+        let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
+        fem::io::write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+    }
+    Ok(summary)
+}

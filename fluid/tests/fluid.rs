@@ -1,0 +1,452 @@
+//! The fluid against exact solutions: Beltrami (spatial order), Taylor–Green (time
+//! orders of backward Euler and BDF2, and on a moving ALE mesh), Poiseuille (exact in the
+//! discrete space, with a fully developed outflow), uniform flow on a moving mesh
+//! (geometric conservation), Carreau–Yasuda channel flow against an independent 1D
+//! profile; failures and bad scenes give clear errors.
+
+use fluid::scene::Scene;
+use fluid::solver::{run, FluidSolver};
+
+fn scene(text: &str, sets: &[(&str, &str)]) -> Scene {
+    let sets: Vec<(String, String)> = sets
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    Scene::parse(text, "test.toml", &sets).unwrap()
+}
+
+fn order(e1: f64, e2: f64, ratio: f64) -> f64 {
+    (e1 / e2).ln() / ratio.ln()
+}
+
+const BELTRAMI: &str = include_str!("../../runs/beltrami.toml");
+
+#[test]
+fn beltrami_converges_with_third_order_velocity() {
+    for shape in ["hex", "tet"] {
+        let mut e = Vec::new();
+        for n in ["2", "4"] {
+            let s = scene(
+                BELTRAMI,
+                &[
+                    ("fluid.mesh.cells", n),
+                    ("fluid.mesh.shape", &format!("\"{shape}\"")),
+                ],
+            );
+            let sum = run(&s, None).unwrap();
+            e.push(sum.errors.unwrap());
+        }
+        let (ov, op) = (
+            order(e[0].eps_v, e[1].eps_v, 2.0),
+            order(e[0].eps_p, e[1].eps_p, 2.0),
+        );
+        println!("beltrami {shape}: eps_v {:.3e} {:.3e} order {ov:.2}; eps_p {:.3e} {:.3e} order {op:.2}", e[0].eps_v, e[1].eps_v, e[0].eps_p, e[1].eps_p);
+        assert!(ov > 2.5, "{shape}: velocity order {ov:.2}");
+        assert!(op > 1.5, "{shape}: pressure order {op:.2}");
+    }
+}
+
+const TAYLOR_GREEN: &str = r#"
+[scene]
+name = "taylor-green"
+dim = 2
+t_end = 1.0
+steps = 10
+[fluid]
+density = 1.0
+viscosity = { eta0 = 0.05 }
+exact = { taylor_green = { k = 3.141592653589793 } }
+mesh = { generator = "box", shape = "quad", cells = 12 }
+[[fluid.boundary]]
+regions = ["all"]
+type = "velocity"
+value = "exact"
+"#;
+
+#[test]
+fn taylor_green_time_orders_of_backward_euler_and_bdf2() {
+    for (scheme, expect) in [("\"backward_euler\"", 1.0), ("\"bdf2\"", 2.0)] {
+        let mut e = Vec::new();
+        for steps in ["10", "20"] {
+            let s = scene(
+                TAYLOR_GREEN,
+                &[("fluid.time_scheme", scheme), ("scene.steps", steps)],
+            );
+            e.push(run(&s, None).unwrap().errors.unwrap().eps_v);
+        }
+        let o = order(e[0], e[1], 2.0);
+        println!(
+            "taylor-green {scheme}: eps_v {:.3e} {:.3e} order {o:.2}",
+            e[0], e[1]
+        );
+        assert!(
+            (o - expect).abs() < 0.25,
+            "{scheme}: time order {o:.2}, expected {expect}"
+        );
+    }
+}
+
+/// Interior nodes oscillate; the grid velocity enters the convective velocity. The error
+/// stays that of the fixed mesh (and is far larger when the grid velocity is dropped).
+#[test]
+fn taylor_green_on_a_moving_mesh_matches_the_fixed_mesh() {
+    let s = scene(
+        TAYLOR_GREEN,
+        &[
+            ("fluid.time_scheme", "\"bdf2\""),
+            ("scene.steps", "40"),
+            ("fluid.mesh.shape", "\"tri\""),
+        ],
+    );
+    let fixed = run(&s, None).unwrap().errors.unwrap().eps_v;
+    let mut moving = [0.0; 2];
+    for (k, honour_grid) in [true, false].into_iter().enumerate() {
+        let mut f = FluidSolver::new(&s).unwrap();
+        let x0 = f.mesh.nodes.clone();
+        let dt = 1.0 / 40.0;
+        for step in 1..=40 {
+            let t = step as f64 * dt;
+            let nodes: Vec<[f64; 3]> = x0
+                .iter()
+                .map(|x| {
+                    let bump = 0.08
+                        * (std::f64::consts::PI * x[0]).sin()
+                        * (std::f64::consts::PI * x[1]).sin();
+                    [
+                        x[0] + bump * (6.0 * t).sin(),
+                        x[1] + 0.5 * bump * (4.0 * t).sin(),
+                        0.0,
+                    ]
+                })
+                .collect();
+            f.move_mesh(&nodes, dt).unwrap();
+            if !honour_grid {
+                f.grid.iter_mut().for_each(|g| *g = 0.0);
+            }
+            f.step(dt).unwrap();
+        }
+        moving[k] = f.errors().unwrap().unwrap().eps_v;
+    }
+    println!(
+        "taylor-green ALE: fixed {fixed:.3e}, moving {:.3e}, moving without grid velocity {:.3e}",
+        moving[0], moving[1]
+    );
+    assert!(
+        moving[0] < 1.5 * fixed,
+        "moving mesh error {:.3e} vs fixed {fixed:.3e}",
+        moving[0]
+    );
+    assert!(
+        moving[1] > 3.0 * moving[0],
+        "dropping the grid velocity must show"
+    );
+}
+
+/// Geometric conservation: a uniform flow stays exact to round-off on a moving mesh.
+#[test]
+fn uniform_flow_stays_exact_on_a_moving_mesh() {
+    for shape in ["\"quad\"", "\"tri\""] {
+        let text = r#"
+[scene]
+name = "uniform"
+dim = 2
+t_end = 0.5
+steps = 10
+[fluid]
+density = 1.0
+viscosity = { eta0 = 0.01 }
+mesh = { generator = "box", shape = "quad", cells = 4 }
+[[fluid.boundary]]
+regions = ["all"]
+type = "velocity"
+value = [1.0, 0.5]
+"#;
+        let s = scene(
+            text,
+            &[
+                ("fluid.mesh.shape", shape),
+                ("fluid.newton.rtol", "1e-13"),
+                ("fluid.newton.utol", "1e-14"),
+            ],
+        );
+        let mut f = FluidSolver::new(&s).unwrap();
+        let x0 = f.mesh.nodes.clone();
+        for step in 1..=10 {
+            let t = step as f64 * 0.05;
+            let nodes: Vec<[f64; 3]> = x0
+                .iter()
+                .map(|x| {
+                    let b = 0.1
+                        * (std::f64::consts::PI * x[0]).sin()
+                        * (std::f64::consts::PI * x[1]).sin()
+                        * (5.0 * t).sin();
+                    [x[0] + b, x[1] - b, 0.0]
+                })
+                .collect();
+            f.move_mesh(&nodes, 0.05).unwrap();
+            f.step(0.05).unwrap();
+        }
+        let nv = f.dm.num_vnodes();
+        let worst = (0..nv)
+            .map(|n| (f.u[2 * n] - 1.0).abs().max((f.u[2 * n + 1] - 0.5).abs()))
+            .fold(0.0, f64::max);
+        println!("uniform flow {shape} on a moving mesh: max velocity error {worst:.2e}");
+        assert!(worst < 1e-12);
+    }
+}
+
+const POISEUILLE: &str = r#"
+[scene]
+name = "poiseuille"
+dim = 2
+[fluid]
+density = 1.0
+time_scheme = "steady"
+viscosity = { eta0 = 0.1 }
+mesh = { generator = "box", shape = "quad", cells = 3 }
+[[fluid.boundary]]
+regions = ["xmin"]
+type = "velocity"
+value = { parabolic = 1.0, direction = [1.0, 0.0, 0.0], centre = [0.0, 0.5, 0.5], radius = 0.5 }
+[[fluid.boundary]]
+regions = ["ymin", "ymax"]
+type = "velocity"
+value = "zero"
+[[fluid.boundary]]
+regions = ["xmax"]
+type = "tangential_velocity"
+value = "zero"
+[[fluid.boundary]]
+regions = ["xmax"]
+type = "traction"
+value = { pressure = 2.0 }
+"#;
+
+/// Steady Poiseuille flow with a fully developed outflow (tangential velocity zero,
+/// normal stress −p): exact to round-off, pressure level included, with convection.
+#[test]
+fn steady_poiseuille_is_exact() {
+    for shape in ["quad", "tri"] {
+        let s = scene(POISEUILLE, &[("fluid.mesh.shape", &format!("\"{shape}\""))]);
+        let mut f = FluidSolver::new(&s).unwrap();
+        f.step(1.0).unwrap();
+        let mu = 0.1;
+        // u = 1 − (y − 1/2)²/(1/4), dp/dx = μ u'' = −8μ, p(1) = 2
+        let mut worst: f64 = 0.0;
+        for (n, x) in f.dm.vnode_coords.iter().enumerate() {
+            let ue = 1.0 - (x[1] - 0.5).powi(2) / 0.25;
+            worst = worst.max((f.u[2 * n] - ue).abs()).max(f.u[2 * n + 1].abs());
+        }
+        let mut pworst: f64 = 0.0;
+        for c in 0..f.mesh.num_cells() {
+            let cen = f
+                .mesh
+                .cell_nodes(c)
+                .iter()
+                .take(f.mesh.shape.num_vertices())
+                .fold([0.0; 3], |a, &n| {
+                    let p = f.mesh.nodes[n];
+                    [a[0] + p[0], a[1] + p[1], 0.0]
+                });
+            let k = f.mesh.shape.num_vertices() as f64;
+            let xc = cen[0] / k;
+            let pe = 2.0 + 8.0 * mu * (1.0 - xc);
+            pworst = pworst.max((f.u[f.dm.pressure_dof(c, 0)] - pe).abs());
+        }
+        println!(
+            "poiseuille {shape}: max velocity error {worst:.2e}, max pressure error {pworst:.2e}"
+        );
+        assert!(
+            worst < 1e-10 && pworst < 1e-9,
+            "{shape}: {worst:.2e} {pworst:.2e}"
+        );
+    }
+}
+
+/// Shear-thinning channel flow driven by a body force G between walls at y = 0, 1:
+/// τ(y) = G (1/2 − y) = η(γ̇) γ̇ u'(y); the 1D profile is integrated independently
+/// (bisection for γ̇ at each y, Simpson's rule on a fine grid).
+#[test]
+fn carreau_yasuda_channel_matches_the_1d_profile() {
+    use fluid::viscosity::CarreauYasuda;
+    let cy = CarreauYasuda {
+        eta0: 0.056,
+        eta_inf: 0.00345,
+        lambda: 3.313,
+        a: 2.0,
+        n: 0.3568,
+    };
+    let g = 0.5;
+    // independent 1D profile: u(y) = ∫_0^y γ̇(s) sign ds, symmetric about 1/2
+    let shear = |tau: f64| {
+        let (mut lo, mut hi) = (0.0f64, 1e6f64);
+        for _ in 0..200 {
+            let mid = 0.5 * (lo + hi);
+            if cy.eval(mid).0 * mid < tau {
+                lo = mid
+            } else {
+                hi = mid
+            }
+        }
+        0.5 * (lo + hi)
+    };
+    let profile = |y: f64| {
+        // u(y) = ∫_0^y γ̇(τ(s)) ds for y <= 1/2 (mirror above), Simpson with 2000 panels
+        let yy = if y <= 0.5 { y } else { 1.0 - y };
+        let m = 2000;
+        let h = yy / m as f64;
+        let f = |s: f64| shear(g * (0.5 - s));
+        let mut sum = f(0.0) + f(yy);
+        for i in 1..m {
+            sum += if i % 2 == 1 { 4.0 } else { 2.0 } * f(i as f64 * h);
+        }
+        sum * h / 3.0
+    };
+    let text = r#"
+[scene]
+name = "carreau-yasuda-channel"
+dim = 2
+[fluid]
+density = 1.0
+time_scheme = "steady"
+viscosity = { eta0 = 0.056, eta_inf = 0.00345, lambda = 3.313, a = 2.0, n = 0.3568 }
+body_force = [0.5, 0.0, 0.0]
+mesh = { generator = "box", shape = "quad", cells = [2, 8] }
+newton = { max_iterations = 200, viscosity = "newton" }
+[[fluid.boundary]]
+regions = ["ymin", "ymax"]
+type = "velocity"
+value = "zero"
+[[fluid.boundary]]
+regions = ["xmin", "xmax"]
+type = "tangential_velocity"
+value = "zero"
+"#;
+    let mut errs = Vec::new();
+    for cells in ["[2, 8]", "[2, 16]"] {
+        let s = scene(text, &[("fluid.mesh.cells", cells)]);
+        let mut f = FluidSolver::new(&s).unwrap();
+        let its = f.step(1.0).unwrap();
+        let (mut num, mut den) = (0.0f64, 0.0f64);
+        for (n, x) in f.dm.vnode_coords.iter().enumerate() {
+            let ue = profile(x[1]);
+            num = num.max((f.u[2 * n] - ue).abs());
+            den = den.max(ue.abs());
+        }
+        println!("carreau-yasuda channel {cells}: max |u - u_1d| / max u = {:.3e} ({its} Newton iterations, peak {den:.4})", num / den);
+        errs.push(num / den);
+    }
+    assert!(errs[1] < 2e-3, "fine-mesh error {:.2e}", errs[1]);
+    assert!(order(errs[0], errs[1], 2.0) > 2.0, "{errs:?}");
+}
+
+#[test]
+fn newton_failure_is_a_clear_error() {
+    let s = scene(
+        BELTRAMI,
+        &[
+            ("fluid.mesh.cells", "2"),
+            ("fluid.newton.max_iterations", "1"),
+            ("fluid.newton.rtol", "1e-15"),
+            ("fluid.newton.utol", "0.0"),
+            ("fluid.newton.atol", "0.0"),
+        ],
+    );
+    let e = run(&s, None).unwrap_err().to_string();
+    assert!(
+        e.contains("step 1") && e.contains("did not converge") && e.contains("residual history"),
+        "{e}"
+    );
+}
+
+#[test]
+fn bad_scene_values_name_the_key() {
+    for (key, value, needle) in [
+        ("fluid.mesh.shape", "\"pyramid\"", "fluid.mesh.shape"),
+        ("fluid.density", "-1.0", "fluid.density"),
+        ("fluid.viscosity.n", "1.5", "fluid.viscosity.n"),
+        ("scene.steps", "0", "scene.steps"),
+        ("fluid.mesh.cells", "0", "fluid.mesh.cells"),
+        ("fluid.time_scheme", "\"rk4\"", "rk4"),
+        ("fluid.mesh.generator", "\"sphere\"", "fluid.mesh.generator"),
+        ("fluid.newton.typo", "1", "typo"),
+    ] {
+        let e = Scene::parse(BELTRAMI, "beltrami.toml", &[(key.into(), value.into())])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains(needle),
+            "{key} = {value}: '{e}' should name {needle}"
+        );
+        assert_eq!(e.lines().count(), 1, "one line: {e}");
+    }
+}
+
+#[test]
+fn the_binary_writes_a_summary_and_vtu_and_rejects_bad_input() {
+    use std::process::Command;
+    let exe = env!("CARGO_BIN_EXE_fluid");
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let out = root.join(format!(
+        "target/test-scratch/fluid-bin-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&out);
+    let r = Command::new(exe)
+        .args([
+            "run",
+            root.join("runs/beltrami.toml").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "fluid.mesh.cells=2",
+            "--set",
+            "scene.steps=5",
+            "--set",
+            "scene.t_end=0.005",
+            "--set",
+            "fluid.output.interval=2",
+        ])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let summary = std::fs::read_to_string(out.join("summary.json")).unwrap();
+    for key in [
+        "\"wall_s\"",
+        "\"dofs\"",
+        "\"steps\": 5",
+        "\"newton_iterations\"",
+        "\"linear_solve_s\"",
+        "\"eps_v\"",
+        "\"eps_p\"",
+    ] {
+        assert!(summary.contains(key), "summary.json lacks {key}: {summary}");
+    }
+    let pvd = std::fs::read_to_string(out.join("fluid.pvd")).unwrap();
+    assert_eq!(
+        pvd.matches("<DataSet").count(),
+        3,
+        "steps 2, 4 and the last: {pvd}"
+    );
+    assert!(out.join("fluid-00005.vtu").exists());
+    let r = Command::new(exe)
+        .args([
+            "run",
+            root.join("runs/beltrami.toml").to_str().unwrap(),
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "fluid.mesh.shape=\"prism\"",
+        ])
+        .output()
+        .unwrap();
+    assert_eq!(r.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&r.stderr);
+    assert!(
+        err.contains("fluid.mesh.shape") && err.trim().lines().count() == 1,
+        "{err}"
+    );
+}
