@@ -142,6 +142,64 @@ where
     Ok(())
 }
 
+/// Residual-only assembly from a cache on several threads (as many as the machine has,
+/// at most `max_threads`): each thread makes its own kernel (own work arrays) with
+/// `make_kernel`, sums into its own residual, and the parts are added.
+pub fn assemble_residual_parallel<M, K>(
+    cache: &CellCache,
+    dm: &DofMap,
+    state: &[f64],
+    residual: &mut [f64],
+    max_threads: usize,
+    make_kernel: M,
+) -> Result<(), Error>
+where
+    M: Fn() -> K + Sync,
+    K: FnMut(&CellValues, &mut Local),
+{
+    let threads = std::thread::available_parallelism()
+        .map_or(1, |n| n.get())
+        .min(max_threads)
+        .max(1);
+    let ncell = cache.cells.len();
+    if threads == 1 || ncell < 64 {
+        return assemble_cached(cache, dm, state, None, residual, make_kernel());
+    }
+    let chunk = ncell.div_ceil(threads);
+    let parts: Vec<Vec<f64>> = std::thread::scope(|scope| {
+        let handles: Vec<_> = (0..threads)
+            .map(|t| {
+                let make_kernel = &make_kernel;
+                scope.spawn(move || {
+                    let mut r = vec![0.0; residual_len(dm)];
+                    let mut kernel = make_kernel();
+                    let mut work = ElementWork::new(dm);
+                    let end = ((t + 1) * chunk).min(ncell);
+                    for c in t * chunk..end {
+                        let cv = &cache.cells[c];
+                        work.run(dm, c, state, None, &mut r, |l| kernel(cv, l));
+                    }
+                    r
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().expect("assembly thread"))
+            .collect()
+    });
+    for part in parts {
+        for (r, p) in residual.iter_mut().zip(part) {
+            *r += p;
+        }
+    }
+    Ok(())
+}
+
+fn residual_len(dm: &DofMap) -> usize {
+    dm.num_dofs()
+}
+
 /// Assemble a boundary term over the given facets; the kernel sees the cell's DOFs.
 pub fn assemble_facets<K>(
     mesh: &Mesh,

@@ -29,6 +29,31 @@ enum Command {
         #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
         sets: Vec<(String, String)>,
     },
+    /// Sweep mesh sizes (and shapes, skew angles): DIR/study.csv and SVG plots of error against spacing, DOFs and run time
+    Study {
+        /// Scene file (TOML)
+        scene: PathBuf,
+        /// Cells per edge, comma separated
+        #[arg(long, value_delimiter = ',', required = true)]
+        cells: Vec<usize>,
+        /// Cell shapes, comma separated (hex,tet in 3D; quad,tri in 2D)
+        #[arg(long, value_delimiter = ',', default_value = "hex,tet")]
+        shapes: Vec<String>,
+        /// Lean angles of the vertical edges in degrees (skewed meshes, Figure 11), comma separated
+        #[arg(
+            long,
+            value_delimiter = ',',
+            default_value = "0",
+            allow_negative_numbers = true
+        )]
+        angles: Vec<f64>,
+        /// Output directory (created)
+        #[arg(long)]
+        out: PathBuf,
+        /// Override a scene key, as for run; repeatable
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
+        sets: Vec<(String, String)>,
+    },
 }
 
 fn parse_set(s: &str) -> Result<(String, String), String> {
@@ -51,6 +76,32 @@ fn main() -> ExitCode {
         }
     };
     match cli.command {
+        Command::Study {
+            scene,
+            cells,
+            shapes,
+            angles,
+            out,
+            sets,
+        } => match fluid::study::study(&scene, &sets, &cells, &shapes, &angles, &out) {
+            Ok(rows) => {
+                println!(
+                    "{} runs; {} and plots in {}",
+                    rows.len(),
+                    out.join("study.csv").display(),
+                    out.display()
+                );
+                ExitCode::SUCCESS
+            }
+            Err(e) => {
+                eprintln!("fluid: {e}");
+                ExitCode::from(if e.to_string().contains(".toml") {
+                    2
+                } else {
+                    1
+                })
+            }
+        },
         Command::Run { scene, out, sets } => {
             let scene = match fluid::scene::Scene::read(&scene, &sets) {
                 Ok(s) => s,

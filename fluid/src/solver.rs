@@ -141,10 +141,11 @@ pub struct FluidSolver {
     cache: CellCache,
     fv: FacetValues,
     newton: crate::scene::Newton,
-    /// current iterate / solution at tⁿ⁺¹, and the two previous solutions
+    /// current iterate / solution at tⁿ⁺¹, and the previous solutions
     pub u: Vec<f64>,
     pub u_n: Vec<f64>,
     pub u_nm1: Vec<f64>,
+    u_nm2: Vec<f64>,
     /// grid velocity at the velocity nodes (velocity-DOF layout), zero on a fixed mesh
     pub grid: Vec<f64>,
     /// mesh node positions one step back (for the BDF2 grid velocity)
@@ -303,6 +304,7 @@ impl FluidSolver {
             u: vec![0.0; n],
             u_n: vec![0.0; n],
             u_nm1: vec![0.0; n],
+            u_nm2: vec![0.0; n],
             grid: vec![0.0; nvel],
             x_prev: mesh.nodes.clone(),
             t: 0.0,
@@ -427,30 +429,34 @@ impl FluidSolver {
         };
         let d = self.dim;
         let nvd = self.dm.nodes_per_cell * d;
-        let mut lh = vec![0.0; nvd];
-        let mut lg = vec![0.0; nvd];
         let dm = &self.dm;
         let grid = &self.grid;
-        assemble_cached(
-            &self.cache,
-            dm,
-            &self.u,
-            if jacobian {
-                Some(&mut self.matrix)
-            } else {
-                None
-            },
-            r,
-            |cv, l| {
+        // each thread gets its own gather buffers
+        let make_kernel = || {
+            let (mut lh, mut lg) = (vec![0.0; nvd], vec![0.0; nvd]);
+            let params = &params;
+            move |cv: &CellValues, l: &mut fem::assembly::Local| {
                 for (i, &n) in dm.cell_vnodes(cv.cell).iter().enumerate() {
                     for c in 0..d {
                         lh[i * d + c] = hist[n * d + c];
                         lg[i * d + c] = grid[n * d + c];
                     }
                 }
-                element(&params, cv, &lh, &lg, l)
-            },
-        )?;
+                element(params, cv, &lh, &lg, l)
+            }
+        };
+        if jacobian {
+            assemble_cached(
+                &self.cache,
+                dm,
+                &self.u,
+                Some(&mut self.matrix),
+                r,
+                make_kernel(),
+            )?;
+        } else {
+            fem::assembly::assemble_residual_parallel(&self.cache, dm, &self.u, r, 4, make_kernel)?;
+        }
         // traction boundaries: −∫ w·s dΓ
         for b in self.bcs.iter().filter(|b| b.kind == BcType::Traction) {
             let value = b.value.clone();
@@ -524,10 +530,16 @@ impl FluidSolver {
                 }
             }
         };
-        // predictor
-        if self.steps_done >= 1 && self.scheme != TimeScheme::Steady {
-            for i in 0..self.u.len() {
-                self.u[i] = 2.0 * self.u_n[i] - self.u_nm1[i];
+        // predictor: quadratic extrapolation from three steps, linear from two
+        if self.scheme != TimeScheme::Steady {
+            if self.steps_done >= 2 {
+                for i in 0..self.u.len() {
+                    self.u[i] = 3.0 * self.u_n[i] - 3.0 * self.u_nm1[i] + self.u_nm2[i];
+                }
+            } else if self.steps_done == 1 {
+                for i in 0..self.u.len() {
+                    self.u[i] = 2.0 * self.u_n[i] - self.u_nm1[i];
+                }
             }
         }
         let cons = self.constraints(t)?;
@@ -698,6 +710,7 @@ impl FluidSolver {
     fn finish_step(&mut self, t: f64) {
         self.t = t;
         self.steps_done += 1;
+        std::mem::swap(&mut self.u_nm2, &mut self.u_nm1);
         std::mem::swap(&mut self.u_nm1, &mut self.u_n);
         self.u_n.clone_from(&self.u);
     }

@@ -46,22 +46,7 @@ fn beltrami_converges_with_third_order_velocity() {
     }
 }
 
-const TAYLOR_GREEN: &str = r#"
-[scene]
-name = "taylor-green"
-dim = 2
-t_end = 1.0
-steps = 10
-[fluid]
-density = 1.0
-viscosity = { eta0 = 0.05 }
-exact = { taylor_green = { k = 3.141592653589793 } }
-mesh = { generator = "box", shape = "quad", cells = 12 }
-[[fluid.boundary]]
-regions = ["all"]
-type = "velocity"
-value = "exact"
-"#;
+const TAYLOR_GREEN: &str = include_str!("../../runs/taylor-green.toml");
 
 #[test]
 fn taylor_green_time_orders_of_backward_euler_and_bdf2() {
@@ -195,32 +180,7 @@ value = [1.0, 0.5]
     }
 }
 
-const POISEUILLE: &str = r#"
-[scene]
-name = "poiseuille"
-dim = 2
-[fluid]
-density = 1.0
-time_scheme = "steady"
-viscosity = { eta0 = 0.1 }
-mesh = { generator = "box", shape = "quad", cells = 3 }
-[[fluid.boundary]]
-regions = ["xmin"]
-type = "velocity"
-value = { parabolic = 1.0, direction = [1.0, 0.0, 0.0], centre = [0.0, 0.5, 0.5], radius = 0.5 }
-[[fluid.boundary]]
-regions = ["ymin", "ymax"]
-type = "velocity"
-value = "zero"
-[[fluid.boundary]]
-regions = ["xmax"]
-type = "tangential_velocity"
-value = "zero"
-[[fluid.boundary]]
-regions = ["xmax"]
-type = "traction"
-value = { pressure = 2.0 }
-"#;
+const POISEUILLE: &str = include_str!("../../runs/poiseuille.toml");
 
 /// Steady Poiseuille flow with a fully developed outflow (tangential velocity zero,
 /// normal stress −p): exact to round-off, pressure level included, with convection.
@@ -276,8 +236,8 @@ fn carreau_yasuda_channel_matches_the_1d_profile() {
         a: 2.0,
         n: 0.3568,
     };
-    let g = 0.5;
-    // independent 1D profile: u(y) = ∫_0^y γ̇(s) sign ds, symmetric about 1/2
+    let g = 0.5; // fluid.body_force of the scene
+                 // independent 1D profile: u(y) = ∫_0^y γ̇(s) sign ds, symmetric about 1/2
     let shear = |tau: f64| {
         let (mut lo, mut hi) = (0.0f64, 1e6f64);
         for _ in 0..200 {
@@ -302,26 +262,7 @@ fn carreau_yasuda_channel_matches_the_1d_profile() {
         }
         sum * h / 3.0
     };
-    let text = r#"
-[scene]
-name = "carreau-yasuda-channel"
-dim = 2
-[fluid]
-density = 1.0
-time_scheme = "steady"
-viscosity = { eta0 = 0.056, eta_inf = 0.00345, lambda = 3.313, a = 2.0, n = 0.3568 }
-body_force = [0.5, 0.0, 0.0]
-mesh = { generator = "box", shape = "quad", cells = [2, 8] }
-newton = { max_iterations = 200, viscosity = "newton" }
-[[fluid.boundary]]
-regions = ["ymin", "ymax"]
-type = "velocity"
-value = "zero"
-[[fluid.boundary]]
-regions = ["xmin", "xmax"]
-type = "tangential_velocity"
-value = "zero"
-"#;
+    let text = include_str!("../../runs/carreau-yasuda-channel.toml");
     let mut errs = Vec::new();
     for cells in ["[2, 8]", "[2, 16]"] {
         let s = scene(text, &[("fluid.mesh.cells", cells)]);
@@ -449,4 +390,46 @@ fn the_binary_writes_a_summary_and_vtu_and_rejects_bad_input() {
         err.contains("fluid.mesh.shape") && err.trim().lines().count() == 1,
         "{err}"
     );
+}
+
+#[test]
+fn study_writes_csv_and_plots() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let out = root.join(format!(
+        "target/test-scratch/fluid-study-{}",
+        std::process::id()
+    ));
+    let sets = vec![
+        ("scene.steps".to_string(), "5".to_string()),
+        ("scene.t_end".to_string(), "0.005".to_string()),
+    ];
+    let rows = fluid::study::study(
+        &root.join("runs/beltrami.toml"),
+        &sets,
+        &[2, 3],
+        &["hex".to_string()],
+        &[0.0],
+        &out,
+    )
+    .unwrap();
+    assert_eq!(rows.len(), 2);
+    assert!(rows[1].summary.errors.unwrap().eps_v < rows[0].summary.errors.unwrap().eps_v);
+    let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
+    assert_eq!(csv.lines().count(), 3);
+    assert!(csv.starts_with("shape,cells,angle_deg,h,dofs"));
+    for svg in [
+        "error_vs_spacing.svg",
+        "error_vs_dofs.svg",
+        "time_vs_dofs.svg",
+        "error_vs_time.svg",
+    ] {
+        let text = std::fs::read_to_string(out.join(svg)).unwrap();
+        assert!(
+            text.starts_with("<svg") && text.contains("polyline"),
+            "{svg}"
+        );
+    }
 }
