@@ -35,11 +35,61 @@ impl TaylorGreen {
     }
 }
 
+/// Pulsatile (Womersley) flow between plates `y = c ± h` driven by the body force
+/// `f = A cos(ωt) e_x`: `u = Re[(A/(iωρ)) (1 − cosh(λ(y−c))/cosh(λh)) e^{iωt}]`,
+/// `λ = sqrt(iω/ν)`, `p = 0`.
+#[derive(Clone, Copy, Debug)]
+pub struct Womersley {
+    pub amplitude: f64,
+    pub omega: f64,
+    pub centre: f64,
+    pub half_width: f64,
+    pub nu: f64,
+    pub rho: f64,
+}
+
+#[derive(Clone, Copy, Debug)]
+struct C(f64, f64);
+
+impl C {
+    fn mul(self, o: C) -> C {
+        C(self.0 * o.0 - self.1 * o.1, self.0 * o.1 + self.1 * o.0)
+    }
+    fn div(self, o: C) -> C {
+        let d = o.0 * o.0 + o.1 * o.1;
+        C(
+            (self.0 * o.0 + self.1 * o.1) / d,
+            (self.1 * o.0 - self.0 * o.1) / d,
+        )
+    }
+    fn cosh(self) -> C {
+        C(self.0.cosh() * self.1.cos(), self.0.sinh() * self.1.sin())
+    }
+}
+
+impl Womersley {
+    pub fn velocity(&self, x: [f64; 3], t: f64) -> [f64; 3] {
+        let k = (self.omega / (2.0 * self.nu)).sqrt();
+        let lam = C(k, k); // sqrt(iω/ν)
+        let y = x[1] - self.centre;
+        let ratio = lam
+            .mul(C(y, 0.0))
+            .cosh()
+            .div(lam.mul(C(self.half_width, 0.0)).cosh());
+        let pre = C(self.amplitude, 0.0).div(C(0.0, self.omega * self.rho));
+        let u = pre
+            .mul(C(1.0 - ratio.0, -ratio.1))
+            .mul(C((self.omega * t).cos(), (self.omega * t).sin()));
+        [u.0, 0.0, 0.0]
+    }
+}
+
 /// The exact solutions a scene can name.
 #[derive(Clone, Copy, Debug)]
 pub enum ExactSolution {
     Beltrami(Beltrami),
     TaylorGreen(TaylorGreen),
+    Womersley(Womersley),
 }
 
 impl ExactSolution {
@@ -47,6 +97,7 @@ impl ExactSolution {
         match self {
             ExactSolution::Beltrami(b) => b.velocity(x, t),
             ExactSolution::TaylorGreen(b) => b.velocity(x, t),
+            ExactSolution::Womersley(b) => b.velocity(x, t),
         }
     }
 
@@ -54,6 +105,7 @@ impl ExactSolution {
         match self {
             ExactSolution::Beltrami(b) => b.pressure(x, t),
             ExactSolution::TaylorGreen(b) => b.pressure(x, t),
+            ExactSolution::Womersley(_) => 0.0,
         }
     }
 }
@@ -121,6 +173,29 @@ mod tests {
             2.0,
             2,
         );
+    }
+
+    /// Womersley: ρ ∂u/∂t = A cos ωt + μ ∂²u/∂y², u = 0 on the plates.
+    #[test]
+    fn womersley_satisfies_the_momentum_equation() {
+        let w = Womersley {
+            amplitude: 2.0,
+            omega: 6.0,
+            centre: 0.5,
+            half_width: 0.5,
+            nu: 0.1,
+            rho: 1.5,
+        };
+        let h = 1e-4;
+        for (y, t) in [(0.3, 0.2), (0.5, 0.7), (0.9, 1.3)] {
+            let u = |y: f64, t: f64| w.velocity([0.0, y, 0.0], t)[0];
+            let ut = (u(y, t + h) - u(y, t - h)) / (2.0 * h);
+            let uyy = (u(y + h, t) - 2.0 * u(y, t) + u(y - h, t)) / (h * h);
+            let res = w.rho * ut - w.amplitude * (w.omega * t).cos() - w.nu * w.rho * uyy;
+            assert!(res.abs() < 1e-5, "residual {res}");
+        }
+        assert!(w.velocity([0.0, 0.0, 0.0], 0.3)[0].abs() < 1e-14);
+        assert!(w.velocity([0.0, 1.0, 0.0], 0.3)[0].abs() < 1e-14);
     }
 
     fn check(b: ExactSolution, nu: f64, rho: f64, dim: usize) {

@@ -59,6 +59,9 @@ pub enum Exact {
     Beltrami { a: f64, d: f64 },
     /// Taylor–Green vortices with wave number k (2D)
     TaylorGreen { k: f64 },
+    /// pulsatile flow between plates y = centre ± half_width driven by
+    /// fluid.body_force = [A, 0] cos(body_force_omega t) (2D)
+    Womersley { centre: f64, half_width: f64 },
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -270,6 +273,9 @@ pub struct FluidSection {
     pub boundary: Vec<Boundary>,
     #[serde(default)]
     pub body_force: Option<[f64; 3]>,
+    /// the body force is `body_force · cos(body_force_omega · t)`
+    #[serde(default)]
+    pub body_force_omega: f64,
     #[serde(default)]
     pub newton: Newton,
     #[serde(default)]

@@ -33,7 +33,8 @@ use std::time::Instant;
 pub struct Errors {
     /// max over components of the discrete L2 error over all velocity nodes, relative (eq. 68)
     pub eps_v: f64,
-    /// discrete L2 error of the pressure at the cell centroids, means matched, relative to ‖p‖
+    /// discrete L2 error of the pressure at the cell centroids, means matched, relative to
+    /// ‖p‖ (absolute RMS where the exact pressure is zero)
     pub eps_p: f64,
     /// continuous ‖v_h − v‖/‖v‖
     pub l2_v: f64,
@@ -125,6 +126,7 @@ pub struct FluidSolver {
     viscosity_tangent: ViscosityTangent,
     exact: Option<ExactSolution>,
     body_force: [f64; 3],
+    body_force_omega: f64,
     bcs: Vec<Bc>,
     /// the cell whose constant pressure coefficient fixes the level, and its centroid
     fix_pressure: Option<(usize, [f64; 3])>,
@@ -273,6 +275,16 @@ impl FluidSolver {
                 nu,
                 rho: f.density,
             }),
+            Exact::Womersley { centre, half_width } => {
+                ExactSolution::Womersley(crate::exact::Womersley {
+                    amplitude: f.body_force.map_or(0.0, |b| b[0]),
+                    omega: f.body_force_omega,
+                    centre,
+                    half_width,
+                    nu,
+                    rho: f.density,
+                })
+            }
         });
         let n = dm.num_dofs();
         let nvel = dm.num_velocity_dofs();
@@ -284,6 +296,7 @@ impl FluidSolver {
             viscosity_tangent: f.newton.viscosity,
             exact,
             body_force: f.body_force.unwrap_or([0.0; 3]),
+            body_force_omega: f.body_force_omega,
             bcs,
             fix_pressure,
             ldlt: if f.newton.matrix == CorrectionMatrix::Symmetric {
@@ -416,7 +429,8 @@ impl FluidSolver {
         if jacobian {
             self.matrix.clear();
         }
-        let bf = self.body_force;
+        let amp = (self.body_force_omega * t).cos();
+        let bf = self.body_force.map(|v| v * amp);
         let body = move |_: [f64; 3]| bf;
         let params = Params {
             rho: self.rho,
@@ -720,15 +734,26 @@ impl FluidSolver {
         let Some(b) = self.exact else { return Ok(None) };
         let t = self.t;
         let d = self.dim;
+        // per component k: ‖v_k^h − v_k‖ / ‖v_k‖ (eq. 68); a component that vanishes
+        // exactly is measured against the norm of the whole velocity
+        let mut num = vec![0.0; d];
+        let mut den = vec![0.0; d];
+        for (node, x) in self.dm.vnode_coords.iter().enumerate() {
+            let ue = b.velocity(*x, t);
+            for k in 0..d {
+                num[k] += (self.u[node * d + k] - ue[k]).powi(2);
+                den[k] += ue[k] * ue[k];
+            }
+        }
+        let total: f64 = den.iter().sum();
         let mut eps_v: f64 = 0.0;
         for k in 0..d {
-            let (mut num, mut den) = (0.0, 0.0);
-            for (node, x) in self.dm.vnode_coords.iter().enumerate() {
-                let ue = b.velocity(*x, t)[k];
-                num += (self.u[node * d + k] - ue).powi(2);
-                den += ue * ue;
-            }
-            eps_v = eps_v.max((num / den).sqrt());
+            let dk = if den[k] > 1e-24 * total {
+                den[k]
+            } else {
+                total
+            };
+            eps_v = eps_v.max((num[k] / dk).sqrt());
         }
         let nc = self.mesh.num_cells();
         let (mut ph, mut pe) = (vec![0.0; nc], vec![0.0; nc]);
@@ -752,11 +777,22 @@ impl FluidSolver {
             |x| b.velocity(x, t),
             |x| b.pressure(x, t),
         )?;
+        // where the exact pressure vanishes the pressure errors are absolute (RMS, L2)
+        let eps_p = if den > 0.0 {
+            (num / den).sqrt()
+        } else {
+            (num / nc as f64).sqrt()
+        };
+        let l2_p = if l2.pressure_norm > 0.0 {
+            l2.pressure_rel()
+        } else {
+            l2.pressure
+        };
         Ok(Some(Errors {
             eps_v,
-            eps_p: (num / den).sqrt(),
+            eps_p,
             l2_v: l2.velocity_rel(),
-            l2_p: l2.pressure_rel(),
+            l2_p,
         }))
     }
 

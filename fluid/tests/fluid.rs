@@ -433,3 +433,39 @@ fn study_writes_csv_and_plots() {
         );
     }
 }
+
+const WOMERSLEY: &str = include_str!("../../runs/womersley.toml");
+
+/// Pulsatile channel flow against the analytic Womersley profile after one period:
+/// backward Euler first order, BDF2 second order in time (BDF2 approaches 2 from below:
+/// 1.84 between 80 and 160 steps, 1.92 between 160 and 320 on 48 cells across; the
+/// spatial error of 16 cells across, 5e-5, would hide it, hence 32 cells).
+#[test]
+fn womersley_time_orders() {
+    for (scheme, expect, steps) in [
+        ("\"backward_euler\"", 1.0, ["20", "40", "80"]),
+        ("\"bdf2\"", 2.0, ["40", "80", "160"]),
+    ] {
+        let mut e = Vec::new();
+        for st in steps {
+            let s = scene(
+                WOMERSLEY,
+                &[
+                    ("fluid.time_scheme", scheme),
+                    ("scene.steps", st),
+                    ("fluid.mesh.cells", "[2, 32]"),
+                ],
+            );
+            e.push(run(&s, None).unwrap().errors.unwrap().eps_v);
+        }
+        let (o1, o2) = (order(e[0], e[1], 2.0), order(e[1], e[2], 2.0));
+        println!(
+            "womersley {scheme} steps {steps:?}: eps_v {:.3e} {:.3e} {:.3e} orders {o1:.2} {o2:.2}",
+            e[0], e[1], e[2]
+        );
+        assert!(
+            (o2 - expect).abs() < 0.2,
+            "{scheme}: time order {o2:.2}, expected {expect}"
+        );
+    }
+}
