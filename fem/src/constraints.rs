@@ -234,6 +234,21 @@ impl Constraints {
         Ok(())
     }
 
+    /// The right-hand side for [`Constraints::apply_matrix_symmetric`] (rows in their
+    /// natural order): constrained DOFs get `g − u`, the other rows keep `r`.
+    pub fn apply_rhs_symmetric(&self, dm: &DofMap, r: &mut [f64], u: &[f64]) {
+        for (&node, nc) in &self.nodes {
+            for (d, &g) in nc.dirs.iter().zip(&nc.values) {
+                let c = (0..3).position(|k| d[k].abs() > 1e-14).expect("cartesian");
+                let dof = dm.velocity_dof(node, c);
+                r[dof] = g / d[c] - u[dof];
+            }
+        }
+        for (&dof, &g) in &self.scalars {
+            r[dof] = g - u[dof];
+        }
+    }
+
     /// Reset the prescribed values (same directions) — for time-dependent data: call
     /// [`Constraints::direction`] etc. on a fresh set instead when directions change.
     pub fn clear(&mut self) {

@@ -134,9 +134,12 @@ pub enum Value {
     Profile(Profile),
 }
 
-/// Time-dependent profiles: `u = peak (1 − r²/R²) cos(ω t) e` (parabolic, r the distance
-/// from the centre line/plane through `centre` along `direction`), `u = peak cos(ω t) e`
-/// (plug), `s = −pressure n` (pressure).
+/// Time-dependent profiles: `u = peak (1 − r²/R²) a(t) e` (parabolic, r the distance
+/// from the centre line/plane through `centre` along `direction`), `u = peak a(t) e`
+/// (plug), `s = −pressure a(t) n` (pressure), with `a(t) = cos(ω t)`, or — when `curve`
+/// is given — the flow curve `a(t)`: piecewise linear through the `[time, value]` points,
+/// repeated with `period` if given (a cardiac cycle), held constant beyond the ends
+/// otherwise.
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Profile {
@@ -151,6 +154,33 @@ pub struct Profile {
     pub radius: Option<f64>,
     #[serde(default)]
     pub omega: f64,
+    #[serde(default)]
+    pub curve: Option<Vec<[f64; 2]>>,
+    #[serde(default)]
+    pub period: Option<f64>,
+}
+
+impl Profile {
+    /// The time factor a(t).
+    pub fn amplitude(&self, t: f64) -> f64 {
+        let Some(c) = &self.curve else {
+            return (self.omega * t).cos();
+        };
+        let t = match self.period {
+            Some(p) if p > 0.0 => t.rem_euclid(p),
+            _ => t,
+        };
+        if t <= c[0][0] {
+            return c[0][1];
+        }
+        for w in c.windows(2) {
+            if t <= w[1][0] {
+                let s = (t - w[0][0]) / (w[1][0] - w[0][0]);
+                return w[0][1] + s * (w[1][1] - w[0][1]);
+            }
+        }
+        c[c.len() - 1][1]
+    }
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -161,6 +191,10 @@ pub struct Boundary {
     #[serde(rename = "type")]
     pub kind: BcType,
     pub value: Value,
+    /// for type "velocity": prescribe only these Cartesian components (0 = x, 1 = y,
+    /// 2 = z); the others stay free
+    #[serde(default)]
+    pub components: Option<Vec<usize>>,
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
@@ -456,6 +490,22 @@ impl Scene {
             if matches!(&b.value, Value::Name(n) if n == "exact") && f.exact.is_none() {
                 return Err(format!("{key} = \"exact\" needs fluid.exact"));
             }
+            if let Value::Profile(Profile { curve: Some(c), .. }) = &b.value {
+                if c.is_empty() || c.windows(2).any(|w| !(w[1][0] > w[0][0])) {
+                    return Err(format!("fluid.boundary[{i}].value.curve: needs [time, value] points with increasing times"));
+                }
+            }
+            if let Some(comps) = &b.components {
+                if b.kind != BcType::Velocity
+                    || comps.is_empty()
+                    || comps.iter().any(|&c| c >= s.dim)
+                {
+                    return Err(format!(
+                        "fluid.boundary[{i}].components = {comps:?}: allowed only with type \"velocity\", values 0..{}",
+                        s.dim - 1
+                    ));
+                }
+            }
             if b.regions.is_empty() {
                 return Err(format!("fluid.boundary[{i}].regions is empty"));
             }
@@ -489,5 +539,37 @@ impl Scene {
             return Err("fluid.newton.max_iterations = 0: at least 1".into());
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn flow_curve_interpolates_and_repeats() {
+        let p: Profile = toml::from_str(
+            "plug = 1.0\ncurve = [[0.0, 0.0], [0.2, 1.0], [0.8, 0.5]]\nperiod = 1.0",
+        )
+        .unwrap();
+        assert_eq!(p.amplitude(0.1), 0.5);
+        assert!((p.amplitude(0.5) - 0.75).abs() < 1e-15);
+        assert_eq!(p.amplitude(0.9), 0.5);
+        assert!((p.amplitude(1.1) - 0.5).abs() < 1e-12);
+        assert!((p.amplitude(-0.9) - 0.5).abs() < 1e-12);
+        let c: Profile = toml::from_str("plug = 1.0\nomega = 2.0").unwrap();
+        assert_eq!(c.amplitude(0.3), (0.6f64).cos());
+    }
+
+    #[test]
+    fn set_key_overrides_nested_values() {
+        let mut t: toml::Table = toml::from_str("[fluid]\nmesh = { cells = 4 }").unwrap();
+        set_key(&mut t, "fluid.mesh.cells", "8").unwrap();
+        set_key(&mut t, "fluid.mesh.shape", "tet").unwrap();
+        set_key(&mut t, "fluid.body_force", "[1, 0, 0]").unwrap();
+        assert_eq!(t["fluid"]["mesh"]["cells"].as_integer(), Some(8));
+        assert_eq!(t["fluid"]["mesh"]["shape"].as_str(), Some("tet"));
+        assert!(t["fluid"]["body_force"].is_array());
+        assert!(set_key(&mut t, "fluid.mesh.cells.x", "1").is_err());
     }
 }

@@ -113,6 +113,7 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
 struct Bc {
     kind: BcType,
     value: Value,
+    components: Option<Vec<usize>>,
     facets: Vec<BoundaryFacet>,
 }
 
@@ -169,7 +170,7 @@ fn profile_velocity(p: &Profile, x: [f64; 3], t: f64, dim: usize) -> [f64; 3] {
     let e = p.direction.unwrap_or([1.0, 0.0, 0.0]);
     let len = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
     let e = e.map(|v| v / len);
-    let amp = (p.omega * t).cos();
+    let amp = p.amplitude(t);
     let speed = if let Some(peak) = p.parabolic {
         let c = p.centre.unwrap_or([0.0; 3]);
         let d = [
@@ -229,6 +230,7 @@ impl FluidSolver {
             bcs.push(Bc {
                 kind: b.kind,
                 value: b.value.clone(),
+                components: b.components.clone(),
                 facets,
             });
         }
@@ -236,10 +238,9 @@ impl FluidSolver {
         // velocity is prescribed on the whole boundary (no natural boundary determines it;
         // the paper fixes it in one central node)
         let mut covered: std::collections::HashSet<(usize, usize)> = Default::default();
-        for b in bcs
-            .iter()
-            .filter(|b| matches!(b.kind, BcType::Velocity | BcType::NormalVelocity))
-        {
+        for b in bcs.iter().filter(|b| {
+            matches!(b.kind, BcType::Velocity | BcType::NormalVelocity) && b.components.is_none()
+        }) {
             covered.extend(b.facets.iter().map(|f| (f.cell, f.facet)));
         }
         let enclosed = exterior
@@ -389,10 +390,11 @@ impl FluidSolver {
         }
         for b in self.bcs.iter().filter(|b| b.kind == BcType::Velocity) {
             for node in facet_vnodes(&self.dm, &b.facets) {
-                cons.vector(
-                    node,
-                    self.velocity_value(&b.value, self.dm.vnode_coords[node], t),
-                );
+                let v = self.velocity_value(&b.value, self.dm.vnode_coords[node], t);
+                match &b.components {
+                    Some(comps) => comps.iter().for_each(|&c| cons.component(node, c, v[c])),
+                    None => cons.vector(node, v),
+                }
             }
         }
         if let Some((c, centroid)) = self.fix_pressure {
@@ -487,7 +489,7 @@ impl FluidSolver {
                         let s = match &value {
                             Value::Vector(v) => [v[0], v[1], *v.get(2).unwrap_or(&0.0)],
                             Value::Profile(p) => {
-                                let pr = p.pressure.unwrap_or(0.0) * (p.omega * t).cos();
+                                let pr = p.pressure.unwrap_or(0.0) * p.amplitude(t);
                                 fv.normals[q].map(|n| -pr * n)
                             }
                             _ => [0.0; 3],
@@ -576,7 +578,7 @@ impl FluidSolver {
         for it in 0..=self.newton.max_iterations {
             self.assemble(t, c0, &hist, need_jacobian, &mut r)?;
             r.iter_mut().for_each(|v| *v = -*v);
-            cons.apply_rhs(&self.dm, &mut r, &self.u);
+            self.constrain_rhs(&cons, &mut r);
             let mut norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
             history.push(norm);
             if it == 0 {
@@ -597,7 +599,7 @@ impl FluidSolver {
                     }
                     self.assemble(t, c0, &hist, false, &mut r)?;
                     r.iter_mut().for_each(|v| *v = -*v);
-                    cons.apply_rhs(&self.dm, &mut r, &self.u);
+                    self.constrain_rhs(&cons, &mut r);
                     norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
                     if norm < prev_norm {
                         accepted = true;
@@ -617,7 +619,7 @@ impl FluidSolver {
                     need_jacobian = true;
                     self.assemble(t, c0, &hist, true, &mut r)?;
                     r.iter_mut().for_each(|v| *v = -*v);
-                    cons.apply_rhs(&self.dm, &mut r, &self.u);
+                    self.constrain_rhs(&cons, &mut r);
                 }
             }
             prev_norm = norm;
@@ -654,6 +656,17 @@ impl FluidSolver {
             self.newton.max_iterations,
             fmt_history(&history)
         )))
+    }
+
+    /// Impose the constraints on the right-hand side in the row order of the matrix in
+    /// use: natural order for the symmetric elimination, the constrained directions first
+    /// for the row-combined Jacobian (same norm for Cartesian constraints).
+    fn constrain_rhs(&self, cons: &Constraints, r: &mut [f64]) {
+        if self.use_symmetric {
+            cons.apply_rhs_symmetric(&self.dm, r, &self.u);
+        } else {
+            cons.apply_rhs(&self.dm, r, &self.u);
+        }
     }
 
     /// Assemble and factor the symmetric part at the current state.

@@ -61,12 +61,14 @@ pub fn study(
             }
         }
     }
-    let mut csv = String::from("shape,cells,angle_deg,h,dofs,steps,newton_iterations,wall_s,assembly_s,linear_solve_s,eps_v,eps_p,l2_v,l2_p\n");
+    let mut csv = String::from(
+        "shape,cells,angle_deg,h,dofs,steps,newton_iterations,factorizations,wall_s,assembly_s,linear_solve_s,factor_s,solve_s,us_per_dof_step,eps_v,eps_p,l2_v,l2_p\n",
+    );
     for r in &rows {
         let e = r.summary.errors.unwrap_or_default();
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.6e},{:.6e},{:.6e},{:.6e}",
+            "{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.6e},{:.6e},{:.6e},{:.6e}",
             r.shape,
             r.cells,
             r.angle,
@@ -74,9 +76,13 @@ pub fn study(
             r.summary.dofs,
             r.summary.steps,
             r.summary.newton_iterations,
+            r.summary.factorizations,
             r.summary.wall_s,
             r.summary.assembly_s,
             r.summary.linear_solve_s,
+            r.summary.factor_s,
+            r.summary.solve_s,
+            r.summary.us_per_dof_step,
             e.eps_v,
             e.eps_p,
             e.l2_v,

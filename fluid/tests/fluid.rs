@@ -186,8 +186,30 @@ const POISEUILLE: &str = include_str!("../../runs/poiseuille.toml");
 /// normal stress −p): exact to round-off, pressure level included, with convection.
 #[test]
 fn steady_poiseuille_is_exact() {
-    for shape in ["quad", "tri"] {
-        let s = scene(POISEUILLE, &[("fluid.mesh.shape", &format!("\"{shape}\""))]);
+    // the outflow as "tangential_velocity", or as the y component only; the inflow peak
+    // also through a flow curve a(t) (a(1) = 1 at the steady step t = 1)
+    let variants: [(&str, Vec<(&str, &str)>); 3] = [
+        ("tangential", vec![]),
+        ("component", vec![("fluid.boundary.2.type", "\"velocity\"")]),
+        ("flow curve", vec![]),
+    ];
+    for (shape, (label, _)) in ["quad", "tri", "quad"].into_iter().zip(variants) {
+        let mut text = POISEUILLE.to_string();
+        if label == "component" {
+            text = text.replace(
+                "type = \"tangential_velocity\"\nvalue = \"zero\"",
+                "type = \"velocity\"\nvalue = [0.0, 0.0]\ncomponents = [1]",
+            );
+            assert!(text.contains("components = [1]"));
+        }
+        if label == "flow curve" {
+            text = text.replace(
+                "radius = 0.5 }",
+                "radius = 0.5, curve = [[0.0, 0.0], [2.0, 2.0]] }",
+            );
+            assert!(text.contains("curve"));
+        }
+        let s = scene(&text, &[("fluid.mesh.shape", &format!("\"{shape}\""))]);
         let mut f = FluidSolver::new(&s).unwrap();
         f.step(1.0).unwrap();
         let mu = 0.1;
