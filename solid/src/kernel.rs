@@ -1,0 +1,217 @@
+//! The finite-strain solid element: residual and consistent Jacobian from one routine.
+//!
+//! Unknowns: current node positions `x` (as displacements from the reference nodes) and the
+//! discontinuous pressure `p`. Integrals are evaluated on the current (estimated)
+//! configuration, as in the updated-Lagrange form (eq. 26–31): with `F = (∂x/∂X) F₀`
+//! (`F₀` a prescribed initial deformation at the integration points — residual stress,
+//! pre-stretch — identity by default), `J = det F`, `σ = τ(F) − p I`,
+//!
+//! `R_w = ∫_Ω σ : ∇w dΩ − ∫_Ω₀ f₀·w dΩ₀` (`f₀` per unit reference volume, as gravity
+//! `ρ₀ g`), `R_q = −∫_Ω₀ q (J − 1) dΩ₀ = −∫_Ω q (J − 1)/J dΩ`
+//!
+//! (eq. 23/30; compressible laws replace `R_q` by `−∫ q p dΩ`, so `p = 0`). Newton
+//! (eq. 28–30, fully consistent): with `L = ∇δx`,
+//! `δR_w = ∫_Ω [ (c : L) : ∇w − σ : (∇w L) + (σ : ∇w) tr L − δp ∇·w ] dΩ`,
+//! `δR_q = −∫_Ω q tr L dΩ`,
+//! the second and third terms being the geometric terms (the paper's
+//! `−(∇δx)ᵀ·σ̂` and the change of volume).
+
+use crate::material::{Material, M3};
+use fem::assembly::Local;
+use fem::fe::CellValues;
+
+pub struct Params<'a> {
+    pub material: &'a Material,
+    /// reference fibre directions at this cell
+    pub fibres: &'a [[f64; 3]],
+    /// body force per unit reference volume
+    pub body_force: [f64; 3],
+}
+
+/// Element residual and Jacobian. `ref_state` is unused by the kernel: `l.state` holds the
+/// displacements `u = x − X` (node-major, 3D) and the pressure coefficients.
+pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
+    let (d, nv, np) = (cv.dim, cv.nv(), cv.np());
+    assert_eq!(d, 3, "the solid element is three-dimensional");
+    let n = nv * d + np;
+    let pofs = nv * d;
+    let st = l.state;
+    let incompressible = p.material.is_incompressible();
+    let mut g = vec![[0.0; 3]; nv];
+    l.ke.fill(0.0);
+    for q in 0..cv.nq() {
+        let g0 = &cv.grads[q * nv..(q + 1) * nv];
+        let psi = &cv.psi[q * np..(q + 1) * np];
+        // F = I + Σ u_i ⊗ ∇_X φ_i
+        let mut f: M3 = [[0.0; 3]; 3];
+        for a in 0..3 {
+            f[a][a] = 1.0;
+        }
+        for i in 0..nv {
+            for a in 0..3 {
+                for b in 0..3 {
+                    f[a][b] += st[i * d + a] * g0[i][b];
+                }
+            }
+        }
+        let (finv, j) = fem::fe::inverse(3, &f);
+        if !(j > 0.0) {
+            // an inverted element: a huge residual makes Newton backtrack
+            l.re.iter_mut().for_each(|r| *r = f64::INFINITY);
+            return;
+        }
+        let w = cv.jxw[q] * j; // current volume element
+        for i in 0..nv {
+            g[i] = fem::fe::push_forward(&finv, 3, g0[i]);
+        }
+        let pr: f64 = (0..np).map(|k| psi[k] * st[pofs + k]).sum();
+        let (tau, c) = p.material.eval(&f, p.fibres);
+        let mut sig = tau;
+        if incompressible {
+            for a in 0..3 {
+                sig[a][a] -= pr;
+            }
+        }
+        // residual
+        for i in 0..nv {
+            let phi = cv.phi(q, i);
+            for a in 0..3 {
+                let s: f64 = (0..3).map(|m| sig[a][m] * g[i][m]).sum();
+                // body force per unit reference volume (ρ f dΩ = ρ₀ f dΩ₀): a dead load
+                l.re[i * d + a] += w * s - cv.jxw[q] * p.body_force[a] * phi;
+            }
+        }
+        for k in 0..np {
+            l.re[pofs + k] -= cv.jxw[q] * psi[k] * if incompressible { j - 1.0 } else { pr };
+        }
+        // Jacobian
+        let ke = &mut *l.ke;
+        for i in 0..nv {
+            let sgi: [f64; 3] = [0, 1, 2].map(|a| (0..3).map(|m| sig[a][m] * g[i][m]).sum());
+            for a in 0..3 {
+                let row = (i * d + a) * n;
+                for jn in 0..nv {
+                    let sgj_a: f64 = (0..3).map(|m| sig[a][m] * g[jn][m]).sum();
+                    for b in 0..3 {
+                        let mut v = 0.0;
+                        for m in 0..3 {
+                            for l2 in 0..3 {
+                                v += c[a][m][b][l2] * g[i][m] * g[jn][l2];
+                            }
+                        }
+                        v += -sgj_a * g[i][b] + sgi[a] * g[jn][b];
+                        ke[row + jn * d + b] += w * v;
+                    }
+                }
+                for k in 0..np {
+                    ke[row + pofs + k] += if incompressible {
+                        -w * psi[k] * g[i][a]
+                    } else {
+                        0.0
+                    };
+                }
+            }
+        }
+        for k in 0..np {
+            let row = (pofs + k) * n;
+            if incompressible {
+                for jn in 0..nv {
+                    for b in 0..3 {
+                        ke[row + jn * d + b] -= w * psi[k] * g[jn][b];
+                    }
+                }
+            } else {
+                for m in 0..np {
+                    ke[row + pofs + m] -= cv.jxw[q] * psi[k] * psi[m];
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use fem::fe::{default_degree, CellValues};
+    use fem::quadrature::Quadrature;
+    use fem::{CellShape, DofMap};
+
+    /// The consistent Jacobian against central differences of the residual, at a
+    /// finite deformation, for every law and both 3D pairs on a curved cell.
+    #[test]
+    fn jacobian_matches_finite_differences_of_the_residual() {
+        let s = (0.5f64).sqrt();
+        let fibres = [[s, s, 0.0], [s, -s, 0.0]];
+        for shape in [CellShape::Hex, CellShape::Tet] {
+            let mesh = mesher::wavy_box(shape, 2, 0.05).unwrap();
+            let dm = DofMap::new(&mesh);
+            let q = Quadrature::for_shape(shape, default_degree(shape));
+            let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
+            cv.reinit(&mesh, 1).unwrap();
+            let n = dm.dofs_per_cell();
+            let nvd = dm.nodes_per_cell * 3;
+            let state: Vec<f64> = (0..n)
+                .map(|i| {
+                    if i < nvd {
+                        0.08 * ((i * 7919) % 13) as f64 / 13.0 - 0.03
+                    } else {
+                        0.3 * (i as f64).sin()
+                    }
+                })
+                .collect();
+            let dir: Vec<f64> = (0..n)
+                .map(|i| ((i * 104729) % 17) as f64 / 17.0 - 0.5)
+                .collect();
+            for law in [
+                Material::NeoHookean { g: 1.5 },
+                Material::FibreReinforced {
+                    g: 1.0,
+                    k1: 3.0,
+                    k2: 2.0,
+                },
+                Material::CompressibleNeoHookean {
+                    mu: 1.0,
+                    lambda: 3.0,
+                },
+                Material::StVenantKirchhoff {
+                    mu: 1.0,
+                    lambda: 2.0,
+                },
+            ] {
+                let p = Params {
+                    material: &law,
+                    fibres: &fibres,
+                    body_force: [0.1, 0.0, -0.2],
+                };
+                let eval = |s: &[f64]| {
+                    let (mut ke, mut re) = (vec![0.0; n * n], vec![0.0; n]);
+                    element(
+                        &p,
+                        &cv,
+                        &mut Local {
+                            state: s,
+                            ke: &mut ke,
+                            re: &mut re,
+                        },
+                    );
+                    (ke, re)
+                };
+                let (ke, _) = eval(&state);
+                let h = 1e-6;
+                let sp: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s + h * d).collect();
+                let sm: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s - h * d).collect();
+                let (rp, rm) = (eval(&sp).1, eval(&sm).1);
+                let scale = ke.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let mut worst: f64 = 0.0;
+                for a in 0..n {
+                    let jd: f64 = (0..n).map(|b| ke[a * n + b] * dir[b]).sum();
+                    worst = worst.max((jd - (rp[a] - rm[a]) / (2.0 * h)).abs() / scale);
+                }
+                assert!(
+                    worst < 1e-7,
+                    "{shape:?} {law:?}: relative mismatch {worst:.2e}"
+                );
+            }
+        }
+    }
+}
