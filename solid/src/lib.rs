@@ -6,3 +6,4 @@
 
 pub mod kernel;
 pub mod material;
+pub mod solver;
