@@ -69,6 +69,9 @@ pub struct Problem<'a> {
     pub fibres: Vec<Vec<[f64; 3]>>,
     /// follower pressures (full-load values) on boundary facets
     pub pressures: Vec<(Vec<BoundaryFacet>, f64)>,
+    /// dead tractions (full-load values, per unit reference area, as functions of the
+    /// reference position) on boundary facets
+    pub tractions: Vec<(Vec<BoundaryFacet>, &'a dyn Fn([f64; 3]) -> [f64; 3])>,
     /// essential conditions at load factor s
     pub constraints: &'a dyn Fn(&DofMap, f64) -> Constraints,
     pub max_iterations: usize,
@@ -77,6 +80,8 @@ pub struct Problem<'a> {
 }
 
 pub struct Outcome {
+    /// max |J − 1| over the integration points at full load
+    pub max_volume_change: f64,
     pub dofmap: DofMap,
     /// displacements (node-major) and pressures at full load
     pub state: Vec<f64>,
@@ -207,7 +212,9 @@ impl Problem<'_> {
                 }
             }
         }
+        let max_volume_change = volume_change(self.mesh, &w.dm, &mut w.cv, &u)?;
         Ok(Outcome {
+            max_volume_change,
             dofmap: w.dm,
             state: u,
             increments: done,
@@ -215,6 +222,42 @@ impl Problem<'_> {
             cutbacks: cuts,
         })
     }
+}
+
+/// Deformation gradient `F = I + Σ u_i ⊗ ∇_X φ_i` at quadrature point `q` of the current
+/// cell values (evaluated on the reference mesh).
+pub fn deformation_gradient(dm: &DofMap, cv: &CellValues, u: &[f64], q: usize) -> [[f64; 3]; 3] {
+    let mut f = [[0.0; 3]; 3];
+    for a in 0..3 {
+        f[a][a] = 1.0;
+    }
+    for (i, &node) in dm.cell_vnodes(cv.cell).iter().enumerate() {
+        let g = cv.grads[q * cv.nv() + i];
+        for a in 0..3 {
+            for b in 0..3 {
+                f[a][b] += u[node * 3 + a] * g[b];
+            }
+        }
+    }
+    f
+}
+
+/// max |J − 1| over all integration points.
+pub fn volume_change(
+    mesh: &Mesh,
+    dm: &DofMap,
+    cv: &mut CellValues,
+    u: &[f64],
+) -> Result<f64, Error> {
+    let mut worst: f64 = 0.0;
+    for c in 0..mesh.num_cells() {
+        cv.reinit(mesh, c)?;
+        for q in 0..cv.nq() {
+            worst =
+                worst.max((crate::material::det(&deformation_gradient(dm, cv, u, q)) - 1.0).abs());
+        }
+    }
+    Ok(worst)
 }
 
 #[cfg(test)]

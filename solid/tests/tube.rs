@@ -64,6 +64,7 @@ fn solve(shape: CellShape, cells: [usize; 3], p: f64) -> (f64, f64) {
         material: &law,
         fibres: Vec::new(),
         pressures: vec![(mesh.facets_of("inner").unwrap(), p)],
+        tractions: Vec::new(),
         constraints: &cons,
         max_iterations: 20,
         rtol: 1e-11,

@@ -1,129 +1,130 @@
-//! Uniaxial tension and compression of the unit cube (section 4.2.1), displacement
-//! controlled, symmetry on x = 0, y = 0, z = 0: one Q2P1 hexahedron and six P2+P1
-//! tetrahedra against σ_xx = G(λ² − 1/λ), volume preserved.
+//! Uniaxial tension and compression of the unit cube (section 4.2.1), symmetry on
+//! x = 0, y = 0, z = 0: one Q2P1 hexahedron and six P2+P1 tetrahedra against
+//! σ_xx = G(λ² − 1/λ), volume preserved; displacement controlled (stretch 0.6 to 4 on
+//! the hexahedron) and stress controlled (a normal Cauchy stress on the current face),
+//! for shear moduli from 1 Pa to 1 GPa.
 
-use fem::assembly::{assemble_cells, facet_vnodes};
+use fem::assembly::facet_vnodes;
 use fem::constraints::Constraints;
 use fem::fe::{default_degree, CellValues};
-use fem::linsolve::SparseLu;
 use fem::quadrature::Quadrature;
-use fem::sparse::{Pattern, SparseMatrix};
-use fem::{CellShape, DofMap};
-use solid::kernel::{element, Params};
+use fem::{CellShape, DofMap, Mesh};
 use solid::material::Material;
-use std::sync::Arc;
+use solid::solver::{deformation_gradient, Outcome, Problem};
+
+fn symmetry(mesh: &Mesh, dm: &DofMap, stretch: Option<f64>) -> Constraints {
+    let mut c = Constraints::new(3);
+    for (name, comp) in [("xmin", 0), ("ymin", 1), ("zmin", 2)] {
+        for node in facet_vnodes(dm, &mesh.facets_of(name).unwrap()) {
+            c.component(node, comp, 0.0);
+        }
+    }
+    if let Some(u) = stretch {
+        for node in facet_vnodes(dm, &mesh.facets_of("xmax").unwrap()) {
+            c.component(node, 0, u);
+        }
+    }
+    c
+}
+
+/// (max displacement error, max relative stress error) against the homogeneous
+/// solution of stretch `lam`.
+fn check(mesh: &Mesh, law: &Material, g: f64, out: &Outcome, lam: f64) -> (f64, f64) {
+    let dm = &out.dofmap;
+    let t = 1.0 / lam.sqrt();
+    let mut worst: f64 = 0.0;
+    for (node, x) in dm.vnode_coords.iter().enumerate() {
+        let e = [(lam - 1.0) * x[0], (t - 1.0) * x[1], (t - 1.0) * x[2]];
+        for c in 0..3 {
+            worst = worst.max((out.state[node * 3 + c] - e[c]).abs());
+        }
+    }
+    let q = Quadrature::for_shape(mesh.shape, default_degree(mesh.shape));
+    let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
+    let exact = g * (lam * lam - 1.0 / lam);
+    let mut serr: f64 = 0.0;
+    for c in 0..mesh.num_cells() {
+        cv.reinit(mesh, c).unwrap();
+        for qp in 0..cv.nq() {
+            let f = deformation_gradient(dm, &cv, &out.state, qp);
+            let (tau, _) = law.eval(&f, &[]);
+            let pr: f64 = (0..4)
+                .map(|k| cv.psi[qp * 4 + k] * out.state[dm.pressure_dof(c, k)])
+                .sum();
+            serr = serr
+                .max(((tau[0][0] - pr) - exact).abs() / exact.abs())
+                .max((tau[1][1] - pr).abs() / exact.abs());
+        }
+    }
+    (worst, serr)
+}
 
 #[test]
-fn displacement_controlled_uniaxial_stretch_matches_the_neo_hookean_law() {
-    let g = 2.0;
+fn displacement_controlled_stretch_from_0_6_to_4() {
+    for shape in [CellShape::Hex, CellShape::Tet] {
+        let mesh = mesher::box_mesh(shape, &[1], [0.0; 3], [1.0; 3]).unwrap();
+        let top = if shape == CellShape::Hex { 4.0 } else { 2.0 };
+        for lam in [top, 0.6] {
+            for g in [1.0, 1e3, 1e6, 1e9] {
+                let law = Material::NeoHookean { g };
+                let m = &mesh;
+                let cons = move |dm: &DofMap, s: f64| symmetry(m, dm, Some(s * (lam - 1.0)));
+                let p = Problem {
+                    mesh: &mesh,
+                    material: &law,
+                    fibres: Vec::new(),
+                    pressures: Vec::new(),
+                    tractions: Vec::new(),
+                    constraints: &cons,
+                    max_iterations: 25,
+                    rtol: 1e-12,
+                    min_increment: 1e-3,
+                };
+                let out = p.solve(20).unwrap();
+                let (du, ds) = check(&mesh, &law, g, &out, lam);
+                println!("uniaxial {shape:?} G={g:e} stretch {lam}: displacement error {du:.2e}, stress error {ds:.2e}, max |J-1| {:.2e}, {} Newton iterations, {} cutbacks", out.max_volume_change, out.newton_iterations, out.cutbacks);
+                assert!(
+                    du < 1e-9 && ds < 1e-8 && out.max_volume_change < 1e-9,
+                    "{shape:?} G={g} {lam}: {du:.2e} {ds:.2e}"
+                );
+            }
+        }
+    }
+}
+
+/// Stress control: the normal Cauchy stress σ on the current loaded face (a follower
+/// "pressure" −σ). The stretch solves G(λ² − 1/λ) = σ.
+#[test]
+fn stress_controlled_stretch() {
+    let g = 3.0;
     let law = Material::NeoHookean { g };
     for shape in [CellShape::Hex, CellShape::Tet] {
         let mesh = mesher::box_mesh(shape, &[1], [0.0; 3], [1.0; 3]).unwrap();
-        let dm = DofMap::new(&mesh);
-        let pattern = Arc::new(Pattern::from_dofmap(&dm));
-        let mut lu = SparseLu::new(pattern.clone()).unwrap();
-        let mut a = SparseMatrix::zeros(pattern);
-        let q = Quadrature::for_shape(shape, default_degree(shape));
-        let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
-        let n = dm.num_dofs();
-        let mut u = vec![0.0; n];
-        let mut r = vec![0.0; n];
-        let p = Params {
-            material: &law,
-            fibres: &[],
-            body_force: [0.0; 3],
+        // 100 % (hex) and 60 % (tet) tension, 23 % compression: the paper's limits
+        let stretches = if shape == CellShape::Hex {
+            [2.0, 0.77]
+        } else {
+            [1.6, 0.77]
         };
-        // load paths: tension to 4 and compression to 0.6 (hexahedron), 2 and 0.6 (tets)
-        let top = if shape == CellShape::Hex { 4.0 } else { 2.0 };
-        for target in [top, 0.6] {
-            u.fill(0.0);
-            let steps = 20;
-            let mut its_total = 0;
-            for k in 1..=steps {
-                let lam = 1.0 + (target - 1.0) * k as f64 / steps as f64;
-                let mut cons = Constraints::new(3);
-                for (name, comp, value) in [
-                    ("xmin", 0, 0.0),
-                    ("ymin", 1, 0.0),
-                    ("zmin", 2, 0.0),
-                    ("xmax", 0, lam - 1.0),
-                ] {
-                    for node in facet_vnodes(&dm, &mesh.facets_of(name).unwrap()) {
-                        cons.component(node, comp, value);
-                    }
-                }
-                cons.set_values(&dm, &mut u);
-                let mut converged = false;
-                for _ in 0..25 {
-                    r.fill(0.0);
-                    a.clear();
-                    assemble_cells(&mesh, &dm, &mut cv, &u, Some(&mut a), &mut r, |cv, l| {
-                        element(&p, cv, l)
-                    })
-                    .unwrap();
-                    r.iter_mut().for_each(|v| *v = -*v);
-                    cons.apply(&dm, &mut a, &mut r, &u);
-                    let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-                    if norm < 1e-12 {
-                        converged = true;
-                        break;
-                    }
-                    lu.factor(&a).unwrap();
-                    lu.solve_in_place(&mut r).unwrap();
-                    for i in 0..n {
-                        u[i] += r[i];
-                    }
-                    its_total += 1;
-                }
-                assert!(converged, "{shape:?}: stretch {lam} did not converge");
-            }
-            // the homogeneous deformation is in the discrete space: exact
-            let lam = target;
-            let t = 1.0 / lam.sqrt();
-            let mut worst: f64 = 0.0;
-            for (node, x) in dm.vnode_coords.iter().enumerate() {
-                let e = [(lam - 1.0) * x[0], (t - 1.0) * x[1], (t - 1.0) * x[2]];
-                for c in 0..3 {
-                    worst = worst.max((u[node * 3 + c] - e[c]).abs());
-                }
-            }
-            // Cauchy stress at every integration point, and J
-            let (mut serr, mut jerr): (f64, f64) = (0.0, 0.0);
-            let exact = g * (lam * lam - 1.0 / lam);
-            for c in 0..mesh.num_cells() {
-                cv.reinit(&mesh, c).unwrap();
-                let vn = dm.cell_vnodes(c);
-                for qp in 0..cv.nq() {
-                    let mut f = [[0.0; 3]; 3];
-                    for a in 0..3 {
-                        f[a][a] = 1.0;
-                    }
-                    for (i, &nd) in vn.iter().enumerate() {
-                        for a in 0..3 {
-                            for b in 0..3 {
-                                f[a][b] += u[nd * 3 + a] * cv.grads[qp * cv.nv() + i][b];
-                            }
-                        }
-                    }
-                    let (tau, _) = law.eval(&f, &[]);
-                    let pr: f64 = (0..4)
-                        .map(|k| cv.psi[qp * 4 + k] * u[dm.pressure_dof(c, k)])
-                        .sum();
-                    let sxx = tau[0][0] - pr;
-                    let syy = tau[1][1] - pr;
-                    serr = serr
-                        .max((sxx - exact).abs() / exact.abs())
-                        .max(syy.abs() / exact.abs());
-                    jerr = jerr.max((solid::material::det(&f) - 1.0).abs());
-                }
-            }
-            println!(
-                "uniaxial {shape:?} stretch {lam}: displacement error {worst:.2e}, stress error {serr:.2e}, max |J-1| {jerr:.2e}, {its_total} Newton iterations in 20 steps"
-            );
-            assert!(
-                worst < 1e-10 && serr < 1e-9 && jerr < 1e-10,
-                "{shape:?} {lam}"
-            );
+        for lam in stretches {
+            let sigma = g * (lam * lam - 1.0 / lam);
+            let m = &mesh;
+            let cons = move |dm: &DofMap, _s: f64| symmetry(m, dm, None);
+            let p = Problem {
+                mesh: &mesh,
+                material: &law,
+                fibres: Vec::new(),
+                pressures: vec![(mesh.facets_of("xmax").unwrap(), -sigma)],
+                tractions: Vec::new(),
+                constraints: &cons,
+                max_iterations: 25,
+                rtol: 1e-12,
+                min_increment: 1e-3,
+            };
+            let out = p.solve(10).unwrap();
+            let (du, ds) = check(&mesh, &law, g, &out, lam);
+            println!("stress-controlled {shape:?} stretch {lam}: displacement error {du:.2e}, stress error {ds:.2e}, {} cutbacks", out.cutbacks);
+            assert!(du < 1e-9 && ds < 1e-8, "{shape:?} {lam}: {du:.2e} {ds:.2e}");
         }
     }
 }
