@@ -61,6 +61,9 @@ pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
     }
 }
 
+/// A dead traction as a function of the reference position.
+pub type TractionFn = dyn Fn([f64; 3]) -> [f64; 3];
+
 /// A quasi-static problem.
 pub struct Problem<'a> {
     pub mesh: &'a Mesh,
@@ -71,7 +74,7 @@ pub struct Problem<'a> {
     pub pressures: Vec<(Vec<BoundaryFacet>, f64)>,
     /// dead tractions (full-load values, per unit reference area, as functions of the
     /// reference position) on boundary facets
-    pub tractions: Vec<(Vec<BoundaryFacet>, &'a dyn Fn([f64; 3]) -> [f64; 3])>,
+    pub tractions: Vec<(Vec<BoundaryFacet>, &'a TractionFn)>,
     /// essential conditions at load factor s
     pub constraints: &'a dyn Fn(&DofMap, f64) -> Constraints,
     pub max_iterations: usize,
