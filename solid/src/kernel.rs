@@ -2,9 +2,9 @@
 //!
 //! Unknowns: current node positions `x` (as displacements from the reference nodes) and the
 //! discontinuous pressure `p`. Integrals are evaluated on the current (estimated)
-//! configuration, as in the updated-Lagrange form (eq. 26–31): with `F = (∂x/∂X) F₀`
-//! (`F₀` a prescribed initial deformation at the integration points — residual stress,
-//! pre-stretch — identity by default), `J = det F`, `σ = τ(F) − p I`,
+//! configuration, as in the updated-Lagrange form (eq. 26–31): with `F = ∂x/∂X`
+//! (a prescribed initial deformation at the integration points for residual stress and
+//! pre-stretch, `F = (∂x/∂X) F₀`, is still to come), `J = det F`, `σ = τ(F) − p I`,
 //!
 //! `R_w = ∫_Ω σ : ∇w dΩ − ∫_Ω₀ f₀·w dΩ₀` (`f₀` per unit reference volume, as gravity
 //! `ρ₀ g`), `R_q = −∫_Ω₀ q (J − 1) dΩ₀ = −∫_Ω q (J − 1)/J dΩ`
@@ -28,8 +28,8 @@ pub struct Params<'a> {
     pub body_force: [f64; 3],
 }
 
-/// Element residual and Jacobian. `ref_state` is unused by the kernel: `l.state` holds the
-/// displacements `u = x − X` (node-major, 3D) and the pressure coefficients.
+/// Element residual and Jacobian. `l.state` holds the displacements `u = x − X`
+/// (node-major, 3D) and the pressure coefficients; `cv` is evaluated on the reference mesh.
 pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
     let (d, nv, np) = (cv.dim, cv.nv(), cv.np());
     assert_eq!(d, 3, "the solid element is three-dimensional");
