@@ -10,7 +10,8 @@
 //!   element residual and Jacobian from one routine, Dirichlet and normal/tangential
 //!   constraints (eq. 4), sparse LU with the symbolic factorization reused;
 //! * [`stokes`]: the Stokes kernel (the linear part of eq. 9) used to verify the pairs;
-//! * [`io`]: Gmsh MSH 4.1 and VTK XML (`.vtu`, `.pvd`) files.
+//! * [`io`]: Gmsh MSH 4.1 and VTK XML (`.vtu`, `.pvd`) files;
+//! * [`verify`]: the finite-difference check of Jacobians used by every process's tests.
 
 pub mod assembly;
 pub mod constraints;
@@ -23,6 +24,7 @@ pub mod mesh;
 pub mod quadrature;
 pub mod sparse;
 pub mod stokes;
+pub mod verify;
 
 pub use dofmap::DofMap;
 pub use element::{CellShape, RefElement};

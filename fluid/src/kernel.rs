@@ -191,7 +191,7 @@ mod tests {
                     symmetric_only: false,
                     body_force: &f,
                 };
-                let eval = |s: &[f64]| {
+                let worst = fem::verify::jacobian_mismatch(&state, &dir, 1e-6, |s: &[f64]| {
                     let (mut ke, mut re) = (vec![0.0; n * n], vec![0.0; n]);
                     element(
                         &p,
@@ -205,18 +205,7 @@ mod tests {
                         },
                     );
                     (ke, re)
-                };
-                let (ke, _) = eval(&state);
-                let eps = 1e-6;
-                let sp: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s + eps * d).collect();
-                let sm: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s - eps * d).collect();
-                let (rp, rm) = (eval(&sp).1, eval(&sm).1);
-                let scale = ke.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-                let mut worst: f64 = 0.0;
-                for a in 0..n {
-                    let jd: f64 = (0..n).map(|b| ke[a * n + b] * dir[b]).sum();
-                    worst = worst.max((jd - (rp[a] - rm[a]) / (2.0 * eps)).abs() / scale);
-                }
+                });
                 assert!(
                     worst < 1e-7,
                     "{shape:?} full={full}: relative mismatch {worst:.2e}"

@@ -288,7 +288,7 @@ mod tests {
             let dir: Vec<f64> = (0..n)
                 .map(|i| ((i * 104729) % 17) as f64 / 17.0 - 0.5)
                 .collect();
-            let eval = |s: &[f64]| {
+            let worst = fem::verify::jacobian_mismatch(&state, &dir, 1e-6, |s: &[f64]| {
                 let (mut ke, mut re) = (vec![0.0; n * n], vec![0.0; n]);
                 follower_pressure(
                     1.7,
@@ -300,20 +300,8 @@ mod tests {
                     },
                 );
                 (ke, re)
-            };
-            let (ke, _) = eval(&state);
-            let h = 1e-6;
-            let sp: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s + h * d).collect();
-            let sm: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s - h * d).collect();
-            let (rp, rm) = (eval(&sp).1, eval(&sm).1);
-            let scale = ke.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            for a in 0..n {
-                let jd: f64 = (0..n).map(|b| ke[a * n + b] * dir[b]).sum();
-                assert!(
-                    (jd - (rp[a] - rm[a]) / (2.0 * h)).abs() < 1e-7 * scale,
-                    "{shape:?} row {a}"
-                );
-            }
+            });
+            assert!(worst < 1e-7, "{shape:?}: relative mismatch {worst:.2e}");
         }
     }
 }

@@ -321,18 +321,11 @@ fn element_jacobian_matches_residual_and_is_symmetric() {
             );
             (ke, re)
         };
-        let (ke, r0) = eval(&state);
-        let h = 1e-6;
-        let sp: Vec<f64> = state.iter().zip(&dir).map(|(s, d)| s + h * d).collect();
-        let (_, r1) = eval(&sp);
+        let worst = fem::verify::jacobian_mismatch(&state, &dir, 1e-6, eval);
+        assert!(worst < 1e-7, "{shape:?}: relative mismatch {worst:.2e}");
+        let (ke, _) = eval(&state);
         let scale = ke.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         for a in 0..n {
-            let jd: f64 = (0..n).map(|b| ke[a * n + b] * dir[b]).sum();
-            let fd = (r1[a] - r0[a]) / h;
-            assert!(
-                (jd - fd).abs() < 1e-6 * scale,
-                "{shape:?} row {a}: {jd} vs {fd}"
-            );
             for b in 0..n {
                 assert!((ke[a * n + b] - ke[b * n + a]).abs() < 1e-12 * scale);
             }

@@ -1,0 +1,34 @@
+//! Verification helpers shared by the tests of every process.
+
+/// Largest mismatch between the Jacobian `J` and a central difference of the residual
+/// along `dir`: `max_a |(J dir)_a − (R(s + h dir) − R(s − h dir))_a / 2h| / max|J|`,
+/// with `eval(state) = (J row-major n×n, R)`.
+pub fn jacobian_mismatch(
+    state: &[f64],
+    dir: &[f64],
+    h: f64,
+    eval: impl Fn(&[f64]) -> (Vec<f64>, Vec<f64>),
+) -> f64 {
+    let n = state.len();
+    let (ke, _) = eval(state);
+    let sp: Vec<f64> = state.iter().zip(dir).map(|(s, d)| s + h * d).collect();
+    let sm: Vec<f64> = state.iter().zip(dir).map(|(s, d)| s - h * d).collect();
+    let (rp, rm) = (eval(&sp).1, eval(&sm).1);
+    let scale = ke.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    (0..n)
+        .map(|a| {
+            let jd: f64 = (0..n).map(|b| ke[a * n + b] * dir[b]).sum();
+            (jd - (rp[a] - rm[a]) / (2.0 * h)).abs() / scale
+        })
+        .fold(0.0, f64::max)
+}
+
+/// A deterministic pseudo-random vector in `[lo, hi)` (for test states and directions).
+pub fn sample(n: usize, seed: usize, lo: f64, hi: f64) -> Vec<f64> {
+    (0..n)
+        .map(|i| {
+            let k = (i * 7919 + seed * 104_729) % 1009;
+            lo + (hi - lo) * k as f64 / 1009.0
+        })
+        .collect()
+}
