@@ -140,6 +140,20 @@ impl Problem<'_> {
                 |fv, l| follower_pressure(p * s, fv, l),
             )?;
         }
+        // dead tractions: −∫_Γ₀ s t₀·w dΓ₀
+        for (facets, t) in &self.tractions {
+            assemble_facets(self.mesh, &w.dm, &mut w.fv, facets, u, None, r, |fv, l| {
+                for q in 0..fv.nq() {
+                    let tq = t(fv.x[q]);
+                    for i in 0..fv.tab().nv {
+                        let wq = s * fv.phi(q, i) * fv.jxw[q];
+                        for a in 0..3 {
+                            l.re[i * 3 + a] -= wq * tq[a];
+                        }
+                    }
+                }
+            })?;
+        }
         if let Some(k) = r.iter().position(|v| !v.is_finite()) {
             return Err(Error::new(format!(
                 "non-finite residual at DOF {k} (an inverted element?)"
