@@ -36,7 +36,9 @@ fn exact_c(p: f64, ri: f64, ro: f64, g: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-fn solve(shape: CellShape, cells: [usize; 3], p: f64) -> (f64, f64) {
+/// (inner-radius error, outer-radius error, max |σ_rr + P|/P on the inner surface,
+/// max |σ_rr|/P on the outer surface)
+fn solve(shape: CellShape, cells: [usize; 3], p: f64) -> (f64, f64, f64, f64) {
     let (ri, ro, g) = (1.0, 2.0, 1.0);
     let wall = [mesher::Layer {
         name: "wall".into(),
@@ -85,7 +87,54 @@ fn solve(shape: CellShape, cells: [usize; 3], p: f64) -> (f64, f64) {
         }
         worst
     };
-    (radius("inner"), radius("outer"))
+    // radial (normal) Cauchy stress on the deformed surfaces
+    let dm = &out.dofmap;
+    let deg = fem::fe::default_degree(shape);
+    let mut fv = fem::fe::FacetValues::new(&dm.geometry, &dm.element, deg);
+    let q = fem::quadrature::Quadrature::for_shape(shape, deg);
+    let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
+    let mut traction = |name: &str, target: f64| {
+        let mut worst: f64 = 0.0;
+        for f in mesh.facets_of(name).unwrap() {
+            fv.reinit(&mesh, f.cell, f.facet).unwrap();
+            cv.reinit(&mesh, f.cell).unwrap();
+            let vn = dm.cell_vnodes(f.cell);
+            let nv = dm.nodes_per_cell;
+            for qp in 0..fv.nq() {
+                let mut fm = [[0.0; 3]; 3];
+                for a in 0..3 {
+                    fm[a][a] = 1.0;
+                }
+                for (i, &node) in vn.iter().enumerate() {
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            fm[a][b] += out.state[node * 3 + a] * fv.grads[qp * nv + i][b];
+                        }
+                    }
+                }
+                let (tau, _) = law.eval(&fm, &[]);
+                let mut psi = [0.0; 4];
+                cv.psi_at(fv.x[qp], &mut psi);
+                let pr: f64 = (0..4)
+                    .map(|k| psi[k] * out.state[dm.pressure_dof(f.cell, k)])
+                    .sum();
+                let (finv, _) = fem::fe::inverse(3, &fm);
+                let n = fem::fe::push_forward(&finv, 3, fv.normals[qp]);
+                let len = (n[0] * n[0] + n[1] * n[1] + n[2] * n[2]).sqrt();
+                let n = n.map(|v| v / len);
+                let mut snn = 0.0;
+                for a in 0..3 {
+                    for b in 0..3 {
+                        snn += n[a] * (tau[a][b] - if a == b { pr } else { 0.0 }) * n[b];
+                    }
+                }
+                worst = worst.max((snn - target).abs() / p);
+            }
+        }
+        worst
+    };
+    let (si, so) = (traction("inner", -p), traction("outer", 0.0));
+    (radius("inner"), radius("outer"), si, so)
 }
 
 #[test]
@@ -98,10 +147,15 @@ fn inflated_tube_radii_converge_to_the_exact_solution() {
         (4.0 + c).sqrt()
     );
     for shape in [CellShape::Hex, CellShape::Tet] {
-        let (i1, o1) = solve(shape, [2, 4, 1], p);
-        let (i2, o2) = solve(shape, [4, 8, 1], p);
+        let (i1, o1, si1, so1) = solve(shape, [2, 4, 1], p);
+        let (i2, o2, si2, so2) = solve(shape, [4, 8, 1], p);
         let order = (i1 / i2).log2();
         println!("tube {shape:?}: radius errors inner {i1:.2e} -> {i2:.2e} (order {order:.2}), outer {o1:.2e} -> {o2:.2e}");
+        println!("tube {shape:?}: radial stress, max |σ_rr + P|/P inner {si1:.2e} -> {si2:.2e}, max |σ_rr|/P outer {so1:.2e} -> {so2:.2e}");
+        assert!(
+            si2 < si1 && so2 < so1,
+            "{shape:?}: surface stresses converge"
+        );
         // measured: hex 3.9e-5 (order 3.3), tet 1.2e-4 (order 2.1)
         let tol = if shape == CellShape::Hex { 1e-4 } else { 2e-4 };
         assert!(i2 < tol && o2 < tol, "{shape:?}: {i2:.2e} {o2:.2e}");

@@ -128,3 +128,45 @@ fn stress_controlled_stretch() {
         }
     }
 }
+
+/// The patch test (section 4.2.1): eight irregular hexahedra (the interior node and the
+/// face and edge nodes moved off their regular places, cells curved) give the same
+/// homogeneous answer, exactly — the isoparametric space contains the linear field.
+#[test]
+fn patch_test_with_eight_irregular_hexahedra() {
+    let g = 1.5;
+    let law = Material::NeoHookean { g };
+    let mut mesh = mesher::box_mesh(CellShape::Hex, &[2], [0.0; 3], [1.0; 3]).unwrap();
+    // move every node off its regular place, keeping it on the boundary planes it lies on
+    let shift = |v: f64, w: f64| {
+        if v > 1e-12 && v < 1.0 - 1e-12 {
+            0.05 * (w).sin()
+        } else {
+            0.0
+        }
+    };
+    for x in mesh.nodes.iter_mut() {
+        let (a, b, c) = (x[0], x[1], x[2]);
+        x[0] += shift(a, 7.0 * b + 3.0 * c + 1.0);
+        x[1] += shift(b, 5.0 * a + 2.0 * c + 2.0);
+        x[2] += shift(c, 3.0 * a + 4.0 * b + 3.0);
+    }
+    let lam = 1.8;
+    let m = &mesh;
+    let cons = move |dm: &DofMap, s: f64| symmetry(m, dm, Some(s * (lam - 1.0)));
+    let p = Problem {
+        mesh: &mesh,
+        material: &law,
+        fibres: Vec::new(),
+        pressures: Vec::new(),
+        tractions: Vec::new(),
+        constraints: &cons,
+        max_iterations: 25,
+        rtol: 1e-12,
+        min_increment: 1e-3,
+    };
+    let out = p.solve(10).unwrap();
+    let (du, ds) = check(&mesh, &law, g, &out, lam);
+    println!("patch test, 8 irregular hexahedra, stretch {lam}: displacement error {du:.2e}, stress error {ds:.2e}, max |J-1| {:.2e}", out.max_volume_change);
+    assert!(du < 1e-10 && ds < 1e-9 && out.max_volume_change < 1e-10);
+}
