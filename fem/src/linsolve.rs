@@ -35,6 +35,32 @@ pub struct SparseLu {
     pub stats: LuStats,
 }
 
+/// The pattern as faer's CSC structure (of the transpose; the pattern is symmetric).
+fn structure(p: &Pattern) -> SymbolicSparseColMatRef<'_, usize> {
+    SymbolicSparseColMatRef::new_checked(p.n, p.n, &p.row_ptr, None, &p.col_idx)
+}
+
+/// A matrix with a non-finite entry is refused before factoring.
+fn check_matrix(a: &SparseMatrix) -> Result<(), Error> {
+    match a.values.iter().position(|v| !v.is_finite()) {
+        Some(k) => Err(Error::new(format!(
+            "matrix entry {k} is not finite ({}): refusing to factor",
+            a.values[k]
+        ))),
+        None => Ok(()),
+    }
+}
+
+/// A solution with a non-finite value is an error, not a result.
+fn check_solution(b: &[f64]) -> Result<(), Error> {
+    match b.iter().position(|v| !v.is_finite()) {
+        Some(k) => Err(Error::new(format!(
+            "linear solve produced a non-finite value at DOF {k} (singular or ill-conditioned matrix)"
+        ))),
+        None => Ok(()),
+    }
+}
+
 /// Run faer single-threaded (on two cores its threads cost more than they gain at our
 /// sizes, DEPENDENCIES.md).
 pub fn set_sequential() {
@@ -47,8 +73,7 @@ impl SparseLu {
         set_sequential();
         let t = Instant::now();
         let n = pattern.n;
-        let sym =
-            SymbolicSparseColMatRef::new_checked(n, n, &pattern.row_ptr, None, &pattern.col_idx);
+        let sym = structure(&pattern);
         let symbolic = factorize_symbolic_lu(sym, Default::default())
             .map_err(|e| Error::new(format!("symbolic LU of a {n}x{n} pattern failed: {e:?}")))?;
         let factor_scratch = MemBuffer::new(
@@ -72,21 +97,9 @@ impl SparseLu {
     /// Numeric factorization of `a` (same pattern); fails on a singular matrix.
     pub fn factor(&mut self, a: &SparseMatrix) -> Result<(), Error> {
         assert!(Arc::ptr_eq(&a.pattern, &self.pattern) || *a.pattern == *self.pattern);
-        if let Some(k) = a.values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::new(format!(
-                "matrix entry {k} is not finite ({}): refusing to factor",
-                a.values[k]
-            )));
-        }
+        check_matrix(a)?;
         let t = Instant::now();
-        let n = self.pattern.n;
-        let sym = SymbolicSparseColMatRef::new_checked(
-            n,
-            n,
-            &self.pattern.row_ptr,
-            None,
-            &self.pattern.col_idx,
-        );
+        let sym = structure(&self.pattern);
         let mat = SparseColMatRef::new(sym, &a.values);
         self.factored = false;
         self.symbolic
@@ -122,12 +135,7 @@ impl SparseLu {
         );
         self.stats.solve_s += t.elapsed().as_secs_f64();
         self.stats.solves += 1;
-        if let Some(k) = b.iter().position(|v| !v.is_finite()) {
-            return Err(Error::new(format!(
-                "linear solve produced a non-finite value at DOF {k} (singular or ill-conditioned matrix)"
-            )));
-        }
-        Ok(())
+        check_solution(b)
     }
 }
 
@@ -153,8 +161,7 @@ impl SymmetricLdlt {
         set_sequential();
         let t = Instant::now();
         let n = pattern.n;
-        let sym =
-            SymbolicSparseColMatRef::new_checked(n, n, &pattern.row_ptr, None, &pattern.col_idx);
+        let sym = structure(&pattern);
         let symbolic = factorize_symbolic_cholesky(
             sym,
             faer::Side::Upper,
@@ -184,20 +191,9 @@ impl SymmetricLdlt {
     /// triangle of the CSC transpose, is read).
     pub fn factor(&mut self, a: &SparseMatrix, signs: &[i8]) -> Result<(), Error> {
         use faer::linalg::cholesky::ldlt::factor::LdltRegularization;
-        if let Some(k) = a.values.iter().position(|v| !v.is_finite()) {
-            return Err(Error::new(format!(
-                "matrix entry {k} is not finite: refusing to factor"
-            )));
-        }
+        check_matrix(a)?;
         let t = Instant::now();
-        let n = self.pattern.n;
-        let sym = SymbolicSparseColMatRef::new_checked(
-            n,
-            n,
-            &self.pattern.row_ptr,
-            None,
-            &self.pattern.col_idx,
-        );
+        let sym = structure(&self.pattern);
         let scale = a.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         self.factored = false;
         self.symbolic
@@ -237,11 +233,6 @@ impl SymmetricLdlt {
         );
         self.stats.solve_s += t.elapsed().as_secs_f64();
         self.stats.solves += 1;
-        if let Some(k) = b.iter().position(|v| !v.is_finite()) {
-            return Err(Error::new(format!(
-                "linear solve produced a non-finite value at DOF {k}"
-            )));
-        }
-        Ok(())
+        check_solution(b)
     }
 }

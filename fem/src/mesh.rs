@@ -102,6 +102,18 @@ impl Mesh {
         out
     }
 
+    /// The exterior facets as boundary facets (tag 0): the whole boundary.
+    pub fn exterior_boundary(&self) -> Vec<BoundaryFacet> {
+        self.exterior_facets()
+            .into_iter()
+            .map(|(cell, facet)| BoundaryFacet {
+                cell,
+                facet,
+                tag: 0,
+            })
+            .collect()
+    }
+
     /// Attach boundary facets given by their vertex node ids (any order) and tag, as read
     /// from a file; each must be a facet of a cell.
     pub fn attach_boundary(&mut self, facets: &[(Vec<usize>, u32)]) -> Result<(), Error> {

@@ -12,7 +12,7 @@ use crate::constraints::Constraints;
 use crate::dofmap::DofMap;
 use crate::fe::{default_degree, CellValues};
 use crate::linsolve::{LuStats, SparseLu};
-use crate::mesh::{BoundaryFacet, Mesh};
+use crate::mesh::Mesh;
 use crate::quadrature::Quadrature;
 use crate::sparse::{Pattern, SparseMatrix};
 use crate::Error;
@@ -101,15 +101,7 @@ pub fn solve_dirichlet(
         element(mu, f, cv, l)
     })?;
     let assembly_s = t.elapsed().as_secs_f64();
-    let facets: Vec<BoundaryFacet> = mesh
-        .exterior_facets()
-        .into_iter()
-        .map(|(cell, facet)| BoundaryFacet {
-            cell,
-            facet,
-            tag: 0,
-        })
-        .collect();
+    let facets = mesh.exterior_boundary();
     let mut cons = Constraints::new(dm.dim);
     for node in crate::assembly::facet_vnodes(&dm, &facets) {
         cons.vector(node, g(dm.vnode_coords[node]));

@@ -205,15 +205,7 @@ impl FluidSolver {
         let quad = Quadrature::for_shape(mesh.shape, degree);
         let cv = CellValues::new(&dm.geometry, &dm.element, &quad);
         let fv = FacetValues::new(&dm.geometry, &dm.element, degree);
-        let exterior: Vec<BoundaryFacet> = mesh
-            .exterior_facets()
-            .into_iter()
-            .map(|(cell, facet)| BoundaryFacet {
-                cell,
-                facet,
-                tag: 0,
-            })
-            .collect();
+        let exterior = mesh.exterior_boundary();
         let mut bcs = Vec::new();
         for (i, b) in f.boundary.iter().enumerate() {
             let mut facets = Vec::new();

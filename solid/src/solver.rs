@@ -101,7 +101,27 @@ struct Work {
     fv: FacetValues,
 }
 
-impl Problem<'_> {
+impl<'a> Problem<'a> {
+    /// A problem with no loads yet, no fibres, and Newton to 1e-12 of the first residual
+    /// in at most 25 iterations per increment, increments halved down to 1e-3.
+    pub fn new(
+        mesh: &'a Mesh,
+        material: &'a Material,
+        constraints: &'a dyn Fn(&DofMap, f64) -> Constraints,
+    ) -> Problem<'a> {
+        Problem {
+            mesh,
+            material,
+            fibres: Vec::new(),
+            pressures: Vec::new(),
+            tractions: Vec::new(),
+            constraints,
+            max_iterations: 25,
+            rtol: 1e-12,
+            min_increment: 1e-3,
+        }
+    }
+
     /// Residual (and Jacobian) at load factor s.
     fn assemble(&self, w: &mut Work, u: &[f64], s: f64, r: &mut [f64]) -> Result<(), Error> {
         r.fill(0.0);

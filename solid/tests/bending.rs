@@ -24,15 +24,10 @@ fn deflection(shape: CellShape, n_len: usize, n_cross: usize) -> (f64, usize) {
     // compression on top, tension below: the beam bends towards +y
     let load = move |x: [f64; 3]| [s1 * (1.0 - 2.0 * x[1] / h), 0.0, 0.0];
     let problem = Problem {
-        mesh: &mesh,
-        material: &law,
-        fibres: Vec::new(),
-        pressures: Vec::new(),
         tractions: vec![(mesh.facets_of("loaded").unwrap(), &load)],
-        constraints: &cons,
         max_iterations: 20,
         rtol: 1e-10,
-        min_increment: 1e-3,
+        ..Problem::new(&mesh, &law, &cons)
     };
     let out = problem.solve(1).unwrap();
     // mean deflection of the end-face nodes on the neutral surface y = h/2

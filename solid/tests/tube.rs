@@ -62,15 +62,11 @@ fn solve(shape: CellShape, cells: [usize; 3], p: f64) -> (f64, f64, f64, f64) {
         c
     };
     let problem = Problem {
-        mesh: &mesh,
-        material: &law,
-        fibres: Vec::new(),
         pressures: vec![(mesh.facets_of("inner").unwrap(), p)],
-        tractions: Vec::new(),
-        constraints: &cons,
         max_iterations: 20,
         rtol: 1e-11,
         min_increment: 1e-4,
+        ..Problem::new(&mesh, &law, &cons)
     };
     let out = problem.solve(8).unwrap();
     // deformed inner and outer radii at the geometry nodes of those surfaces

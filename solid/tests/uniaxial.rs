@@ -69,17 +69,7 @@ fn displacement_controlled_stretch_from_0_6_to_4() {
                 let law = Material::NeoHookean { g };
                 let m = &mesh;
                 let cons = move |dm: &DofMap, s: f64| symmetry(m, dm, Some(s * (lam - 1.0)));
-                let p = Problem {
-                    mesh: &mesh,
-                    material: &law,
-                    fibres: Vec::new(),
-                    pressures: Vec::new(),
-                    tractions: Vec::new(),
-                    constraints: &cons,
-                    max_iterations: 25,
-                    rtol: 1e-12,
-                    min_increment: 1e-3,
-                };
+                let p = Problem::new(&mesh, &law, &cons);
                 let out = p.solve(20).unwrap();
                 let (du, ds) = check(&mesh, &law, g, &out, lam);
                 println!("uniaxial {shape:?} G={g:e} stretch {lam}: displacement error {du:.2e}, stress error {ds:.2e}, max |J-1| {:.2e}, {} Newton iterations, {} cutbacks", out.max_volume_change, out.newton_iterations, out.cutbacks);
@@ -111,15 +101,8 @@ fn stress_controlled_stretch() {
             let m = &mesh;
             let cons = move |dm: &DofMap, _s: f64| symmetry(m, dm, None);
             let p = Problem {
-                mesh: &mesh,
-                material: &law,
-                fibres: Vec::new(),
                 pressures: vec![(mesh.facets_of("xmax").unwrap(), -sigma)],
-                tractions: Vec::new(),
-                constraints: &cons,
-                max_iterations: 25,
-                rtol: 1e-12,
-                min_increment: 1e-3,
+                ..Problem::new(&mesh, &law, &cons)
             };
             let out = p.solve(10).unwrap();
             let (du, ds) = check(&mesh, &law, g, &out, lam);
@@ -154,17 +137,7 @@ fn patch_test_with_eight_irregular_hexahedra() {
     let lam = 1.8;
     let m = &mesh;
     let cons = move |dm: &DofMap, s: f64| symmetry(m, dm, Some(s * (lam - 1.0)));
-    let p = Problem {
-        mesh: &mesh,
-        material: &law,
-        fibres: Vec::new(),
-        pressures: Vec::new(),
-        tractions: Vec::new(),
-        constraints: &cons,
-        max_iterations: 25,
-        rtol: 1e-12,
-        min_increment: 1e-3,
-    };
+    let p = Problem::new(&mesh, &law, &cons);
     let out = p.solve(10).unwrap();
     let (du, ds) = check(&mesh, &law, g, &out, lam);
     println!("patch test, 8 irregular hexahedra, stretch {lam}: displacement error {du:.2e}, stress error {ds:.2e}, max |J-1| {:.2e}", out.max_volume_change);

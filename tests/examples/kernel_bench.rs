@@ -60,15 +60,7 @@ fn main() {
         let (mut sym, mut fac, mut sol) = (f64::NAN, f64::NAN, f64::NAN);
         if !no_lu {
             // a solvable system: fix the boundary velocity and one pressure
-            let facets: Vec<_> = mesh
-                .exterior_facets()
-                .into_iter()
-                .map(|(cell, facet)| fem::BoundaryFacet {
-                    cell,
-                    facet,
-                    tag: 0,
-                })
-                .collect();
+            let facets = mesh.exterior_boundary();
             let mut cons = fem::constraints::Constraints::new(dm.dim);
             for node in fem::assembly::facet_vnodes(&dm, &facets) {
                 cons.vector(node, [0.0; 3]);
