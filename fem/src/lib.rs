@@ -11,7 +11,9 @@
 //!   constraints (eq. 4), sparse LU with the symbolic factorization reused;
 //! * [`stokes`]: the Stokes kernel (the linear part of eq. 9) used to verify the pairs;
 //! * [`io`]: Gmsh MSH 4.1 and VTK XML (`.vtu`, `.pvd`) files;
-//! * [`verify`]: the finite-difference check of Jacobians used by every process's tests.
+//! * [`verify`]: the finite-difference check of Jacobians used by every process's tests;
+//! * [`scene`]: what every process's TOML scene shares (`--set` overrides, sections);
+//!   [`plot`]: log–log SVG plots for the studies.
 
 pub mod assembly;
 pub mod constraints;
@@ -21,7 +23,9 @@ pub mod fe;
 pub mod io;
 pub mod linsolve;
 pub mod mesh;
+pub mod plot;
 pub mod quadrature;
+pub mod scene;
 pub mod sparse;
 pub mod stokes;
 pub mod verify;

@@ -26,7 +26,7 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
         /// Override a scene key by its full path, e.g. --set fluid.mesh.cells=8 (value in TOML syntax); repeatable
-        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = fem::scene::parse_set)]
         sets: Vec<(String, String)>,
     },
     /// Sweep mesh sizes (and shapes, skew angles): DIR/study.csv and SVG plots of error against spacing, DOFs and run time
@@ -51,19 +51,9 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
         /// Override a scene key, as for run; repeatable
-        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
+        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = fem::scene::parse_set)]
         sets: Vec<(String, String)>,
     },
-}
-
-fn parse_set(s: &str) -> Result<(String, String), String> {
-    let (k, v) = s
-        .split_once('=')
-        .ok_or_else(|| format!("'{s}' is not KEY=VALUE"))?;
-    if k.is_empty() || v.is_empty() {
-        return Err(format!("'{s}' is not KEY=VALUE"));
-    }
-    Ok((k.trim().to_string(), v.trim().to_string()))
 }
 
 fn main() -> ExitCode {

@@ -330,40 +330,10 @@ pub struct Scene {
     pub base: std::path::PathBuf,
 }
 
-/// Set `path = value` in a TOML table, creating tables on the way.
-pub fn set_key(table: &mut toml::Table, path: &str, value: &str) -> Result<(), Error> {
-    let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
-        Ok(mut t) => t.remove("v").expect("v"),
-        Err(_) => toml::Value::String(value.to_string()),
-    };
-    let keys: Vec<&str> = path.split('.').collect();
-    let mut t = table;
-    for (i, k) in keys.iter().enumerate() {
-        if i + 1 == keys.len() {
-            t.insert(k.to_string(), parsed);
-            return Ok(());
-        }
-        let entry = t
-            .entry(k.to_string())
-            .or_insert_with(|| toml::Value::Table(Default::default()));
-        t = entry.as_table_mut().ok_or_else(|| {
-            Error::new(format!(
-                "--set {path}: '{}' is not a table",
-                keys[..=i].join(".")
-            ))
-        })?;
-    }
-    Ok(())
-}
-
 impl Scene {
     /// Parse scene text, apply `--set` overrides, validate.
     pub fn parse(text: &str, name: &str, sets: &[(String, String)]) -> Result<Scene, Error> {
-        let mut table: toml::Table = toml::from_str(text)
-            .map_err(|e| Error::new(format!("{name}: {}", e.to_string().trim())))?;
-        for (k, v) in sets {
-            set_key(&mut table, k, v)?;
-        }
+        let table = fem::scene::table(text, name, sets)?;
         let get = |key: &str| {
             table
                 .get(key)
@@ -559,17 +529,5 @@ mod tests {
         assert!((p.amplitude(-0.9) - 0.5).abs() < 1e-12);
         let c: Profile = toml::from_str("plug = 1.0\nomega = 2.0").unwrap();
         assert_eq!(c.amplitude(0.3), (0.6f64).cos());
-    }
-
-    #[test]
-    fn set_key_overrides_nested_values() {
-        let mut t: toml::Table = toml::from_str("[fluid]\nmesh = { cells = 4 }").unwrap();
-        set_key(&mut t, "fluid.mesh.cells", "8").unwrap();
-        set_key(&mut t, "fluid.mesh.shape", "tet").unwrap();
-        set_key(&mut t, "fluid.body_force", "[1, 0, 0]").unwrap();
-        assert_eq!(t["fluid"]["mesh"]["cells"].as_integer(), Some(8));
-        assert_eq!(t["fluid"]["mesh"]["shape"].as_str(), Some("tet"));
-        assert!(t["fluid"]["body_force"].is_array());
-        assert!(set_key(&mut t, "fluid.mesh.cells.x", "1").is_err());
     }
 }

@@ -1,9 +1,9 @@
 //! Error against mesh size, DOFs and run time (the user's request; paper Figures 9–10):
 //! one run per (shape, cells, angle), a CSV row each, and log–log SVG plots.
 
-use crate::plot::{loglog, Series};
 use crate::scene::Scene;
 use crate::solver::{run, Summary};
+use fem::plot::{loglog, Series};
 use fem::Error;
 use std::fmt::Write as _;
 use std::path::Path;

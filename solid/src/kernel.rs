@@ -2,9 +2,11 @@
 //!
 //! Unknowns: current node positions `x` (as displacements from the reference nodes) and the
 //! discontinuous pressure `p`. Integrals are evaluated on the current (estimated)
-//! configuration, as in the updated-Lagrange form (eq. 26–31): with `F = ∂x/∂X`
-//! (a prescribed initial deformation at the integration points for residual stress and
-//! pre-stretch, `F = (∂x/∂X) F₀`, is still to come), `J = det F`, `σ = τ(F) − p I`,
+//! configuration, as in the updated-Lagrange form (eq. 26–31): with the deformation
+//! gradient `F = (∂x/∂X) F₀` — `X` the mesh (load-free) configuration, `F₀` a prescribed
+//! initial deformation from the stress-free state at the integration points (residual
+//! stress from closing an opened artery ring, axial pre-stretch; `F₀ = I` without) —
+//! `J = det(∂x/∂X)`, `σ = τ(F) − p I`,
 //!
 //! `R_w = ∫_Ω σ : ∇w dΩ − ∫_Ω₀ f₀·w dΩ₀` (`f₀` per unit reference volume, as gravity
 //! `ρ₀ g`), `R_q = −∫_Ω₀ q (J − 1) dΩ₀ = −∫_Ω q (J − 1)/J dΩ`
@@ -14,7 +16,9 @@
 //! `δR_w = ∫_Ω [ (c : L) : ∇w − σ : (∇w L) + (σ : ∇w) tr L − δp ∇·w ] dΩ`,
 //! `δR_q = −∫_Ω q tr L dΩ`,
 //! the second and third terms being the geometric terms (the paper's
-//! `−(∇δx)ᵀ·σ̂` and the change of volume).
+//! `−(∇δx)ᵀ·σ̂` and the change of volume). `F₀` does not change the linearisation:
+//! `δF F⁻¹ = ∇δx` whatever `F₀` is. Incompressible laws need `det F₀ = 1` (an isochoric
+//! initial deformation), so that `J = 1` is the incompressibility of the total motion.
 
 use crate::material::{Material, M3};
 use fem::assembly::Local;
@@ -22,8 +26,12 @@ use fem::fe::CellValues;
 
 pub struct Params<'a> {
     pub material: &'a Material,
-    /// reference fibre directions at this cell
+    /// fibre directions in the stress-free state at the integration points, `families`
+    /// per point (point-major)
     pub fibres: &'a [[f64; 3]],
+    pub families: usize,
+    /// initial deformation `F₀` at the integration points (empty: `F₀ = I`)
+    pub f0: &'a [M3],
     /// body force per unit reference volume
     pub body_force: [f64; 3],
 }
@@ -55,6 +63,14 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
             }
         }
         let (finv, j) = fem::fe::inverse(3, &f);
+        let f_total = match p.f0.get(q) {
+            Some(f0) => crate::material::mul(&f, f0),
+            None => f,
+        };
+        let fib = match p.families {
+            0 => &[][..],
+            k => &p.fibres[q * k..(q + 1) * k],
+        };
         if !(j > 0.0) {
             // an inverted element: a huge residual makes Newton backtrack
             l.re.iter_mut().for_each(|r| *r = f64::INFINITY);
@@ -65,7 +81,7 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
             g[i] = fem::fe::push_forward(&finv, 3, g0[i]);
         }
         let pr: f64 = (0..np).map(|k| psi[k] * st[pofs + k]).sum();
-        let (tau, c) = p.material.eval(&f, p.fibres);
+        let (tau, c) = p.material.eval(&f_total, fib);
         let mut sig = tau;
         if incompressible {
             for a in 0..3 {
@@ -178,9 +194,19 @@ mod tests {
                     lambda: 2.0,
                 },
             ] {
+                let fib: Vec<[f64; 3]> = (0..cv.nq()).flat_map(|_| fibres).collect();
+                // a non-trivial initial deformation (isochoric, as incompressible laws need)
+                let f0: Vec<M3> = (0..cv.nq())
+                    .map(|q| {
+                        let a = 1.0 + 0.1 * (q as f64).sin();
+                        [[a, 0.05, 0.0], [0.0, 1.0 / a, 0.0], [0.0, 0.0, 1.0]]
+                    })
+                    .collect();
                 let p = Params {
                     material: &law,
-                    fibres: &fibres,
+                    fibres: &fib,
+                    families: 2,
+                    f0: &f0,
                     body_force: [0.1, 0.0, -0.2],
                 };
                 let worst = fem::verify::jacobian_mismatch(&state, &dir, 1e-6, |s: &[f64]| {

@@ -33,7 +33,8 @@ pub enum Material {
     StVenantKirchhoff { mu: f64, lambda: f64 },
 }
 
-fn mul(a: &M3, b: &M3) -> M3 {
+/// Matrix product `a b`.
+pub fn mul(a: &M3, b: &M3) -> M3 {
     let mut c = [[0.0; 3]; 3];
     for i in 0..3 {
         for j in 0..3 {
@@ -43,7 +44,7 @@ fn mul(a: &M3, b: &M3) -> M3 {
     c
 }
 
-fn transpose(a: &M3) -> M3 {
+pub fn transpose(a: &M3) -> M3 {
     let mut t = [[0.0; 3]; 3];
     for i in 0..3 {
         for j in 0..3 {

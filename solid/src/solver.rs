@@ -7,7 +7,7 @@
 //! where the run stops with the load factor and the reason.
 
 use crate::kernel::{element, Params};
-use crate::material::Material;
+use crate::material::{Material, M3};
 use fem::assembly::{assemble_cells, assemble_facets, Local};
 use fem::constraints::Constraints;
 use fem::fe::{default_degree, CellValues, FacetValues};
@@ -17,6 +17,7 @@ use fem::quadrature::Quadrature;
 use fem::sparse::{Pattern, SparseMatrix};
 use fem::{DofMap, Error, Mesh};
 use std::sync::Arc;
+use std::time::Instant;
 
 /// Follower pressure `P` on the current boundary (traction `s = −P n`): residual
 /// `+∫ P n·w dΓ` with `n dΓ = J F^{-T} N dΓ₀`, Jacobian
@@ -64,17 +65,35 @@ pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
 /// A dead traction as a function of the reference position.
 pub type TractionFn = dyn Fn([f64; 3]) -> [f64; 3];
 
+/// The material frame at an integration point: fibre directions in the stress-free state
+/// and the initial deformation `F₀` from the stress-free state to the mesh (residual
+/// stress, pre-stretch).
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Frame {
+    pub fibres: Vec<[f64; 3]>,
+    pub f0: Option<M3>,
+}
+
+/// The frame as a function of the cell and the reference (mesh) position.
+pub type FrameFn = dyn Fn(usize, [f64; 3]) -> Frame;
+
 /// A quasi-static problem.
 pub struct Problem<'a> {
     pub mesh: &'a Mesh,
+    /// the material of cells without an entry in `region_materials`
     pub material: &'a Material,
-    /// fibre directions per cell (empty: none)
-    pub fibres: Vec<Vec<[f64; 3]>>,
+    /// (cell-region tag, material): layered walls
+    pub region_materials: Vec<(u32, Material)>,
+    /// fibre directions and initial deformation at the integration points (None: no
+    /// fibres, `F₀ = I`)
+    pub frame: Option<&'a FrameFn>,
     /// follower pressures (full-load values) on boundary facets
     pub pressures: Vec<(Vec<BoundaryFacet>, f64)>,
     /// dead tractions (full-load values, per unit reference area, as functions of the
     /// reference position) on boundary facets
     pub tractions: Vec<(Vec<BoundaryFacet>, &'a TractionFn)>,
+    /// body force per unit reference volume (full-load value)
+    pub body_force: [f64; 3],
     /// essential conditions at load factor s
     pub constraints: &'a dyn Fn(&DofMap, f64) -> Constraints,
     pub max_iterations: usize,
@@ -82,15 +101,48 @@ pub struct Problem<'a> {
     pub min_increment: f64,
 }
 
+/// Where the time went, in seconds.
+#[derive(Clone, Copy, Debug, Default)]
+pub struct Timing {
+    pub assembly_s: f64,
+    pub factor_s: f64,
+    pub solve_s: f64,
+}
+
 pub struct Outcome {
-    /// max |J − 1| over the integration points at full load
+    /// max |J − 1| over the integration points and the load levels
     pub max_volume_change: f64,
     pub dofmap: DofMap,
-    /// displacements (node-major) and pressures at full load
+    /// displacements (node-major) and pressures at the last load level
     pub state: Vec<f64>,
+    /// load increments solved (cutback halves included)
     pub increments: usize,
     pub newton_iterations: usize,
     pub cutbacks: usize,
+    pub timing: Timing,
+}
+
+/// The converged state at one load level, handed to the caller of [`Problem::solve_path`].
+pub struct Level<'w> {
+    /// index into the levels (0 is the first given level)
+    pub index: usize,
+    pub load_factor: f64,
+    pub dofmap: &'w DofMap,
+    pub state: &'w [f64],
+    pub max_volume_change: f64,
+}
+
+/// Cauchy stress at an integration point of the deformed body.
+#[derive(Clone, Copy, Debug)]
+pub struct PointStress {
+    pub cell: usize,
+    /// current position
+    pub x: [f64; 3],
+    /// current volume of the point (quadrature weight)
+    pub dv: f64,
+    pub sigma: M3,
+    /// `det(∂x/∂X)`
+    pub j: f64,
 }
 
 struct Work {
@@ -99,11 +151,17 @@ struct Work {
     lu: SparseLu,
     cv: CellValues,
     fv: FacetValues,
+    /// per cell: fibres (point-major) and F₀ at the integration points
+    fibres: Vec<Vec<[f64; 3]>>,
+    families: usize,
+    f0: Vec<Vec<M3>>,
+    materials: Vec<usize>,
 }
 
 impl<'a> Problem<'a> {
-    /// A problem with no loads yet, no fibres, and Newton to 1e-12 of the first residual
-    /// in at most 25 iterations per increment, increments halved down to 1e-3.
+    /// A problem with no loads yet, one material, no fibres, and Newton to 1e-12 of the
+    /// first residual in at most 25 iterations per increment, increments halved down to
+    /// 1e-3.
     pub fn new(
         mesh: &'a Mesh,
         material: &'a Material,
@@ -112,9 +170,11 @@ impl<'a> Problem<'a> {
         Problem {
             mesh,
             material,
-            fibres: Vec::new(),
+            region_materials: Vec::new(),
+            frame: None,
             pressures: Vec::new(),
             tractions: Vec::new(),
+            body_force: [0.0; 3],
             constraints,
             max_iterations: 25,
             rtol: 1e-12,
@@ -122,12 +182,89 @@ impl<'a> Problem<'a> {
         }
     }
 
+    /// The material of each region entry (`0` is `self.material`).
+    fn material(&self, k: usize) -> &Material {
+        match k {
+            0 => self.material,
+            k => &self.region_materials[k - 1].1,
+        }
+    }
+
+    fn work(&self) -> Result<Work, Error> {
+        let dm = DofMap::new(self.mesh);
+        let pattern = Arc::new(Pattern::from_dofmap(&dm));
+        let q = Quadrature::for_shape(self.mesh.shape, default_degree(self.mesh.shape));
+        let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
+        let nc = self.mesh.num_cells();
+        let materials: Vec<usize> = (0..nc)
+            .map(|c| {
+                let tag = self.mesh.cell_tags[c];
+                self.region_materials
+                    .iter()
+                    .position(|(t, _)| *t == tag)
+                    .map_or(0, |k| k + 1)
+            })
+            .collect();
+        let (mut fibres, mut f0, mut families) = (vec![Vec::new(); nc], vec![Vec::new(); nc], 0);
+        if let Some(frame) = self.frame {
+            for c in 0..nc {
+                cv.reinit(self.mesh, c)?;
+                for qp in 0..cv.nq() {
+                    let fr = frame(c, cv.x[qp]);
+                    if c == 0 && qp == 0 {
+                        families = fr.fibres.len();
+                    }
+                    if fr.fibres.len() != families {
+                        return Err(Error::new(format!(
+                            "cell {c}: {} fibre families at an integration point, {families} elsewhere",
+                            fr.fibres.len()
+                        )));
+                    }
+                    fibres[c].extend_from_slice(&fr.fibres);
+                    if let Some(m) = fr.f0 {
+                        let d = crate::material::det(&m);
+                        if !d.is_finite() || d <= 0.0 {
+                            return Err(Error::new(format!(
+                                "cell {c}, point {:?}: initial deformation F0 has det {d:e} (must be positive)",
+                                cv.x[qp]
+                            )));
+                        }
+                        if self.material(materials[c]).is_incompressible() && (d - 1.0).abs() > 1e-8
+                        {
+                            return Err(Error::new(format!(
+                                "cell {c}, point {:?}: initial deformation F0 has det {d:.9} but the incompressible law needs det F0 = 1",
+                                cv.x[qp]
+                            )));
+                        }
+                        f0[c].push(m);
+                    }
+                }
+                if !f0[c].is_empty() && f0[c].len() != cv.nq() {
+                    return Err(Error::new(format!(
+                        "cell {c}: initial deformation given at some integration points only"
+                    )));
+                }
+            }
+        }
+        Ok(Work {
+            lu: SparseLu::new(pattern.clone())?,
+            a: SparseMatrix::zeros(pattern),
+            cv,
+            fv: FacetValues::new(&dm.geometry, &dm.element, default_degree(self.mesh.shape)),
+            dm,
+            fibres,
+            families,
+            f0,
+            materials,
+        })
+    }
+
     /// Residual (and Jacobian) at load factor s.
     fn assemble(&self, w: &mut Work, u: &[f64], s: f64, r: &mut [f64]) -> Result<(), Error> {
         r.fill(0.0);
         w.a.clear();
-        let none: Vec<[f64; 3]> = Vec::new();
-        let fibres = &self.fibres;
+        let (fibres, f0, mats, families) = (&w.fibres, &w.f0, &w.materials, w.families);
+        let body_force = self.body_force.map(|v| v * s);
         assemble_cells(
             self.mesh,
             &w.dm,
@@ -136,12 +273,13 @@ impl<'a> Problem<'a> {
             Some(&mut w.a),
             r,
             |cv, l| {
-                let fib = fibres.get(cv.cell).unwrap_or(&none);
                 element(
                     &Params {
-                        material: self.material,
-                        fibres: fib,
-                        body_force: [0.0; 3],
+                        material: self.material(mats[cv.cell]),
+                        fibres: &fibres[cv.cell],
+                        families,
+                        f0: &f0[cv.cell],
+                        body_force,
                     },
                     cv,
                     l,
@@ -182,82 +320,184 @@ impl<'a> Problem<'a> {
         Ok(())
     }
 
+    /// Solve at load factors `i/increments`, `i = 1..=increments`.
     pub fn solve(&self, increments: usize) -> Result<Outcome, Error> {
-        let dm = DofMap::new(self.mesh);
-        let pattern = Arc::new(Pattern::from_dofmap(&dm));
-        let q = Quadrature::for_shape(self.mesh.shape, default_degree(self.mesh.shape));
-        let mut w = Work {
-            lu: SparseLu::new(pattern.clone())?,
-            a: SparseMatrix::zeros(pattern),
-            cv: CellValues::new(&dm.geometry, &dm.element, &q),
-            fv: FacetValues::new(&dm.geometry, &dm.element, default_degree(self.mesh.shape)),
-            dm,
-        };
+        let n = increments.max(1);
+        let levels: Vec<f64> = (1..=n).map(|i| i as f64 / n as f64).collect();
+        self.solve_path(&levels, |_| Ok(()))
+    }
+
+    /// Solve at each load factor of `levels` in turn (starting from the undeformed state
+    /// at load factor 0; a first level of 0 solves the initial equilibrium, e.g. of the
+    /// residual stresses), calling `converged` after each. A level Newton cannot reach
+    /// is approached in halved increments, down to `min_increment`, where the run stops
+    /// with an error naming the level, the load factor reached and the reason.
+    pub fn solve_path(
+        &self,
+        levels: &[f64],
+        mut converged: impl FnMut(&Level) -> Result<(), Error>,
+    ) -> Result<Outcome, Error> {
+        let mut w = self.work()?;
         let n = w.dm.num_dofs();
         let mut u = vec![0.0; n];
         let mut r = vec![0.0; n];
-        let (mut s, mut ds) = (0.0, 1.0 / increments.max(1) as f64);
+        let mut s = 0.0;
         let (mut done, mut its, mut cuts) = (0, 0, 0);
-        while s < 1.0 - 1e-14 {
-            let target = (s + ds).min(1.0);
-            let saved = u.clone();
-            let cons = (self.constraints)(&w.dm, target);
-            cons.set_values(&w.dm, &mut u);
-            let mut ok = false;
-            let mut reference = 0.0;
-            let mut failure = String::new();
-            for it in 0..self.max_iterations {
-                if let Err(e) = self.assemble(&mut w, &u, target, &mut r) {
-                    failure = e.to_string();
-                    break;
-                }
-                r.iter_mut().for_each(|v| *v = -*v);
-                cons.apply(&w.dm, &mut w.a, &mut r, &u);
-                let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-                if it == 0 {
-                    reference = norm.max(1e-300);
-                }
-                if norm <= self.rtol * reference || norm < 1e-13 {
-                    ok = true;
-                    its += it;
-                    break;
-                }
-                if let Err(e) = w.lu.factor(&w.a).and_then(|_| w.lu.solve_in_place(&mut r)) {
-                    failure = e.to_string();
-                    break;
-                }
-                for i in 0..n {
-                    u[i] += r[i];
-                }
-                failure = format!(
-                    "no convergence in {} iterations (residual {norm:.3e})",
-                    self.max_iterations
-                );
+        let mut worst_volume: f64 = 0.0;
+        let mut timing = Timing::default();
+        for (index, &level) in levels.iter().enumerate() {
+            if !level.is_finite() {
+                return Err(Error::new(format!(
+                    "load level {index} is {level}: must be finite"
+                )));
             }
-            if ok {
-                s = target;
-                done += 1;
-            } else {
-                u = saved;
-                ds *= 0.5;
-                cuts += 1;
-                if ds < self.min_increment {
-                    return Err(Error::new(format!(
-                        "load factor {s:.6} -> {target:.6}: {failure}; increment cut below the minimum {:.1e}",
-                        self.min_increment
-                    )));
+            let mut ds = level - s;
+            let mut first = true;
+            // at least one Newton solve per level (also for an unchanged load factor)
+            while first || (level - s).abs() > 1e-14 * level.abs().max(1.0) {
+                first = false;
+                let target = if (level - s).abs() <= ds.abs() {
+                    level
+                } else {
+                    s + ds
+                };
+                let saved = u.clone();
+                match self.newton(&mut w, &mut u, &mut r, target, &mut timing) {
+                    Ok(k) => {
+                        its += k;
+                        s = target;
+                        done += 1;
+                    }
+                    Err(failure) => {
+                        u = saved;
+                        ds *= 0.5;
+                        cuts += 1;
+                        if ds.abs() < self.min_increment {
+                            return Err(Error::new(format!(
+                                "load level {index} (load factor {level:.6}): stopped at load factor {s:.6} trying {target:.6}: {failure}; increment cut below the minimum {:.1e}",
+                                self.min_increment
+                            )));
+                        }
+                        first = true;
+                    }
                 }
             }
+            let vc = volume_change(self.mesh, &w.dm, &mut w.cv, &u)?;
+            worst_volume = worst_volume.max(vc);
+            converged(&Level {
+                index,
+                load_factor: s,
+                dofmap: &w.dm,
+                state: &u,
+                max_volume_change: vc,
+            })?;
         }
-        let max_volume_change = volume_change(self.mesh, &w.dm, &mut w.cv, &u)?;
+        timing.factor_s = w.lu.stats.factor_s;
+        timing.solve_s = w.lu.stats.solve_s;
         Ok(Outcome {
-            max_volume_change,
+            max_volume_change: worst_volume,
             dofmap: w.dm,
             state: u,
             increments: done,
             newton_iterations: its,
             cutbacks: cuts,
+            timing,
         })
+    }
+
+    /// Newton at load factor `s` from `u`; the number of iterations, or why it failed.
+    fn newton(
+        &self,
+        w: &mut Work,
+        u: &mut [f64],
+        r: &mut [f64],
+        s: f64,
+        timing: &mut Timing,
+    ) -> Result<usize, String> {
+        let n = u.len();
+        let cons = (self.constraints)(&w.dm, s);
+        cons.set_values(&w.dm, u);
+        let mut reference = 0.0;
+        for it in 0..self.max_iterations {
+            let t = Instant::now();
+            let assembled = self.assemble(w, u, s, r);
+            timing.assembly_s += t.elapsed().as_secs_f64();
+            assembled.map_err(|e| e.to_string())?;
+            r.iter_mut().for_each(|v| *v = -*v);
+            cons.apply(&w.dm, &mut w.a, r, u);
+            let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if it == 0 {
+                reference = norm.max(1e-300);
+            }
+            if norm <= self.rtol * reference || norm < 1e-13 {
+                return Ok(it);
+            }
+            w.lu.factor(&w.a)
+                .and_then(|_| w.lu.solve_in_place(r))
+                .map_err(|e| e.to_string())?;
+            for i in 0..n {
+                u[i] += r[i];
+            }
+            if it + 1 == self.max_iterations {
+                return Err(format!(
+                    "no convergence in {} Newton iterations (residual {norm:.3e}, first {reference:.3e})",
+                    self.max_iterations
+                ));
+            }
+        }
+        Err(format!(
+            "no convergence in {} Newton iterations",
+            self.max_iterations
+        ))
+    }
+
+    /// Cauchy stress `σ = τ(F) − p I` (compressible laws: `σ(F)`) at every integration
+    /// point of the state `u`.
+    pub fn point_stresses(&self, dm: &DofMap, u: &[f64]) -> Result<Vec<PointStress>, Error> {
+        let mut w = self.work()?;
+        let mut out = Vec::new();
+        for c in 0..self.mesh.num_cells() {
+            w.cv.reinit(self.mesh, c)?;
+            let mat = self.material(w.materials[c]);
+            let nodes = dm.cell_vnodes(c);
+            for q in 0..w.cv.nq() {
+                let fe = deformation_gradient(dm, &w.cv, u, q);
+                let j = crate::material::det(&fe);
+                let f = match w.f0[c].get(q) {
+                    Some(f0) => crate::material::mul(&fe, f0),
+                    None => fe,
+                };
+                let fib = match w.families {
+                    0 => &[][..],
+                    k => &w.fibres[c][q * k..(q + 1) * k],
+                };
+                let (mut sigma, _) = mat.eval(&f, fib);
+                if mat.is_incompressible() {
+                    let np = w.cv.np();
+                    let p: f64 = (0..np)
+                        .map(|k| w.cv.psi[q * np + k] * u[dm.pressure_dof(c, k)])
+                        .sum();
+                    for a in 0..3 {
+                        sigma[a][a] -= p;
+                    }
+                }
+                let mut x = w.cv.x[q];
+                for (i, &node) in nodes.iter().enumerate() {
+                    let phi = w.cv.phi(q, i);
+                    for a in 0..3 {
+                        x[a] += phi * u[node * 3 + a];
+                    }
+                }
+                out.push(PointStress {
+                    cell: c,
+                    x,
+                    dv: w.cv.jxw[q] * j,
+                    sigma,
+                    j,
+                });
+            }
+        }
+        Ok(out)
     }
 }
 
