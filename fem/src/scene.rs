@@ -6,9 +6,52 @@
 //! others.
 
 use crate::Error;
+use serde::Deserialize;
+
+/// The `[scene]` header every process reads.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Header {
+    pub name: String,
+    pub dim: usize,
+    /// end time (steady scenes: ignored)
+    #[serde(default)]
+    pub t_end: f64,
+    /// number of time steps (steady scenes: ignored)
+    #[serde(default = "one")]
+    pub steps: usize,
+}
+
+fn one() -> usize {
+    1
+}
+
+/// Cells per edge of a generated mesh: one number or one per direction.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(untagged)]
+pub enum Cells {
+    One(usize),
+    Each(Vec<usize>),
+}
+
+impl Default for Cells {
+    fn default() -> Self {
+        Cells::One(4)
+    }
+}
+
+impl Cells {
+    pub fn to_vec(&self) -> Vec<usize> {
+        match self {
+            Cells::One(n) => vec![*n],
+            Cells::Each(v) => v.clone(),
+        }
+    }
+}
 
 /// Set `path = value` in a TOML table, creating tables on the way. The value is TOML
 /// (`8`, `"tet"`, `[1, 0, 0]`); anything that does not parse as TOML is taken as a string.
+/// A key `name[k]` picks entry `k` of an array of tables (`solid.load[0].value=2.0`).
 pub fn set_key(table: &mut toml::Table, path: &str, value: &str) -> Result<(), Error> {
     let parsed: toml::Value = match toml::from_str::<toml::Table>(&format!("v = {value}")) {
         Ok(mut t) => t.remove("v").expect("v"),
@@ -22,19 +65,47 @@ pub fn set_key(table: &mut toml::Table, path: &str, value: &str) -> Result<(), E
     }
     let mut t = table;
     for (i, k) in keys.iter().enumerate() {
-        if i + 1 == keys.len() {
-            t.insert(k.to_string(), parsed);
+        let so_far = keys[..=i].join(".");
+        // name[k]: entry k of an array of tables
+        let (name, index) = match k.strip_suffix(']').and_then(|k| k.split_once('[')) {
+            Some((name, idx)) => {
+                let idx: usize = idx.parse().map_err(|_| {
+                    Error::new(format!("--set {path}: '{so_far}': index must be a number"))
+                })?;
+                (name, Some(idx))
+            }
+            None => (*k, None),
+        };
+        if i + 1 == keys.len() && index.is_none() {
+            t.insert(name.to_string(), parsed);
             return Ok(());
         }
-        let entry = t
-            .entry(k.to_string())
-            .or_insert_with(|| toml::Value::Table(Default::default()));
-        t = entry.as_table_mut().ok_or_else(|| {
-            Error::new(format!(
-                "--set {path}: '{}' is not a table",
-                keys[..=i].join(".")
-            ))
-        })?;
+        let entry = match index {
+            None => t
+                .entry(name.to_string())
+                .or_insert_with(|| toml::Value::Table(Default::default())),
+            Some(idx) => {
+                let array = t
+                    .get_mut(name)
+                    .and_then(|v| v.as_array_mut())
+                    .ok_or_else(|| Error::new(format!("--set {path}: '{name}' is not an array")))?;
+                let len = array.len();
+                let item = array.get_mut(idx).ok_or_else(|| {
+                    Error::new(format!(
+                        "--set {path}: '{so_far}': '{name}' has {len} entries (indices 0 to {})",
+                        len.saturating_sub(1)
+                    ))
+                })?;
+                if i + 1 == keys.len() {
+                    *item = parsed;
+                    return Ok(());
+                }
+                item
+            }
+        };
+        t = entry
+            .as_table_mut()
+            .ok_or_else(|| Error::new(format!("--set {path}: '{so_far}' is not a table")))?;
     }
     Ok(())
 }
@@ -96,6 +167,13 @@ mod tests {
         assert!(t["fluid"]["body_force"].is_array());
         assert!(set_key(&mut t, "fluid.mesh.cells.x", "1").is_err());
         assert!(set_key(&mut t, "fluid..x", "1").is_err());
+        let mut a: toml::Table =
+            toml::from_str("[[solid.load]]\nvalue = 1.0\n[[solid.load]]\nvalue = 2.0").unwrap();
+        set_key(&mut a, "solid.load[1].value", "3.5").unwrap();
+        assert_eq!(a["solid"]["load"][1]["value"].as_float(), Some(3.5));
+        let e = set_key(&mut a, "solid.load[2].value", "1").unwrap_err();
+        assert!(e.0.contains("has 2 entries"), "{e}");
+        assert!(set_key(&mut a, "solid.load[x].value", "1").is_err());
         assert_eq!(parse_set("a.b=2"), Ok(("a.b".into(), "2".into())));
         assert!(parse_set("a.b").is_err());
     }

@@ -27,22 +27,7 @@ use crate::viscosity::CarreauYasuda;
 use fem::Error;
 use serde::Deserialize;
 
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Header {
-    pub name: String,
-    pub dim: usize,
-    /// end time (steady scenes: ignored)
-    #[serde(default)]
-    pub t_end: f64,
-    /// number of time steps (steady scenes: ignored)
-    #[serde(default = "one")]
-    pub steps: usize,
-}
-
-fn one() -> usize {
-    1
-}
+pub use fem::scene::{Cells, Header};
 
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -86,28 +71,6 @@ pub struct MeshSpec {
 
 fn unit() -> f64 {
     1.0
-}
-
-#[derive(Clone, Debug, Deserialize)]
-#[serde(untagged)]
-pub enum Cells {
-    One(usize),
-    Each(Vec<usize>),
-}
-
-impl Default for Cells {
-    fn default() -> Self {
-        Cells::One(4)
-    }
-}
-
-impl Cells {
-    pub fn to_vec(&self) -> Vec<usize> {
-        match self {
-            Cells::One(n) => vec![*n],
-            Cells::Each(v) => v.clone(),
-        }
-    }
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]

@@ -102,20 +102,28 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
         }
         // Jacobian
         let ke = &mut *l.ke;
+        let sg: Vec<[f64; 3]> = g
+            .iter()
+            .map(|gi| [0, 1, 2].map(|a| (0..3).map(|m| sig[a][m] * gi[m]).sum()))
+            .collect();
         for i in 0..nv {
-            let sgi: [f64; 3] = [0, 1, 2].map(|a| (0..3).map(|m| sig[a][m] * g[i][m]).sum());
+            // cg[a][b][l] = Σ_m c[a][m][b][l] ∂_m φ_i, contracted once per node
+            let mut cg = [[[0.0; 3]; 3]; 3];
+            for a in 0..3 {
+                for b in 0..3 {
+                    for l2 in 0..3 {
+                        cg[a][b][l2] = (0..3).map(|m| c[a][m][b][l2] * g[i][m]).sum();
+                    }
+                }
+            }
             for a in 0..3 {
                 let row = (i * d + a) * n;
                 for jn in 0..nv {
-                    let sgj_a: f64 = (0..3).map(|m| sig[a][m] * g[jn][m]).sum();
+                    let gj = g[jn];
                     for b in 0..3 {
-                        let mut v = 0.0;
-                        for m in 0..3 {
-                            for l2 in 0..3 {
-                                v += c[a][m][b][l2] * g[i][m] * g[jn][l2];
-                            }
-                        }
-                        v += -sgj_a * g[i][b] + sgi[a] * g[jn][b];
+                        let v = cg[a][b][0] * gj[0] + cg[a][b][1] * gj[1] + cg[a][b][2] * gj[2]
+                            - sg[jn][a] * g[i][b]
+                            + sg[i][a] * gj[b];
                         ke[row + jn * d + b] += w * v;
                     }
                 }

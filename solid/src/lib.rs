@@ -1,9 +1,22 @@
-//! Solid process (paper sections 2.2, 4.2, 5.1): updated-Lagrange finite-strain solid.
+//! Solid process (paper sections 2.2, 4.2, 5.1): quasi-static updated-Lagrange
+//! finite-strain solid on the Crouzeix–Raviart pairs of `fem`.
 //!
-//! So far: the constitutive laws with their consistent spatial tangents ([`material`]) and
-//! the mixed displacement–pressure element with its consistent Jacobian ([`kernel`]);
-//! load stepping, loads, scenes and the `solid` binary follow (issue 4).
+//! * [`material`]: constitutive laws with their consistent spatial tangents (eq. 18–22,
+//!   32–34): neo-Hookean, fibre-reinforced (Holzapfel–Gasser–Ogden), compressible
+//!   neo-Hookean, St Venant–Kirchhoff;
+//! * [`kernel`]: the mixed displacement–pressure element, residual and consistent
+//!   Jacobian from one routine (eq. 23–31), with an initial deformation `F₀` at the
+//!   integration points for residual stress;
+//! * [`solver`]: follower pressure, dead tractions, load paths with automatic cutback;
+//! * [`reference`]: uniaxial tension, beam bending, the layered tube with residual
+//!   stress (semi-analytic);
+//! * [`scene`], [`run`], [`study`]: TOML scenes, runs with checks against the
+//!   reference, error against size and run time.
 
 pub mod kernel;
 pub mod material;
+pub mod reference;
+pub mod run;
+pub mod scene;
 pub mod solver;
+pub mod study;

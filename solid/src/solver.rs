@@ -75,7 +75,7 @@ pub struct Frame {
 }
 
 /// The frame as a function of the cell and the reference (mesh) position.
-pub type FrameFn = dyn Fn(usize, [f64; 3]) -> Frame;
+pub type FrameFn<'a> = dyn Fn(usize, [f64; 3]) -> Frame + 'a;
 
 /// A quasi-static problem.
 pub struct Problem<'a> {
@@ -86,7 +86,7 @@ pub struct Problem<'a> {
     pub region_materials: Vec<(u32, Material)>,
     /// fibre directions and initial deformation at the integration points (None: no
     /// fibres, `F₀ = I`)
-    pub frame: Option<&'a FrameFn>,
+    pub frame: Option<&'a FrameFn<'a>>,
     /// follower pressures (full-load values) on boundary facets
     pub pressures: Vec<(Vec<BoundaryFacet>, f64)>,
     /// dead tractions (full-load values, per unit reference area, as functions of the
@@ -145,17 +145,23 @@ pub struct PointStress {
     pub j: f64,
 }
 
+/// Per cell: the material entry, fibres (point-major) and F₀ at the integration points.
+struct Frames {
+    materials: Vec<usize>,
+    fibres: Vec<Vec<[f64; 3]>>,
+    families: usize,
+    f0: Vec<Vec<M3>>,
+}
+
 struct Work {
     dm: DofMap,
     a: SparseMatrix,
     lu: SparseLu,
     cv: CellValues,
     fv: FacetValues,
-    /// per cell: fibres (point-major) and F₀ at the integration points
-    fibres: Vec<Vec<[f64; 3]>>,
-    families: usize,
-    f0: Vec<Vec<M3>>,
-    materials: Vec<usize>,
+    frames: Frames,
+    /// diagonal of the mesh's bounding box
+    size: f64,
 }
 
 impl<'a> Problem<'a> {
@@ -190,11 +196,36 @@ impl<'a> Problem<'a> {
         }
     }
 
+    fn cell_values(&self, dm: &DofMap) -> CellValues {
+        let q = Quadrature::for_shape(self.mesh.shape, default_degree(self.mesh.shape));
+        CellValues::new(&dm.geometry, &dm.element, &q)
+    }
+
     fn work(&self) -> Result<Work, Error> {
         let dm = DofMap::new(self.mesh);
         let pattern = Arc::new(Pattern::from_dofmap(&dm));
-        let q = Quadrature::for_shape(self.mesh.shape, default_degree(self.mesh.shape));
-        let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
+        let mut cv = self.cell_values(&dm);
+        // every cell must be valid at its integration points before any load
+        for c in 0..self.mesh.num_cells() {
+            cv.reinit(self.mesh, c)
+                .map_err(|e| e.context("the mesh (before loading)"))?;
+        }
+        let frames = self.frames(&mut cv)?;
+        Ok(Work {
+            lu: SparseLu::new(pattern.clone())?,
+            a: SparseMatrix::zeros(pattern),
+            cv,
+            fv: FacetValues::new(&dm.geometry, &dm.element, default_degree(self.mesh.shape)),
+            dm,
+            frames,
+            size: {
+                let (lo, hi) = self.mesh.bounding_box();
+                (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
+            },
+        })
+    }
+
+    fn frames(&self, cv: &mut CellValues) -> Result<Frames, Error> {
         let nc = self.mesh.num_cells();
         let materials: Vec<usize> = (0..nc)
             .map(|c| {
@@ -246,16 +277,11 @@ impl<'a> Problem<'a> {
                 }
             }
         }
-        Ok(Work {
-            lu: SparseLu::new(pattern.clone())?,
-            a: SparseMatrix::zeros(pattern),
-            cv,
-            fv: FacetValues::new(&dm.geometry, &dm.element, default_degree(self.mesh.shape)),
-            dm,
+        Ok(Frames {
+            materials,
             fibres,
             families,
             f0,
-            materials,
         })
     }
 
@@ -263,7 +289,13 @@ impl<'a> Problem<'a> {
     fn assemble(&self, w: &mut Work, u: &[f64], s: f64, r: &mut [f64]) -> Result<(), Error> {
         r.fill(0.0);
         w.a.clear();
-        let (fibres, f0, mats, families) = (&w.fibres, &w.f0, &w.materials, w.families);
+        let Frames {
+            materials: mats,
+            fibres,
+            families,
+            f0,
+        } = &w.frames;
+        let families = *families;
         let body_force = self.body_force.map(|v| v * s);
         assemble_cells(
             self.mesh,
@@ -435,8 +467,17 @@ impl<'a> Problem<'a> {
             w.lu.factor(&w.a)
                 .and_then(|_| w.lu.solve_in_place(r))
                 .map_err(|e| e.to_string())?;
+            let mut step: f64 = 0.0;
             for i in 0..n {
                 u[i] += r[i];
+                if i < w.dm.num_velocity_dofs() {
+                    step = step.max(r[i].abs());
+                }
+            }
+            // a correction at round-off of the geometry is convergence: a stiff solid
+            // under a small load has its residual at round-off of G before rtol is met
+            if step <= 1e-14 * w.size {
+                return Ok(it + 1);
             }
             if it + 1 == self.max_iterations {
                 return Err(format!(
@@ -454,36 +495,37 @@ impl<'a> Problem<'a> {
     /// Cauchy stress `σ = τ(F) − p I` (compressible laws: `σ(F)`) at every integration
     /// point of the state `u`.
     pub fn point_stresses(&self, dm: &DofMap, u: &[f64]) -> Result<Vec<PointStress>, Error> {
-        let mut w = self.work()?;
+        let mut cv = self.cell_values(dm);
+        let fr = self.frames(&mut cv)?;
         let mut out = Vec::new();
         for c in 0..self.mesh.num_cells() {
-            w.cv.reinit(self.mesh, c)?;
-            let mat = self.material(w.materials[c]);
+            cv.reinit(self.mesh, c)?;
+            let mat = self.material(fr.materials[c]);
             let nodes = dm.cell_vnodes(c);
-            for q in 0..w.cv.nq() {
-                let fe = deformation_gradient(dm, &w.cv, u, q);
+            for q in 0..cv.nq() {
+                let fe = deformation_gradient(dm, &cv, u, q);
                 let j = crate::material::det(&fe);
-                let f = match w.f0[c].get(q) {
+                let f = match fr.f0[c].get(q) {
                     Some(f0) => crate::material::mul(&fe, f0),
                     None => fe,
                 };
-                let fib = match w.families {
+                let fib = match fr.families {
                     0 => &[][..],
-                    k => &w.fibres[c][q * k..(q + 1) * k],
+                    k => &fr.fibres[c][q * k..(q + 1) * k],
                 };
                 let (mut sigma, _) = mat.eval(&f, fib);
                 if mat.is_incompressible() {
-                    let np = w.cv.np();
+                    let np = cv.np();
                     let p: f64 = (0..np)
-                        .map(|k| w.cv.psi[q * np + k] * u[dm.pressure_dof(c, k)])
+                        .map(|k| cv.psi[q * np + k] * u[dm.pressure_dof(c, k)])
                         .sum();
                     for a in 0..3 {
                         sigma[a][a] -= p;
                     }
                 }
-                let mut x = w.cv.x[q];
+                let mut x = cv.x[q];
                 for (i, &node) in nodes.iter().enumerate() {
-                    let phi = w.cv.phi(q, i);
+                    let phi = cv.phi(q, i);
                     for a in 0..3 {
                         x[a] += phi * u[node * 3 + a];
                     }
@@ -491,7 +533,7 @@ impl<'a> Problem<'a> {
                 out.push(PointStress {
                     cell: c,
                     x,
-                    dv: w.cv.jxw[q] * j,
+                    dv: cv.jxw[q] * j,
                     sigma,
                     j,
                 });

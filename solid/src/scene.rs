@@ -1,0 +1,691 @@
+//! Solid scenes: the `[scene]` header and the `[solid]` section of a TOML scene file
+//! (other sections belong to other processes and are ignored here).
+//!
+//! ```toml
+//! [scene]
+//! name = "tube"
+//! dim = 3
+//! t_end = 1.0            # the load curve runs over [0, t_end]
+//! steps = 10             # load levels (quasi-static: one Newton solve each)
+//!
+//! [solid]
+//! load_curve = "linear"  # "quadratic", "half_sine", or { points = [[t, a], ...] }
+//! reference = "tube"     # checks against: "uniaxial", "bending", "tube" (optional)
+//! material = { law = "neo_hookean", g = 1.0 }
+//! mesh = { generator = "tube", shape = "hex", cells = [4, 4, 1], inner_radius = 1.0 }
+//! [[solid.layer]]        # cell regions: material, fibres; the tube's wall layers
+//! region = "wall"
+//! thickness = 1.0
+//! [[solid.boundary]]     # prescribed displacement (scaled by the load curve)
+//! regions = ["ysym"]
+//! components = [1]       # leave out: all three
+//! value = 0.0            # one number for the listed components, or a vector
+//! [[solid.load]]
+//! regions = ["inner"]
+//! type = "pressure"      # follower; "normal_stress" (= −pressure), "traction" (dead,
+//! value = 0.4            # per reference area, a vector), "bending" (dead, σ₁ (1 − 2y/h) e_x)
+//! ```
+//!
+//! `--set key=value` overrides any key by its full path (`solid.mesh.cells=[8, 8, 1]`).
+
+use crate::material::Material;
+use crate::reference::{Tube, WallLayer};
+use fem::scene::{Cells, Header};
+use fem::{CellShape, Error, Mesh};
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct MeshSpec {
+    /// "box", "beam", "tube" (or leave out and give `file`)
+    pub generator: Option<String>,
+    /// a .msh or .vtu file (relative to the scene file)
+    pub file: Option<String>,
+    pub shape: Option<String>,
+    /// box: cells per edge (one or three numbers); beam: cells across the height (the
+    /// length gets `cells · length/height`); tube: [radial, circumferential, axial]
+    #[serde(default)]
+    pub cells: Cells,
+    /// box: lower and upper corner coordinate (a cube)
+    #[serde(default)]
+    pub min: f64,
+    #[serde(default = "unit")]
+    pub max: f64,
+    /// box: move every node by up to this fraction of a cell off its regular place,
+    /// keeping boundary nodes on their faces (irregular, curved cells)
+    #[serde(default)]
+    pub perturb: f64,
+    /// beam: [length, height, width]
+    #[serde(default = "beam_size")]
+    pub size: [f64; 3],
+    /// tube: inner radius (stress-free, where `residual_stress` is given)
+    #[serde(default = "unit")]
+    pub inner_radius: f64,
+    /// tube: axial length
+    #[serde(default = "unit")]
+    pub length: f64,
+}
+
+fn unit() -> f64 {
+    1.0
+}
+
+fn beam_size() -> [f64; 3] {
+    [10.0, 1.0, 1.0]
+}
+
+/// A cell region: its material, fibres and (tube) wall thickness.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LayerSpec {
+    pub region: String,
+    /// tube: radial thickness (stress-free, where `residual_stress` is given)
+    pub thickness: Option<f64>,
+    /// default: solid.material
+    pub material: Option<Material>,
+    /// two fibre families at ±angle to the circumference (tube meshes, axis z)
+    pub fibre_angle_deg: Option<f64>,
+    /// fibre directions (unit vectors, any mesh)
+    pub fibres: Option<Vec<[f64; 3]>>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Boundary {
+    pub regions: Vec<String>,
+    /// components 0, 1, 2 (default all)
+    pub components: Option<Vec<usize>>,
+    pub value: BcValue,
+}
+
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum BcValue {
+    Number(f64),
+    Vector([f64; 3]),
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum LoadType {
+    /// follower pressure on the current surface, traction −P n
+    Pressure,
+    /// normal Cauchy stress on the current surface, traction σ n (= pressure −σ)
+    NormalStress,
+    /// dead traction per unit reference area (a vector)
+    Traction,
+    /// dead normal traction σ₁ (1 − 2 (y − y_min)/h) e_x on the face (h: the mesh height)
+    Bending,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Load {
+    pub regions: Vec<String>,
+    #[serde(rename = "type")]
+    pub kind: LoadType,
+    pub value: BcValue,
+}
+
+/// Load factor against time.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum LoadCurve {
+    Named(String),
+    Points { points: Vec<[f64; 2]> },
+}
+
+impl Default for LoadCurve {
+    fn default() -> Self {
+        LoadCurve::Named("linear".into())
+    }
+}
+
+impl LoadCurve {
+    /// The load factor at time `t` of `[0, t_end]`.
+    pub fn factor(&self, t: f64, t_end: f64) -> f64 {
+        let s = t / t_end;
+        match self {
+            LoadCurve::Named(n) => match n.as_str() {
+                "linear" => s,
+                "quadratic" => s * s,
+                _ => (std::f64::consts::PI * s).sin(), // half_sine, validated
+            },
+            LoadCurve::Points { points } => {
+                let k = points.partition_point(|p| p[0] <= t);
+                if k == 0 {
+                    points[0][1]
+                } else if k == points.len() {
+                    points[k - 1][1]
+                } else {
+                    let (a, b) = (points[k - 1], points[k]);
+                    a[1] + (b[1] - a[1]) * (t - a[0]) / (b[0] - a[0])
+                }
+            }
+        }
+    }
+
+    fn validate(&self) -> Result<(), String> {
+        match self {
+            LoadCurve::Named(n) => match n.as_str() {
+                "linear" | "quadratic" | "half_sine" => Ok(()),
+                _ => Err(format!(
+                    "solid.load_curve = \"{n}\": allowed \"linear\", \"quadratic\", \"half_sine\" or {{ points = [[t, a], ...] }}"
+                )),
+            },
+            LoadCurve::Points { points } => {
+                if points.is_empty() {
+                    return Err("solid.load_curve.points: at least one [t, a] point".into());
+                }
+                for (k, w) in points.windows(2).enumerate() {
+                    if !(w[1][0] > w[0][0]) {
+                        return Err(format!(
+                            "solid.load_curve.points[{}]: times must increase ({} after {})",
+                            k + 1,
+                            w[1][0],
+                            w[0][0]
+                        ));
+                    }
+                }
+                if points.iter().flatten().any(|v| !v.is_finite()) {
+                    return Err("solid.load_curve.points: values must be finite".into());
+                }
+                Ok(())
+            }
+        }
+    }
+}
+
+/// Residual stress from an opened ring and an axial pre-stretch (tube meshes only).
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ResidualStress {
+    /// opening angle of the stress-free sector in degrees
+    #[serde(default)]
+    pub opening_angle_deg: f64,
+    /// axial stretch from the stress-free state (the axial displacement is suppressed
+    /// relative to the mesh)
+    #[serde(default = "unit")]
+    pub axial_stretch: f64,
+}
+
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Reference {
+    Uniaxial,
+    Bending,
+    Tube,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Newton {
+    /// relative residual reduction
+    #[serde(default = "rtol")]
+    pub rtol: f64,
+    #[serde(default = "max_it")]
+    pub max_iterations: usize,
+    /// smallest load increment of a cutback (in load factor)
+    #[serde(default = "min_inc")]
+    pub min_increment: f64,
+}
+
+fn rtol() -> f64 {
+    1e-10
+}
+fn max_it() -> usize {
+    25
+}
+fn min_inc() -> f64 {
+    1e-4
+}
+
+impl Default for Newton {
+    fn default() -> Self {
+        Newton {
+            rtol: rtol(),
+            max_iterations: max_it(),
+            min_increment: min_inc(),
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// write a VTU every `interval` load levels (and the last)
+    #[serde(default = "one")]
+    pub interval: usize,
+    #[serde(default = "yes")]
+    pub vtu: bool,
+}
+
+fn one() -> usize {
+    1
+}
+fn yes() -> bool {
+    true
+}
+
+impl Default for Output {
+    fn default() -> Self {
+        Output {
+            interval: 1,
+            vtu: true,
+        }
+    }
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SolidSection {
+    pub mesh: MeshSpec,
+    /// the material of cells without a layer entry
+    pub material: Material,
+    #[serde(default)]
+    pub layer: Vec<LayerSpec>,
+    #[serde(default)]
+    pub boundary: Vec<Boundary>,
+    #[serde(default)]
+    pub load: Vec<Load>,
+    /// body force per unit reference volume (scaled by the load curve)
+    #[serde(default)]
+    pub body_force: [f64; 3],
+    #[serde(default)]
+    pub load_curve: LoadCurve,
+    pub residual_stress: Option<ResidualStress>,
+    pub reference: Option<Reference>,
+    #[serde(default)]
+    pub newton: Newton,
+    #[serde(default)]
+    pub output: Output,
+}
+
+#[derive(Clone, Debug)]
+pub struct Scene {
+    pub scene: Header,
+    pub solid: SolidSection,
+    /// directory of the scene file (mesh files are relative to it)
+    pub base: PathBuf,
+}
+
+impl Scene {
+    /// Parse scene text, apply `--set` overrides, validate.
+    pub fn parse(text: &str, name: &str, sets: &[(String, String)]) -> Result<Scene, Error> {
+        let table = fem::scene::table(text, name, sets)?;
+        Scene::from_table(&table, name)
+    }
+
+    pub fn read(path: &Path, sets: &[(String, String)]) -> Result<Scene, Error> {
+        let table = fem::scene::read_table(path, sets)?;
+        Scene::from_table(&table, &path.display().to_string())
+    }
+
+    fn from_table(table: &toml::Table, name: &str) -> Result<Scene, Error> {
+        let s = Scene {
+            scene: fem::scene::section(table, "scene", name)?,
+            solid: fem::scene::section(table, "solid", name)?,
+            base: Path::new(name)
+                .parent()
+                .map(|p| p.to_path_buf())
+                .unwrap_or_default(),
+        };
+        s.validate()
+            .map_err(|e| Error::new(format!("{name}: {e}")))?;
+        Ok(s)
+    }
+
+    pub fn shape(&self) -> Option<CellShape> {
+        self.solid.mesh.shape.as_deref().and_then(CellShape::parse)
+    }
+
+    /// Semantic checks; the message names the key, the value and what is allowed.
+    pub fn validate(&self) -> Result<(), String> {
+        let (h, s) = (&self.scene, &self.solid);
+        if h.dim != 3 {
+            return Err(format!(
+                "scene.dim = {}: the solid is three-dimensional (allowed 3)",
+                h.dim
+            ));
+        }
+        if !(h.t_end > 0.0) {
+            return Err(format!("scene.t_end = {}: must be positive", h.t_end));
+        }
+        if h.steps == 0 {
+            return Err("scene.steps = 0: at least 1".into());
+        }
+        s.material.validate("solid.material")?;
+        s.load_curve.validate()?;
+        let m = &s.mesh;
+        let generator = m.generator.as_deref();
+        match (generator, &m.file) {
+            (Some(_), Some(_)) => {
+                return Err("solid.mesh: give either generator or file, not both".into())
+            }
+            (None, None) => return Err("solid.mesh: give a generator or a file".into()),
+            (Some(g), None) => {
+                if !matches!(g, "box" | "beam" | "tube") {
+                    return Err(format!(
+                        "solid.mesh.generator = \"{g}\": allowed \"box\", \"beam\", \"tube\""
+                    ));
+                }
+                match self.shape() {
+                    Some(CellShape::Hex | CellShape::Tet) => {}
+                    _ => {
+                        return Err(format!(
+                            "solid.mesh.shape = {:?}: allowed \"hex\" or \"tet\"",
+                            m.shape.as_deref().unwrap_or("(missing)")
+                        ))
+                    }
+                }
+                let cells = m.cells.to_vec();
+                if cells.is_empty() || cells.contains(&0) {
+                    return Err(format!(
+                        "solid.mesh.cells = {cells:?}: at least 1 per direction"
+                    ));
+                }
+                if g == "tube" && cells.len() != 3 {
+                    return Err(format!(
+                        "solid.mesh.cells = {cells:?}: the tube needs [radial, circumferential, axial]"
+                    ));
+                }
+                if g == "box" && !(m.max > m.min) {
+                    return Err(format!(
+                        "solid.mesh: max = {} must exceed min = {}",
+                        m.max, m.min
+                    ));
+                }
+                if !(m.perturb >= 0.0 && m.perturb < 0.25) {
+                    return Err(format!(
+                        "solid.mesh.perturb = {}: allowed 0 <= perturb < 0.25 (of a cell)",
+                        m.perturb
+                    ));
+                }
+                if g == "beam" && m.size.iter().any(|v| !(*v > 0.0)) {
+                    return Err(format!("solid.mesh.size = {:?}: must be positive", m.size));
+                }
+                if g == "tube"
+                    && (s.layer.is_empty() || s.layer.iter().any(|l| l.thickness.is_none()))
+                {
+                    return Err("solid.layer: the tube generator needs at least one [[solid.layer]] with a thickness (its wall layers, inner first)".into());
+                }
+            }
+            (None, Some(_)) => {}
+        }
+        for (k, l) in s.layer.iter().enumerate() {
+            if let Some(mat) = &l.material {
+                mat.validate(&format!("solid.layer[{k}].material"))?;
+            }
+            if l.fibre_angle_deg.is_some() && l.fibres.is_some() {
+                return Err(format!(
+                    "solid.layer[{k}]: give fibre_angle_deg or fibres, not both"
+                ));
+            }
+            if l.fibre_angle_deg.is_some() && generator != Some("tube") {
+                return Err(format!(
+                    "solid.layer[{k}].fibre_angle_deg: needs the tube generator (give fibres = [[x, y, z], ...] otherwise)"
+                ));
+            }
+            if let Some(f) = &l.fibres {
+                for (i, a) in f.iter().enumerate() {
+                    let n = (a[0] * a[0] + a[1] * a[1] + a[2] * a[2]).sqrt();
+                    if !((n - 1.0).abs() < 1e-6) {
+                        return Err(format!(
+                            "solid.layer[{k}].fibres[{i}] = {a:?}: must be a unit vector (length {n})"
+                        ));
+                    }
+                }
+            }
+        }
+        for (k, b) in s.boundary.iter().enumerate() {
+            if b.regions.is_empty() {
+                return Err(format!("solid.boundary[{k}].regions: at least one region"));
+            }
+            if let Some(c) = &b.components {
+                if c.is_empty() || c.iter().any(|&i| i > 2) {
+                    return Err(format!(
+                        "solid.boundary[{k}].components = {c:?}: allowed 0, 1, 2"
+                    ));
+                }
+            }
+        }
+        for (k, l) in s.load.iter().enumerate() {
+            if l.regions.is_empty() {
+                return Err(format!("solid.load[{k}].regions: at least one region"));
+            }
+            let vector = matches!(l.value, BcValue::Vector(_));
+            if vector != (l.kind == LoadType::Traction) {
+                return Err(format!(
+                    "solid.load[{k}].value: a traction takes a vector [x, y, z], pressure, normal_stress and bending a number"
+                ));
+            }
+        }
+        if let Some(r) = &s.residual_stress {
+            if generator != Some("tube") {
+                return Err("solid.residual_stress: needs the tube generator (the stress-free state is an opened ring)".into());
+            }
+            self.tube()
+                .expect("tube")
+                .validate()
+                .map_err(|e| format!("solid.residual_stress: {e}"))?;
+            if !(r.axial_stretch > 0.0) {
+                return Err(format!(
+                    "solid.residual_stress.axial_stretch = {}: must be positive",
+                    r.axial_stretch
+                ));
+            }
+        }
+        match s.reference {
+            Some(Reference::Uniaxial) if generator != Some("box") => {
+                return Err("solid.reference = \"uniaxial\": needs the box generator".into())
+            }
+            Some(Reference::Bending) if generator != Some("beam") => {
+                return Err("solid.reference = \"bending\": needs the beam generator".into())
+            }
+            Some(Reference::Tube) => {
+                let t = self
+                    .tube()
+                    .ok_or("solid.reference = \"tube\": needs the tube generator".to_string())?;
+                t.validate()
+                    .map_err(|e| format!("solid.reference = \"tube\": {e}"))?;
+            }
+            _ => {}
+        }
+        if matches!(s.reference, Some(Reference::Uniaxial | Reference::Bending))
+            && !matches!(s.material, Material::NeoHookean { .. })
+        {
+            return Err(
+                "solid.reference: the uniaxial and bending references need solid.material.law = \"neo_hookean\"".into(),
+            );
+        }
+        if !(s.newton.rtol > 0.0 && s.newton.rtol < 1.0) {
+            return Err(format!(
+                "solid.newton.rtol = {}: allowed 0 < rtol < 1",
+                s.newton.rtol
+            ));
+        }
+        if s.newton.max_iterations == 0 {
+            return Err("solid.newton.max_iterations = 0: at least 1".into());
+        }
+        if !(s.newton.min_increment > 0.0) {
+            return Err(format!(
+                "solid.newton.min_increment = {}: must be positive",
+                s.newton.min_increment
+            ));
+        }
+        if s.output.interval == 0 {
+            return Err("solid.output.interval = 0: at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The material of a layer entry.
+    pub fn layer_material(&self, l: &LayerSpec) -> Material {
+        l.material
+            .clone()
+            .unwrap_or_else(|| self.solid.material.clone())
+    }
+
+    /// The wall of a tube scene in its stress-free state (None: not a tube).
+    pub fn tube(&self) -> Option<Tube> {
+        let s = &self.solid;
+        if s.mesh.generator.as_deref() != Some("tube") {
+            return None;
+        }
+        let r = s.residual_stress.clone().unwrap_or(ResidualStress {
+            opening_angle_deg: 0.0,
+            axial_stretch: 1.0,
+        });
+        Some(Tube {
+            inner_radius: s.mesh.inner_radius,
+            layers: s
+                .layer
+                .iter()
+                .map(|l| WallLayer {
+                    name: l.region.clone(),
+                    thickness: l.thickness.unwrap_or(0.0),
+                    material: self.layer_material(l),
+                    fibre_angle_deg: l.fibre_angle_deg,
+                })
+                .collect(),
+            opening_angle_deg: r.opening_angle_deg,
+            axial_stretch: r.axial_stretch,
+        })
+    }
+
+    /// Build the scene's mesh. A tube with residual stress is meshed in its load-free
+    /// (closed, pre-stretched, equilibrated) state; the returned inner radius is that of
+    /// the mesh.
+    pub fn build_mesh(&self) -> Result<Mesh, Error> {
+        let m = &self.solid.mesh;
+        if let Some(file) = &m.file {
+            let path = self.base.join(file);
+            let mesh = fem::io::read_mesh(&path).map_err(|e| e.context("solid.mesh.file"))?;
+            if mesh.dim() != 3 {
+                return Err(Error::new(format!(
+                    "solid.mesh.file = {file}: a {}D mesh; the solid needs 3D cells",
+                    mesh.dim()
+                )));
+            }
+            return Ok(mesh);
+        }
+        let shape = self.shape().expect("validated");
+        let cells = m.cells.to_vec();
+        let mesh = match m.generator.as_deref().expect("validated") {
+            "box" => {
+                let mut mesh = mesher::box_mesh(shape, &cells, [m.min; 3], [m.max; 3])?;
+                if m.perturb > 0.0 {
+                    let h = (m.max - m.min) / *cells.iter().max().expect("cells") as f64;
+                    perturb(&mut mesh, m.min, m.max, m.perturb * h);
+                }
+                mesh
+            }
+            "beam" => {
+                let n = cells[0];
+                let along = ((m.size[0] / m.size[1]).round() as usize).max(1) * n;
+                mesher::beam(shape, along, n, m.size)?
+            }
+            _ => {
+                let tube = self.tube().expect("tube");
+                let ri = tube.inner_radius(0.0)?;
+                let radii = tube.radii(ri);
+                let layers: Vec<mesher::Layer> = tube
+                    .layers
+                    .iter()
+                    .enumerate()
+                    .map(|(k, l)| mesher::Layer {
+                        name: l.name.clone(),
+                        thickness: radii[k + 1] - radii[k],
+                    })
+                    .collect();
+                mesher::quarter_tube(shape, ri, m.length, [cells[0], cells[1], cells[2]], &layers)?
+            }
+        };
+        Ok(mesh)
+    }
+}
+
+/// Move every node off its regular place by up to `amp` (a smooth pseudo-random field),
+/// keeping nodes on the faces of the cube `[lo, hi]³` on those faces.
+fn perturb(mesh: &mut Mesh, lo: f64, hi: f64, amp: f64) {
+    let tol = 1e-12 * (hi - lo);
+    let shift = |v: f64, w: f64| {
+        if v > lo + tol && v < hi - tol {
+            amp * w.sin()
+        } else {
+            0.0
+        }
+    };
+    for x in mesh.nodes.iter_mut() {
+        let s = [0, 1, 2].map(|k| (x[k] - lo) / (hi - lo) * 10.0);
+        let (a, b, c) = (x[0], x[1], x[2]);
+        x[0] += shift(a, 7.0 * s[1] + 3.0 * s[2] + 1.0);
+        x[1] += shift(b, 5.0 * s[0] + 2.0 * s[2] + 2.0);
+        x[2] += shift(c, 3.0 * s[0] + 4.0 * s[1] + 3.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const TUBE: &str = r#"
+[scene]
+name = "t"
+dim = 3
+t_end = 1.0
+steps = 2
+[solid]
+material = { law = "neo_hookean", g = 1.0 }
+mesh = { generator = "tube", shape = "hex", cells = [2, 2, 1] }
+reference = "tube"
+[[solid.layer]]
+region = "wall"
+thickness = 1.0
+"#;
+
+    #[test]
+    fn scene_errors_name_the_key_and_what_is_allowed() {
+        assert!(Scene::parse(TUBE, "t.toml", &[]).is_ok());
+        for (key, value, expect) in [
+            ("solid.mesh.shape", "\"wedge\"", "solid.mesh.shape"),
+            (
+                "solid.mesh.cells",
+                "[2, 2]",
+                "[radial, circumferential, axial]",
+            ),
+            ("solid.material.g", "-1.0", "solid.material.g"),
+            ("solid.load_curve", "\"cubic\"", "\"half_sine\""),
+            ("solid.reference", "\"uniaxial\"", "box generator"),
+            ("scene.dim", "2", "three-dimensional"),
+            ("solid.newton.rtol", "2.0", "0 < rtol < 1"),
+            ("solid.mesh.colour", "1", "unknown field `colour`"),
+            (
+                "solid.residual_stress.opening_angle_deg",
+                "400.0",
+                "opening angle",
+            ),
+        ] {
+            let e = Scene::parse(TUBE, "t.toml", &[(key.into(), value.into())])
+                .err()
+                .unwrap_or_else(|| panic!("{key} = {value} accepted"));
+            assert!(e.0.contains(expect), "{key}: {e}");
+            assert!(e.0.starts_with("t.toml"), "{e}");
+        }
+    }
+
+    #[test]
+    fn load_curves() {
+        let p = LoadCurve::Points {
+            points: vec![[0.0, 0.0], [0.5, 1.0], [1.0, 0.0]],
+        };
+        assert_eq!(p.factor(0.25, 1.0), 0.5);
+        assert_eq!(p.factor(2.0, 1.0), 0.0);
+        assert_eq!(
+            LoadCurve::Named("quadratic".into()).factor(0.5, 2.0),
+            0.0625
+        );
+        assert!((LoadCurve::Named("half_sine".into()).factor(0.5, 1.0) - 1.0).abs() < 1e-15);
+    }
+}

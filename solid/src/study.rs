@@ -1,0 +1,154 @@
+//! Error against mesh size, DOFs and run time (the user's request; paper Figures 15–16
+//! for bending): one run per (shape, cells), a CSV row each, and log–log SVG plots.
+//!
+//! `cells` refines the scene's generator: box and beam `cells = n` (the beam gets
+//! `n · length/height` cells along), tube `cells = [n, n, 1]`.
+
+use crate::run::{run, Summary};
+use crate::scene::{Reference, Scene};
+use fem::plot::{loglog, Series};
+use fem::Error;
+use std::fmt::Write as _;
+use std::path::Path;
+
+pub struct Row {
+    pub shape: String,
+    pub cells: usize,
+    pub summary: Summary,
+    /// the scene's main error (stress_rel, deflection_rel or radius_rel)
+    pub error: f64,
+}
+
+/// The scene's main error: what its reference is about.
+pub fn main_error(reference: Option<Reference>, s: &Summary) -> f64 {
+    let e = s.errors.clone().unwrap_or_default();
+    match reference {
+        Some(Reference::Uniaxial) => e.stress_rel,
+        Some(Reference::Bending) => e.deflection_rel,
+        Some(Reference::Tube) => e.radius_rel,
+        None => None,
+    }
+    .unwrap_or(f64::NAN)
+}
+
+/// Run the sweep and write `study.csv` and the plots into `out`.
+pub fn study(
+    scene_path: &Path,
+    sets: &[(String, String)],
+    cells: &[usize],
+    shapes: &[String],
+    out: &Path,
+) -> Result<Vec<Row>, Error> {
+    std::fs::create_dir_all(out)
+        .map_err(|e| Error::new(format!("{}: cannot create: {e}", out.display())))?;
+    let mut rows = Vec::new();
+    for shape in shapes {
+        for &n in cells {
+            let mut s = sets.to_vec();
+            s.push(("solid.mesh.shape".into(), format!("\"{shape}\"")));
+            s.push(("solid.output.vtu".into(), "false".into()));
+            let base = Scene::read(scene_path, sets)?;
+            let value = match base.solid.mesh.generator.as_deref() {
+                Some("tube") => format!("[{n}, {n}, 1]"),
+                _ => n.to_string(),
+            };
+            s.push(("solid.mesh.cells".into(), value));
+            let scene = Scene::read(scene_path, &s)?;
+            let summary = run(&scene, None).map_err(|e| e.context(format!("{shape} cells={n}")))?;
+            let error = main_error(scene.solid.reference, &summary);
+            eprintln!(
+                "[study] {shape} cells {n}: {} DOFs, {:.2} s, error {error:.3e}",
+                summary.dofs, summary.wall_s
+            );
+            rows.push(Row {
+                shape: shape.clone(),
+                cells: n,
+                summary,
+                error,
+            });
+        }
+    }
+    let mut csv = String::from(
+        "shape,cells,h,dofs,steps,newton_iterations,cutbacks,wall_s,assembly_s,factor_s,solve_s,max_volume_change,error,stress_rel,deflection_rel,deflection_signed,radius_rel,outer_radius_rel,axial_stress_rel\n",
+    );
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
+    for r in &rows {
+        let s = &r.summary;
+        let e = s.errors.clone().unwrap_or_default();
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.3e},{:.6e},{},{},{},{},{},{}",
+            r.shape,
+            r.cells,
+            s.h,
+            s.dofs,
+            s.steps,
+            s.newton_iterations,
+            s.cutbacks,
+            s.wall_s,
+            s.assembly_s,
+            s.factor_s,
+            s.solve_s,
+            s.max_volume_change,
+            r.error,
+            opt(e.stress_rel),
+            opt(e.deflection_rel),
+            opt(e.deflection_signed),
+            opt(e.radius_rel),
+            opt(e.outer_radius_rel),
+            opt(e.axial_stress_rel),
+        );
+    }
+    fem::io::write_atomic(&out.join("study.csv"), csv.as_bytes())?;
+    let series = |f: &dyn Fn(&Row) -> (f64, f64)| -> Vec<Series> {
+        shapes
+            .iter()
+            .map(|shape| Series {
+                name: shape.clone(),
+                points: rows.iter().filter(|r| &r.shape == shape).map(f).collect(),
+            })
+            .collect()
+    };
+    let plots = [
+        (
+            "error_vs_spacing.svg",
+            loglog(
+                "Error against element size",
+                "h",
+                "error",
+                &series(&|r| (r.summary.h, r.error)),
+            ),
+        ),
+        (
+            "error_vs_dofs.svg",
+            loglog(
+                "Error against degrees of freedom",
+                "DOFs",
+                "error",
+                &series(&|r| (r.summary.dofs as f64, r.error)),
+            ),
+        ),
+        (
+            "time_vs_dofs.svg",
+            loglog(
+                "Run time against degrees of freedom",
+                "DOFs",
+                "wall time [s]",
+                &series(&|r| (r.summary.dofs as f64, r.summary.wall_s)),
+            ),
+        ),
+        (
+            "error_vs_time.svg",
+            loglog(
+                "Error against run time",
+                "wall time [s]",
+                "error",
+                &series(&|r| (r.summary.wall_s, r.error)),
+            ),
+        ),
+    ];
+    for (name, svg) in plots {
+        fem::io::write_atomic(&out.join(name), svg.as_bytes())?;
+    }
+    Ok(rows)
+}
