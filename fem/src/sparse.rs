@@ -137,6 +137,32 @@ impl SparseMatrix {
         self.pattern.find(i, j).map_or(0.0, |k| self.values[k])
     }
 
+    /// `max |a_ij − a_ji| / max |a_ij|` over the (structurally symmetric) pattern,
+    /// leaving out the rows and columns marked in `skip` (eliminated DOFs; empty: none).
+    pub fn asymmetry(&self, skip: &[bool]) -> f64 {
+        let p = &*self.pattern;
+        let kept = |i: usize| !skip.get(i).copied().unwrap_or(false);
+        let (mut diff, mut scale): (f64, f64) = (0.0, 0.0);
+        for i in (0..p.n).filter(|&i| kept(i)) {
+            for k in p.row_ptr[i]..p.row_ptr[i + 1] {
+                let j = p.col_idx[k];
+                if !kept(j) {
+                    continue;
+                }
+                scale = scale.max(self.values[k].abs());
+                if j > i {
+                    let t = p.find(j, i).map_or(0.0, |m| self.values[m]);
+                    diff = diff.max((self.values[k] - t).abs());
+                }
+            }
+        }
+        if scale > 0.0 {
+            diff / scale
+        } else {
+            0.0
+        }
+    }
+
     /// y = A x
     pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
         let p = &*self.pattern;

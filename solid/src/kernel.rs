@@ -234,6 +234,26 @@ mod tests {
                     worst < 1e-7,
                     "{shape:?} {law:?}: relative mismatch {worst:.2e}"
                 );
+                // hyperelastic laws (all four, the incompressible ones as τ/J) have a
+                // symmetric consistent Jacobian, also where J ≠ 1
+                let (mut ke, mut re) = (vec![0.0; n * n], vec![0.0; n]);
+                element(
+                    &p,
+                    &cv,
+                    &mut Local {
+                        state: &state,
+                        ke: &mut ke,
+                        re: &mut re,
+                    },
+                );
+                let scale = ke.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+                let mut asym: f64 = 0.0;
+                for i in 0..n {
+                    for j in 0..n {
+                        asym = asym.max((ke[i * n + j] - ke[j * n + i]).abs() / scale);
+                    }
+                }
+                assert!(asym < 1e-12, "{shape:?} {law:?}: asymmetry {asym:.2e}");
             }
         }
     }

@@ -97,8 +97,8 @@ fn main() -> ExitCode {
                         })
                         .unwrap_or_default();
                     println!(
-                        "{}: {} {} cells, {} DOFs, {} steps, {} Newton iterations, {} cutbacks, max |J-1| {:.2e}, {:.2} s (assembly {:.2} s, factorization {:.2} s, solves {:.2} s){err}",
-                        s.scene, s.cells, s.shape, s.dofs, s.steps, s.newton_iterations, s.cutbacks, s.max_volume_change, s.wall_s, s.assembly_s, s.factor_s, s.solve_s
+                        "{}: {} {} cells, {} DOFs, {} steps, {} Newton iterations, {} cutbacks, max |J-1| {:.2e}, {:.2} s (assembly {:.2} s, factorization {:.2} s, solves {:.2} s, {}){err}",
+                        s.scene, s.cells, s.shape, s.dofs, s.steps, s.newton_iterations, s.cutbacks, s.max_volume_change, s.wall_s, s.assembly_s, s.factor_s, s.solve_s, s.linear_solver
                     );
                     ExitCode::SUCCESS
                 }

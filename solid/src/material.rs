@@ -16,7 +16,12 @@
 //! * St Venant–Kirchhoff: `σ = F S Fᵀ / J`, `S = λ tr(E) I + 2μ E`, `E = (C − I)/2`.
 //!
 //! Incompressible laws give the extra stress (the pressure comes from the mixed
-//! formulation); compressible ones the full Cauchy stress.
+//! formulation) as `τ/J`, `τ` the Kirchhoff stress of the energy
+//! `W = G/2 (I₁ − 3) − G ln J (+ Σ ψ(I₄))` — the paper's `G (B − I) + Σ τ_f e e` where
+//! `J = 1`, and hyperelastic also where the weak constraint leaves `J ≠ 1` (inside the
+//! elements, during Newton), so that with dead loads the Jacobian is symmetric and the
+//! solver can use a symmetric factorization. Compressible laws give the full Cauchy
+//! stress.
 
 use serde::Deserialize;
 
@@ -74,6 +79,15 @@ impl Material {
             self,
             Material::NeoHookean { .. } | Material::FibreReinforced { .. }
         )
+    }
+
+    /// The shear modulus of an incompressible law (the scale of its stresses); 1 for the
+    /// compressible laws, whose pressure DOF is a stress already.
+    pub fn incompressible_modulus(&self) -> f64 {
+        match *self {
+            Material::NeoHookean { g } | Material::FibreReinforced { g, .. } => g,
+            _ => 1.0,
+        }
     }
 
     /// Check the parameters; the message names the key below `prefix`.
@@ -210,6 +224,24 @@ impl Material {
                                         + mu * (b[i][k] * b[l][m] + b[i][l] * b[k][m]))
                                         / j;
                             }
+                        }
+                    }
+                }
+            }
+        }
+        if self.is_incompressible() {
+            // Kirchhoff τ → Cauchy τ/J, δ(τ/J) = (c : L)/J − (τ/J) tr L
+            let j = det(f);
+            for i in 0..3 {
+                for m in 0..3 {
+                    s[i][m] /= j;
+                }
+            }
+            for i in 0..3 {
+                for m in 0..3 {
+                    for k in 0..3 {
+                        for l in 0..3 {
+                            c[i][m][k][l] = c[i][m][k][l] / j - s[i][m] * delta(k, l);
                         }
                     }
                 }

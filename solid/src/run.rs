@@ -30,7 +30,8 @@ pub struct Errors {
     /// uniaxial, stress controlled: |λ − λ_ref(σ)| / λ_ref
     #[serde(skip_serializing_if = "Option::is_none")]
     pub stretch_rel: Option<f64>,
-    /// bending: |v_h − v| / |v| (eq. 70) at the last level
+    /// bending: |v_h − v| / |v| (eq. 70) at the last level, v_h the deflection of the
+    /// neutral axis (the centre of the loaded end)
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deflection_rel: Option<f64>,
     /// bending: (v_h − v) / v, signed
@@ -65,6 +66,8 @@ pub struct Summary {
     pub assembly_s: f64,
     pub factor_s: f64,
     pub solve_s: f64,
+    /// "ldlt" (symmetric Jacobian: supernodal LDLᵀ) or "lu"
+    pub linear_solver: String,
     /// smallest element edge of the mesh (reference configuration)
     pub h: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -218,7 +221,22 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
             BcValue::Number(v) => [v; 3],
             BcValue::Vector(v) => v,
         };
-        fixed.push((facet_vnodes(&dm0, &f), comps, value));
+        let mut nodes = facet_vnodes(&dm0, &f);
+        if let Some(w) = &b.within {
+            let (lo, hi) = mesh.bounding_box();
+            let tol = 1e-9 * (0..3).map(|i| hi[i] - lo[i]).fold(0.0, f64::max);
+            nodes.retain(|&n| {
+                let x = dm0.vnode_coords[n];
+                (0..3).all(|i| x[i] >= w.min[i] - tol && x[i] <= w.max[i] + tol)
+            });
+            if nodes.is_empty() {
+                return Err(Error::new(format!(
+                    "solid.boundary[{k}].within: no node of regions {:?} lies in [{:?}, {:?}]",
+                    b.regions, w.min, w.max
+                )));
+            }
+        }
+        fixed.push((nodes, comps, value));
     }
     let constraints = |_dm: &DofMap, factor: f64| {
         let mut c = Constraints::new(3);
@@ -314,13 +332,14 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
                 let x = dm0.vnode_coords[n];
                 (x[0] - hi[0]).abs() < 1e-9 * hi[0]
                     && (x[1] - 0.5 * (lo[1] + hi[1])).abs() < 1e-9 * (hi[1] - lo[1])
+                    && (x[2] - 0.5 * (lo[2] + hi[2])).abs() < 1e-9 * (hi[2] - lo[2])
             })
             .collect(),
         _ => Vec::new(),
     };
     if matches!(s.reference, Some(Reference::Bending)) && far.is_empty() {
         return Err(Error::new(
-            "solid.reference = \"bending\": no nodes on the neutral line of the loaded end (use an even number of cells across)",
+            "solid.reference = \"bending\": no node at the centre of the loaded end (the neutral axis)",
         ));
     }
 
@@ -471,6 +490,11 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
     let outcome = problem.solve_path(&levels, &mut on_level)?;
     let errors = s.reference.map(|_| errors);
     let mut warnings = Vec::new();
+    for f in &outcome.fallbacks {
+        warnings.push(format!(
+            "the symmetric LDLT stalled, the LU took over at {f}"
+        ));
+    }
     if outcome.max_volume_change > VOLUME_WARNING {
         let w = format!(
             "max |J-1| = {:.3e} exceeds {VOLUME_WARNING}: the incompressibility is poorly resolved (refine the mesh; in extreme compression check for a non-homogeneous equilibrium)",
@@ -493,6 +517,12 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
         assembly_s: outcome.timing.assembly_s,
         factor_s: outcome.timing.factor_s,
         solve_s: outcome.timing.solve_s,
+        linear_solver: if outcome.timing.symmetric {
+            "ldlt"
+        } else {
+            "lu"
+        }
+        .into(),
         h: minimum_edge(&mesh),
         errors,
         warnings,

@@ -97,6 +97,16 @@ pub struct Boundary {
     /// components 0, 1, 2 (default all)
     pub components: Option<Vec<usize>>,
     pub value: BcValue,
+    /// only the nodes of the regions inside this box (a line or a point of a face:
+    /// `within = { min = [0, 0.5, 0.5], max = [0, 0.5, 0.5] }`)
+    pub within: Option<Within>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Within {
+    pub min: [f64; 3],
+    pub max: [f64; 3],
 }
 
 #[derive(Clone, Debug, Deserialize, PartialEq)]
@@ -441,6 +451,14 @@ impl Scene {
         for (k, b) in s.boundary.iter().enumerate() {
             if b.regions.is_empty() {
                 return Err(format!("solid.boundary[{k}].regions: at least one region"));
+            }
+            if let Some(w) = &b.within {
+                if (0..3).any(|i| !(w.max[i] >= w.min[i])) {
+                    return Err(format!(
+                        "solid.boundary[{k}].within: min {:?} must not exceed max {:?}",
+                        w.min, w.max
+                    ));
+                }
             }
             if let Some(c) = &b.components {
                 if c.is_empty() || c.iter().any(|&i| i > 2) {

@@ -11,7 +11,7 @@ use crate::material::{Material, M3};
 use fem::assembly::{assemble_cells, assemble_facets, Local};
 use fem::constraints::Constraints;
 use fem::fe::{default_degree, CellValues, FacetValues};
-use fem::linsolve::SparseLu;
+use fem::linsolve::{SparseLu, SymmetricLdlt};
 use fem::mesh::BoundaryFacet;
 use fem::quadrature::Quadrature;
 use fem::sparse::{Pattern, SparseMatrix};
@@ -107,6 +107,8 @@ pub struct Timing {
     pub assembly_s: f64,
     pub factor_s: f64,
     pub solve_s: f64,
+    /// the run ended on the symmetric LDLᵀ (else the LU of the Jacobian)
+    pub symmetric: bool,
 }
 
 pub struct Outcome {
@@ -120,6 +122,8 @@ pub struct Outcome {
     pub newton_iterations: usize,
     pub cutbacks: usize,
     pub timing: Timing,
+    /// increments where the LDLᵀ stalled and the LU took over
+    pub fallbacks: Vec<String>,
 }
 
 /// The converged state at one load level, handed to the caller of [`Problem::solve_path`].
@@ -157,11 +161,21 @@ struct Work {
     dm: DofMap,
     a: SparseMatrix,
     lu: SparseLu,
+    /// the LDLᵀ for symmetric Jacobians (hyperelastic laws with dead loads), with the
+    /// pivot signs (+ displacements, − pressures); None: the Jacobian is not symmetric
+    ldlt: Option<(SymmetricLdlt, Vec<i8>)>,
+    /// whether the LDLᵀ is still in use (a failed increment falls back to the LU)
+    use_ldlt: bool,
+    /// the symmetry of the Jacobian has been checked
+    checked_symmetry: bool,
     cv: CellValues,
     fv: FacetValues,
     frames: Frames,
     /// diagonal of the mesh's bounding box
     size: f64,
+    /// the largest shear modulus of the incompressible laws (1 without): the weight of
+    /// the incompressibility residual in the convergence test
+    modulus: f64,
 }
 
 impl<'a> Problem<'a> {
@@ -211,13 +225,23 @@ impl<'a> Problem<'a> {
                 .map_err(|e| e.context("the mesh (before loading)"))?;
         }
         let frames = self.frames(&mut cv)?;
+        let nv = dm.num_velocity_dofs();
+        let signs: Vec<i8> = (0..dm.num_dofs())
+            .map(|i| if i < nv { 1 } else { -1 })
+            .collect();
         Ok(Work {
+            ldlt: Some((SymmetricLdlt::new(pattern.clone())?, signs)),
+            use_ldlt: true,
+            checked_symmetry: false,
             lu: SparseLu::new(pattern.clone())?,
             a: SparseMatrix::zeros(pattern),
             cv,
             fv: FacetValues::new(&dm.geometry, &dm.element, default_degree(self.mesh.shape)),
             dm,
             frames,
+            modulus: (0..=self.region_materials.len())
+                .map(|k| self.material(k).incompressible_modulus())
+                .fold(0.0, f64::max),
             size: {
                 let (lo, hi) = self.mesh.bounding_box();
                 (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
@@ -377,6 +401,7 @@ impl<'a> Problem<'a> {
         let (mut done, mut its, mut cuts) = (0, 0, 0);
         let mut worst_volume: f64 = 0.0;
         let mut timing = Timing::default();
+        let mut fallbacks = Vec::new();
         for (index, &level) in levels.iter().enumerate() {
             if !level.is_finite() {
                 return Err(Error::new(format!(
@@ -399,6 +424,14 @@ impl<'a> Problem<'a> {
                         its += k;
                         s = target;
                         done += 1;
+                    }
+                    Err(failure) if w.use_ldlt && w.ldlt.is_some() => {
+                        // the regularized LDLᵀ (an indefinite stiffness: compression,
+                        // instability) may stall Newton: retry with the LU
+                        u = saved;
+                        w.use_ldlt = false;
+                        fallbacks.push(format!("load factor {target:.6}: {failure}"));
+                        first = true;
                     }
                     Err(failure) => {
                         u = saved;
@@ -426,6 +459,11 @@ impl<'a> Problem<'a> {
         }
         timing.factor_s = w.lu.stats.factor_s;
         timing.solve_s = w.lu.stats.solve_s;
+        if let Some((l, _)) = &w.ldlt {
+            timing.factor_s += l.stats.factor_s;
+            timing.solve_s += l.stats.solve_s;
+        }
+        timing.symmetric = w.checked_symmetry && w.ldlt.is_some() && w.use_ldlt;
         Ok(Outcome {
             max_volume_change: worst_volume,
             dofmap: w.dm,
@@ -434,7 +472,46 @@ impl<'a> Problem<'a> {
             newton_iterations: its,
             cutbacks: cuts,
             timing,
+            fallbacks,
         })
+    }
+
+    /// Whether the Jacobian is symmetric once the held DOFs are eliminated. The laws are
+    /// hyperelastic (their part is symmetric, tested); a follower pressure's stiffness in
+    /// general is not, but it is when the loaded surface's edges cannot move normal to it
+    /// (the quarter tube's). Checked once, under load, on the pressure stiffness alone
+    /// (relative to its own size: in a stiff solid it is small against the material part
+    /// but not against the response).
+    fn symmetric_load_stiffness(
+        &self,
+        w: &mut Work,
+        u: &[f64],
+        s: f64,
+        cons: &Constraints,
+    ) -> Result<bool, String> {
+        if self.pressures.is_empty() {
+            return Ok(true);
+        }
+        let mut b = SparseMatrix::zeros(w.a.pattern.clone());
+        let mut r = vec![0.0; u.len()];
+        for (facets, p) in &self.pressures {
+            assemble_facets(
+                self.mesh,
+                &w.dm,
+                &mut w.fv,
+                facets,
+                u,
+                Some(&mut b),
+                &mut r,
+                |fv, l| follower_pressure(p * s, fv, l),
+            )
+            .map_err(|e| e.to_string())?;
+        }
+        let mut held = vec![false; u.len()];
+        for d in cons.cartesian_dofs(&w.dm) {
+            held[d] = true;
+        }
+        Ok(b.asymmetry(&held) <= 1e-10)
     }
 
     /// Newton at load factor `s` from `u`; the number of iterations, or why it failed.
@@ -456,17 +533,48 @@ impl<'a> Problem<'a> {
             timing.assembly_s += t.elapsed().as_secs_f64();
             assembled.map_err(|e| e.to_string())?;
             r.iter_mut().for_each(|v| *v = -*v);
-            cons.apply(&w.dm, &mut w.a, r, u);
-            let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !w.checked_symmetry && (s != 0.0 || self.pressures.is_empty()) {
+                w.checked_symmetry = true;
+                if !(cons.is_cartesian() && self.symmetric_load_stiffness(w, u, s, &cons)?) {
+                    w.ldlt = None;
+                }
+            }
+            let symmetric = w.checked_symmetry && w.use_ldlt && w.ldlt.is_some();
+            if symmetric {
+                cons.apply_matrix_symmetric(&w.dm, &mut w.a)
+                    .map_err(|e| e.to_string())?;
+                cons.apply_rhs_symmetric(&w.dm, r, u);
+            } else {
+                cons.apply(&w.dm, &mut w.a, r, u);
+            }
+            // momentum in force units, the incompressibility ∫ q (J − 1) weighted by the
+            // modulus so that both count alike
+            let nv = w.dm.num_velocity_dofs();
+            let norm = (r[..nv].iter().map(|v| v * v).sum::<f64>()
+                + r[nv..].iter().map(|v| (w.modulus * v).powi(2)).sum::<f64>())
+            .sqrt();
             if it == 0 {
                 reference = norm.max(1e-300);
             }
             if norm <= self.rtol * reference || norm < 1e-13 {
                 return Ok(it);
             }
-            w.lu.factor(&w.a)
-                .and_then(|_| w.lu.solve_in_place(r))
-                .map_err(|e| e.to_string())?;
+            match (&mut w.ldlt, symmetric) {
+                (Some((ldlt, signs)), true) => {
+                    let mut sg = signs.clone();
+                    for d in cons.cartesian_dofs(&w.dm) {
+                        sg[d] = 1;
+                    }
+                    ldlt.factor(&w.a, &sg)
+                        .and_then(|_| ldlt.solve_in_place(r))
+                        .map_err(|e| e.to_string())?
+                }
+                _ => {
+                    w.lu.factor(&w.a)
+                        .and_then(|_| w.lu.solve_in_place(r))
+                        .map_err(|e| e.to_string())?
+                }
+            }
             let mut step: f64 = 0.0;
             for i in 0..n {
                 u[i] += r[i];
@@ -474,9 +582,10 @@ impl<'a> Problem<'a> {
                     step = step.max(r[i].abs());
                 }
             }
-            // a correction at round-off of the geometry is convergence: a stiff solid
-            // under a small load has its residual at round-off of G before rtol is met
-            if step <= 1e-14 * w.size {
+            // an exact (LU) correction at round-off of the geometry is convergence: a
+            // stiff solid under a small load has its residual at round-off of G before
+            // rtol is met
+            if !symmetric && step <= 1e-14 * w.size {
                 return Ok(it + 1);
             }
             if it + 1 == self.max_iterations {

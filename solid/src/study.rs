@@ -17,6 +17,9 @@ pub struct Row {
     pub summary: Summary,
     /// the scene's main error (stress_rel, deflection_rel or radius_rel)
     pub error: f64,
+    /// bending: |v_h − v_finest| / |v_finest| against the run with the most DOFs (the
+    /// clamped 3D beam has no exact solution; beam theory is approximate there)
+    pub error_vs_finest: f64,
 }
 
 /// The scene's main error: what its reference is about.
@@ -65,11 +68,20 @@ pub fn study(
                 cells: n,
                 summary,
                 error,
+                error_vs_finest: f64::NAN,
             });
         }
     }
+    let signed = |r: &Row| r.summary.errors.as_ref().and_then(|e| e.deflection_signed);
+    if let Some(best) = rows.iter().max_by_key(|r| r.summary.dofs).and_then(signed) {
+        for r in rows.iter_mut() {
+            if let Some(v) = signed(r) {
+                r.error_vs_finest = ((1.0 + v) - (1.0 + best)).abs() / (1.0 + best).abs();
+            }
+        }
+    }
     let mut csv = String::from(
-        "shape,cells,h,dofs,steps,newton_iterations,cutbacks,wall_s,assembly_s,factor_s,solve_s,max_volume_change,error,stress_rel,deflection_rel,deflection_signed,radius_rel,outer_radius_rel,axial_stress_rel\n",
+        "shape,cells,h,dofs,steps,newton_iterations,cutbacks,wall_s,assembly_s,factor_s,solve_s,max_volume_change,error,error_vs_finest,stress_rel,deflection_rel,deflection_signed,radius_rel,outer_radius_rel,axial_stress_rel\n",
     );
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
     for r in &rows {
@@ -77,7 +89,7 @@ pub fn study(
         let e = s.errors.clone().unwrap_or_default();
         let _ = writeln!(
             csv,
-            "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.3e},{:.6e},{},{},{},{},{},{}",
+            "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.3e},{:.6e},{:.6e},{},{},{},{},{},{}",
             r.shape,
             r.cells,
             s.h,
@@ -91,6 +103,7 @@ pub fn study(
             s.solve_s,
             s.max_volume_change,
             r.error,
+            r.error_vs_finest,
             opt(e.stress_rel),
             opt(e.deflection_rel),
             opt(e.deflection_signed),
@@ -100,14 +113,36 @@ pub fn study(
         );
     }
     fem::io::write_atomic(&out.join("study.csv"), csv.as_bytes())?;
-    let series = |f: &dyn Fn(&Row) -> (f64, f64)| -> Vec<Series> {
+    let self_convergence = rows.iter().any(|r| r.error_vs_finest.is_finite());
+    let one = |f: &dyn Fn(&Row) -> (f64, f64), what: &str| -> Vec<Series> {
         shapes
             .iter()
             .map(|shape| Series {
-                name: shape.clone(),
+                name: format!("{shape}{what}"),
                 points: rows.iter().filter(|r| &r.shape == shape).map(f).collect(),
             })
             .collect()
+    };
+    // the error, and for bending also the deviation from the finest run
+    let series = |f: &dyn Fn(&Row) -> (f64, f64)| -> Vec<Series> {
+        let mut v = one(
+            f,
+            if self_convergence {
+                " vs reference"
+            } else {
+                ""
+            },
+        );
+        if self_convergence {
+            v.extend(one(
+                &|r| {
+                    let (x, _) = f(r);
+                    (x, r.error_vs_finest)
+                },
+                " vs finest",
+            ));
+        }
+        v
     };
     let plots = [
         (
@@ -134,7 +169,7 @@ pub fn study(
                 "Run time against degrees of freedom",
                 "DOFs",
                 "wall time [s]",
-                &series(&|r| (r.summary.dofs as f64, r.summary.wall_s)),
+                &one(&|r| (r.summary.dofs as f64, r.summary.wall_s), ""),
             ),
         ),
         (

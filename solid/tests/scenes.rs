@@ -1,0 +1,229 @@
+//! The `runs/solid-*.toml` scenes, run through the library as the binary runs them, each
+//! checked against its reference: uniaxial tension and compression (exact), the patch
+//! test, bending with rollers (beam theory is exact there), the clamped cantilever, the
+//! inflated tube (exact plane-strain solution), the two-layer carotid artery with
+//! residual stress (the semi-analytic layered tube), and the stiff and extreme cases.
+
+use solid::run::{run, Summary};
+use solid::scene::Scene;
+use std::path::PathBuf;
+
+fn scene(name: &str, sets: &[(&str, &str)]) -> Scene {
+    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .join("../runs")
+        .join(name);
+    let sets: Vec<(String, String)> = sets
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    Scene::read(&path, &sets).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+fn solve(name: &str, sets: &[(&str, &str)]) -> Summary {
+    let s = run(&scene(name, sets), None).unwrap_or_else(|e| panic!("{name} {sets:?}: {e}"));
+    println!(
+        "{name} {sets:?}: {} {} cells, {} DOFs, {} Newton iterations, {} cutbacks, max |J-1| {:.2e}, {:.2} s, errors {:?}",
+        s.cells, s.shape, s.dofs, s.newton_iterations, s.cutbacks, s.max_volume_change, s.wall_s, s.errors
+    );
+    s
+}
+
+fn errors(s: &Summary) -> solid::run::Errors {
+    s.errors.clone().expect("the scene has a reference")
+}
+
+#[test]
+fn uniaxial_scenes_reproduce_the_exact_stress_and_keep_the_volume() {
+    for (name, sets) in [
+        ("solid-uniaxial.toml", vec![]),
+        ("solid-uniaxial.toml", vec![("solid.mesh.shape", "\"tet\"")]),
+        ("solid-compression.toml", vec![]),
+        (
+            "solid-compression.toml",
+            vec![("solid.mesh.shape", "\"tet\"")],
+        ),
+        ("solid-uniaxial-stress.toml", vec![]),
+        (
+            "solid-uniaxial-stress.toml",
+            vec![("solid.load[0].value", "-0.7058")],
+        ),
+        ("solid-uniaxial-stress-tet.toml", vec![]),
+        ("solid-patch.toml", vec![]),
+    ] {
+        let s = solve(name, &sets);
+        let e = errors(&s);
+        assert!(e.stress_rel.unwrap() < 1e-8, "{name} {sets:?}: {e:?}");
+        assert!(
+            e.stretch_rel.unwrap_or(0.0) < 1e-9,
+            "{name} {sets:?}: {e:?}"
+        );
+        assert!(s.max_volume_change < 1e-9, "{name} {sets:?}");
+        assert!(
+            !s.warnings.iter().any(|w| w.contains("|J-1|")),
+            "{:?}",
+            s.warnings
+        );
+    }
+}
+
+/// With rollers at x = 0 the small-strain solution is quadratic: both element pairs
+/// reproduce beam theory to round-off (hexahedra) or 1e-7 (tetrahedra), on one cell
+/// across — no locking in bending.
+#[test]
+fn bending_on_rollers_matches_beam_theory_on_the_coarsest_mesh() {
+    for (shape, tol) in [("\"hex\"", 1e-9), ("\"tet\"", 1e-6)] {
+        let s = solve("solid-bending-roller.toml", &[("solid.mesh.shape", shape)]);
+        let e = errors(&s).deflection_rel.unwrap();
+        assert!(e < tol, "{shape}: {e:e}");
+    }
+}
+
+/// The clamped cantilever of the paper: the clamp restrains the lateral (Poisson)
+/// contraction, so the 3D deflection converges to a value about 1.4 % below beam
+/// theory; hexahedra and tetrahedra approach it from the same side.
+#[test]
+fn clamped_cantilever_is_within_two_percent_of_beam_theory() {
+    let hex = errors(&solve("solid-bending.toml", &[]))
+        .deflection_signed
+        .unwrap();
+    let tet = errors(&solve(
+        "solid-bending.toml",
+        &[("solid.mesh.shape", "\"tet\"")],
+    ))
+    .deflection_signed
+    .unwrap();
+    assert!(hex < 0.0 && hex > -0.02, "hex {hex:e}");
+    assert!(tet < 0.0 && tet > -0.03, "tet {tet:e}");
+    assert!((hex - tet).abs() < 6e-3, "hex {hex:e} tet {tet:e}");
+}
+
+/// Inner radius against the exact plane-strain inflation, P/G up to 0.4: observed
+/// order above 2 for both shapes; radial stress at the integration points within a few
+/// percent of P; hexahedra and tetrahedra agree to O(1e-4) (the paper).
+#[test]
+fn tube_radii_converge_to_the_exact_inflation() {
+    for shape in ["\"hex\"", "\"tet\""] {
+        let coarse = errors(&solve(
+            "solid-tube.toml",
+            &[
+                ("solid.mesh.shape", shape),
+                ("solid.mesh.cells", "[2, 2, 1]"),
+            ],
+        ));
+        let fine = errors(&solve(
+            "solid-tube.toml",
+            &[
+                ("solid.mesh.shape", shape),
+                ("solid.mesh.cells", "[4, 4, 1]"),
+            ],
+        ));
+        let (e1, e2) = (coarse.radius_rel.unwrap(), fine.radius_rel.unwrap());
+        let order = (e1 / e2).log2();
+        println!("tube {shape}: inner radius error {e1:.3e} -> {e2:.3e}, order {order:.2}");
+        assert!(e2 < 2e-4 && order > 1.8, "{shape}: {e1:e} {e2:e}");
+        assert!(fine.stress_rel.unwrap() < 0.03, "{shape}: {fine:?}");
+        assert!(fine.outer_radius_rel.unwrap() < 2e-5, "{shape}: {fine:?}");
+    }
+}
+
+/// The two-layer carotid artery with residual stress (opening angle 160°) and axial
+/// pre-stretch, pressure quadratic to 20 kPa: radii and the mean axial stress against
+/// the semi-analytic layered tube at every step, the radial stress at 20 kPa at every
+/// integration point; hexahedra and tetrahedra within 2 % of each other (Figure 20).
+#[test]
+fn carotid_artery_matches_the_layered_tube_and_hexahedra_agree_with_tetrahedra() {
+    let coarse = [("solid.mesh.cells", "[4, 4, 1]"), ("scene.steps", "4")];
+    let hex = errors(&solve("solid-carotid.toml", &coarse));
+    let mut tet_sets = coarse.to_vec();
+    tet_sets.push(("solid.mesh.shape", "\"tet\""));
+    let tet = errors(&solve("solid-carotid.toml", &tet_sets));
+    for (name, e) in [("hex", &hex), ("tet", &tet)] {
+        assert!(e.radius_rel.unwrap() < 5e-4, "{name}: {e:?}");
+        assert!(e.outer_radius_rel.unwrap() < 5e-4, "{name}: {e:?}");
+        assert!(e.axial_stress_rel.unwrap() < 1e-3, "{name}: {e:?}");
+        assert!(e.stress_rel.unwrap() < 0.06, "{name}: {e:?}");
+    }
+}
+
+/// Stiff and extreme cases: each converges to the right answer or stops with an error
+/// that names the level and the reason.
+#[test]
+fn stiff_and_extreme_cases_converge_or_stop_with_a_clear_error() {
+    // a stiff solid under a small load: Newton stops at round-off of G (not rtol)
+    let s = solve("solid-uniaxial-stress.toml", &[("solid.material.g", "1e9")]);
+    assert!(errors(&s).stretch_rel.unwrap() < 1e-12, "{:?}", s.errors);
+    // shear moduli 1 Pa .. 1 GPa with the pressure scaled alike: the same tube
+    let mut radius = Vec::new();
+    for g in ["1.0", "1e9"] {
+        let p = format!("{}", 0.4 * g.parse::<f64>().unwrap());
+        let mat = format!("{{ law = \"neo_hookean\", g = {g} }}");
+        let e = errors(&solve(
+            "solid-tube.toml",
+            &[
+                ("solid.layer[0].material", mat.as_str()),
+                ("solid.load[0].value", p.as_str()),
+            ],
+        ));
+        radius.push(e.radius_rel.unwrap());
+    }
+    assert!(
+        (radius[0] - radius[1]).abs() < 1e-9 * radius[0].max(1e-12),
+        "{radius:?}"
+    );
+    // a thin wall, R/h = 1000, cells of aspect ratio 200
+    let e = errors(&solve(
+        "solid-tube.toml",
+        &[
+            ("solid.layer[0].thickness", "0.001"),
+            ("solid.mesh.cells", "[1, 8, 1]"),
+            ("solid.load[0].value", "0.0005"),
+        ],
+    ));
+    assert!(
+        e.radius_rel.unwrap() < 1e-6 && e.stress_rel.unwrap() < 0.02,
+        "{e:?}"
+    );
+    // strongly distorted hexahedra (nodes moved by up to 20 % of a cell), stretch 4
+    let s = solve(
+        "solid-patch.toml",
+        &[
+            ("solid.mesh.perturb", "0.2"),
+            ("solid.boundary[3].value", "3.0"),
+            ("scene.steps", "20"),
+        ],
+    );
+    assert!(errors(&s).stress_rel.unwrap() < 1e-8, "{:?}", s.errors);
+    // compression far beyond the paper's 23 % (stress controlled, stretch 0.3)
+    let s = solve(
+        "solid-uniaxial-stress.toml",
+        &[("solid.load[0].value", "-3.2433")],
+    );
+    assert!(errors(&s).stretch_rel.unwrap() < 1e-9, "{:?}", s.errors);
+    // an inverted mesh is refused before any load, naming the cell
+    let e = run(
+        &scene("solid-patch.toml", &[("solid.mesh.perturb", "0.24")]),
+        None,
+    )
+    .expect_err("an inverted mesh");
+    assert!(
+        e.0.contains("non-positive Jacobian") && e.0.contains("cell"),
+        "{e}"
+    );
+    // a load Newton cannot carry: the error names the level, the load factor reached
+    // and the reason
+    let e = run(
+        &scene(
+            "solid-uniaxial-stress.toml",
+            &[
+                ("solid.newton.max_iterations", "2"),
+                ("solid.newton.min_increment", "0.01"),
+            ],
+        ),
+        None,
+    )
+    .expect_err("two Newton iterations are too few");
+    assert!(
+        e.0.contains("load level 0") && e.0.contains("no convergence in 2 Newton iterations"),
+        "{e}"
+    );
+}
