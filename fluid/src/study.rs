@@ -104,7 +104,11 @@ pub fn study(
                     .filter(|r| &r.shape == shape && r.angle == angle)
                     .map(f)
                     .collect();
-                v.push(Series { name, points });
+                v.push(Series {
+                    name,
+                    points,
+                    style: Default::default(),
+                });
             }
         }
         v

@@ -353,6 +353,10 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
     }
     history.push('\n');
     let mut profile = String::new();
+    // tube: (t, P, r_i, r_i ref, r_o, r_o ref, mean σ_zz, ref) per level; σ_rr at the peak
+    let mut tube_history: Vec<[f64; 8]> = Vec::new();
+    let mut tube_radial: Vec<(f64, f64)> = Vec::new();
+    let mut tube_radial_ref: Vec<(f64, f64)> = Vec::new();
     let mut pvd = Vec::new();
     let nlev = levels.len();
     // the level of the largest load: where the stress profile is compared
@@ -452,8 +456,19 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
                     ",{p:e},{ri},{ri_ref},{ro},{ro_ref},{szz:e},{szz_ref:e}"
                 )
                 .ok();
+                tube_history.push([t, p, ri, ri_ref, ro, ro_ref, szz, szz_ref]);
                 if lv.index == peak {
                     profile = tube_profile(&tc.tube, &stresses, p, ri_ref);
+                    tube_radial = stresses
+                        .iter()
+                        .map(|ps| (ps.x[0].hypot(ps.x[1]), polar_components(ps.x, &ps.sigma)[0]))
+                        .collect();
+                    tube_radial_ref = (0..=200)
+                        .map(|k| {
+                            let r = ri_ref + (ro_ref - ri_ref) * k as f64 / 200.0;
+                            (r, tc.tube.stress(p, ri_ref, r).rr)
+                        })
+                        .collect();
                     let worst = stresses
                         .iter()
                         .map(|ps| {
@@ -530,11 +545,81 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
     if let Some(dir) = out {
         if !profile.is_empty() {
             fem::io::write_atomic(&dir.join("profile.csv"), profile.as_bytes())?;
+            write_tube_plots(
+                dir,
+                &summary.shape,
+                &tube_history,
+                tube_radial,
+                tube_radial_ref,
+            )?;
         }
         let json = serde_json::to_string_pretty(&summary).expect("summary serializes");
         fem::io::write_atomic(&dir.join("summary.json"), json.as_bytes())?;
     }
     Ok(summary)
+}
+
+/// Figures 18–20: radii against pressure, radial stress against radius at the peak,
+/// mean axial stress against time, each against the reference.
+fn write_tube_plots(
+    dir: &Path,
+    shape: &str,
+    history: &[[f64; 8]],
+    radial: Vec<(f64, f64)>,
+    radial_ref: Vec<(f64, f64)>,
+) -> Result<(), Error> {
+    use fem::plot::{linear, Series, Style};
+    let col =
+        |a: usize, b: usize| -> Vec<(f64, f64)> { history.iter().map(|h| (h[a], h[b])).collect() };
+    let s = |name: &str, points, style| Series {
+        name: name.to_string(),
+        points,
+        style,
+    };
+    let plots = [
+        (
+            "radius.svg",
+            linear(
+                "Inner and outer radius against pressure",
+                "pressure",
+                "radius",
+                &[
+                    s(&format!("inner, {shape}"), col(1, 2), Style::LineMarkers),
+                    s("inner, reference", col(1, 3), Style::Line),
+                    s(&format!("outer, {shape}"), col(1, 4), Style::LineMarkers),
+                    s("outer, reference", col(1, 5), Style::Line),
+                ],
+            ),
+        ),
+        (
+            "radial_stress.svg",
+            linear(
+                "Radial stress at the peak pressure",
+                "radius",
+                "sigma_rr",
+                &[
+                    s(&format!("{shape}, integration points"), radial, Style::Dots),
+                    s("reference", radial_ref, Style::Line),
+                ],
+            ),
+        ),
+        (
+            "axial_stress.svg",
+            linear(
+                "Mean axial stress against time",
+                "time",
+                "mean sigma_zz",
+                &[
+                    s(shape, col(0, 6), Style::LineMarkers),
+                    s("reference", col(0, 7), Style::Line),
+                ],
+            ),
+        ),
+    ];
+    for (name, svg) in plots {
+        fem::io::write_atomic(&dir.join(name), svg.as_bytes())?;
+    }
+    Ok(())
 }
 
 /// Stresses at every integration point against the reference, sorted by radius.

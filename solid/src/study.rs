@@ -120,6 +120,7 @@ pub fn study(
             .map(|shape| Series {
                 name: format!("{shape}{what}"),
                 points: rows.iter().filter(|r| &r.shape == shape).map(f).collect(),
+                style: Default::default(),
             })
             .collect()
     };
