@@ -68,7 +68,8 @@ pub struct Summary {
     pub solve_s: f64,
     /// "ldlt" (symmetric Jacobian: supernodal LDLᵀ) or "lu"
     pub linear_solver: String,
-    /// smallest element edge of the mesh (reference configuration)
+    /// mesh size: the largest cell diameter (distance between two vertices), reference
+    /// configuration
     pub h: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub errors: Option<Errors>,
@@ -118,9 +119,9 @@ fn layer_tags(scene: &Scene, mesh: &Mesh) -> Result<Vec<u32>, Error> {
         .collect()
 }
 
-fn minimum_edge(mesh: &Mesh) -> f64 {
+fn diameter(mesh: &Mesh) -> f64 {
     let corners = mesh.shape.num_vertices();
-    let mut h = f64::INFINITY;
+    let mut h: f64 = 0.0;
     for c in 0..mesh.num_cells() {
         let n = mesh.cell_nodes(c);
         for a in 0..corners {
@@ -128,7 +129,7 @@ fn minimum_edge(mesh: &Mesh) -> f64 {
                 let (p, q) = (mesh.nodes[n[a]], mesh.nodes[n[b]]);
                 let d =
                     ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
-                h = h.min(d);
+                h = h.max(d);
             }
         }
     }
@@ -538,7 +539,7 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
             "lu"
         }
         .into(),
-        h: minimum_edge(&mesh),
+        h: diameter(&mesh),
         errors,
         warnings,
     };

@@ -17,8 +17,8 @@ pub struct Row {
     pub summary: Summary,
     /// the scene's main error (stress_rel, deflection_rel or radius_rel)
     pub error: f64,
-    /// bending: |v_h − v_finest| / |v_finest| against the run with the most DOFs (the
-    /// clamped 3D beam has no exact solution; beam theory is approximate there)
+    /// bending: |v_h − v_finest| / |v_finest| against the finest run of the first shape
+    /// (the clamped 3D beam has no exact solution; beam theory is approximate there)
     pub error_vs_finest: f64,
 }
 
@@ -73,7 +73,12 @@ pub fn study(
         }
     }
     let signed = |r: &Row| r.summary.errors.as_ref().and_then(|e| e.deflection_signed);
-    if let Some(best) = rows.iter().max_by_key(|r| r.summary.dofs).and_then(signed) {
+    // the reference: the finest run of the first shape (hexahedra by default)
+    let finest = rows
+        .iter()
+        .filter(|r| Some(&r.shape) == shapes.first())
+        .max_by_key(|r| r.summary.dofs);
+    if let Some(best) = finest.and_then(signed) {
         for r in rows.iter_mut() {
             if let Some(v) = signed(r) {
                 r.error_vs_finest = ((1.0 + v) - (1.0 + best)).abs() / (1.0 + best).abs();
