@@ -2,7 +2,8 @@
 //!
 //! * uniaxial tension of the incompressible neo-Hookean cube (section 4.2.1):
 //!   `σ_xx = G (λ² − 1/λ)`;
-//! * pure bending of the cantilever (section 4.2.2): `v = σ₁ L² / (E h)`, `E = 3G`;
+//! * pure bending of the cantilever (section 4.2.2): `v = σ₁ L² / (E h)`, `E = 3G`
+//!   (incompressible) or `μ(3λ + 2μ)/(λ + μ)` (compressible laws);
 //! * the thick-walled tube (section 5.1), plane strain: inflation of a layered,
 //!   incompressible, fibre-reinforced tube with residual stress from an opening angle
 //!   and an axial pre-stretch, reduced to one dimension and solved to round-off.
@@ -47,9 +48,21 @@ pub fn uniaxial_stretch(g: f64, sigma: f64) -> f64 {
     lam
 }
 
-/// Beam theory: the end deflection `σ₁ L² / (E h)`, `E = 3G` (incompressible).
-pub fn beam_deflection(sigma1: f64, length: f64, height: f64, g: f64) -> f64 {
-    sigma1 * length * length / (3.0 * g * height)
+/// Beam theory: the end deflection `σ₁ L² / (E h)`.
+pub fn beam_deflection(sigma1: f64, length: f64, height: f64, young: f64) -> f64 {
+    sigma1 * length * length / (young * height)
+}
+
+/// The small-strain Young's modulus of a law: `3G` for the incompressible laws,
+/// `μ(3λ + 2μ)/(λ + μ)` for the compressible ones (Poisson ratio `λ/(2(λ + μ))`).
+pub fn young_modulus(m: &Material) -> f64 {
+    match *m {
+        Material::NeoHookean { g } | Material::FibreReinforced { g, .. } => 3.0 * g,
+        Material::CompressibleNeoHookean { mu, lambda }
+        | Material::StVenantKirchhoff { mu, lambda } => {
+            mu * (3.0 * lambda + 2.0 * mu) / (lambda + mu)
+        }
+    }
 }
 
 /// A wall layer in its stress-free state.

@@ -8,7 +8,7 @@
 //! `solid-NNNNN.vtu` + `solid.pvd` (displacement, Cauchy stress, J) for ParaView.
 
 use crate::material::M3;
-use crate::reference::{beam_deflection, uniaxial_stress, uniaxial_stretch, Tube};
+use crate::reference::{beam_deflection, uniaxial_stress, uniaxial_stretch, young_modulus, Tube};
 use crate::scene::{BcValue, LoadType, Reference, Scene};
 use crate::solver::{Frame, Level, PointStress, Problem, TractionFn};
 use fem::assembly::facet_vnodes;
@@ -424,7 +424,12 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
                         _ => None,
                     })
                     .unwrap_or(0.0);
-                let vref = beam_deflection(s1 * lv.load_factor, hi[0] - lo[0], hi[1] - lo[1], g);
+                let vref = beam_deflection(
+                    s1 * lv.load_factor,
+                    hi[0] - lo[0],
+                    hi[1] - lo[1],
+                    young_modulus(&s.material),
+                );
                 if vref != 0.0 {
                     errors.deflection_rel = Some((v - vref).abs() / vref.abs());
                     errors.deflection_signed = Some((v - vref) / vref);

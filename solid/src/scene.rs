@@ -510,11 +510,18 @@ impl Scene {
             }
             _ => {}
         }
-        if matches!(s.reference, Some(Reference::Uniaxial | Reference::Bending))
+        if s.reference == Some(Reference::Uniaxial)
             && !matches!(s.material, Material::NeoHookean { .. })
         {
             return Err(
-                "solid.reference: the uniaxial and bending references need solid.material.law = \"neo_hookean\"".into(),
+                "solid.reference = \"uniaxial\": needs solid.material.law = \"neo_hookean\"".into(),
+            );
+        }
+        if s.reference == Some(Reference::Bending)
+            && matches!(s.material, Material::FibreReinforced { .. })
+        {
+            return Err(
+                "solid.reference = \"bending\": needs an isotropic law (neo_hookean, compressible_neo_hookean, st_venant_kirchhoff)".into(),
             );
         }
         if !(s.newton.rtol > 0.0 && s.newton.rtol < 1.0) {

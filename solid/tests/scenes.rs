@@ -78,6 +78,24 @@ fn bending_on_rollers_matches_beam_theory_on_the_coarsest_mesh() {
     }
 }
 
+/// The compressible laws on the same rollers: small-strain pure bending is quadratic for
+/// any Poisson ratio, so the deflection matches `σ₁L²/(Eh)` with `E = μ(3λ + 2μ)/(λ + μ)`
+/// (ν = 0.3 and 0.45 here) — the benchmarks with ν < 0.5.
+#[test]
+fn compressible_laws_bend_as_beam_theory_says() {
+    for law in ["compressible_neo_hookean", "st_venant_kirchhoff"] {
+        for (mu, lambda) in [(1.0, 1.5), (1.0, 9.0)] {
+            let m = format!("{{ law = \"{law}\", mu = {mu}, lambda = {lambda} }}");
+            let s = solve(
+                "solid-bending-roller.toml",
+                &[("solid.material", m.as_str())],
+            );
+            let e = errors(&s).deflection_rel.unwrap();
+            assert!(e < 1e-8, "{law} mu {mu} lambda {lambda}: {e:e}");
+        }
+    }
+}
+
 /// The clamped cantilever of the paper: the clamp restrains the lateral (Poisson)
 /// contraction, so the 3D deflection converges to a value about 1.4 % below beam
 /// theory; hexahedra and tetrahedra approach it from the same side.
