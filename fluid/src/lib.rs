@@ -7,11 +7,13 @@
 //! * [`solver`]: backward Euler (eq. 10) or BDF2, Newton with reuse of the factorization,
 //!   boundary conditions (eq. 4), output;
 //! * [`scene`]: TOML scenes; [`exact`]: Beltrami flow (eq. 66–67), Taylor–Green vortices;
-//! * [`study`]: error against spacing, DOFs and run time (Figures 9–10).
+//! * [`study`]: error against spacing, DOFs and run time (Figures 9–10);
+//! * [`serve`]: the fluid as a process of a coupled run (the `wire` protocol).
 
 pub mod exact;
 pub mod kernel;
 pub mod scene;
+pub mod serve;
 pub mod solver;
 pub mod study;
 pub mod viscosity;

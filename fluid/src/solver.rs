@@ -873,6 +873,16 @@ impl FluidSolver {
 
 /// Run a fluid scene; writes `summary.json` and VTU/PVD into `out` when given.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
+    run_with(scene, out, &mut |_, _, _, _| Ok(()))
+}
+
+/// [`run`], calling `after_step(index, steps, time, Newton iterations)` after each time
+/// step (an error stops the run; serve mode answers the coupler there).
+pub fn run_with(
+    scene: &Scene,
+    out: Option<&Path>,
+    after_step: &mut dyn FnMut(usize, usize, f64, usize) -> Result<(), Error>,
+) -> Result<Summary, Error> {
     let start = Instant::now();
     let mut s = FluidSolver::new(scene)?;
     let steady = scene.fluid.time_scheme == TimeScheme::Steady;
@@ -901,6 +911,7 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
             pvd.push((s.t, name));
             fem::io::vtu::write_pvd(&dir.join("fluid.pvd"), &pvd)?;
         }
+        after_step(k - 1, steps, s.t, its)?;
     }
     if tty {
         eprintln!();

@@ -11,12 +11,14 @@
 //! * [`reference`]: uniaxial tension, beam bending, the layered tube with residual
 //!   stress (semi-analytic);
 //! * [`scene`], [`run`], [`study`]: TOML scenes, runs with checks against the
-//!   reference, error against size and run time.
+//!   reference, error against size and run time;
+//! * [`serve`]: the solid as a process of a coupled run (the `wire` protocol).
 
 pub mod kernel;
 pub mod material;
 pub mod reference;
 pub mod run;
 pub mod scene;
+pub mod serve;
 pub mod solver;
 pub mod study;

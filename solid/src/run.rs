@@ -169,8 +169,34 @@ fn polar_components(x: [f64; 3], s: &M3) -> [f64; 3] {
     [q(er, er), q(et, et), s[2][2]]
 }
 
+/// What a run reports after each load level (to the coupler in serve mode).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LevelReport {
+    pub index: usize,
+    pub levels: usize,
+    pub time: f64,
+    pub load_factor: f64,
+    pub max_volume_change: f64,
+}
+
+impl LevelReport {
+    /// The numbers of a StepDone message.
+    pub fn numbers(&self) -> [f64; 2] {
+        [self.load_factor, self.max_volume_change]
+    }
+}
+
 /// Run `scene`; with `out`, write the result files there.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
+    run_with(scene, out, &mut |_| Ok(()))
+}
+
+/// [`run`], calling `after_level` after each converged load level (an error stops the run).
+pub fn run_with(
+    scene: &Scene,
+    out: Option<&Path>,
+    after_level: &mut dyn FnMut(&LevelReport) -> Result<(), Error>,
+) -> Result<Summary, Error> {
     let start = Instant::now();
     let s = &scene.solid;
     if let Some(dir) = out {
@@ -506,7 +532,13 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
             lv.load_factor,
             lv.max_volume_change
         );
-        Ok(())
+        after_level(&LevelReport {
+            index: lv.index,
+            levels: nlev,
+            time: t,
+            load_factor: lv.load_factor,
+            max_volume_change: lv.max_volume_change,
+        })
     };
     let outcome = problem.solve_path(&levels, &mut on_level)?;
     let errors = s.reference.map(|_| errors);

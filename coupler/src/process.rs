@@ -1,0 +1,200 @@
+//! A launched process: its command, its link, its stderr (echoed as progress, the last
+//! lines kept for error messages), and the watch on its life while the coupler waits.
+
+use crate::record::{Direction, Recorder};
+use fem::Error;
+use std::collections::VecDeque;
+use std::io::{BufRead, BufReader};
+use std::process::{Child, Command, Stdio};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+use wire::{Kind, Link, Message, Side};
+
+/// stderr lines kept for the error message of a failed process
+const TAIL: usize = 12;
+
+pub struct Process {
+    pub name: String,
+    pub command: String,
+    child: Child,
+    link: Link,
+    tail: Arc<Mutex<VecDeque<String>>>,
+    reader: Option<std::thread::JoinHandle<()>>,
+    /// seconds the coupler waited for this process's replies (its compute time)
+    pub wait_s: f64,
+    /// seconds in sending, receiving (decode) and recording
+    pub exchange_s: f64,
+    pub messages: usize,
+    pub timeout: Duration,
+}
+
+impl Process {
+    /// Open the link, then launch `command serve --run-id RUN --name NAME`.
+    pub fn launch(
+        name: &str,
+        command: &str,
+        run_id: u64,
+        timeout: Duration,
+    ) -> Result<Process, Error> {
+        let link = Link::open(run_id, name, Side::Coupler).map_err(Error::new)?;
+        let mut words = command.split_whitespace();
+        let program = words
+            .next()
+            .ok_or_else(|| Error::new(format!("{name}: empty command")))?;
+        let mut child = Command::new(program)
+            .args(words)
+            .args(["serve", "--run-id", &format!("{run_id:x}"), "--name", name])
+            .stdin(Stdio::null())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .map_err(|e| Error::new(format!("{name}: cannot start '{command}': {e}")))?;
+        let tail = Arc::new(Mutex::new(VecDeque::new()));
+        let stderr = child.stderr.take().expect("piped");
+        let t = tail.clone();
+        let reader = std::thread::spawn(move || {
+            for line in BufReader::new(stderr).lines() {
+                let Ok(line) = line else { break };
+                eprintln!("{line}");
+                let mut q = t.lock().expect("tail");
+                if q.len() == TAIL {
+                    q.pop_front();
+                }
+                q.push_back(line);
+            }
+        });
+        Ok(Process {
+            name: name.to_string(),
+            command: command.to_string(),
+            child,
+            link,
+            tail,
+            reader: Some(reader),
+            wait_s: 0.0,
+            exchange_s: 0.0,
+            messages: 0,
+            timeout,
+        })
+    }
+
+    fn stderr_tail(&mut self) -> String {
+        // let the reader drain what the process wrote before it died
+        if let Some(h) = self.reader.take() {
+            let start = Instant::now();
+            while !h.is_finished() && start.elapsed() < Duration::from_millis(500) {
+                std::thread::sleep(Duration::from_millis(10));
+            }
+            if h.is_finished() {
+                let _ = h.join();
+            }
+        }
+        let q = self.tail.lock().expect("tail");
+        if q.is_empty() {
+            "(no stderr output)".into()
+        } else {
+            q.iter().cloned().collect::<Vec<_>>().join("\n  ")
+        }
+    }
+
+    pub fn send(&mut self, rec: &mut Recorder, m: &Message) -> Result<(), Error> {
+        let t = Instant::now();
+        rec.record(&self.name, Direction::Down, m)?;
+        self.link.send(m).map_err(|e| {
+            Error::new(format!(
+                "{}: sending {}: {e}",
+                self.name,
+                m.kind().expect("kind").name()
+            ))
+        })?;
+        self.messages += 1;
+        self.exchange_s += t.elapsed().as_secs_f64();
+        Ok(())
+    }
+
+    /// The process's next message, which must be one of `kinds` (an Error message, a
+    /// malformed message, the process's death or the timeout are errors naming the
+    /// process and the reason).
+    pub fn receive(&mut self, rec: &mut Recorder, kinds: &[Kind]) -> Result<Message, Error> {
+        let start = Instant::now();
+        loop {
+            match self.link.receive(Duration::from_millis(50)) {
+                Ok(Some(m)) => {
+                    self.wait_s += start.elapsed().as_secs_f64();
+                    let t = Instant::now();
+                    rec.record(&self.name, Direction::Up, &m)?;
+                    self.messages += 1;
+                    self.exchange_s += t.elapsed().as_secs_f64();
+                    let k = m.kind().expect("validated");
+                    if k == Kind::Error {
+                        return Err(Error::new(format!("{}: {}", self.name, m.text)));
+                    }
+                    if !kinds.contains(&k) {
+                        return Err(Error::new(format!(
+                            "{}: sent {} where the coupler expected {:?}",
+                            self.name,
+                            k.name(),
+                            kinds.iter().map(|k| k.name()).collect::<Vec<_>>()
+                        )));
+                    }
+                    return Ok(m);
+                }
+                Ok(None) => {}
+                Err(e) => {
+                    return Err(Error::new(format!(
+                        "{}: a malformed message: {e}",
+                        self.name
+                    )))
+                }
+            }
+            if let Ok(Some(status)) = self.child.try_wait() {
+                let tail = self.stderr_tail();
+                return Err(Error::new(format!(
+                    "{} ({}) exited ({status}) while the coupler waited for {:?}; its last stderr lines:\n  {tail}",
+                    self.name,
+                    self.command,
+                    kinds.iter().map(|k| k.name()).collect::<Vec<_>>()
+                )));
+            }
+            if start.elapsed() > self.timeout {
+                let tail = self.stderr_tail();
+                return Err(Error::new(format!(
+                    "{}: no reply within the timeout of {:.1} s (waiting for {:?}); its last stderr lines:\n  {tail}",
+                    self.name,
+                    self.timeout.as_secs_f64(),
+                    kinds.iter().map(|k| k.name()).collect::<Vec<_>>()
+                )));
+            }
+        }
+    }
+
+    /// Wait for the process to exit (after Shutdown); kill it after `grace`.
+    pub fn finish(mut self, grace: Duration) -> Option<std::process::ExitStatus> {
+        let start = Instant::now();
+        loop {
+            if let Ok(Some(s)) = self.child.try_wait() {
+                if let Some(h) = self.reader.take() {
+                    let _ = h.join();
+                }
+                return Some(s);
+            }
+            if start.elapsed() > grace {
+                let _ = self.child.kill();
+                let s = self.child.wait().ok();
+                if let Some(h) = self.reader.take() {
+                    let _ = h.join();
+                }
+                return s;
+            }
+            std::thread::sleep(Duration::from_millis(5));
+        }
+    }
+
+    /// Stop the process now (a failed run).
+    pub fn kill(mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+        if let Some(h) = self.reader.take() {
+            let _ = h.join();
+        }
+    }
+}

@@ -1,0 +1,207 @@
+//! The MCAP log of a run: every message between the coupler and a process, one channel
+//! per process, direction and kind (`/solid/down/begin_step`, `/solid/up/step_done`),
+//! chunked and zstd-compressed. A message's bytes are its [`wire::Header`] (56 bytes, little
+//! endian) followed by its payload words (f64, little endian), schema `fsi.wire.Message`,
+//! encoding `fsi-wire-v1`; log and publish time are nanoseconds since the Unix epoch.
+//!
+//! When a process fails the coupler finishes the log (summary and index). Against a
+//! crash of the coupler itself the open chunk is closed at the end of a step once a
+//! second has passed since the last (linear readers recover every closed chunk).
+
+use fem::Error;
+use std::collections::{BTreeMap, HashMap};
+use std::io::BufWriter;
+use std::path::Path;
+use wire::{Kind, Message};
+
+pub const SCHEMA: &str = "fsi.wire.Message";
+pub const ENCODING: &str = "fsi-wire-v1";
+pub const SCHEMA_TEXT: &str = "fsi wire protocol v1: header (little endian, 56 bytes: u32 magic 0x46534957, u16 version, u16 kind, u64 run_id, u64 step, u32 iteration, u32 flags, f64 time, u64 len (payload words), u64 text_len (bytes)) then len f64 words: text_len bytes of UTF-8 text packed 8 per word, then the numbers";
+
+/// Which way a message went.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Direction {
+    /// coupler to process
+    Down,
+    /// process to coupler
+    Up,
+}
+
+impl Direction {
+    pub fn name(self) -> &'static str {
+        match self {
+            Direction::Down => "down",
+            Direction::Up => "up",
+        }
+    }
+}
+
+pub fn topic(process: &str, dir: Direction, kind: Kind) -> String {
+    format!("/{process}/{}/{}", dir.name(), kind.name())
+}
+
+/// Parse a topic back into (process, direction, kind).
+pub fn parse_topic(t: &str) -> Option<(String, Direction, Kind)> {
+    let mut parts = t.trim_start_matches('/').split('/');
+    let process = parts.next()?.to_string();
+    let dir = match parts.next()? {
+        "down" => Direction::Down,
+        "up" => Direction::Up,
+        _ => return None,
+    };
+    let name = parts.next()?;
+    let kind = Kind::ALL.into_iter().find(|k| k.name() == name)?;
+    Some((process, dir, kind))
+}
+
+pub struct Recorder {
+    writer: Option<mcap::Writer<BufWriter<std::fs::File>>>,
+    schema: u16,
+    channels: HashMap<String, u16>,
+    sequence: u32,
+    pub messages: usize,
+    pub bytes: usize,
+    last_flush: std::time::Instant,
+}
+
+fn mcap_err(e: mcap::McapError) -> Error {
+    Error::new(format!("MCAP: {e}"))
+}
+
+impl Recorder {
+    pub fn create(path: &Path) -> Result<Recorder, Error> {
+        let file = std::fs::File::create(path)
+            .map_err(|e| Error::new(format!("{}: cannot create: {e}", path.display())))?;
+        let mut writer = mcap::WriteOptions::new()
+            .compression(Some(mcap::Compression::Zstd))
+            .chunk_size(Some(1 << 20))
+            .profile("fsi")
+            .create(BufWriter::new(file))
+            .map_err(mcap_err)?;
+        let schema = writer
+            .add_schema(SCHEMA, ENCODING, SCHEMA_TEXT.as_bytes())
+            .map_err(mcap_err)?;
+        Ok(Recorder {
+            writer: Some(writer),
+            schema,
+            channels: HashMap::new(),
+            sequence: 0,
+            messages: 0,
+            bytes: 0,
+            last_flush: std::time::Instant::now(),
+        })
+    }
+
+    pub fn record(&mut self, process: &str, dir: Direction, m: &Message) -> Result<(), Error> {
+        let Some(w) = self.writer.as_mut() else {
+            return Ok(());
+        };
+        let kind = m.kind().expect("validated");
+        let t = topic(process, dir, kind);
+        let channel = match self.channels.get(&t) {
+            Some(&c) => c,
+            None => {
+                let meta: BTreeMap<String, String> = [
+                    ("process".to_string(), process.to_string()),
+                    ("direction".to_string(), dir.name().to_string()),
+                    ("kind".to_string(), kind.name().to_string()),
+                ]
+                .into();
+                let c = w
+                    .add_channel(self.schema, &t, ENCODING, &meta)
+                    .map_err(mcap_err)?;
+                self.channels.insert(t, c);
+                c
+            }
+        };
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let bytes = m.to_bytes();
+        self.sequence += 1;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: self.sequence,
+                log_time: now,
+                publish_time: now,
+            },
+            &bytes,
+        )
+        .map_err(mcap_err)?;
+        self.messages += 1;
+        self.bytes += bytes.len();
+        Ok(())
+    }
+
+    /// Close the current chunk and write it out if a second has passed since the last
+    /// time (called after each step).
+    pub fn flush(&mut self) -> Result<(), Error> {
+        if self.last_flush.elapsed() < std::time::Duration::from_secs(1) {
+            return Ok(());
+        }
+        self.last_flush = std::time::Instant::now();
+        match self.writer.as_mut() {
+            Some(w) => w.flush().map_err(mcap_err),
+            None => Ok(()),
+        }
+    }
+
+    /// Write the summary and index; the log is complete.
+    pub fn finish(&mut self) -> Result<(), Error> {
+        if let Some(mut w) = self.writer.take() {
+            w.finish().map_err(mcap_err)?;
+        }
+        Ok(())
+    }
+}
+
+impl Drop for Recorder {
+    fn drop(&mut self) {
+        let _ = self.finish();
+    }
+}
+
+/// A recorded message.
+pub struct Recorded {
+    pub process: String,
+    pub direction: Direction,
+    pub log_time: u64,
+    pub message: Message,
+}
+
+/// Read a log linearly (also an unfinished one: every whole chunk). The flag says
+/// whether the log was finished.
+pub fn read(path: &Path) -> Result<(Vec<Recorded>, bool), Error> {
+    let buf = std::fs::read(path)
+        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    let finished = mcap::Summary::read(&buf).ok().flatten().is_some();
+    let stream =
+        mcap::MessageStream::new_with_options(&buf, mcap::read::Options::IgnoreEndMagic.into())
+            .map_err(|e| Error::new(format!("{}: not an MCAP file: {e}", path.display())))?;
+    let mut out = Vec::new();
+    for m in stream {
+        let Ok(m) = m else {
+            break; // the unfinished tail of a log whose writer died
+        };
+        let Some((process, direction, _)) = parse_topic(&m.channel.topic) else {
+            continue;
+        };
+        let message = Message::from_bytes(&m.data).map_err(|e| {
+            Error::new(format!(
+                "{}: message {} on {}: {e}",
+                path.display(),
+                m.sequence,
+                m.channel.topic
+            ))
+        })?;
+        out.push(Recorded {
+            process,
+            direction,
+            log_time: m.log_time,
+            message,
+        });
+    }
+    Ok((out, finished))
+}

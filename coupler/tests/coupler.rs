@@ -1,0 +1,352 @@
+//! The coupler end to end: a solid scene through the coupler gives the standalone
+//! numbers; the MCAP log is read by the official Python reader and by `inspect`; a
+//! replay reproduces the recorded replies exactly and finds a changed one; faults (a
+//! killed, crashing, hanging or misbehaving process, a bad scene key) stop the run with
+//! the process named, the log readable, no child left, and an immediate rerun works.
+//!
+//! Needs the `solid` binary beside the coupler (`cargo nextest run --workspace` builds it).
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
+
+fn bin_dir() -> PathBuf {
+    PathBuf::from(env!("CARGO_BIN_EXE_coupler"))
+        .parent()
+        .unwrap()
+        .to_path_buf()
+}
+
+fn coupler(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_coupler"))
+        .args(args)
+        .current_dir(fsi_tests::workspace_root())
+        .output()
+        .expect("run coupler")
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+const TUBE: [&str; 4] = [
+    "--set",
+    "solid.mesh.cells=[2, 2, 1]",
+    "--set",
+    "scene.steps=4",
+];
+
+#[test]
+fn a_solid_scene_through_the_coupler_gives_the_standalone_numbers_and_a_readable_log() {
+    let dir = fsi_tests::scratch("coupler-solid");
+    let out = dir.join("coupled");
+    let mut args = vec![
+        "run",
+        "runs/solid-tube.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(TUBE);
+    let o = coupler(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let alone = dir.join("alone");
+    let mut sargs = vec![
+        "run",
+        "runs/solid-tube.toml",
+        "--out",
+        alone.to_str().unwrap(),
+    ];
+    sargs.extend(TUBE);
+    let o = Command::new(bin_dir().join("solid"))
+        .args(&sargs)
+        .current_dir(fsi_tests::workspace_root())
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let c = json(&out.join("summary.json"));
+    let s = json(&alone.join("summary.json"));
+    let cs = &c["processes"]["solid"]["summary"];
+    for key in [
+        "errors",
+        "dofs",
+        "newton_iterations",
+        "max_volume_change",
+        "steps",
+    ] {
+        assert_eq!(
+            cs[key], s[key],
+            "{key}: coupled {} standalone {}",
+            cs[key], s[key]
+        );
+    }
+    assert_eq!(
+        c["processes"].as_object().unwrap().len(),
+        1,
+        "only the solid runs"
+    );
+    assert!(c["exchange_s"].as_f64().unwrap() < c["wall_s"].as_f64().unwrap());
+    // the official Python reader reads the log: every message, on its channels
+    let check = r#"
+import sys
+from mcap.reader import make_reader
+topics = {}
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    for schema, channel, message in r.iter_messages(log_time_order=True):
+        assert schema.name == "fsi.wire.Message" and channel.message_encoding == "fsi-wire-v1"
+        topics[channel.topic] = topics.get(channel.topic, 0) + 1
+        assert int.from_bytes(message.data[0:4], "little") == 0x46534957
+print(sum(topics.values()), topics["/solid/down/begin_step"], topics["/solid/up/step_done"])
+"#;
+    let r = Command::new(fsi_tests::python())
+        .args(["-c", check, out.join("exchange.mcap").to_str().unwrap()])
+        .output()
+        .expect("python with mcap");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let counts = String::from_utf8_lossy(&r.stdout).trim().to_string();
+    assert_eq!(counts, format!("{} 4 4", c["messages"]), "{counts}");
+    let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("/solid/up/step_done"),
+        "{text}"
+    );
+    // replay: the same replies exactly
+    let o = coupler(&[
+        "replay",
+        out.join("exchange.mcap").to_str().unwrap(),
+        "--process",
+        "solid",
+        "--out",
+        dir.join("replay").to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("equal within 0e0"),
+        "{text}"
+    );
+}
+
+/// The fluid too: the Beltrami scene through the coupler gives the standalone errors.
+#[test]
+fn a_fluid_scene_through_the_coupler_gives_the_standalone_numbers() {
+    let dir = fsi_tests::scratch("coupler-fluid");
+    let sets = ["--set", "fluid.mesh.cells=2", "--set", "scene.steps=10"];
+    let out = dir.join("coupled");
+    let mut args = vec!["run", "runs/beltrami.toml", "--out", out.to_str().unwrap()];
+    args.extend(sets);
+    let o = coupler(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let alone = dir.join("alone");
+    let mut fargs = vec![
+        "run",
+        "runs/beltrami.toml",
+        "--out",
+        alone.to_str().unwrap(),
+    ];
+    fargs.extend(sets);
+    let o = Command::new(bin_dir().join("fluid"))
+        .args(&fargs)
+        .current_dir(fsi_tests::workspace_root())
+        .output()
+        .unwrap();
+    assert!(o.status.success());
+    let c = json(&out.join("summary.json"));
+    let f = json(&alone.join("summary.json"));
+    let cf = &c["processes"]["fluid"]["summary"];
+    for key in ["errors", "dofs", "newton_iterations", "steps"] {
+        assert_eq!(cf[key], f[key], "{key}");
+    }
+    assert!(
+        c["processes"].get("solid").is_none(),
+        "a fluid scene launches only the fluid"
+    );
+    assert!(out.join("fluid/fluid.pvd").exists());
+}
+
+/// A log with one recorded reply changed: the replay reports the channel and the step.
+#[test]
+fn replay_finds_the_first_difference() {
+    use coupler::record::{read, Recorder};
+    let dir = fsi_tests::scratch("coupler-replay");
+    let out = dir.join("run");
+    let mut args = vec![
+        "run",
+        "runs/solid-tube.toml",
+        "--out",
+        out.to_str().unwrap(),
+    ];
+    args.extend(TUBE);
+    assert!(coupler(&args).status.success());
+    let (msgs, finished) = read(&out.join("exchange.mcap")).unwrap();
+    assert!(finished);
+    let changed = dir.join("changed.mcap");
+    let mut rec = Recorder::create(&changed).unwrap();
+    for r in msgs {
+        let mut m = r.message;
+        if m.kind() == Some(wire::Kind::StepDone) && m.header.step == 2 {
+            m.numbers[0] += 1e-9;
+        }
+        rec.record(&r.process, r.direction, &m).unwrap();
+    }
+    rec.finish().unwrap();
+    let o = coupler(&[
+        "replay",
+        changed.to_str().unwrap(),
+        "--process",
+        "solid",
+        "--out",
+        dir.join("replay").to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert_eq!(o.status.code(), Some(1), "{text}");
+    assert!(
+        text.contains("first difference: /solid/up/step_done at step 2"),
+        "{text}"
+    );
+}
+
+fn children_of(pid: u32) -> Vec<u32> {
+    let mut out = Vec::new();
+    if let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) {
+        for t in tasks.flatten() {
+            if let Ok(s) = std::fs::read_to_string(t.path().join("children")) {
+                out.extend(s.split_whitespace().filter_map(|v| v.parse::<u32>().ok()));
+            }
+        }
+    }
+    out
+}
+
+/// SIGKILL the solid mid-run: the coupler names it and the signal, exits non-zero, leaves
+/// the log readable up to the kill and no child behind; a rerun at once works.
+#[test]
+fn a_killed_process_stops_the_run_cleanly() {
+    let dir = fsi_tests::scratch("coupler-kill");
+    let out = dir.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
+        .args([
+            "run",
+            "runs/solid-carotid.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "scene.steps=200",
+        ])
+        .current_dir(fsi_tests::workspace_root())
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    // wait until the solid is stepping, then kill it
+    let start = Instant::now();
+    let victim = loop {
+        let kids = children_of(child.id());
+        let log = out.join("solid/history.csv");
+        if !kids.is_empty() && std::fs::read_to_string(&log).map_or(0, |s| s.lines().count()) > 3 {
+            break kids[0];
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the solid never started"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Command::new("kill")
+        .args(["-9", &victim.to_string()])
+        .status()
+        .unwrap();
+    let coupler_pid = child.id();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("coupler: solid") && err.contains("exited") && err.contains("signal: 9"),
+        "{err}"
+    );
+    assert!(children_of(coupler_pid).is_empty());
+    assert!(
+        !Path::new(&format!("/proc/{victim}")).exists() || {
+            // a zombie would still be listed with state Z
+            std::fs::read_to_string(format!("/proc/{victim}/stat"))
+                .map_or(true, |s| !s.contains(" Z "))
+        }
+    );
+    let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("/solid/up/step_done"),
+        "{text}"
+    );
+    // an immediate rerun works
+    let again = dir.join("again");
+    let mut args = vec![
+        "run",
+        "runs/solid-tube.toml",
+        "--out",
+        again.to_str().unwrap(),
+    ];
+    args.extend(TUBE);
+    let o = coupler(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+}
+
+#[test]
+fn faults_name_the_process_and_the_reason() {
+    let dir = fsi_tests::scratch("coupler-faults");
+    let fake = env!("CARGO_BIN_EXE_fsi-fake-peer");
+    let hang = format!("{fake} hang");
+    let cases: Vec<(Vec<String>, &str)> = vec![
+        (
+            vec!["--set".into(), "solid.mesh.shape=\"prism\"".into()],
+            "solid.mesh.shape",
+        ),
+        (
+            vec!["--solid-command".into(), format!("{fake} wrong-version")],
+            "protocol version 99",
+        ),
+        (
+            vec!["--solid-command".into(), format!("{fake} nan")],
+            "non-finite value NaN",
+        ),
+        (
+            vec!["--solid-command".into(), format!("{fake} crash")],
+            "exit status: 3",
+        ),
+        (
+            vec![
+                "--solid-command".into(),
+                hang,
+                "--set".into(),
+                "coupling.timeout_s=1.0".into(),
+            ],
+            "no reply within the timeout",
+        ),
+        (
+            vec!["--solid-command".into(), "/nonexistent/solid".into()],
+            "cannot start",
+        ),
+    ];
+    for (k, (extra, expect)) in cases.into_iter().enumerate() {
+        let out = dir.join(format!("case{k}"));
+        let mut args: Vec<String> = vec![
+            "run".into(),
+            "runs/solid-tube.toml".into(),
+            "--out".into(),
+            out.display().to_string(),
+        ];
+        args.extend(extra);
+        let a: Vec<&str> = args.iter().map(|s| s.as_str()).collect();
+        let o = coupler(&a);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert!(
+            err.contains("coupler: ") && err.contains(expect),
+            "{args:?}: {err}"
+        );
+        if expect != "cannot start" {
+            let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+            assert!(o.status.success(), "{args:?}: the log stays readable");
+        }
+    }
+}

@@ -1,0 +1,123 @@
+//! The process side of the conversation, shared by every process's `serve` command:
+//! Hello → Setup → Ready (or Error naming the bad key) → per step BeginStep → StepDone →
+//! Shutdown → Summary. The process supplies how to read its setup and how to run; the
+//! run reports each step through the callback, which answers the coupler.
+
+use crate::{Kind, Link, Message, Side};
+use std::path::PathBuf;
+use std::time::{Duration, Instant};
+
+/// What a process reports after a step.
+pub struct Report<'a> {
+    pub index: usize,
+    /// steps of the whole run (the last one is not followed by a BeginStep)
+    pub steps: usize,
+    pub time: f64,
+    pub numbers: &'a [f64],
+}
+
+/// The callback a run calls after each step.
+pub type AfterStep<'a> = dyn FnMut(&Report) -> Result<(), String> + 'a;
+
+const SHUT_DOWN: &str = "shut down by the coupler";
+
+/// Wait for the next message of one of `kinds`; a Shutdown ends the run.
+fn expect(link: &Link, kinds: &[Kind], timeout: Duration) -> Result<Message, String> {
+    let start = Instant::now();
+    loop {
+        let left = timeout.saturating_sub(start.elapsed());
+        if left.is_zero() {
+            return Err(format!(
+                "no message from the coupler in {:.0} s (waiting for {:?})",
+                timeout.as_secs_f64(),
+                kinds
+            ));
+        }
+        if let Some(m) = link
+            .receive(left.min(Duration::from_millis(500)))
+            .map_err(|e| format!("from the coupler: {e}"))?
+        {
+            let k = m.kind().expect("validated");
+            if kinds.contains(&k) {
+                return Ok(m);
+            }
+            if k == Kind::Shutdown {
+                return Err(SHUT_DOWN.into());
+            }
+            return Err(format!(
+                "unexpected {} from the coupler (waiting for {kinds:?})",
+                k.name()
+            ));
+        }
+    }
+}
+
+/// Serve run `run_id` as process `name`. `setup` reads the Setup text (the scene header
+/// and the process's section; its error names the key); `run` runs, calling the
+/// callback after each step, and returns the summary (JSON text). The output directory
+/// is the Setup's `[serve] out`.
+pub fn serve<T>(
+    run_id: u64,
+    name: &str,
+    capabilities: &str,
+    timeout: Duration,
+    setup: impl FnOnce(&str) -> Result<T, String>,
+    run: impl FnOnce(T, Option<PathBuf>, &mut AfterStep) -> Result<String, String>,
+) -> Result<(), String> {
+    let link = Link::open(run_id, name, Side::Process)?;
+    let send = |kind: Kind, step: u64, time: f64, text: &str, numbers: &[f64]| {
+        link.send(&Message::new(kind, run_id, step, time, text, numbers))
+    };
+    send(Kind::Hello, 0, 0.0, capabilities, &[])?;
+    let m = expect(&link, &[Kind::Setup], timeout)?;
+    let out = toml_out(&m.text);
+    let state = match setup(&m.text) {
+        Ok(s) => s,
+        Err(e) => {
+            send(Kind::Error, 0, 0.0, &e, &[])?;
+            return Err(e);
+        }
+    };
+    send(Kind::Ready, 0, 0.0, "", &[])?;
+    expect(&link, &[Kind::BeginStep], timeout)?;
+    let mut after = |r: &Report| -> Result<(), String> {
+        send(Kind::StepDone, r.index as u64, r.time, "", r.numbers)?;
+        if r.index + 1 < r.steps {
+            expect(&link, &[Kind::BeginStep], timeout)?;
+        }
+        Ok(())
+    };
+    let summary = match run(state, out, &mut after) {
+        Ok(s) => s,
+        Err(e) => {
+            let _ = send(Kind::Error, 0, 0.0, &e, &[]);
+            return Err(e);
+        }
+    };
+    match expect(&link, &[Kind::Shutdown], timeout) {
+        Ok(_) => {}
+        Err(e) if e == SHUT_DOWN => {}
+        Err(e) => return Err(e),
+    }
+    send(Kind::Summary, 0, 0.0, &summary, &[])?;
+    // keep the ports alive until the coupler has the summary (a sample sent just before
+    // exit can be lost): it answers with a last Shutdown
+    let _ = expect(&link, &[Kind::Shutdown], Duration::from_secs(5));
+    Ok(())
+}
+
+/// `[serve] out` of a Setup text, if any.
+fn toml_out(text: &str) -> Option<PathBuf> {
+    let t: toml::Table = toml::from_str(text).ok()?;
+    t.get("serve")?.get("out")?.as_str().map(PathBuf::from)
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn the_output_directory_is_read_from_the_serve_table() {
+        let t = "[scene]\nname = \"x\"\n[serve]\nout = \"/tmp/a b/solid\"\n[solid]\nout = 1\n";
+        assert_eq!(super::toml_out(t), Some("/tmp/a b/solid".into()));
+        assert_eq!(super::toml_out("[solid]\nout = 1\n"), None);
+    }
+}
