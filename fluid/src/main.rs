@@ -30,17 +30,7 @@ enum Command {
         sets: Vec<(String, String)>,
     },
     /// Serve a coupled run: launched by the coupler, speaks the wire protocol over iceoryx2
-    Serve {
-        /// The coupler's run id (hexadecimal)
-        #[arg(long)]
-        run_id: String,
-        /// This process's name in the run
-        #[arg(long, default_value = "fluid")]
-        name: String,
-        /// Seconds to wait for the coupler before giving up
-        #[arg(long, default_value_t = 3600.0)]
-        timeout: f64,
-    },
+    Serve(wire::serve::ServeArgs),
     /// Sweep mesh sizes (and shapes, skew angles): DIR/study.csv and SVG plots of error against spacing, DOFs and run time
     Study {
         /// Scene file (TOML)
@@ -78,23 +68,9 @@ fn main() -> ExitCode {
         }
     };
     match cli.command {
-        Command::Serve {
-            run_id,
-            name,
-            timeout,
-        } => {
-            let Ok(id) = u64::from_str_radix(&run_id, 16) else {
-                eprintln!("fluid: --run-id {run_id}: not a hexadecimal number");
-                return ExitCode::from(2);
-            };
-            match fluid::serve::serve(id, &name, std::time::Duration::from_secs_f64(timeout)) {
-                Ok(()) => ExitCode::SUCCESS,
-                Err(e) => {
-                    eprintln!("fluid: {e}");
-                    ExitCode::from(1)
-                }
-            }
-        }
+        Command::Serve(args) => args.run("fluid", |id, name, timeout| {
+            fluid::serve::serve(id, name, timeout).map_err(|e| e.0)
+        }),
         Command::Study {
             scene,
             cells,

@@ -7,6 +7,46 @@ use crate::{Kind, Link, Message, Side};
 use std::path::PathBuf;
 use std::time::{Duration, Instant};
 
+/// The `serve` subcommand of every process binary.
+#[derive(clap::Args, Debug)]
+pub struct ServeArgs {
+    /// The coupler's run id (hexadecimal)
+    #[arg(long)]
+    pub run_id: String,
+    /// This process's name in the run (default: the process's own)
+    #[arg(long)]
+    pub name: Option<String>,
+    /// Seconds to wait for the coupler before giving up
+    #[arg(long, default_value_t = 3600.0)]
+    pub timeout: f64,
+}
+
+impl ServeArgs {
+    /// Run `serve(run id, name, timeout)`; the exit code (2: a bad run id, 1: the run
+    /// failed), errors on stderr prefixed with `program`.
+    pub fn run(
+        self,
+        program: &str,
+        serve: impl FnOnce(u64, &str, Duration) -> Result<(), String>,
+    ) -> std::process::ExitCode {
+        let Ok(id) = u64::from_str_radix(&self.run_id, 16) else {
+            eprintln!(
+                "{program}: --run-id {}: not a hexadecimal number",
+                self.run_id
+            );
+            return std::process::ExitCode::from(2);
+        };
+        let name = self.name.as_deref().unwrap_or(program);
+        match serve(id, name, Duration::from_secs_f64(self.timeout.max(0.0))) {
+            Ok(()) => std::process::ExitCode::SUCCESS,
+            Err(e) => {
+                eprintln!("{program}: {e}");
+                std::process::ExitCode::from(1)
+            }
+        }
+    }
+}
+
 /// What a process reports after a step.
 pub struct Report<'a> {
     pub index: usize,
