@@ -308,6 +308,9 @@ impl Message {
     }
 }
 
+/// How long [`Link::receive`] polls before it sleeps on the event.
+pub const SPIN: Duration = Duration::from_micros(200);
+
 /// Which side of a link this is.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum Side {
@@ -409,6 +412,15 @@ impl Link {
     /// The next message, waiting at most `timeout` (None: nothing arrived). A message
     /// that fails validation is an error.
     pub fn receive(&self, timeout: Duration) -> Result<Option<Message>, String> {
+        // a reply that follows within SPIN is taken without going to sleep: waking a
+        // sleeping peer through the event costs about 75 µs on two cores
+        let start = std::time::Instant::now();
+        while start.elapsed() < SPIN.min(timeout) {
+            if let Some(m) = self.try_receive()? {
+                return Ok(Some(m));
+            }
+            std::hint::spin_loop();
+        }
         if let Some(m) = self.try_receive()? {
             return Ok(Some(m));
         }
