@@ -67,6 +67,9 @@ pub struct MeshSpec {
     /// lean of the vertical edges in degrees (generator "skewed")
     #[serde(default)]
     pub angle: f64,
+    /// axial length (generators "lumen", "tube"; the lumen's radius is `max`)
+    #[serde(default = "unit")]
+    pub length: f64,
 }
 
 fn unit() -> f64 {
@@ -353,13 +356,15 @@ impl Scene {
         let m = &f.mesh;
         match (&m.generator, &m.file) {
             (None, None) => {
-                return Err("fluid.mesh: give generator (box, skewed, beam, tube) or file".into())
+                return Err(
+                    "fluid.mesh: give generator (box, skewed, beam, tube, lumen) or file".into(),
+                )
             }
             (Some(_), Some(_)) => return Err("fluid.mesh: give generator or file, not both".into()),
             (Some(g), None) => {
-                if !["box", "skewed", "beam", "tube"].contains(&g.as_str()) {
+                if !["box", "skewed", "beam", "tube", "lumen"].contains(&g.as_str()) {
                     return Err(format!(
-                        "fluid.mesh.generator = \"{g}\": allowed box, skewed, beam, tube"
+                        "fluid.mesh.generator = \"{g}\": allowed box, skewed, beam, tube, lumen"
                     ));
                 }
                 let shape = m.shape.as_deref().unwrap_or("");

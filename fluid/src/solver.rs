@@ -92,6 +92,10 @@ pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
             *cells.get(1).unwrap_or(&1),
             [m.max - m.min, 1.0, 1.0],
         ),
+        "lumen" => {
+            let c = |i: usize| *cells.get(i).unwrap_or(&cells[0]);
+            mesher::lumen(shape, m.max, m.length, [c(0), c(1), c(2)])
+        }
         _ => {
             let c = |i: usize| *cells.get(i).unwrap_or(&cells[0]);
             mesher::quarter_tube(

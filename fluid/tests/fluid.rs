@@ -491,3 +491,43 @@ fn womersley_time_orders() {
         );
     }
 }
+
+/// Steady Poiseuille flow in the pipe on the O-grid lumen (curved hexahedra): the nodal
+/// velocity error against u_z = 1 − r² and the pressure error against 4μ(L − z) converge
+/// as the mesh is refined (the parabola is not in the isoparametric space exactly).
+#[test]
+fn pipe_poiseuille_on_the_o_grid_lumen_converges() {
+    let text = include_str!("../../runs/pipe-poiseuille.toml");
+    let mut errs = Vec::new();
+    for n in [1, 2] {
+        let cells = format!("[{n}, {n}, {n}]");
+        let s = scene(text, &[("fluid.mesh.cells", &cells)]);
+        let mut f = FluidSolver::new(&s).unwrap();
+        f.step(1.0).unwrap();
+        let mut worst: f64 = 0.0;
+        for (k, x) in f.dm.vnode_coords.iter().enumerate() {
+            let ue = 1.0 - x[0] * x[0] - x[1] * x[1];
+            worst = worst
+                .max((f.u[3 * k + 2] - ue).abs())
+                .max(f.u[3 * k].abs())
+                .max(f.u[3 * k + 1].abs());
+        }
+        let mut pworst: f64 = 0.0;
+        for c in 0..f.mesh.num_cells() {
+            let nv = f.mesh.shape.num_vertices();
+            let z = f.mesh.cell_nodes(c)[..nv]
+                .iter()
+                .map(|&i| f.mesh.nodes[i][2])
+                .sum::<f64>()
+                / nv as f64;
+            pworst = pworst.max((f.u[f.dm.pressure_dof(c, 0)] - 0.4 * (2.0 - z)).abs());
+        }
+        println!(
+            "pipe poiseuille, O-grid {n}: {} DOFs, max velocity error {worst:.3e}, max pressure error {pworst:.3e}",
+            f.dm.num_dofs()
+        );
+        errs.push((worst, pworst));
+    }
+    assert!(errs[1].0 < 5e-4 && errs[1].0 < errs[0].0 / 6.0, "{errs:?}");
+    assert!(errs[1].1 < errs[0].1 / 6.0, "{errs:?}");
+}

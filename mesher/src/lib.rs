@@ -12,7 +12,12 @@
 //!   (x=L) and `ymin ymax zmin zmax`;
 //! * [`quarter_tube`]: the quarter thick-walled tube (Figure 17), faces `inner outer ysym
 //!   (y=0) xsym (x=0) zmin zmax`, radial wall layers as cell regions;
-//! * [`wavy_box`]: a box with curved interior cells (for convergence tests on curved cells).
+//! * [`wavy_box`]: a box with curved interior cells (for convergence tests on curved cells);
+//! * [`lumen`]: the lumen of a quarter tube as an O-grid (a core square and two curved
+//!   blocks to the wall; hexahedra), faces `wall xsym ysym inlet outlet` — its wall nodes
+//!   coincide with the `inner` nodes of [`quarter_tube`] with the same circumferential
+//!   cell count (`2 n_core`), for conforming fluid–solid interfaces;
+//! * [`merge`]: glue structured blocks along coinciding faces.
 
 use fem::element::CellShape;
 use fem::mesh::{BoundaryFacet, Mesh, Region};
@@ -436,6 +441,183 @@ pub fn quarter_tube(
     structured(shape, cells, &map, &faces, &layer, &names)
 }
 
+/// Glue meshes of one shape whose shared faces have coinciding nodes (within `tol`):
+/// nodes are merged, cell and boundary regions are united by name, and boundary facets
+/// named `interface…` (the glued faces) are dropped.
+pub fn merge(blocks: &[Mesh], tol: f64) -> Result<Mesh, Error> {
+    use std::collections::HashMap;
+    let shape = blocks
+        .first()
+        .ok_or_else(|| Error::new("no blocks to merge"))?
+        .shape;
+    let key = |p: [f64; 3]| p.map(|v| (v / tol).round() as i64);
+    let mut index: HashMap<[i64; 3], usize> = HashMap::new();
+    let mut nodes = Vec::new();
+    let mut cells = Vec::new();
+    let mut cell_tags = Vec::new();
+    let mut cell_regions: Vec<Region> = Vec::new();
+    let mut boundary_regions: Vec<Region> = Vec::new();
+    let mut facets: Vec<(Vec<usize>, u32)> = Vec::new();
+    let tag_of = |regions: &mut Vec<Region>, name: &str| -> u32 {
+        match regions.iter().find(|r| r.name == name) {
+            Some(r) => r.tag,
+            None => {
+                let tag = regions.len() as u32 + 1;
+                regions.push(Region {
+                    tag,
+                    name: name.to_string(),
+                });
+                tag
+            }
+        }
+    };
+    for b in blocks {
+        if b.shape != shape {
+            return Err(Error::new(
+                "blocks of different cell shapes cannot be merged",
+            ));
+        }
+        let map: Vec<usize> = b
+            .nodes
+            .iter()
+            .map(|&p| {
+                *index.entry(key(p)).or_insert_with(|| {
+                    nodes.push(p);
+                    nodes.len() - 1
+                })
+            })
+            .collect();
+        cells.extend(b.cells.iter().map(|&n| map[n]));
+        for &t in &b.cell_tags {
+            let name = &b
+                .cell_regions
+                .iter()
+                .find(|r| r.tag == t)
+                .expect("region")
+                .name;
+            cell_tags.push(tag_of(&mut cell_regions, name));
+        }
+        for f in &b.boundary {
+            let name = &b
+                .boundary_regions
+                .iter()
+                .find(|r| r.tag == f.tag)
+                .expect("boundary region")
+                .name;
+            if name.starts_with("interface") {
+                continue;
+            }
+            let verts: Vec<usize> = shape.facet_vertices()[f.facet]
+                .iter()
+                .map(|&i| map[b.cell_nodes(f.cell)[i]])
+                .collect();
+            facets.push((verts, tag_of(&mut boundary_regions, name)));
+        }
+    }
+    let mut mesh = Mesh {
+        shape,
+        nodes,
+        cells,
+        cell_tags,
+        cell_regions,
+        boundary: Vec::new(),
+        boundary_regions,
+    };
+    mesh.attach_boundary(&facets)?;
+    mesh.validate()?;
+    Ok(mesh)
+}
+
+/// The lumen `r ≤ R`, `0 ≤ θ ≤ π/2`, `0 ≤ z ≤ L` of a quarter tube as an O-grid of
+/// hexahedra: a core square `[0, R/2]²` with `n_core × n_core` cells and two curved blocks
+/// from its outer edges to the wall with `n_outer` radial cells; `n_axial` along z. The
+/// wall has `2 n_core` cells around, equally spaced in θ. Faces `wall`, `xsym` (x = 0),
+/// `ysym` (y = 0), `inlet` (z = 0), `outlet` (z = L).
+pub fn lumen(shape: CellShape, radius: f64, length: f64, cells: [usize; 3]) -> Result<Mesh, Error> {
+    if shape != CellShape::Hex {
+        return Err(Error::new(format!(
+            "the O-grid lumen is built of hexahedra (got {}): its blocks' tetrahedra would not conform at the glued faces",
+            shape.name()
+        )));
+    }
+    if !(radius > 0.0 && length > 0.0) {
+        return Err(Error::new(format!(
+            "lumen radius {radius} and length {length} must be positive"
+        )));
+    }
+    let [nc, no, nz] = cells;
+    let a = 0.5 * radius;
+    let q = std::f64::consts::FRAC_PI_4;
+    let names = one_layer();
+    let core = move |s: [f64; 3]| [a * s[0], a * s[1], length * s[2]];
+    let right = move |s: [f64; 3]| {
+        let (c, sn) = (q * s[1]).sin_cos();
+        let (x0, y0) = (a, a * s[1]);
+        [
+            (1.0 - s[0]) * x0 + s[0] * radius * sn,
+            (1.0 - s[0]) * y0 + s[0] * radius * c,
+            length * s[2],
+        ]
+    };
+    let top = move |s: [f64; 3]| {
+        let (sn, c) = (q * (1.0 + s[1])).sin_cos();
+        let (x0, y0) = (a * (1.0 - s[1]), a);
+        [
+            (1.0 - s[0]) * x0 + s[0] * radius * c,
+            (1.0 - s[0]) * y0 + s[0] * radius * sn,
+            length * s[2],
+        ]
+    };
+    let blocks = [
+        structured(
+            shape,
+            [nc, nc, nz],
+            &core,
+            &[
+                "xsym",
+                "interface-a",
+                "ysym",
+                "interface-b",
+                "inlet",
+                "outlet",
+            ],
+            &|_| 0,
+            &names,
+        )?,
+        structured(
+            shape,
+            [no, nc, nz],
+            &right,
+            &[
+                "interface-a",
+                "wall",
+                "ysym",
+                "interface-c",
+                "inlet",
+                "outlet",
+            ],
+            &|_| 0,
+            &names,
+        )?,
+        structured(
+            shape,
+            [no, nc, nz],
+            &top,
+            &[
+                "interface-b",
+                "wall",
+                "interface-c",
+                "xsym",
+                "inlet",
+                "outlet",
+            ],
+            &|_| 0,
+            &names,
+        )?,
+    ];
+    merge(&blocks, 1e-9 * radius.max(length))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -500,5 +682,76 @@ mod tests {
             let r = (p[0] * p[0] + p[1] * p[1]).sqrt();
             assert!(r > 0.71 - 1e-12 && r < 0.71 + 0.39 + 1e-12);
         }
+    }
+
+    /// The O-grid lumen: volume and face areas of the quarter cylinder (isoparametric
+    /// quadratic arcs: error O(h⁴)), every exterior facet named, the wall nodes on the
+    /// circle and at the angles of the quarter tube's inner nodes.
+    #[test]
+    fn lumen_o_grid_has_the_quarter_cylinder_volume_and_conforms_with_the_tube() {
+        use std::f64::consts::PI;
+        let (r, l) = (1.5, 2.0);
+        let mut last = f64::INFINITY;
+        for n in [2, 4] {
+            let m = lumen(CellShape::Hex, r, l, [n, n, 1]).unwrap();
+            assert_eq!(m.num_cells(), 3 * n * n);
+            let dm = fem::DofMap::new(&m);
+            let q = fem::quadrature::Quadrature::for_shape(m.shape, 5);
+            let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
+            let mut vol = 0.0;
+            for c in 0..m.num_cells() {
+                cv.reinit(&m, c).unwrap();
+                vol += cv.jxw.iter().sum::<f64>();
+            }
+            let err = (vol - PI * r * r * l / 4.0).abs() / (PI * r * r * l / 4.0);
+            assert!(
+                err < 1e-3 && err < last / 8.0,
+                "n {n}: volume error {err:e}"
+            );
+            last = err;
+            assert_eq!(
+                m.exterior_facets().len(),
+                m.boundary.len(),
+                "every exterior facet named"
+            );
+            let wall = m.facets_of("wall").unwrap();
+            assert_eq!(wall.len(), 2 * n);
+            let tube = quarter_tube(
+                CellShape::Hex,
+                r,
+                l,
+                [1, 2 * n, 1],
+                &[Layer {
+                    name: "w".into(),
+                    thickness: 0.3,
+                }],
+            )
+            .unwrap();
+            let key = |p: [f64; 3]| {
+                [
+                    (p[0] * 1e9).round() as i64,
+                    (p[1] * 1e9).round() as i64,
+                    (p[2] * 1e9).round() as i64,
+                ]
+            };
+            let mut a: Vec<_> = wall
+                .iter()
+                .flat_map(|f| m.facet_node_ids(f))
+                .map(|i| key(m.nodes[i]))
+                .collect();
+            let mut b: Vec<_> = tube
+                .facets_of("inner")
+                .unwrap()
+                .iter()
+                .flat_map(|f| tube.facet_node_ids(f))
+                .map(|i| key(tube.nodes[i]))
+                .collect();
+            a.sort();
+            a.dedup();
+            b.sort();
+            b.dedup();
+            assert_eq!(a, b, "the lumen's wall nodes are the tube's inner nodes");
+        }
+        assert!(lumen(CellShape::Tet, 1.0, 1.0, [2, 2, 1]).is_err());
     }
 }
