@@ -132,6 +132,27 @@ enum Command {
         #[arg(long)]
         out: PathBuf,
     },
+    /// The lumen of a quarter tube as an O-grid of hexahedra (faces wall, xsym, ysym, inlet, outlet); its wall nodes are the inner nodes of `tube` with --cells-circ = 2 x --cells-core
+    Lumen {
+        /// Radius
+        #[arg(long, default_value_t = 1.0)]
+        radius: f64,
+        /// Axial length
+        #[arg(long, default_value_t = 1.0)]
+        length: f64,
+        /// Cells along each side of the core square (the wall gets twice as many around)
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        cells_core: u32,
+        /// Cells from the core to the wall
+        #[arg(long, default_value_t = 2, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        cells_outer: u32,
+        /// Cells along the axis
+        #[arg(long, default_value_t = 1, value_parser = clap::value_parser!(u32).range(1..=1000))]
+        cells_axial: u32,
+        /// Output file (.msh or .vtu)
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Convert a mesh between .msh (Gmsh 4.1 ASCII) and .vtu (ASCII)
     Convert {
         /// Input mesh (.msh or .vtu)
@@ -323,6 +344,27 @@ fn run(cli: Cli) -> Result<(), Failure> {
                     cells_axial as usize,
                 ],
                 &layers,
+            )
+            .map_err(usage)?;
+            (m, out)
+        }
+        Command::Lumen {
+            radius,
+            length,
+            cells_core,
+            cells_outer,
+            cells_axial,
+            out,
+        } => {
+            let m = mesher::lumen(
+                fem::CellShape::Hex,
+                radius,
+                length,
+                [
+                    cells_core as usize,
+                    cells_outer as usize,
+                    cells_axial as usize,
+                ],
             )
             .map_err(usage)?;
             (m, out)

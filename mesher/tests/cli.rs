@@ -113,6 +113,18 @@ fn meshio_reads_what_mesher_writes() {
         ),
         (
             vec![
+                "lumen",
+                "--radius",
+                "1.5",
+                "--cells-core",
+                "2",
+                "--length",
+                "2",
+            ],
+            "lumen-hex",
+        ),
+        (
+            vec![
                 "tube",
                 "--shape",
                 "tet",
