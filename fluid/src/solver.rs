@@ -159,6 +159,9 @@ pub struct FluidSolver {
     x_prev: Vec<[f64; 3]>,
     pub t: f64,
     pub steps_done: usize,
+    /// the time-derivative coefficient and history of the last step (for the reactions)
+    last_c0: f64,
+    last_hist: Vec<f64>,
     pub newton_iterations: usize,
     pub assembly_s: f64,
 }
@@ -319,6 +322,8 @@ impl FluidSolver {
             x_prev: mesh.nodes.clone(),
             t: 0.0,
             steps_done: 0,
+            last_c0: 0.0,
+            last_hist: Vec::new(),
             newton_iterations: 0,
             assembly_s: 0.0,
             mesh,
@@ -554,6 +559,8 @@ impl FluidSolver {
                 }
             }
         }
+        self.last_c0 = c0;
+        self.last_hist.clone_from(&hist);
         let cons = self.constraints(t)?;
         cons.set_values(&self.dm, &mut self.u);
         let n = self.u.len();
@@ -736,6 +743,30 @@ impl FluidSolver {
         std::mem::swap(&mut self.u_nm2, &mut self.u_nm1);
         std::mem::swap(&mut self.u_nm1, &mut self.u_n);
         self.u_n.clone_from(&self.u);
+    }
+
+    /// The force the fluid exerts on each node of a boundary region at the current state:
+    /// minus the momentum residual there (eq. 9 without the constraint), i.e. the
+    /// consistent nodal tractions `−∫ σn φ_i dΓ`. They sum to the region's total force
+    /// exactly, so handing them on node by node is conservative. Nodes the region shares
+    /// with another constrained region (an inflow edge, a symmetry plane) carry that
+    /// region's reaction too. Returns the velocity nodes and their forces (3D vectors).
+    pub fn boundary_forces(&mut self, region: &str) -> Result<(Vec<usize>, Vec<[f64; 3]>), Error> {
+        let facets = self.mesh.facets_of(region)?;
+        let nodes = facet_vnodes(&self.dm, &facets);
+        let mut r = vec![0.0; self.u.len()];
+        let hist = if self.last_hist.is_empty() {
+            vec![0.0; self.dm.num_velocity_dofs()]
+        } else {
+            self.last_hist.clone()
+        };
+        self.assemble(self.t, self.last_c0, &hist, false, &mut r)?;
+        let d = self.dim;
+        let forces = nodes
+            .iter()
+            .map(|&n| [0, 1, 2].map(|c| if c < d { -r[n * d + c] } else { 0.0 }))
+            .collect();
+        Ok((nodes, forces))
     }
 
     /// Errors against the exact solution at the current time.

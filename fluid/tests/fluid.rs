@@ -526,8 +526,24 @@ fn pipe_poiseuille_on_the_o_grid_lumen_converges() {
             "pipe poiseuille, O-grid {n}: {} DOFs, max velocity error {worst:.3e}, max pressure error {pworst:.3e}",
             f.dm.num_dofs()
         );
-        errs.push((worst, pworst));
+        // the fluid's force on the wall: axial drag πμUL of the quarter pipe (μ = 0.1, U = 1,
+        // L = 2), uniform along z. The wall nodes on the inflow edge also carry the
+        // inflow's reaction, so they are left out; with quadratic elements of n cells
+        // along z they hold the Simpson weight 1/(6n) of a uniform load
+        let (nodes, forces) = f.boundary_forces("wall").unwrap();
+        let fz: f64 = nodes
+            .iter()
+            .zip(&forces)
+            .filter(|(&n, _)| f.dm.vnode_coords[n][2] > 1e-9)
+            .map(|(_, fo)| fo[2])
+            .sum();
+        let drag = std::f64::consts::PI * 0.1 * 2.0 * (1.0 - 1.0 / (6.0 * n as f64));
+        println!(
+            "pipe poiseuille, O-grid {n}: wall drag off the inflow edge {fz:.6} (exact {drag:.6})"
+        );
+        errs.push((worst, pworst, (fz - drag).abs() / drag));
     }
+    assert!(errs[1].2 < 1e-4 && errs[1].2 < errs[0].2 / 4.0, "{errs:?}");
     assert!(errs[1].0 < 5e-4 && errs[1].0 < errs[0].0 / 6.0, "{errs:?}");
     assert!(errs[1].1 < errs[0].1 / 6.0, "{errs:?}");
 }
