@@ -350,3 +350,68 @@ fn faults_name_the_process_and_the_reason() {
         }
     }
 }
+
+/// One-way FSI (runs/fsi-tube.toml): the fluid's wall forces load the solid wall every
+/// step; the total force the solid applies equals the fluid's to round-off; the solid
+/// side replays exactly; a non-conforming interface and a missing scheme are refused.
+#[test]
+fn one_way_fsi_transfers_the_wall_force_conservatively() {
+    let dir = fsi_tests::scratch("coupler-fsi");
+    let out = dir.join("run");
+    let o = coupler(&[
+        "run",
+        "runs/fsi-tube.toml",
+        "--out",
+        out.to_str().unwrap(),
+        "--set",
+        "scene.steps=3",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let c = json(&out.join("summary.json"));
+    let iface = &c["interface"];
+    assert_eq!(iface["nodes"], 81);
+    assert!(iface["force_mismatch"].as_f64().unwrap() < 1e-13, "{iface}");
+    let peak = iface["peak_wall_force"].as_array().unwrap();
+    assert!(
+        peak[0].as_f64().unwrap() > 1.0,
+        "the pressure pushes the wall out: {iface}"
+    );
+    for p in ["fluid", "solid"] {
+        assert_eq!(c["processes"][p]["summary"]["steps"], 3, "{p}");
+    }
+    assert!(
+        c["processes"]["solid"]["summary"]["max_displacement"]
+            .as_f64()
+            .unwrap()
+            > 0.0
+    );
+    let o = coupler(&[
+        "replay",
+        out.join("exchange.mcap").to_str().unwrap(),
+        "--process",
+        "solid",
+        "--out",
+        dir.join("replay").to_str().unwrap(),
+    ]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("/solid/up/step_done"),
+        "{text}"
+    );
+    for (set, expect) in [
+        ("solid.mesh.cells=[2, 3, 4]", "does not conform"),
+        ("coupling.scheme=\"two_way\"", "allowed \"one_way\""),
+    ] {
+        let o = coupler(&[
+            "run",
+            "runs/fsi-tube.toml",
+            "--out",
+            dir.join("bad").to_str().unwrap(),
+            "--set",
+            set,
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{set}: {err}");
+        assert!(err.contains(expect), "{set}: {err}");
+    }
+}

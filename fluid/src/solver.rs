@@ -911,12 +911,16 @@ pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
     run_with(scene, out, &mut |_, _, _, _| Ok(()))
 }
 
-/// [`run`], calling `after_step(index, steps, time, Newton iterations)` after each time
-/// step (an error stops the run; serve mode answers the coupler there).
+/// What [`run_with`] calls after each time step: `(solver, index, steps, Newton
+/// iterations)`.
+pub type AfterStep<'a> = dyn FnMut(&mut FluidSolver, usize, usize, usize) -> Result<(), Error> + 'a;
+
+/// [`run`], calling `after_step(solver, index, steps, Newton iterations)` after each
+/// time step (an error stops the run; serve mode answers the coupler there).
 pub fn run_with(
     scene: &Scene,
     out: Option<&Path>,
-    after_step: &mut dyn FnMut(usize, usize, f64, usize) -> Result<(), Error>,
+    after_step: &mut AfterStep,
 ) -> Result<Summary, Error> {
     let start = Instant::now();
     let mut s = FluidSolver::new(scene)?;
@@ -946,7 +950,7 @@ pub fn run_with(
             pvd.push((s.t, name));
             fem::io::vtu::write_pvd(&dir.join("fluid.pvd"), &pvd)?;
         }
-        after_step(k - 1, steps, s.t, its)?;
+        after_step(&mut s, k - 1, steps, its)?;
     }
     if tty {
         eprintln!();

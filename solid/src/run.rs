@@ -62,6 +62,8 @@ pub struct Summary {
     pub cutbacks: usize,
     /// max |J − 1| over the integration points and the levels
     pub max_volume_change: f64,
+    /// largest displacement magnitude at the mesh nodes, last level
+    pub max_displacement: f64,
     pub wall_s: f64,
     pub assembly_s: f64,
     pub factor_s: f64,
@@ -188,14 +190,17 @@ impl LevelReport {
 
 /// Run `scene`; with `out`, write the result files there.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
-    run_with(scene, out, &mut |_| Ok(()))
+    run_with(scene, out, &mut |_| Ok(()), None)
 }
 
-/// [`run`], calling `after_level` after each converged load level (an error stops the run).
+/// [`run`], calling `after_level` after each converged load level (an error stops the
+/// run), with extra dead nodal forces as a function of the load factor (a coupled run's
+/// interface forces).
 pub fn run_with(
     scene: &Scene,
     out: Option<&Path>,
     after_level: &mut dyn FnMut(&LevelReport) -> Result<(), Error>,
+    nodal_forces: Option<&crate::solver::NodalForces>,
 ) -> Result<Summary, Error> {
     let start = Instant::now();
     let s = &scene.solid;
@@ -318,6 +323,7 @@ pub fn run_with(
             .map(|(f, t)| (f.clone(), t.as_ref()))
             .collect(),
         body_force: s.body_force,
+        nodal_forces,
         max_iterations: s.newton.max_iterations,
         rtol: s.newton.rtol,
         min_increment: s.newton.min_increment,
@@ -566,6 +572,14 @@ pub fn run_with(
         newton_iterations: outcome.newton_iterations,
         cutbacks: outcome.cutbacks,
         max_volume_change: outcome.max_volume_change,
+        max_displacement: (0..mesh.nodes.len())
+            .map(|n| {
+                (0..3)
+                    .map(|a| outcome.state[n * 3 + a].powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(0.0, f64::max),
         wall_s: start.elapsed().as_secs_f64(),
         assembly_s: outcome.timing.assembly_s,
         factor_s: outcome.timing.factor_s,

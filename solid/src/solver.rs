@@ -74,6 +74,9 @@ pub struct Frame {
     pub f0: Option<M3>,
 }
 
+/// Dead nodal forces `(velocity node, force)` as a function of the load factor.
+pub type NodalForces<'a> = dyn Fn(f64) -> Vec<(usize, [f64; 3])> + 'a;
+
 /// The frame as a function of the cell and the reference (mesh) position.
 pub type FrameFn<'a> = dyn Fn(usize, [f64; 3]) -> Frame + 'a;
 
@@ -94,6 +97,9 @@ pub struct Problem<'a> {
     pub tractions: Vec<(Vec<BoundaryFacet>, &'a TractionFn)>,
     /// body force per unit reference volume (full-load value)
     pub body_force: [f64; 3],
+    /// dead nodal forces `(velocity node, force)` at load factor s, applied as they are
+    /// (not scaled): the interface forces a coupled run hands over
+    pub nodal_forces: Option<&'a NodalForces<'a>>,
     /// essential conditions at load factor s
     pub constraints: &'a dyn Fn(&DofMap, f64) -> Constraints,
     pub max_iterations: usize,
@@ -195,6 +201,7 @@ impl<'a> Problem<'a> {
             pressures: Vec::new(),
             tractions: Vec::new(),
             body_force: [0.0; 3],
+            nodal_forces: None,
             constraints,
             max_iterations: 25,
             rtol: 1e-12,
@@ -367,6 +374,13 @@ impl<'a> Problem<'a> {
                     }
                 }
             })?;
+        }
+        if let Some(f) = self.nodal_forces {
+            for (node, force) in f(s) {
+                for a in 0..3 {
+                    r[node * 3 + a] -= force[a];
+                }
+            }
         }
         if let Some(k) = r.iter().position(|v| !v.is_finite()) {
             return Err(Error::new(format!(

@@ -1,7 +1,10 @@
 //! The process side of the conversation, shared by every process's `serve` command:
-//! Hello → Setup → Ready (or Error naming the bad key) → per step BeginStep → StepDone →
-//! Shutdown → Summary. The process supplies how to read its setup and how to run; the
-//! run reports each step through the callback, which answers the coupler.
+//! Hello → Setup → Ready (or Error naming the bad key; its numbers: the interface node
+//! coordinates, x y z per node, when the Setup names an interface) → per step: interface
+//! data (Traction, Displacement, ...) and BeginStep → StepDone and the step's own
+//! interface data → Shutdown → Summary. The process supplies how to read its setup and
+//! how to run; the run reports each step through the callback, which answers the
+//! coupler and hands back the next step's interface data.
 
 use crate::{Kind, Link, Message, Side};
 use std::path::PathBuf;
@@ -54,10 +57,36 @@ pub struct Report<'a> {
     pub steps: usize,
     pub time: f64,
     pub numbers: &'a [f64],
+    /// interface data of the step, sent after the StepDone (e.g. the wall tractions)
+    pub outgoing: Vec<(Kind, Vec<f64>)>,
 }
 
-/// The callback a run calls after each step.
-pub type AfterStep<'a> = dyn FnMut(&Report) -> Result<(), String> + 'a;
+/// The callback a run calls after each step: the interface data that came with the
+/// next BeginStep (empty after the last step).
+pub type AfterStep<'a> = dyn FnMut(&Report) -> Result<Vec<Message>, String> + 'a;
+
+/// The data kinds that may precede a BeginStep.
+const DATA: [Kind; 5] = [
+    Kind::Traction,
+    Kind::Velocity,
+    Kind::Displacement,
+    Kind::GridVelocity,
+    Kind::Geometry,
+];
+
+/// The interface data up to and including the next BeginStep.
+fn expect_step(link: &Link, timeout: Duration) -> Result<Vec<Message>, String> {
+    let mut data = Vec::new();
+    loop {
+        let mut kinds = DATA.to_vec();
+        kinds.push(Kind::BeginStep);
+        let m = expect(link, &kinds, timeout)?;
+        if m.kind() == Some(Kind::BeginStep) {
+            return Ok(data);
+        }
+        data.push(m);
+    }
+}
 
 const SHUT_DOWN: &str = "shut down by the coupler";
 
@@ -92,17 +121,18 @@ fn expect(link: &Link, kinds: &[Kind], timeout: Duration) -> Result<Message, Str
     }
 }
 
-/// Serve run `run_id` as process `name`. `setup` reads the Setup text (the scene header
-/// and the process's section; its error names the key); `run` runs, calling the
-/// callback after each step, and returns the summary (JSON text). The output directory
-/// is the Setup's `[serve] out`.
+/// Serve run `run_id` as process `name`. `setup` reads the Setup text (the scene header,
+/// the process's section and `[serve]`; its error names the key) and gives the state and
+/// the interface node coordinates (empty: no interface); `run` runs from the first
+/// step's interface data, calling the callback after each step, and returns the summary
+/// (JSON text). The output directory is the Setup's `[serve] out`.
 pub fn serve<T>(
     run_id: u64,
     name: &str,
     capabilities: &str,
     timeout: Duration,
-    setup: impl FnOnce(&str) -> Result<T, String>,
-    run: impl FnOnce(T, Option<PathBuf>, &mut AfterStep) -> Result<String, String>,
+    setup: impl FnOnce(&str) -> Result<(T, Vec<f64>), String>,
+    run: impl FnOnce(T, Option<PathBuf>, Vec<Message>, &mut AfterStep) -> Result<String, String>,
 ) -> Result<(), String> {
     let link = Link::open(run_id, name, Side::Process)?;
     let send = |kind: Kind, step: u64, time: f64, text: &str, numbers: &[f64]| {
@@ -111,23 +141,27 @@ pub fn serve<T>(
     send(Kind::Hello, 0, 0.0, capabilities, &[])?;
     let m = expect(&link, &[Kind::Setup], timeout)?;
     let out = toml_out(&m.text);
-    let state = match setup(&m.text) {
+    let (state, geometry) = match setup(&m.text) {
         Ok(s) => s,
         Err(e) => {
             send(Kind::Error, 0, 0.0, &e, &[])?;
             return Err(e);
         }
     };
-    send(Kind::Ready, 0, 0.0, "", &[])?;
-    expect(&link, &[Kind::BeginStep], timeout)?;
-    let mut after = |r: &Report| -> Result<(), String> {
+    send(Kind::Ready, 0, 0.0, "", &geometry)?;
+    let first = expect_step(&link, timeout)?;
+    let mut after = |r: &Report| -> Result<Vec<Message>, String> {
         send(Kind::StepDone, r.index as u64, r.time, "", r.numbers)?;
-        if r.index + 1 < r.steps {
-            expect(&link, &[Kind::BeginStep], timeout)?;
+        for (kind, numbers) in &r.outgoing {
+            send(*kind, r.index as u64, r.time, "", numbers)?;
         }
-        Ok(())
+        if r.index + 1 < r.steps {
+            expect_step(&link, timeout)
+        } else {
+            Ok(Vec::new())
+        }
     };
-    let summary = match run(state, out, &mut after) {
+    let summary = match run(state, out, first, &mut after) {
         Ok(s) => s,
         Err(e) => {
             let _ = send(Kind::Error, 0, 0.0, &e, &[]);
@@ -148,8 +182,13 @@ pub fn serve<T>(
 
 /// `[serve] out` of a Setup text, if any.
 fn toml_out(text: &str) -> Option<PathBuf> {
+    serve_key(text, "out").map(PathBuf::from)
+}
+
+/// A string key of the Setup's `[serve]` table (`out`, `interface`).
+pub fn serve_key(text: &str, key: &str) -> Option<String> {
     let t: toml::Table = toml::from_str(text).ok()?;
-    t.get("serve")?.get("out")?.as_str().map(PathBuf::from)
+    t.get("serve")?.get(key)?.as_str().map(str::to_string)
 }
 
 #[cfg(test)]
