@@ -81,6 +81,7 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
         .map_err(|e| Error::new(format!("{}: cannot create: {e}", opts.out.display())))?;
     let mut rec = Recorder::create(&opts.out.join("exchange.mcap"))?;
     let run_id = wire::new_run_id();
+    eprintln!("[coupler] run {run_id:x}: {}", needed.join(", "));
     let mut procs: Vec<Process> = Vec::new();
     let result = drive(
         &table, &header, &coupling, &needed, opts, run_id, timeout, &mut rec, &mut procs,
@@ -123,6 +124,8 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
             for p in procs {
                 p.kill();
             }
+            // a killed process leaves its ports in shared memory: clean them now
+            wire::remove_dead_nodes();
             rec.finish()?;
             Err(e)
         }

@@ -15,8 +15,11 @@
 //! process  -> Ready        numbers: [DOFs]      | Error text: what is wrong, naming the key
 //! coupler  -> BeginStep    step, time
 //! process  -> StepDone     step, time, numbers: the step's report (process-defined)
-//!   ... coupled steps add Geometry, Traction, Velocity, Displacement, GridVelocity,
-//!       Response, Compliance (per iteration), Commit ...
+//!   ... one-way FSI: the fluid adds a Traction after its StepDone (consistent nodal
+//!       forces on its interface nodes, whose coordinates its Ready carried), the coupler
+//!       sends the solid a Traction before its BeginStep; the kinds Velocity,
+//!       Displacement, GridVelocity, Response, Compliance (per iteration), Commit and
+//!       Output are reserved for two-way and fictitious-domain coupling ...
 //! coupler  -> Shutdown
 //! process  -> Summary      text: the process's summary.json
 //! ```
@@ -54,10 +57,12 @@ pub enum Kind {
     Response = 25,
     Compliance = 26,
     Commit = 27,
+    /// write the step's output files now
+    Output = 28,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 16] = [
+    pub const ALL: [Kind; 17] = [
         Kind::Hello,
         Kind::Setup,
         Kind::Ready,
@@ -74,6 +79,7 @@ impl Kind {
         Kind::Response,
         Kind::Compliance,
         Kind::Commit,
+        Kind::Output,
     ];
 
     pub fn from_u16(v: u16) -> Option<Kind> {
@@ -99,6 +105,7 @@ impl Kind {
             Kind::Response => "response",
             Kind::Compliance => "compliance",
             Kind::Commit => "commit",
+            Kind::Output => "output",
         }
     }
 }
@@ -440,6 +447,35 @@ impl Link {
             None => Ok(None),
         }
     }
+}
+
+/// Remove the shared-memory resources of dead nodes (a killed process leaves its ports
+/// behind); the number of nodes cleaned.
+pub fn remove_dead_nodes() -> usize {
+    let mut n = 0;
+    let _ = Node::<ipc::Service>::list(Config::global_config(), |state| {
+        if let NodeState::<ipc::Service>::Dead(view) = state {
+            if view.try_remove_stale_resources().is_ok() {
+                n += 1;
+            }
+        }
+        CallbackProgression::Continue
+    });
+    n
+}
+
+/// The names of the services of run `run_id` that still exist.
+pub fn services_of_run(run_id: u64) -> Vec<String> {
+    let prefix = format!("fsi/{run_id:016x}/");
+    let mut out = Vec::new();
+    let _ = <ipc::Service as iceoryx2::service::Service>::list(Config::global_config(), |s| {
+        let name = s.static_details.name().to_string();
+        if name.starts_with(&prefix) {
+            out.push(name);
+        }
+        CallbackProgression::Continue
+    });
+    out
 }
 
 /// A fresh run id: process id and clock, so that a rerun never meets the services of an
