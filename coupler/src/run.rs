@@ -209,30 +209,15 @@ fn drive(
                     p.name, r.header.step
                 )));
             }
-            // the process knows how many levels it has: it stops asking after the last
-            if is_last(p, &r, header) {
+            // the process's last level reaches the scene's end time
+            if r.header.time >= header.t_end * (1.0 - 1e-12) {
                 done[k] = true;
             }
         }
         rec.flush()?;
         step += 1;
     }
-    let mut summaries = Vec::new();
-    for p in procs.iter_mut() {
-        p.send(
-            rec,
-            &Message::new(Kind::Shutdown, run_id, step, 0.0, "", &[]),
-        )?;
-        let s = p.receive(rec, &[Kind::Summary])?;
-        p.send(
-            rec,
-            &Message::new(Kind::Shutdown, run_id, step, 0.0, "", &[]),
-        )?;
-        summaries.push(
-            serde_json::from_str(&s.text)
-                .map_err(|e| Error::new(format!("{}: summary is not JSON: {e}", p.name)))?,
-        );
-    }
+    let summaries = shut_down(rec, procs, run_id, step)?;
     Ok((summaries, serde_json::Value::Null))
 }
 
@@ -377,9 +362,4 @@ fn one_way(
             "peak_wall_force": peak,
         }),
     ))
-}
-
-/// Whether a StepDone is the process's last level: its time reached the scene's end.
-fn is_last(_p: &Process, r: &Message, header: &fem::scene::Header) -> bool {
-    r.header.time >= header.t_end * (1.0 - 1e-12)
 }
