@@ -29,6 +29,48 @@ fn json(p: &Path) -> serde_json::Value {
     serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
 }
 
+/// Run `scene` through the coupler into `dir/coupled` and with the `process` binary
+/// alone into `dir/alone`; the two summaries must agree on `keys`. Returns the coupler's
+/// summary.
+fn coupled_equals_standalone(
+    dir: &Path,
+    scene: &str,
+    process: &str,
+    sets: &[&str],
+    keys: &[&str],
+) -> serde_json::Value {
+    let run = |program: PathBuf, out: &Path| {
+        let mut args = vec!["run", scene, "--out", out.to_str().unwrap()];
+        args.extend(sets);
+        let o = Command::new(program)
+            .args(&args)
+            .current_dir(fsi_tests::workspace_root())
+            .output()
+            .unwrap();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        json(&out.join("summary.json"))
+    };
+    let c = run(
+        PathBuf::from(env!("CARGO_BIN_EXE_coupler")),
+        &dir.join("coupled"),
+    );
+    let alone = run(bin_dir().join(process), &dir.join("alone"));
+    let cs = &c["processes"][process]["summary"];
+    for key in keys {
+        assert_eq!(
+            cs[*key], alone[*key],
+            "{key}: coupled {} standalone {}",
+            cs[*key], alone[*key]
+        );
+    }
+    assert_eq!(
+        c["processes"].as_object().unwrap().len(),
+        1,
+        "only the {process} runs"
+    );
+    c
+}
+
 const TUBE: [&str; 4] = [
     "--set",
     "solid.mesh.cells=[2, 2, 1]",
@@ -40,50 +82,14 @@ const TUBE: [&str; 4] = [
 fn a_solid_scene_through_the_coupler_gives_the_standalone_numbers_and_a_readable_log() {
     let dir = fsi_tests::scratch("coupler-solid");
     let out = dir.join("coupled");
-    let mut args = vec![
-        "run",
-        "runs/solid-tube.toml",
-        "--out",
-        out.to_str().unwrap(),
-    ];
-    args.extend(TUBE);
-    let o = coupler(&args);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let alone = dir.join("alone");
-    let mut sargs = vec![
-        "run",
-        "runs/solid-tube.toml",
-        "--out",
-        alone.to_str().unwrap(),
-    ];
-    sargs.extend(TUBE);
-    let o = Command::new(bin_dir().join("solid"))
-        .args(&sargs)
-        .current_dir(fsi_tests::workspace_root())
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    let c = json(&out.join("summary.json"));
-    let s = json(&alone.join("summary.json"));
-    let cs = &c["processes"]["solid"]["summary"];
-    for key in [
+    let keys = [
         "errors",
         "dofs",
         "newton_iterations",
         "max_volume_change",
         "steps",
-    ] {
-        assert_eq!(
-            cs[key], s[key],
-            "{key}: coupled {} standalone {}",
-            cs[key], s[key]
-        );
-    }
-    assert_eq!(
-        c["processes"].as_object().unwrap().len(),
-        1,
-        "only the solid runs"
-    );
+    ];
+    let c = coupled_equals_standalone(&dir, "runs/solid-tube.toml", "solid", &TUBE, &keys);
     assert!(c["exchange_s"].as_f64().unwrap() < c["wall_s"].as_f64().unwrap());
     // the official Python reader reads the log: every message, on its channels
     let check = r#"
@@ -132,35 +138,9 @@ print(sum(topics.values()), topics["/solid/down/begin_step"], topics["/solid/up/
 fn a_fluid_scene_through_the_coupler_gives_the_standalone_numbers() {
     let dir = fsi_tests::scratch("coupler-fluid");
     let sets = ["--set", "fluid.mesh.cells=2", "--set", "scene.steps=10"];
+    let keys = ["errors", "dofs", "newton_iterations", "steps"];
+    coupled_equals_standalone(&dir, "runs/beltrami.toml", "fluid", &sets, &keys);
     let out = dir.join("coupled");
-    let mut args = vec!["run", "runs/beltrami.toml", "--out", out.to_str().unwrap()];
-    args.extend(sets);
-    let o = coupler(&args);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let alone = dir.join("alone");
-    let mut fargs = vec![
-        "run",
-        "runs/beltrami.toml",
-        "--out",
-        alone.to_str().unwrap(),
-    ];
-    fargs.extend(sets);
-    let o = Command::new(bin_dir().join("fluid"))
-        .args(&fargs)
-        .current_dir(fsi_tests::workspace_root())
-        .output()
-        .unwrap();
-    assert!(o.status.success());
-    let c = json(&out.join("summary.json"));
-    let f = json(&alone.join("summary.json"));
-    let cf = &c["processes"]["fluid"]["summary"];
-    for key in ["errors", "dofs", "newton_iterations", "steps"] {
-        assert_eq!(cf[key], f[key], "{key}");
-    }
-    assert!(
-        c["processes"].get("solid").is_none(),
-        "a fluid scene launches only the fluid"
-    );
     assert!(out.join("fluid/fluid.pvd").exists());
 }
 
