@@ -142,13 +142,33 @@ where
     Ok(())
 }
 
-/// Residual-only assembly from a cache on several threads (as many as the machine has,
-/// at most `max_threads`): each thread makes its own kernel (own work arrays) with
-/// `make_kernel`, sums into its own residual, and the parts are added.
+/// Residual-only assembly from a cache on several threads: [`assemble_parallel`]
+/// without a matrix.
 pub fn assemble_residual_parallel<M, K>(
     cache: &CellCache,
     dm: &DofMap,
     state: &[f64],
+    residual: &mut [f64],
+    max_threads: usize,
+    make_kernel: M,
+) -> Result<(), Error>
+where
+    M: Fn() -> K + Sync,
+    K: FnMut(&CellValues, &mut Local),
+{
+    assemble_parallel(cache, dm, state, None, residual, max_threads, make_kernel)
+}
+
+/// Assembly from a cache on several threads (as many as the machine has, at most
+/// `max_threads`): each thread makes its own kernel (own work arrays) with
+/// `make_kernel`, sums into its own residual (and matrix values, when `mat` is given),
+/// and the parts are added. The same sums as [`assemble_cached`] up to the order of
+/// the additions.
+pub fn assemble_parallel<M, K>(
+    cache: &CellCache,
+    dm: &DofMap,
+    state: &[f64],
+    mat: Option<&mut SparseMatrix>,
     residual: &mut [f64],
     max_threads: usize,
     make_kernel: M,
@@ -163,23 +183,26 @@ where
         .max(1);
     let ncell = cache.cells.len();
     if threads == 1 || ncell < 64 {
-        return assemble_cached(cache, dm, state, None, residual, make_kernel());
+        return assemble_cached(cache, dm, state, mat, residual, make_kernel());
     }
     let chunk = ncell.div_ceil(threads);
-    let parts: Vec<Vec<f64>> = std::thread::scope(|scope| {
+    let pattern = mat.as_ref().map(|m| m.pattern.clone());
+    let parts: Vec<(Vec<f64>, Option<SparseMatrix>)> = std::thread::scope(|scope| {
         let handles: Vec<_> = (0..threads)
             .map(|t| {
                 let make_kernel = &make_kernel;
+                let pattern = pattern.clone();
                 scope.spawn(move || {
                     let mut r = vec![0.0; residual_len(dm)];
+                    let mut m = pattern.map(SparseMatrix::zeros);
                     let mut kernel = make_kernel();
                     let mut work = ElementWork::new(dm);
                     let end = ((t + 1) * chunk).min(ncell);
                     for c in t * chunk..end {
                         let cv = &cache.cells[c];
-                        work.run(dm, c, state, None, &mut r, |l| kernel(cv, l));
+                        work.run(dm, c, state, m.as_mut(), &mut r, |l| kernel(cv, l));
                     }
-                    r
+                    (r, m)
                 })
             })
             .collect();
@@ -188,9 +211,15 @@ where
             .map(|h| h.join().expect("assembly thread"))
             .collect()
     });
-    for part in parts {
+    let mut mat = mat;
+    for (part, m) in parts {
         for (r, p) in residual.iter_mut().zip(part) {
             *r += p;
+        }
+        if let (Some(total), Some(m)) = (mat.as_deref_mut(), m) {
+            for (a, b) in total.values.iter_mut().zip(m.values) {
+                *a += b;
+            }
         }
     }
     Ok(())

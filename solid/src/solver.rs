@@ -8,7 +8,7 @@
 
 use crate::kernel::{element, Params};
 use crate::material::{Material, M3};
-use fem::assembly::{assemble_cells, assemble_facets, Local};
+use fem::assembly::{assemble_facets, assemble_parallel, CellCache, Local};
 use fem::constraints::Constraints;
 use fem::fe::{default_degree, CellValues, FacetValues};
 use fem::linsolve::{SparseLu, SymmetricLdlt};
@@ -176,6 +176,8 @@ struct Work {
     checked_symmetry: bool,
     cv: CellValues,
     fv: FacetValues,
+    /// the reference cells' values (the updated-Lagrange integrals are pulled back)
+    cache: CellCache,
     frames: Frames,
     /// diagonal of the mesh's bounding box
     size: f64,
@@ -232,6 +234,7 @@ impl<'a> Problem<'a> {
                 .map_err(|e| e.context("the mesh (before loading)"))?;
         }
         let frames = self.frames(&mut cv)?;
+        let cache = CellCache::new(self.mesh, &cv)?;
         let nv = dm.num_velocity_dofs();
         let signs: Vec<i8> = (0..dm.num_dofs())
             .map(|i| if i < nv { 1 } else { -1 })
@@ -245,6 +248,7 @@ impl<'a> Problem<'a> {
             cv,
             fv: FacetValues::new(&dm.geometry, &dm.element, default_degree(self.mesh.shape)),
             dm,
+            cache,
             frames,
             modulus: (0..=self.region_materials.len())
                 .map(|k| self.material(k).incompressible_modulus())
@@ -328,17 +332,15 @@ impl<'a> Problem<'a> {
         } = &w.frames;
         let families = *families;
         let body_force = self.body_force.map(|v| v * s);
-        assemble_cells(
-            self.mesh,
-            &w.dm,
-            &mut w.cv,
-            u,
-            Some(&mut w.a),
-            r,
-            |cv, l| {
+        // the laws of the cells' entries (plain data: the threads share them)
+        let laws: Vec<&Material> = (0..=self.region_materials.len())
+            .map(|k| self.material(k))
+            .collect();
+        assemble_parallel(&w.cache, &w.dm, u, Some(&mut w.a), r, 2, || {
+            |cv: &CellValues, l: &mut Local| {
                 element(
                     &Params {
-                        material: self.material(mats[cv.cell]),
+                        material: laws[mats[cv.cell]],
                         fibres: &fibres[cv.cell],
                         families,
                         f0: &f0[cv.cell],
@@ -347,8 +349,8 @@ impl<'a> Problem<'a> {
                     cv,
                     l,
                 )
-            },
-        )?;
+            }
+        })?;
         for (facets, p) in &self.pressures {
             assemble_facets(
                 self.mesh,
