@@ -71,6 +71,22 @@ fn coupled_equals_standalone(
     c
 }
 
+/// `coupler replay LOG --process solid` into `out`: exit code and report.
+fn replay_solid(log: &Path, out: &Path) -> (Option<i32>, String) {
+    let o = coupler(&[
+        "replay",
+        log.to_str().unwrap(),
+        "--process",
+        "solid",
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    (
+        o.status.code(),
+        String::from_utf8_lossy(&o.stdout).into_owned(),
+    )
+}
+
 const TUBE: [&str; 4] = [
     "--set",
     "solid.mesh.cells=[2, 2, 1]",
@@ -118,17 +134,9 @@ print(sum(topics.values()), topics["/solid/down/begin_step"], topics["/solid/up/
         "{text}"
     );
     // replay: the same replies exactly
-    let o = coupler(&[
-        "replay",
-        out.join("exchange.mcap").to_str().unwrap(),
-        "--process",
-        "solid",
-        "--out",
-        dir.join("replay").to_str().unwrap(),
-    ]);
-    let text = String::from_utf8_lossy(&o.stdout);
+    let (code, text) = replay_solid(&out.join("exchange.mcap"), &dir.join("replay"));
     assert!(
-        o.status.success() && text.contains("equal within 0e0"),
+        code == Some(0) && text.contains("equal within 0e0"),
         "{text}"
     );
 }
@@ -170,16 +178,8 @@ fn replay_finds_the_first_difference() {
         rec.record(&r.process, r.direction, &m).unwrap();
     }
     rec.finish().unwrap();
-    let o = coupler(&[
-        "replay",
-        changed.to_str().unwrap(),
-        "--process",
-        "solid",
-        "--out",
-        dir.join("replay").to_str().unwrap(),
-    ]);
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert_eq!(o.status.code(), Some(1), "{text}");
+    let (code, text) = replay_solid(&changed, &dir.join("replay"));
+    assert_eq!(code, Some(1), "{text}");
     assert!(
         text.contains("first difference: /solid/up/step_done at step 2"),
         "{text}"
@@ -365,18 +365,10 @@ fn one_way_fsi_transfers_the_wall_force_conservatively() {
             .unwrap()
             > 0.0
     );
-    let o = coupler(&[
-        "replay",
-        out.join("exchange.mcap").to_str().unwrap(),
-        "--process",
-        "solid",
-        "--out",
-        dir.join("replay").to_str().unwrap(),
-    ]);
-    let text = String::from_utf8_lossy(&o.stdout);
+    let (code, text) = replay_solid(&out.join("exchange.mcap"), &dir.join("replay"));
     assert!(
-        o.status.success() && text.contains("/solid/up/step_done"),
-        "{text}"
+        code == Some(0) && text.contains("equal within 0e0"),
+        "the solid side replays exactly: {text}"
     );
     for (set, expect) in [
         ("solid.mesh.cells=[2, 3, 4]", "does not conform"),
