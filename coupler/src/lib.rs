@@ -1,17 +1,28 @@
 //! The coupler (DESIGN.md, Coupling): launches the processes a scene needs, drives the
 //! time stepping over the [`wire`] protocol (iceoryx2 shared memory, star topology),
-//! records every message to MCAP, and inspects and replays the logs.
+//! records every message to MCAP, and inspects and replays the logs. It knows the
+//! protocol and the documented payloads, never the fluid or solid code.
 //!
-//! * [`run`]: `coupler run` — which processes, launch, handshake, setup, steps, summary;
-//! * [`process`]: a launched process: its link, its stderr, the watch on its life;
+//! Layered as preCICE:
+//!
+//! * [`process`]: one participant — a launched process, its link, its stderr, the watch
+//!   on its life, its handshake (protocol version, capabilities) and its Ready (steps,
+//!   report names, outputs, interface exchange nodes);
+//! * [`mapping`]: interface node maps between two participants (conforming node
+//!   matching, one to one);
+//! * [`scheme`]: coupling schemes — the order of BeginStep, data, Solve, StepDone and
+//!   Commit across the participants (single process; explicit one-way staggered);
+//! * [`run`]: `coupler run` — the scene's processes, launch, set-up, scheme, summary;
 //! * [`record`]: the MCAP log (one channel per process, direction and kind);
 //! * [`replay`]: `coupler inspect` and `coupler replay`.
 //!
-//! So far the coupled conversation carries single-physics scenes (the solid process);
-//! the interface exchanges (tractions, velocities, displacements, the multiplier solve)
-//! have their message kinds in the protocol but no driver yet.
+//! Not yet: the implicit scheme with sub-iterations and acceleration (Aitken, IQN-ILS),
+//! the grid process, the fictitious-domain multiplier solve; their message kinds
+//! (Rollback, Displacement, Velocity, Response, Compliance) are in the protocol.
 
+pub mod mapping;
 pub mod process;
 pub mod record;
 pub mod replay;
 pub mod run;
+pub mod scheme;

@@ -2,14 +2,14 @@
 
 use clap::{Parser, Subcommand};
 use std::path::PathBuf;
-use std::process::ExitCode;
+use wire::cli::{Failure, RunArgs};
 
 #[derive(Parser)]
 #[command(
     name = "coupler",
     version,
     about = "Co-simulation coupler: launches the processes a scene needs, drives them over iceoryx2 shared memory and records every exchange to MCAP",
-    long_about = "Co-simulation coupler: launches the processes a scene needs (a [solid] section: the solid process; [fluid]: the fluid process), drives the time stepping over the wire protocol on iceoryx2 shared memory, and records every message to DIR/exchange.mcap (one channel per process, direction and message kind; zstd chunks). DIR/summary.json holds the process summaries, per-process wait and exchange time and the message counts. `inspect` lists a log's channels; `replay` feeds a process the recorded requests and compares its replies."
+    long_about = "Co-simulation coupler: launches the processes a scene needs (a [solid] section: the solid process; [fluid]: the fluid process), drives the time stepping over the wire protocol on iceoryx2 shared memory, and records every message to DIR/exchange.mcap (one channel per process, direction and message kind; zstd chunks). DIR/summary.json holds the process summaries, per-process wait and exchange time and the message counts. `inspect` lists a log's channels; `replay` feeds a process the recorded requests and compares its replies.\n\nExit codes: 0 done, 2 a bad argument or scene, 1 the run failed (a process crashed, hung or answered wrongly; a replay that differs)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -18,19 +18,16 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Run a scene
+    /// Run a scene through its processes
     Run {
-        /// Scene file (TOML)
-        scene: PathBuf,
-        /// Output directory (created): summary.json, exchange.mcap, one directory per process
-        #[arg(long)]
-        out: PathBuf,
-        /// Override a scene key by its full path, e.g. --set solid.mesh.cells=2; repeatable
-        #[arg(long = "set", value_name = "KEY=VALUE", value_parser = fem::scene::parse_set)]
-        sets: Vec<(String, String)>,
+        #[command(flatten)]
+        run: RunArgs,
         /// The command that runs the solid process (default: the `solid` binary next to this one); any program that speaks the protocol
         #[arg(long)]
         solid_command: Option<String>,
+        /// The command of process NAME (a section of the scene), e.g. --command solid=./my-solid; repeatable
+        #[arg(long = "command", value_name = "NAME=COMMAND", value_parser = wire::cli::parse_set)]
+        commands: Vec<(String, String)>,
     },
     /// List a log's channels, message counts, steps and time range
     Inspect {
@@ -56,59 +53,34 @@ enum Command {
     },
 }
 
-fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
-        Ok(c) => c,
-        Err(e) => {
-            let code = if e.use_stderr() { 2 } else { 0 };
-            let _ = e.print();
-            return ExitCode::from(code);
-        }
-    };
-    match cli.command {
+fn main() -> std::process::ExitCode {
+    wire::cli::main("coupler", |cli: Cli| match cli.command {
         Command::Run {
-            scene,
-            out,
-            sets,
+            run,
             solid_command,
+            mut commands,
         } => {
+            commands.extend(solid_command.map(|c| ("solid".to_string(), c)));
             let opts = coupler::run::Options {
-                out: out.clone(),
-                sets,
-                commands: solid_command
-                    .map(|c| ("solid".to_string(), c))
-                    .into_iter()
-                    .collect(),
+                out: run.out.clone(),
+                sets: run.sets,
+                commands,
             };
-            match coupler::run::run(&scene, &opts) {
-                Ok(s) => {
-                    println!(
-                        "{}: {} messages, wall {:.2} s, exchange {:.4} s; {} and {} written",
-                        s["scene"].as_str().unwrap_or(""),
-                        s["messages"],
-                        s["wall_s"].as_f64().unwrap_or(0.0),
-                        s["exchange_s"].as_f64().unwrap_or(0.0),
-                        out.join("summary.json").display(),
-                        out.join("exchange.mcap").display()
-                    );
-                    ExitCode::SUCCESS
-                }
-                Err(e) => {
-                    eprintln!("coupler: {e}");
-                    ExitCode::from(1)
-                }
-            }
+            let s = coupler::run::run(&run.scene, &opts).map_err(|e| Failure::Run(e.0))?;
+            Ok(format!(
+                "{}: {} messages, wall {:.2} s, exchange {:.4} s; {} and {} written",
+                s["scene"].as_str().unwrap_or(""),
+                s["messages"],
+                s["wall_s"].as_f64().unwrap_or(0.0),
+                s["exchange_s"].as_f64().unwrap_or(0.0),
+                run.out.join("summary.json").display(),
+                run.out.join("exchange.mcap").display()
+            ))
         }
-        Command::Inspect { log } => match coupler::replay::inspect(&log) {
-            Ok(s) => {
-                print!("{s}");
-                ExitCode::SUCCESS
-            }
-            Err(e) => {
-                eprintln!("coupler: {e}");
-                ExitCode::from(2)
-            }
-        },
+        Command::Inspect { log } => {
+            let s = coupler::replay::inspect(&log).map_err(|e| Failure::Usage(e.0))?;
+            Ok(s.trim_end().to_string())
+        }
         Command::Replay {
             log,
             process,
@@ -122,20 +94,16 @@ fn main() -> ExitCode {
                     .map(|p| p.join("replay"))
                     .unwrap_or_else(|| PathBuf::from("replay"))
             });
-            match coupler::replay::replay(&log, &process, &command, tol, &out) {
-                Ok(r) => {
-                    print!("{}", r.report);
-                    if r.equal {
-                        ExitCode::SUCCESS
-                    } else {
-                        ExitCode::from(1)
-                    }
-                }
-                Err(e) => {
-                    eprintln!("coupler: {e}");
-                    ExitCode::from(2)
-                }
+            let r = coupler::replay::replay(&log, &process, &command, tol, &out)
+                .map_err(|e| Failure::Usage(e.0))?;
+            if r.equal {
+                Ok(r.report.trim_end().to_string())
+            } else {
+                print!("{}", r.report);
+                Err(Failure::Run(
+                    "the replayed replies differ from the log".into(),
+                ))
             }
         }
-    }
+    })
 }

@@ -1,5 +1,7 @@
-//! A launched process: its command, its link, its stderr (echoed as progress, the last
-//! lines kept for error messages), and the watch on its life while the coupler waits.
+//! A participant of the run: a launched process, its command, its link, its stderr
+//! (echoed as progress, the last lines kept for error messages), the watch on its life
+//! while the coupler waits, and what its handshake said (protocol, capabilities) and its
+//! Ready (steps, report names, outputs, interface nodes).
 
 use crate::record::{Direction, Recorder};
 use fem::Error;
@@ -26,6 +28,10 @@ pub struct Process {
     pub exchange_s: f64,
     pub messages: usize,
     pub timeout: Duration,
+    /// the capabilities its Hello named
+    pub capabilities: Vec<String>,
+    /// what its Ready said (after [`Process::set_up`])
+    pub ready: wire::serve::Ready,
 }
 
 impl Process {
@@ -74,6 +80,8 @@ impl Process {
             exchange_s: 0.0,
             messages: 0,
             timeout,
+            capabilities: Vec::new(),
+            ready: Default::default(),
         })
     }
 
@@ -165,6 +173,53 @@ impl Process {
                 )));
             }
         }
+    }
+
+    /// The handshake: the Hello must speak this protocol version and have the
+    /// capabilities in `needs` (what the coupling scheme asks of this process); then
+    /// Setup with `setup` (TOML text) and the Ready, kept in `self.ready`.
+    pub fn set_up(
+        &mut self,
+        rec: &mut Recorder,
+        run_id: u64,
+        setup: &str,
+        needs: &[&str],
+    ) -> Result<(), Error> {
+        let hello = self.receive(rec, &[Kind::Hello])?;
+        let protocol = format!("protocol={}", wire::VERSION);
+        if !hello.text.split_whitespace().any(|w| w == protocol) {
+            return Err(Error::new(format!(
+                "{}: speaks '{}', not protocol {}",
+                self.name,
+                hello.text,
+                wire::VERSION
+            )));
+        }
+        self.capabilities = hello
+            .text
+            .split_whitespace()
+            .find_map(|w| w.strip_prefix("capabilities="))
+            .map(|c| c.split(',').map(str::to_string).collect())
+            .unwrap_or_default();
+        if let Some(missing) = needs
+            .iter()
+            .find(|n| !self.capabilities.iter().any(|c| c == *n))
+        {
+            return Err(Error::new(format!(
+                "{}: the coupling scheme needs capability '{missing}', the process has {:?}",
+                self.name, self.capabilities
+            )));
+        }
+        self.send(rec, &Message::new(Kind::Setup, run_id, 0, 0.0, setup, &[]))?;
+        let ready = self.receive(rec, &[Kind::Ready])?;
+        self.ready = wire::serve::Ready::parse(&ready)
+            .map_err(|e| Error::new(format!("{}: {e}", self.name)))?;
+        Ok(())
+    }
+
+    /// Position of a StepDone number by its name in the Ready's report.
+    pub fn report_index(&self, name: &str) -> Option<usize> {
+        self.ready.report.iter().position(|r| r == name)
     }
 
     /// Wait for the process to exit (after Shutdown); kill it after `grace`.

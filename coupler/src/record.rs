@@ -16,7 +16,7 @@ use wire::{Kind, Message};
 
 pub const SCHEMA: &str = "fsi.wire.Message";
 pub const ENCODING: &str = "fsi-wire-v1";
-pub const SCHEMA_TEXT: &str = "fsi wire protocol v1: header (little endian, 56 bytes: u32 magic 0x46534957, u16 version, u16 kind, u64 run_id, u64 step, u32 iteration, u32 flags, f64 time, u64 len (payload words), u64 text_len (bytes)) then len f64 words: text_len bytes of UTF-8 text packed 8 per word, then the numbers";
+pub const SCHEMA_TEXT: &str = "fsi wire protocol v2: header (little endian, 56 bytes: u32 magic 0x46534957, u16 version, u16 kind, u64 run_id, u64 step, u32 iteration, u32 flags, f64 time, u64 len (payload words), u64 text_len (bytes)) then len f64 words: text_len bytes of UTF-8 text packed 8 per word, then the numbers";
 
 /// Which way a message went.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -188,6 +188,16 @@ pub fn read(path: &Path) -> Result<(Vec<Recorded>, bool), Error> {
         let Some((process, direction, _)) = parse_topic(&m.channel.topic) else {
             continue;
         };
+        if let Ok(h) = wire::Header::from_bytes(&m.data) {
+            if h.magic == wire::MAGIC && h.version != wire::VERSION {
+                return Err(Error::new(format!(
+                    "{}: recorded with protocol version {}; this coupler speaks version {} (its lifecycle messages differ): record the run again with this coupler",
+                    path.display(),
+                    h.version,
+                    wire::VERSION
+                )));
+            }
+        }
         let message = Message::from_bytes(&m.data).map_err(|e| {
             Error::new(format!(
                 "{}: message {} on {}: {e}",

@@ -1,46 +1,113 @@
-//! `coupler run`: read the scene, launch only the processes it needs, drive the steps,
-//! record every message, write the summary.
+//! `coupler run`: read the scene, launch only the processes it needs, set each up, drive
+//! the steps through the coupling scheme, record every message, write the summary.
 //!
-//! A scene's sections say what runs: `[solid]` launches the solid process, `[fluid]` the
-//! fluid process (a moving mesh would add the grid process). `[coupling]` holds the
-//! coupler's own keys: `timeout_s` (per request, default 3600) and the command of each
-//! process (`solid_command`, `fluid_command`; default the workspace binary next to the
-//! coupler). Each process gets only the `[scene]` header and its own section, validates
-//! them and answers an invalid key with an error that names it.
+//! The layers (as preCICE's): the wire (communication, [`wire`]) → a participant per
+//! process ([`crate::process`]: launch, handshake, capabilities, Ready) → the mapping
+//! between interfaces ([`crate::mapping`]) → the coupling scheme ([`crate::scheme`]).
+//!
+//! Processes are the scene's sections: every top-level table but `[scene]` and
+//! `[coupling]` is a process of that name (`[fluid]`, `[solid]`, `[grid]`, or any name
+//! whose command speaks the protocol). `[coupling]` holds the coupler's own keys:
+//! `scheme` (`"one_way"`: the fluid's interface forces load the solid every step),
+//! `timeout_s` (per request, default 3600), `NAME_command` (default: the workspace
+//! binary next to the coupler for `fluid`, `solid`; `mesher` for `grid`) and
+//! `NAME_interface` (the process's interface region; defaults `wall` for the fluid,
+//! `inner` for the solid). Each process gets only the `[scene]` header, its own section
+//! and `[serve]`, validates them and answers an invalid key with an error that names it.
 
+use crate::mapping::NodeMap;
 use crate::process::Process;
 use crate::record::Recorder;
 use fem::Error;
-use serde::Deserialize;
 use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
-use wire::{Kind, Message};
 
-/// The processes the coupler knows, in launch order.
-pub const PROCESSES: [&str; 2] = ["fluid", "solid"];
-
-#[derive(Clone, Debug, Default, Deserialize)]
-#[serde(deny_unknown_fields)]
+/// What `[coupling]` says.
+#[derive(Clone, Debug, Default)]
 pub struct Coupling {
     pub timeout_s: Option<f64>,
-    pub solid_command: Option<String>,
-    pub fluid_command: Option<String>,
-    /// "one_way": the fluid's wall forces load the solid every step (rigid fluid domain)
     pub scheme: Option<String>,
-    /// the fluid's interface region (default "wall")
-    pub fluid_interface: Option<String>,
-    /// the solid's interface region (default "inner")
-    pub solid_interface: Option<String>,
+    /// `NAME_command`
+    pub commands: Vec<(String, String)>,
+    /// `NAME_interface`
+    pub interfaces: Vec<(String, String)>,
 }
 
-/// The command of a process: the override, the scene's, or the binary next to ours.
+impl Coupling {
+    /// Read `[coupling]` for the processes `names`; an unknown key is named with the
+    /// allowed ones.
+    pub fn parse(
+        table: Option<&toml::Value>,
+        names: &[String],
+        file: &str,
+    ) -> Result<Coupling, Error> {
+        let mut c = Coupling::default();
+        let Some(t) = table else { return Ok(c) };
+        let t = t
+            .as_table()
+            .ok_or_else(|| Error::new(format!("{file}: [coupling] is not a table")))?;
+        let string = |k: &str, v: &toml::Value| {
+            v.as_str()
+                .map(str::to_string)
+                .ok_or_else(|| Error::new(format!("{file}: coupling.{k} = {v}: must be a string")))
+        };
+        for (k, v) in t {
+            let per = |suffix: &str| {
+                k.strip_suffix(suffix)
+                    .filter(|n| names.iter().any(|p| p == n))
+                    .map(str::to_string)
+            };
+            if k == "timeout_s" {
+                c.timeout_s = Some(
+                    v.as_float()
+                        .or(v.as_integer().map(|i| i as f64))
+                        .ok_or_else(|| {
+                            Error::new(format!(
+                                "{file}: coupling.timeout_s = {v}: must be a number"
+                            ))
+                        })?,
+                );
+            } else if k == "scheme" {
+                c.scheme = Some(string(k, v)?);
+            } else if let Some(n) = per("_command") {
+                c.commands.push((n, string(k, v)?));
+            } else if let Some(n) = per("_interface") {
+                c.interfaces.push((n, string(k, v)?));
+            } else {
+                let allowed: Vec<String> = ["scheme", "timeout_s"]
+                    .iter()
+                    .map(|s| s.to_string())
+                    .chain(
+                        names
+                            .iter()
+                            .flat_map(|n| [format!("{n}_command"), format!("{n}_interface")]),
+                    )
+                    .collect();
+                return Err(Error::new(format!(
+                    "{file}: coupling.{k}: unknown key (allowed: {})",
+                    allowed.join(", ")
+                )));
+            }
+        }
+        Ok(c)
+    }
+
+    fn get<'a>(list: &'a [(String, String)], name: &str) -> Option<&'a str> {
+        list.iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, v)| v.as_str())
+    }
+}
+
+/// The command of a process: the binary of that name next to ours (`grid`: `mesher`).
 pub fn default_command(name: &str) -> String {
+    let program = if name == "grid" { "mesher" } else { name };
     std::env::current_exe()
         .ok()
-        .and_then(|p| p.parent().map(|d| d.join(name)))
+        .and_then(|p| p.parent().map(|d| d.join(program)))
         .map(|p| p.display().to_string())
-        .unwrap_or_else(|| name.to_string())
+        .unwrap_or_else(|| program.to_string())
 }
 
 /// What `coupler run` needs besides the scene.
@@ -51,41 +118,60 @@ pub struct Options {
     pub commands: Vec<(String, String)>,
 }
 
-/// Run a scene through the processes; returns the summary written to `out`.
-pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error> {
-    let start = Instant::now();
-    let name = scene_path.display().to_string();
-    let table = fem::scene::read_table(scene_path, &opts.sets)?;
-    let header: fem::scene::Header = fem::scene::section(&table, "scene", &name)?;
-    let coupling: Coupling = match table.get("coupling") {
-        Some(_) => fem::scene::section(&table, "coupling", &name)?,
-        None => Coupling::default(),
-    };
-    let needed: Vec<&str> = PROCESSES
-        .into_iter()
-        .filter(|p| table.contains_key(*p))
+/// The scene's processes, its header and its `[coupling]`.
+struct Plan {
+    header: fem::scene::Header,
+    coupling: Coupling,
+    names: Vec<String>,
+}
+
+fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
+    let header: fem::scene::Header = fem::scene::section(table, "scene", file)?;
+    let names: Vec<String> = table
+        .iter()
+        .filter(|(k, v)| v.is_table() && *k != "scene" && *k != "coupling")
+        .map(|(k, _)| k.clone())
         .collect();
-    if needed.is_empty() {
+    if names.is_empty() {
         return Err(Error::new(format!(
-            "{name}: no process section (allowed: [fluid], [solid])"
+            "{file}: no process section (allowed: [fluid], [solid], or a section per process)"
         )));
     }
-    if needed.len() > 1 && coupling.scheme.as_deref() != Some("one_way") {
+    let coupling = Coupling::parse(table.get("coupling"), &names, file)?;
+    if names.len() > 1 && coupling.scheme.as_deref() != Some("one_way") {
         return Err(Error::new(format!(
-            "{name}: [fluid] and [solid]: coupling.scheme = {:?}: allowed \"one_way\" (the fluid's wall forces load the solid; two-way ALE and fictitious-domain coupling are not implemented yet)",
+            "{file}: [{}]: coupling.scheme = {:?}: allowed \"one_way\" (the fluid's wall forces load the solid; two-way ALE and fictitious-domain coupling are not implemented yet)",
+            names.join("], ["),
             coupling.scheme.as_deref().unwrap_or("(missing)")
         )));
     }
-    let timeout = Duration::from_secs_f64(coupling.timeout_s.unwrap_or(3600.0).max(0.001));
+    if names.len() > 1 && names != ["fluid", "solid"] {
+        return Err(Error::new(format!(
+            "{file}: the one_way scheme couples [fluid] and [solid]; the scene has [{}]",
+            names.join("], [")
+        )));
+    }
+    Ok(Plan {
+        header,
+        coupling,
+        names,
+    })
+}
+
+/// Run a scene through the processes; returns the summary written to `out`.
+pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error> {
+    let start = Instant::now();
+    let file = scene_path.display().to_string();
+    let table = fem::scene::read_table(scene_path, &opts.sets)?;
+    let plan = plan(&table, &file)?;
+    let timeout = Duration::from_secs_f64(plan.coupling.timeout_s.unwrap_or(3600.0).max(0.001));
     std::fs::create_dir_all(&opts.out)
         .map_err(|e| Error::new(format!("{}: cannot create: {e}", opts.out.display())))?;
     let mut rec = Recorder::create(&opts.out.join("exchange.mcap"))?;
     let run_id = wire::new_run_id();
-    eprintln!("[coupler] run {run_id:x}: {}", needed.join(", "));
+    eprintln!("[coupler] run {run_id:x}: {}", plan.names.join(", "));
     let mut procs: Vec<Process> = Vec::new();
-    let result = drive(
-        &table, &header, &coupling, &needed, opts, run_id, timeout, &mut rec, &mut procs,
-    );
+    let result = drive(&table, &plan, opts, run_id, timeout, &mut rec, &mut procs);
     match result {
         Ok((summaries, interface)) => {
             let mut per = serde_json::Map::new();
@@ -106,7 +192,7 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
             }
             rec.finish()?;
             let summary = json!({
-                "scene": header.name,
+                "scene": plan.header.name,
                 "run_id": format!("{run_id:x}"),
                 "wall_s": start.elapsed().as_secs_f64(),
                 "exchange_s": exchange_s,
@@ -132,93 +218,77 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
     }
 }
 
-/// Launch, set up and step every process; their summaries.
+/// The Setup text of process `name`: the header, its own section, `[serve]`.
+fn setup_text(
+    table: &toml::Table,
+    name: &str,
+    out: &Path,
+    interface: Option<&str>,
+) -> Result<String, Error> {
+    let mut section = toml::Table::new();
+    section.insert("scene".into(), table["scene"].clone());
+    section.insert(name.into(), table[name].clone());
+    let mut serve = toml::Table::new();
+    serve.insert(
+        "out".into(),
+        toml::Value::String(out.join(name).display().to_string()),
+    );
+    if let Some(r) = interface {
+        serve.insert("interface".into(), toml::Value::String(r.into()));
+    }
+    section.insert("serve".into(), toml::Value::Table(serve));
+    toml::to_string(&section).map_err(|e| Error::new(format!("setup: {e}")))
+}
+
+/// Launch and set up every process, step them through the scheme; their summaries and
+/// the interface report.
 fn drive(
     table: &toml::Table,
-    header: &fem::scene::Header,
-    coupling: &Coupling,
-    needed: &[&str],
+    plan: &Plan,
     opts: &Options,
     run_id: u64,
     timeout: Duration,
     rec: &mut Recorder,
     procs: &mut Vec<Process>,
 ) -> Result<(Vec<serde_json::Value>, serde_json::Value), Error> {
-    let coupled = needed.len() > 1;
-    for &p in needed {
-        let command = opts
-            .commands
-            .iter()
-            .find(|(k, _)| k == p)
-            .map(|(_, c)| c.clone())
-            .or_else(|| match p {
-                "solid" => coupling.solid_command.clone(),
-                _ => coupling.fluid_command.clone(),
-            })
-            .unwrap_or_else(|| default_command(p));
-        procs.push(Process::launch(p, &command, run_id, timeout)?);
+    let coupled = plan.names.len() > 1;
+    let c = &plan.coupling;
+    for name in &plan.names {
+        let command = Coupling::get(&opts.commands, name)
+            .or(Coupling::get(&c.commands, name))
+            .map(str::to_string)
+            .unwrap_or_else(|| default_command(name));
+        procs.push(Process::launch(name, &command, run_id, timeout)?);
     }
-    // handshake and setup: each process gets the header and its own section
-    let mut geometry = Vec::new();
     for p in procs.iter_mut() {
-        let hello = p.receive(rec, &[Kind::Hello])?;
-        if !hello.text.contains("protocol=1") {
-            return Err(Error::new(format!(
-                "{}: speaks '{}', not protocol 1",
-                p.name, hello.text
-            )));
-        }
-        let mut section = toml::Table::new();
-        section.insert("scene".into(), table["scene"].clone());
-        section.insert(p.name.clone(), table[&p.name].clone());
-        let mut serve = toml::Table::new();
-        let dir = opts.out.join(&p.name);
-        serve.insert("out".into(), toml::Value::String(dir.display().to_string()));
-        if coupled {
-            let region = match p.name.as_str() {
-                "fluid" => coupling.fluid_interface.clone().unwrap_or("wall".into()),
-                _ => coupling.solid_interface.clone().unwrap_or("inner".into()),
-            };
-            serve.insert("interface".into(), toml::Value::String(region));
-        }
-        section.insert("serve".into(), toml::Value::Table(serve));
-        let text = toml::to_string(&section).map_err(|e| Error::new(format!("setup: {e}")))?;
-        p.send(rec, &Message::new(Kind::Setup, run_id, 0, 0.0, &text, &[]))?;
-        geometry.push(p.receive(rec, &[Kind::Ready])?.numbers);
+        let interface = coupled.then(|| {
+            Coupling::get(&c.interfaces, &p.name)
+                .unwrap_or(if p.name == "fluid" { "wall" } else { "inner" })
+                .to_string()
+        });
+        let needs: &[&str] = if coupled {
+            &["step", "nodal_force"]
+        } else {
+            &["step"]
+        };
+        let text = setup_text(table, &p.name, &opts.out, interface.as_deref())?;
+        p.set_up(rec, run_id, &text, needs)?;
     }
-    if coupled {
-        return one_way(header, run_id, rec, procs, &geometry);
-    }
-    // steps: a single-physics process reports each of its levels
-    let mut step = 0u64;
-    let mut done = vec![false; procs.len()];
-    while done.iter().any(|d| !d) {
-        for (k, p) in procs.iter_mut().enumerate() {
-            if done[k] {
-                continue;
-            }
-            let t = header.t_end * step as f64 / header.steps.max(1) as f64;
-            p.send(
-                rec,
-                &Message::new(Kind::BeginStep, run_id, step, t, "", &[]),
+    let t_end = plan.header.t_end;
+    let interface = match procs.as_mut_slice() {
+        [p] => crate::scheme::single(p, rec, run_id, t_end)?,
+        [fluid, solid] => {
+            let map = NodeMap::conforming(
+                &fluid.ready.coordinates,
+                &solid.ready.coordinates,
+                ("fluid", "solid"),
             )?;
-            let r = p.receive(rec, &[Kind::StepDone])?;
-            if r.header.step != step {
-                return Err(Error::new(format!(
-                    "{}: reported step {} for step {step}",
-                    p.name, r.header.step
-                )));
-            }
-            // the process's last level reaches the scene's end time
-            if r.header.time >= header.t_end * (1.0 - 1e-12) {
-                done[k] = true;
-            }
+            crate::scheme::explicit(fluid, solid, &map, rec, run_id, t_end)?
         }
-        rec.flush()?;
-        step += 1;
-    }
-    let summaries = shut_down(rec, procs, run_id, step)?;
-    Ok((summaries, serde_json::Value::Null))
+        _ => unreachable!("planned"),
+    };
+    let summaries = shut_down(rec, procs, run_id)?;
+    Ok((summaries, interface))
 }
 
 /// Shut every process down and collect its summary.
@@ -226,10 +296,11 @@ fn shut_down(
     rec: &mut Recorder,
     procs: &mut [Process],
     run_id: u64,
-    step: u64,
 ) -> Result<Vec<serde_json::Value>, Error> {
+    use wire::{Kind, Message};
     let mut summaries = Vec::new();
     for p in procs.iter_mut() {
+        let step = p.ready.steps as u64;
         p.send(
             rec,
             &Message::new(Kind::Shutdown, run_id, step, 0.0, "", &[]),
@@ -245,121 +316,4 @@ fn shut_down(
         );
     }
     Ok(summaries)
-}
-
-/// Match two interface node sets by position: for each fluid node the solid node at the
-/// same place (the meshes conform at the interface).
-pub fn match_interface(fluid: &[f64], solid: &[f64]) -> Result<Vec<usize>, Error> {
-    use std::collections::HashMap;
-    let scale = fluid
-        .iter()
-        .chain(solid)
-        .fold(0.0f64, |m, v| m.max(v.abs()))
-        .max(1e-300);
-    let tol = 1e-8 * scale;
-    let key = |c: &[f64]| [0, 1, 2].map(|k| (c[k] / tol).round() as i64);
-    let index: HashMap<[i64; 3], usize> = solid
-        .chunks(3)
-        .enumerate()
-        .map(|(j, c)| (key(c), j))
-        .collect();
-    if fluid.len() != solid.len() {
-        return Err(Error::new(format!(
-            "the interface does not conform: the fluid has {} interface nodes, the solid {}",
-            fluid.len() / 3,
-            solid.len() / 3
-        )));
-    }
-    fluid
-        .chunks(3)
-        .map(|c| {
-            index.get(&key(c)).copied().ok_or_else(|| {
-                Error::new(format!(
-                    "the interface does not conform: the fluid node at {c:?} has no solid node there"
-                ))
-            })
-        })
-        .collect()
-}
-
-/// One-way coupling (rigid fluid domain): per step the fluid's wall forces (consistent
-/// nodal forces, conservative) go node by node to the solid's interface, which the
-/// solid solves under them. The solid reports the total force it applied; the coupler
-/// checks it against the fluid's.
-fn one_way(
-    header: &fem::scene::Header,
-    run_id: u64,
-    rec: &mut Recorder,
-    procs: &mut [Process],
-    geometry: &[Vec<f64>],
-) -> Result<(Vec<serde_json::Value>, serde_json::Value), Error> {
-    let (fi, si) = (
-        procs.iter().position(|p| p.name == "fluid").expect("fluid"),
-        procs.iter().position(|p| p.name == "solid").expect("solid"),
-    );
-    let map = match_interface(&geometry[fi], &geometry[si])?;
-    let mut worst: f64 = 0.0;
-    let mut peak = [0.0f64; 3];
-    let mut step = 0u64;
-    loop {
-        let t = header.t_end * step as f64 / header.steps.max(1) as f64;
-        let fluid = &mut procs[fi];
-        fluid.send(
-            rec,
-            &Message::new(Kind::BeginStep, run_id, step, t, "", &[]),
-        )?;
-        let done = fluid.receive(rec, &[Kind::StepDone])?;
-        let tr = fluid.receive(rec, &[Kind::Traction])?;
-        if tr.numbers.len() != geometry[fi].len() {
-            return Err(Error::new(format!(
-                "fluid: traction with {} values for {} interface nodes",
-                tr.numbers.len(),
-                geometry[fi].len() / 3
-            )));
-        }
-        let mut forces = vec![0.0; tr.numbers.len()];
-        let mut total = [0.0; 3];
-        for (i, &j) in map.iter().enumerate() {
-            for a in 0..3 {
-                forces[3 * j + a] = tr.numbers[3 * i + a];
-                total[a] += tr.numbers[3 * i + a];
-            }
-        }
-        let solid = &mut procs[si];
-        solid.send(
-            rec,
-            &Message::new(Kind::Traction, run_id, step, done.header.time, "", &forces),
-        )?;
-        solid.send(
-            rec,
-            &Message::new(Kind::BeginStep, run_id, step, done.header.time, "", &[]),
-        )?;
-        let sd = solid.receive(rec, &[Kind::StepDone])?;
-        if sd.numbers.len() >= 5 {
-            let norm = total.iter().map(|v| v * v).sum::<f64>().sqrt().max(1e-300);
-            let diff = (0..3)
-                .map(|a| (sd.numbers[2 + a] - total[a]).powi(2))
-                .sum::<f64>()
-                .sqrt();
-            worst = worst.max(diff / norm);
-        }
-        if total.iter().map(|v| v * v).sum::<f64>() > peak.iter().map(|v| v * v).sum::<f64>() {
-            peak = total;
-        }
-        rec.flush()?;
-        if done.header.time >= header.t_end * (1.0 - 1e-12) {
-            break;
-        }
-        step += 1;
-    }
-    let summaries = shut_down(rec, procs, run_id, step + 1)?;
-    Ok((
-        summaries,
-        json!({
-            "scheme": "one_way",
-            "nodes": map.len(),
-            "force_mismatch": worst,
-            "peak_wall_force": peak,
-        }),
-    ))
 }

@@ -184,6 +184,20 @@ fn replay_finds_the_first_difference() {
         text.contains("first difference: /solid/up/step_done at step 2"),
         "{text}"
     );
+    // a log of the earlier protocol is refused with the reason
+    let (msgs, _) = read(&out.join("exchange.mcap")).unwrap();
+    let old = dir.join("v1.mcap");
+    let mut rec = Recorder::create(&old).unwrap();
+    for r in msgs {
+        let mut m = r.message;
+        m.header.version = 1;
+        rec.record(&r.process, r.direction, &m).unwrap();
+    }
+    rec.finish().unwrap();
+    let o = coupler(&["replay", old.to_str().unwrap(), "--process", "solid"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_ne!(o.status.code(), Some(0), "{err}");
+    assert!(err.contains("recorded with protocol version 1"), "{err}");
 }
 
 fn children_of(pid: u32) -> Vec<u32> {
@@ -331,40 +345,66 @@ fn faults_name_the_process_and_the_reason() {
     }
 }
 
-/// One-way FSI (runs/fsi-tube.toml): the fluid's wall forces load the solid wall every
-/// step; the total force the solid applies equals the fluid's to round-off; the solid
-/// side replays exactly; a non-conforming interface and a missing scheme are refused.
+/// One-way FSI (runs/fsi-tube.toml), on hexahedral and tetrahedral (P2+, face bubbles
+/// condensed onto the geometry nodes) fluid walls: the fluid's wall forces load the solid
+/// wall every step; the total force the solid's residual carries equals the
+/// fluid's to round-off; the solid side replays exactly; a non-conforming interface and
+/// a missing scheme are refused.
 #[test]
 fn one_way_fsi_transfers_the_wall_force_conservatively() {
     let dir = fsi_tests::scratch("coupler-fsi");
-    let out = dir.join("run");
-    let o = coupler(&[
-        "run",
-        "runs/fsi-tube.toml",
-        "--out",
-        out.to_str().unwrap(),
-        "--set",
-        "scene.steps=3",
-    ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let c = json(&out.join("summary.json"));
-    let iface = &c["interface"];
-    assert_eq!(iface["nodes"], 81);
-    assert!(iface["force_mismatch"].as_f64().unwrap() < 1e-13, "{iface}");
-    let peak = iface["peak_wall_force"].as_array().unwrap();
-    assert!(
-        peak[0].as_f64().unwrap() > 1.0,
-        "the pressure pushes the wall out: {iface}"
-    );
-    for p in ["fluid", "solid"] {
-        assert_eq!(c["processes"][p]["summary"]["steps"], 3, "{p}");
-    }
-    assert!(
-        c["processes"]["solid"]["summary"]["max_displacement"]
-            .as_f64()
+    let mut peaks = Vec::new();
+    for shape in ["tet", "hex"] {
+        let out = dir.join(format!("run-{shape}"));
+        let o = coupler(&[
+            "run",
+            "runs/fsi-tube.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "scene.steps=3",
+            "--set",
+            &format!("fluid.mesh.shape=\"{shape}\""),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let c = json(&out.join("summary.json"));
+        let iface = &c["interface"];
+        println!("one-way FSI, {shape} fluid wall: {iface}");
+        assert_eq!(iface["nodes"], 81, "{shape}");
+        assert!(
+            iface["force_mismatch"].as_f64().unwrap() < 1e-13,
+            "{shape}: {iface}"
+        );
+        let peak: Vec<f64> = iface["peak_wall_force"]
+            .as_array()
             .unwrap()
-            > 0.0
+            .iter()
+            .map(|v| v.as_f64().unwrap())
+            .collect();
+        assert!(peak[0] > 1.0, "the pressure pushes the wall out: {iface}");
+        peaks.push(peak);
+        for p in ["fluid", "solid"] {
+            assert_eq!(c["processes"][p]["summary"]["steps"], 3, "{p}");
+        }
+        assert!(
+            c["processes"]["solid"]["summary"]["max_displacement"]
+                .as_f64()
+                .unwrap()
+                > 0.0
+        );
+    }
+    // two discretisations of the same flow: the wall forces agree to the discretisation
+    let rel = (0..3)
+        .map(|a| (peaks[0][a] - peaks[1][a]).powi(2))
+        .sum::<f64>()
+        .sqrt()
+        / peaks[1].iter().map(|v| v * v).sum::<f64>().sqrt();
+    println!(
+        "one-way FSI: peak wall force tet {:?} hex {:?}, relative difference {rel:.2e}",
+        peaks[0], peaks[1]
     );
+    assert!(rel < 0.05, "{rel}");
+    let out = dir.join("run-hex");
     let (code, text) = replay_solid(&out.join("exchange.mcap"), &dir.join("replay"));
     assert!(
         code == Some(0) && text.contains("equal within 0e0"),

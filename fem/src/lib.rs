@@ -10,16 +10,19 @@
 //!   element residual and Jacobian from one routine, Dirichlet and normal/tangential
 //!   constraints (eq. 4), sparse LU with the symbolic factorization reused;
 //! * [`stokes`]: the Stokes kernel (the linear part of eq. 9) used to verify the pairs;
+//! * [`interface`]: the trace of the velocity space on a boundary region; consistent
+//!   nodal forces and nodal values at the exchange (geometry) nodes;
 //! * [`io`]: Gmsh MSH 4.1 and VTK XML (`.vtu`, `.pvd`) files;
 //! * [`verify`]: the finite-difference check of Jacobians used by every process's tests;
 //! * [`scene`]: what every process's TOML scene shares (`--set` overrides, sections);
-//!   [`plot`]: log–log SVG plots for the studies.
+//!   [`plot`]: log–log SVG plots; [`study`]: what the studies share (CSV, plots, h).
 
 pub mod assembly;
 pub mod constraints;
 pub mod dofmap;
 pub mod element;
 pub mod fe;
+pub mod interface;
 pub mod io;
 pub mod linsolve;
 pub mod mesh;
@@ -28,6 +31,7 @@ pub mod quadrature;
 pub mod scene;
 pub mod sparse;
 pub mod stokes;
+pub mod study;
 pub mod verify;
 
 pub use dofmap::DofMap;

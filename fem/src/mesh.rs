@@ -209,6 +209,25 @@ impl Mesh {
         Ok(())
     }
 
+    /// The mesh size `h`: the largest cell diameter (the largest distance between two
+    /// vertices of a cell). The one definition of `h` in every study.
+    pub fn diameter(&self) -> f64 {
+        let corners = self.shape.num_vertices();
+        let mut h: f64 = 0.0;
+        for c in 0..self.num_cells() {
+            let n = self.cell_nodes(c);
+            for a in 0..corners {
+                for b in a + 1..corners {
+                    let (p, q) = (self.nodes[n[a]], self.nodes[n[b]]);
+                    let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2))
+                        .sqrt();
+                    h = h.max(d);
+                }
+            }
+        }
+        h
+    }
+
     /// Bounding box (min, max).
     pub fn bounding_box(&self) -> ([f64; 3], [f64; 3]) {
         let mut lo = [f64::INFINITY; 3];

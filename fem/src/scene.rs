@@ -141,15 +141,22 @@ pub fn section<T: serde::de::DeserializeOwned>(
         .map_err(|e: toml::de::Error| Error::new(format!("{name}: [{key}]: {}", e.message())))
 }
 
-/// Parse a `KEY=VALUE` command-line override.
-pub fn parse_set(s: &str) -> Result<(String, String), String> {
-    let (k, v) = s
-        .split_once('=')
-        .ok_or_else(|| format!("'{s}' is not KEY=VALUE"))?;
-    if k.trim().is_empty() || v.trim().is_empty() {
-        return Err(format!("'{s}' is not KEY=VALUE"));
-    }
-    Ok((k.trim().to_string(), v.trim().to_string()))
+/// The directory of a scene file (its mesh files are relative to it).
+pub fn base_dir(name: &str) -> std::path::PathBuf {
+    std::path::Path::new(name)
+        .parent()
+        .map(|p| p.to_path_buf())
+        .unwrap_or_default()
+}
+
+/// `scene` if `validate` accepts it; else its message, prefixed with the file name.
+pub fn checked<T>(
+    scene: T,
+    name: &str,
+    validate: impl FnOnce(&T) -> Result<(), String>,
+) -> Result<T, Error> {
+    validate(&scene).map_err(|e| Error::new(format!("{name}: {e}")))?;
+    Ok(scene)
 }
 
 #[cfg(test)]
@@ -174,7 +181,5 @@ mod tests {
         let e = set_key(&mut a, "solid.load[2].value", "1").unwrap_err();
         assert!(e.0.contains("has 2 entries"), "{e}");
         assert!(set_key(&mut a, "solid.load[x].value", "1").is_err());
-        assert_eq!(parse_set("a.b=2"), Ok(("a.b".into(), "2".into())));
-        assert!(parse_set("a.b").is_err());
     }
 }

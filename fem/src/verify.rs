@@ -23,6 +23,26 @@ pub fn jacobian_mismatch(
         .fold(0.0, f64::max)
 }
 
+/// [`jacobian_mismatch`] of an element kernel: `kernel` fills the element Jacobian and
+/// residual of a [`crate::assembly::Local`] at the given state (n DOFs).
+pub fn element_mismatch(
+    state: &[f64],
+    dir: &[f64],
+    h: f64,
+    kernel: impl Fn(&mut crate::assembly::Local),
+) -> f64 {
+    let n = state.len();
+    jacobian_mismatch(state, dir, h, |s: &[f64]| {
+        let (mut ke, mut re) = (vec![0.0; n * n], vec![0.0; n]);
+        kernel(&mut crate::assembly::Local {
+            state: s,
+            ke: &mut ke,
+            re: &mut re,
+        });
+        (ke, re)
+    })
+}
+
 /// A deterministic pseudo-random vector in `[lo, hi)` (for test states and directions).
 pub fn sample(n: usize, seed: usize, lo: f64, hi: f64) -> Vec<f64> {
     (0..n)

@@ -191,20 +191,8 @@ mod tests {
                     symmetric_only: false,
                     body_force: &f,
                 };
-                let worst = fem::verify::jacobian_mismatch(&state, &dir, 1e-6, |s: &[f64]| {
-                    let (mut ke, mut re) = (vec![0.0; n * n], vec![0.0; n]);
-                    element(
-                        &p,
-                        &cv,
-                        &hist,
-                        &grid,
-                        &mut Local {
-                            state: s,
-                            ke: &mut ke,
-                            re: &mut re,
-                        },
-                    );
-                    (ke, re)
+                let worst = fem::verify::element_mismatch(&state, &dir, 1e-6, |l| {
+                    element(&p, &cv, &hist, &grid, l)
                 });
                 assert!(
                     worst < 1e-7,

@@ -4,14 +4,18 @@
 //! * [`kernel`]: element residual and Jacobian (weak form eq. 9, Newton eq. 11–14, ALE
 //!   convective velocity eq. 39–41);
 //! * [`viscosity`]: Carreau–Yasuda (eq. 7–8);
-//! * [`solver`]: backward Euler (eq. 10) or BDF2, Newton with reuse of the factorization,
-//!   boundary conditions (eq. 4), output;
+//! * [`solver`]: [`solver::FluidSolver`], one time step at a time (`begin_step` →
+//!   `solve` → interface outputs → `commit` or `rollback`): backward Euler (eq. 10) or
+//!   BDF2, Newton with reuse of the factorization, boundary conditions (eq. 4), ALE mesh
+//!   motion, consistent boundary forces, output;
+//! * [`run`]: a run of a scene, standalone a loop over the solver's lifecycle;
 //! * [`scene`]: TOML scenes; [`exact`]: Beltrami flow (eq. 66–67), Taylor–Green vortices;
 //! * [`study`]: error against spacing, DOFs and run time (Figures 9–10);
 //! * [`serve`]: the fluid as a process of a coupled run (the `wire` protocol).
 
 pub mod exact;
 pub mod kernel;
+pub mod run;
 pub mod scene;
 pub mod serve;
 pub mod solver;

@@ -49,32 +49,7 @@ pub enum Exact {
     Womersley { centre: f64, half_width: f64 },
 }
 
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MeshSpec {
-    /// "box", "skewed", "beam", "tube" (or leave out and give `file`)
-    pub generator: Option<String>,
-    /// a .msh or .vtu file (relative to the scene file)
-    pub file: Option<String>,
-    pub shape: Option<String>,
-    /// cells per edge: one number or one per direction
-    #[serde(default)]
-    pub cells: Cells,
-    #[serde(default)]
-    pub min: f64,
-    #[serde(default = "unit")]
-    pub max: f64,
-    /// lean of the vertical edges in degrees (generator "skewed")
-    #[serde(default)]
-    pub angle: f64,
-    /// axial length (generators "lumen", "tube"; the lumen's radius is `max`)
-    #[serde(default = "unit")]
-    pub length: f64,
-}
-
-fn unit() -> f64 {
-    1.0
-}
+pub use mesher::spec::MeshSpec;
 
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -315,14 +290,9 @@ impl Scene {
         let s = Scene {
             scene,
             fluid,
-            base: std::path::Path::new(name)
-                .parent()
-                .map(|p| p.to_path_buf())
-                .unwrap_or_default(),
+            base: fem::scene::base_dir(name),
         };
-        s.validate()
-            .map_err(|e| Error::new(format!("{name}: {e}")))?;
-        Ok(s)
+        fem::scene::checked(s, name, Scene::validate)
     }
 
     pub fn read(path: &std::path::Path, sets: &[(String, String)]) -> Result<Scene, Error> {
@@ -353,52 +323,47 @@ impl Scene {
             return Err(format!("fluid.density = {}: must be positive", f.density));
         }
         f.viscosity.validate("fluid.viscosity")?;
-        let m = &f.mesh;
-        match (&m.generator, &m.file) {
-            (None, None) => {
-                return Err(
-                    "fluid.mesh: give generator (box, skewed, beam, tube, lumen) or file".into(),
-                )
-            }
-            (Some(_), Some(_)) => return Err("fluid.mesh: give generator or file, not both".into()),
-            (Some(g), None) => {
-                if !["box", "skewed", "beam", "tube", "lumen"].contains(&g.as_str()) {
-                    return Err(format!(
-                        "fluid.mesh.generator = \"{g}\": allowed box, skewed, beam, tube, lumen"
-                    ));
-                }
-                let shape = m.shape.as_deref().unwrap_or("");
-                let ok = match s.dim {
-                    2 => ["quad", "tri"].contains(&shape),
-                    _ => ["hex", "tet"].contains(&shape),
-                };
-                if !ok {
-                    return Err(format!(
-                        "fluid.mesh.shape = \"{shape}\": allowed {} for scene.dim = {}",
-                        if s.dim == 2 { "quad, tri" } else { "hex, tet" },
-                        s.dim
-                    ));
-                }
-                let cells = m.cells.to_vec();
-                if cells.is_empty() || cells.iter().any(|&c| c == 0 || c > 1000) {
-                    return Err(format!(
-                        "fluid.mesh.cells = {cells:?}: each count in 1..=1000"
-                    ));
-                }
-                if !(m.max > m.min) {
-                    return Err(format!(
-                        "fluid.mesh.max = {}: must exceed fluid.mesh.min = {}",
-                        m.max, m.min
-                    ));
-                }
-            }
-            (None, Some(_)) => {}
-        }
+        f.mesh.validate("fluid.mesh", s.dim)?;
         if let Some(q) = f.quadrature {
             if !(2..=20).contains(&q) {
                 return Err(format!("fluid.quadrature = {q}: allowed 2..=20"));
             }
         }
+        self.validate_boundaries()?;
+        match f.exact {
+            Some(Exact::Beltrami { .. }) if s.dim != 3 => {
+                return Err(format!(
+                    "fluid.exact = beltrami needs scene.dim = 3, not {}",
+                    s.dim
+                ));
+            }
+            Some(Exact::TaylorGreen { .. }) if s.dim != 2 => {
+                return Err(format!(
+                    "fluid.exact = taylor_green needs scene.dim = 2, not {}",
+                    s.dim
+                ));
+            }
+            _ => {}
+        }
+        let n = &f.newton;
+        if !(n.rtol > 0.0 && n.rtol < 1.0) {
+            return Err(format!("fluid.newton.rtol = {}: allowed (0, 1)", n.rtol));
+        }
+        if !(n.utol >= 0.0 && n.utol < 1.0) {
+            return Err(format!("fluid.newton.utol = {}: allowed [0, 1)", n.utol));
+        }
+        if !(n.atol >= 0.0) {
+            return Err(format!("fluid.newton.atol = {}: must be >= 0", n.atol));
+        }
+        if n.max_iterations == 0 {
+            return Err("fluid.newton.max_iterations = 0: at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The boundary conditions: value fits type, components, regions.
+    fn validate_boundaries(&self) -> Result<(), String> {
+        let (s, f) = (&self.scene, &self.fluid);
         for (i, b) in f.boundary.iter().enumerate() {
             let key = format!("fluid.boundary[{i}].value");
             let ok = match (b.kind, &b.value) {
@@ -447,34 +412,6 @@ impl Scene {
             if b.regions.is_empty() {
                 return Err(format!("fluid.boundary[{i}].regions is empty"));
             }
-        }
-        match f.exact {
-            Some(Exact::Beltrami { .. }) if s.dim != 3 => {
-                return Err(format!(
-                    "fluid.exact = beltrami needs scene.dim = 3, not {}",
-                    s.dim
-                ));
-            }
-            Some(Exact::TaylorGreen { .. }) if s.dim != 2 => {
-                return Err(format!(
-                    "fluid.exact = taylor_green needs scene.dim = 2, not {}",
-                    s.dim
-                ));
-            }
-            _ => {}
-        }
-        let n = &f.newton;
-        if !(n.rtol > 0.0 && n.rtol < 1.0) {
-            return Err(format!("fluid.newton.rtol = {}: allowed (0, 1)", n.rtol));
-        }
-        if !(n.utol >= 0.0 && n.utol < 1.0) {
-            return Err(format!("fluid.newton.utol = {}: allowed [0, 1)", n.utol));
-        }
-        if !(n.atol >= 0.0) {
-            return Err(format!("fluid.newton.atol = {}: must be >= 0", n.atol));
-        }
-        if n.max_iterations == 0 {
-            return Err("fluid.newton.max_iterations = 0: at least 1".into());
         }
         Ok(())
     }

@@ -1,72 +1,86 @@
-//! Serve mode: the fluid as a process of a coupled run (launched by the coupler), the
-//! conversation of [`wire::serve`]. Each time step's StepDone carries `[Newton
-//! iterations]`; the run is the standalone [`crate::solver::run`], so a single-physics
-//! scene gives the same numbers either way.
+//! Serve mode: the fluid as a process of a coupled run (launched by the coupler). The
+//! coupler's messages are the calls of [`crate::run::FluidRun`] (the solver's
+//! lifecycle), through [`wire::serve`]; a single-physics scene gives the standalone
+//! numbers.
 //!
-//! With `[serve] interface = REGION` the Ready carries the coordinates of the region's
-//! (geometry) nodes, and after each step a Traction message carries the force the fluid
-//! exerts on each of them ([`crate::solver::FluidSolver::boundary_forces`], 3 per node,
-//! in that order): consistent nodal forces whose sum is the region's total force.
+//! Ready: `steps` (the scene's), `report = ["newton_iterations"]`; with
+//! `[serve] interface = REGION`, the coordinates of the region's exchange nodes
+//! ([`fem::interface::Interface`]) and `outputs = ["nodal_force"]`: after each StepDone
+//! the consistent nodal forces the fluid exerts on each exchange node (3 per node, face
+//! bubbles condensed onto the geometry nodes), whose sum is the region's total force.
 
+use crate::run::FluidRun;
 use crate::scene::Scene;
-use crate::solver::{build_mesh, run_with};
+use fem::interface::Interface;
 use fem::Error;
-use std::collections::HashMap;
+use std::path::PathBuf;
 use std::time::Duration;
-use wire::Kind;
+use wire::serve::{Lifecycle, Participant, Ready};
+use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
-pub const CAPABILITIES: &str = "fluid protocol=1 capabilities=setup,step,summary,traction";
+pub const CAPABILITIES: &str = "fluid protocol=2 capabilities=setup,step,summary,nodal_force";
+
+/// The fluid run and its interface.
+struct Served {
+    run: FluidRun,
+    interface: Option<Interface>,
+}
+
+impl Served {
+    fn setup(text: &str, out: Option<PathBuf>) -> Result<Served, String> {
+        let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
+        let run = FluidRun::new(&scene, out.as_deref()).map_err(|e| e.0)?;
+        let interface = match wire::serve::serve_key(text, "interface") {
+            Some(r) => Some(
+                Interface::new(&run.solver.mesh, &run.solver.dm, &r)
+                    .map_err(|e| format!("[serve] {e}"))?,
+            ),
+            None => None,
+        };
+        Ok(Served { run, interface })
+    }
+}
+
+impl Participant for Served {
+    type Run = FluidRun;
+
+    fn run(&mut self) -> &mut FluidRun {
+        &mut self.run
+    }
+
+    fn ready(&self) -> Ready {
+        let iface = self.interface.as_ref();
+        Ready {
+            steps: self.run.steps(),
+            report: vec!["newton_iterations".into()],
+            outputs: iface.map_or(Vec::new(), |_| vec![Kind::NodalForce]),
+            interface: iface.map_or(String::new(), |i| i.region.clone()),
+            coordinates: iface.map_or(Vec::new(), |i| i.coordinates(&self.run.solver.mesh)),
+        }
+    }
+
+    fn solve(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
+        if let Some(m) = data.first() {
+            return Err(format!(
+                "{} for a fluid on a fixed mesh (it takes no interface data)",
+                m.kind().expect("validated").name()
+            ));
+        }
+        let its = self.run.solve().map_err(|e| e.0)?;
+        Ok(vec![its as f64])
+    }
+
+    fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
+        let Some(iface) = &self.interface else {
+            return Ok(Vec::new());
+        };
+        let forces = self.run.solver.interface_forces(iface).map_err(|e| e.0)?;
+        Ok(vec![(Kind::NodalForce, forces.concat())])
+    }
+}
 
 /// Serve run `run_id` as process `name`.
 pub fn serve(run_id: u64, name: &str, timeout: Duration) -> Result<(), Error> {
-    wire::serve::serve(
-        run_id,
-        name,
-        CAPABILITIES,
-        timeout,
-        |text| {
-            let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
-            let region = wire::serve::serve_key(text, "interface");
-            let (mut nodes, mut coords) = (Vec::new(), Vec::new());
-            if let Some(r) = &region {
-                let mesh = build_mesh(&scene).map_err(|e| e.0)?;
-                let facets = mesh
-                    .facets_of(r)
-                    .map_err(|e| format!("[serve] interface = \"{r}\": {e}"))?;
-                nodes = facets.iter().flat_map(|f| mesh.facet_node_ids(f)).collect();
-                nodes.sort_unstable();
-                nodes.dedup();
-                coords = nodes.iter().flat_map(|&n| mesh.nodes[n]).collect();
-            }
-            Ok(((scene, region, nodes), coords))
-        },
-        |(scene, region, nodes), out, _first, after| {
-            let summary = run_with(&scene, out.as_deref(), &mut |f, index, steps, its| {
-                let mut outgoing = Vec::new();
-                if let Some(r) = &region {
-                    let (vnodes, forces) = f.boundary_forces(r)?;
-                    let by_node: HashMap<usize, [f64; 3]> =
-                        vnodes.into_iter().zip(forces).collect();
-                    let flat: Vec<f64> = nodes
-                        .iter()
-                        .flat_map(|n| by_node.get(n).copied().unwrap_or([0.0; 3]))
-                        .collect();
-                    outgoing.push((Kind::Traction, flat));
-                }
-                after(&wire::serve::Report {
-                    index,
-                    steps,
-                    time: f.t,
-                    numbers: &[its as f64],
-                    outgoing,
-                })
-                .map(|_| ())
-                .map_err(Error::new)
-            })
-            .map_err(|e| e.0)?;
-            Ok(serde_json::to_string_pretty(&summary).expect("summary serializes"))
-        },
-    )
-    .map_err(Error::new)
+    wire::serve::serve(run_id, name, CAPABILITIES, timeout, Served::setup).map_err(Error::new)
 }

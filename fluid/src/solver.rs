@@ -17,13 +17,13 @@ use crate::scene::{
 use fem::assembly::{assemble_cached, assemble_facets, facet_vnodes, nodal_normals, CellCache};
 use fem::constraints::Constraints;
 use fem::fe::{default_degree, CellValues, FacetValues};
+use fem::interface::Interface;
 use fem::linsolve::{SparseLu, SymmetricLdlt};
 use fem::mesh::BoundaryFacet;
 use fem::quadrature::Quadrature;
 use fem::sparse::{Pattern, SparseMatrix};
-use fem::{CellShape, DofMap, Error, Mesh};
+use fem::{DofMap, Error, Mesh};
 use serde::Serialize;
-use std::io::IsTerminal;
 use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
@@ -42,75 +42,30 @@ pub struct Errors {
     pub l2_p: f64,
 }
 
-#[derive(Clone, Debug, Serialize, Default)]
-pub struct Summary {
-    pub scene: String,
-    pub shape: String,
-    pub cells: usize,
-    pub dofs: usize,
-    pub steps: usize,
-    pub newton_iterations: usize,
-    pub factorizations: usize,
-    pub wall_s: f64,
-    pub assembly_s: f64,
-    pub linear_solve_s: f64,
-    pub factor_s: f64,
-    pub solve_s: f64,
-    /// wall time per DOF per step [µs]
-    pub us_per_dof_step: f64,
-    pub t_end: f64,
-    #[serde(skip_serializing_if = "Option::is_none")]
-    pub errors: Option<Errors>,
+/// Build the scene's mesh ([`mesher::spec`]; a tube's single layer is the region
+/// `fluid`).
+pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
+    scene
+        .fluid
+        .mesh
+        .build("fluid.mesh", &scene.base, scene.scene.dim, "fluid", None)
+        .map_err(|e| {
+            if e.0.starts_with("fluid.mesh") {
+                e
+            } else {
+                e.context("fluid.mesh")
+            }
+        })
 }
 
-/// Build the scene's mesh.
-pub fn build_mesh(scene: &Scene) -> Result<Mesh, Error> {
-    let m = &scene.fluid.mesh;
-    if let Some(file) = &m.file {
-        let path = scene.base.join(file);
-        let mesh = fem::io::read_mesh(&path).map_err(|e| e.context("fluid.mesh.file"))?;
-        if mesh.dim() != scene.scene.dim {
-            return Err(Error::new(format!(
-                "fluid.mesh.file = {file}: a {}D mesh for scene.dim = {}",
-                mesh.dim(),
-                scene.scene.dim
-            )));
-        }
-        return Ok(mesh);
-    }
-    let shape = CellShape::parse(m.shape.as_deref().unwrap_or("")).expect("validated");
-    let cells = m.cells.to_vec();
-    let lo = [m.min; 3];
-    let hi = [m.max; 3];
-    let gen = m.generator.as_deref().expect("validated");
-    match gen {
-        "box" => mesher::box_mesh(shape, &cells, lo, hi),
-        "skewed" => mesher::skewed_box(shape, &cells, lo, hi, m.angle),
-        "beam" => mesher::beam(
-            shape,
-            cells[0],
-            *cells.get(1).unwrap_or(&1),
-            [m.max - m.min, 1.0, 1.0],
-        ),
-        "lumen" => {
-            let c = |i: usize| *cells.get(i).unwrap_or(&cells[0]);
-            mesher::lumen(shape, m.max, m.length, [c(0), c(1), c(2)])
-        }
-        _ => {
-            let c = |i: usize| *cells.get(i).unwrap_or(&cells[0]);
-            mesher::quarter_tube(
-                shape,
-                m.min.max(1e-3),
-                1.0,
-                [c(0), c(1), c(2)],
-                &[mesher::Layer {
-                    name: "fluid".into(),
-                    thickness: m.max - m.min.max(1e-3),
-                }],
-            )
-        }
-    }
-    .map_err(|e| e.context("fluid.mesh"))
+/// A step begun: its time, the scheme's coefficient and history, the essential
+/// conditions, and the iterate it started from.
+struct Step {
+    t: f64,
+    c0: f64,
+    hist: Vec<f64>,
+    cons: Constraints,
+    start: Vec<f64>,
 }
 
 /// A boundary condition resolved on the mesh.
@@ -159,9 +114,13 @@ pub struct FluidSolver {
     x_prev: Vec<[f64; 3]>,
     pub t: f64,
     pub steps_done: usize,
-    /// the time-derivative coefficient and history of the last step (for the reactions)
+    /// the time, time-derivative coefficient and history of the last step begun (for
+    /// the reactions)
+    last_t: f64,
     last_c0: f64,
     last_hist: Vec<f64>,
+    /// the step begun and not yet committed
+    current: Option<Step>,
     pub newton_iterations: usize,
     pub assembly_s: f64,
 }
@@ -195,6 +154,97 @@ fn profile_velocity(p: &Profile, x: [f64; 3], t: f64, dim: usize) -> [f64; 3] {
     e.map(|v| v * speed * amp)
 }
 
+/// The boundary conditions of the scene, resolved on the mesh (`"all"`: the whole
+/// exterior boundary).
+fn boundary_conditions(mesh: &Mesh, f: &crate::scene::FluidSection) -> Result<Vec<Bc>, Error> {
+    let exterior = mesh.exterior_boundary();
+    let mut bcs = Vec::new();
+    for (i, b) in f.boundary.iter().enumerate() {
+        let mut facets = Vec::new();
+        for r in &b.regions {
+            if r == "all" {
+                facets.extend(exterior.iter().copied());
+            } else {
+                facets.extend(
+                    mesh.facets_of(r)
+                        .map_err(|e| e.context(format!("fluid.boundary[{i}].regions")))?,
+                );
+            }
+        }
+        bcs.push(Bc {
+            kind: b.kind,
+            value: b.value.clone(),
+            components: b.components.clone(),
+            facets,
+        });
+    }
+    Ok(bcs)
+}
+
+/// The pressure level: fixed in the cell nearest the domain centre (and its centroid)
+/// when the normal velocity is prescribed on the whole boundary (no natural boundary
+/// determines it; the paper fixes it in one central node).
+fn pressure_level(
+    mesh: &Mesh,
+    cv: &CellValues,
+    bcs: &[Bc],
+) -> Result<Option<(usize, [f64; 3])>, Error> {
+    let mut covered: std::collections::HashSet<(usize, usize)> = Default::default();
+    for b in bcs.iter().filter(|b| {
+        matches!(b.kind, BcType::Velocity | BcType::NormalVelocity) && b.components.is_none()
+    }) {
+        covered.extend(b.facets.iter().map(|f| (f.cell, f.facet)));
+    }
+    let enclosed = mesh
+        .exterior_boundary()
+        .iter()
+        .all(|f| covered.contains(&(f.cell, f.facet)));
+    if !enclosed {
+        return Ok(None);
+    }
+    let (lo, hi) = mesh.bounding_box();
+    let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
+    let mut probe = cv.clone();
+    let mut best = (f64::INFINITY, 0, [0.0; 3]);
+    for c in 0..mesh.num_cells() {
+        probe.reinit(mesh, c)?;
+        let m = probe.centroid;
+        let d: f64 = (0..3).map(|k| (m[k] - centre[k]).powi(2)).sum();
+        if d < best.0 {
+            best = (d, c, m);
+        }
+    }
+    Ok(Some((best.1, best.2)))
+}
+
+/// The scene's exact solution, if it has one.
+fn exact_solution(f: &crate::scene::FluidSection) -> Option<ExactSolution> {
+    let nu = f.viscosity.eta0 / f.density;
+    f.exact.map(|e| match e {
+        Exact::Beltrami { a, d } => ExactSolution::Beltrami(crate::exact::Beltrami {
+            a,
+            d,
+            nu,
+            rho: f.density,
+        }),
+        Exact::TaylorGreen { k } => ExactSolution::TaylorGreen(crate::exact::TaylorGreen {
+            k,
+            nu,
+            rho: f.density,
+        }),
+        Exact::Womersley { centre, half_width } => {
+            ExactSolution::Womersley(crate::exact::Womersley {
+                amplitude: f.body_force.map_or(0.0, |b| b[0]),
+                omega: f.body_force_omega,
+                centre,
+                half_width,
+                nu,
+                rho: f.density,
+            })
+        }
+    })
+}
+
 impl FluidSolver {
     pub fn new(scene: &Scene) -> Result<FluidSolver, Error> {
         let mesh = build_mesh(scene)?;
@@ -212,80 +262,9 @@ impl FluidSolver {
         let quad = Quadrature::for_shape(mesh.shape, degree);
         let cv = CellValues::new(&dm.geometry, &dm.element, &quad);
         let fv = FacetValues::new(&dm.geometry, &dm.element, degree);
-        let exterior = mesh.exterior_boundary();
-        let mut bcs = Vec::new();
-        for (i, b) in f.boundary.iter().enumerate() {
-            let mut facets = Vec::new();
-            for r in &b.regions {
-                if r == "all" {
-                    facets.extend(exterior.iter().copied());
-                } else {
-                    facets.extend(
-                        mesh.facets_of(r)
-                            .map_err(|e| e.context(format!("fluid.boundary[{i}].regions")))?,
-                    );
-                }
-            }
-            bcs.push(Bc {
-                kind: b.kind,
-                value: b.value.clone(),
-                components: b.components.clone(),
-                facets,
-            });
-        }
-        // pressure level: fixed in the cell nearest the domain centre when the normal
-        // velocity is prescribed on the whole boundary (no natural boundary determines it;
-        // the paper fixes it in one central node)
-        let mut covered: std::collections::HashSet<(usize, usize)> = Default::default();
-        for b in bcs.iter().filter(|b| {
-            matches!(b.kind, BcType::Velocity | BcType::NormalVelocity) && b.components.is_none()
-        }) {
-            covered.extend(b.facets.iter().map(|f| (f.cell, f.facet)));
-        }
-        let enclosed = exterior
-            .iter()
-            .all(|f| covered.contains(&(f.cell, f.facet)));
-        let fix_pressure = if !enclosed {
-            None
-        } else {
-            let (lo, hi) = mesh.bounding_box();
-            let centre = [0, 1, 2].map(|k| 0.5 * (lo[k] + hi[k]));
-            let mut probe = cv.clone();
-            let mut best = (f64::INFINITY, 0, [0.0; 3]);
-            for c in 0..mesh.num_cells() {
-                probe.reinit(&mesh, c)?;
-                let m = probe.centroid;
-                let d: f64 = (0..3).map(|k| (m[k] - centre[k]).powi(2)).sum();
-                if d < best.0 {
-                    best = (d, c, m);
-                }
-            }
-            Some((best.1, best.2))
-        };
-        let nu = f.viscosity.eta0 / f.density;
-        let exact = f.exact.map(|e| match e {
-            Exact::Beltrami { a, d } => ExactSolution::Beltrami(crate::exact::Beltrami {
-                a,
-                d,
-                nu,
-                rho: f.density,
-            }),
-            Exact::TaylorGreen { k } => ExactSolution::TaylorGreen(crate::exact::TaylorGreen {
-                k,
-                nu,
-                rho: f.density,
-            }),
-            Exact::Womersley { centre, half_width } => {
-                ExactSolution::Womersley(crate::exact::Womersley {
-                    amplitude: f.body_force.map_or(0.0, |b| b[0]),
-                    omega: f.body_force_omega,
-                    centre,
-                    half_width,
-                    nu,
-                    rho: f.density,
-                })
-            }
-        });
+        let bcs = boundary_conditions(&mesh, f)?;
+        let fix_pressure = pressure_level(&mesh, &cv, &bcs)?;
+        let exact = exact_solution(f);
         let n = dm.num_dofs();
         let nvel = dm.num_velocity_dofs();
         let mut s = FluidSolver {
@@ -322,8 +301,10 @@ impl FluidSolver {
             x_prev: mesh.nodes.clone(),
             t: 0.0,
             steps_done: 0,
+            last_t: 0.0,
             last_c0: 0.0,
             last_hist: Vec::new(),
+            current: None,
             newton_iterations: 0,
             assembly_s: 0.0,
             mesh,
@@ -514,40 +495,45 @@ impl FluidSolver {
         Ok(())
     }
 
-    /// Advance to `t + dt`. Returns the Newton iterations used.
+    /// Advance to `t + dt`: [`begin_step`](Self::begin_step), [`solve`](Self::solve),
+    /// [`commit`](Self::commit). Returns the Newton iterations used.
     pub fn step(&mut self, dt: f64) -> Result<usize, Error> {
-        let t = self.t + dt;
-        let first = self.steps_done == 0;
-        let (c0, hist): (f64, Vec<f64>) = match self.scheme {
-            TimeScheme::Steady => (0.0, vec![0.0; self.dm.num_velocity_dofs()]),
-            TimeScheme::BackwardEuler => (
-                1.0 / dt,
-                self.u_n[..self.dm.num_velocity_dofs()]
-                    .iter()
-                    .map(|v| -v / dt)
+        self.begin_step(self.t + dt, dt)?;
+        let its = self.solve()?;
+        self.commit();
+        Ok(its)
+    }
+
+    /// The time-derivative coefficient `c₀` and the history term of the scheme for a
+    /// step of length `dt` from the committed solutions.
+    fn time_terms(&self, dt: f64) -> (f64, Vec<f64>) {
+        let nv = self.dm.num_velocity_dofs();
+        let euler = || (1.0 / dt, self.u_n[..nv].iter().map(|v| -v / dt).collect());
+        match self.scheme {
+            TimeScheme::Steady => (0.0, vec![0.0; nv]),
+            TimeScheme::BackwardEuler => euler(),
+            TimeScheme::Bdf2 if self.steps_done == 0 && self.exact.is_none() => euler(),
+            TimeScheme::Bdf2 => (
+                1.5 / dt,
+                (0..nv)
+                    .map(|i| -(4.0 * self.u_n[i] - self.u_nm1[i]) / (2.0 * dt))
                     .collect(),
             ),
-            TimeScheme::Bdf2 => {
-                if first && self.exact.is_none() {
-                    (
-                        1.0 / dt,
-                        self.u_n[..self.dm.num_velocity_dofs()]
-                            .iter()
-                            .map(|v| -v / dt)
-                            .collect(),
-                    )
-                } else {
-                    let nv = self.dm.num_velocity_dofs();
-                    (
-                        1.5 / dt,
-                        (0..nv)
-                            .map(|i| -(4.0 * self.u_n[i] - self.u_nm1[i]) / (2.0 * dt))
-                            .collect(),
-                    )
-                }
-            }
-        };
-        // predictor: quadratic extrapolation from three steps, linear from two
+        }
+    }
+
+    /// Begin the step from the committed state to time `t` (`dt` after it): the scheme's
+    /// history, the predictor (quadratic extrapolation from three steps, linear from two)
+    /// and the essential conditions at `t`. Nothing is committed until
+    /// [`commit`](Self::commit); [`rollback`](Self::rollback) returns to the predictor.
+    pub fn begin_step(&mut self, t: f64, dt: f64) -> Result<(), Error> {
+        if !(dt > 0.0) || !t.is_finite() {
+            return Err(Error::new(format!(
+                "step {}: time step {dt} to t = {t} (must be positive and finite)",
+                self.steps_done + 1
+            )));
+        }
+        let (c0, hist) = self.time_terms(dt);
         if self.scheme != TimeScheme::Steady {
             if self.steps_done >= 2 {
                 for i in 0..self.u.len() {
@@ -559,29 +545,55 @@ impl FluidSolver {
                 }
             }
         }
-        self.last_c0 = c0;
-        self.last_hist.clone_from(&hist);
         let cons = self.constraints(t)?;
         cons.set_values(&self.dm, &mut self.u);
-        let n = self.u.len();
-        let mut r = vec![0.0; n];
-        let mut history = Vec::new();
-        let mut reference = 0.0f64;
+        self.last_c0 = c0;
+        self.last_hist.clone_from(&hist);
+        self.last_t = t;
         // symmetric corrections need Cartesian constraints (symmetric elimination)
         if self.use_symmetric && !cons.is_cartesian() {
             self.use_symmetric = false;
         }
+        self.current = Some(Step {
+            t,
+            c0,
+            hist,
+            cons,
+            start: self.u.clone(),
+        });
+        Ok(())
+    }
+
+    /// Newton from the current iterate to the step's solution (eq. 11–14). Returns the
+    /// iterations used; the iterate stays uncommitted.
+    pub fn solve(&mut self) -> Result<usize, Error> {
+        let Some(step) = self.current.take() else {
+            return Err(Error::new("solve: no step begun (begin_step first)"));
+        };
+        let result = self.newton(&step);
+        self.current = Some(step);
+        result
+    }
+
+    /// Newton iterations of one step.
+    fn newton(&mut self, step: &Step) -> Result<usize, Error> {
+        let Step {
+            t, c0, hist, cons, ..
+        } = step;
+        let (t, c0) = (*t, *c0);
+        let n = self.u.len();
+        let mut r = vec![0.0; n];
+        let mut history = Vec::new();
+        let mut reference = 0.0f64;
         if self.use_symmetric && (self.ldlt_c0 != c0 || !self.params_visc.is_newtonian()) {
-            self.factor_symmetric(t, c0, &hist, &cons)?;
+            self.factor_symmetric(t, c0, hist, cons)?;
         }
         let mut need_jacobian =
             !self.use_symmetric && (!self.factored || !self.newton.reuse_factorization);
         let mut prev_norm = f64::INFINITY;
         let mut du = vec![0.0; n];
         for it in 0..=self.newton.max_iterations {
-            self.assemble(t, c0, &hist, need_jacobian, &mut r)?;
-            r.iter_mut().for_each(|v| *v = -*v);
-            self.constrain_rhs(&cons, &mut r);
+            self.residual(t, c0, hist, cons, need_jacobian, &mut r)?;
             let mut norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
             history.push(norm);
             if it == 0 {
@@ -589,30 +601,10 @@ impl FluidSolver {
             }
             if norm <= self.newton.atol.max(self.newton.rtol * reference) || norm == 0.0 {
                 self.newton_iterations += it;
-                self.finish_step(t);
                 return Ok(it);
             }
             if it > 0 && norm >= prev_norm {
-                // the residual grew: backtrack along the last correction
-                let mut lambda = 0.5;
-                let mut accepted = false;
-                for _ in 0..self.newton.max_backtracks {
-                    for i in 0..n {
-                        self.u[i] -= lambda * du[i];
-                    }
-                    self.assemble(t, c0, &hist, false, &mut r)?;
-                    r.iter_mut().for_each(|v| *v = -*v);
-                    self.constrain_rhs(&cons, &mut r);
-                    norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
-                    if norm < prev_norm {
-                        accepted = true;
-                        break;
-                    }
-                    lambda *= 0.5;
-                }
-                // no reduction along the correction: go on from the shortest step (the
-                // Jacobian is refreshed below); the step fails at max_iterations
-                let _ = accepted;
+                norm = self.backtrack(step, &du, prev_norm, &mut r)?;
             }
             if it > 0 && norm > self.newton.reuse_ratio * prev_norm {
                 // slow contraction: the symmetric corrections give way to the Jacobian,
@@ -620,9 +612,7 @@ impl FluidSolver {
                 self.use_symmetric = false;
                 if !need_jacobian {
                     need_jacobian = true;
-                    self.assemble(t, c0, &hist, true, &mut r)?;
-                    r.iter_mut().for_each(|v| *v = -*v);
-                    self.constrain_rhs(&cons, &mut r);
+                    self.residual(t, c0, hist, cons, true, &mut r)?;
                 }
             }
             prev_norm = norm;
@@ -649,7 +639,6 @@ impl FluidSolver {
             let unorm = self.u.iter().map(|v| v * v).sum::<f64>().sqrt();
             if it > 0 && dnorm <= self.newton.utol * unorm {
                 self.newton_iterations += it + 1;
-                self.finish_step(t);
                 return Ok(it + 1);
             }
         }
@@ -659,6 +648,67 @@ impl FluidSolver {
             self.newton.max_iterations,
             fmt_history(&history)
         )))
+    }
+
+    /// The constrained right-hand side `−R(u)` (and the Jacobian if `jacobian`).
+    fn residual(
+        &mut self,
+        t: f64,
+        c0: f64,
+        hist: &[f64],
+        cons: &Constraints,
+        jacobian: bool,
+        r: &mut [f64],
+    ) -> Result<(), Error> {
+        self.assemble(t, c0, hist, jacobian, r)?;
+        r.iter_mut().for_each(|v| *v = -*v);
+        self.constrain_rhs(cons, r);
+        Ok(())
+    }
+
+    /// The residual grew: backtrack along the last correction `du`, halving, until it is
+    /// below `prev_norm` or `max_backtracks` halvings are spent (then go on from the
+    /// shortest step; the Jacobian is refreshed by the caller and the step fails at
+    /// `max_iterations`). Returns the norm of the residual left in `r`.
+    fn backtrack(
+        &mut self,
+        step: &Step,
+        du: &[f64],
+        prev_norm: f64,
+        r: &mut [f64],
+    ) -> Result<f64, Error> {
+        let mut lambda = 0.5;
+        let mut norm = f64::INFINITY;
+        for _ in 0..self.newton.max_backtracks {
+            for (u, d) in self.u.iter_mut().zip(du) {
+                *u -= lambda * d;
+            }
+            self.residual(step.t, step.c0, &step.hist, &step.cons, false, r)?;
+            norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if norm < prev_norm {
+                break;
+            }
+            lambda *= 0.5;
+        }
+        if self.newton.max_backtracks == 0 {
+            norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        }
+        Ok(norm)
+    }
+
+    /// Accept the step's solution: it becomes the state at `t`.
+    pub fn commit(&mut self) {
+        if let Some(step) = self.current.take() {
+            self.finish_step(step.t);
+        }
+    }
+
+    /// Return to the start of the step (the predictor, the essential conditions set):
+    /// the next [`solve`](Self::solve) solves the step again.
+    pub fn rollback(&mut self) {
+        if let Some(step) = &self.current {
+            self.u.clone_from(&step.start);
+        }
     }
 
     /// Impose the constraints on the right-hand side in the row order of the matrix in
@@ -760,13 +810,27 @@ impl FluidSolver {
         } else {
             self.last_hist.clone()
         };
-        self.assemble(self.t, self.last_c0, &hist, false, &mut r)?;
+        self.assemble(self.last_t, self.last_c0, &hist, false, &mut r)?;
         let d = self.dim;
         let forces = nodes
             .iter()
             .map(|&n| [0, 1, 2].map(|c| if c < d { -r[n * d + c] } else { 0.0 }))
             .collect();
         Ok((nodes, forces))
+    }
+
+    /// The consistent nodal forces the fluid exerts on an interface's exchange nodes at
+    /// the current state (the velocity-node forces of [`boundary_forces`](Self::boundary_forces),
+    /// face bubbles condensed onto the geometry nodes: [`fem::interface`]).
+    pub fn interface_forces(&mut self, iface: &Interface) -> Result<Vec<[f64; 3]>, Error> {
+        let mut r = vec![0.0; self.u.len()];
+        let hist = if self.last_hist.is_empty() {
+            vec![0.0; self.dm.num_velocity_dofs()]
+        } else {
+            self.last_hist.clone()
+        };
+        self.assemble(self.last_t, self.last_c0, &hist, false, &mut r)?;
+        Ok(iface.forces_from_residual(&self.dm, &r))
     }
 
     /// Errors against the exact solution at the current time.
@@ -901,88 +965,12 @@ impl FluidSolver {
         s
     }
 
+    /// The time of the step begun, or of the last committed one.
+    pub fn step_time(&self) -> f64 {
+        self.current.as_ref().map_or(self.t, |s| s.t)
+    }
+
     pub fn num_dofs(&self) -> usize {
         self.dm.num_dofs()
     }
-}
-
-/// Run a fluid scene; writes `summary.json` and VTU/PVD into `out` when given.
-pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
-    run_with(scene, out, &mut |_, _, _, _| Ok(()))
-}
-
-/// What [`run_with`] calls after each time step: `(solver, index, steps, Newton
-/// iterations)`.
-pub type AfterStep<'a> = dyn FnMut(&mut FluidSolver, usize, usize, usize) -> Result<(), Error> + 'a;
-
-/// [`run`], calling `after_step(solver, index, steps, Newton iterations)` after each
-/// time step (an error stops the run; serve mode answers the coupler there).
-pub fn run_with(
-    scene: &Scene,
-    out: Option<&Path>,
-    after_step: &mut AfterStep,
-) -> Result<Summary, Error> {
-    let start = Instant::now();
-    let mut s = FluidSolver::new(scene)?;
-    let steady = scene.fluid.time_scheme == TimeScheme::Steady;
-    let steps = if steady { 1 } else { scene.scene.steps };
-    let dt = if steady {
-        1.0
-    } else {
-        scene.scene.t_end / steps as f64
-    };
-    if let Some(dir) = out {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
-    }
-    let tty = std::io::stderr().is_terminal();
-    let mut pvd = Vec::new();
-    let interval = scene.fluid.output.interval;
-    for k in 1..=steps {
-        let its = s.step(dt)?;
-        if tty {
-            eprint!("\r[fluid] step {k}/{steps} t = {:.4e} Newton {its}   ", s.t);
-        }
-        let write = scene.fluid.output.vtu && (k == steps || (interval > 0 && k % interval == 0));
-        if let (Some(dir), true) = (out, write) {
-            let name = format!("fluid-{k:05}.vtu");
-            s.write_vtu(&dir.join(&name))?;
-            pvd.push((s.t, name));
-            fem::io::vtu::write_pvd(&dir.join("fluid.pvd"), &pvd)?;
-        }
-        after_step(&mut s, k - 1, steps, its)?;
-    }
-    if tty {
-        eprintln!();
-    }
-    let errors = s.errors()?;
-    let lu = s.lu_stats();
-    let wall_s = start.elapsed().as_secs_f64();
-    let summary = Summary {
-        scene: scene.scene.name.clone(),
-        shape: s.mesh.shape.name().to_string(),
-        cells: s.mesh.num_cells(),
-        dofs: s.num_dofs(),
-        steps,
-        newton_iterations: s.newton_iterations,
-        factorizations: lu.factorizations,
-        wall_s,
-        assembly_s: s.assembly_s,
-        linear_solve_s: lu.factor_s + lu.solve_s + lu.symbolic_s,
-        factor_s: lu.factor_s,
-        solve_s: lu.solve_s,
-        us_per_dof_step: wall_s * 1e6 / (s.num_dofs() as f64 * steps as f64),
-        t_end: s.t,
-        errors,
-    };
-    if let Some(e) = &summary.errors {
-        if !(e.eps_v.is_finite() && e.eps_p.is_finite()) {
-            return Err(Error::new("errors are not finite"));
-        }
-    }
-    if let Some(dir) = out {
-        let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
-        fem::io::write_atomic(&dir.join("summary.json"), json.as_bytes())?;
-    }
-    Ok(summary)
 }

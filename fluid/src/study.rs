@@ -1,9 +1,10 @@
 //! Error against mesh size, DOFs and run time (the user's request; paper Figures 9–10):
-//! one run per (shape, cells, angle), a CSV row each, and log–log SVG plots.
+//! one run per (shape, cells, angle), a CSV row each, and the log–log plots of
+//! [`fem::study`] (`h`: the largest cell diameter).
 
+use crate::run::{run, Summary};
 use crate::scene::Scene;
-use crate::solver::{run, Summary};
-use fem::plot::{loglog, Series};
+use fem::study::Point;
 use fem::Error;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -12,7 +13,6 @@ pub struct Row {
     pub shape: String,
     pub cells: usize,
     pub angle: f64,
-    pub h: f64,
     pub summary: Summary,
 }
 
@@ -25,8 +25,7 @@ pub fn study(
     angles: &[f64],
     out: &Path,
 ) -> Result<Vec<Row>, Error> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| Error::new(format!("{}: cannot create: {e}", out.display())))?;
+    fem::study::create(out)?;
     let mut rows = Vec::new();
     for shape in shapes {
         for &angle in angles {
@@ -40,7 +39,6 @@ pub fn study(
                     s.push(("fluid.mesh.angle".into(), angle.to_string()));
                 }
                 let scene = Scene::read(scene_path, &s)?;
-                let h = (scene.fluid.mesh.max - scene.fluid.mesh.min) / n as f64;
                 let summary = run(&scene, None)
                     .map_err(|e| e.context(format!("{shape} cells={n} angle={angle}")))?;
                 let err = summary
@@ -55,106 +53,61 @@ pub fn study(
                     shape: shape.clone(),
                     cells: n,
                     angle,
-                    h,
                     summary,
                 });
             }
         }
     }
+    let points: Vec<Point> = rows
+        .iter()
+        .map(|r| {
+            let e = r.summary.errors.unwrap_or_default();
+            Point {
+                series: if angles.len() > 1 {
+                    format!("{} {}°", r.shape, r.angle)
+                } else {
+                    r.shape.clone()
+                },
+                h: r.summary.h,
+                dofs: r.summary.dofs,
+                wall_s: r.summary.wall_s,
+                errors: vec![("eps_v".into(), e.eps_v), ("eps_p".into(), e.eps_p)],
+            }
+        })
+        .collect();
+    fem::study::write(out, &csv(&rows), &points)?;
+    Ok(rows)
+}
+
+fn csv(rows: &[Row]) -> String {
     let mut csv = String::from(
         "shape,cells,angle_deg,h,dofs,steps,newton_iterations,factorizations,wall_s,assembly_s,linear_solve_s,factor_s,solve_s,us_per_dof_step,eps_v,eps_p,l2_v,l2_p\n",
     );
-    for r in &rows {
-        let e = r.summary.errors.unwrap_or_default();
+    for r in rows {
+        let s = &r.summary;
+        let e = s.errors.unwrap_or_default();
         let _ = writeln!(
             csv,
             "{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.6e},{:.6e},{:.6e},{:.6e}",
             r.shape,
             r.cells,
             r.angle,
-            r.h,
-            r.summary.dofs,
-            r.summary.steps,
-            r.summary.newton_iterations,
-            r.summary.factorizations,
-            r.summary.wall_s,
-            r.summary.assembly_s,
-            r.summary.linear_solve_s,
-            r.summary.factor_s,
-            r.summary.solve_s,
-            r.summary.us_per_dof_step,
+            s.h,
+            s.dofs,
+            s.steps,
+            s.newton_iterations,
+            s.factorizations,
+            s.wall_s,
+            s.assembly_s,
+            s.linear_solve_s,
+            s.factor_s,
+            s.solve_s,
+            s.us_per_dof_step,
             e.eps_v,
             e.eps_p,
             e.l2_v,
             e.l2_p
         );
     }
-    fem::io::write_atomic(&out.join("study.csv"), csv.as_bytes())?;
-    let series = |f: &dyn Fn(&Row) -> (f64, f64), what: &str| -> Vec<Series> {
-        let mut v = Vec::new();
-        for shape in shapes {
-            for &angle in angles {
-                let name = if angles.len() > 1 {
-                    format!("{shape} {what} {angle}°")
-                } else {
-                    format!("{shape} {what}")
-                };
-                let points = rows
-                    .iter()
-                    .filter(|r| &r.shape == shape && r.angle == angle)
-                    .map(f)
-                    .collect();
-                v.push(Series {
-                    name,
-                    points,
-                    style: Default::default(),
-                });
-            }
-        }
-        v
-    };
-    let ev = |r: &Row| r.summary.errors.map_or(f64::NAN, |e| e.eps_v);
-    let ep = |r: &Row| r.summary.errors.map_or(f64::NAN, |e| e.eps_p);
-    let both = |fx: &dyn Fn(&Row) -> f64| {
-        let mut s = series(&|r| (fx(r), ev(r)), "eps_v");
-        s.extend(series(&|r| (fx(r), ep(r)), "eps_p"));
-        s
-    };
-    let plots = [
-        (
-            "error_vs_spacing.svg",
-            loglog("Error against nodal spacing", "h", "error", &both(&|r| r.h)),
-        ),
-        (
-            "error_vs_dofs.svg",
-            loglog(
-                "Error against degrees of freedom",
-                "DOFs",
-                "error",
-                &both(&|r| r.summary.dofs as f64),
-            ),
-        ),
-        (
-            "time_vs_dofs.svg",
-            loglog(
-                "Run time against degrees of freedom",
-                "DOFs",
-                "wall time [s]",
-                &series(&|r| (r.summary.dofs as f64, r.summary.wall_s), "time"),
-            ),
-        ),
-        (
-            "error_vs_time.svg",
-            loglog(
-                "Velocity error against run time",
-                "wall time [s]",
-                "eps_v",
-                &series(&|r| (r.summary.wall_s, ev(r)), "eps_v"),
-            ),
-        ),
-    ];
-    for (name, svg) in plots {
-        fem::io::write_atomic(&out.join(name), svg.as_bytes())?;
-    }
-    Ok(rows)
+    csv
 }

@@ -4,8 +4,9 @@
 //! (geometric conservation), Carreau–Yasuda channel flow against an independent 1D
 //! profile; failures and bad scenes give clear errors.
 
+use fluid::run::run;
 use fluid::scene::Scene;
-use fluid::solver::{run, FluidSolver};
+use fluid::solver::FluidSolver;
 
 fn scene(text: &str, sets: &[(&str, &str)]) -> Scene {
     let sets: Vec<(String, String)> = sets
@@ -546,4 +547,48 @@ fn pipe_poiseuille_on_the_o_grid_lumen_converges() {
     assert!(errs[1].2 < 1e-4 && errs[1].2 < errs[0].2 / 4.0, "{errs:?}");
     assert!(errs[1].0 < 5e-4 && errs[1].0 < errs[0].0 / 6.0, "{errs:?}");
     assert!(errs[1].1 < errs[0].1 / 6.0, "{errs:?}");
+}
+
+/// The wall forces a process hands over at the exchange (geometry) nodes of its
+/// interface keep the total of all the wall's velocity nodes: on P2+ tetrahedra the face
+/// bubbles' share (which a transfer at the geometry nodes alone drops) is condensed onto
+/// the geometry nodes, not lost.
+#[test]
+fn interface_forces_keep_the_wall_total_with_the_face_bubbles() {
+    use fem::interface::{total, Interface};
+    let text = include_str!("../../runs/pipe-poiseuille.toml");
+    for shape in ["tet", "hex"] {
+        let s = scene(
+            text,
+            &[
+                ("fluid.mesh.shape", &format!("\"{shape}\"")),
+                ("fluid.mesh.cells", "[1, 1, 1]"),
+            ],
+        );
+        let mut f = FluidSolver::new(&s).unwrap();
+        f.step(1.0).unwrap();
+        let iface = Interface::new(&f.mesh, &f.dm, "wall").unwrap();
+        let handed = total(&f.interface_forces(&iface).unwrap());
+        let (nodes, forces) = f.boundary_forces("wall").unwrap();
+        let all = total(&forces);
+        let geometry: Vec<[f64; 3]> = nodes
+            .iter()
+            .zip(&forces)
+            .filter(|(&n, _)| n < f.dm.num_mesh_nodes)
+            .map(|(_, fo)| *fo)
+            .collect();
+        let geometry = total(&geometry);
+        let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let err = norm([0, 1, 2].map(|a| handed[a] - all[a])) / norm(all);
+        let dropped = norm([0, 1, 2].map(|a| geometry[a] - all[a])) / norm(all);
+        println!(
+            "{shape} wall: {} exchange nodes of {} velocity nodes; total force {all:.6?}, handed over {err:.1e} off; the geometry nodes alone {dropped:.1e} off",
+            iface.len(),
+            nodes.len()
+        );
+        assert!(err < 1e-13, "{shape}: {err:e}");
+        if shape == "tet" {
+            assert!(dropped > 1e-3, "{shape}: {dropped:e}");
+        }
+    }
 }

@@ -14,10 +14,18 @@
 //!   (y=0) xsym (x=0) zmin zmax`, radial wall layers as cell regions;
 //! * [`wavy_box`]: a box with curved interior cells (for convergence tests on curved cells);
 //! * [`lumen`]: the lumen of a quarter tube as an O-grid (a core square and two curved
-//!   blocks to the wall; hexahedra), faces `wall xsym ysym inlet outlet` — its wall nodes
+//!   blocks to the wall; hexahedra, or 6 tetrahedra each), faces `wall xsym ysym inlet outlet` — its wall nodes
 //!   coincide with the `inner` nodes of [`quarter_tube`] with the same circumferential
 //!   cell count (`2 n_core`), for conforming fluid–solid interfaces;
-//! * [`merge`]: glue structured blocks along coinciding faces.
+//! * [`merge`]: glue structured blocks along coinciding faces;
+//! * [`spec`]: the `mesh = { ... }` table of a scene, one meaning in every process, and
+//!   the mesh it builds.
+//!
+//! The fluid and solid processes link this library to build a scene's generated mesh in
+//! process (no mesh file step between writing a scene and running it); `mesher` the
+//! binary writes the same meshes to files.
+
+pub mod spec;
 
 use fem::element::CellShape;
 use fem::mesh::{BoundaryFacet, Mesh, Region};
@@ -529,14 +537,14 @@ pub fn merge(blocks: &[Mesh], tol: f64) -> Result<Mesh, Error> {
 }
 
 /// The lumen `r ≤ R`, `0 ≤ θ ≤ π/2`, `0 ≤ z ≤ L` of a quarter tube as an O-grid of
-/// hexahedra: a core square `[0, R/2]²` with `n_core × n_core` cells and two curved blocks
+/// hexahedra (or of 6 tetrahedra each, conforming across the blocks): a core square `[0, R/2]²` with `n_core × n_core` cells and two curved blocks
 /// from its outer edges to the wall with `n_outer` radial cells; `n_axial` along z. The
 /// wall has `2 n_core` cells around, equally spaced in θ. Faces `wall`, `xsym` (x = 0),
 /// `ysym` (y = 0), `inlet` (z = 0), `outlet` (z = L).
 pub fn lumen(shape: CellShape, radius: f64, length: f64, cells: [usize; 3]) -> Result<Mesh, Error> {
-    if shape != CellShape::Hex {
+    if !matches!(shape, CellShape::Hex | CellShape::Tet) {
         return Err(Error::new(format!(
-            "the O-grid lumen is built of hexahedra (got {}): its blocks' tetrahedra would not conform at the glued faces",
+            "the O-grid lumen is three-dimensional: hex or tet (got {})",
             shape.name()
         )));
     }
@@ -559,12 +567,16 @@ pub fn lumen(shape: CellShape, radius: f64, length: f64, cells: [usize; 3]) -> R
             length * s[2],
         ]
     };
+    // u = s[0] along x from the plane x = 0 to the π/4 line, v = s[1] from the core to
+    // the wall: its faces run the same way as the core's and the right block's where
+    // they meet, so the tetrahedra's face diagonals conform there
     let top = move |s: [f64; 3]| {
-        let (sn, c) = (q * (1.0 + s[1])).sin_cos();
-        let (x0, y0) = (a * (1.0 - s[1]), a);
+        let (u, v) = (s[0], s[1]);
+        let (sn, c) = (q * (2.0 - u)).sin_cos();
+        let (x0, y0) = (a * u, a);
         [
-            (1.0 - s[0]) * x0 + s[0] * radius * c,
-            (1.0 - s[0]) * y0 + s[0] * radius * sn,
+            (1.0 - v) * x0 + v * radius * c,
+            (1.0 - v) * y0 + v * radius * sn,
             length * s[2],
         ]
     };
@@ -601,13 +613,13 @@ pub fn lumen(shape: CellShape, radius: f64, length: f64, cells: [usize; 3]) -> R
         )?,
         structured(
             shape,
-            [no, nc, nz],
+            [nc, no, nz],
             &top,
             &[
+                "xsym",
+                "interface-c",
                 "interface-b",
                 "wall",
-                "interface-c",
-                "xsym",
                 "inlet",
                 "outlet",
             ],
@@ -691,67 +703,77 @@ mod tests {
     fn lumen_o_grid_has_the_quarter_cylinder_volume_and_conforms_with_the_tube() {
         use std::f64::consts::PI;
         let (r, l) = (1.5, 2.0);
-        let mut last = f64::INFINITY;
-        for n in [2, 4] {
-            let m = lumen(CellShape::Hex, r, l, [n, n, 1]).unwrap();
-            assert_eq!(m.num_cells(), 3 * n * n);
-            let dm = fem::DofMap::new(&m);
-            let q = fem::quadrature::Quadrature::for_shape(m.shape, 5);
-            let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
-            let mut vol = 0.0;
-            for c in 0..m.num_cells() {
-                cv.reinit(&m, c).unwrap();
-                vol += cv.jxw.iter().sum::<f64>();
+        for shape in [CellShape::Hex, CellShape::Tet] {
+            let per = if shape == CellShape::Tet { 6 } else { 1 };
+            let mut last = f64::INFINITY;
+            for n in [2, 4] {
+                let m = lumen(shape, r, l, [n, n, 1]).unwrap();
+                m.validate().unwrap();
+                assert_eq!(m.num_cells(), 3 * n * n * per);
+                let dm = fem::DofMap::new(&m);
+                let q = fem::quadrature::Quadrature::for_shape(m.shape, 5);
+                let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
+                let mut vol = 0.0;
+                for c in 0..m.num_cells() {
+                    cv.reinit(&m, c).unwrap();
+                    vol += cv.jxw.iter().sum::<f64>();
+                }
+                let err = (vol - PI * r * r * l / 4.0).abs() / (PI * r * r * l / 4.0);
+                assert!(
+                    err < 1e-3 && err < last / 8.0,
+                    "n {n}: volume error {err:e}"
+                );
+                last = err;
+                assert_eq!(
+                    m.exterior_facets().len(),
+                    m.boundary.len(),
+                    "every exterior facet named"
+                );
+                let wall = m.facets_of("wall").unwrap();
+                assert_eq!(
+                    wall.len(),
+                    2 * n * if shape == CellShape::Tet { 2 } else { 1 }
+                );
+                let tube = quarter_tube(
+                    shape,
+                    r,
+                    l,
+                    [1, 2 * n, 1],
+                    &[Layer {
+                        name: "w".into(),
+                        thickness: 0.3,
+                    }],
+                )
+                .unwrap();
+                let key = |p: [f64; 3]| {
+                    [
+                        (p[0] * 1e9).round() as i64,
+                        (p[1] * 1e9).round() as i64,
+                        (p[2] * 1e9).round() as i64,
+                    ]
+                };
+                let mut a: Vec<_> = wall
+                    .iter()
+                    .flat_map(|f| m.facet_node_ids(f))
+                    .map(|i| key(m.nodes[i]))
+                    .collect();
+                let mut b: Vec<_> = tube
+                    .facets_of("inner")
+                    .unwrap()
+                    .iter()
+                    .flat_map(|f| tube.facet_node_ids(f))
+                    .map(|i| key(tube.nodes[i]))
+                    .collect();
+                a.sort();
+                a.dedup();
+                b.sort();
+                b.dedup();
+                assert_eq!(
+                    a, b,
+                    "{shape:?}: the lumen's wall nodes are the tube's inner nodes"
+                );
             }
-            let err = (vol - PI * r * r * l / 4.0).abs() / (PI * r * r * l / 4.0);
-            assert!(
-                err < 1e-3 && err < last / 8.0,
-                "n {n}: volume error {err:e}"
-            );
-            last = err;
-            assert_eq!(
-                m.exterior_facets().len(),
-                m.boundary.len(),
-                "every exterior facet named"
-            );
-            let wall = m.facets_of("wall").unwrap();
-            assert_eq!(wall.len(), 2 * n);
-            let tube = quarter_tube(
-                CellShape::Hex,
-                r,
-                l,
-                [1, 2 * n, 1],
-                &[Layer {
-                    name: "w".into(),
-                    thickness: 0.3,
-                }],
-            )
-            .unwrap();
-            let key = |p: [f64; 3]| {
-                [
-                    (p[0] * 1e9).round() as i64,
-                    (p[1] * 1e9).round() as i64,
-                    (p[2] * 1e9).round() as i64,
-                ]
-            };
-            let mut a: Vec<_> = wall
-                .iter()
-                .flat_map(|f| m.facet_node_ids(f))
-                .map(|i| key(m.nodes[i]))
-                .collect();
-            let mut b: Vec<_> = tube
-                .facets_of("inner")
-                .unwrap()
-                .iter()
-                .flat_map(|f| tube.facet_node_ids(f))
-                .map(|i| key(tube.nodes[i]))
-                .collect();
-            a.sort();
-            a.dedup();
-            b.sort();
-            b.dedup();
-            assert_eq!(a, b, "the lumen's wall nodes are the tube's inner nodes");
         }
-        assert!(lumen(CellShape::Tet, 1.0, 1.0, [2, 2, 1]).is_err());
+        assert!(lumen(CellShape::Quad, 1.0, 1.0, [2, 2, 1]).is_err());
     }
 }

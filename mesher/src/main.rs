@@ -1,10 +1,9 @@
 //! `mesher`: generate the paper's meshes, convert and inspect mesh files.
 
-use clap::error::{ContextKind, ContextValue, ErrorKind};
 use clap::{Args, Parser, Subcommand, ValueEnum};
 use fem::{CellShape, Mesh};
 use std::path::PathBuf;
-use std::process::ExitCode;
+use wire::cli::Failure;
 
 #[derive(Parser)]
 #[command(
@@ -183,51 +182,6 @@ fn parse_layer(s: &str) -> Result<mesher::Layer, String> {
     })
 }
 
-/// One line for a usage error: what is wrong, which argument, what is allowed.
-fn one_line(e: &clap::Error) -> String {
-    let arg = match e.get(ContextKind::InvalidArg) {
-        Some(ContextValue::String(s)) => s.clone(),
-        Some(ContextValue::Strings(v)) => v.join(", "),
-        _ => String::new(),
-    };
-    let value = match e.get(ContextKind::InvalidValue) {
-        Some(ContextValue::String(s)) => s.clone(),
-        _ => String::new(),
-    };
-    let allowed = match e.get(ContextKind::ValidValue) {
-        Some(ContextValue::Strings(v)) => format!(" (allowed: {})", v.join(", ")),
-        _ => String::new(),
-    };
-    match e.kind() {
-        ErrorKind::InvalidValue | ErrorKind::ValueValidation if !arg.is_empty() => {
-            let detail = e
-                .to_string()
-                .lines()
-                .next()
-                .unwrap_or("")
-                .trim_start_matches("error: ")
-                .to_string();
-            if allowed.is_empty() {
-                format!("mesher: {detail}")
-            } else {
-                format!("mesher: invalid value '{value}' for {arg}{allowed}")
-            }
-        }
-        ErrorKind::MissingRequiredArgument => {
-            format!("mesher: missing required argument {arg} (see mesher --help)")
-        }
-        _ => {
-            let first = e.to_string();
-            let first = first
-                .lines()
-                .next()
-                .unwrap_or("")
-                .trim_start_matches("error: ");
-            format!("mesher: {first}{allowed} (see mesher --help)")
-        }
-    }
-}
-
 fn describe(mesh: &Mesh) -> String {
     let mut s = format!(
         "{} {} cells, {} nodes",
@@ -256,13 +210,8 @@ fn describe(mesh: &Mesh) -> String {
     s
 }
 
-enum Failure {
-    Usage(String),
-    Run(String),
-}
-
 fn run(cli: Cli) -> Result<(), Failure> {
-    let usage = |e: fem::Error| Failure::Usage(format!("mesher: {e}"));
+    let usage = |e: fem::Error| Failure::Usage(e.to_string());
     let (mesh, out) = match cli.command {
         Command::Box(b) => {
             let (dim, shape) = (b.dim as usize, b.shape.cell());
@@ -291,7 +240,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             check_dim(shape.cell(), dim as usize)?;
             if !(length > 0.0 && height > 0.0) {
                 return Err(Failure::Usage(format!(
-                    "mesher: --length {length} and --height {height} must be positive"
+                    "--length {length} and --height {height} must be positive"
                 )));
             }
             let m = mesher::beam(
@@ -319,7 +268,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             let layers = if layer.is_empty() {
                 if !(outer_radius > inner_radius) {
                     return Err(Failure::Usage(format!(
-                        "mesher: --outer-radius {outer_radius} must exceed --inner-radius {inner_radius}"
+                        "--outer-radius {outer_radius} must exceed --inner-radius {inner_radius}"
                     )));
                 }
                 vec![mesher::Layer {
@@ -331,7 +280,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             };
             if !(length > 0.0) {
                 return Err(Failure::Usage(format!(
-                    "mesher: --length {length} must be positive"
+                    "--length {length} must be positive"
                 )));
             }
             let m = mesher::quarter_tube(
@@ -370,11 +319,11 @@ fn run(cli: Cli) -> Result<(), Failure> {
             (m, out)
         }
         Command::Convert { input, output } => {
-            let m = fem::io::read_mesh(&input).map_err(|e| Failure::Run(format!("mesher: {e}")))?;
+            let m = fem::io::read_mesh(&input).map_err(|e| Failure::Run(e.to_string()))?;
             (m, output)
         }
         Command::Info { file } => {
-            let m = fem::io::read_mesh(&file).map_err(|e| Failure::Run(format!("mesher: {e}")))?;
+            let m = fem::io::read_mesh(&file).map_err(|e| Failure::Run(e.to_string()))?;
             let (lo, hi) = m.bounding_box();
             println!("{}: {}", file.display(), describe(&m));
             println!("bounding box {lo:?} .. {hi:?}");
@@ -385,54 +334,24 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Some("msh" | "vtu") => {}
         _ => {
             return Err(Failure::Usage(format!(
-                "mesher: output '{}' has an unknown extension (allowed: .msh, .vtu)",
+                "output '{}' has an unknown extension (allowed: .msh, .vtu)",
                 out.display()
             )))
         }
     }
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
-            .map_err(|e| Failure::Run(format!("mesher: cannot create {}: {e}", dir.display())))?;
+            .map_err(|e| Failure::Run(format!("cannot create {}: {e}", dir.display())))?;
     }
-    fem::io::write_mesh(&out, &mesh).map_err(|e| Failure::Run(format!("mesher: {e}")))?;
+    fem::io::write_mesh(&out, &mesh).map_err(|e| Failure::Run(e.to_string()))?;
     println!("wrote {}: {}", out.display(), describe(&mesh));
     Ok(())
 }
 
 fn check_dim(shape: CellShape, dim: usize) -> Result<(), Failure> {
-    mesher::check_shape_dim(shape, dim).map_err(|e| Failure::Usage(format!("mesher: {e}")))
+    mesher::check_shape_dim(shape, dim).map_err(|e| Failure::Usage(e.to_string()))
 }
 
-fn main() -> ExitCode {
-    let cli = match Cli::try_parse() {
-        Ok(c) => c,
-        Err(e) => {
-            if matches!(
-                e.kind(),
-                ErrorKind::DisplayHelp
-                    | ErrorKind::DisplayVersion
-                    | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand
-            ) {
-                let _ = e.print();
-                return if e.kind() == ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand {
-                    ExitCode::from(2)
-                } else {
-                    ExitCode::SUCCESS
-                };
-            }
-            eprintln!("{}", one_line(&e));
-            return ExitCode::from(2);
-        }
-    };
-    match run(cli) {
-        Ok(()) => ExitCode::SUCCESS,
-        Err(Failure::Usage(m)) => {
-            eprintln!("{m}");
-            ExitCode::from(2)
-        }
-        Err(Failure::Run(m)) => {
-            eprintln!("{m}");
-            ExitCode::from(1)
-        }
-    }
+fn main() -> std::process::ExitCode {
+    wire::cli::main("mesher", |cli: Cli| run(cli).map(|()| String::new()))
 }

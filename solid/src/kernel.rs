@@ -217,19 +217,8 @@ mod tests {
                     f0: &f0,
                     body_force: [0.1, 0.0, -0.2],
                 };
-                let worst = fem::verify::jacobian_mismatch(&state, &dir, 1e-6, |s: &[f64]| {
-                    let (mut ke, mut re) = (vec![0.0; n * n], vec![0.0; n]);
-                    element(
-                        &p,
-                        &cv,
-                        &mut Local {
-                            state: s,
-                            ke: &mut ke,
-                            re: &mut re,
-                        },
-                    );
-                    (ke, re)
-                });
+                let worst =
+                    fem::verify::element_mismatch(&state, &dir, 1e-6, |l| element(&p, &cv, l));
                 assert!(
                     worst < 1e-7,
                     "{shape:?} {law:?}: relative mismatch {worst:.2e}"

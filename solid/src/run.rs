@@ -10,14 +10,15 @@
 use crate::material::M3;
 use crate::reference::{beam_deflection, uniaxial_stress, uniaxial_stretch, young_modulus, Tube};
 use crate::scene::{BcValue, LoadType, Reference, Scene};
-use crate::solver::{Frame, Level, PointStress, Problem, TractionFn};
+use crate::solver::{Frame, FrameFn, PointStress, Problem, SolidSolver, TractionFn};
 use fem::assembly::facet_vnodes;
 use fem::constraints::Constraints;
 use fem::{BoundaryFacet, DofMap, Error, Mesh};
 use serde::Serialize;
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
+use wire::serve::Lifecycle;
 
 /// Largest errors against the scene's reference, over the load levels.
 #[derive(Clone, Debug, Default, Serialize)]
@@ -121,23 +122,6 @@ fn layer_tags(scene: &Scene, mesh: &Mesh) -> Result<Vec<u32>, Error> {
         .collect()
 }
 
-fn diameter(mesh: &Mesh) -> f64 {
-    let corners = mesh.shape.num_vertices();
-    let mut h: f64 = 0.0;
-    for c in 0..mesh.num_cells() {
-        let n = mesh.cell_nodes(c);
-        for a in 0..corners {
-            for b in a + 1..corners {
-                let (p, q) = (mesh.nodes[n[a]], mesh.nodes[n[b]]);
-                let d =
-                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
-                h = h.max(d);
-            }
-        }
-    }
-    h
-}
-
 /// What the reference needs to know about the tube's geometry and load.
 struct TubeCheck {
     tube: Tube,
@@ -171,43 +155,10 @@ fn polar_components(x: [f64; 3], s: &M3) -> [f64; 3] {
     [q(er, er), q(et, et), s[2][2]]
 }
 
-/// What a run reports after each load level (to the coupler in serve mode).
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct LevelReport {
-    pub index: usize,
-    pub levels: usize,
-    pub time: f64,
-    pub load_factor: f64,
-    pub max_volume_change: f64,
-}
-
-impl LevelReport {
-    /// The numbers of a StepDone message.
-    pub fn numbers(&self) -> [f64; 2] {
-        [self.load_factor, self.max_volume_change]
-    }
-}
-
-/// Run `scene`; with `out`, write the result files there.
-pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
-    run_with(scene, out, &mut |_| Ok(()), None)
-}
-
-/// [`run`], calling `after_level` after each converged load level (an error stops the
-/// run), with extra dead nodal forces as a function of the load factor (a coupled run's
-/// interface forces).
-pub fn run_with(
-    scene: &Scene,
-    out: Option<&Path>,
-    after_level: &mut dyn FnMut(&LevelReport) -> Result<(), Error>,
-    nodal_forces: Option<&crate::solver::NodalForces>,
-) -> Result<Summary, Error> {
-    let start = Instant::now();
+/// The problem a scene describes: mesh, layers and their materials, fibres and residual
+/// stress, essential conditions, loads.
+pub fn problem(scene: &Scene) -> Result<Problem, Error> {
     let s = &scene.solid;
-    if let Some(dir) = out {
-        std::fs::create_dir_all(dir)
-            .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
-    }
     let mesh = scene.build_mesh()?;
     mesh.validate().map_err(|e| e.context("solid.mesh"))?;
     let tags = layer_tags(scene, &mesh)?;
@@ -216,38 +167,69 @@ pub fn run_with(
         .zip(&s.layer)
         .map(|(&t, l)| (t, scene.layer_material(l)))
         .collect();
+    let has_frame = s.residual_stress.is_some()
+        || s.layer
+            .iter()
+            .any(|l| l.fibre_angle_deg.is_some() || l.fibres.is_some());
+    let frame = if has_frame {
+        Some(frame(scene, &mesh, tags)?)
+    } else {
+        None
+    };
+    let constraints = constraints(scene, &mesh)?;
+    let (pressures, tractions) = loads(scene, &mesh)?;
+    Ok(Problem {
+        region_materials,
+        frame,
+        pressures,
+        tractions,
+        body_force: s.body_force,
+        max_iterations: s.newton.max_iterations,
+        rtol: s.newton.rtol,
+        min_increment: s.newton.min_increment,
+        ..Problem::new(mesh, s.material.clone(), constraints)
+    })
+}
+
+/// Fibres and the initial deformation at a point: the tube's (residual stress, fibre
+/// angles), or the layer's own fibre directions.
+fn frame(scene: &Scene, mesh: &Mesh, tags: Vec<u32>) -> Result<Box<FrameFn>, Error> {
     let tube = scene.tube();
     let tube_ri = match &tube {
         Some(t) => Some(t.inner_radius(0.0)?),
         None => None,
     };
-    let layer_of_tag = |tag: u32| tags.iter().position(|&t| t == tag);
-    let has_frame = s.residual_stress.is_some()
-        || s.layer
-            .iter()
-            .any(|l| l.fibre_angle_deg.is_some() || l.fibres.is_some());
-    let frame = |cell: usize, x: [f64; 3]| -> Frame {
-        let Some(k) = layer_of_tag(mesh.cell_tags[cell]) else {
+    let cell_tags = mesh.cell_tags.clone();
+    let fibres: Vec<Option<Vec<[f64; 3]>>> =
+        scene.solid.layer.iter().map(|l| l.fibres.clone()).collect();
+    let residual = scene.solid.residual_stress.is_some();
+    Ok(Box::new(move |cell: usize, x: [f64; 3]| -> Frame {
+        let Some(k) = tags.iter().position(|&t| t == cell_tags[cell]) else {
             return Frame::default();
         };
-        let l = &s.layer[k];
         let mut fr = match (&tube, tube_ri) {
             (Some(t), Some(ri)) => t.frame(ri, k, x),
             _ => Frame::default(),
         };
-        if s.residual_stress.is_none() {
+        if !residual {
             fr.f0 = None;
         }
-        if let Some(f) = &l.fibres {
+        if let Some(f) = &fibres[k] {
             fr.fibres = f.clone();
         }
         fr
-    };
-    // essential conditions: node lists once, values scaled by the load factor
+    }))
+}
+
+/// The essential conditions: node lists once, values scaled by the load factor.
+fn constraints(
+    scene: &Scene,
+    mesh: &Mesh,
+) -> Result<impl Fn(&DofMap, f64) -> Constraints + 'static, Error> {
     let mut fixed: Vec<(Vec<usize>, Vec<usize>, [f64; 3])> = Vec::new();
-    let dm0 = DofMap::new(&mesh);
-    for (k, b) in s.boundary.iter().enumerate() {
-        let f = facets(&mesh, &b.regions, &format!("solid.boundary[{k}].regions"))?;
+    let dm0 = DofMap::new(mesh);
+    for (k, b) in scene.solid.boundary.iter().enumerate() {
+        let f = facets(mesh, &b.regions, &format!("solid.boundary[{k}].regions"))?;
         let comps = b.components.clone().unwrap_or(vec![0, 1, 2]);
         let value = match b.value {
             BcValue::Number(v) => [v; 3],
@@ -270,7 +252,7 @@ pub fn run_with(
         }
         fixed.push((nodes, comps, value));
     }
-    let constraints = |_dm: &DofMap, factor: f64| {
+    Ok(move |_dm: &DofMap, factor: f64| {
         let mut c = Constraints::new(3);
         for (nodes, comps, value) in &fixed {
             for &n in nodes {
@@ -280,26 +262,24 @@ pub fn run_with(
             }
         }
         c
-    };
-    // loads
+    })
+}
+
+/// Follower pressures and dead tractions (full-load values).
+type Loads = (
+    Vec<(Vec<BoundaryFacet>, f64)>,
+    Vec<(Vec<BoundaryFacet>, Box<TractionFn>)>,
+);
+
+fn loads(scene: &Scene, mesh: &Mesh) -> Result<Loads, Error> {
     let (lo, hi) = mesh.bounding_box();
     let mut pressures = Vec::new();
     let mut tractions: Vec<(Vec<BoundaryFacet>, Box<TractionFn>)> = Vec::new();
-    let mut applied_normal_stress = None;
-    let mut tube_pressure = 0.0;
-    for (k, l) in s.load.iter().enumerate() {
-        let f = facets(&mesh, &l.regions, &format!("solid.load[{k}].regions"))?;
+    for (k, l) in scene.solid.load.iter().enumerate() {
+        let f = facets(mesh, &l.regions, &format!("solid.load[{k}].regions"))?;
         match (l.kind, &l.value) {
-            (LoadType::Pressure, BcValue::Number(p)) => {
-                if l.regions.iter().any(|r| r == "inner") {
-                    tube_pressure += p;
-                }
-                pressures.push((f, *p));
-            }
-            (LoadType::NormalStress, BcValue::Number(sig)) => {
-                applied_normal_stress = Some(*sig);
-                pressures.push((f, -*sig));
-            }
+            (LoadType::Pressure, BcValue::Number(p)) => pressures.push((f, *p)),
+            (LoadType::NormalStress, BcValue::Number(sig)) => pressures.push((f, -*sig)),
             (LoadType::Traction, BcValue::Vector(t)) => {
                 let t = *t;
                 tractions.push((f, Box::new(move |_| t)));
@@ -314,301 +294,468 @@ pub fn run_with(
             _ => unreachable!("validated"),
         }
     }
-    let problem = Problem {
-        region_materials,
-        frame: if has_frame { Some(&frame) } else { None },
-        pressures,
-        tractions: tractions
-            .iter()
-            .map(|(f, t)| (f.clone(), t.as_ref()))
-            .collect(),
-        body_force: s.body_force,
-        nodal_forces,
-        max_iterations: s.newton.max_iterations,
-        rtol: s.newton.rtol,
-        min_increment: s.newton.min_increment,
-        ..Problem::new(&mesh, &s.material, &constraints)
-    };
-    // load levels: the curve at t_k = k t_end / steps (and t = 0 for the initial
-    // equilibrium of residual stresses)
-    let (t_end, steps) = (scene.scene.t_end, scene.scene.steps);
-    let mut times: Vec<f64> = (1..=steps)
-        .map(|k| k as f64 * t_end / steps as f64)
-        .collect();
-    if s.residual_stress.is_some() {
-        times.insert(0, 0.0);
-    }
-    let levels: Vec<f64> = times
-        .iter()
-        .map(|&t| s.load_curve.factor(t, t_end))
-        .collect();
+    Ok((pressures, tractions))
+}
 
-    let tube_check = match (s.reference, &tube) {
-        (Some(Reference::Tube), Some(t)) => Some(TubeCheck {
-            tube: t.clone(),
-            inner: facet_vnodes(&dm0, &facets(&mesh, &["inner".into()], "tube reference")?),
-            outer: facet_vnodes(&dm0, &facets(&mesh, &["outer".into()], "tube reference")?),
-            pressure: tube_pressure,
-        }),
-        _ => None,
-    };
-    let g = match s.material {
-        crate::material::Material::NeoHookean { g } => g,
-        _ => 0.0,
-    };
-    let far: Vec<usize> = match s.reference {
-        Some(Reference::Uniaxial) => (0..dm0.vnode_coords.len())
-            .filter(|&n| (dm0.vnode_coords[n][0] - hi[0]).abs() < 1e-9 * (hi[0] - lo[0]))
+/// The checks of each level against the scene's reference, and the history they write.
+struct Checks {
+    reference: Option<Reference>,
+    errors: Errors,
+    history: String,
+    /// shear modulus (uniaxial reference)
+    g: f64,
+    lo: [f64; 3],
+    hi: [f64; 3],
+    /// nodes of the loaded end (uniaxial) or its centre (bending)
+    far: Vec<usize>,
+    /// stress control: the applied normal stress
+    applied_normal_stress: Option<f64>,
+    /// bending: σ₁ and Young's modulus
+    bending: (f64, f64),
+    tube: Option<TubeCheck>,
+    /// the level of the largest load: where the stress profile is compared
+    peak: usize,
+    profile: String,
+    /// tube: (t, P, r_i, r_i ref, r_o, r_o ref, mean σ_zz, ref) per level; σ_rr at the
+    /// peak, and its reference
+    tube_history: Vec<[f64; 8]>,
+    tube_radial: Vec<(f64, f64)>,
+    tube_radial_ref: Vec<(f64, f64)>,
+}
+
+impl Checks {
+    fn new(scene: &Scene, mesh: &Mesh, levels: &[f64]) -> Result<Checks, Error> {
+        let s = &scene.solid;
+        let dm0 = DofMap::new(mesh);
+        let (lo, hi) = mesh.bounding_box();
+        let load = |kind: LoadType| {
+            s.load
+                .iter()
+                .find_map(|l| match (l.kind == kind, &l.value) {
+                    (true, BcValue::Number(v)) => Some(*v),
+                    _ => None,
+                })
+        };
+        let tube_pressure: f64 = s
+            .load
+            .iter()
+            .filter(|l| l.kind == LoadType::Pressure && l.regions.iter().any(|r| r == "inner"))
+            .map(|l| match l.value {
+                BcValue::Number(p) => p,
+                BcValue::Vector(_) => 0.0,
+            })
+            .sum();
+        let tube = match (s.reference, scene.tube()) {
+            (Some(Reference::Tube), Some(t)) => Some(TubeCheck {
+                tube: t,
+                inner: facet_vnodes(&dm0, &facets(mesh, &["inner".into()], "tube reference")?),
+                outer: facet_vnodes(&dm0, &facets(mesh, &["outer".into()], "tube reference")?),
+                pressure: tube_pressure,
+            }),
+            _ => None,
+        };
+        let far = end_nodes(s.reference, &dm0, lo, hi);
+        if matches!(s.reference, Some(Reference::Bending)) && far.is_empty() {
+            return Err(Error::new(
+                "solid.reference = \"bending\": no node at the centre of the loaded end (the neutral axis)",
+            ));
+        }
+        let mut history = String::from("step,time,load_factor,max_volume_change");
+        history.push_str(match s.reference {
+            Some(Reference::Uniaxial) => ",stretch,sigma_xx_min,sigma_xx_max,sigma_xx_ref",
+            Some(Reference::Bending) => ",deflection,deflection_ref",
+            Some(Reference::Tube) => ",pressure,inner_radius,inner_radius_ref,outer_radius,outer_radius_ref,mean_sigma_zz,mean_sigma_zz_ref",
+            None => "",
+        });
+        history.push('\n');
+        let peak = (0..levels.len()).fold(0, |k, i| {
+            if levels[i].abs() > levels[k].abs() {
+                i
+            } else {
+                k
+            }
+        });
+        Ok(Checks {
+            reference: s.reference,
+            errors: Errors::default(),
+            history,
+            g: match s.material {
+                crate::material::Material::NeoHookean { g } => g,
+                _ => 0.0,
+            },
+            lo,
+            hi,
+            far,
+            applied_normal_stress: load(LoadType::NormalStress),
+            bending: (
+                load(LoadType::Bending).unwrap_or(0.0),
+                young_modulus(&s.material),
+            ),
+            tube,
+            peak,
+            profile: String::new(),
+            tube_history: Vec::new(),
+            tube_radial: Vec::new(),
+            tube_radial_ref: Vec::new(),
+        })
+    }
+
+    /// Check level `index` (time `t`, load factor `s`, max |J − 1| `vc`) and add its row
+    /// to the history.
+    fn level(
+        &mut self,
+        index: usize,
+        t: f64,
+        s: f64,
+        vc: f64,
+        dm: &DofMap,
+        u: &[f64],
+        stresses: &[PointStress],
+    ) -> Result<(), Error> {
+        write!(self.history, "{index},{t},{s},{vc:e}").ok();
+        match self.reference {
+            Some(Reference::Uniaxial) => self.uniaxial(s, u, stresses),
+            Some(Reference::Bending) => self.bend(s, u),
+            Some(Reference::Tube) => self.tube(index, t, s, dm, u, stresses)?,
+            None => {}
+        }
+        self.history.push('\n');
+        Ok(())
+    }
+
+    fn uniaxial(&mut self, s: f64, u: &[f64], stresses: &[PointStress]) {
+        let (lo, hi, far) = (self.lo, self.hi, &self.far);
+        let len = hi[0] - lo[0];
+        let disp = far.iter().map(|&n| u[n * 3]).sum::<f64>() / far.len() as f64;
+        let lam = 1.0 + disp / len;
+        let exact = uniaxial_stress(self.g, lam);
+        let scale = exact.abs().max(1e-300);
+        let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
+        let mut worst: f64 = 0.0;
+        for p in stresses {
+            smin = smin.min(p.sigma[0][0]);
+            smax = smax.max(p.sigma[0][0]);
+            worst = worst
+                .max((p.sigma[0][0] - exact).abs() / scale)
+                .max(p.sigma[1][1].abs() / scale)
+                .max(p.sigma[2][2].abs() / scale);
+        }
+        let e = &mut self.errors;
+        if lam != 1.0 {
+            e.stress_rel = Some(e.stress_rel.unwrap_or(0.0).max(worst));
+        }
+        if let Some(sig) = self.applied_normal_stress {
+            let lref = uniaxial_stretch(self.g, sig * s);
+            let err = (lam - lref).abs() / lref;
+            e.stretch_rel = Some(e.stretch_rel.unwrap_or(0.0).max(err));
+        }
+        write!(self.history, ",{lam},{smin:e},{smax:e},{exact:e}").ok();
+    }
+
+    fn bend(&mut self, s: f64, u: &[f64]) {
+        let far = &self.far;
+        let v = far.iter().map(|&n| u[n * 3 + 1]).sum::<f64>() / far.len() as f64;
+        let (s1, young) = self.bending;
+        let (lo, hi) = (self.lo, self.hi);
+        let vref = beam_deflection(s1 * s, hi[0] - lo[0], hi[1] - lo[1], young);
+        if vref != 0.0 {
+            self.errors.deflection_rel = Some((v - vref).abs() / vref.abs());
+            self.errors.deflection_signed = Some((v - vref) / vref);
+        }
+        write!(self.history, ",{v:e},{vref:e}").ok();
+    }
+
+    fn tube(
+        &mut self,
+        index: usize,
+        t: f64,
+        s: f64,
+        dm: &DofMap,
+        u: &[f64],
+        stresses: &[PointStress],
+    ) -> Result<(), Error> {
+        let tc = self.tube.as_ref().expect("tube");
+        let p = tc.pressure * s;
+        let ri_ref = tc.tube.inner_radius(p)?;
+        let ro_ref = *tc.tube.radii(ri_ref).last().expect("radii");
+        let ri = mean_radius(dm, u, &tc.inner);
+        let ro = mean_radius(dm, u, &tc.outer);
+        let max = |o: Option<f64>, v: f64| Some(o.unwrap_or(0.0).max(v));
+        let e = &mut self.errors;
+        e.radius_rel = max(e.radius_rel, (ri - ri_ref).abs() / ri_ref);
+        e.outer_radius_rel = max(e.outer_radius_rel, (ro - ro_ref).abs() / ro_ref);
+        let (mut num, mut vol) = (0.0, 0.0);
+        for ps in stresses {
+            num += ps.sigma[2][2] * ps.dv;
+            vol += ps.dv;
+        }
+        let szz = num / vol;
+        let szz_ref = tc.tube.mean_axial_stress(p, ri_ref);
+        let scale = szz_ref.abs().max(tc.pressure.abs()).max(1e-300);
+        e.axial_stress_rel = max(e.axial_stress_rel, (szz - szz_ref).abs() / scale);
+        write!(
+            self.history,
+            ",{p:e},{ri},{ri_ref},{ro},{ro_ref},{szz:e},{szz_ref:e}"
+        )
+        .ok();
+        self.tube_history
+            .push([t, p, ri, ri_ref, ro, ro_ref, szz, szz_ref]);
+        if index == self.peak {
+            self.tube_peak(p, ri_ref, ro_ref, stresses);
+        }
+        Ok(())
+    }
+
+    /// The radial stress profile at the peak load against the reference.
+    fn tube_peak(&mut self, p: f64, ri_ref: f64, ro_ref: f64, stresses: &[PointStress]) {
+        let tc = self.tube.as_ref().expect("tube");
+        self.profile = tube_profile(&tc.tube, stresses, p, ri_ref);
+        self.tube_radial = stresses
+            .iter()
+            .map(|ps| (ps.x[0].hypot(ps.x[1]), polar_components(ps.x, &ps.sigma)[0]))
+            .collect();
+        self.tube_radial_ref = (0..=200)
+            .map(|k| {
+                let r = ri_ref + (ro_ref - ri_ref) * k as f64 / 200.0;
+                (r, tc.tube.stress(p, ri_ref, r).rr)
+            })
+            .collect();
+        let worst = stresses
+            .iter()
+            .map(|ps| {
+                let r = ps.x[0].hypot(ps.x[1]);
+                (polar_components(ps.x, &ps.sigma)[0] - tc.tube.stress(p, ri_ref, r).rr).abs()
+            })
+            .fold(0.0, f64::max);
+        self.errors.stress_rel = Some(worst / tc.pressure.abs().max(1e-300));
+    }
+}
+
+/// Uniaxial: the nodes of the loaded end x = max; bending: those at its centre (the
+/// neutral axis).
+fn end_nodes(reference: Option<Reference>, dm: &DofMap, lo: [f64; 3], hi: [f64; 3]) -> Vec<usize> {
+    let x = &dm.vnode_coords;
+    match reference {
+        Some(Reference::Uniaxial) => (0..x.len())
+            .filter(|&n| (x[n][0] - hi[0]).abs() < 1e-9 * (hi[0] - lo[0]))
             .collect(),
-        Some(Reference::Bending) => (0..dm0.vnode_coords.len())
+        Some(Reference::Bending) => (0..x.len())
             .filter(|&n| {
-                let x = dm0.vnode_coords[n];
+                let x = x[n];
                 (x[0] - hi[0]).abs() < 1e-9 * hi[0]
                     && (x[1] - 0.5 * (lo[1] + hi[1])).abs() < 1e-9 * (hi[1] - lo[1])
                     && (x[2] - 0.5 * (lo[2] + hi[2])).abs() < 1e-9 * (hi[2] - lo[2])
             })
             .collect(),
         _ => Vec::new(),
-    };
-    if matches!(s.reference, Some(Reference::Bending)) && far.is_empty() {
-        return Err(Error::new(
-            "solid.reference = \"bending\": no node at the centre of the loaded end (the neutral axis)",
-        ));
+    }
+}
+
+/// A solid scene being run: the solver stepped along the load curve, the checks of each
+/// committed level and its output files. It implements [`wire::serve::Lifecycle`]:
+/// standalone [`run`] is [`wire::serve::run_all`] over it; serve mode
+/// ([`crate::serve`]) makes the same calls on the coupler's messages.
+pub struct SolidRun {
+    pub solver: SolidSolver,
+    checks: Checks,
+    name: String,
+    /// the times of the levels (and t = 0 for the initial equilibrium of residual
+    /// stresses) and their load factors
+    times: Vec<f64>,
+    levels: Vec<f64>,
+    /// levels committed
+    done: usize,
+    out: Option<PathBuf>,
+    output: crate::scene::Output,
+    pvd: Vec<(f64, String)>,
+    h: f64,
+    start: Instant,
+}
+
+impl SolidRun {
+    /// Set the scene up; with `out`, create the output directory.
+    pub fn new(scene: &Scene, out: Option<&Path>) -> Result<SolidRun, Error> {
+        let start = Instant::now();
+        if let Some(dir) = out {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
+        }
+        let s = &scene.solid;
+        let problem = problem(scene)?;
+        // load levels: the curve at t_k = k t_end / steps (and t = 0 for the initial
+        // equilibrium of residual stresses)
+        let (t_end, steps) = (scene.scene.t_end, scene.scene.steps);
+        let mut times: Vec<f64> = (1..=steps)
+            .map(|k| k as f64 * t_end / steps as f64)
+            .collect();
+        if s.residual_stress.is_some() {
+            times.insert(0, 0.0);
+        }
+        let levels: Vec<f64> = times
+            .iter()
+            .map(|&t| s.load_curve.factor(t, t_end))
+            .collect();
+        let checks = Checks::new(scene, &problem.mesh, &levels)?;
+        let h = problem.mesh.diameter();
+        Ok(SolidRun {
+            solver: SolidSolver::new(problem)?,
+            checks,
+            name: scene.scene.name.clone(),
+            times,
+            levels,
+            done: 0,
+            out: out.map(Path::to_path_buf),
+            output: s.output.clone(),
+            pvd: Vec::new(),
+            h,
+            start,
+        })
     }
 
-    let mut errors = Errors::default();
-    let mut history = String::from("step,time,load_factor,max_volume_change");
-    match s.reference {
-        Some(Reference::Uniaxial) => history.push_str(",stretch,sigma_xx_min,sigma_xx_max,sigma_xx_ref"),
-        Some(Reference::Bending) => history.push_str(",deflection,deflection_ref"),
-        Some(Reference::Tube) => history.push_str(",pressure,inner_radius,inner_radius_ref,outer_radius,outer_radius_ref,mean_sigma_zz,mean_sigma_zz_ref"),
-        None => {}
-    }
-    history.push('\n');
-    let mut profile = String::new();
-    // tube: (t, P, r_i, r_i ref, r_o, r_o ref, mean σ_zz, ref) per level; σ_rr at the peak
-    let mut tube_history: Vec<[f64; 8]> = Vec::new();
-    let mut tube_radial: Vec<(f64, f64)> = Vec::new();
-    let mut tube_radial_ref: Vec<(f64, f64)> = Vec::new();
-    let mut pvd = Vec::new();
-    let nlev = levels.len();
-    // the level of the largest load: where the stress profile is compared
-    let peak = (0..nlev).fold(0, |k, i| {
-        if levels[i].abs() > levels[k].abs() {
-            i
-        } else {
-            k
+    /// The summary (and, with an output directory, summary.json, profile.csv and the
+    /// tube plots).
+    pub fn finish(&mut self) -> Result<Summary, Error> {
+        let solver = &self.solver;
+        let (increments, newton_iterations, cutbacks, fallbacks) = solver.counts();
+        let worst = solver.max_volume_change();
+        let mut warnings: Vec<String> = fallbacks
+            .iter()
+            .map(|f| format!("the symmetric LDLT stalled, the LU took over at {f}"))
+            .collect();
+        if worst > VOLUME_WARNING {
+            let w = format!(
+                "max |J-1| = {worst:.3e} exceeds {VOLUME_WARNING}: the incompressibility is poorly resolved (refine the mesh; in extreme compression check for a non-homogeneous equilibrium)"
+            );
+            eprintln!("solid: warning: {w}");
+            warnings.push(w);
         }
-    });
-    let mut on_level = |lv: &Level| -> Result<(), Error> {
-        let t = times[lv.index];
-        let u = lv.state;
-        let stresses = problem.point_stresses(lv.dofmap, u)?;
+        let timing = solver.timing();
+        let mesh = &solver.problem.mesh;
+        let u = solver.state();
+        let summary = Summary {
+            scene: self.name.clone(),
+            shape: mesh.shape.name().to_string(),
+            cells: mesh.num_cells(),
+            dofs: solver.dofmap().num_dofs(),
+            steps: self.levels.len(),
+            increments,
+            newton_iterations,
+            cutbacks,
+            max_volume_change: worst,
+            max_displacement: (0..mesh.nodes.len())
+                .map(|n| (0..3).map(|a| u[n * 3 + a].powi(2)).sum::<f64>().sqrt())
+                .fold(0.0, f64::max),
+            wall_s: self.start.elapsed().as_secs_f64(),
+            assembly_s: timing.assembly_s,
+            factor_s: timing.factor_s,
+            solve_s: timing.solve_s,
+            linear_solver: if timing.symmetric { "ldlt" } else { "lu" }.into(),
+            h: self.h,
+            errors: self.checks.reference.map(|_| self.checks.errors.clone()),
+            warnings,
+        };
+        if let Some(dir) = &self.out {
+            let c = &mut self.checks;
+            if !c.profile.is_empty() {
+                fem::io::write_atomic(&dir.join("profile.csv"), c.profile.as_bytes())?;
+                write_tube_plots(
+                    dir,
+                    &summary.shape,
+                    &c.tube_history,
+                    std::mem::take(&mut c.tube_radial),
+                    std::mem::take(&mut c.tube_radial_ref),
+                )?;
+            }
+            let json = serde_json::to_string_pretty(&summary).expect("summary serializes");
+            fem::io::write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+        }
+        Ok(summary)
+    }
+}
+
+impl Lifecycle for SolidRun {
+    type Error = Error;
+
+    /// Load levels (steps) of the run.
+    fn steps(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// The time of the step begun (or the next one).
+    fn time(&self) -> f64 {
+        self.times[self.done.min(self.times.len() - 1)]
+    }
+
+    /// Begin the next level.
+    fn begin_step(&mut self) -> Result<(), Error> {
+        let Some(&level) = self.levels.get(self.done) else {
+            return Err(Error::new(format!(
+                "begin_step: all {} levels of the run are done",
+                self.levels.len()
+            )));
+        };
+        self.solver.begin_step(level)
+    }
+
+    /// Solve the level begun; the Newton iterations.
+    fn solve(&mut self) -> Result<usize, Error> {
+        self.solver.solve()
+    }
+
+    /// Commit the level solved: check it against the reference, write its rows and
+    /// files.
+    fn commit(&mut self) -> Result<(), Error> {
+        let vc = self.solver.commit()?;
+        let index = self.done;
+        self.done += 1;
+        let t = self.times[index];
+        let stresses = self.solver.point_stresses()?;
         if let Some(k) = stresses
             .iter()
             .position(|p| p.sigma.iter().flatten().any(|v| !v.is_finite()))
         {
             return Err(Error::new(format!(
-                "step {}: non-finite stress in cell {}",
-                lv.index, stresses[k].cell
+                "step {index}: non-finite stress in cell {}",
+                stresses[k].cell
             )));
         }
-        write!(
-            history,
-            "{},{t},{},{:e}",
-            lv.index, lv.load_factor, lv.max_volume_change
-        )
-        .ok();
-        match s.reference {
-            Some(Reference::Uniaxial) => {
-                let len = hi[0] - lo[0];
-                let disp = far.iter().map(|&n| u[n * 3]).sum::<f64>() / far.len() as f64;
-                let lam = 1.0 + disp / len;
-                let exact = uniaxial_stress(g, lam);
-                let scale = exact.abs().max(1e-300);
-                let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
-                let mut worst: f64 = 0.0;
-                for p in &stresses {
-                    smin = smin.min(p.sigma[0][0]);
-                    smax = smax.max(p.sigma[0][0]);
-                    worst = worst
-                        .max((p.sigma[0][0] - exact).abs() / scale)
-                        .max(p.sigma[1][1].abs() / scale)
-                        .max(p.sigma[2][2].abs() / scale);
-                }
-                if lam != 1.0 {
-                    errors.stress_rel = Some(errors.stress_rel.unwrap_or(0.0).max(worst));
-                }
-                if let Some(sig) = applied_normal_stress {
-                    let lref = uniaxial_stretch(g, sig * lv.load_factor);
-                    let e = (lam - lref).abs() / lref;
-                    errors.stretch_rel = Some(errors.stretch_rel.unwrap_or(0.0).max(e));
-                }
-                write!(history, ",{lam},{smin:e},{smax:e},{exact:e}").ok();
+        let (dm, u) = (self.solver.dofmap(), self.solver.state());
+        let s = self.solver.load_factor();
+        self.checks.level(index, t, s, vc, dm, u, &stresses)?;
+        if let Some(dir) = &self.out {
+            let last = index + 1 == self.levels.len();
+            if self.output.vtu && (index.is_multiple_of(self.output.interval) || last) {
+                let name = format!("solid-{index:05}.vtu");
+                write_vtu(&dir.join(&name), &self.solver.problem.mesh, u, &stresses)?;
+                self.pvd.push((t, name));
+                fem::io::vtu::write_pvd(&dir.join("solid.pvd"), &self.pvd)?;
             }
-            Some(Reference::Bending) => {
-                let v = far.iter().map(|&n| u[n * 3 + 1]).sum::<f64>() / far.len() as f64;
-                let s1 = s
-                    .load
-                    .iter()
-                    .find_map(|l| match (l.kind, &l.value) {
-                        (LoadType::Bending, BcValue::Number(v)) => Some(*v),
-                        _ => None,
-                    })
-                    .unwrap_or(0.0);
-                let vref = beam_deflection(
-                    s1 * lv.load_factor,
-                    hi[0] - lo[0],
-                    hi[1] - lo[1],
-                    young_modulus(&s.material),
-                );
-                if vref != 0.0 {
-                    errors.deflection_rel = Some((v - vref).abs() / vref.abs());
-                    errors.deflection_signed = Some((v - vref) / vref);
-                }
-                write!(history, ",{v:e},{vref:e}").ok();
-            }
-            Some(Reference::Tube) => {
-                let tc = tube_check.as_ref().expect("tube");
-                let p = tc.pressure * lv.load_factor;
-                let ri_ref = tc.tube.inner_radius(p)?;
-                let ro_ref = *tc.tube.radii(ri_ref).last().expect("radii");
-                let ri = mean_radius(lv.dofmap, u, &tc.inner);
-                let ro = mean_radius(lv.dofmap, u, &tc.outer);
-                let max = |o: Option<f64>, v: f64| Some(o.unwrap_or(0.0).max(v));
-                errors.radius_rel = max(errors.radius_rel, (ri - ri_ref).abs() / ri_ref);
-                errors.outer_radius_rel =
-                    max(errors.outer_radius_rel, (ro - ro_ref).abs() / ro_ref);
-                let (mut num, mut vol) = (0.0, 0.0);
-                for ps in &stresses {
-                    num += ps.sigma[2][2] * ps.dv;
-                    vol += ps.dv;
-                }
-                let szz = num / vol;
-                let szz_ref = tc.tube.mean_axial_stress(p, ri_ref);
-                let scale = szz_ref.abs().max(tc.pressure.abs()).max(1e-300);
-                errors.axial_stress_rel =
-                    max(errors.axial_stress_rel, (szz - szz_ref).abs() / scale);
-                write!(
-                    history,
-                    ",{p:e},{ri},{ri_ref},{ro},{ro_ref},{szz:e},{szz_ref:e}"
-                )
-                .ok();
-                tube_history.push([t, p, ri, ri_ref, ro, ro_ref, szz, szz_ref]);
-                if lv.index == peak {
-                    profile = tube_profile(&tc.tube, &stresses, p, ri_ref);
-                    tube_radial = stresses
-                        .iter()
-                        .map(|ps| (ps.x[0].hypot(ps.x[1]), polar_components(ps.x, &ps.sigma)[0]))
-                        .collect();
-                    tube_radial_ref = (0..=200)
-                        .map(|k| {
-                            let r = ri_ref + (ro_ref - ri_ref) * k as f64 / 200.0;
-                            (r, tc.tube.stress(p, ri_ref, r).rr)
-                        })
-                        .collect();
-                    let worst = stresses
-                        .iter()
-                        .map(|ps| {
-                            let r = ps.x[0].hypot(ps.x[1]);
-                            (polar_components(ps.x, &ps.sigma)[0] - tc.tube.stress(p, ri_ref, r).rr)
-                                .abs()
-                        })
-                        .fold(0.0, f64::max);
-                    errors.stress_rel = Some(worst / tc.pressure.abs().max(1e-300));
-                }
-            }
-            None => {}
-        }
-        history.push('\n');
-        if let Some(dir) = out {
-            let last = lv.index + 1 == nlev;
-            if s.output.vtu && (lv.index.is_multiple_of(s.output.interval) || last) {
-                let name = format!("solid-{:05}.vtu", lv.index);
-                write_vtu(&dir.join(&name), &mesh, u, &stresses)?;
-                pvd.push((t, name));
-                fem::io::vtu::write_pvd(&dir.join("solid.pvd"), &pvd)?;
-            }
-            fem::io::write_atomic(&dir.join("history.csv"), history.as_bytes())?;
+            fem::io::write_atomic(&dir.join("history.csv"), self.checks.history.as_bytes())?;
         }
         eprintln!(
-            "[solid] step {}/{} t = {t:.4} load factor {:.4}: max |J-1| {:.2e}",
-            lv.index + 1,
-            nlev,
-            lv.load_factor,
-            lv.max_volume_change
+            "[solid] step {}/{} t = {t:.4} load factor {s:.4}: max |J-1| {vc:.2e}",
+            index + 1,
+            self.levels.len()
         );
-        after_level(&LevelReport {
-            index: lv.index,
-            levels: nlev,
-            time: t,
-            load_factor: lv.load_factor,
-            max_volume_change: lv.max_volume_change,
-        })
-    };
-    let outcome = problem.solve_path(&levels, &mut on_level)?;
-    let errors = s.reference.map(|_| errors);
-    let mut warnings = Vec::new();
-    for f in &outcome.fallbacks {
-        warnings.push(format!(
-            "the symmetric LDLT stalled, the LU took over at {f}"
-        ));
+        Ok(())
     }
-    if outcome.max_volume_change > VOLUME_WARNING {
-        let w = format!(
-            "max |J-1| = {:.3e} exceeds {VOLUME_WARNING}: the incompressibility is poorly resolved (refine the mesh; in extreme compression check for a non-homogeneous equilibrium)",
-            outcome.max_volume_change
-        );
-        eprintln!("solid: warning: {w}");
-        warnings.push(w);
+
+    /// Back to the start of the level begun.
+    fn rollback(&mut self) {
+        self.solver.rollback();
     }
-    let summary = Summary {
-        scene: scene.scene.name.clone(),
-        shape: mesh.shape.name().to_string(),
-        cells: mesh.num_cells(),
-        dofs: outcome.dofmap.num_dofs(),
-        steps: nlev,
-        increments: outcome.increments,
-        newton_iterations: outcome.newton_iterations,
-        cutbacks: outcome.cutbacks,
-        max_volume_change: outcome.max_volume_change,
-        max_displacement: (0..mesh.nodes.len())
-            .map(|n| {
-                (0..3)
-                    .map(|a| outcome.state[n * 3 + a].powi(2))
-                    .sum::<f64>()
-                    .sqrt()
-            })
-            .fold(0.0, f64::max),
-        wall_s: start.elapsed().as_secs_f64(),
-        assembly_s: outcome.timing.assembly_s,
-        factor_s: outcome.timing.factor_s,
-        solve_s: outcome.timing.solve_s,
-        linear_solver: if outcome.timing.symmetric {
-            "ldlt"
-        } else {
-            "lu"
-        }
-        .into(),
-        h: diameter(&mesh),
-        errors,
-        warnings,
-    };
-    if let Some(dir) = out {
-        if !profile.is_empty() {
-            fem::io::write_atomic(&dir.join("profile.csv"), profile.as_bytes())?;
-            write_tube_plots(
-                dir,
-                &summary.shape,
-                &tube_history,
-                tube_radial,
-                tube_radial_ref,
-            )?;
-        }
-        let json = serde_json::to_string_pretty(&summary).expect("summary serializes");
-        fem::io::write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+
+    fn summary_json(&mut self) -> Result<String, Error> {
+        let s = self.finish()?;
+        Ok(serde_json::to_string_pretty(&s).expect("summary serializes"))
     }
-    Ok(summary)
+}
+
+/// Run `scene`; with `out`, write the result files there.
+pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
+    let mut r = SolidRun::new(scene, out)?;
+    wire::serve::run_all(&mut r)?;
+    r.finish()
 }
 
 /// Figures 18–20: radii against pressure, radial stress against radius at the peak,

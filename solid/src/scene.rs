@@ -30,49 +30,15 @@
 
 use crate::material::Material;
 use crate::reference::{Tube, WallLayer};
-use fem::scene::{Cells, Header};
+use fem::scene::Header;
 use fem::{CellShape, Error, Mesh};
 use serde::Deserialize;
 use std::path::{Path, PathBuf};
 
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct MeshSpec {
-    /// "box", "beam", "tube" (or leave out and give `file`)
-    pub generator: Option<String>,
-    /// a .msh or .vtu file (relative to the scene file)
-    pub file: Option<String>,
-    pub shape: Option<String>,
-    /// box: cells per edge (one or three numbers); beam: cells across the height (the
-    /// length gets `cells · length/height`); tube: [radial, circumferential, axial]
-    #[serde(default)]
-    pub cells: Cells,
-    /// box: lower and upper corner coordinate (a cube)
-    #[serde(default)]
-    pub min: f64,
-    #[serde(default = "unit")]
-    pub max: f64,
-    /// box: move every node by up to this fraction of a cell off its regular place,
-    /// keeping boundary nodes on their faces (irregular, curved cells)
-    #[serde(default)]
-    pub perturb: f64,
-    /// beam: [length, height, width]
-    #[serde(default = "beam_size")]
-    pub size: [f64; 3],
-    /// tube: inner radius (stress-free, where `residual_stress` is given)
-    #[serde(default = "unit")]
-    pub inner_radius: f64,
-    /// tube: axial length
-    #[serde(default = "unit")]
-    pub length: f64,
-}
+pub use mesher::spec::MeshSpec;
 
 fn unit() -> f64 {
     1.0
-}
-
-fn beam_size() -> [f64; 3] {
-    [10.0, 1.0, 1.0]
 }
 
 /// A cell region: its material, fibres and (tube) wall thickness.
@@ -336,14 +302,9 @@ impl Scene {
         let s = Scene {
             scene: fem::scene::section(table, "scene", name)?,
             solid: fem::scene::section(table, "solid", name)?,
-            base: Path::new(name)
-                .parent()
-                .map(|p| p.to_path_buf())
-                .unwrap_or_default(),
+            base: fem::scene::base_dir(name),
         };
-        s.validate()
-            .map_err(|e| Error::new(format!("{name}: {e}")))?;
-        Ok(s)
+        fem::scene::checked(s, name, Scene::validate)
     }
 
     pub fn shape(&self) -> Option<CellShape> {
@@ -369,60 +330,41 @@ impl Scene {
         s.load_curve.validate()?;
         let m = &s.mesh;
         let generator = m.generator.as_deref();
-        match (generator, &m.file) {
-            (Some(_), Some(_)) => {
-                return Err("solid.mesh: give either generator or file, not both".into())
-            }
-            (None, None) => return Err("solid.mesh: give a generator or a file".into()),
-            (Some(g), None) => {
-                if !matches!(g, "box" | "beam" | "tube") {
-                    return Err(format!(
-                        "solid.mesh.generator = \"{g}\": allowed \"box\", \"beam\", \"tube\""
-                    ));
-                }
-                match self.shape() {
-                    Some(CellShape::Hex | CellShape::Tet) => {}
-                    _ => {
-                        return Err(format!(
-                            "solid.mesh.shape = {:?}: allowed \"hex\" or \"tet\"",
-                            m.shape.as_deref().unwrap_or("(missing)")
-                        ))
-                    }
-                }
-                let cells = m.cells.to_vec();
-                if cells.is_empty() || cells.contains(&0) {
-                    return Err(format!(
-                        "solid.mesh.cells = {cells:?}: at least 1 per direction"
-                    ));
-                }
-                if g == "tube" && cells.len() != 3 {
-                    return Err(format!(
-                        "solid.mesh.cells = {cells:?}: the tube needs [radial, circumferential, axial]"
-                    ));
-                }
-                if g == "box" && !(m.max > m.min) {
-                    return Err(format!(
-                        "solid.mesh: max = {} must exceed min = {}",
-                        m.max, m.min
-                    ));
-                }
-                if !(m.perturb >= 0.0 && m.perturb < 0.25) {
-                    return Err(format!(
-                        "solid.mesh.perturb = {}: allowed 0 <= perturb < 0.25 (of a cell)",
-                        m.perturb
-                    ));
-                }
-                if g == "beam" && m.size.iter().any(|v| !(*v > 0.0)) {
-                    return Err(format!("solid.mesh.size = {:?}: must be positive", m.size));
-                }
-                if g == "tube"
-                    && (s.layer.is_empty() || s.layer.iter().any(|l| l.thickness.is_none()))
-                {
-                    return Err("solid.layer: the tube generator needs at least one [[solid.layer]] with a thickness (its wall layers, inner first)".into());
-                }
-            }
-            (None, Some(_)) => {}
+        m.validate("solid.mesh", self.scene.dim)?;
+        if m.file.is_none()
+            && generator == Some("tube")
+            && (s.layer.is_empty() || s.layer.iter().any(|l| l.thickness.is_none()))
+        {
+            return Err("solid.layer: the tube generator needs at least one [[solid.layer]] with a thickness (its wall layers, inner first)".into());
         }
+        self.validate_layers()?;
+        self.validate_conditions()?;
+        self.validate_reference()?;
+        if !(s.newton.rtol > 0.0 && s.newton.rtol < 1.0) {
+            return Err(format!(
+                "solid.newton.rtol = {}: allowed 0 < rtol < 1",
+                s.newton.rtol
+            ));
+        }
+        if s.newton.max_iterations == 0 {
+            return Err("solid.newton.max_iterations = 0: at least 1".into());
+        }
+        if !(s.newton.min_increment > 0.0) {
+            return Err(format!(
+                "solid.newton.min_increment = {}: must be positive",
+                s.newton.min_increment
+            ));
+        }
+        if s.output.interval == 0 {
+            return Err("solid.output.interval = 0: at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The layers: materials and fibres.
+    fn validate_layers(&self) -> Result<(), String> {
+        let s = &self.solid;
+        let generator = s.mesh.generator.as_deref();
         for (k, l) in s.layer.iter().enumerate() {
             if let Some(mat) = &l.material {
                 mat.validate(&format!("solid.layer[{k}].material"))?;
@@ -448,6 +390,12 @@ impl Scene {
                 }
             }
         }
+        Ok(())
+    }
+
+    /// Essential conditions and loads.
+    fn validate_conditions(&self) -> Result<(), String> {
+        let s = &self.solid;
         for (k, b) in s.boundary.iter().enumerate() {
             if b.regions.is_empty() {
                 return Err(format!("solid.boundary[{k}].regions: at least one region"));
@@ -479,6 +427,13 @@ impl Scene {
                 ));
             }
         }
+        Ok(())
+    }
+
+    /// Residual stress and the reference check: what they need.
+    fn validate_reference(&self) -> Result<(), String> {
+        let s = &self.solid;
+        let generator = s.mesh.generator.as_deref();
         if let Some(r) = &s.residual_stress {
             if generator != Some("tube") {
                 return Err("solid.residual_stress: needs the tube generator (the stress-free state is an opened ring)".into());
@@ -524,24 +479,6 @@ impl Scene {
                 "solid.reference = \"bending\": needs an isotropic law (neo_hookean, compressible_neo_hookean, st_venant_kirchhoff)".into(),
             );
         }
-        if !(s.newton.rtol > 0.0 && s.newton.rtol < 1.0) {
-            return Err(format!(
-                "solid.newton.rtol = {}: allowed 0 < rtol < 1",
-                s.newton.rtol
-            ));
-        }
-        if s.newton.max_iterations == 0 {
-            return Err("solid.newton.max_iterations = 0: at least 1".into());
-        }
-        if !(s.newton.min_increment > 0.0) {
-            return Err(format!(
-                "solid.newton.min_increment = {}: must be positive",
-                s.newton.min_increment
-            ));
-        }
-        if s.output.interval == 0 {
-            return Err("solid.output.interval = 0: at least 1".into());
-        }
         Ok(())
     }
 
@@ -583,36 +520,8 @@ impl Scene {
     /// (closed, pre-stretched, equilibrated) state; the returned inner radius is that of
     /// the mesh.
     pub fn build_mesh(&self) -> Result<Mesh, Error> {
-        let m = &self.solid.mesh;
-        if let Some(file) = &m.file {
-            let path = self.base.join(file);
-            let mesh = fem::io::read_mesh(&path).map_err(|e| e.context("solid.mesh.file"))?;
-            if mesh.dim() != 3 {
-                return Err(Error::new(format!(
-                    "solid.mesh.file = {file}: a {}D mesh; the solid needs 3D cells",
-                    mesh.dim()
-                )));
-            }
-            return Ok(mesh);
-        }
-        let shape = self.shape().expect("validated");
-        let cells = m.cells.to_vec();
-        let mesh = match m.generator.as_deref().expect("validated") {
-            "box" => {
-                let mut mesh = mesher::box_mesh(shape, &cells, [m.min; 3], [m.max; 3])?;
-                if m.perturb > 0.0 {
-                    let h = (m.max - m.min) / *cells.iter().max().expect("cells") as f64;
-                    perturb(&mut mesh, m.min, m.max, m.perturb * h);
-                }
-                mesh
-            }
-            "beam" => {
-                let n = cells[0];
-                let along = ((m.size[0] / m.size[1]).round() as usize).max(1) * n;
-                mesher::beam(shape, along, n, m.size)?
-            }
-            _ => {
-                let tube = self.tube().expect("tube");
+        let wall = match self.tube() {
+            Some(tube) if self.solid.mesh.generator.as_deref() == Some("tube") => {
                 let ri = tube.inner_radius(0.0)?;
                 let radii = tube.radii(ri);
                 let layers: Vec<mesher::Layer> = tube
@@ -624,30 +533,13 @@ impl Scene {
                         thickness: radii[k + 1] - radii[k],
                     })
                     .collect();
-                mesher::quarter_tube(shape, ri, m.length, [cells[0], cells[1], cells[2]], &layers)?
+                Some((ri, layers))
             }
+            _ => None,
         };
-        Ok(mesh)
-    }
-}
-
-/// Move every node off its regular place by up to `amp` (a smooth pseudo-random field),
-/// keeping nodes on the faces of the cube `[lo, hi]³` on those faces.
-fn perturb(mesh: &mut Mesh, lo: f64, hi: f64, amp: f64) {
-    let tol = 1e-12 * (hi - lo);
-    let shift = |v: f64, w: f64| {
-        if v > lo + tol && v < hi - tol {
-            amp * w.sin()
-        } else {
-            0.0
-        }
-    };
-    for x in mesh.nodes.iter_mut() {
-        let s = [0, 1, 2].map(|k| (x[k] - lo) / (hi - lo) * 10.0);
-        let (a, b, c) = (x[0], x[1], x[2]);
-        x[0] += shift(a, 7.0 * s[1] + 3.0 * s[2] + 1.0);
-        x[1] += shift(b, 5.0 * s[0] + 2.0 * s[2] + 2.0);
-        x[2] += shift(c, 3.0 * s[0] + 4.0 * s[1] + 3.0);
+        self.solid
+            .mesh
+            .build("solid.mesh", &self.base, 3, "wall", wall)
     }
 }
 

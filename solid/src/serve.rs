@@ -1,160 +1,121 @@
-//! Serve mode: the solid as a process of a coupled run (launched by the coupler), the
-//! conversation of [`wire::serve`]. Each level's StepDone carries `[load factor,
-//! max |J − 1|, ΣF_x, ΣF_y, ΣF_z]` (the last three: the interface forces applied). The run
-//! is the standalone [`crate::run::run`], so a single-physics scene gives the same
-//! numbers either way.
+//! Serve mode: the solid as a process of a coupled run (launched by the coupler). The
+//! coupler's messages are the calls of [`crate::run::SolidRun`] (the solver's
+//! lifecycle), through [`wire::serve`]; a single-physics scene gives the standalone
+//! numbers.
 //!
+//! Ready: `steps` (the load levels), `report = ["newton_iterations", "load_factor"]`.
 //! With `[serve] interface = REGION` the Ready carries the coordinates of the region's
-//! (geometry) nodes, and each step's Traction message carries the force on each of them
-//! (3 per node, in that order), applied as dead nodal forces; between two levels (a
-//! cutback) they are interpolated in the load factor.
+//! exchange nodes ([`fem::interface::Interface`]), each step takes a NodalForce (3 per
+//! exchange node, in that order) as dead nodal forces at the step's end (interpolated in
+//! the load factor within it), and the report adds `interface_force_x`, `_y`, `_z`: the
+//! total interface force as the solid's residual carries it at the solution (its
+//! nodal-force term on the solid's DOFs).
 
-use crate::run::run_with;
+use crate::run::SolidRun;
 use crate::scene::Scene;
+use fem::interface::{total, Interface};
 use fem::Error;
-use std::cell::RefCell;
+use std::path::PathBuf;
 use std::time::Duration;
+use wire::serve::{Lifecycle, Participant, Ready};
 use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
-pub const CAPABILITIES: &str = "solid protocol=1 capabilities=setup,step,summary,traction";
+pub const CAPABILITIES: &str = "solid protocol=2 capabilities=setup,step,summary,nodal_force";
 
-/// The interface of a coupled run: its nodes, and the forces of the previous and the
-/// current level.
-struct Interface {
-    nodes: Vec<usize>,
-    prev: Vec<[f64; 3]>,
-    next: Vec<[f64; 3]>,
-    s_prev: f64,
-    s_next: f64,
+struct Served {
+    run: SolidRun,
+    interface: Option<Interface>,
 }
 
-impl Interface {
-    /// Take the Traction among a step's messages as the forces of load factor `s`.
-    fn take(&mut self, msgs: &[Message], s: f64) -> Result<(), String> {
-        let m = msgs
+impl Served {
+    fn setup(text: &str, out: Option<PathBuf>) -> Result<Served, String> {
+        let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
+        let region = wire::serve::serve_key(text, "interface");
+        if region.is_some() && scene.solid.residual_stress.is_some() {
+            return Err("solid.residual_stress: not in a coupled run (its initial equilibrium is a step of its own)".into());
+        }
+        let run = SolidRun::new(&scene, out.as_deref()).map_err(|e| e.0)?;
+        let interface = match region {
+            Some(r) => Some(
+                Interface::new(&run.solver.problem.mesh, run.solver.dofmap(), &r)
+                    .map_err(|e| format!("[serve] {e}"))?,
+            ),
+            None => None,
+        };
+        Ok(Served { run, interface })
+    }
+
+    /// The step's NodalForce as the solver's interface forces.
+    fn take_forces(&mut self, data: &[Message]) -> Result<(), String> {
+        let Some(iface) = &self.interface else {
+            return match data.first() {
+                Some(m) => Err(format!(
+                    "{} for a solid without an interface ([serve] interface)",
+                    m.kind().expect("validated").name()
+                )),
+                None => Ok(()),
+            };
+        };
+        let m = data
             .iter()
-            .find(|m| m.kind() == Some(Kind::Traction))
-            .ok_or("the coupler sent no traction for the step")?;
-        if m.numbers.len() != 3 * self.nodes.len() {
+            .find(|m| m.kind() == Some(Kind::NodalForce))
+            .ok_or("the coupler sent no nodal_force for the step")?;
+        if m.numbers.len() != 3 * iface.len() {
             return Err(format!(
-                "traction with {} values for {} interface nodes (3 per node expected)",
+                "nodal_force with {} values for {} interface nodes (3 per node expected)",
                 m.numbers.len(),
-                self.nodes.len()
+                iface.len()
             ));
         }
-        self.prev = std::mem::take(&mut self.next);
-        self.s_prev = self.s_next;
-        self.next = m.numbers.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
-        self.s_next = s;
-        Ok(())
-    }
-
-    fn forces(&self, s: f64) -> Vec<(usize, [f64; 3])> {
-        let w = if self.s_next > self.s_prev {
-            ((s - self.s_prev) / (self.s_next - self.s_prev)).clamp(0.0, 1.0)
-        } else {
-            1.0
-        };
-        self.nodes
+        let forces = iface
+            .nodes
             .iter()
-            .enumerate()
-            .map(|(k, &n)| {
-                let p = self.prev.get(k).copied().unwrap_or([0.0; 3]);
-                let q = self.next[k];
-                (n, [0, 1, 2].map(|a| p[a] + w * (q[a] - p[a])))
-            })
-            .collect()
-    }
-
-    fn total(&self) -> [f64; 3] {
-        self.next
-            .iter()
-            .fold([0.0; 3], |t, f| [t[0] + f[0], t[1] + f[1], t[2] + f[2]])
+            .zip(m.numbers.chunks(3))
+            .map(|(&n, c)| (n, [c[0], c[1], c[2]]))
+            .collect();
+        self.run
+            .solver
+            .set_interface_forces(forces)
+            .map_err(|e| e.0)
     }
 }
 
-/// The interface nodes (geometry nodes of the region's facets, ascending) and their
-/// coordinates, flat.
-fn interface_nodes(scene: &Scene, region: &str) -> Result<(Vec<usize>, Vec<f64>), String> {
-    let mesh = scene.build_mesh().map_err(|e| e.0)?;
-    let facets = mesh
-        .facets_of(region)
-        .map_err(|e| format!("[serve] interface = \"{region}\": {e}"))?;
-    let mut nodes: Vec<usize> = facets.iter().flat_map(|f| mesh.facet_node_ids(f)).collect();
-    nodes.sort_unstable();
-    nodes.dedup();
-    let coords = nodes.iter().flat_map(|&n| mesh.nodes[n]).collect();
-    Ok((nodes, coords))
+impl Participant for Served {
+    type Run = SolidRun;
+
+    fn run(&mut self) -> &mut SolidRun {
+        &mut self.run
+    }
+
+    fn ready(&self) -> Ready {
+        let iface = self.interface.as_ref();
+        let mut report = vec!["newton_iterations".to_string(), "load_factor".into()];
+        if iface.is_some() {
+            report.extend(["x", "y", "z"].map(|a| format!("interface_force_{a}")));
+        }
+        let mesh = &self.run.solver.problem.mesh;
+        Ready {
+            steps: self.run.steps(),
+            report,
+            outputs: Vec::new(),
+            interface: iface.map_or(String::new(), |i| i.region.clone()),
+            coordinates: iface.map_or(Vec::new(), |i| i.coordinates(mesh)),
+        }
+    }
+
+    fn solve(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
+        self.take_forces(data)?;
+        let its = self.run.solve().map_err(|e| e.0)?;
+        let mut numbers = vec![its as f64, self.run.solver.load_factor()];
+        if let Some(iface) = &self.interface {
+            numbers.extend(total(&self.run.solver.interface_load(iface)));
+        }
+        Ok(numbers)
+    }
 }
 
 /// Serve run `run_id` as process `name`.
 pub fn serve(run_id: u64, name: &str, timeout: Duration) -> Result<(), Error> {
-    wire::serve::serve(
-        run_id,
-        name,
-        CAPABILITIES,
-        timeout,
-        |text| {
-            let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
-            let region = wire::serve::serve_key(text, "interface");
-            let (nodes, coords) = match &region {
-                Some(r) => {
-                    if scene.solid.residual_stress.is_some() {
-                        return Err("solid.residual_stress: not in a coupled run (its initial equilibrium is a step of its own)".into());
-                    }
-                    interface_nodes(&scene, r)?
-                }
-                None => (Vec::new(), Vec::new()),
-            };
-            Ok(((scene, region.is_some(), nodes), coords))
-        },
-        |(scene, coupled, nodes), out, first, after| {
-            let (t_end, steps) = (scene.scene.t_end, scene.scene.steps);
-            let factor = |k: usize| {
-                scene
-                    .solid
-                    .load_curve
-                    .factor((k + 1) as f64 * t_end / steps as f64, t_end)
-            };
-            let iface = RefCell::new(Interface {
-                nodes,
-                prev: Vec::new(),
-                next: Vec::new(),
-                s_prev: 0.0,
-                s_next: 0.0,
-            });
-            if coupled {
-                iface.borrow_mut().take(&first, factor(0))?;
-            }
-            let forces = |s: f64| iface.borrow().forces(s);
-            let summary = run_with(
-                &scene,
-                out.as_deref(),
-                &mut |r| {
-                    let t = if coupled { iface.borrow().total() } else { [0.0; 3] };
-                    let numbers = [r.load_factor, r.max_volume_change, t[0], t[1], t[2]];
-                    let next = after(&wire::serve::Report {
-                        index: r.index,
-                        steps: r.levels,
-                        time: r.time,
-                        numbers: &numbers,
-                        outgoing: Vec::new(),
-                    })
-                    .map_err(Error::new)?;
-                    if coupled && r.index + 1 < r.levels {
-                        iface
-                            .borrow_mut()
-                            .take(&next, factor(r.index + 1))
-                            .map_err(Error::new)?;
-                    }
-                    Ok(())
-                },
-                if coupled { Some(&forces) } else { None },
-            )
-            .map_err(|e| e.0)?;
-            Ok(serde_json::to_string_pretty(&summary).expect("summary serializes"))
-        },
-    )
-    .map_err(Error::new)
+    wire::serve::serve(run_id, name, CAPABILITIES, timeout, Served::setup).map_err(Error::new)
 }

@@ -1,16 +1,22 @@
-//! Quasi-static load stepping with Newton and automatic cutback.
+//! The solid solver, one load step at a time: [`SolidSolver`] with the lifecycle of
+//! every process (`begin_step` → `solve` → interface outputs → `commit` or `rollback`).
 //!
-//! Loads and prescribed displacements are scaled by a load factor `s ∈ [0, 1]`; each
-//! increment is solved by Newton with the consistent Jacobian of [`crate::kernel`] and the
-//! follower pressure of [`follower_pressure`]. An increment that does not converge (or
-//! inverts an element, or produces a non-finite value) is halved, down to `min_increment`,
-//! where the run stops with the load factor and the reason.
+//! A [`Problem`] (mesh, laws, fibres and `F₀`, loads, essential conditions) is solved
+//! quasi-statically: loads and prescribed displacements are scaled by a load factor
+//! `s ∈ [0, 1]`; a step goes from the committed load factor to the step's, by Newton with
+//! the consistent Jacobian of [`crate::kernel`] and the follower pressure of
+//! [`follower_pressure`]. An increment that does not converge (or inverts an element, or
+//! produces a non-finite value) is halved, down to `min_increment`, where the step fails
+//! with the load factor and the reason. Interface forces (dead nodal forces from a
+//! coupled run) are given per step and interpolated in the load factor from the last
+//! committed step's.
 
 use crate::kernel::{element, Params};
 use crate::material::{Material, M3};
 use fem::assembly::{assemble_facets, assemble_parallel, CellCache, Local};
 use fem::constraints::Constraints;
 use fem::fe::{default_degree, CellValues, FacetValues};
+use fem::interface::Interface;
 use fem::linsolve::{SparseLu, SymmetricLdlt};
 use fem::mesh::BoundaryFacet;
 use fem::quadrature::Quadrature;
@@ -65,6 +71,9 @@ pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
 /// A dead traction as a function of the reference position.
 pub type TractionFn = dyn Fn([f64; 3]) -> [f64; 3];
 
+/// Essential conditions at load factor s.
+pub type ConstraintFn = dyn Fn(&DofMap, f64) -> Constraints;
+
 /// The material frame at an integration point: fibre directions in the stress-free state
 /// and the initial deformation `F₀` from the stress-free state to the mesh (residual
 /// stress, pre-stretch).
@@ -74,34 +83,31 @@ pub struct Frame {
     pub f0: Option<M3>,
 }
 
-/// Dead nodal forces `(velocity node, force)` as a function of the load factor.
-pub type NodalForces<'a> = dyn Fn(f64) -> Vec<(usize, [f64; 3])> + 'a;
+/// Dead nodal forces `(velocity node, force)`.
+pub type NodalForces = Vec<(usize, [f64; 3])>;
 
 /// The frame as a function of the cell and the reference (mesh) position.
-pub type FrameFn<'a> = dyn Fn(usize, [f64; 3]) -> Frame + 'a;
+pub type FrameFn = dyn Fn(usize, [f64; 3]) -> Frame;
 
 /// A quasi-static problem.
-pub struct Problem<'a> {
-    pub mesh: &'a Mesh,
+pub struct Problem {
+    pub mesh: Mesh,
     /// the material of cells without an entry in `region_materials`
-    pub material: &'a Material,
+    pub material: Material,
     /// (cell-region tag, material): layered walls
     pub region_materials: Vec<(u32, Material)>,
     /// fibre directions and initial deformation at the integration points (None: no
     /// fibres, `F₀ = I`)
-    pub frame: Option<&'a FrameFn<'a>>,
+    pub frame: Option<Box<FrameFn>>,
     /// follower pressures (full-load values) on boundary facets
     pub pressures: Vec<(Vec<BoundaryFacet>, f64)>,
     /// dead tractions (full-load values, per unit reference area, as functions of the
     /// reference position) on boundary facets
-    pub tractions: Vec<(Vec<BoundaryFacet>, &'a TractionFn)>,
+    pub tractions: Vec<(Vec<BoundaryFacet>, Box<TractionFn>)>,
     /// body force per unit reference volume (full-load value)
     pub body_force: [f64; 3],
-    /// dead nodal forces `(velocity node, force)` at load factor s, applied as they are
-    /// (not scaled): the interface forces a coupled run hands over
-    pub nodal_forces: Option<&'a NodalForces<'a>>,
     /// essential conditions at load factor s
-    pub constraints: &'a dyn Fn(&DofMap, f64) -> Constraints,
+    pub constraints: Box<ConstraintFn>,
     pub max_iterations: usize,
     pub rtol: f64,
     pub min_increment: f64,
@@ -130,16 +136,6 @@ pub struct Outcome {
     pub timing: Timing,
     /// increments where the LDLᵀ stalled and the LU took over
     pub fallbacks: Vec<String>,
-}
-
-/// The converged state at one load level, handed to the caller of [`Problem::solve_path`].
-pub struct Level<'w> {
-    /// index into the levels (0 is the first given level)
-    pub index: usize,
-    pub load_factor: f64,
-    pub dofmap: &'w DofMap,
-    pub state: &'w [f64],
-    pub max_volume_change: f64,
 }
 
 /// Cauchy stress at an integration point of the deformed body.
@@ -186,15 +182,15 @@ struct Work {
     modulus: f64,
 }
 
-impl<'a> Problem<'a> {
+impl Problem {
     /// A problem with no loads yet, one material, no fibres, and Newton to 1e-12 of the
     /// first residual in at most 25 iterations per increment, increments halved down to
     /// 1e-3.
     pub fn new(
-        mesh: &'a Mesh,
-        material: &'a Material,
-        constraints: &'a dyn Fn(&DofMap, f64) -> Constraints,
-    ) -> Problem<'a> {
+        mesh: Mesh,
+        material: Material,
+        constraints: impl Fn(&DofMap, f64) -> Constraints + 'static,
+    ) -> Problem {
         Problem {
             mesh,
             material,
@@ -203,8 +199,7 @@ impl<'a> Problem<'a> {
             pressures: Vec::new(),
             tractions: Vec::new(),
             body_force: [0.0; 3],
-            nodal_forces: None,
-            constraints,
+            constraints: Box::new(constraints),
             max_iterations: 25,
             rtol: 1e-12,
             min_increment: 1e-3,
@@ -214,7 +209,7 @@ impl<'a> Problem<'a> {
     /// The material of each region entry (`0` is `self.material`).
     fn material(&self, k: usize) -> &Material {
         match k {
-            0 => self.material,
+            0 => &self.material,
             k => &self.region_materials[k - 1].1,
         }
     }
@@ -225,16 +220,16 @@ impl<'a> Problem<'a> {
     }
 
     fn work(&self) -> Result<Work, Error> {
-        let dm = DofMap::new(self.mesh);
+        let dm = DofMap::new(&self.mesh);
         let pattern = Arc::new(Pattern::from_dofmap(&dm));
         let mut cv = self.cell_values(&dm);
         // every cell must be valid at its integration points before any load
         for c in 0..self.mesh.num_cells() {
-            cv.reinit(self.mesh, c)
+            cv.reinit(&self.mesh, c)
                 .map_err(|e| e.context("the mesh (before loading)"))?;
         }
         let frames = self.frames(&mut cv)?;
-        let cache = CellCache::new(self.mesh, &cv)?;
+        let cache = CellCache::new(&self.mesh, &cv)?;
         let nv = dm.num_velocity_dofs();
         let signs: Vec<i8> = (0..dm.num_dofs())
             .map(|i| if i < nv { 1 } else { -1 })
@@ -272,9 +267,9 @@ impl<'a> Problem<'a> {
             })
             .collect();
         let (mut fibres, mut f0, mut families) = (vec![Vec::new(); nc], vec![Vec::new(); nc], 0);
-        if let Some(frame) = self.frame {
+        if let Some(frame) = &self.frame {
             for c in 0..nc {
-                cv.reinit(self.mesh, c)?;
+                cv.reinit(&self.mesh, c)?;
                 for qp in 0..cv.nq() {
                     let fr = frame(c, cv.x[qp]);
                     if c == 0 && qp == 0 {
@@ -320,8 +315,15 @@ impl<'a> Problem<'a> {
         })
     }
 
-    /// Residual (and Jacobian) at load factor s.
-    fn assemble(&self, w: &mut Work, u: &[f64], s: f64, r: &mut [f64]) -> Result<(), Error> {
+    /// Residual (and Jacobian) at load factor s, with the dead nodal forces `nodal`.
+    fn assemble(
+        &self,
+        w: &mut Work,
+        u: &[f64],
+        s: f64,
+        nodal: &[(usize, [f64; 3])],
+        r: &mut [f64],
+    ) -> Result<(), Error> {
         r.fill(0.0);
         w.a.clear();
         let Frames {
@@ -353,7 +355,7 @@ impl<'a> Problem<'a> {
         })?;
         for (facets, p) in &self.pressures {
             assemble_facets(
-                self.mesh,
+                &self.mesh,
                 &w.dm,
                 &mut w.fv,
                 facets,
@@ -365,7 +367,7 @@ impl<'a> Problem<'a> {
         }
         // dead tractions: −∫_Γ₀ s t₀·w dΓ₀
         for (facets, t) in &self.tractions {
-            assemble_facets(self.mesh, &w.dm, &mut w.fv, facets, u, None, r, |fv, l| {
+            assemble_facets(&self.mesh, &w.dm, &mut w.fv, facets, u, None, r, |fv, l| {
                 for q in 0..fv.nq() {
                     let tq = t(fv.x[q]);
                     for i in 0..fv.tab().nv {
@@ -377,13 +379,7 @@ impl<'a> Problem<'a> {
                 }
             })?;
         }
-        if let Some(f) = self.nodal_forces {
-            for (node, force) in f(s) {
-                for a in 0..3 {
-                    r[node * 3 + a] -= force[a];
-                }
-            }
-        }
+        add_nodal_forces(nodal, r);
         if let Some(k) = r.iter().position(|v| !v.is_finite()) {
             return Err(Error::new(format!(
                 "non-finite residual at DOF {k} (an inverted element?)"
@@ -393,103 +389,15 @@ impl<'a> Problem<'a> {
     }
 
     /// Solve at load factors `i/increments`, `i = 1..=increments`.
-    pub fn solve(&self, increments: usize) -> Result<Outcome, Error> {
+    pub fn solve(self, increments: usize) -> Result<Outcome, Error> {
         let n = increments.max(1);
-        let levels: Vec<f64> = (1..=n).map(|i| i as f64 / n as f64).collect();
-        self.solve_path(&levels, |_| Ok(()))
-    }
-
-    /// Solve at each load factor of `levels` in turn (starting from the undeformed state
-    /// at load factor 0; a first level of 0 solves the initial equilibrium, e.g. of the
-    /// residual stresses), calling `converged` after each. A level Newton cannot reach
-    /// is approached in halved increments, down to `min_increment`, where the run stops
-    /// with an error naming the level, the load factor reached and the reason.
-    pub fn solve_path(
-        &self,
-        levels: &[f64],
-        mut converged: impl FnMut(&Level) -> Result<(), Error>,
-    ) -> Result<Outcome, Error> {
-        let mut w = self.work()?;
-        let n = w.dm.num_dofs();
-        let mut u = vec![0.0; n];
-        let mut r = vec![0.0; n];
-        let mut s = 0.0;
-        let (mut done, mut its, mut cuts) = (0, 0, 0);
-        let mut worst_volume: f64 = 0.0;
-        let mut timing = Timing::default();
-        let mut fallbacks = Vec::new();
-        for (index, &level) in levels.iter().enumerate() {
-            if !level.is_finite() {
-                return Err(Error::new(format!(
-                    "load level {index} is {level}: must be finite"
-                )));
-            }
-            let mut ds = level - s;
-            let mut first = true;
-            // at least one Newton solve per level (also for an unchanged load factor)
-            while first || (level - s).abs() > 1e-14 * level.abs().max(1.0) {
-                first = false;
-                let target = if (level - s).abs() <= ds.abs() {
-                    level
-                } else {
-                    s + ds
-                };
-                let saved = u.clone();
-                match self.newton(&mut w, &mut u, &mut r, target, &mut timing) {
-                    Ok(k) => {
-                        its += k;
-                        s = target;
-                        done += 1;
-                    }
-                    Err(failure) if w.use_ldlt && w.ldlt.is_some() => {
-                        // the regularized LDLᵀ (an indefinite stiffness: compression,
-                        // instability) may stall Newton: retry with the LU
-                        u = saved;
-                        w.use_ldlt = false;
-                        fallbacks.push(format!("load factor {target:.6}: {failure}"));
-                        first = true;
-                    }
-                    Err(failure) => {
-                        u = saved;
-                        ds *= 0.5;
-                        cuts += 1;
-                        if ds.abs() < self.min_increment {
-                            return Err(Error::new(format!(
-                                "load level {index} (load factor {level:.6}): stopped at load factor {s:.6} trying {target:.6}: {failure}; increment cut below the minimum {:.1e}",
-                                self.min_increment
-                            )));
-                        }
-                        first = true;
-                    }
-                }
-            }
-            let vc = volume_change(self.mesh, &w.dm, &mut w.cv, &u)?;
-            worst_volume = worst_volume.max(vc);
-            converged(&Level {
-                index,
-                load_factor: s,
-                dofmap: &w.dm,
-                state: &u,
-                max_volume_change: vc,
-            })?;
+        let mut solver = SolidSolver::new(self)?;
+        for i in 1..=n {
+            solver.begin_step(i as f64 / n as f64)?;
+            solver.solve()?;
+            solver.commit()?;
         }
-        timing.factor_s = w.lu.stats.factor_s;
-        timing.solve_s = w.lu.stats.solve_s;
-        if let Some((l, _)) = &w.ldlt {
-            timing.factor_s += l.stats.factor_s;
-            timing.solve_s += l.stats.solve_s;
-        }
-        timing.symmetric = w.checked_symmetry && w.ldlt.is_some() && w.use_ldlt;
-        Ok(Outcome {
-            max_volume_change: worst_volume,
-            dofmap: w.dm,
-            state: u,
-            increments: done,
-            newton_iterations: its,
-            cutbacks: cuts,
-            timing,
-            fallbacks,
-        })
+        Ok(solver.outcome())
     }
 
     /// Whether the Jacobian is symmetric once the held DOFs are eliminated. The laws are
@@ -512,7 +420,7 @@ impl<'a> Problem<'a> {
         let mut r = vec![0.0; u.len()];
         for (facets, p) in &self.pressures {
             assemble_facets(
-                self.mesh,
+                &self.mesh,
                 &w.dm,
                 &mut w.fv,
                 facets,
@@ -537,6 +445,7 @@ impl<'a> Problem<'a> {
         u: &mut [f64],
         r: &mut [f64],
         s: f64,
+        nodal: &[(usize, [f64; 3])],
         timing: &mut Timing,
     ) -> Result<usize, String> {
         let n = u.len();
@@ -545,7 +454,7 @@ impl<'a> Problem<'a> {
         let mut reference = 0.0;
         for it in 0..self.max_iterations {
             let t = Instant::now();
-            let assembled = self.assemble(w, u, s, r);
+            let assembled = self.assemble(w, u, s, nodal, r);
             timing.assembly_s += t.elapsed().as_secs_f64();
             assembled.map_err(|e| e.to_string())?;
             r.iter_mut().for_each(|v| *v = -*v);
@@ -624,7 +533,7 @@ impl<'a> Problem<'a> {
         let fr = self.frames(&mut cv)?;
         let mut out = Vec::new();
         for c in 0..self.mesh.num_cells() {
-            cv.reinit(self.mesh, c)?;
+            cv.reinit(&self.mesh, c)?;
             let mat = self.material(fr.materials[c]);
             let nodes = dm.cell_vnodes(c);
             for q in 0..cv.nq() {
@@ -665,6 +574,283 @@ impl<'a> Problem<'a> {
             }
         }
         Ok(out)
+    }
+}
+
+/// The solid, one load step at a time. A step goes from the committed load factor to the
+/// one given to [`begin_step`](Self::begin_step); [`solve`](Self::solve) gets there by
+/// Newton with cutback; [`commit`](Self::commit) accepts it and
+/// [`rollback`](Self::rollback) returns to its start. The mesh, spaces, pattern and
+/// symbolic factorizations are built once in [`new`](Self::new).
+pub struct SolidSolver {
+    pub problem: Problem,
+    w: Work,
+    /// the current iterate (displacements node-major, then pressures) and its load factor
+    u: Vec<f64>,
+    s: f64,
+    /// the committed state and load factor (the start of the step)
+    u_n: Vec<f64>,
+    s_n: f64,
+    /// the step's load factor, once begun
+    target: Option<f64>,
+    /// interface forces at the step's end and at the committed step
+    forces: NodalForces,
+    forces_n: NodalForces,
+    r: Vec<f64>,
+    steps_done: usize,
+    increments: usize,
+    newton_iterations: usize,
+    cutbacks: usize,
+    timing: Timing,
+    fallbacks: Vec<String>,
+    worst_volume: f64,
+    last_volume: f64,
+}
+
+impl SolidSolver {
+    /// Set the problem up: spaces, frames at the integration points (checked), pattern,
+    /// factorizations; the state is the undeformed body at load factor 0.
+    pub fn new(problem: Problem) -> Result<SolidSolver, Error> {
+        let w = problem.work()?;
+        let n = w.dm.num_dofs();
+        Ok(SolidSolver {
+            problem,
+            w,
+            u: vec![0.0; n],
+            s: 0.0,
+            u_n: vec![0.0; n],
+            s_n: 0.0,
+            target: None,
+            forces: Vec::new(),
+            forces_n: Vec::new(),
+            r: vec![0.0; n],
+            steps_done: 0,
+            increments: 0,
+            newton_iterations: 0,
+            cutbacks: 0,
+            timing: Timing::default(),
+            fallbacks: Vec::new(),
+            worst_volume: 0.0,
+            last_volume: 0.0,
+        })
+    }
+
+    pub fn dofmap(&self) -> &DofMap {
+        &self.w.dm
+    }
+
+    /// The current state: displacements (node-major, 3 per velocity node), then pressures.
+    pub fn state(&self) -> &[f64] {
+        &self.u
+    }
+
+    /// The load factor of the current state.
+    pub fn load_factor(&self) -> f64 {
+        self.s
+    }
+
+    /// max |J − 1| of the last committed step.
+    pub fn volume_change(&self) -> f64 {
+        self.last_volume
+    }
+
+    /// Begin a step to `load_factor` (a first step of 0 solves the initial equilibrium,
+    /// e.g. of residual stresses). The interface forces of the step are those of the
+    /// last committed step until [`set_interface_forces`](Self::set_interface_forces).
+    pub fn begin_step(&mut self, load_factor: f64) -> Result<(), Error> {
+        if !load_factor.is_finite() {
+            return Err(Error::new(format!(
+                "load level {} is {load_factor}: must be finite",
+                self.steps_done
+            )));
+        }
+        self.target = Some(load_factor);
+        self.forces.clone_from(&self.forces_n);
+        Ok(())
+    }
+
+    /// Dead nodal forces `(velocity node, force)` at the end of the step begun (a
+    /// coupled run's interface forces); within the step they are interpolated in the
+    /// load factor from the last committed step's.
+    pub fn set_interface_forces(&mut self, forces: NodalForces) -> Result<(), Error> {
+        let nv = self.w.dm.num_vnodes();
+        if let Some((node, _)) = forces.iter().find(|(n, _)| *n >= nv) {
+            return Err(Error::new(format!(
+                "interface force at velocity node {node}: the solid has {nv}"
+            )));
+        }
+        self.forces = forces;
+        Ok(())
+    }
+
+    /// The interface forces at load factor `s`: linear in `s` between the committed
+    /// step's (zero before any) and the step's.
+    fn nodal_forces(&self, s: f64, level: f64) -> NodalForces {
+        let w = if level > self.s_n {
+            ((s - self.s_n) / (level - self.s_n)).clamp(0.0, 1.0)
+        } else {
+            1.0
+        };
+        self.forces
+            .iter()
+            .enumerate()
+            .map(|(k, &(n, q))| {
+                let p = self.forces_n.get(k).map_or([0.0; 3], |f| f.1);
+                (n, [0, 1, 2].map(|a| p[a] + w * (q[a] - p[a])))
+            })
+            .collect()
+    }
+
+    /// Solve the step begun from the current iterate: Newton at the step's load factor,
+    /// approached in halved increments where Newton fails, down to `min_increment`
+    /// (then an error naming the step, the load factor reached and the reason). Returns
+    /// the Newton iterations.
+    pub fn solve(&mut self) -> Result<usize, Error> {
+        let Some(level) = self.target else {
+            return Err(Error::new("solve: no step begun (begin_step first)"));
+        };
+        let index = self.steps_done;
+        let mut ds = level - self.s;
+        let mut first = true;
+        let mut its = 0;
+        // at least one Newton solve per step (also for an unchanged load factor)
+        while first || (level - self.s).abs() > 1e-14 * level.abs().max(1.0) {
+            first = false;
+            let target = if (level - self.s).abs() <= ds.abs() {
+                level
+            } else {
+                self.s + ds
+            };
+            let saved = self.u.clone();
+            let nodal = self.nodal_forces(target, level);
+            let p = &self.problem;
+            match p.newton(
+                &mut self.w,
+                &mut self.u,
+                &mut self.r,
+                target,
+                &nodal,
+                &mut self.timing,
+            ) {
+                Ok(k) => {
+                    its += k;
+                    self.s = target;
+                    self.increments += 1;
+                }
+                Err(failure) if self.w.use_ldlt && self.w.ldlt.is_some() => {
+                    // the regularized LDLᵀ (an indefinite stiffness: compression,
+                    // instability) may stall Newton: retry with the LU
+                    self.u = saved;
+                    self.w.use_ldlt = false;
+                    self.fallbacks
+                        .push(format!("load factor {target:.6}: {failure}"));
+                    first = true;
+                }
+                Err(failure) => {
+                    self.u = saved;
+                    ds *= 0.5;
+                    self.cutbacks += 1;
+                    if ds.abs() < p.min_increment {
+                        return Err(Error::new(format!(
+                            "load level {index} (load factor {level:.6}): stopped at load factor {:.6} trying {target:.6}: {failure}; increment cut below the minimum {:.1e}",
+                            self.s, p.min_increment
+                        )));
+                    }
+                    first = true;
+                }
+            }
+        }
+        self.newton_iterations += its;
+        Ok(its)
+    }
+
+    /// Back to the start of the step begun.
+    pub fn rollback(&mut self) {
+        self.u.clone_from(&self.u_n);
+        self.s = self.s_n;
+    }
+
+    /// Accept the step solved; returns its max |J − 1|.
+    pub fn commit(&mut self) -> Result<f64, Error> {
+        if self.target.take().is_none() {
+            return Err(Error::new("commit: no step begun"));
+        }
+        let p = &self.problem;
+        let vc = volume_change(&p.mesh, &self.w.dm, &mut self.w.cv, &self.u)?;
+        self.worst_volume = self.worst_volume.max(vc);
+        self.last_volume = vc;
+        self.u_n.clone_from(&self.u);
+        self.s_n = self.s;
+        self.forces_n = std::mem::take(&mut self.forces);
+        self.steps_done += 1;
+        Ok(vc)
+    }
+
+    /// The interface forces as the solid's residual carries them at the current load
+    /// factor: its nodal-force term assembled on the solid's DOFs (the routine Newton
+    /// uses), condensed onto the interface's exchange nodes.
+    pub fn interface_load(&self, iface: &Interface) -> Vec<[f64; 3]> {
+        let level = self.target.unwrap_or(self.s);
+        let mut r = vec![0.0; self.u.len()];
+        add_nodal_forces(&self.nodal_forces(self.s, level), &mut r);
+        iface.forces_from_residual(&self.w.dm, &r)
+    }
+
+    /// Where the time went so far.
+    pub fn timing(&self) -> Timing {
+        let mut t = self.timing;
+        t.factor_s = self.w.lu.stats.factor_s;
+        t.solve_s = self.w.lu.stats.solve_s;
+        if let Some((l, _)) = &self.w.ldlt {
+            t.factor_s += l.stats.factor_s;
+            t.solve_s += l.stats.solve_s;
+        }
+        t.symmetric = self.w.checked_symmetry && self.w.ldlt.is_some() && self.w.use_ldlt;
+        t
+    }
+
+    /// Cauchy stresses at every integration point of the current state.
+    pub fn point_stresses(&self) -> Result<Vec<PointStress>, Error> {
+        self.problem.point_stresses(&self.w.dm, &self.u)
+    }
+
+    /// The counts and times of the run so far, and the current state.
+    pub fn outcome(self) -> Outcome {
+        let timing = self.timing();
+        Outcome {
+            max_volume_change: self.worst_volume,
+            dofmap: self.w.dm,
+            state: self.u,
+            increments: self.increments,
+            newton_iterations: self.newton_iterations,
+            cutbacks: self.cutbacks,
+            timing,
+            fallbacks: self.fallbacks,
+        }
+    }
+
+    /// Solves, Newton iterations, cutbacks so far, and the LDLᵀ fallbacks.
+    pub fn counts(&self) -> (usize, usize, usize, &[String]) {
+        (
+            self.increments,
+            self.newton_iterations,
+            self.cutbacks,
+            &self.fallbacks,
+        )
+    }
+
+    /// max |J − 1| over the committed steps.
+    pub fn max_volume_change(&self) -> f64 {
+        self.worst_volume
+    }
+}
+
+/// The residual term of dead nodal forces: `r[3 n + a] −= f_a` at velocity node `n`.
+fn add_nodal_forces(nodal: &[(usize, [f64; 3])], r: &mut [f64]) {
+    for (node, force) in nodal {
+        for a in 0..3 {
+            r[node * 3 + a] -= force[a];
+        }
     }
 }
 

@@ -1,12 +1,13 @@
 //! Error against mesh size, DOFs and run time (the user's request; paper Figures 15–16
-//! for bending): one run per (shape, cells), a CSV row each, and log–log SVG plots.
+//! for bending): one run per (shape, cells), a CSV row each, and the log–log plots of
+//! [`fem::study`] (`h`: the largest cell diameter).
 //!
 //! `cells` refines the scene's generator: box and beam `cells = n` (the beam gets
 //! `n · length/height` cells along), tube `cells = [n, n, 1]`.
 
 use crate::run::{run, Summary};
 use crate::scene::{Reference, Scene};
-use fem::plot::{loglog, Series};
+use fem::study::Point;
 use fem::Error;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -42,8 +43,7 @@ pub fn study(
     shapes: &[String],
     out: &Path,
 ) -> Result<Vec<Row>, Error> {
-    std::fs::create_dir_all(out)
-        .map_err(|e| Error::new(format!("{}: cannot create: {e}", out.display())))?;
+    fem::study::create(out)?;
     let mut rows = Vec::new();
     for shape in shapes {
         for &n in cells {
@@ -85,11 +85,33 @@ pub fn study(
             }
         }
     }
+    let self_convergence = rows.iter().any(|r| r.error_vs_finest.is_finite());
+    let points: Vec<Point> = rows
+        .iter()
+        .map(|r| {
+            let mut errors = vec![("error".to_string(), r.error)];
+            if self_convergence {
+                errors.push(("error_vs_finest".into(), r.error_vs_finest));
+            }
+            Point {
+                series: r.shape.clone(),
+                h: r.summary.h,
+                dofs: r.summary.dofs,
+                wall_s: r.summary.wall_s,
+                errors,
+            }
+        })
+        .collect();
+    fem::study::write(out, &csv(&rows), &points)?;
+    Ok(rows)
+}
+
+fn csv(rows: &[Row]) -> String {
     let mut csv = String::from(
         "shape,cells,h,dofs,steps,newton_iterations,cutbacks,wall_s,assembly_s,factor_s,solve_s,max_volume_change,error,error_vs_finest,stress_rel,deflection_rel,deflection_signed,radius_rel,outer_radius_rel,axial_stress_rel\n",
     );
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
-    for r in &rows {
+    for r in rows {
         let s = &r.summary;
         let e = s.errors.clone().unwrap_or_default();
         let _ = writeln!(
@@ -117,79 +139,5 @@ pub fn study(
             opt(e.axial_stress_rel),
         );
     }
-    fem::io::write_atomic(&out.join("study.csv"), csv.as_bytes())?;
-    let self_convergence = rows.iter().any(|r| r.error_vs_finest.is_finite());
-    let one = |f: &dyn Fn(&Row) -> (f64, f64), what: &str| -> Vec<Series> {
-        shapes
-            .iter()
-            .map(|shape| Series {
-                name: format!("{shape}{what}"),
-                points: rows.iter().filter(|r| &r.shape == shape).map(f).collect(),
-                style: Default::default(),
-            })
-            .collect()
-    };
-    // the error, and for bending also the deviation from the finest run
-    let series = |f: &dyn Fn(&Row) -> (f64, f64)| -> Vec<Series> {
-        let mut v = one(
-            f,
-            if self_convergence {
-                " vs reference"
-            } else {
-                ""
-            },
-        );
-        if self_convergence {
-            v.extend(one(
-                &|r| {
-                    let (x, _) = f(r);
-                    (x, r.error_vs_finest)
-                },
-                " vs finest",
-            ));
-        }
-        v
-    };
-    let plots = [
-        (
-            "error_vs_spacing.svg",
-            loglog(
-                "Error against element size",
-                "h",
-                "error",
-                &series(&|r| (r.summary.h, r.error)),
-            ),
-        ),
-        (
-            "error_vs_dofs.svg",
-            loglog(
-                "Error against degrees of freedom",
-                "DOFs",
-                "error",
-                &series(&|r| (r.summary.dofs as f64, r.error)),
-            ),
-        ),
-        (
-            "time_vs_dofs.svg",
-            loglog(
-                "Run time against degrees of freedom",
-                "DOFs",
-                "wall time [s]",
-                &one(&|r| (r.summary.dofs as f64, r.summary.wall_s), ""),
-            ),
-        ),
-        (
-            "error_vs_time.svg",
-            loglog(
-                "Error against run time",
-                "wall time [s]",
-                "error",
-                &series(&|r| (r.summary.wall_s, r.error)),
-            ),
-        ),
-    ];
-    for (name, svg) in plots {
-        fem::io::write_atomic(&out.join(name), svg.as_bytes())?;
-    }
-    Ok(rows)
+    csv
 }

@@ -124,7 +124,7 @@ fn bad_input_gives_one_clear_error_and_a_non_zero_exit() {
         (
             vec!["--set", "solid.mesh.shape=\"prism\""],
             2,
-            "allowed \"hex\" or \"tet\"",
+            "allowed hex, tet",
         ),
         (
             vec!["--set", "solid.boundary[9].value=0"],

@@ -67,9 +67,9 @@ fn displacement_controlled_stretch_from_0_6_to_4() {
         for lam in [top, 0.6] {
             for g in [1.0, 1e3, 1e6, 1e9] {
                 let law = Material::NeoHookean { g };
-                let m = &mesh;
-                let cons = move |dm: &DofMap, s: f64| symmetry(m, dm, Some(s * (lam - 1.0)));
-                let p = Problem::new(&mesh, &law, &cons);
+                let m = mesh.clone();
+                let cons = move |dm: &DofMap, s: f64| symmetry(&m, dm, Some(s * (lam - 1.0)));
+                let p = Problem::new(mesh.clone(), law.clone(), cons);
                 let out = p.solve(20).unwrap();
                 let (du, ds) = check(&mesh, &law, g, &out, lam);
                 println!("uniaxial {shape:?} G={g:e} stretch {lam}: displacement error {du:.2e}, stress error {ds:.2e}, max |J-1| {:.2e}, {} Newton iterations, {} cutbacks", out.max_volume_change, out.newton_iterations, out.cutbacks);
@@ -98,11 +98,11 @@ fn stress_controlled_stretch() {
         };
         for lam in stretches {
             let sigma = g * (lam * lam - 1.0 / lam);
-            let m = &mesh;
-            let cons = move |dm: &DofMap, _s: f64| symmetry(m, dm, None);
+            let m = mesh.clone();
+            let cons = move |dm: &DofMap, _s: f64| symmetry(&m, dm, None);
             let p = Problem {
                 pressures: vec![(mesh.facets_of("xmax").unwrap(), -sigma)],
-                ..Problem::new(&mesh, &law, &cons)
+                ..Problem::new(mesh.clone(), law.clone(), cons)
             };
             let out = p.solve(10).unwrap();
             let (du, ds) = check(&mesh, &law, g, &out, lam);
@@ -135,9 +135,9 @@ fn patch_test_with_eight_irregular_hexahedra() {
         x[2] += shift(c, 3.0 * a + 4.0 * b + 3.0);
     }
     let lam = 1.8;
-    let m = &mesh;
-    let cons = move |dm: &DofMap, s: f64| symmetry(m, dm, Some(s * (lam - 1.0)));
-    let p = Problem::new(&mesh, &law, &cons);
+    let m = mesh.clone();
+    let cons = move |dm: &DofMap, s: f64| symmetry(&m, dm, Some(s * (lam - 1.0)));
+    let p = Problem::new(mesh.clone(), law.clone(), cons);
     let out = p.solve(10).unwrap();
     let (du, ds) = check(&mesh, &law, g, &out, lam);
     println!("patch test, 8 irregular hexahedra, stretch {lam}: displacement error {du:.2e}, stress error {ds:.2e}, max |J-1| {:.2e}", out.max_volume_change);

@@ -7,22 +7,37 @@
 //! a summary, an error) travels as UTF-8 bytes packed eight to an `f64` word at the start
 //! of the payload (`Header::text_len` bytes); numbers follow.
 //!
-//! The conversation (star topology: processes only talk to the coupler):
+//! The conversation (star topology: processes only talk to the coupler). Each process
+//! is a solver with one lifecycle (`begin_step` → `solve` → interface outputs → `commit`
+//! or `rollback`); the messages are its calls:
 //!
 //! ```text
-//! process  -> Hello        text: "<name> <capabilities...>"   (after it has connected)
-//! coupler  -> Setup        text: the scene header and the process's own section (TOML)
-//! process  -> Ready        numbers: [DOFs]      | Error text: what is wrong, naming the key
-//! coupler  -> BeginStep    step, time
-//! process  -> StepDone     step, time, numbers: the step's report (process-defined)
-//!   ... one-way FSI: the fluid adds a Traction after its StepDone (consistent nodal
-//!       forces on its interface nodes, whose coordinates its Ready carried), the coupler
-//!       sends the solid a Traction before its BeginStep; the kinds Velocity,
-//!       Displacement, GridVelocity, Response, Compliance (per iteration), Commit and
-//!       Output are reserved for two-way and fictitious-domain coupling ...
+//! process  -> Hello        text: "<name> protocol=2 capabilities=..."
+//! coupler  -> Setup        text: the scene header, the process's section and [serve] (TOML)
+//! process  -> Ready        text: TOML `steps`, `report` (names of the StepDone numbers),
+//!                          `outputs` (kinds sent after each StepDone), `interface`,
+//!                          `interface_nodes`; numbers: exchange-node coordinates, x y z
+//!                          per node      | Error text: what is wrong, naming the key
+//! per step n:
+//!   coupler -> BeginStep   step n, time t^{n+1} (the coupler's), numbers [dt]
+//!   per coupling iteration k:
+//!     coupler -> data      NodalForce, Displacement, Velocity, ... (iteration k)
+//!     coupler -> Solve     iteration k
+//!     process -> StepDone  step n, iteration k, the process's own time t^{n+1},
+//!                          numbers: the report named in Ready
+//!     process -> outputs   the kinds named in Ready (e.g. NodalForce on the exchange nodes)
+//!     coupler -> Rollback  (before iteration k + 1 when the step is solved again)
+//!   coupler -> Commit      the step is accepted: the process commits and writes its output
 //! coupler  -> Shutdown
 //! process  -> Summary      text: the process's summary.json
+//! coupler  -> Shutdown     (the process may exit)
 //! ```
+//!
+//! Kinds say what they carry: `NodalForce` is consistent nodal forces (force units) at
+//! the exchange nodes of an interface (`fem::interface`); `Traction` is a traction
+//! per unit area; `Displacement` and `Velocity` are nodal values at the exchange nodes.
+//! `Response`, `Compliance` and `Output` are reserved for the fictitious-domain
+//! multiplier solve.
 //!
 //! Every message is validated on receipt ([`Message::validate`]): magic, version, kind,
 //! lengths, UTF-8 text, finite numbers; a bad one is an error that names what is wrong.
@@ -30,10 +45,11 @@
 use iceoryx2::prelude::*;
 use std::time::Duration;
 
+pub mod cli;
 pub mod serve;
 
 /// Protocol version; a peer with another version is refused at the handshake.
-pub const VERSION: u16 = 1;
+pub const VERSION: u16 = 2;
 /// "FSIW"
 pub const MAGIC: u32 = 0x4653_4957;
 
@@ -59,10 +75,17 @@ pub enum Kind {
     Commit = 27,
     /// write the step's output files now
     Output = 28,
+    /// consistent nodal forces at the interface's exchange nodes (force units, x y z per
+    /// node, in the order of the Ready's coordinates) — not a traction
+    NodalForce = 29,
+    /// solve the step begun with the interface data sent since
+    Solve = 30,
+    /// return to the start of the step begun
+    Rollback = 31,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 17] = [
+    pub const ALL: [Kind; 20] = [
         Kind::Hello,
         Kind::Setup,
         Kind::Ready,
@@ -80,6 +103,9 @@ impl Kind {
         Kind::Compliance,
         Kind::Commit,
         Kind::Output,
+        Kind::NodalForce,
+        Kind::Solve,
+        Kind::Rollback,
     ];
 
     pub fn from_u16(v: u16) -> Option<Kind> {
@@ -106,6 +132,9 @@ impl Kind {
             Kind::Compliance => "compliance",
             Kind::Commit => "commit",
             Kind::Output => "output",
+            Kind::NodalForce => "nodal_force",
+            Kind::Solve => "solve",
+            Kind::Rollback => "rollback",
         }
     }
 }
@@ -227,6 +256,12 @@ impl Message {
             text: text.to_string(),
             numbers: numbers.to_vec(),
         }
+    }
+
+    /// The same message as coupling iteration `k` of its step.
+    pub fn iteration(mut self, k: u32) -> Message {
+        self.header.iteration = k;
+        self
     }
 
     pub fn kind(&self) -> Option<Kind> {

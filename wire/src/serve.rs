@@ -1,10 +1,11 @@
-//! The process side of the conversation, shared by every process's `serve` command:
-//! Hello → Setup → Ready (or Error naming the bad key; its numbers: the interface node
-//! coordinates, x y z per node, when the Setup names an interface) → per step: interface
-//! data (Traction, Displacement, ...) and BeginStep → StepDone and the step's own
-//! interface data → Shutdown → Summary. The process supplies how to read its setup and
-//! how to run; the run reports each step through the callback, which answers the
-//! coupler and hands back the next step's interface data.
+//! The process side of the conversation, shared by every process's `serve` command: the
+//! messages of the coupler mapped to the calls of a [`Participant`] — the lifecycle of
+//! one solver (`begin_step` → `solve` → interface outputs → `commit` or `rollback`). No
+//! callbacks and no loop of the solver's own: the coupler's messages set the rhythm.
+//!
+//! Hello → Setup → Ready (or Error naming the bad key) → per step: BeginStep, then per
+//! coupling iteration the interface data and Solve → StepDone and the outputs (Rollback
+//! before a repeated Solve), then Commit → … → Shutdown → Summary.
 
 use crate::{Kind, Link, Message, Side};
 use std::path::PathBuf;
@@ -25,68 +26,181 @@ pub struct ServeArgs {
 }
 
 impl ServeArgs {
-    /// Run `serve(run id, name, timeout)`; the exit code (2: a bad run id, 1: the run
-    /// failed), errors on stderr prefixed with `program`.
+    /// Run `serve(run id, name, timeout)` (a bad run id is a usage error, a failed run a
+    /// run failure: [`crate::cli`]); the process's name defaults to `program`.
     pub fn run(
         self,
-        program: &str,
         serve: impl FnOnce(u64, &str, Duration) -> Result<(), String>,
-    ) -> std::process::ExitCode {
-        let Ok(id) = u64::from_str_radix(&self.run_id, 16) else {
-            eprintln!(
-                "{program}: --run-id {}: not a hexadecimal number",
+    ) -> Result<String, crate::cli::Failure> {
+        use crate::cli::Failure;
+        let id = u64::from_str_radix(&self.run_id, 16).map_err(|_| {
+            Failure::Usage(format!(
+                "--run-id {}: not a hexadecimal number",
                 self.run_id
-            );
-            return std::process::ExitCode::from(2);
-        };
-        let name = self.name.as_deref().unwrap_or(program);
-        match serve(id, name, Duration::from_secs_f64(self.timeout.max(0.0))) {
-            Ok(()) => std::process::ExitCode::SUCCESS,
-            Err(e) => {
-                eprintln!("{program}: {e}");
-                std::process::ExitCode::from(1)
-            }
-        }
+            ))
+        })?;
+        let program = std::env::args()
+            .next()
+            .and_then(|a| {
+                std::path::Path::new(&a)
+                    .file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+            })
+            .unwrap_or_default();
+        let name = self.name.as_deref().unwrap_or(&program);
+        serve(id, name, Duration::from_secs_f64(self.timeout.max(0.0))).map_err(Failure::Run)?;
+        Ok(String::new())
     }
 }
 
-/// What a process reports after a step.
-pub struct Report<'a> {
-    pub index: usize,
-    /// steps of the whole run (the last one is not followed by a BeginStep)
+/// What a process tells the coupler in its Ready.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct Ready {
+    /// time steps the process takes (the coupler steps them all)
     pub steps: usize,
-    pub time: f64,
-    pub numbers: &'a [f64],
-    /// interface data of the step, sent after the StepDone (e.g. the wall tractions)
-    pub outgoing: Vec<(Kind, Vec<f64>)>,
+    /// names of the numbers of each StepDone, in order
+    pub report: Vec<String>,
+    /// kinds the process sends after each StepDone, in order
+    pub outputs: Vec<Kind>,
+    /// the interface region (empty: none)
+    pub interface: String,
+    /// exchange-node coordinates, x y z per node
+    pub coordinates: Vec<f64>,
 }
 
-/// The callback a run calls after each step: the interface data that came with the
-/// next BeginStep (empty after the last step).
-pub type AfterStep<'a> = dyn FnMut(&Report) -> Result<Vec<Message>, String> + 'a;
+impl Ready {
+    /// The Ready message.
+    pub fn message(&self, run_id: u64) -> Message {
+        let quote = |v: &[String]| {
+            v.iter()
+                .map(|s| format!("\"{s}\""))
+                .collect::<Vec<_>>()
+                .join(", ")
+        };
+        let outputs: Vec<String> = self.outputs.iter().map(|k| k.name().to_string()).collect();
+        let text = format!(
+            "steps = {}\nreport = [{}]\noutputs = [{}]\ninterface = \"{}\"\ninterface_nodes = {}\n",
+            self.steps,
+            quote(&self.report),
+            quote(&outputs),
+            self.interface,
+            self.coordinates.len() / 3
+        );
+        Message::new(Kind::Ready, run_id, 0, 0.0, &text, &self.coordinates)
+    }
 
-/// The data kinds that may precede a BeginStep.
-const DATA: [Kind; 5] = [
+    /// Read a Ready message (an error names what is missing or wrong).
+    pub fn parse(m: &Message) -> Result<Ready, String> {
+        let t: toml::Table =
+            toml::from_str(&m.text).map_err(|e| format!("Ready is not TOML: {e}"))?;
+        let strings = |key: &str| -> Result<Vec<String>, String> {
+            t.get(key)
+                .and_then(|v| v.as_array())
+                .ok_or_else(|| format!("Ready has no list '{key}'"))?
+                .iter()
+                .map(|v| {
+                    v.as_str()
+                        .map(str::to_string)
+                        .ok_or_else(|| format!("Ready '{key}': {v} is not a string"))
+                })
+                .collect()
+        };
+        let steps = t
+            .get("steps")
+            .and_then(|v| v.as_integer())
+            .filter(|&n| n >= 0)
+            .ok_or("Ready has no 'steps' (a non-negative integer)")? as usize;
+        let outputs = strings("outputs")?
+            .iter()
+            .map(|name| {
+                Kind::ALL
+                    .into_iter()
+                    .find(|k| k.name() == name)
+                    .ok_or_else(|| format!("Ready 'outputs': unknown kind '{name}'"))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        let nodes = t
+            .get("interface_nodes")
+            .and_then(|v| v.as_integer())
+            .unwrap_or(0) as usize;
+        if m.numbers.len() != 3 * nodes {
+            return Err(format!(
+                "Ready: {} coordinates for {nodes} interface nodes (3 per node expected)",
+                m.numbers.len()
+            ));
+        }
+        Ok(Ready {
+            steps,
+            report: strings("report")?,
+            outputs,
+            interface: t
+                .get("interface")
+                .and_then(|v| v.as_str())
+                .unwrap_or("")
+                .to_string(),
+            coordinates: m.numbers.clone(),
+        })
+    }
+}
+
+/// The lifecycle of one process's run, step by step (what a coupling library asks of an
+/// adapter): the drivers `fluid::run::FluidRun` and `solid::run::SolidRun` implement it,
+/// standalone runs are [`run_all`] over it, and serve mode calls it on the coupler's
+/// messages.
+pub trait Lifecycle {
+    type Error: std::fmt::Display;
+    /// Time steps of the run.
+    fn steps(&self) -> usize;
+    /// The end time of the step begun (or the last committed one).
+    fn time(&self) -> f64;
+    /// Begin the next step.
+    fn begin_step(&mut self) -> Result<(), Self::Error>;
+    /// Solve the step begun from the current iterate; the Newton iterations.
+    fn solve(&mut self) -> Result<usize, Self::Error>;
+    /// Back to the start of the step begun.
+    fn rollback(&mut self);
+    /// Accept the step solved and write its output files.
+    fn commit(&mut self) -> Result<(), Self::Error>;
+    /// The summary of the run (JSON text; also written to the output directory).
+    fn summary_json(&mut self) -> Result<String, Self::Error>;
+}
+
+/// Every step begun, solved once and committed: a standalone run.
+pub fn run_all<L: Lifecycle>(run: &mut L) -> Result<(), L::Error> {
+    for _ in 0..run.steps() {
+        run.begin_step()?;
+        run.solve()?;
+        run.commit()?;
+    }
+    Ok(())
+}
+
+/// One process as the coupler drives it: its run's [`Lifecycle`] plus what it says in
+/// its Ready and does with interface data. Each coupler message is one call; an error is
+/// sent back as an Error message and ends the process.
+pub trait Participant {
+    type Run: Lifecycle;
+    fn run(&mut self) -> &mut Self::Run;
+    /// What the Ready says.
+    fn ready(&self) -> Ready;
+    /// Take the interface data sent since the last Solve (or the BeginStep), solve the
+    /// step; the StepDone numbers, as named in the Ready.
+    fn solve(&mut self, data: &[Message]) -> Result<Vec<f64>, String>;
+    /// The interface outputs of the step solved, the kinds named in the Ready in order.
+    fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
+        Ok(Vec::new())
+    }
+}
+
+/// The data kinds that may precede a Solve./// The data kinds that may precede a Solve.
+pub const DATA: [Kind; 6] = [
+    Kind::NodalForce,
     Kind::Traction,
     Kind::Velocity,
     Kind::Displacement,
     Kind::GridVelocity,
     Kind::Geometry,
 ];
-
-/// The interface data up to and including the next BeginStep.
-fn expect_step(link: &Link, timeout: Duration) -> Result<Vec<Message>, String> {
-    let mut data = Vec::new();
-    loop {
-        let mut kinds = DATA.to_vec();
-        kinds.push(Kind::BeginStep);
-        let m = expect(link, &kinds, timeout)?;
-        if m.kind() == Some(Kind::BeginStep) {
-            return Ok(data);
-        }
-        data.push(m);
-    }
-}
 
 const SHUT_DOWN: &str = "shut down by the coupler";
 
@@ -121,59 +235,86 @@ fn expect(link: &Link, kinds: &[Kind], timeout: Duration) -> Result<Message, Str
     }
 }
 
+/// The steps: the coupler's messages as calls of `p`, until Shutdown.
+fn steps<P: Participant>(
+    link: &Link,
+    run_id: u64,
+    p: &mut P,
+    timeout: Duration,
+) -> Result<(), String> {
+    let mut kinds = DATA.to_vec();
+    kinds.extend([
+        Kind::BeginStep,
+        Kind::Solve,
+        Kind::Rollback,
+        Kind::Commit,
+        Kind::Shutdown,
+    ]);
+    let text = |e: <P::Run as Lifecycle>::Error| e.to_string();
+    let mut data = Vec::new();
+    let mut step = None;
+    loop {
+        let m = expect(link, &kinds, timeout)?;
+        let kind = m.kind().expect("validated");
+        let h = m.header;
+        match kind {
+            Kind::Shutdown => return Ok(()),
+            Kind::BeginStep => {
+                data.clear();
+                step = Some(h.step);
+                p.run().begin_step().map_err(text)?;
+            }
+            Kind::Solve => {
+                let n = step.ok_or("Solve before any BeginStep")?;
+                let numbers = p.solve(&data)?;
+                data.clear();
+                let time = p.run().time();
+                let done = Message::new(Kind::StepDone, run_id, n, time, "", &numbers);
+                link.send(&done.iteration(h.iteration))?;
+                for (k, values) in p.outputs()? {
+                    let out = Message::new(k, run_id, n, time, "", &values);
+                    link.send(&out.iteration(h.iteration))?;
+                }
+            }
+            Kind::Rollback => p.run().rollback(),
+            Kind::Commit => {
+                step.ok_or("Commit before any BeginStep")?;
+                p.run().commit().map_err(text)?;
+            }
+            _ => data.push(m),
+        }
+    }
+}
+
 /// Serve run `run_id` as process `name`. `setup` reads the Setup text (the scene header,
-/// the process's section and `[serve]`; its error names the key) and gives the state and
-/// the interface node coordinates (empty: no interface); `run` runs from the first
-/// step's interface data, calling the callback after each step, and returns the summary
-/// (JSON text). The output directory is the Setup's `[serve] out`.
-pub fn serve<T>(
+/// the process's section and `[serve]`; its error names the key) and the output
+/// directory (the Setup's `[serve] out`), and builds the participant; then the
+/// coupler's messages drive it.
+pub fn serve<P: Participant>(
     run_id: u64,
     name: &str,
     capabilities: &str,
     timeout: Duration,
-    setup: impl FnOnce(&str) -> Result<(T, Vec<f64>), String>,
-    run: impl FnOnce(T, Option<PathBuf>, Vec<Message>, &mut AfterStep) -> Result<String, String>,
+    setup: impl FnOnce(&str, Option<PathBuf>) -> Result<P, String>,
 ) -> Result<(), String> {
     let link = Link::open(run_id, name, Side::Process)?;
-    let send = |kind: Kind, step: u64, time: f64, text: &str, numbers: &[f64]| {
-        link.send(&Message::new(kind, run_id, step, time, text, numbers))
-    };
-    send(Kind::Hello, 0, 0.0, capabilities, &[])?;
+    let send = |kind: Kind, text: &str| link.send(&Message::new(kind, run_id, 0, 0.0, text, &[]));
+    send(Kind::Hello, capabilities)?;
     let m = expect(&link, &[Kind::Setup], timeout)?;
     let out = toml_out(&m.text);
-    let (state, geometry) = match setup(&m.text) {
-        Ok(s) => s,
-        Err(e) => {
-            send(Kind::Error, 0, 0.0, &e, &[])?;
-            return Err(e);
-        }
+    let failed = |e: String| {
+        let _ = send(Kind::Error, &e);
+        e
     };
-    send(Kind::Ready, 0, 0.0, "", &geometry)?;
-    let first = expect_step(&link, timeout)?;
-    let mut after = |r: &Report| -> Result<Vec<Message>, String> {
-        send(Kind::StepDone, r.index as u64, r.time, "", r.numbers)?;
-        for (kind, numbers) in &r.outgoing {
-            send(*kind, r.index as u64, r.time, "", numbers)?;
-        }
-        if r.index + 1 < r.steps {
-            expect_step(&link, timeout)
-        } else {
-            Ok(Vec::new())
-        }
-    };
-    let summary = match run(state, out, first, &mut after) {
-        Ok(s) => s,
-        Err(e) => {
-            let _ = send(Kind::Error, 0, 0.0, &e, &[]);
-            return Err(e);
-        }
-    };
-    match expect(&link, &[Kind::Shutdown], timeout) {
-        Ok(_) => {}
+    let mut p = setup(&m.text, out).map_err(failed)?;
+    link.send(&p.ready().message(run_id))?;
+    match steps(&link, run_id, &mut p, timeout) {
+        Ok(()) => {}
         Err(e) if e == SHUT_DOWN => {}
-        Err(e) => return Err(e),
+        Err(e) => return Err(failed(e)),
     }
-    send(Kind::Summary, 0, 0.0, &summary, &[])?;
+    let summary = p.run().summary_json().map_err(|e| failed(e.to_string()))?;
+    send(Kind::Summary, &summary)?;
     // keep the ports alive until the coupler has the summary (a sample sent just before
     // exit can be lost): it answers with a last Shutdown
     let _ = expect(&link, &[Kind::Shutdown], Duration::from_secs(5));

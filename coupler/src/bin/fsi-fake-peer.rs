@@ -19,7 +19,14 @@ fn main() {
     let run_id = u64::from_str_radix(&arg("--run-id"), 16).expect("--run-id");
     let name = arg("--name");
     let link = Link::open(run_id, &name, Side::Process).expect("link");
-    let mut hello = Message::new(Kind::Hello, run_id, 0, 0.0, "fake protocol=1", &[]);
+    let mut hello = Message::new(
+        Kind::Hello,
+        run_id,
+        0,
+        0.0,
+        "fake protocol=2 capabilities=setup,step",
+        &[],
+    );
     if mode == "wrong-version" {
         hello.header.version = 99;
     }
@@ -37,9 +44,14 @@ fn main() {
     if mode == "hang" {
         std::thread::sleep(Duration::from_secs(600));
     }
-    link.send(&Message::new(Kind::Ready, run_id, 0, 0.0, "", &[]))
-        .expect("send");
+    let ready = wire::serve::Ready {
+        steps: 1,
+        report: vec!["a".into(), "b".into()],
+        ..Default::default()
+    };
+    link.send(&ready.message(run_id)).expect("send");
     let _begin = wait();
+    let _solve = wait();
     let mut done = Message::new(Kind::StepDone, run_id, 0, 0.0, "", &[1.0, 2.0]);
     if mode == "nan" {
         // bypass the encoder's checks: a NaN in the payload

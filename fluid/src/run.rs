@@ -1,0 +1,201 @@
+//! A fluid run: the solver's lifecycle ([`FluidSolver::begin_step`] → `solve` → `commit`)
+//! stepped over the scene's time interval, with the outputs of each committed step.
+//! [`FluidRun`] implements [`wire::serve::Lifecycle`]; standalone [`run`] is
+//! [`wire::serve::run_all`] over it; serve mode ([`crate::serve`]) makes
+//! the same calls when the coupler's messages ask for them, so a single-physics scene
+//! gives the same numbers either way.
+//!
+//! Output directory: `summary.json` ([`Summary`]) and `fluid-NNNNN.vtu` + `fluid.pvd`
+//! every `output.interval` steps and at the last.
+
+use crate::scene::{Scene, TimeScheme};
+use crate::solver::{Errors, FluidSolver};
+use fem::Error;
+use serde::Serialize;
+use std::io::IsTerminal;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+use wire::serve::Lifecycle;
+
+#[derive(Clone, Debug, Serialize, Default)]
+pub struct Summary {
+    pub scene: String,
+    pub shape: String,
+    pub cells: usize,
+    /// mesh size: the largest cell diameter ([`fem::Mesh::diameter`])
+    pub h: f64,
+    pub dofs: usize,
+    pub steps: usize,
+    pub newton_iterations: usize,
+    pub factorizations: usize,
+    pub wall_s: f64,
+    pub assembly_s: f64,
+    pub linear_solve_s: f64,
+    pub factor_s: f64,
+    pub solve_s: f64,
+    /// wall time per DOF per step [µs]
+    pub us_per_dof_step: f64,
+    pub t_end: f64,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub errors: Option<Errors>,
+}
+
+/// A fluid scene being run: the solver, the step length, the output files so far.
+pub struct FluidRun {
+    pub solver: FluidSolver,
+    name: String,
+    out: Option<PathBuf>,
+    output: crate::scene::Output,
+    steps: usize,
+    dt: f64,
+    /// steps committed
+    done: usize,
+    /// Newton iterations of the last solve
+    last_iterations: usize,
+    pvd: Vec<(f64, String)>,
+    start: Instant,
+    tty: bool,
+}
+
+impl FluidRun {
+    /// Set the scene up (mesh, spaces, conditions, initial state); with `out`, create the
+    /// output directory.
+    pub fn new(scene: &Scene, out: Option<&Path>) -> Result<FluidRun, Error> {
+        let start = Instant::now();
+        let solver = FluidSolver::new(scene)?;
+        let steady = scene.fluid.time_scheme == TimeScheme::Steady;
+        let steps = if steady { 1 } else { scene.scene.steps };
+        let dt = if steady {
+            1.0
+        } else {
+            scene.scene.t_end / steps as f64
+        };
+        if let Some(dir) = out {
+            std::fs::create_dir_all(dir)
+                .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
+        }
+        Ok(FluidRun {
+            solver,
+            name: scene.scene.name.clone(),
+            out: out.map(Path::to_path_buf),
+            output: scene.fluid.output.clone(),
+            steps,
+            dt,
+            done: 0,
+            last_iterations: 0,
+            pvd: Vec::new(),
+            start,
+            tty: std::io::stderr().is_terminal(),
+        })
+    }
+
+    /// The summary of the run so far (errors against the exact solution at the current
+    /// time); written to `summary.json` when the run has an output directory.
+    pub fn finish(&mut self) -> Result<Summary, Error> {
+        if self.tty {
+            eprintln!();
+        }
+        let s = &mut self.solver;
+        let errors = s.errors()?;
+        let lu = s.lu_stats();
+        let wall_s = self.start.elapsed().as_secs_f64();
+        let summary = Summary {
+            scene: self.name.clone(),
+            shape: s.mesh.shape.name().to_string(),
+            cells: s.mesh.num_cells(),
+            h: s.mesh.diameter(),
+            dofs: s.num_dofs(),
+            steps: self.steps,
+            newton_iterations: s.newton_iterations,
+            factorizations: lu.factorizations,
+            wall_s,
+            assembly_s: s.assembly_s,
+            linear_solve_s: lu.factor_s + lu.solve_s + lu.symbolic_s,
+            factor_s: lu.factor_s,
+            solve_s: lu.solve_s,
+            us_per_dof_step: wall_s * 1e6 / (s.num_dofs() as f64 * self.steps as f64),
+            t_end: s.t,
+            errors,
+        };
+        if let Some(e) = &summary.errors {
+            if !(e.eps_v.is_finite() && e.eps_p.is_finite()) {
+                return Err(Error::new("errors are not finite"));
+            }
+        }
+        if let Some(dir) = &self.out {
+            let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
+            fem::io::write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+        }
+        Ok(summary)
+    }
+}
+
+impl Lifecycle for FluidRun {
+    type Error = Error;
+
+    /// Time steps of the run.
+    fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// The end time of the step begun (or of the last committed one).
+    fn time(&self) -> f64 {
+        self.solver.step_time()
+    }
+
+    /// Begin the next step, to `t + Δt`.
+    fn begin_step(&mut self) -> Result<(), Error> {
+        if self.done == self.steps {
+            return Err(Error::new(format!(
+                "begin_step: all {} steps of the run are done",
+                self.steps
+            )));
+        }
+        self.solver.begin_step(self.solver.t + self.dt, self.dt)
+    }
+
+    /// Solve the step begun; the Newton iterations.
+    fn solve(&mut self) -> Result<usize, Error> {
+        self.last_iterations = self.solver.solve()?;
+        Ok(self.last_iterations)
+    }
+
+    /// Back to the start of the step begun.
+    fn rollback(&mut self) {
+        self.solver.rollback();
+    }
+
+    /// Commit the step solved; write its output files where they are due.
+    fn commit(&mut self) -> Result<(), Error> {
+        self.solver.commit();
+        self.done += 1;
+        let k = self.done;
+        if self.tty {
+            eprint!(
+                "\r[fluid] step {k}/{} t = {:.4e} Newton {}   ",
+                self.steps, self.solver.t, self.last_iterations
+            );
+        }
+        let interval = self.output.interval;
+        let due = k == self.steps || (interval > 0 && k.is_multiple_of(interval));
+        if let (Some(dir), true, true) = (&self.out, self.output.vtu, due) {
+            let name = format!("fluid-{k:05}.vtu");
+            self.solver.write_vtu(&dir.join(&name))?;
+            self.pvd.push((self.solver.t, name));
+            fem::io::vtu::write_pvd(&dir.join("fluid.pvd"), &self.pvd)?;
+        }
+        Ok(())
+    }
+
+    fn summary_json(&mut self) -> Result<String, Error> {
+        let s = self.finish()?;
+        Ok(serde_json::to_string_pretty(&s).expect("summary serialises"))
+    }
+}
+
+/// Run a fluid scene; writes `summary.json` and VTU/PVD into `out` when given.
+pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
+    let mut r = FluidRun::new(scene, out)?;
+    wire::serve::run_all(&mut r)?;
+    r.finish()
+}
