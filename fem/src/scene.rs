@@ -20,10 +20,49 @@ pub struct Header {
     /// number of time steps (steady scenes: ignored)
     #[serde(default = "one")]
     pub steps: usize,
+    /// threads for assembly in every process (default: the machine's cores); the linear
+    /// solvers run on one
+    #[serde(default)]
+    pub threads: Option<usize>,
+}
+
+impl Header {
+    /// The most threads a process may use for assembly.
+    pub fn threads(&self) -> usize {
+        self.threads.unwrap_or(usize::MAX).max(1)
+    }
+
+    /// Checks of the header that every process makes.
+    pub fn validate(&self) -> Result<(), String> {
+        match self.threads {
+            Some(0) => Err("scene.threads = 0: at least 1 (leave out for all cores)".into()),
+            _ => Ok(()),
+        }
+    }
 }
 
 fn one() -> usize {
     1
+}
+
+/// `output = { interval, vtu }` of every process section: VTU/PVD files for ParaView.
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Output {
+    /// write the VTU of every `interval`-th step (counted from 1) and of the last; 0:
+    /// the last only (default: the process's, see [`Output::due`])
+    pub interval: Option<usize>,
+    /// write VTU/PVD at all (default true)
+    pub vtu: Option<bool>,
+}
+
+impl Output {
+    /// Whether step `k` (1-based) of `steps` gets a VTU, with the process's default
+    /// interval (the fluid: 0, the last only; the solid: 1, every load level).
+    pub fn due(&self, k: usize, steps: usize, default_interval: usize) -> bool {
+        let interval = self.interval.unwrap_or(default_interval);
+        self.vtu.unwrap_or(true) && (k == steps || (interval > 0 && k.is_multiple_of(interval)))
+    }
 }
 
 /// Cells per edge of a generated mesh: one number or one per direction.

@@ -43,6 +43,16 @@ pub fn element_mismatch(
     })
 }
 
+/// The DOF map of `mesh` and the cell values (default quadrature) of cell `cell`.
+pub fn cell_values(mesh: &crate::Mesh, cell: usize) -> (crate::DofMap, crate::fe::CellValues) {
+    let dm = crate::DofMap::new(mesh);
+    let q =
+        crate::quadrature::Quadrature::for_shape(mesh.shape, crate::fe::default_degree(mesh.shape));
+    let mut cv = crate::fe::CellValues::new(&dm.geometry, &dm.element, &q);
+    cv.reinit(mesh, cell).expect("a valid cell");
+    (dm, cv)
+}
+
 /// A deterministic pseudo-random vector in `[lo, hi)` (for test states and directions).
 pub fn sample(n: usize, seed: usize, lo: f64, hi: f64) -> Vec<f64> {
     (0..n)

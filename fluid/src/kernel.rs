@@ -138,9 +138,7 @@ pub fn element(p: &Params, cv: &CellValues, hist: &[f64], grid: &[f64], l: &mut 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fem::fe::{default_degree, CellValues};
-    use fem::quadrature::Quadrature;
-    use fem::{CellShape, DofMap};
+    use fem::CellShape;
 
     /// The Jacobian is the derivative of the residual: directional finite differences on
     /// a curved cell, with convection, a moving grid, BDF2-like time terms and a strongly
@@ -154,10 +152,7 @@ mod tests {
             CellShape::Hex,
         ] {
             let mesh = mesher::wavy_box(shape, 2, 0.05).unwrap();
-            let dm = DofMap::new(&mesh);
-            let q = Quadrature::for_shape(shape, default_degree(shape));
-            let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
-            cv.reinit(&mesh, 1).unwrap();
+            let (dm, cv) = fem::verify::cell_values(&mesh, 1);
             let n = dm.dofs_per_cell();
             let nvd = dm.nodes_per_cell * dm.dim;
             let hist: Vec<f64> = (0..nvd).map(|i| (i as f64 * 0.37).sin()).collect();

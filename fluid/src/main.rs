@@ -20,6 +20,18 @@ struct FluidStudy {
     angles: Vec<f64>,
 }
 
+/// The line a run prints.
+fn describe(s: &fluid::run::Summary) -> String {
+    let err = s
+        .errors
+        .map(|e| format!(", eps_v {:.3e}, eps_p {:.3e}", e.eps_v, e.eps_p))
+        .unwrap_or_default();
+    format!(
+        "{}: {} {} cells, {} DOFs, {} steps, {} Newton iterations, {:.2} s (assembly {:.2} s, linear solver {:.2} s){err}",
+        s.scene, s.cells, s.shape, s.dofs, s.steps, s.newton_iterations, s.wall_s, s.assembly_s, s.linear_solve_s
+    )
+}
+
 fn main() -> std::process::ExitCode {
     wire::cli::process_main("fluid", ABOUT, LONG_ABOUT, |command| match command {
         ProcessCommand::Serve(args) => {
@@ -36,18 +48,6 @@ fn main() -> std::process::ExitCode {
                 })?;
             Ok(a.written(rows.len()))
         }
-        ProcessCommand::Run(a) => {
-            let scene =
-                fluid::scene::Scene::read(&a.scene, &a.sets).map_err(|e| Failure::Usage(e.0))?;
-            let s = fluid::run::run(&scene, Some(&a.out)).map_err(|e| Failure::Run(e.0))?;
-            let err = s
-                .errors
-                .map(|e| format!(", eps_v {:.3e}, eps_p {:.3e}", e.eps_v, e.eps_p))
-                .unwrap_or_default();
-            Ok(format!(
-                "{}: {} {} cells, {} DOFs, {} steps, {} Newton iterations, {:.2} s (assembly {:.2} s, linear solver {:.2} s){err}",
-                s.scene, s.cells, s.shape, s.dofs, s.steps, s.newton_iterations, s.wall_s, s.assembly_s, s.linear_solve_s
-            ))
-        }
+        ProcessCommand::Run(a) => a.run(fluid::scene::Scene::read, fluid::run::run, describe),
     })
 }

@@ -43,6 +43,8 @@ pub struct Summary {
 /// A fluid scene being run: the solver, the step length, the output files so far.
 pub struct FluidRun {
     pub solver: FluidSolver,
+    /// the interface of a coupled run (`[serve] interface`)
+    pub interface: Option<fem::interface::Interface>,
     name: String,
     out: Option<PathBuf>,
     output: crate::scene::Output,
@@ -76,6 +78,7 @@ impl FluidRun {
         }
         Ok(FluidRun {
             solver,
+            interface: None,
             name: scene.scene.name.clone(),
             out: out.map(Path::to_path_buf),
             output: scene.fluid.output.clone(),
@@ -89,9 +92,18 @@ impl FluidRun {
         })
     }
 
+    /// With the interface of boundary region `region` (a coupled run).
+    pub fn with_interface(mut self, region: Option<&str>) -> Result<FluidRun, Error> {
+        if let Some(r) = region {
+            let s = &self.solver;
+            self.interface = Some(fem::interface::Interface::new(&s.mesh, &s.dm, r)?);
+        }
+        Ok(self)
+    }
+
     /// The summary of the run so far (errors against the exact solution at the current
     /// time); written to `summary.json` when the run has an output directory.
-    pub fn finish(&mut self) -> Result<Summary, Error> {
+    fn summary(&mut self) -> Result<Summary, Error> {
         if self.tty {
             eprintln!();
         }
@@ -123,8 +135,7 @@ impl FluidRun {
             }
         }
         if let Some(dir) = &self.out {
-            let json = serde_json::to_string_pretty(&summary).expect("summary serialises");
-            fem::io::write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+            fem::io::write_json(&dir.join("summary.json"), &summary)?;
         }
         Ok(summary)
     }
@@ -132,6 +143,7 @@ impl FluidRun {
 
 impl Lifecycle for FluidRun {
     type Error = Error;
+    type Summary = Summary;
 
     /// Time steps of the run.
     fn steps(&self) -> usize {
@@ -176,9 +188,7 @@ impl Lifecycle for FluidRun {
                 self.steps, self.solver.t, self.last_iterations
             );
         }
-        let interval = self.output.interval;
-        let due = k == self.steps || (interval > 0 && k.is_multiple_of(interval));
-        if let (Some(dir), true, true) = (&self.out, self.output.vtu, due) {
+        if let (Some(dir), true) = (&self.out, self.output.due(k, self.steps, 0)) {
             let name = format!("fluid-{k:05}.vtu");
             self.solver.write_vtu(&dir.join(&name))?;
             self.pvd.push((self.solver.t, name));
@@ -187,15 +197,12 @@ impl Lifecycle for FluidRun {
         Ok(())
     }
 
-    fn summary_json(&mut self) -> Result<String, Error> {
-        let s = self.finish()?;
-        Ok(serde_json::to_string_pretty(&s).expect("summary serialises"))
+    fn finish(&mut self) -> Result<Summary, Error> {
+        self.summary()
     }
 }
 
 /// Run a fluid scene; writes `summary.json` and VTU/PVD into `out` when given.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
-    let mut r = FluidRun::new(scene, out)?;
-    wire::serve::run_all(&mut r)?;
-    r.finish()
+    wire::serve::run_all(FluidRun::new(scene, out)?)
 }

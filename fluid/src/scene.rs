@@ -218,22 +218,7 @@ impl Default for Newton {
     }
 }
 
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Output {
-    /// write VTU every this many steps (0: only the last step)
-    #[serde(default)]
-    pub interval: usize,
-    /// write VTU/PVD at all
-    #[serde(default = "yes")]
-    pub vtu: bool,
-}
-
-impl Default for Output {
-    fn default() -> Self {
-        toml::from_str("").expect("defaults")
-    }
-}
+pub use fem::scene::Output;
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -305,6 +290,7 @@ impl Scene {
     pub fn validate(&self) -> Result<(), String> {
         let s = &self.scene;
         let f = &self.fluid;
+        s.validate()?;
         if s.dim != 2 && s.dim != 3 {
             return Err(format!("scene.dim = {}: allowed 2 or 3", s.dim));
         }

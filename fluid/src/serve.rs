@@ -11,7 +11,6 @@
 
 use crate::run::FluidRun;
 use crate::scene::Scene;
-use fem::interface::Interface;
 use fem::Error;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -21,53 +20,36 @@ use wire::{Kind, Message};
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str = "fluid protocol=2 capabilities=setup,step,summary,nodal_force";
 
-/// The fluid run and its interface.
-struct Served {
-    run: FluidRun,
-    interface: Option<Interface>,
+/// The Setup: the scene, the output directory, the interface.
+fn setup(text: &str, out: Option<PathBuf>) -> Result<FluidRun, String> {
+    let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
+    let region = wire::serve::serve_key(text, "interface");
+    FluidRun::new(&scene, out.as_deref())
+        .map_err(|e| e.0)?
+        .with_interface(region.as_deref())
+        .map_err(|e| format!("[serve] {e}"))
 }
 
-impl Served {
-    fn setup(text: &str, out: Option<PathBuf>) -> Result<Served, String> {
-        let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
-        let run = FluidRun::new(&scene, out.as_deref()).map_err(|e| e.0)?;
-        let interface = match wire::serve::serve_key(text, "interface") {
-            Some(r) => Some(
-                Interface::new(&run.solver.mesh, &run.solver.dm, &r)
-                    .map_err(|e| format!("[serve] {e}"))?,
-            ),
-            None => None,
-        };
-        Ok(Served { run, interface })
-    }
-}
-
-impl Participant for Served {
-    type Run = FluidRun;
-
-    fn run(&mut self) -> &mut FluidRun {
-        &mut self.run
-    }
-
+impl Participant for FluidRun {
     fn ready(&self) -> Ready {
         let iface = self.interface.as_ref();
         Ready {
-            steps: self.run.steps(),
+            steps: self.steps(),
             report: vec!["newton_iterations".into()],
             outputs: iface.map_or(Vec::new(), |_| vec![Kind::NodalForce]),
             interface: iface.map_or(String::new(), |i| i.region.clone()),
-            coordinates: iface.map_or(Vec::new(), |i| i.coordinates(&self.run.solver.mesh)),
+            coordinates: iface.map_or(Vec::new(), |i| i.coordinates(&self.solver.mesh)),
         }
     }
 
-    fn solve(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
+    fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
         if let Some(m) = data.first() {
             return Err(format!(
                 "{} for a fluid on a fixed mesh (it takes no interface data)",
                 m.kind().expect("validated").name()
             ));
         }
-        let its = self.run.solve().map_err(|e| e.0)?;
+        let its = Lifecycle::solve(self).map_err(|e| e.0)?;
         Ok(vec![its as f64])
     }
 
@@ -75,12 +57,12 @@ impl Participant for Served {
         let Some(iface) = &self.interface else {
             return Ok(Vec::new());
         };
-        let forces = self.run.solver.interface_forces(iface).map_err(|e| e.0)?;
+        let forces = self.solver.interface_forces(iface).map_err(|e| e.0)?;
         Ok(vec![(Kind::NodalForce, forces.concat())])
     }
 }
 
 /// Serve run `run_id` as process `name`.
 pub fn serve(run_id: u64, name: &str, timeout: Duration) -> Result<(), Error> {
-    wire::serve::serve(run_id, name, CAPABILITIES, timeout, Served::setup).map_err(Error::new)
+    wire::serve::serve(run_id, name, CAPABILITIES, timeout, setup).map_err(Error::new)
 }

@@ -80,6 +80,8 @@ pub struct FluidSolver {
     pub mesh: Mesh,
     pub dm: DofMap,
     pub dim: usize,
+    /// the most threads for assembly (`scene.threads`)
+    threads: usize,
     scheme: TimeScheme,
     rho: f64,
     params_visc: crate::viscosity::CarreauYasuda,
@@ -269,6 +271,7 @@ impl FluidSolver {
         let nvel = dm.num_velocity_dofs();
         let mut s = FluidSolver {
             dim,
+            threads: scene.scene.threads(),
             scheme: f.time_scheme,
             rho: f.density,
             params_visc: f.viscosity,
@@ -453,7 +456,14 @@ impl FluidSolver {
                 make_kernel(),
             )?;
         } else {
-            fem::assembly::assemble_residual_parallel(&self.cache, dm, &self.u, r, 4, make_kernel)?;
+            fem::assembly::assemble_residual_parallel(
+                &self.cache,
+                dm,
+                &self.u,
+                r,
+                self.threads,
+                make_kernel,
+            )?;
         }
         // traction boundaries: −∫ w·s dΓ
         for b in self.bcs.iter().filter(|b| b.kind == BcType::Traction) {

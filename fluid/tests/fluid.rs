@@ -325,25 +325,19 @@ fn newton_failure_is_a_clear_error() {
 
 #[test]
 fn bad_scene_values_name_the_key() {
-    for (key, value, needle) in [
-        ("fluid.mesh.shape", "\"pyramid\"", "fluid.mesh.shape"),
-        ("fluid.density", "-1.0", "fluid.density"),
-        ("fluid.viscosity.n", "1.5", "fluid.viscosity.n"),
-        ("scene.steps", "0", "scene.steps"),
-        ("fluid.mesh.cells", "0", "fluid.mesh.cells"),
-        ("fluid.time_scheme", "\"rk4\"", "rk4"),
-        ("fluid.mesh.generator", "\"sphere\"", "fluid.mesh.generator"),
-        ("fluid.newton.typo", "1", "typo"),
-    ] {
-        let e = Scene::parse(BELTRAMI, "beltrami.toml", &[(key.into(), value.into())])
-            .unwrap_err()
-            .to_string();
-        assert!(
-            e.contains(needle),
-            "{key} = {value}: '{e}' should name {needle}"
-        );
-        assert_eq!(e.lines().count(), 1, "one line: {e}");
-    }
+    fsi_tests::assert_scene_errors(
+        |sets| Scene::parse(BELTRAMI, "beltrami.toml", sets),
+        &[
+            ("fluid.mesh.shape", "\"pyramid\"", "fluid.mesh.shape"),
+            ("fluid.density", "-1.0", "fluid.density"),
+            ("fluid.viscosity.n", "1.5", "fluid.viscosity.n"),
+            ("scene.steps", "0", "scene.steps"),
+            ("fluid.mesh.cells", "0", "fluid.mesh.cells"),
+            ("fluid.time_scheme", "\"rk4\"", "rk4"),
+            ("fluid.mesh.generator", "\"sphere\"", "fluid.mesh.generator"),
+            ("fluid.newton.typo", "1", "typo"),
+        ],
+    );
 }
 
 #[test]
@@ -443,18 +437,7 @@ fn study_writes_csv_and_plots() {
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3);
     assert!(csv.starts_with("shape,cells,angle_deg,h,dofs"));
-    for svg in [
-        "error_vs_spacing.svg",
-        "error_vs_dofs.svg",
-        "time_vs_dofs.svg",
-        "error_vs_time.svg",
-    ] {
-        let text = std::fs::read_to_string(out.join(svg)).unwrap();
-        assert!(
-            text.starts_with("<svg") && text.contains("polyline"),
-            "{svg}"
-        );
-    }
+    fsi_tests::assert_study_plots(&out);
 }
 
 const WOMERSLEY: &str = include_str!("../../runs/womersley.toml");

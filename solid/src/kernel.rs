@@ -156,9 +156,7 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fem::fe::{default_degree, CellValues};
-    use fem::quadrature::Quadrature;
-    use fem::{CellShape, DofMap};
+    use fem::CellShape;
 
     /// The consistent Jacobian against central differences of the residual, at a
     /// finite deformation, for every law and both 3D pairs on a curved cell.
@@ -168,10 +166,7 @@ mod tests {
         let fibres = [[s, s, 0.0], [s, -s, 0.0]];
         for shape in [CellShape::Hex, CellShape::Tet] {
             let mesh = mesher::wavy_box(shape, 2, 0.05).unwrap();
-            let dm = DofMap::new(&mesh);
-            let q = Quadrature::for_shape(shape, default_degree(shape));
-            let mut cv = CellValues::new(&dm.geometry, &dm.element, &q);
-            cv.reinit(&mesh, 1).unwrap();
+            let (dm, cv) = fem::verify::cell_values(&mesh, 1);
             let n = dm.dofs_per_cell();
             let nvd = dm.nodes_per_cell * 3;
             let state: Vec<f64> = (0..n)

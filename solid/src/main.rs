@@ -5,6 +5,19 @@ use wire::cli::{Failure, ProcessCommand, StudyArgs};
 const ABOUT: &str = "Quasi-static finite-strain solid (updated Lagrange, mixed u-p, Q2P1 / P2+P1): neo-Hookean, fibre-reinforced and layered arterial walls";
 const LONG_ABOUT: &str = "Quasi-static finite-strain solid (updated Lagrange, mixed u-p, Q2P1 hexahedra / P2+P1 tetrahedra): incompressible neo-Hookean, fibre-reinforced (Holzapfel-Gasser-Ogden) and layered arterial walls with residual stress; compressible neo-Hookean and St Venant-Kirchhoff.\n\nA scene is a TOML file with [scene] and [solid] sections (see runs/solid-*.toml). The load curve is stepped over [0, scene.t_end] in scene.steps levels, Newton per level with automatic cutback. The run writes DIR/summary.json (wall time, DOFs, steps, Newton iterations, max |J-1|, time in assembly/factorization/solves, errors.* against the scene's reference), DIR/history.csv, DIR/profile.csv (tube scenes) and VTU/PVD files (displacement, Cauchy stress) for ParaView.\n\nExit codes: 0 done, 2 a bad argument or scene (one line naming the key and what is allowed), 1 the run failed.";
 
+/// The line a run prints.
+fn describe(s: &solid::run::Summary) -> String {
+    let err = s
+        .errors
+        .as_ref()
+        .map(|e| format!(", errors {}", serde_json::to_string(e).unwrap_or_default()))
+        .unwrap_or_default();
+    format!(
+        "{}: {} {} cells, {} DOFs, {} steps, {} Newton iterations, {} cutbacks, max |J-1| {:.2e}, {:.2} s (assembly {:.2} s, factorization {:.2} s, solves {:.2} s, {}){err}",
+        s.scene, s.cells, s.shape, s.dofs, s.steps, s.newton_iterations, s.cutbacks, s.max_volume_change, s.wall_s, s.assembly_s, s.factor_s, s.solve_s, s.linear_solver
+    )
+}
+
 fn main() -> std::process::ExitCode {
     wire::cli::process_main::<StudyArgs>("solid", ABOUT, LONG_ABOUT, |command| match command {
         ProcessCommand::Serve(args) => {
@@ -12,22 +25,9 @@ fn main() -> std::process::ExitCode {
         }
         ProcessCommand::Study(a) => {
             let rows = solid::study::study(&a.scene, &a.sets, &a.cells, &a.shapes, &a.out)
-                .map_err(|e| Failure::Run(e.0))?;
+                .map_err(Failure::run)?;
             Ok(a.written(rows.len()))
         }
-        ProcessCommand::Run(a) => {
-            let scene =
-                solid::scene::Scene::read(&a.scene, &a.sets).map_err(|e| Failure::Usage(e.0))?;
-            let s = solid::run::run(&scene, Some(&a.out)).map_err(|e| Failure::Run(e.0))?;
-            let err = s
-                .errors
-                .as_ref()
-                .map(|e| format!(", errors {}", serde_json::to_string(e).unwrap_or_default()))
-                .unwrap_or_default();
-            Ok(format!(
-                "{}: {} {} cells, {} DOFs, {} steps, {} Newton iterations, {} cutbacks, max |J-1| {:.2e}, {:.2} s (assembly {:.2} s, factorization {:.2} s, solves {:.2} s, {}){err}",
-                s.scene, s.cells, s.shape, s.dofs, s.steps, s.newton_iterations, s.cutbacks, s.max_volume_change, s.wall_s, s.assembly_s, s.factor_s, s.solve_s, s.linear_solver
-            ))
-        }
+        ProcessCommand::Run(a) => a.run(solid::scene::Scene::read, solid::run::run, describe),
     })
 }

@@ -187,6 +187,7 @@ pub fn problem(scene: &Scene) -> Result<Problem, Error> {
         max_iterations: s.newton.max_iterations,
         rtol: s.newton.rtol,
         min_increment: s.newton.min_increment,
+        threads: scene.scene.threads(),
         ..Problem::new(mesh, s.material.clone(), constraints)
     })
 }
@@ -557,6 +558,8 @@ fn end_nodes(reference: Option<Reference>, dm: &DofMap, lo: [f64; 3], hi: [f64; 
 /// ([`crate::serve`]) makes the same calls on the coupler's messages.
 pub struct SolidRun {
     pub solver: SolidSolver,
+    /// the interface of a coupled run (`[serve] interface`)
+    pub interface: Option<fem::interface::Interface>,
     checks: Checks,
     name: String,
     /// the times of the levels (and t = 0 for the initial equilibrium of residual
@@ -599,6 +602,7 @@ impl SolidRun {
         let h = problem.mesh.diameter();
         Ok(SolidRun {
             solver: SolidSolver::new(problem)?,
+            interface: None,
             checks,
             name: scene.scene.name.clone(),
             times,
@@ -612,9 +616,19 @@ impl SolidRun {
         })
     }
 
+    /// With the interface of boundary region `region` (a coupled run).
+    pub fn with_interface(mut self, region: Option<&str>) -> Result<SolidRun, Error> {
+        if let Some(r) = region {
+            let s = &self.solver;
+            let iface = fem::interface::Interface::new(&s.problem.mesh, s.dofmap(), r)?;
+            self.interface = Some(iface);
+        }
+        Ok(self)
+    }
+
     /// The summary (and, with an output directory, summary.json, profile.csv and the
     /// tube plots).
-    pub fn finish(&mut self) -> Result<Summary, Error> {
+    fn summary(&mut self) -> Result<Summary, Error> {
         let solver = &self.solver;
         let (increments, newton_iterations, cutbacks, fallbacks) = solver.counts();
         let worst = solver.max_volume_change();
@@ -666,8 +680,7 @@ impl SolidRun {
                     std::mem::take(&mut c.tube_radial_ref),
                 )?;
             }
-            let json = serde_json::to_string_pretty(&summary).expect("summary serializes");
-            fem::io::write_atomic(&dir.join("summary.json"), json.as_bytes())?;
+            fem::io::write_json(&dir.join("summary.json"), &summary)?;
         }
         Ok(summary)
     }
@@ -675,6 +688,7 @@ impl SolidRun {
 
 impl Lifecycle for SolidRun {
     type Error = Error;
+    type Summary = Summary;
 
     /// Load levels (steps) of the run.
     fn steps(&self) -> usize {
@@ -723,8 +737,7 @@ impl Lifecycle for SolidRun {
         let s = self.solver.load_factor();
         self.checks.level(index, t, s, vc, dm, u, &stresses)?;
         if let Some(dir) = &self.out {
-            let last = index + 1 == self.levels.len();
-            if self.output.vtu && (index.is_multiple_of(self.output.interval) || last) {
+            if self.output.due(index + 1, self.levels.len(), 1) {
                 let name = format!("solid-{index:05}.vtu");
                 write_vtu(&dir.join(&name), &self.solver.problem.mesh, u, &stresses)?;
                 self.pvd.push((t, name));
@@ -745,17 +758,14 @@ impl Lifecycle for SolidRun {
         self.solver.rollback();
     }
 
-    fn summary_json(&mut self) -> Result<String, Error> {
-        let s = self.finish()?;
-        Ok(serde_json::to_string_pretty(&s).expect("summary serializes"))
+    fn finish(&mut self) -> Result<Summary, Error> {
+        self.summary()
     }
 }
 
 /// Run `scene`; with `out`, write the result files there.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
-    let mut r = SolidRun::new(scene, out)?;
-    wire::serve::run_all(&mut r)?;
-    r.finish()
+    wire::serve::run_all(SolidRun::new(scene, out)?)
 }
 
 /// Figures 18–20: radii against pressure, radial stress against radius at the peak,

@@ -227,31 +227,7 @@ impl Default for Newton {
     }
 }
 
-#[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct Output {
-    /// write a VTU every `interval` load levels (and the last)
-    #[serde(default = "one")]
-    pub interval: usize,
-    #[serde(default = "yes")]
-    pub vtu: bool,
-}
-
-fn one() -> usize {
-    1
-}
-fn yes() -> bool {
-    true
-}
-
-impl Default for Output {
-    fn default() -> Self {
-        Output {
-            interval: 1,
-            vtu: true,
-        }
-    }
-}
+pub use fem::scene::Output;
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -314,6 +290,7 @@ impl Scene {
     /// Semantic checks; the message names the key, the value and what is allowed.
     pub fn validate(&self) -> Result<(), String> {
         let (h, s) = (&self.scene, &self.solid);
+        h.validate()?;
         if h.dim != 3 {
             return Err(format!(
                 "scene.dim = {}: the solid is three-dimensional (allowed 3)",
@@ -354,9 +331,6 @@ impl Scene {
                 "solid.newton.min_increment = {}: must be positive",
                 s.newton.min_increment
             ));
-        }
-        if s.output.interval == 0 {
-            return Err("solid.output.interval = 0: at least 1".into());
         }
         Ok(())
     }
@@ -565,31 +539,30 @@ thickness = 1.0
     #[test]
     fn scene_errors_name_the_key_and_what_is_allowed() {
         assert!(Scene::parse(TUBE, "t.toml", &[]).is_ok());
-        for (key, value, expect) in [
-            ("solid.mesh.shape", "\"wedge\"", "solid.mesh.shape"),
-            (
-                "solid.mesh.cells",
-                "[2, 2]",
-                "[radial, circumferential, axial]",
-            ),
-            ("solid.material.g", "-1.0", "solid.material.g"),
-            ("solid.load_curve", "\"cubic\"", "\"half_sine\""),
-            ("solid.reference", "\"uniaxial\"", "box generator"),
-            ("scene.dim", "2", "three-dimensional"),
-            ("solid.newton.rtol", "2.0", "0 < rtol < 1"),
-            ("solid.mesh.colour", "1", "unknown field `colour`"),
-            (
-                "solid.residual_stress.opening_angle_deg",
-                "400.0",
-                "opening angle",
-            ),
-        ] {
-            let e = Scene::parse(TUBE, "t.toml", &[(key.into(), value.into())])
-                .err()
-                .unwrap_or_else(|| panic!("{key} = {value} accepted"));
-            assert!(e.0.contains(expect), "{key}: {e}");
-            assert!(e.0.starts_with("t.toml"), "{e}");
-        }
+        fsi_tests::assert_scene_errors(
+            |sets| Scene::parse(TUBE, "t.toml", sets),
+            &[
+                ("solid.mesh.shape", "\"wedge\"", "solid.mesh.shape"),
+                (
+                    "solid.mesh.cells",
+                    "[2, 2]",
+                    "[radial, circumferential, axial]",
+                ),
+                ("solid.material.g", "-1.0", "solid.material.g"),
+                ("solid.load_curve", "\"cubic\"", "\"half_sine\""),
+                ("solid.reference", "\"uniaxial\"", "box generator"),
+                ("scene.dim", "2", "three-dimensional"),
+                ("solid.newton.rtol", "2.0", "0 < rtol < 1"),
+                ("solid.mesh.colour", "1", "unknown field `colour`"),
+                (
+                    "solid.residual_stress.opening_angle_deg",
+                    "400.0",
+                    "opening angle",
+                ),
+            ],
+        );
+        let e = Scene::parse(TUBE, "t.toml", &[("scene.dim".into(), "2".into())]).unwrap_err();
+        assert!(e.0.starts_with("t.toml"), "{e}");
     }
 
     #[test]

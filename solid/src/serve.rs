@@ -13,7 +13,7 @@
 
 use crate::run::SolidRun;
 use crate::scene::Scene;
-use fem::interface::{total, Interface};
+use fem::interface::total;
 use fem::Error;
 use std::path::PathBuf;
 use std::time::Duration;
@@ -23,80 +23,60 @@ use wire::{Kind, Message};
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str = "solid protocol=2 capabilities=setup,step,summary,nodal_force";
 
-struct Served {
-    run: SolidRun,
-    interface: Option<Interface>,
+/// The Setup: the scene, the output directory, the interface.
+fn setup(text: &str, out: Option<PathBuf>) -> Result<SolidRun, String> {
+    let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
+    let region = wire::serve::serve_key(text, "interface");
+    if region.is_some() && scene.solid.residual_stress.is_some() {
+        return Err("solid.residual_stress: not in a coupled run (its initial equilibrium is a step of its own)".into());
+    }
+    SolidRun::new(&scene, out.as_deref())
+        .map_err(|e| e.0)?
+        .with_interface(region.as_deref())
+        .map_err(|e| format!("[serve] {e}"))
 }
 
-impl Served {
-    fn setup(text: &str, out: Option<PathBuf>) -> Result<Served, String> {
-        let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
-        let region = wire::serve::serve_key(text, "interface");
-        if region.is_some() && scene.solid.residual_stress.is_some() {
-            return Err("solid.residual_stress: not in a coupled run (its initial equilibrium is a step of its own)".into());
-        }
-        let run = SolidRun::new(&scene, out.as_deref()).map_err(|e| e.0)?;
-        let interface = match region {
-            Some(r) => Some(
-                Interface::new(&run.solver.problem.mesh, run.solver.dofmap(), &r)
-                    .map_err(|e| format!("[serve] {e}"))?,
-            ),
-            None => None,
+/// The step's NodalForce as the solver's interface forces.
+fn take_forces(run: &mut SolidRun, data: &[Message]) -> Result<(), String> {
+    let Some(iface) = &run.interface else {
+        return match data.first() {
+            Some(m) => Err(format!(
+                "{} for a solid without an interface ([serve] interface)",
+                m.kind().expect("validated").name()
+            )),
+            None => Ok(()),
         };
-        Ok(Served { run, interface })
+    };
+    let m = data
+        .iter()
+        .find(|m| m.kind() == Some(Kind::NodalForce))
+        .ok_or("the coupler sent no nodal_force for the step")?;
+    if m.numbers.len() != 3 * iface.len() {
+        return Err(format!(
+            "nodal_force with {} values for {} interface nodes (3 per node expected)",
+            m.numbers.len(),
+            iface.len()
+        ));
     }
-
-    /// The step's NodalForce as the solver's interface forces.
-    fn take_forces(&mut self, data: &[Message]) -> Result<(), String> {
-        let Some(iface) = &self.interface else {
-            return match data.first() {
-                Some(m) => Err(format!(
-                    "{} for a solid without an interface ([serve] interface)",
-                    m.kind().expect("validated").name()
-                )),
-                None => Ok(()),
-            };
-        };
-        let m = data
-            .iter()
-            .find(|m| m.kind() == Some(Kind::NodalForce))
-            .ok_or("the coupler sent no nodal_force for the step")?;
-        if m.numbers.len() != 3 * iface.len() {
-            return Err(format!(
-                "nodal_force with {} values for {} interface nodes (3 per node expected)",
-                m.numbers.len(),
-                iface.len()
-            ));
-        }
-        let forces = iface
-            .nodes
-            .iter()
-            .zip(m.numbers.chunks(3))
-            .map(|(&n, c)| (n, [c[0], c[1], c[2]]))
-            .collect();
-        self.run
-            .solver
-            .set_interface_forces(forces)
-            .map_err(|e| e.0)
-    }
+    let forces = iface
+        .nodes
+        .iter()
+        .zip(m.numbers.chunks(3))
+        .map(|(&n, c)| (n, [c[0], c[1], c[2]]))
+        .collect();
+    run.solver.set_interface_forces(forces).map_err(|e| e.0)
 }
 
-impl Participant for Served {
-    type Run = SolidRun;
-
-    fn run(&mut self) -> &mut SolidRun {
-        &mut self.run
-    }
-
+impl Participant for SolidRun {
     fn ready(&self) -> Ready {
         let iface = self.interface.as_ref();
         let mut report = vec!["newton_iterations".to_string(), "load_factor".into()];
         if iface.is_some() {
             report.extend(["x", "y", "z"].map(|a| format!("interface_force_{a}")));
         }
-        let mesh = &self.run.solver.problem.mesh;
+        let mesh = &self.solver.problem.mesh;
         Ready {
-            steps: self.run.steps(),
+            steps: self.steps(),
             report,
             outputs: Vec::new(),
             interface: iface.map_or(String::new(), |i| i.region.clone()),
@@ -104,12 +84,12 @@ impl Participant for Served {
         }
     }
 
-    fn solve(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
-        self.take_forces(data)?;
-        let its = self.run.solve().map_err(|e| e.0)?;
-        let mut numbers = vec![its as f64, self.run.solver.load_factor()];
+    fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
+        take_forces(self, data)?;
+        let its = Lifecycle::solve(self).map_err(|e| e.0)?;
+        let mut numbers = vec![its as f64, self.solver.load_factor()];
         if let Some(iface) = &self.interface {
-            numbers.extend(total(&self.run.solver.interface_load(iface)));
+            numbers.extend(total(&self.solver.interface_load(iface)));
         }
         Ok(numbers)
     }
@@ -117,5 +97,5 @@ impl Participant for Served {
 
 /// Serve run `run_id` as process `name`.
 pub fn serve(run_id: u64, name: &str, timeout: Duration) -> Result<(), Error> {
-    wire::serve::serve(run_id, name, CAPABILITIES, timeout, Served::setup).map_err(Error::new)
+    wire::serve::serve(run_id, name, CAPABILITIES, timeout, setup).map_err(Error::new)
 }

@@ -111,6 +111,8 @@ pub struct Problem {
     pub max_iterations: usize,
     pub rtol: f64,
     pub min_increment: f64,
+    /// the most threads for assembly
+    pub threads: usize,
 }
 
 /// Where the time went, in seconds.
@@ -203,6 +205,7 @@ impl Problem {
             max_iterations: 25,
             rtol: 1e-12,
             min_increment: 1e-3,
+            threads: usize::MAX,
         }
     }
 
@@ -338,7 +341,7 @@ impl Problem {
         let laws: Vec<&Material> = (0..=self.region_materials.len())
             .map(|k| self.material(k))
             .collect();
-        assemble_parallel(&w.cache, &w.dm, u, Some(&mut w.a), r, 2, || {
+        assemble_parallel(&w.cache, &w.dm, u, Some(&mut w.a), r, self.threads, || {
             |cv: &CellValues, l: &mut Local| {
                 element(
                     &Params {

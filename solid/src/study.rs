@@ -35,7 +35,42 @@ pub fn main_error(reference: Option<Reference>, s: &Summary) -> f64 {
     .unwrap_or(f64::NAN)
 }
 
-/// Run the sweep and write `study.csv` and the plots into `out`.
+/// One run of the sweep: `shape`, refinement `n`.
+fn one(
+    scene_path: &Path,
+    sets: &[(String, String)],
+    base: &Scene,
+    shape: &str,
+    n: usize,
+) -> Result<Row, Error> {
+    let cells = match base.solid.mesh.generator.as_deref() {
+        Some("tube") => format!("[{n}, {n}, 1]"),
+        _ => n.to_string(),
+    };
+    let mut s = sets.to_vec();
+    s.extend([
+        ("solid.mesh.shape".to_string(), format!("\"{shape}\"")),
+        ("solid.output.vtu".to_string(), "false".to_string()),
+        ("solid.mesh.cells".to_string(), cells),
+    ]);
+    let scene = Scene::read(scene_path, &s)?;
+    let summary = run(&scene, None).map_err(|e| e.context(format!("{shape} cells={n}")))?;
+    let error = main_error(scene.solid.reference, &summary);
+    eprintln!(
+        "[study] {shape} cells {n}: {} DOFs, {:.2} s, error {error:.3e}",
+        summary.dofs, summary.wall_s
+    );
+    Ok(Row {
+        shape: shape.to_string(),
+        cells: n,
+        summary,
+        error,
+        error_vs_finest: f64::NAN,
+    })
+}
+
+/// Run the sweep (every shape at every refinement) and write `study.csv` and the plots
+/// into `out`.
 pub fn study(
     scene_path: &Path,
     sets: &[(String, String)],
@@ -44,34 +79,12 @@ pub fn study(
     out: &Path,
 ) -> Result<Vec<Row>, Error> {
     fem::study::create(out)?;
-    let mut rows = Vec::new();
-    for shape in shapes {
-        for &n in cells {
-            let mut s = sets.to_vec();
-            s.push(("solid.mesh.shape".into(), format!("\"{shape}\"")));
-            s.push(("solid.output.vtu".into(), "false".into()));
-            let base = Scene::read(scene_path, sets)?;
-            let value = match base.solid.mesh.generator.as_deref() {
-                Some("tube") => format!("[{n}, {n}, 1]"),
-                _ => n.to_string(),
-            };
-            s.push(("solid.mesh.cells".into(), value));
-            let scene = Scene::read(scene_path, &s)?;
-            let summary = run(&scene, None).map_err(|e| e.context(format!("{shape} cells={n}")))?;
-            let error = main_error(scene.solid.reference, &summary);
-            eprintln!(
-                "[study] {shape} cells {n}: {} DOFs, {:.2} s, error {error:.3e}",
-                summary.dofs, summary.wall_s
-            );
-            rows.push(Row {
-                shape: shape.clone(),
-                cells: n,
-                summary,
-                error,
-                error_vs_finest: f64::NAN,
-            });
-        }
-    }
+    let base = Scene::read(scene_path, sets)?;
+    let mut rows = shapes
+        .iter()
+        .flat_map(|shape| cells.iter().map(move |&n| (shape, n)))
+        .map(|(shape, n)| one(scene_path, sets, &base, shape, n))
+        .collect::<Result<Vec<Row>, Error>>()?;
     let signed = |r: &Row| r.summary.errors.as_ref().and_then(|e| e.deflection_signed);
     // the reference: the finest run of the first shape (hexahedra by default)
     let finest = rows

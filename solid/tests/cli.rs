@@ -100,15 +100,7 @@ fn study_writes_the_table_and_the_plots() {
     assert!(o.status.success(), "{stdout}\n{stderr}");
     let csv = std::fs::read_to_string(dir.join("study.csv")).unwrap();
     assert_eq!(csv.lines().count(), 3, "{csv}");
-    for svg in [
-        "error_vs_spacing.svg",
-        "error_vs_dofs.svg",
-        "time_vs_dofs.svg",
-        "error_vs_time.svg",
-    ] {
-        let s = std::fs::read_to_string(dir.join(svg)).unwrap();
-        assert!(s.starts_with("<svg") || s.starts_with("<?xml"), "{svg}");
-    }
+    fsi_tests::assert_study_plots(&dir);
 }
 
 #[test]

@@ -96,3 +96,38 @@ pub fn scratch(name: &str) -> PathBuf {
     std::fs::create_dir_all(&d).expect("scratch dir");
     d
 }
+
+/// The four plots of a study (`fem::study`) are SVG files with data in `dir`.
+pub fn assert_study_plots(dir: &std::path::Path) {
+    for svg in [
+        "error_vs_spacing.svg",
+        "error_vs_dofs.svg",
+        "time_vs_dofs.svg",
+        "error_vs_time.svg",
+    ] {
+        let text = std::fs::read_to_string(dir.join(svg)).unwrap();
+        assert!(
+            text.starts_with("<svg") && text.contains("polyline"),
+            "{svg}"
+        );
+    }
+}
+
+/// Each `(key, value, expected)` override makes `parse` fail with one line that contains
+/// `expected`.
+pub fn assert_scene_errors<T, E: std::fmt::Display>(
+    parse: impl Fn(&[(String, String)]) -> Result<T, E>,
+    cases: &[(&str, &str, &str)],
+) {
+    for (key, value, expect) in cases {
+        let Err(e) = parse(&[(key.to_string(), value.to_string())]) else {
+            panic!("{key} = {value} accepted");
+        };
+        let e = e.to_string();
+        assert!(
+            e.contains(expect),
+            "{key} = {value}: '{e}' should name {expect}"
+        );
+        assert_eq!(e.lines().count(), 1, "one line: {e}");
+    }
+}

@@ -21,6 +21,16 @@ pub enum Failure {
     Run(String),
 }
 
+impl Failure {
+    pub fn usage(e: impl std::fmt::Display) -> Failure {
+        Failure::Usage(e.to_string())
+    }
+
+    pub fn run(e: impl std::fmt::Display) -> Failure {
+        Failure::Run(e.to_string())
+    }
+}
+
 /// `PROGRAM run SCENE --out DIR [--set KEY=VALUE ...]`, shared by the processes.
 #[derive(clap::Args, Debug, Clone)]
 pub struct RunArgs {
@@ -52,6 +62,21 @@ pub struct StudyArgs {
     /// Override a scene key, as for run; repeatable
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
     pub sets: Vec<(String, String)>,
+}
+
+impl RunArgs {
+    /// Read the scene with `read` (its errors are usage errors), run it into `--out` with
+    /// `run` (its errors are run failures); what `describe` says of the summary.
+    pub fn run<S, R, E: std::fmt::Display>(
+        &self,
+        read: impl FnOnce(&std::path::Path, &[(String, String)]) -> Result<S, E>,
+        run: impl FnOnce(&S, Option<&std::path::Path>) -> Result<R, E>,
+        describe: impl FnOnce(&R) -> String,
+    ) -> Result<String, Failure> {
+        let scene = read(&self.scene, &self.sets).map_err(Failure::usage)?;
+        let summary = run(&scene, Some(&self.out)).map_err(Failure::run)?;
+        Ok(describe(&summary))
+    }
 }
 
 impl StudyArgs {

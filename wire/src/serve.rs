@@ -149,6 +149,7 @@ impl Ready {
 /// messages.
 pub trait Lifecycle {
     type Error: std::fmt::Display;
+    type Summary: serde::Serialize;
     /// Time steps of the run.
     fn steps(&self) -> usize;
     /// The end time of the step begun (or the last committed one).
@@ -161,31 +162,29 @@ pub trait Lifecycle {
     fn rollback(&mut self);
     /// Accept the step solved and write its output files.
     fn commit(&mut self) -> Result<(), Self::Error>;
-    /// The summary of the run (JSON text; also written to the output directory).
-    fn summary_json(&mut self) -> Result<String, Self::Error>;
+    /// The summary of the run so far (also written to the output directory).
+    fn finish(&mut self) -> Result<Self::Summary, Self::Error>;
 }
 
-/// Every step begun, solved once and committed: a standalone run.
-pub fn run_all<L: Lifecycle>(run: &mut L) -> Result<(), L::Error> {
+/// Every step begun, solved once and committed: a standalone run; its summary.
+pub fn run_all<L: Lifecycle>(mut run: L) -> Result<L::Summary, L::Error> {
     for _ in 0..run.steps() {
         run.begin_step()?;
         run.solve()?;
         run.commit()?;
     }
-    Ok(())
+    run.finish()
 }
 
 /// One process as the coupler drives it: its run's [`Lifecycle`] plus what it says in
 /// its Ready and does with interface data. Each coupler message is one call; an error is
 /// sent back as an Error message and ends the process.
-pub trait Participant {
-    type Run: Lifecycle;
-    fn run(&mut self) -> &mut Self::Run;
+pub trait Participant: Lifecycle {
     /// What the Ready says.
     fn ready(&self) -> Ready;
-    /// Take the interface data sent since the last Solve (or the BeginStep), solve the
-    /// step; the StepDone numbers, as named in the Ready.
-    fn solve(&mut self, data: &[Message]) -> Result<Vec<f64>, String>;
+    /// Take the interface data sent since the last Solve (or the BeginStep) and solve
+    /// the step; the StepDone numbers, as named in the Ready.
+    fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String>;
     /// The interface outputs of the step solved, the kinds named in the Ready in order.
     fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
         Ok(Vec::new())
@@ -250,7 +249,7 @@ fn steps<P: Participant>(
         Kind::Commit,
         Kind::Shutdown,
     ]);
-    let text = |e: <P::Run as Lifecycle>::Error| e.to_string();
+    let text = |e: P::Error| e.to_string();
     let mut data = Vec::new();
     let mut step = None;
     loop {
@@ -262,13 +261,13 @@ fn steps<P: Participant>(
             Kind::BeginStep => {
                 data.clear();
                 step = Some(h.step);
-                p.run().begin_step().map_err(text)?;
+                p.begin_step().map_err(text)?;
             }
             Kind::Solve => {
                 let n = step.ok_or("Solve before any BeginStep")?;
-                let numbers = p.solve(&data)?;
+                let numbers = p.solve_with(&data)?;
                 data.clear();
-                let time = p.run().time();
+                let time = p.time();
                 let done = Message::new(Kind::StepDone, run_id, n, time, "", &numbers);
                 link.send(&done.iteration(h.iteration))?;
                 for (k, values) in p.outputs()? {
@@ -276,10 +275,10 @@ fn steps<P: Participant>(
                     link.send(&out.iteration(h.iteration))?;
                 }
             }
-            Kind::Rollback => p.run().rollback(),
+            Kind::Rollback => p.rollback(),
             Kind::Commit => {
                 step.ok_or("Commit before any BeginStep")?;
-                p.run().commit().map_err(text)?;
+                p.commit().map_err(text)?;
             }
             _ => data.push(m),
         }
@@ -313,7 +312,8 @@ pub fn serve<P: Participant>(
         Err(e) if e == SHUT_DOWN => {}
         Err(e) => return Err(failed(e)),
     }
-    let summary = p.run().summary_json().map_err(|e| failed(e.to_string()))?;
+    let summary = p.finish().map_err(|e| failed(e.to_string()))?;
+    let summary = serde_json::to_string_pretty(&summary).expect("a summary serializes");
     send(Kind::Summary, &summary)?;
     // keep the ports alive until the coupler has the summary (a sample sent just before
     // exit can be lost): it answers with a last Shutdown

@@ -35,6 +35,13 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), Error> {
     }
 }
 
+/// Write `value` as pretty JSON to `path` (atomically, [`write_atomic`]); the text.
+pub fn write_json<T: serde::Serialize>(path: &Path, value: &T) -> Result<String, Error> {
+    let json = serde_json::to_string_pretty(value).expect("plain data serializes");
+    write_atomic(path, json.as_bytes())?;
+    Ok(json)
+}
+
 /// Write `contents` to `path` through a temporary file and a rename, so that a failed
 /// write never leaves a truncated file behind.
 pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), Error> {
