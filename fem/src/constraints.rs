@@ -13,6 +13,7 @@
 
 use crate::dofmap::DofMap;
 use crate::sparse::SparseMatrix;
+use crate::Error;
 use std::collections::BTreeMap;
 
 #[derive(Clone, Debug, Default)]
@@ -177,6 +178,22 @@ impl Constraints {
         for (&dof, &g) in &self.scalars {
             r[dof] = g - u[dof];
         }
+    }
+
+    /// A load `b` per DOF as the right-hand side of a response `K x = b` about a state `u`
+    /// that satisfies the conditions: the constrained rows get zero (and rotated ones
+    /// their tangential parts), as [`Constraints::apply_rhs`] does for a residual.
+    pub fn response_rhs(&self, dm: &DofMap, b: &[f64], u: &[f64]) -> Result<Vec<f64>, Error> {
+        if b.len() != u.len() {
+            return Err(Error::new(format!(
+                "response: {} values for {} DOFs",
+                b.len(),
+                u.len()
+            )));
+        }
+        let mut x = b.to_vec();
+        self.apply_rhs(dm, &mut x, u);
+        Ok(x)
     }
 
     /// Whether every constrained direction is a Cartesian axis, so that the constraints can

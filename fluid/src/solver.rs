@@ -112,6 +112,11 @@ pub struct FluidSolver {
     u_nm2: Vec<f64>,
     /// grid velocity at the velocity nodes (velocity-DOF layout), zero on a fixed mesh
     pub grid: Vec<f64>,
+    /// an external load per DOF added to the residual as `−load` (the multiplier term
+    /// `C_fᵀ λ` of a fictitious-domain coupling); empty: none
+    load: Vec<f64>,
+    /// the LU holds the Jacobian of this step's last [`FluidSolver::newton_iteration`]
+    kept: bool,
     /// mesh node positions one step back (for the BDF2 grid velocity)
     x_prev: Vec<[f64; 3]>,
     pub t: f64,
@@ -301,6 +306,8 @@ impl FluidSolver {
             u_nm1: vec![0.0; n],
             u_nm2: vec![0.0; n],
             grid: vec![0.0; nvel],
+            load: Vec::new(),
+            kept: false,
             x_prev: mesh.nodes.clone(),
             t: 0.0,
             steps_done: 0,
@@ -465,12 +472,35 @@ impl FluidSolver {
                 make_kernel,
             )?;
         }
-        // traction boundaries: −∫ w·s dΓ
+        self.traction_boundaries(t, r)?;
+        for (r, l) in r.iter_mut().zip(&self.load) {
+            *r -= l;
+        }
+        self.assembly_s += start.elapsed().as_secs_f64();
+        if let Some(k) = r.iter().position(|v| !v.is_finite()) {
+            return Err(Error::new(format!(
+                "residual is not finite at DOF {k} (t = {t})"
+            )));
+        }
+        Ok(())
+    }
+
+    /// Advance to `t + dt`: [`begin_step`](Self::begin_step), [`solve`](Self::solve),
+    /// [`commit`](Self::commit). Returns the Newton iterations used.
+    pub fn step(&mut self, dt: f64) -> Result<usize, Error> {
+        self.begin_step(self.t + dt, dt)?;
+        let its = self.solve()?;
+        self.commit();
+        Ok(its)
+    }
+
+    /// Traction boundaries at time t: `−∫ w·s dΓ` into `r`.
+    fn traction_boundaries(&mut self, t: f64, r: &mut [f64]) -> Result<(), Error> {
         for b in self.bcs.iter().filter(|b| b.kind == BcType::Traction) {
             let value = b.value.clone();
             assemble_facets(
                 &self.mesh,
-                dm,
+                &self.dm,
                 &mut self.fv,
                 &b.facets,
                 &self.u,
@@ -496,22 +526,7 @@ impl FluidSolver {
                 },
             )?;
         }
-        self.assembly_s += start.elapsed().as_secs_f64();
-        if let Some(k) = r.iter().position(|v| !v.is_finite()) {
-            return Err(Error::new(format!(
-                "residual is not finite at DOF {k} (t = {t})"
-            )));
-        }
         Ok(())
-    }
-
-    /// Advance to `t + dt`: [`begin_step`](Self::begin_step), [`solve`](Self::solve),
-    /// [`commit`](Self::commit). Returns the Newton iterations used.
-    pub fn step(&mut self, dt: f64) -> Result<usize, Error> {
-        self.begin_step(self.t + dt, dt)?;
-        let its = self.solve()?;
-        self.commit();
-        Ok(its)
     }
 
     /// The time-derivative coefficient `c₀` and the history term of the scheme for a
@@ -544,6 +559,7 @@ impl FluidSolver {
             )));
         }
         let (c0, hist) = self.time_terms(dt);
+        self.kept = false;
         if self.scheme != TimeScheme::Steady {
             if self.steps_done >= 2 {
                 for i in 0..self.u.len() {
@@ -637,6 +653,7 @@ impl FluidSolver {
                     cons.apply_matrix(&self.dm, &mut self.matrix);
                     self.lu.factor(&self.matrix)?;
                     self.factored = true;
+                    self.kept = false;
                     need_jacobian = false;
                 }
                 self.lu.solve_in_place(&mut du)?;
@@ -706,6 +723,73 @@ impl FluidSolver {
         Ok(norm)
     }
 
+    /// Set an external load per DOF (force units, node-blocked velocity DOFs then
+    /// pressures; the residual gets `−load`): the interface term of a coupled step, e.g.
+    /// `C_fᵀ λ` of the fictitious-domain multiplier. An empty vector removes it.
+    pub fn set_load(&mut self, load: Vec<f64>) -> Result<(), Error> {
+        if !load.is_empty() && load.len() != self.u.len() {
+            return Err(Error::new(format!(
+                "set_load: {} values for {} DOFs",
+                load.len(),
+                self.u.len()
+            )));
+        }
+        if let Some(k) = load.iter().position(|v| !v.is_finite()) {
+            return Err(Error::new(format!(
+                "set_load: value {} at DOF {k}",
+                load[k]
+            )));
+        }
+        self.load = load;
+        Ok(())
+    }
+
+    /// One Newton iteration of the step begun with the full Jacobian, factored and kept
+    /// for [`response`](Self::response) (the multiplier solve goes one iteration at a
+    /// time). Returns the norm of the constrained residual before the update.
+    pub fn newton_iteration(&mut self) -> Result<f64, Error> {
+        let Some(step) = self.current.take() else {
+            return Err(Error::new(
+                "newton_iteration: no step begun (begin_step first)",
+            ));
+        };
+        let result = self.full_newton_iteration(&step);
+        self.current = Some(step);
+        result
+    }
+
+    fn full_newton_iteration(&mut self, step: &Step) -> Result<f64, Error> {
+        let mut r = vec![0.0; self.u.len()];
+        self.assemble(step.t, step.c0, &step.hist, true, &mut r)?;
+        r.iter_mut().for_each(|v| *v = -*v);
+        step.cons.apply_rhs(&self.dm, &mut r, &self.u);
+        let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        step.cons.apply_matrix(&self.dm, &mut self.matrix);
+        self.lu.factor(&self.matrix)?;
+        self.factored = true;
+        self.kept = true;
+        self.lu.solve_in_place(&mut r)?;
+        for (u, d) in self.u.iter_mut().zip(&r) {
+            *u += d;
+        }
+        self.newton_iterations += 1;
+        Ok(norm)
+    }
+
+    /// The response of the state to a load `b` per DOF (a multiplier direction
+    /// `C_fᵀ dλ`): `K⁻¹ b` with the Jacobian of the last
+    /// [`newton_iteration`](Self::newton_iteration), the essential conditions held.
+    pub fn response(&mut self, b: &[f64]) -> Result<Vec<f64>, Error> {
+        let (Some(step), true) = (&self.current, self.kept) else {
+            return Err(Error::new(
+                "response: no Jacobian factored in this step (newton_iteration first)",
+            ));
+        };
+        let mut x = step.cons.response_rhs(&self.dm, b, &self.u)?;
+        self.lu.solve_in_place(&mut x)?;
+        Ok(x)
+    }
+
     /// Accept the step's solution: it becomes the state at `t`.
     pub fn commit(&mut self) {
         if let Some(step) = self.current.take() {
@@ -714,7 +798,9 @@ impl FluidSolver {
     }
 
     /// Return to the start of the step (the predictor, the essential conditions set):
-    /// the next [`solve`](Self::solve) solves the step again.
+    /// the next [`solve`](Self::solve) solves the step again. The factorizations are
+    /// kept (modified Newton reuses them), so the repeated solve reaches the same
+    /// solution to the Newton tolerance, not bit for bit.
     pub fn rollback(&mut self) {
         if let Some(step) = &self.current {
             self.u.clone_from(&step.start);
@@ -841,6 +927,16 @@ impl FluidSolver {
         };
         self.assemble(self.last_t, self.last_c0, &hist, false, &mut r)?;
         Ok(iface.forces_from_residual(&self.dm, &r))
+    }
+
+    /// The velocity at an interface's exchange nodes (3D vectors).
+    pub fn interface_velocity(&self, iface: &Interface) -> Vec<[f64; 3]> {
+        let d = self.dim;
+        iface
+            .nodes
+            .iter()
+            .map(|&n| [0, 1, 2].map(|c| if c < d { self.u[n * d + c] } else { 0.0 }))
+            .collect()
     }
 
     /// Errors against the exact solution at the current time.

@@ -575,3 +575,68 @@ fn interface_forces_keep_the_wall_total_with_the_face_bubbles() {
         }
     }
 }
+
+/// The fluid's step interface: a step rolled back and solved again gives the same
+/// solution (to the Newton tolerance: the factorization is reused); one Newton iteration at a time (the Jacobian factored and kept) converges to
+/// the exact Poiseuille flow; the response to a load direction (`K⁻¹ d`, what the
+/// multiplier solve asks for) matches the finite difference of the solution under that
+/// load.
+#[test]
+fn newton_one_iteration_at_a_time_rollback_and_the_response_to_a_load() {
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    for shape in ["quad", "tri"] {
+        let s = scene(POISEUILLE, &[("fluid.mesh.shape", &format!("\"{shape}\""))]);
+        let mut f = FluidSolver::new(&s).unwrap();
+        f.begin_step(1.0, 1.0).unwrap();
+        f.solve().unwrap();
+        let solved = f.u.clone();
+        f.rollback();
+        f.solve().unwrap();
+        // the factorizations the first solve left are reused (modified Newton): the same
+        // solution to the Newton tolerance, not bit for bit
+        let diff: Vec<f64> = f.u.iter().zip(&solved).map(|(a, b)| a - b).collect();
+        assert!(
+            norm(&diff) < 1e-9 * norm(&solved),
+            "{shape}: the repeated solve"
+        );
+        f.rollback();
+        let mut norms = Vec::new();
+        for _ in 0..6 {
+            norms.push(f.newton_iteration().unwrap());
+        }
+        let mut worst: f64 = 0.0;
+        for (n, x) in f.dm.vnode_coords.iter().enumerate() {
+            let ue = 1.0 - (x[1] - 0.5).powi(2) / 0.25;
+            worst = worst.max((f.u[2 * n] - ue).abs()).max(f.u[2 * n + 1].abs());
+        }
+        println!(
+            "{shape}: residual norms one iteration at a time {norms:?}; velocity error {worst:.1e}"
+        );
+        assert!(worst < 1e-10, "{shape}: {worst:e}");
+        // a load on the x components of the interior nodes
+        let d: Vec<f64> = (0..f.u.len())
+            .map(|i| {
+                if i < f.dm.num_velocity_dofs() && i % 2 == 0 {
+                    (i as f64 * 0.37).sin()
+                } else {
+                    0.0
+                }
+            })
+            .collect();
+        let x = f.response(&d).unwrap();
+        let eps = 1e-6;
+        let mut g = FluidSolver::new(&s).unwrap();
+        g.set_load(d.iter().map(|v| eps * v).collect()).unwrap();
+        g.begin_step(1.0, 1.0).unwrap();
+        for _ in 0..6 {
+            g.newton_iteration().unwrap();
+        }
+        let err: Vec<f64> = (0..x.len())
+            .map(|i| x[i] - (g.u[i] - f.u[i]) / eps)
+            .collect();
+        let rel = norm(&err) / norm(&x);
+        println!("{shape}: response against the finite difference of the solution {rel:.1e}");
+        assert!(rel < 1e-5, "{shape}: {rel:e}");
+        assert!(g.set_load(vec![1.0; 3]).unwrap_err().0.contains("DOFs"));
+    }
+}

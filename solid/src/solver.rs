@@ -608,6 +608,8 @@ pub struct SolidSolver {
     fallbacks: Vec<String>,
     worst_volume: f64,
     last_volume: f64,
+    /// the LU holds the Jacobian of the last [`SolidSolver::newton_iteration`]
+    kept: bool,
 }
 
 impl SolidSolver {
@@ -635,6 +637,7 @@ impl SolidSolver {
             fallbacks: Vec::new(),
             worst_volume: 0.0,
             last_volume: 0.0,
+            kept: false,
         })
     }
 
@@ -668,6 +671,7 @@ impl SolidSolver {
             )));
         }
         self.target = Some(load_factor);
+        self.kept = false;
         self.forces.clone_from(&self.forces_n);
         Ok(())
     }
@@ -713,6 +717,8 @@ impl SolidSolver {
             return Err(Error::new("solve: no step begun (begin_step first)"));
         };
         let index = self.steps_done;
+        // the Newton solves below refactor the LU
+        self.kept = false;
         let mut ds = level - self.s;
         let mut first = true;
         let mut its = 0;
@@ -765,6 +771,72 @@ impl SolidSolver {
         }
         self.newton_iterations += its;
         Ok(its)
+    }
+
+    /// One Newton iteration at the step's load factor (no cutback) with the LU of the
+    /// Jacobian, factored and kept for [`response`](Self::response): the multiplier solve
+    /// goes one iteration at a time. Returns the norm of the constrained residual before
+    /// the update.
+    pub fn newton_iteration(&mut self) -> Result<f64, Error> {
+        let Some(level) = self.target else {
+            return Err(Error::new(
+                "newton_iteration: no step begun (begin_step first)",
+            ));
+        };
+        let nodal = self.nodal_forces(level, level);
+        let p = &self.problem;
+        let w = &mut self.w;
+        let cons = (p.constraints)(&w.dm, level);
+        cons.set_values(&w.dm, &mut self.u);
+        let t = Instant::now();
+        p.assemble(w, &self.u, level, &nodal, &mut self.r)?;
+        self.timing.assembly_s += t.elapsed().as_secs_f64();
+        self.r.iter_mut().for_each(|v| *v = -*v);
+        cons.apply(&w.dm, &mut w.a, &mut self.r, &self.u);
+        let norm = self.r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        w.lu.factor(&w.a)?;
+        w.lu.solve_in_place(&mut self.r)?;
+        for (u, d) in self.u.iter_mut().zip(&self.r) {
+            *u += d;
+        }
+        self.kept = true;
+        self.s = level;
+        self.newton_iterations += 1;
+        Ok(norm)
+    }
+
+    /// The response of the state to a load `b` per DOF (a multiplier direction
+    /// `C_sᵀ dλ`, or an interface force direction): `K⁻¹ b` with the Jacobian of the
+    /// last [`newton_iteration`](Self::newton_iteration), the held DOFs held.
+    pub fn response(&mut self, b: &[f64]) -> Result<Vec<f64>, Error> {
+        let (Some(level), true) = (self.target, self.kept) else {
+            return Err(Error::new(
+                "response: no Jacobian factored in this step (newton_iteration first)",
+            ));
+        };
+        let cons = (self.problem.constraints)(&self.w.dm, level);
+        let mut x = cons.response_rhs(&self.w.dm, b, &self.u)?;
+        self.w.lu.solve_in_place(&mut x)?;
+        Ok(x)
+    }
+
+    /// The displacement at an interface's exchange nodes.
+    pub fn interface_displacement(&self, iface: &Interface) -> Vec<[f64; 3]> {
+        iface
+            .nodes
+            .iter()
+            .map(|&n| [0, 1, 2].map(|a| self.u[n * 3 + a]))
+            .collect()
+    }
+
+    /// The velocity at an interface's exchange nodes over a step of length `dt`:
+    /// `(u − uⁿ)/Δt` (the quasi-static solid's, backward Euler in time).
+    pub fn interface_velocity(&self, iface: &Interface, dt: f64) -> Vec<[f64; 3]> {
+        iface
+            .nodes
+            .iter()
+            .map(|&n| [0, 1, 2].map(|a| (self.u[n * 3 + a] - self.u_n[n * 3 + a]) / dt))
+            .collect()
     }
 
     /// Back to the start of the step begun.
