@@ -45,6 +45,61 @@ fn one() -> usize {
     1
 }
 
+/// `newton = { .. }` of every process section: one set of keys with one meaning; each
+/// process takes the keys it uses (with its own defaults) and refuses the others by name
+/// ([`Newton::refuse`]).
+#[derive(Clone, Debug, Default, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Newton {
+    /// converged when the residual norm is below `rtol` times the first
+    pub rtol: Option<f64>,
+    /// … or below `atol`
+    pub atol: Option<f64>,
+    /// … or a correction (after the first) is below `utol` times the state
+    pub utol: Option<f64>,
+    /// iterations per step (per load increment) before the step fails
+    pub max_iterations: Option<usize>,
+    /// halvings of a correction that made the residual grow
+    pub max_backtracks: Option<usize>,
+    /// load stepping: the smallest increment of a cutback (in load factor)
+    pub min_increment: Option<f64>,
+    /// reuse the factorization across iterations and steps while the residual contracts
+    /// by at least `reuse_ratio` per iteration (modified Newton)
+    pub reuse_factorization: Option<bool>,
+    pub reuse_ratio: Option<f64>,
+    /// the matrix of the corrections: "symmetric" (LDLᵀ of the symmetric part) or
+    /// "jacobian" (LU of the Newton Jacobian)
+    pub matrix: Option<String>,
+    /// a generalized-Newtonian viscosity: "picard" (successive substitution, eq. 14) or
+    /// "newton" (its full tangent)
+    pub viscosity: Option<String>,
+}
+
+impl Newton {
+    /// An error naming the first of `keys` that is set: the process does not use it.
+    pub fn refuse(&self, process: &str, keys: &[&str]) -> Result<(), String> {
+        let set = |k: &str| match k {
+            "rtol" => self.rtol.is_some(),
+            "atol" => self.atol.is_some(),
+            "utol" => self.utol.is_some(),
+            "max_iterations" => self.max_iterations.is_some(),
+            "max_backtracks" => self.max_backtracks.is_some(),
+            "min_increment" => self.min_increment.is_some(),
+            "reuse_factorization" => self.reuse_factorization.is_some(),
+            "reuse_ratio" => self.reuse_ratio.is_some(),
+            "matrix" => self.matrix.is_some(),
+            "viscosity" => self.viscosity.is_some(),
+            _ => false,
+        };
+        match keys.iter().find(|k| set(k)) {
+            Some(k) => Err(format!(
+                "{process}.newton.{k}: the {process} does not use it"
+            )),
+            None => Ok(()),
+        }
+    }
+}
+
 /// `output = { interval, vtu }` of every process section: VTU/PVD files for ParaView.
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]

@@ -138,8 +138,7 @@ pub struct Boundary {
     pub components: Option<Vec<usize>>,
 }
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ViscosityTangent {
     /// successive substitution (eq. 14)
     Picard,
@@ -147,74 +146,74 @@ pub enum ViscosityTangent {
     Newton,
 }
 
+/// The fluid's Newton settings: the shared `newton` table ([`fem::scene::Newton`]) with
+/// the fluid's defaults.
 #[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "fem::scene::Newton")]
 pub struct Newton {
-    #[serde(default = "rtol")]
     pub rtol: f64,
-    #[serde(default = "atol")]
     pub atol: f64,
     /// converged when a correction (after the first) is below `utol` times the state
-    #[serde(default = "utol")]
     pub utol: f64,
-    #[serde(default = "max_it")]
     pub max_iterations: usize,
-    #[serde(default = "picard")]
     pub viscosity: ViscosityTangent,
     /// reuse the LU factorization across iterations and steps while Newton contracts
     /// by at least `reuse_ratio` per iteration (modified Newton)
-    #[serde(default = "yes")]
     pub reuse_factorization: bool,
-    #[serde(default = "ratio")]
     pub reuse_ratio: f64,
-    #[serde(default = "backtracks")]
     pub max_backtracks: usize,
     /// matrix of the Newton corrections: "symmetric" (LDLᵀ of the symmetric Stokes-like
     /// part, factored once, falling back to the Jacobian when it contracts slower than
     /// `reuse_ratio`) or "jacobian" (LU of the Newton Jacobian)
-    #[serde(default = "symmetric")]
     pub matrix: CorrectionMatrix,
 }
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
-#[serde(rename_all = "snake_case")]
+impl TryFrom<fem::scene::Newton> for Newton {
+    type Error = String;
+
+    fn try_from(n: fem::scene::Newton) -> Result<Newton, String> {
+        n.refuse("fluid", &["min_increment"])?;
+        let viscosity = match n.viscosity.as_deref() {
+            None | Some("picard") => ViscosityTangent::Picard,
+            Some("newton") => ViscosityTangent::Newton,
+            Some(v) => {
+                return Err(format!(
+                    "fluid.newton.viscosity = \"{v}\": allowed \"picard\", \"newton\""
+                ))
+            }
+        };
+        let matrix = match n.matrix.as_deref() {
+            None | Some("symmetric") => CorrectionMatrix::Symmetric,
+            Some("jacobian") => CorrectionMatrix::Jacobian,
+            Some(m) => {
+                return Err(format!(
+                    "fluid.newton.matrix = \"{m}\": allowed \"symmetric\", \"jacobian\""
+                ))
+            }
+        };
+        Ok(Newton {
+            rtol: n.rtol.unwrap_or(1e-8),
+            atol: n.atol.unwrap_or(1e-12),
+            utol: n.utol.unwrap_or(1e-8),
+            max_iterations: n.max_iterations.unwrap_or(30),
+            viscosity,
+            reuse_factorization: n.reuse_factorization.unwrap_or(true),
+            reuse_ratio: n.reuse_ratio.unwrap_or(0.1),
+            max_backtracks: n.max_backtracks.unwrap_or(6),
+            matrix,
+        })
+    }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum CorrectionMatrix {
     Symmetric,
     Jacobian,
 }
 
-fn symmetric() -> CorrectionMatrix {
-    CorrectionMatrix::Symmetric
-}
-
-fn rtol() -> f64 {
-    1e-8
-}
-fn atol() -> f64 {
-    1e-12
-}
-fn utol() -> f64 {
-    1e-8
-}
-fn max_it() -> usize {
-    30
-}
-fn picard() -> ViscosityTangent {
-    ViscosityTangent::Picard
-}
-fn yes() -> bool {
-    true
-}
-fn ratio() -> f64 {
-    0.1
-}
-fn backtracks() -> usize {
-    6
-}
-
 impl Default for Newton {
     fn default() -> Self {
-        toml::from_str("").expect("defaults")
+        Newton::try_from(fem::scene::Newton::default()).expect("defaults")
     }
 }
 

@@ -336,6 +336,16 @@ fn bad_scene_values_name_the_key() {
             ("fluid.time_scheme", "\"rk4\"", "rk4"),
             ("fluid.mesh.generator", "\"sphere\"", "fluid.mesh.generator"),
             ("fluid.newton.typo", "1", "typo"),
+            (
+                "fluid.newton.min_increment",
+                "0.1",
+                "the fluid does not use it",
+            ),
+            (
+                "fluid.newton.matrix",
+                "\"lu\"",
+                "allowed \"symmetric\", \"jacobian\"",
+            ),
         ],
     );
 }

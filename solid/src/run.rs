@@ -690,16 +690,6 @@ impl Lifecycle for SolidRun {
     type Error = Error;
     type Summary = Summary;
 
-    /// Load levels (steps) of the run.
-    fn steps(&self) -> usize {
-        self.levels.len()
-    }
-
-    /// The time of the step begun (or the next one).
-    fn time(&self) -> f64 {
-        self.times[self.done.min(self.times.len() - 1)]
-    }
-
     /// Begin the next level.
     fn begin_step(&mut self) -> Result<(), Error> {
         let Some(&level) = self.levels.get(self.done) else {
@@ -756,6 +746,16 @@ impl Lifecycle for SolidRun {
     /// Back to the start of the level begun.
     fn rollback(&mut self) {
         self.solver.rollback();
+    }
+
+    /// Load levels (steps) of the run.
+    fn steps(&self) -> usize {
+        self.levels.len()
+    }
+
+    /// The time of the step begun (or the next one).
+    fn time(&self) -> f64 {
+        self.times[self.done.min(self.times.len() - 1)]
     }
 
     fn finish(&mut self) -> Result<Summary, Error> {

@@ -194,36 +194,45 @@ pub enum Reference {
     Tube,
 }
 
+/// The solid's Newton settings: the shared `newton` table ([`fem::scene::Newton`]) with
+/// the solid's defaults (it takes `rtol`, `max_iterations`, `min_increment`).
 #[derive(Clone, Debug, Deserialize)]
-#[serde(deny_unknown_fields)]
+#[serde(try_from = "fem::scene::Newton")]
 pub struct Newton {
     /// relative residual reduction
-    #[serde(default = "rtol")]
     pub rtol: f64,
-    #[serde(default = "max_it")]
     pub max_iterations: usize,
     /// smallest load increment of a cutback (in load factor)
-    #[serde(default = "min_inc")]
     pub min_increment: f64,
 }
 
-fn rtol() -> f64 {
-    1e-10
-}
-fn max_it() -> usize {
-    25
-}
-fn min_inc() -> f64 {
-    1e-4
+impl TryFrom<fem::scene::Newton> for Newton {
+    type Error = String;
+
+    fn try_from(n: fem::scene::Newton) -> Result<Newton, String> {
+        n.refuse(
+            "solid",
+            &[
+                "atol",
+                "utol",
+                "max_backtracks",
+                "reuse_factorization",
+                "reuse_ratio",
+                "matrix",
+                "viscosity",
+            ],
+        )?;
+        Ok(Newton {
+            rtol: n.rtol.unwrap_or(1e-10),
+            max_iterations: n.max_iterations.unwrap_or(25),
+            min_increment: n.min_increment.unwrap_or(1e-4),
+        })
+    }
 }
 
 impl Default for Newton {
     fn default() -> Self {
-        Newton {
-            rtol: rtol(),
-            max_iterations: max_it(),
-            min_increment: min_inc(),
-        }
+        Newton::try_from(fem::scene::Newton::default()).expect("defaults")
     }
 }
 
@@ -554,6 +563,11 @@ thickness = 1.0
                 ("scene.dim", "2", "three-dimensional"),
                 ("solid.newton.rtol", "2.0", "0 < rtol < 1"),
                 ("solid.mesh.colour", "1", "unknown field `colour`"),
+                (
+                    "solid.newton.viscosity",
+                    "\"newton\"",
+                    "the solid does not use it",
+                ),
                 (
                     "solid.residual_stress.opening_angle_deg",
                     "400.0",
