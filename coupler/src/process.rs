@@ -50,6 +50,7 @@ impl Process {
         let mut child = Command::new(program)
             .args(words)
             .args(["serve", "--run-id", &format!("{run_id:x}"), "--name", name])
+            .args(["--timeout", &timeout.as_secs_f64().to_string()])
             .stdin(Stdio::null())
             .stdout(Stdio::null())
             .stderr(Stdio::piped())

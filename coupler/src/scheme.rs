@@ -126,7 +126,10 @@ pub fn explicit(
             provider.name, provider.ready.steps, receiver.name, receiver.ready.steps
         )));
     }
-    let force_at = receiver.report_index("interface_force_x");
+    let force_at: Option<Vec<usize>> = ["x", "y", "z"]
+        .iter()
+        .map(|a| receiver.report_index(&format!("interface_force_{a}")))
+        .collect();
     let mut worst: Option<f64> = None;
     let mut peak = [0.0f64; 3];
     let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -160,8 +163,8 @@ pub fn explicit(
                 step.index, provider.name, done.header.time, receiver.name, sd.header.time
             )));
         }
-        if let Some(i) = force_at {
-            let applied = [sd.numbers[i], sd.numbers[i + 1], sd.numbers[i + 2]];
+        if let Some(at) = &force_at {
+            let applied = [sd.numbers[at[0]], sd.numbers[at[1]], sd.numbers[at[2]]];
             let diff = norm([0, 1, 2].map(|a| applied[a] - total[a]));
             worst = Some(worst.unwrap_or(0.0).max(diff / norm(total).max(1e-300)));
         }

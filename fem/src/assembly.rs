@@ -159,7 +159,7 @@ where
     assemble_parallel(cache, dm, state, None, residual, max_threads, make_kernel)
 }
 
-/// Assembly from a cache on several threads (as many as the machine has, at most
+/// Assembly from a cache on several threads (`max_threads` parts, at most 64,
 /// `max_threads`): each thread makes its own kernel (own work arrays) with
 /// `make_kernel`, sums into its own residual (and matrix values, when `mat` is given),
 /// and the parts are added. The same sums as [`assemble_cached`] up to the order of
@@ -177,10 +177,9 @@ where
     M: Fn() -> K + Sync,
     K: FnMut(&CellValues, &mut Local),
 {
-    let threads = std::thread::available_parallelism()
-        .map_or(1, |n| n.get())
-        .min(max_threads)
-        .max(1);
+    // the cells are split into `max_threads` parts whatever the machine: the sums (and
+    // so the results, to the last bit) depend on the setting, not on the cores
+    let threads = max_threads.clamp(1, 64);
     let ncell = cache.cells.len();
     if threads == 1 || ncell < 64 {
         return assemble_cached(cache, dm, state, mat, residual, make_kernel());

@@ -20,22 +20,24 @@ pub struct Header {
     /// number of time steps (steady scenes: ignored)
     #[serde(default = "one")]
     pub steps: usize,
-    /// threads for assembly in every process (default: the machine's cores); the linear
-    /// solvers run on one
+    /// threads for assembly in every process (default 2, this machine's cores); the
+    /// assembly is split into this many parts, so results are the same to the last bit
+    /// for the same setting on any machine; the linear solvers run on one
     #[serde(default)]
     pub threads: Option<usize>,
 }
 
 impl Header {
-    /// The most threads a process may use for assembly.
+    /// The threads a process uses for assembly.
     pub fn threads(&self) -> usize {
-        self.threads.unwrap_or(usize::MAX).max(1)
+        self.threads.unwrap_or(2).max(1)
     }
 
     /// Checks of the header that every process makes.
     pub fn validate(&self) -> Result<(), String> {
         match self.threads {
-            Some(0) => Err("scene.threads = 0: at least 1 (leave out for all cores)".into()),
+            Some(0) => Err("scene.threads = 0: allowed 1..=64 (default 2)".into()),
+            Some(n) if n > 64 => Err(format!("scene.threads = {n}: allowed 1..=64 (default 2)")),
             _ => Ok(()),
         }
     }

@@ -805,6 +805,7 @@ impl FluidSolver {
         if let Some(step) = &self.current {
             self.u.clone_from(&step.start);
         }
+        self.kept = false;
     }
 
     /// Impose the constraints on the right-hand side in the row order of the matrix in
@@ -879,6 +880,7 @@ impl FluidSolver {
         }
         // the matrices depend on the geometry
         self.factored = false;
+        self.kept = false;
         self.ldlt_c0 = f64::NAN;
         Ok(())
     }

@@ -205,7 +205,7 @@ impl Problem {
             max_iterations: 25,
             rtol: 1e-12,
             min_increment: 1e-3,
-            threads: usize::MAX,
+            threads: 2,
         }
     }
 
@@ -839,10 +839,12 @@ impl SolidSolver {
             .collect()
     }
 
-    /// Back to the start of the step begun.
+    /// Back to the start of the step begun (a factorization kept for
+    /// [`response`](Self::response) is dropped with the iterate).
     pub fn rollback(&mut self) {
         self.u.clone_from(&self.u_n);
         self.s = self.s_n;
+        self.kept = false;
     }
 
     /// Accept the step solved; returns its max |J − 1|.

@@ -71,21 +71,20 @@ pub struct Ready {
 impl Ready {
     /// The Ready message.
     pub fn message(&self, run_id: u64) -> Message {
-        let quote = |v: &[String]| {
-            v.iter()
-                .map(|s| format!("\"{s}\""))
-                .collect::<Vec<_>>()
-                .join(", ")
-        };
-        let outputs: Vec<String> = self.outputs.iter().map(|k| k.name().to_string()).collect();
-        let text = format!(
-            "steps = {}\nreport = [{}]\noutputs = [{}]\ninterface = \"{}\"\ninterface_nodes = {}\n",
-            self.steps,
-            quote(&self.report),
-            quote(&outputs),
-            self.interface,
-            self.coordinates.len() / 3
+        let strings =
+            |v: Vec<String>| toml::Value::Array(v.into_iter().map(toml::Value::String).collect());
+        let mut t = toml::Table::new();
+        t.insert("steps".into(), toml::Value::Integer(self.steps as i64));
+        t.insert("report".into(), strings(self.report.clone()));
+        let outputs = self.outputs.iter().map(|k| k.name().to_string()).collect();
+        t.insert("outputs".into(), strings(outputs));
+        t.insert(
+            "interface".into(),
+            toml::Value::String(self.interface.clone()),
         );
+        let nodes = (self.coordinates.len() / 3) as i64;
+        t.insert("interface_nodes".into(), toml::Value::Integer(nodes));
+        let text = toml::to_string(&t).expect("a table serializes");
         Message::new(Kind::Ready, run_id, 0, 0.0, &text, &self.coordinates)
     }
 
@@ -122,8 +121,8 @@ impl Ready {
         let nodes = t
             .get("interface_nodes")
             .and_then(|v| v.as_integer())
-            .unwrap_or(0) as usize;
-        if m.numbers.len() != 3 * nodes {
+            .unwrap_or(0);
+        if nodes < 0 || m.numbers.len() as i64 != nodes.saturating_mul(3) {
             return Err(format!(
                 "Ready: {} coordinates for {nodes} interface nodes (3 per node expected)",
                 m.numbers.len()
@@ -252,20 +251,31 @@ fn steps<P: Participant>(
     let text = |e: P::Error| e.to_string();
     let mut data = Vec::new();
     let mut step = None;
+    let mut solved = false;
     loop {
         let m = expect(link, &kinds, timeout)?;
         let kind = m.kind().expect("validated");
         let h = m.header;
+        if !matches!(kind, Kind::Shutdown | Kind::BeginStep) && step != Some(h.step) {
+            return Err(format!(
+                "{} for step {} while step {} is begun",
+                kind.name(),
+                h.step,
+                step.map_or("none".to_string(), |s| s.to_string())
+            ));
+        }
         match kind {
             Kind::Shutdown => return Ok(()),
             Kind::BeginStep => {
                 data.clear();
                 step = Some(h.step);
+                solved = false;
                 p.begin_step().map_err(text)?;
             }
             Kind::Solve => {
-                let n = step.ok_or("Solve before any BeginStep")?;
+                let n = h.step;
                 let numbers = p.solve_with(&data)?;
+                solved = true;
                 data.clear();
                 let time = p.time();
                 let done = Message::new(Kind::StepDone, run_id, n, time, "", &numbers);
@@ -275,10 +285,17 @@ fn steps<P: Participant>(
                     link.send(&out.iteration(h.iteration))?;
                 }
             }
-            Kind::Rollback => p.rollback(),
+            Kind::Rollback => {
+                p.rollback();
+                solved = false;
+            }
             Kind::Commit => {
-                step.ok_or("Commit before any BeginStep")?;
+                if !solved {
+                    return Err(format!("Commit of step {} before it was solved", h.step));
+                }
                 p.commit().map_err(text)?;
+                step = None;
+                solved = false;
             }
             _ => data.push(m),
         }
