@@ -47,16 +47,9 @@ pub struct Interface {
 impl Interface {
     /// The interface of boundary region `region` (an error names the regions there are).
     pub fn new(mesh: &Mesh, dm: &DofMap, region: &str) -> Result<Interface, Error> {
-        let facets = mesh.facets_of(region).map_err(|e| {
-            let names: Vec<&str> = mesh
-                .boundary_regions
-                .iter()
-                .map(|b| b.name.as_str())
-                .collect();
-            Error::new(format!(
-                "interface \"{region}\": {e} (the mesh has boundary regions {names:?})"
-            ))
-        })?;
+        let facets = mesh
+            .facets_of(region)
+            .map_err(|e| e.context(format!("interface \"{region}\"")))?;
         let mut nodes: Vec<usize> = facets.iter().flat_map(|f| mesh.facet_node_ids(f)).collect();
         nodes.sort_unstable();
         nodes.dedup();

@@ -893,6 +893,19 @@ impl FluidSolver {
         self.u_n.clone_from(&self.u);
     }
 
+    /// The momentum residual (unconstrained) of the current state with the time terms of
+    /// the last step begun: at the constrained nodes, minus the force the fluid exerts.
+    fn step_residual(&mut self) -> Result<Vec<f64>, Error> {
+        let mut r = vec![0.0; self.u.len()];
+        let hist = if self.last_hist.is_empty() {
+            vec![0.0; self.dm.num_velocity_dofs()]
+        } else {
+            self.last_hist.clone()
+        };
+        self.assemble(self.last_t, self.last_c0, &hist, false, &mut r)?;
+        Ok(r)
+    }
+
     /// The force the fluid exerts on each node of a boundary region at the current state:
     /// minus the momentum residual there (eq. 9 without the constraint), i.e. the
     /// consistent nodal tractions `−∫ σn φ_i dΓ`. They sum to the region's total force
@@ -902,13 +915,7 @@ impl FluidSolver {
     pub fn boundary_forces(&mut self, region: &str) -> Result<(Vec<usize>, Vec<[f64; 3]>), Error> {
         let facets = self.mesh.facets_of(region)?;
         let nodes = facet_vnodes(&self.dm, &facets);
-        let mut r = vec![0.0; self.u.len()];
-        let hist = if self.last_hist.is_empty() {
-            vec![0.0; self.dm.num_velocity_dofs()]
-        } else {
-            self.last_hist.clone()
-        };
-        self.assemble(self.last_t, self.last_c0, &hist, false, &mut r)?;
+        let r = self.step_residual()?;
         let d = self.dim;
         let forces = nodes
             .iter()
@@ -921,13 +928,7 @@ impl FluidSolver {
     /// the current state (the velocity-node forces of [`boundary_forces`](Self::boundary_forces),
     /// face bubbles condensed onto the geometry nodes: [`fem::interface`]).
     pub fn interface_forces(&mut self, iface: &Interface) -> Result<Vec<[f64; 3]>, Error> {
-        let mut r = vec![0.0; self.u.len()];
-        let hist = if self.last_hist.is_empty() {
-            vec![0.0; self.dm.num_velocity_dofs()]
-        } else {
-            self.last_hist.clone()
-        };
-        self.assemble(self.last_t, self.last_c0, &hist, false, &mut r)?;
+        let r = self.step_residual()?;
         Ok(iface.forces_from_residual(&self.dm, &r))
     }
 

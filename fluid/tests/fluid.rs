@@ -623,6 +623,12 @@ fn newton_one_iteration_at_a_time_rollback_and_the_response_to_a_load() {
             "{shape}: residual norms one iteration at a time {norms:?}; velocity error {worst:.1e}"
         );
         assert!(worst < 1e-10, "{shape}: {worst:e}");
+        // the inflow's exchange nodes carry the parabola
+        let inflow = fem::interface::Interface::new(&f.mesh, &f.dm, "xmin").unwrap();
+        for (k, v) in inflow.nodes.iter().zip(f.interface_velocity(&inflow)) {
+            let y = f.mesh.nodes[*k][1];
+            assert!((v[0] - (1.0 - (y - 0.5).powi(2) / 0.25)).abs() < 1e-12 && v[1].abs() < 1e-12);
+        }
         // a load on the x components of the interior nodes
         let d: Vec<f64> = (0..f.u.len())
             .map(|i| {

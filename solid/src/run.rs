@@ -89,16 +89,7 @@ pub const VOLUME_WARNING: f64 = 0.05;
 fn facets(mesh: &Mesh, regions: &[String], key: &str) -> Result<Vec<BoundaryFacet>, Error> {
     let mut out = Vec::new();
     for r in regions {
-        out.extend(mesh.facets_of(r).map_err(|e| {
-            let names: Vec<&str> = mesh
-                .boundary_regions
-                .iter()
-                .map(|b| b.name.as_str())
-                .collect();
-            Error::new(format!(
-                "{key}: {e} (the mesh has boundary regions {names:?})"
-            ))
-        })?);
+        out.extend(mesh.facets_of(r).map_err(|e| e.context(key))?);
     }
     Ok(out)
 }
@@ -111,13 +102,8 @@ fn layer_tags(scene: &Scene, mesh: &Mesh) -> Result<Vec<u32>, Error> {
         .iter()
         .enumerate()
         .map(|(k, l)| {
-            mesh.cell_tag(&l.region).map_err(|e| {
-                let names: Vec<&str> = mesh.cell_regions.iter().map(|r| r.name.as_str()).collect();
-                Error::new(format!(
-                    "solid.layer[{k}].region = \"{}\": {e} (the mesh has cell regions {names:?})",
-                    l.region
-                ))
-            })
+            mesh.cell_tag(&l.region)
+                .map_err(|e| e.context(format!("solid.layer[{k}].region = \"{}\"", l.region)))
         })
         .collect()
 }

@@ -607,7 +607,6 @@ pub struct SolidSolver {
     timing: Timing,
     fallbacks: Vec<String>,
     worst_volume: f64,
-    last_volume: f64,
     /// the LU holds the Jacobian of the last [`SolidSolver::newton_iteration`]
     kept: bool,
 }
@@ -636,7 +635,6 @@ impl SolidSolver {
             timing: Timing::default(),
             fallbacks: Vec::new(),
             worst_volume: 0.0,
-            last_volume: 0.0,
             kept: false,
         })
     }
@@ -653,11 +651,6 @@ impl SolidSolver {
     /// The load factor of the current state.
     pub fn load_factor(&self) -> f64 {
         self.s
-    }
-
-    /// max |J − 1| of the last committed step.
-    pub fn volume_change(&self) -> f64 {
-        self.last_volume
     }
 
     /// Begin a step to `load_factor` (a first step of 0 solves the initial equilibrium,
@@ -855,7 +848,6 @@ impl SolidSolver {
         let p = &self.problem;
         let vc = volume_change(&p.mesh, &self.w.dm, &mut self.w.cv, &self.u)?;
         self.worst_volume = self.worst_volume.max(vc);
-        self.last_volume = vc;
         self.u_n.clone_from(&self.u);
         self.s_n = self.s;
         self.forces_n = std::mem::take(&mut self.forces);

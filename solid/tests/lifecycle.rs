@@ -39,6 +39,17 @@ fn forces(iface: &Interface, scale: f64) -> NodalForces {
         .collect()
 }
 
+/// The solver with the step to load factor 1 solved under `forces(.., 1)` on the face
+/// x = 1, and that face's interface.
+fn solved(shape: CellShape) -> (SolidSolver, Interface) {
+    let (mut s, mesh) = solver(shape);
+    let iface = Interface::new(&mesh, s.dofmap(), "xmax").unwrap();
+    s.begin_step(1.0).unwrap();
+    s.set_interface_forces(forces(&iface, 1.0)).unwrap();
+    s.solve().unwrap();
+    (s, iface)
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
@@ -46,11 +57,7 @@ fn norm(v: &[f64]) -> f64 {
 #[test]
 fn rollback_repeats_the_step_and_newton_iterations_converge_to_solve() {
     for shape in [CellShape::Hex, CellShape::Tet] {
-        let (mut s, mesh) = solver(shape);
-        let iface = Interface::new(&mesh, s.dofmap(), "xmax").unwrap();
-        s.begin_step(1.0).unwrap();
-        s.set_interface_forces(forces(&iface, 1.0)).unwrap();
-        s.solve().unwrap();
+        let (mut s, iface) = solved(shape);
         let first = s.state().to_vec();
         s.rollback();
         assert!(
@@ -81,6 +88,11 @@ fn rollback_repeats_the_step_and_newton_iterations_converge_to_solve() {
         let mean = disp.iter().map(|d| d[0]).sum::<f64>() / disp.len() as f64;
         println!("{shape:?}: mean displacement of the face x = 1 along x: {mean:.4e}");
         assert!(mean > 0.0, "{shape:?}: the face is pulled out ({mean:e})");
+        // from rest: the velocity over the step is the displacement over Δt
+        let v = s.interface_velocity(&iface, 0.5);
+        for (vk, dk) in v.iter().zip(&disp) {
+            assert_eq!(*vk, dk.map(|x| x / 0.5), "{shape:?}");
+        }
         s.commit().unwrap();
     }
 }
@@ -88,11 +100,7 @@ fn rollback_repeats_the_step_and_newton_iterations_converge_to_solve() {
 #[test]
 fn the_response_to_a_load_direction_is_the_derivative_of_the_equilibrium() {
     for shape in [CellShape::Hex, CellShape::Tet] {
-        let (mut a, mesh) = solver(shape);
-        let iface = Interface::new(&mesh, a.dofmap(), "xmax").unwrap();
-        a.begin_step(1.0).unwrap();
-        a.set_interface_forces(forces(&iface, 1.0)).unwrap();
-        a.solve().unwrap();
+        let (mut a, iface) = solved(shape);
         a.newton_iteration().unwrap();
         // the direction: forces on the exchange nodes, as a load per DOF
         let dir = forces(&iface, 0.7);
