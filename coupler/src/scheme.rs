@@ -111,7 +111,14 @@ pub fn single(
 /// forces on its interface go through the node map to the receiver, which solves under
 /// them. The receiver's report of the interface force its residual carries
 /// (`interface_force_x/_y/_z`, where it reports them) is checked against the provider's
-/// total.
+/// total, and its equilibrium under them (`interface_imbalance`: the residual of its
+/// solved state on the interface relative to the largest force) against
+/// [`MAX_IMBALANCE`].
+/// Largest interface imbalance a receiver may report: its residual at the interface
+/// relative to the largest interface force (a solve converged to Newton's tolerance
+/// gives round-off).
+pub const MAX_IMBALANCE: f64 = 1e-6;
+
 pub fn explicit(
     provider: &mut Process,
     receiver: &mut Process,
@@ -130,7 +137,9 @@ pub fn explicit(
         .iter()
         .map(|a| receiver.report_index(&format!("interface_force_{a}")))
         .collect();
+    let imbalance_at = receiver.report_index("interface_imbalance");
     let mut worst: Option<f64> = None;
+    let mut imbalance: Option<f64> = None;
     let mut peak = [0.0f64; 3];
     let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     for step in steps(t_end, provider.ready.steps) {
@@ -168,6 +177,16 @@ pub fn explicit(
             let diff = norm([0, 1, 2].map(|a| applied[a] - total[a]));
             worst = Some(worst.unwrap_or(0.0).max(diff / norm(total).max(1e-300)));
         }
+        if let Some(at) = imbalance_at {
+            let b = sd.numbers[at];
+            if !(b <= MAX_IMBALANCE) {
+                return Err(Error::new(format!(
+                    "step {}: {} is not in equilibrium with the interface forces: residual {b:.3e} of the largest force at the interface (allowed {MAX_IMBALANCE:.0e})",
+                    step.index, receiver.name
+                )));
+            }
+            imbalance = Some(imbalance.unwrap_or(0.0).max(b));
+        }
         if norm(total) > norm(peak) {
             peak = total;
         }
@@ -177,6 +196,7 @@ pub fn explicit(
         "scheme": "explicit",
         "nodes": map.to.len(),
         "force_mismatch": worst,
+        "interface_imbalance": imbalance,
         "peak_wall_force": peak,
     }))
 }

@@ -375,6 +375,11 @@ fn one_way_fsi_transfers_the_wall_force_conservatively() {
             iface["force_mismatch"].as_f64().unwrap() < 1e-13,
             "{shape}: {iface}"
         );
+        // the solid's assembled residual on the interface under the forces it received
+        assert!(
+            iface["interface_imbalance"].as_f64().unwrap() < 1e-8,
+            "{shape}: {iface}"
+        );
         let peak: Vec<f64> = iface["peak_wall_force"]
             .as_array()
             .unwrap()

@@ -49,7 +49,7 @@ fn one() -> usize {
 
 /// `newton = { .. }` of every process section: one set of keys with one meaning; each
 /// process takes the keys it uses (with its own defaults) and refuses the others by name
-/// ([`Newton::refuse`]).
+/// ([`Newton::uses`]).
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Newton {
@@ -78,24 +78,31 @@ pub struct Newton {
 }
 
 impl Newton {
-    /// An error naming the first of `keys` that is set: the process does not use it.
-    pub fn refuse(&self, process: &str, keys: &[&str]) -> Result<(), String> {
-        let set = |k: &str| match k {
-            "rtol" => self.rtol.is_some(),
-            "atol" => self.atol.is_some(),
-            "utol" => self.utol.is_some(),
-            "max_iterations" => self.max_iterations.is_some(),
-            "max_backtracks" => self.max_backtracks.is_some(),
-            "min_increment" => self.min_increment.is_some(),
-            "reuse_factorization" => self.reuse_factorization.is_some(),
-            "reuse_ratio" => self.reuse_ratio.is_some(),
-            "matrix" => self.matrix.is_some(),
-            "viscosity" => self.viscosity.is_some(),
-            _ => false,
-        };
-        match keys.iter().find(|k| set(k)) {
+    /// The keys of the table that are set, in the order of the table.
+    fn set_keys(&self) -> Vec<&'static str> {
+        [
+            ("rtol", self.rtol.is_some()),
+            ("atol", self.atol.is_some()),
+            ("utol", self.utol.is_some()),
+            ("max_iterations", self.max_iterations.is_some()),
+            ("max_backtracks", self.max_backtracks.is_some()),
+            ("min_increment", self.min_increment.is_some()),
+            ("reuse_factorization", self.reuse_factorization.is_some()),
+            ("reuse_ratio", self.reuse_ratio.is_some()),
+            ("matrix", self.matrix.is_some()),
+            ("viscosity", self.viscosity.is_some()),
+        ]
+        .into_iter()
+        .filter_map(|(k, set)| set.then_some(k))
+        .collect()
+    }
+
+    /// An error naming the first key set that `process` does not use (it uses `keys`).
+    pub fn uses(&self, process: &str, keys: &[&str]) -> Result<(), String> {
+        match self.set_keys().into_iter().find(|k| !keys.contains(k)) {
             Some(k) => Err(format!(
-                "{process}.newton.{k}: the {process} does not use it"
+                "{process}.newton.{k}: the {process} does not use it (it uses {})",
+                keys.join(", ")
             )),
             None => Ok(()),
         }

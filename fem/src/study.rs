@@ -20,16 +20,50 @@ pub struct Point {
     pub errors: Vec<(String, f64)>,
 }
 
+impl Point {
+    /// A run of `series` on a mesh of size `h` with `dofs` unknowns, taking `wall_s`
+    /// seconds, with no errors yet ([`Point::error`]).
+    pub fn new(series: impl Into<String>, h: f64, dofs: usize, wall_s: f64) -> Point {
+        Point {
+            series: series.into(),
+            h,
+            dofs,
+            wall_s,
+            errors: Vec::new(),
+        }
+    }
+
+    /// With the error `name` of the run.
+    pub fn error(mut self, name: &str, value: f64) -> Point {
+        self.errors.push((name.to_string(), value));
+        self
+    }
+}
+
 /// Create the study's output directory.
 pub fn create(out: &Path) -> Result<(), Error> {
     std::fs::create_dir_all(out)
         .map_err(|e| Error::new(format!("{}: cannot create: {e}", out.display())))
 }
 
-/// Write `study.csv` (the text given) and the plots `error_vs_spacing.svg`,
-/// `error_vs_dofs.svg`, `time_vs_dofs.svg`, `error_vs_time.svg` into `out`.
-pub fn write(out: &Path, csv: &str, points: &[Point]) -> Result<(), Error> {
+/// Write `study.csv` (the `header`, comma-separated column names, and the `line` of
+/// each run) and the plots `error_vs_spacing.svg`, `error_vs_dofs.svg`,
+/// `time_vs_dofs.svg`, `error_vs_time.svg` of each run's `point` into `out`.
+pub fn write<R>(
+    out: &Path,
+    header: &str,
+    runs: &[R],
+    line: impl Fn(&R) -> String,
+    point: impl Fn(&R) -> Point,
+) -> Result<(), Error> {
+    let mut csv = format!("{header}\n");
+    for r in runs {
+        csv.push_str(&line(r));
+        csv.push('\n');
+    }
     crate::io::write_atomic(&out.join("study.csv"), csv.as_bytes())?;
+    let points: Vec<Point> = runs.iter().map(point).collect();
+    let points = &points[..];
     let mut names: Vec<&str> = Vec::new();
     for p in points {
         if !names.contains(&p.series.as_str()) {

@@ -13,7 +13,7 @@ use crate::solver::{Errors, FluidSolver};
 use fem::Error;
 use serde::Serialize;
 use std::io::IsTerminal;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 use wire::serve::Lifecycle;
 
@@ -46,15 +46,13 @@ pub struct FluidRun {
     /// the interface of a coupled run (`[serve] interface`)
     pub interface: Option<fem::interface::Interface>,
     name: String,
-    out: Option<PathBuf>,
-    output: crate::scene::Output,
+    out: fem::io::OutputDir,
     steps: usize,
     dt: f64,
     /// steps committed
     done: usize,
     /// Newton iterations of the last solve
     last_iterations: usize,
-    pvd: Vec<(f64, String)>,
     start: Instant,
     tty: bool,
 }
@@ -72,21 +70,16 @@ impl FluidRun {
         } else {
             scene.scene.t_end / steps as f64
         };
-        if let Some(dir) = out {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
-        }
         Ok(FluidRun {
             solver,
             interface: None,
             name: scene.scene.name.clone(),
-            out: out.map(Path::to_path_buf),
-            output: scene.fluid.output.clone(),
+            // the fluid's frames: the last step only unless `output.interval` asks for more
+            out: fem::io::OutputDir::create(out, "fluid", &scene.fluid.output, 0)?,
             steps,
             dt,
             done: 0,
             last_iterations: 0,
-            pvd: Vec::new(),
             start,
             tty: std::io::stderr().is_terminal(),
         })
@@ -134,9 +127,7 @@ impl FluidRun {
                 return Err(Error::new("errors are not finite"));
             }
         }
-        if let Some(dir) = &self.out {
-            fem::io::write_json(&dir.join("summary.json"), &summary)?;
-        }
+        self.out.summary(&summary)?;
         Ok(summary)
     }
 }
@@ -188,13 +179,10 @@ impl Lifecycle for FluidRun {
                 self.steps, self.solver.t, self.last_iterations
             );
         }
-        if let (Some(dir), true) = (&self.out, self.output.due(k, self.steps, 0)) {
-            let name = format!("fluid-{k:05}.vtu");
-            self.solver.write_vtu(&dir.join(&name))?;
-            self.pvd.push((self.solver.t, name));
-            fem::io::vtu::write_pvd(&dir.join("fluid.pvd"), &self.pvd)?;
-        }
-        Ok(())
+        let s = &mut self.solver;
+        let t = s.t;
+        self.out
+            .frame((k, self.steps), k, t, |path| s.write_vtu(path))
     }
 
     fn finish(&mut self) -> Result<Summary, Error> {

@@ -172,7 +172,20 @@ impl TryFrom<fem::scene::Newton> for Newton {
     type Error = String;
 
     fn try_from(n: fem::scene::Newton) -> Result<Newton, String> {
-        n.refuse("fluid", &["min_increment"])?;
+        n.uses(
+            "fluid",
+            &[
+                "rtol",
+                "atol",
+                "utol",
+                "max_iterations",
+                "max_backtracks",
+                "reuse_factorization",
+                "reuse_ratio",
+                "matrix",
+                "viscosity",
+            ],
+        )?;
         let viscosity = match n.viscosity.as_deref() {
             None | Some("picard") => ViscosityTangent::Picard,
             Some("newton") => ViscosityTangent::Newton,

@@ -6,7 +6,6 @@ use crate::run::{run, Summary};
 use crate::scene::Scene;
 use fem::study::Point;
 use fem::Error;
-use std::fmt::Write as _;
 use std::path::Path;
 
 pub struct Row {
@@ -58,56 +57,44 @@ pub fn study(
             }
         }
     }
-    let points: Vec<Point> = rows
-        .iter()
-        .map(|r| {
-            let e = r.summary.errors.unwrap_or_default();
-            Point {
-                series: if angles.len() > 1 {
-                    format!("{} {}°", r.shape, r.angle)
-                } else {
-                    r.shape.clone()
-                },
-                h: r.summary.h,
-                dofs: r.summary.dofs,
-                wall_s: r.summary.wall_s,
-                errors: vec![("eps_v".into(), e.eps_v), ("eps_p".into(), e.eps_p)],
-            }
-        })
-        .collect();
-    fem::study::write(out, &csv(&rows), &points)?;
+    fem::study::write(out, HEADER, &rows, line, |r| {
+        let (s, e) = (&r.summary, r.summary.errors.unwrap_or_default());
+        let series = match angles.len() {
+            1 => r.shape.clone(),
+            _ => format!("{} {}°", r.shape, r.angle),
+        };
+        Point::new(series, s.h, s.dofs, s.wall_s)
+            .error("eps_v", e.eps_v)
+            .error("eps_p", e.eps_p)
+    })?;
     Ok(rows)
 }
 
-fn csv(rows: &[Row]) -> String {
-    let mut csv = String::from(
-        "shape,cells,angle_deg,h,dofs,steps,newton_iterations,factorizations,wall_s,assembly_s,linear_solve_s,factor_s,solve_s,us_per_dof_step,eps_v,eps_p,l2_v,l2_p\n",
-    );
-    for r in rows {
-        let s = &r.summary;
-        let e = s.errors.unwrap_or_default();
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.6e},{:.6e},{:.6e},{:.6e}",
-            r.shape,
-            r.cells,
-            r.angle,
-            s.h,
-            s.dofs,
-            s.steps,
-            s.newton_iterations,
-            s.factorizations,
-            s.wall_s,
-            s.assembly_s,
-            s.linear_solve_s,
-            s.factor_s,
-            s.solve_s,
-            s.us_per_dof_step,
-            e.eps_v,
-            e.eps_p,
-            e.l2_v,
-            e.l2_p
-        );
-    }
-    csv
+/// The columns of `study.csv`.
+const HEADER: &str = "shape,cells,angle_deg,h,dofs,steps,newton_iterations,factorizations,wall_s,assembly_s,linear_solve_s,factor_s,solve_s,us_per_dof_step,eps_v,eps_p,l2_v,l2_p";
+
+fn line(r: &Row) -> String {
+    let s = &r.summary;
+    let e = s.errors.unwrap_or_default();
+    format!(
+        "{},{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.4},{:.3},{:.6e},{:.6e},{:.6e},{:.6e}",
+        r.shape,
+        r.cells,
+        r.angle,
+        s.h,
+        s.dofs,
+        s.steps,
+        s.newton_iterations,
+        s.factorizations,
+        s.wall_s,
+        s.assembly_s,
+        s.linear_solve_s,
+        s.factor_s,
+        s.solve_s,
+        s.us_per_dof_step,
+        e.eps_v,
+        e.eps_p,
+        e.l2_v,
+        e.l2_p
+    )
 }

@@ -325,29 +325,9 @@ fn newton_failure_is_a_clear_error() {
 
 #[test]
 fn bad_scene_values_name_the_key() {
-    fsi_tests::assert_scene_errors(
-        |sets| Scene::parse(BELTRAMI, "beltrami.toml", sets),
-        &[
-            ("fluid.mesh.shape", "\"pyramid\"", "fluid.mesh.shape"),
-            ("fluid.density", "-1.0", "fluid.density"),
-            ("fluid.viscosity.n", "1.5", "fluid.viscosity.n"),
-            ("scene.steps", "0", "scene.steps"),
-            ("fluid.mesh.cells", "0", "fluid.mesh.cells"),
-            ("fluid.time_scheme", "\"rk4\"", "rk4"),
-            ("fluid.mesh.generator", "\"sphere\"", "fluid.mesh.generator"),
-            ("fluid.newton.typo", "1", "typo"),
-            (
-                "fluid.newton.min_increment",
-                "0.1",
-                "the fluid does not use it",
-            ),
-            (
-                "fluid.newton.matrix",
-                "\"lu\"",
-                "allowed \"symmetric\", \"jacobian\"",
-            ),
-        ],
-    );
+    fsi_tests::assert_scene_errors("fluid", |sets| {
+        Scene::parse(BELTRAMI, "beltrami.toml", sets)
+    });
 }
 
 #[test]

@@ -351,13 +351,19 @@ pub fn wavy_box(shape: CellShape, n: usize, eps: f64) -> Result<Mesh, Error> {
 
 /// Beam `[0,L] x [0,H] (x [0,W])` with `n_len` cells along and `n_cross` across.
 pub fn beam(shape: CellShape, n_len: usize, n_cross: usize, size: [f64; 3]) -> Result<Mesh, Error> {
+    beam_cells(shape, [n_len, n_cross, n_cross], size)
+}
+
+/// Beam `[0,L] x [0,H] (x [0,W])` with `cells = [along, across the height, across the
+/// width]` (the last unused in 2D).
+pub fn beam_cells(shape: CellShape, cells: [usize; 3], size: [f64; 3]) -> Result<Mesh, Error> {
     let dim = shape.dim();
     check_shape_dim(shape, dim)?;
     let map = move |s: [f64; 3]| [0, 1, 2].map(|k| if k < dim { s[k] * size[k] } else { 0.0 });
     let faces: FaceNames = ["fixed", "loaded", "ymin", "ymax", "zmin", "zmax"];
     structured(
         shape,
-        [n_len, n_cross, if dim == 3 { n_cross } else { 1 }],
+        [cells[0], cells[1], if dim == 3 { cells[2] } else { 1 }],
         &map,
         &faces,
         &|_| 0,

@@ -10,7 +10,7 @@
 //! |---|---|
 //! | `box` | `cells` (one number or one per direction), `min` (0), `max` (1): the cube `[min, max]^dim`; `perturb` (0): move interior nodes by up to this fraction of a cell |
 //! | `skewed` | as `box`, with `angle` (0): vertical edges lean by this many degrees (Figure 11) |
-//! | `beam` | `size` ([10, 1, 1]): length, height, width; `cells`: n across the height (n·length/height along), or [along, across] |
+//! | `beam` | `size` ([10, 1, 1]): length, height, width; `cells`: n across the height (n·length/height along), [along, across], or [along, across the height, across the width] |
 //! | `tube` | quarter tube about z: `inner_radius` (1), `length` (1), `cells` = [radial, circumferential, axial]; the wall layers are the process's (the solid's `[[solid.layer]]`), else one layer `thickness` (1) named after the process |
 //! | `lumen` | the O-grid of the quarter pipe inside such a tube: `inner_radius` (1), `length` (1), `cells` = [core, outer, axial] |
 //!
@@ -184,14 +184,15 @@ impl MeshSpec {
             }
             "skewed" => crate::skewed_box(shape, &cells, lo, hi, self.angle)?,
             "beam" => {
-                let (along, across) = match cells.as_slice() {
-                    [n] => (
-                        ((self.size[0] / self.size[1]).round() as usize).max(1) * n,
-                        *n,
-                    ),
-                    _ => (cells[0], cells[1]),
+                let cells = match cells.as_slice() {
+                    [n] => {
+                        let along = ((self.size[0] / self.size[1]).round() as usize).max(1) * n;
+                        [along, *n, *n]
+                    }
+                    [a, b] => [*a, *b, *b],
+                    _ => [cells[0], cells[1], cells[2]],
                 };
-                crate::beam(shape, along, across, self.size)?
+                crate::beam_cells(shape, cells, self.size)?
             }
             "lumen" => crate::lumen(shape, self.inner_radius, self.length, [c(0), c(1), c(2)])?,
             _ => {

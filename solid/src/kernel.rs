@@ -19,6 +19,13 @@
 //! `−(∇δx)ᵀ·σ̂` and the change of volume). `F₀` does not change the linearisation:
 //! `δF F⁻¹ = ∇δx` whatever `F₀` is. Incompressible laws need `det F₀ = 1` (an isochoric
 //! initial deformation), so that `J = 1` is the incompressibility of the total motion.
+//!
+//! **Plane strain** (2D meshes): `x₃ = X₃`, so `F = [[F₁₁, F₁₂, 0], [F₂₁, F₂₂, 0],
+//! [0, 0, 1]]`, `J = F₁₁F₂₂ − F₁₂F₂₁`; the laws see this 3×3 `F` (the out-of-plane
+//! stress `σ₃₃` is the reaction that holds `x₃`), the test functions and `L = ∇δx` are
+//! in-plane, and the integrals are per unit thickness. With `d` the dimension, every sum
+//! over components above runs over `1..d` for the unknowns and over `1..3` for the
+//! stresses.
 
 use crate::material::{Material, M3};
 use fem::assembly::Local;
@@ -40,7 +47,10 @@ pub struct Params<'a> {
 /// (node-major, 3D) and the pressure coefficients; `cv` is evaluated on the reference mesh.
 pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
     let (d, nv, np) = (cv.dim, cv.nv(), cv.np());
-    assert_eq!(d, 3, "the solid element is three-dimensional");
+    assert!(
+        d == 2 || d == 3,
+        "the solid element is 2D (plane strain) or 3D"
+    );
     let n = nv * d + np;
     let pofs = nv * d;
     let st = l.state;
@@ -56,8 +66,8 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
             f[a][a] = 1.0;
         }
         for i in 0..nv {
-            for a in 0..3 {
-                for b in 0..3 {
+            for a in 0..d {
+                for b in 0..d {
                     f[a][b] += st[i * d + a] * g0[i][b];
                 }
             }
@@ -91,7 +101,7 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
         // residual
         for i in 0..nv {
             let phi = cv.phi(q, i);
-            for a in 0..3 {
+            for a in 0..d {
                 let s: f64 = (0..3).map(|m| sig[a][m] * g[i][m]).sum();
                 // body force per unit reference volume (ρ f dΩ = ρ₀ f dΩ₀): a dead load
                 l.re[i * d + a] += w * s - cv.jxw[q] * p.body_force[a] * phi;
@@ -109,18 +119,18 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
         for i in 0..nv {
             // cg[a][b][l] = Σ_m c[a][m][b][l] ∂_m φ_i, contracted once per node
             let mut cg = [[[0.0; 3]; 3]; 3];
-            for a in 0..3 {
-                for b in 0..3 {
+            for a in 0..d {
+                for b in 0..d {
                     for l2 in 0..3 {
                         cg[a][b][l2] = (0..3).map(|m| c[a][m][b][l2] * g[i][m]).sum();
                     }
                 }
             }
-            for a in 0..3 {
+            for a in 0..d {
                 let row = (i * d + a) * n;
                 for jn in 0..nv {
                     let gj = g[jn];
-                    for b in 0..3 {
+                    for b in 0..d {
                         let v = cg[a][b][0] * gj[0] + cg[a][b][1] * gj[1] + cg[a][b][2] * gj[2]
                             - sg[jn][a] * g[i][b]
                             + sg[i][a] * gj[b];
@@ -140,7 +150,7 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
             let row = (pofs + k) * n;
             if incompressible {
                 for jn in 0..nv {
-                    for b in 0..3 {
+                    for b in 0..d {
                         ke[row + jn * d + b] -= w * psi[k] * g[jn][b];
                     }
                 }
@@ -159,16 +169,22 @@ mod tests {
     use fem::CellShape;
 
     /// The consistent Jacobian against central differences of the residual, at a
-    /// finite deformation, for every law and both 3D pairs on a curved cell.
+    /// finite deformation, for every law and all four pairs (plane strain in 2D) on a
+    /// curved cell.
     #[test]
     fn jacobian_matches_finite_differences_of_the_residual() {
         let s = (0.5f64).sqrt();
         let fibres = [[s, s, 0.0], [s, -s, 0.0]];
-        for shape in [CellShape::Hex, CellShape::Tet] {
+        for shape in [
+            CellShape::Hex,
+            CellShape::Tet,
+            CellShape::Quad,
+            CellShape::Tri,
+        ] {
             let mesh = mesher::wavy_box(shape, 2, 0.05).unwrap();
             let (dm, cv) = fem::verify::cell_values(&mesh, 1);
             let n = dm.dofs_per_cell();
-            let nvd = dm.nodes_per_cell * 3;
+            let nvd = dm.nodes_per_cell * dm.dim;
             let state: Vec<f64> = (0..n)
                 .map(|i| {
                     if i < nvd {

@@ -14,6 +14,7 @@
 //!   reference, error against size and run time;
 //! * [`serve`]: the solid as a process of a coupled run (the `wire` protocol).
 
+pub mod dynamics;
 pub mod kernel;
 pub mod material;
 pub mod reference;

@@ -122,6 +122,49 @@ impl Material {
         }
     }
 
+    /// The strain energy per unit reference volume at `f` whose derivative is the
+    /// stress of [`eval`](Self::eval): `δW = J σ : L` for `δF = L F` (`J = det F`):
+    /// `G/2 (I₁ − 3) − G ln J (+ Σ k₁/(2k₂) (e^{k₂(I₄−1)²} − 1)` over fibres in tension)
+    /// for the incompressible laws (whose `σ` is `τ/J`, the pressure apart),
+    /// `μ/2 (I₁ − 3) − μ ln J + λ/2 (ln J)²` (compressible neo-Hookean) and
+    /// `λ/2 (tr E)² + μ E : E` (St Venant–Kirchhoff).
+    pub fn energy(&self, f: &M3, fibres: &[[f64; 3]]) -> f64 {
+        let c = mul(&transpose(f), f);
+        let i1 = c[0][0] + c[1][1] + c[2][2];
+        let lnj = det(f).ln();
+        match *self {
+            Material::NeoHookean { g } => 0.5 * g * (i1 - 3.0) - g * lnj,
+            Material::FibreReinforced { g, k1, k2 } => {
+                let mut w = 0.5 * g * (i1 - 3.0) - g * lnj;
+                for a0 in fibres {
+                    let i4: f64 = (0..3)
+                        .map(|i| (0..3).map(|k| a0[i] * c[i][k] * a0[k]).sum::<f64>())
+                        .sum();
+                    let x = i4 - 1.0;
+                    if x > 0.0 {
+                        w += if k2 > 0.0 {
+                            k1 / (2.0 * k2) * ((k2 * x * x).exp() - 1.0)
+                        } else {
+                            0.5 * k1 * x * x
+                        };
+                    }
+                }
+                w
+            }
+            Material::CompressibleNeoHookean { mu, lambda } => {
+                0.5 * mu * (i1 - 3.0) - mu * lnj + 0.5 * lambda * lnj * lnj
+            }
+            Material::StVenantKirchhoff { mu, lambda } => {
+                let e = |i: usize, j: usize| 0.5 * (c[i][j] - delta(i, j));
+                let tr = e(0, 0) + e(1, 1) + e(2, 2);
+                let ee: f64 = (0..3)
+                    .map(|i| (0..3).map(|j| e(i, j) * e(i, j)).sum::<f64>())
+                    .sum();
+                0.5 * lambda * tr * tr + mu * ee
+            }
+        }
+    }
+
     /// Stress and tangent at deformation gradient `f` with reference fibre directions
     /// `fibres` (unit vectors; used by the fibre-reinforced law only).
     pub fn eval(&self, f: &M3, fibres: &[[f64; 3]]) -> (M3, T4) {
@@ -328,6 +371,43 @@ mod tests {
                         }
                     }
                 }
+            }
+        }
+    }
+
+    /// The energy's derivative is the stress: `(W(F + h L F) − W(F − h L F))/(2h)` against
+    /// `J σ : L` for every law, at deformations with `J ≠ 1`.
+    #[test]
+    fn the_energy_derivative_is_the_stress() {
+        let fs: Vec<M3> = vec![
+            [[1.3, 0.2, -0.1], [0.05, 0.9, 0.3], [0.1, -0.2, 1.1]],
+            [[0.6, 0.1, 0.0], [0.0, 1.2, 0.1], [0.2, 0.0, 1.4]],
+        ];
+        let l: M3 = [[0.3, -0.2, 0.1], [0.4, 0.1, -0.3], [0.0, 0.2, -0.1]];
+        let fib = fibres();
+        for law in laws() {
+            for f in &fs {
+                let (s, _) = law.eval(f, &fib);
+                let j = det(f);
+                let exact: f64 = (0..3)
+                    .map(|a| (0..3).map(|b| j * s[a][b] * l[a][b]).sum::<f64>())
+                    .sum();
+                let h = 1e-6;
+                let w = |sgn: f64| {
+                    let lf = mul(&l, f);
+                    let mut g = *f;
+                    for a in 0..3 {
+                        for b in 0..3 {
+                            g[a][b] += sgn * h * lf[a][b];
+                        }
+                    }
+                    law.energy(&g, &fib)
+                };
+                let fd = (w(1.0) - w(-1.0)) / (2.0 * h);
+                assert!(
+                    (fd - exact).abs() < 1e-7 * exact.abs().max(1.0),
+                    "{law:?}: dW {fd} vs J sigma : L {exact}"
+                );
             }
         }
     }

@@ -1,9 +1,10 @@
 //! Reference solutions the scenes are checked against.
 //!
 //! * uniaxial tension of the incompressible neo-Hookean cube (section 4.2.1):
-//!   `σ_xx = G (λ² − 1/λ)`;
+//!   `σ_xx = G (λ² − 1/λ)`; in plane strain `σ_xx = G (λ² − λ⁻²)`, `σ_zz = G (1 − λ⁻²)`;
 //! * pure bending of the cantilever (section 4.2.2): `v = σ₁ L² / (E h)`, `E = 3G`
-//!   (incompressible) or `μ(3λ + 2μ)/(λ + μ)` (compressible laws);
+//!   (incompressible) or `μ(3λ + 2μ)/(λ + μ)` (compressible laws); in plane strain
+//!   `E/(1 − ν²)`: `4G` or `4μ(λ + μ)/(λ + 2μ)`;
 //! * the thick-walled tube (section 5.1), plane strain: inflation of a layered,
 //!   incompressible, fibre-reinforced tube with residual stress from an opening angle
 //!   and an axial pre-stretch, reduced to one dimension and solved to round-off.
@@ -28,17 +29,33 @@ use crate::solver::Frame;
 use fem::Error;
 use std::f64::consts::PI;
 
-/// `G (λ² − 1/λ)`: the Cauchy stress of incompressible neo-Hookean uniaxial tension.
-pub fn uniaxial_stress(g: f64, stretch: f64) -> f64 {
-    g * (stretch * stretch - 1.0 / stretch)
+/// The Cauchy stress of incompressible neo-Hookean uniaxial tension at stretch `λ`:
+/// `G (λ² − 1/λ)` in 3D (lateral stretches `λ^{−1/2}`, free); in plane strain (`dim` 2:
+/// `λ₃ = 1` held, `λ₂ = 1/λ` free) `G (λ² − λ⁻²)`, with the out-of-plane reaction
+/// [`plane_strain_uniaxial_szz`].
+pub fn uniaxial_stress(g: f64, stretch: f64, dim: usize) -> f64 {
+    match dim {
+        2 => g * (stretch * stretch - 1.0 / (stretch * stretch)),
+        _ => g * (stretch * stretch - 1.0 / stretch),
+    }
 }
 
-/// The stretch with `G (λ² − 1/λ) = σ` (Newton from λ = 1; the left side increases with λ).
-pub fn uniaxial_stretch(g: f64, sigma: f64) -> f64 {
+/// The out-of-plane stress `σ₃₃ = G (1 − λ⁻²)` that holds `λ₃ = 1` in plane-strain
+/// uniaxial tension.
+pub fn plane_strain_uniaxial_szz(g: f64, stretch: f64) -> f64 {
+    g * (1.0 - 1.0 / (stretch * stretch))
+}
+
+/// The stretch with `uniaxial_stress(G, λ, dim) = σ` (Newton from λ = 1; the stress
+/// increases with λ).
+pub fn uniaxial_stretch(g: f64, sigma: f64, dim: usize) -> f64 {
     let mut lam: f64 = 1.0;
     for _ in 0..100 {
-        let f = uniaxial_stress(g, lam) - sigma;
-        let df = g * (2.0 * lam + 1.0 / (lam * lam));
+        let f = uniaxial_stress(g, lam, dim) - sigma;
+        let df = match dim {
+            2 => g * (2.0 * lam + 2.0 / lam.powi(3)),
+            _ => g * (2.0 * lam + 1.0 / (lam * lam)),
+        };
         let step = f / df;
         lam = (lam - step).max(0.5 * lam);
         if step.abs() < 1e-15 * lam {
@@ -48,7 +65,8 @@ pub fn uniaxial_stretch(g: f64, sigma: f64) -> f64 {
     lam
 }
 
-/// Beam theory: the end deflection `σ₁ L² / (E h)`.
+/// Beam theory: the end deflection `σ₁ L² / (E h)` (in plane strain `E` is the
+/// plane-strain modulus, [`bending_modulus`]).
 pub fn beam_deflection(sigma1: f64, length: f64, height: f64, young: f64) -> f64 {
     sigma1 * length * length / (young * height)
 }
@@ -62,6 +80,21 @@ pub fn young_modulus(m: &Material) -> f64 {
         | Material::StVenantKirchhoff { mu, lambda } => {
             mu * (3.0 * lambda + 2.0 * mu) / (lambda + mu)
         }
+    }
+}
+
+/// The modulus of beam bending: Young's modulus in 3D (a beam free to contract
+/// sideways), the plane-strain modulus `E/(1 − ν²)` in 2D: `4G` for the incompressible
+/// laws, `4μ(λ + μ)/(λ + 2μ)` for the compressible ones.
+pub fn bending_modulus(m: &Material, dim: usize) -> f64 {
+    match (dim, m) {
+        (3, _) => young_modulus(m),
+        (_, &Material::NeoHookean { g } | &Material::FibreReinforced { g, .. }) => 4.0 * g,
+        (
+            _,
+            &Material::CompressibleNeoHookean { mu, lambda }
+            | &Material::StVenantKirchhoff { mu, lambda },
+        ) => 4.0 * mu * (lambda + mu) / (lambda + 2.0 * mu),
     }
 }
 
@@ -400,9 +433,11 @@ mod tests {
 
     #[test]
     fn uniaxial_stretch_inverts_the_stress() {
-        for lam in [0.6, 0.77, 1.0, 2.0, 4.0] {
-            let s = uniaxial_stress(3.0, lam);
-            assert!((uniaxial_stretch(3.0, s) - lam).abs() < 1e-13 * lam);
+        for dim in [2, 3] {
+            for lam in [0.6, 0.77, 1.0, 2.0, 4.0] {
+                let s = uniaxial_stress(3.0, lam, dim);
+                assert!((uniaxial_stretch(3.0, s, dim) - lam).abs() < 1e-13 * lam);
+            }
         }
     }
 }

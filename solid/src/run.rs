@@ -8,7 +8,10 @@
 //! `solid-NNNNN.vtu` + `solid.pvd` (displacement, Cauchy stress, J) for ParaView.
 
 use crate::material::M3;
-use crate::reference::{beam_deflection, uniaxial_stress, uniaxial_stretch, young_modulus, Tube};
+use crate::reference::{
+    beam_deflection, bending_modulus, plane_strain_uniaxial_szz, uniaxial_stress, uniaxial_stretch,
+    Tube,
+};
 use crate::scene::{BcValue, LoadType, Reference, Scene};
 use crate::solver::{Frame, FrameFn, PointStress, Problem, SolidSolver, TractionFn};
 use fem::assembly::facet_vnodes;
@@ -16,7 +19,7 @@ use fem::constraints::Constraints;
 use fem::{BoundaryFacet, DofMap, Error, Mesh};
 use serde::Serialize;
 use std::fmt::Write as _;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::time::Instant;
 use wire::serve::Lifecycle;
 
@@ -120,8 +123,8 @@ fn mean_radius(dm: &DofMap, u: &[f64], nodes: &[usize]) -> f64 {
     nodes
         .iter()
         .map(|&n| {
-            let x = dm.vnode_coords[n];
-            (x[0] + u[n * 3]).hypot(x[1] + u[n * 3 + 1])
+            let (x, d) = (dm.vnode_coords[n], dm.dim);
+            (x[0] + u[n * d]).hypot(x[1] + u[n * d + 1])
         })
         .sum::<f64>()
         / nodes.len() as f64
@@ -215,9 +218,10 @@ fn constraints(
 ) -> Result<impl Fn(&DofMap, f64) -> Constraints + 'static, Error> {
     let mut fixed: Vec<(Vec<usize>, Vec<usize>, [f64; 3])> = Vec::new();
     let dm0 = DofMap::new(mesh);
+    let dim = mesh.dim();
     for (k, b) in scene.solid.boundary.iter().enumerate() {
         let f = facets(mesh, &b.regions, &format!("solid.boundary[{k}].regions"))?;
-        let comps = b.components.clone().unwrap_or(vec![0, 1, 2]);
+        let comps = b.components.clone().unwrap_or((0..dim).collect());
         let value = match b.value {
             BcValue::Number(v) => [v; 3],
             BcValue::Vector(v) => v,
@@ -240,7 +244,7 @@ fn constraints(
         fixed.push((nodes, comps, value));
     }
     Ok(move |_dm: &DofMap, factor: f64| {
-        let mut c = Constraints::new(3);
+        let mut c = Constraints::new(dim);
         for (nodes, comps, value) in &fixed {
             for &n in nodes {
                 for &i in comps {
@@ -291,6 +295,8 @@ struct Checks {
     history: String,
     /// shear modulus (uniaxial reference)
     g: f64,
+    /// 2: plane strain
+    dim: usize,
     lo: [f64; 3],
     hi: [f64; 3],
     /// nodes of the loaded end (uniaxial) or its centre (bending)
@@ -370,13 +376,14 @@ impl Checks {
                 crate::material::Material::NeoHookean { g } => g,
                 _ => 0.0,
             },
+            dim: mesh.dim(),
             lo,
             hi,
             far,
             applied_normal_stress: load(LoadType::NormalStress),
             bending: (
                 load(LoadType::Bending).unwrap_or(0.0),
-                young_modulus(&s.material),
+                bending_modulus(&s.material, mesh.dim()),
             ),
             tube,
             peak,
@@ -413,9 +420,15 @@ impl Checks {
     fn uniaxial(&mut self, s: f64, u: &[f64], stresses: &[PointStress]) {
         let (lo, hi, far) = (self.lo, self.hi, &self.far);
         let len = hi[0] - lo[0];
-        let disp = far.iter().map(|&n| u[n * 3]).sum::<f64>() / far.len() as f64;
+        let d = self.dim;
+        let disp = far.iter().map(|&n| u[n * d]).sum::<f64>() / far.len() as f64;
         let lam = 1.0 + disp / len;
-        let exact = uniaxial_stress(self.g, lam);
+        let exact = uniaxial_stress(self.g, lam, d);
+        // the out-of-plane stress: free in 3D, the reaction that holds λ₃ = 1 in 2D
+        let szz = match d {
+            2 => plane_strain_uniaxial_szz(self.g, lam),
+            _ => 0.0,
+        };
         let scale = exact.abs().max(1e-300);
         let (mut smin, mut smax) = (f64::INFINITY, f64::NEG_INFINITY);
         let mut worst: f64 = 0.0;
@@ -425,14 +438,14 @@ impl Checks {
             worst = worst
                 .max((p.sigma[0][0] - exact).abs() / scale)
                 .max(p.sigma[1][1].abs() / scale)
-                .max(p.sigma[2][2].abs() / scale);
+                .max((p.sigma[2][2] - szz).abs() / scale);
         }
         let e = &mut self.errors;
         if lam != 1.0 {
             e.stress_rel = Some(e.stress_rel.unwrap_or(0.0).max(worst));
         }
         if let Some(sig) = self.applied_normal_stress {
-            let lref = uniaxial_stretch(self.g, sig * s);
+            let lref = uniaxial_stretch(self.g, sig * s, d);
             let err = (lam - lref).abs() / lref;
             e.stretch_rel = Some(e.stretch_rel.unwrap_or(0.0).max(err));
         }
@@ -441,7 +454,8 @@ impl Checks {
 
     fn bend(&mut self, s: f64, u: &[f64]) {
         let far = &self.far;
-        let v = far.iter().map(|&n| u[n * 3 + 1]).sum::<f64>() / far.len() as f64;
+        let d = self.dim;
+        let v = far.iter().map(|&n| u[n * d + 1]).sum::<f64>() / far.len() as f64;
         let (s1, young) = self.bending;
         let (lo, hi) = (self.lo, self.hi);
         let vref = beam_deflection(s1 * s, hi[0] - lo[0], hi[1] - lo[1], young);
@@ -531,7 +545,7 @@ fn end_nodes(reference: Option<Reference>, dm: &DofMap, lo: [f64; 3], hi: [f64; 
                 let x = x[n];
                 (x[0] - hi[0]).abs() < 1e-9 * hi[0]
                     && (x[1] - 0.5 * (lo[1] + hi[1])).abs() < 1e-9 * (hi[1] - lo[1])
-                    && (x[2] - 0.5 * (lo[2] + hi[2])).abs() < 1e-9 * (hi[2] - lo[2])
+                    && (x[2] - 0.5 * (lo[2] + hi[2])).abs() <= 1e-9 * (hi[2] - lo[2])
             })
             .collect(),
         _ => Vec::new(),
@@ -554,9 +568,7 @@ pub struct SolidRun {
     levels: Vec<f64>,
     /// levels committed
     done: usize,
-    out: Option<PathBuf>,
-    output: crate::scene::Output,
-    pvd: Vec<(f64, String)>,
+    out: fem::io::OutputDir,
     h: f64,
     start: Instant,
 }
@@ -565,11 +577,9 @@ impl SolidRun {
     /// Set the scene up; with `out`, create the output directory.
     pub fn new(scene: &Scene, out: Option<&Path>) -> Result<SolidRun, Error> {
         let start = Instant::now();
-        if let Some(dir) = out {
-            std::fs::create_dir_all(dir)
-                .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
-        }
         let s = &scene.solid;
+        // the solid's frames: every load level unless `output.interval` says otherwise
+        let out = fem::io::OutputDir::create(out, "solid", &s.output, 1)?;
         let problem = problem(scene)?;
         // load levels: the curve at t_k = k t_end / steps (and t = 0 for the initial
         // equilibrium of residual stresses)
@@ -594,9 +604,7 @@ impl SolidRun {
             times,
             levels,
             done: 0,
-            out: out.map(Path::to_path_buf),
-            output: s.output.clone(),
-            pvd: Vec::new(),
+            out,
             h,
             start,
         })
@@ -631,7 +639,7 @@ impl SolidRun {
         }
         let timing = solver.timing();
         let mesh = &solver.problem.mesh;
-        let u = solver.state();
+        let (u, d) = (solver.state(), mesh.dim());
         let summary = Summary {
             scene: self.name.clone(),
             shape: mesh.shape.name().to_string(),
@@ -643,7 +651,7 @@ impl SolidRun {
             cutbacks,
             max_volume_change: worst,
             max_displacement: (0..mesh.nodes.len())
-                .map(|n| (0..3).map(|a| u[n * 3 + a].powi(2)).sum::<f64>().sqrt())
+                .map(|n| (0..d).map(|a| u[n * d + a].powi(2)).sum::<f64>().sqrt())
                 .fold(0.0, f64::max),
             wall_s: self.start.elapsed().as_secs_f64(),
             assembly_s: timing.assembly_s,
@@ -654,7 +662,7 @@ impl SolidRun {
             errors: self.checks.reference.map(|_| self.checks.errors.clone()),
             warnings,
         };
-        if let Some(dir) = &self.out {
+        if let Some(dir) = self.out.dir() {
             let c = &mut self.checks;
             if !c.profile.is_empty() {
                 fem::io::write_atomic(&dir.join("profile.csv"), c.profile.as_bytes())?;
@@ -666,8 +674,8 @@ impl SolidRun {
                     std::mem::take(&mut c.tube_radial_ref),
                 )?;
             }
-            fem::io::write_json(&dir.join("summary.json"), &summary)?;
         }
+        self.out.summary(&summary)?;
         Ok(summary)
     }
 }
@@ -712,15 +720,12 @@ impl Lifecycle for SolidRun {
         let (dm, u) = (self.solver.dofmap(), self.solver.state());
         let s = self.solver.load_factor();
         self.checks.level(index, t, s, vc, dm, u, &stresses)?;
-        if let Some(dir) = &self.out {
-            if self.output.due(index + 1, self.levels.len(), 1) {
-                let name = format!("solid-{index:05}.vtu");
-                write_vtu(&dir.join(&name), &self.solver.problem.mesh, u, &stresses)?;
-                self.pvd.push((t, name));
-                fem::io::vtu::write_pvd(&dir.join("solid.pvd"), &self.pvd)?;
-            }
-            fem::io::write_atomic(&dir.join("history.csv"), self.checks.history.as_bytes())?;
-        }
+        let mesh = &self.solver.problem.mesh;
+        let steps = (index + 1, self.levels.len());
+        self.out
+            .frame(steps, index, t, |path| write_vtu(path, mesh, u, &stresses))?;
+        self.out
+            .write("history.csv", self.checks.history.as_bytes())?;
         eprintln!(
             "[solid] step {}/{} t = {t:.4} load factor {s:.4}: max |J-1| {vc:.2e}",
             index + 1,
@@ -845,8 +850,10 @@ fn tube_profile(tube: &Tube, stresses: &[PointStress], p: f64, ri: f64) -> Strin
 /// von Mises stress.
 fn write_vtu(path: &Path, mesh: &Mesh, u: &[f64], stresses: &[PointStress]) -> Result<(), Error> {
     use fem::io::vtu::{write_fields, Field};
-    let nn = mesh.nodes.len();
-    let disp: Vec<f64> = u[..nn * 3].to_vec();
+    let (nn, d) = (mesh.nodes.len(), mesh.dim());
+    let disp: Vec<f64> = (0..nn * 3)
+        .map(|k| if k % 3 < d { u[k / 3 * d + k % 3] } else { 0.0 })
+        .collect();
     let nc = mesh.num_cells();
     let mut sig = vec![0.0; nc * 9];
     let mut jac = vec![0.0; nc];

@@ -206,33 +206,27 @@ pub struct Newton {
     pub min_increment: f64,
 }
 
+impl Default for Newton {
+    fn default() -> Self {
+        Newton {
+            rtol: 1e-10,
+            max_iterations: 25,
+            min_increment: 1e-4,
+        }
+    }
+}
+
 impl TryFrom<fem::scene::Newton> for Newton {
     type Error = String;
 
     fn try_from(n: fem::scene::Newton) -> Result<Newton, String> {
-        n.refuse(
-            "solid",
-            &[
-                "atol",
-                "utol",
-                "max_backtracks",
-                "reuse_factorization",
-                "reuse_ratio",
-                "matrix",
-                "viscosity",
-            ],
-        )?;
+        n.uses("solid", &["rtol", "max_iterations", "min_increment"])?;
+        let d = Newton::default();
         Ok(Newton {
-            rtol: n.rtol.unwrap_or(1e-10),
-            max_iterations: n.max_iterations.unwrap_or(25),
-            min_increment: n.min_increment.unwrap_or(1e-4),
+            rtol: n.rtol.unwrap_or(d.rtol),
+            max_iterations: n.max_iterations.unwrap_or(d.max_iterations),
+            min_increment: n.min_increment.unwrap_or(d.min_increment),
         })
-    }
-}
-
-impl Default for Newton {
-    fn default() -> Self {
-        Newton::try_from(fem::scene::Newton::default()).expect("defaults")
     }
 }
 
@@ -300,10 +294,16 @@ impl Scene {
     pub fn validate(&self) -> Result<(), String> {
         let (h, s) = (&self.scene, &self.solid);
         h.validate()?;
-        if h.dim != 3 {
+        if !(h.dim == 2 || h.dim == 3) {
             return Err(format!(
-                "scene.dim = {}: the solid is three-dimensional (allowed 3)",
+                "scene.dim = {}: allowed 2 (plane strain) or 3",
                 h.dim
+            ));
+        }
+        if h.dim == 2 && s.body_force[2] != 0.0 {
+            return Err(format!(
+                "solid.body_force = {:?}: in plane strain (scene.dim = 2) the third component must be 0",
+                s.body_force
             ));
         }
         if !(h.t_end > 0.0) {
@@ -392,9 +392,11 @@ impl Scene {
                 }
             }
             if let Some(c) = &b.components {
-                if c.is_empty() || c.iter().any(|&i| i > 2) {
+                let dim = self.scene.dim;
+                if c.is_empty() || c.iter().any(|&i| i >= dim) {
+                    let allowed = if dim == 2 { "0, 1" } else { "0, 1, 2" };
                     return Err(format!(
-                        "solid.boundary[{k}].components = {c:?}: allowed 0, 1, 2"
+                        "solid.boundary[{k}].components = {c:?}: allowed {allowed} for scene.dim = {dim}"
                     ));
                 }
             }
@@ -408,6 +410,13 @@ impl Scene {
                 return Err(format!(
                     "solid.load[{k}].value: a traction takes a vector [x, y, z], pressure, normal_stress and bending a number"
                 ));
+            }
+            if let (2, BcValue::Vector(t)) = (self.scene.dim, &l.value) {
+                if t[2] != 0.0 {
+                    return Err(format!(
+                        "solid.load[{k}].value = {t:?}: in plane strain (scene.dim = 2) the third component must be 0"
+                    ));
+                }
             }
         }
         Ok(())
@@ -548,34 +557,8 @@ thickness = 1.0
     #[test]
     fn scene_errors_name_the_key_and_what_is_allowed() {
         assert!(Scene::parse(TUBE, "t.toml", &[]).is_ok());
-        fsi_tests::assert_scene_errors(
-            |sets| Scene::parse(TUBE, "t.toml", sets),
-            &[
-                ("solid.mesh.shape", "\"wedge\"", "solid.mesh.shape"),
-                (
-                    "solid.mesh.cells",
-                    "[2, 2]",
-                    "[radial, circumferential, axial]",
-                ),
-                ("solid.material.g", "-1.0", "solid.material.g"),
-                ("solid.load_curve", "\"cubic\"", "\"half_sine\""),
-                ("solid.reference", "\"uniaxial\"", "box generator"),
-                ("scene.dim", "2", "three-dimensional"),
-                ("solid.newton.rtol", "2.0", "0 < rtol < 1"),
-                ("solid.mesh.colour", "1", "unknown field `colour`"),
-                (
-                    "solid.newton.viscosity",
-                    "\"newton\"",
-                    "the solid does not use it",
-                ),
-                (
-                    "solid.residual_stress.opening_angle_deg",
-                    "400.0",
-                    "opening angle",
-                ),
-            ],
-        );
-        let e = Scene::parse(TUBE, "t.toml", &[("scene.dim".into(), "2".into())]).unwrap_err();
+        fsi_tests::assert_scene_errors("solid", |sets| Scene::parse(TUBE, "t.toml", sets));
+        let e = Scene::parse(TUBE, "t.toml", &[("scene.dim".into(), "4".into())]).unwrap_err();
         assert!(e.0.starts_with("t.toml"), "{e}");
     }
 

@@ -73,6 +73,7 @@ impl Participant for SolidRun {
         let mut report = vec!["newton_iterations".to_string(), "load_factor".into()];
         if iface.is_some() {
             report.extend(["x", "y", "z"].map(|a| format!("interface_force_{a}")));
+            report.push("interface_imbalance".into());
         }
         let mesh = &self.solver.problem.mesh;
         Ready {
@@ -90,6 +91,8 @@ impl Participant for SolidRun {
         let mut numbers = vec![its as f64, self.solver.load_factor()];
         if let Some(iface) = &self.interface {
             numbers.extend(total(&self.solver.interface_load(iface)));
+            let imbalance = self.solver.interface_imbalance(iface).map_err(|e| e.0)?;
+            numbers.push(imbalance);
         }
         Ok(numbers)
     }

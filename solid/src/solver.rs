@@ -32,7 +32,7 @@ use std::time::Instant;
 /// `fv` is evaluated on the reference mesh: its gradients are `∇_X φ`, its normals `N`
 /// and its weights `dΓ₀`.
 pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
-    let nv = fv.tab().nv;
+    let (nv, d) = (fv.tab().nv, fv.dim);
     let n = l.re.len();
     for q in 0..fv.nq() {
         let g0 = &fv.grads[q * nv..(q + 1) * nv];
@@ -41,9 +41,9 @@ pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
             f[a][a] = 1.0;
         }
         for i in 0..nv {
-            for a in 0..3 {
-                for b in 0..3 {
-                    f[a][b] += l.state[i * 3 + a] * g0[i][b];
+            for a in 0..d {
+                for b in 0..d {
+                    f[a][b] += l.state[i * d + a] * g0[i][b];
                 }
             }
         }
@@ -54,12 +54,12 @@ pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
             .collect();
         for i in 0..nv {
             let phi = fv.phi(q, i);
-            for a in 0..3 {
-                l.re[i * 3 + a] += pressure * phi * nda[a];
-                let row = (i * 3 + a) * n;
+            for a in 0..d {
+                l.re[i * d + a] += pressure * phi * nda[a];
+                let row = (i * d + a) * n;
                 for jn in 0..nv {
-                    for b in 0..3 {
-                        l.ke[row + jn * 3 + b] +=
+                    for b in 0..d {
+                        l.ke[row + jn * d + b] +=
                             pressure * phi * (g[jn][b] * nda[a] - g[jn][a] * nda[b]);
                     }
                 }
@@ -375,14 +375,14 @@ impl Problem {
                     let tq = t(fv.x[q]);
                     for i in 0..fv.tab().nv {
                         let wq = s * fv.phi(q, i) * fv.jxw[q];
-                        for a in 0..3 {
-                            l.re[i * 3 + a] -= wq * tq[a];
+                        for a in 0..fv.dim {
+                            l.re[i * fv.dim + a] -= wq * tq[a];
                         }
                     }
                 }
             })?;
         }
-        add_nodal_forces(nodal, r);
+        add_nodal_forces(w.dm.dim, nodal, r);
         if let Some(k) = r.iter().position(|v| !v.is_finite()) {
             return Err(Error::new(format!(
                 "non-finite residual at DOF {k} (an inverted element?)"
@@ -563,8 +563,8 @@ impl Problem {
                 let mut x = cv.x[q];
                 for (i, &node) in nodes.iter().enumerate() {
                     let phi = cv.phi(q, i);
-                    for a in 0..3 {
-                        x[a] += phi * u[node * 3 + a];
+                    for a in 0..dm.dim {
+                        x[a] += phi * u[node * dm.dim + a];
                     }
                 }
                 out.push(PointStress {
@@ -813,12 +813,18 @@ impl SolidSolver {
         Ok(x)
     }
 
+    /// The displacement of velocity node `n` in `u` (3 components, the third 0 in 2D).
+    fn nodal(&self, u: &[f64], n: usize) -> [f64; 3] {
+        let d = self.w.dm.dim;
+        [0, 1, 2].map(|a| if a < d { u[n * d + a] } else { 0.0 })
+    }
+
     /// The displacement at an interface's exchange nodes.
     pub fn interface_displacement(&self, iface: &Interface) -> Vec<[f64; 3]> {
         iface
             .nodes
             .iter()
-            .map(|&n| [0, 1, 2].map(|a| self.u[n * 3 + a]))
+            .map(|&n| self.nodal(&self.u, n))
             .collect()
     }
 
@@ -828,7 +834,10 @@ impl SolidSolver {
         iface
             .nodes
             .iter()
-            .map(|&n| [0, 1, 2].map(|a| (self.u[n * 3 + a] - self.u_n[n * 3 + a]) / dt))
+            .map(|&n| {
+                let (u, u_n) = (self.nodal(&self.u, n), self.nodal(&self.u_n, n));
+                [0, 1, 2].map(|a| (u[a] - u_n[a]) / dt)
+            })
             .collect()
     }
 
@@ -861,8 +870,36 @@ impl SolidSolver {
     pub fn interface_load(&self, iface: &Interface) -> Vec<[f64; 3]> {
         let level = self.target.unwrap_or(self.s);
         let mut r = vec![0.0; self.u.len()];
-        add_nodal_forces(&self.nodal_forces(self.s, level), &mut r);
+        add_nodal_forces(self.w.dm.dim, &self.nodal_forces(self.s, level), &mut r);
         iface.forces_from_residual(&self.w.dm, &r)
+    }
+
+    /// The equilibrium at the interface after a solve: the residual of the solved state
+    /// (assembled by the routine Newton uses, the interface forces included, held DOFs
+    /// excluded) condensed onto the exchange nodes, its largest nodal norm relative to
+    /// the largest interface force. Round-off to Newton's tolerance when the solid
+    /// carries the forces it received; 0 without interface forces.
+    pub fn interface_imbalance(&mut self, iface: &Interface) -> Result<f64, Error> {
+        let level = self.target.unwrap_or(self.s);
+        let nodal = self.nodal_forces(self.s, level);
+        let norm = |f: &[f64; 3]| f.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let scale = nodal.iter().map(|(_, f)| norm(f)).fold(0.0, f64::max);
+        if scale == 0.0 {
+            return Ok(0.0);
+        }
+        let p = &self.problem;
+        let w = &mut self.w;
+        let mut r = vec![0.0; self.u.len()];
+        let t = Instant::now();
+        p.assemble(w, &self.u, self.s, &nodal, &mut r)?;
+        self.timing.assembly_s += t.elapsed().as_secs_f64();
+        (p.constraints)(&w.dm, self.s).apply_rhs(&w.dm, &mut r, &self.u);
+        let worst = iface
+            .forces_from_residual(&w.dm, &r)
+            .iter()
+            .map(norm)
+            .fold(0.0, f64::max);
+        Ok(worst / scale)
     }
 
     /// Where the time went so far.
@@ -915,10 +952,10 @@ impl SolidSolver {
 }
 
 /// The residual term of dead nodal forces: `r[3 n + a] −= f_a` at velocity node `n`.
-fn add_nodal_forces(nodal: &[(usize, [f64; 3])], r: &mut [f64]) {
+fn add_nodal_forces(dim: usize, nodal: &[(usize, [f64; 3])], r: &mut [f64]) {
     for (node, force) in nodal {
-        for a in 0..3 {
-            r[node * 3 + a] -= force[a];
+        for a in 0..dim {
+            r[node * dim + a] -= force[a];
         }
     }
 }
@@ -930,11 +967,12 @@ pub fn deformation_gradient(dm: &DofMap, cv: &CellValues, u: &[f64], q: usize) -
     for a in 0..3 {
         f[a][a] = 1.0;
     }
+    let d = dm.dim;
     for (i, &node) in dm.cell_vnodes(cv.cell).iter().enumerate() {
         let g = cv.grads[q * cv.nv() + i];
-        for a in 0..3 {
-            for b in 0..3 {
-                f[a][b] += u[node * 3 + a] * g[b];
+        for a in 0..d {
+            for b in 0..d {
+                f[a][b] += u[node * d + a] * g[b];
             }
         }
     }

@@ -9,7 +9,6 @@ use crate::run::{run, Summary};
 use crate::scene::{Reference, Scene};
 use fem::study::Point;
 use fem::Error;
-use std::fmt::Write as _;
 use std::path::Path;
 
 pub struct Row {
@@ -99,58 +98,45 @@ pub fn study(
         }
     }
     let self_convergence = rows.iter().any(|r| r.error_vs_finest.is_finite());
-    let points: Vec<Point> = rows
-        .iter()
-        .map(|r| {
-            let mut errors = vec![("error".to_string(), r.error)];
-            if self_convergence {
-                errors.push(("error_vs_finest".into(), r.error_vs_finest));
-            }
-            Point {
-                series: r.shape.clone(),
-                h: r.summary.h,
-                dofs: r.summary.dofs,
-                wall_s: r.summary.wall_s,
-                errors,
-            }
-        })
-        .collect();
-    fem::study::write(out, &csv(&rows), &points)?;
+    fem::study::write(out, HEADER, &rows, line, |r| {
+        let s = &r.summary;
+        let p = Point::new(&r.shape, s.h, s.dofs, s.wall_s).error("error", r.error);
+        match self_convergence {
+            true => p.error("error_vs_finest", r.error_vs_finest),
+            false => p,
+        }
+    })?;
     Ok(rows)
 }
 
-fn csv(rows: &[Row]) -> String {
-    let mut csv = String::from(
-        "shape,cells,h,dofs,steps,newton_iterations,cutbacks,wall_s,assembly_s,factor_s,solve_s,max_volume_change,error,error_vs_finest,stress_rel,deflection_rel,deflection_signed,radius_rel,outer_radius_rel,axial_stress_rel\n",
-    );
+/// The columns of `study.csv`.
+const HEADER: &str = "shape,cells,h,dofs,steps,newton_iterations,cutbacks,wall_s,assembly_s,factor_s,solve_s,max_volume_change,error,error_vs_finest,stress_rel,deflection_rel,deflection_signed,radius_rel,outer_radius_rel,axial_stress_rel";
+
+fn line(r: &Row) -> String {
     let opt = |v: Option<f64>| v.map(|x| format!("{x:.6e}")).unwrap_or_default();
-    for r in rows {
-        let s = &r.summary;
-        let e = s.errors.clone().unwrap_or_default();
-        let _ = writeln!(
-            csv,
-            "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.3e},{:.6e},{:.6e},{},{},{},{},{},{}",
-            r.shape,
-            r.cells,
-            s.h,
-            s.dofs,
-            s.steps,
-            s.newton_iterations,
-            s.cutbacks,
-            s.wall_s,
-            s.assembly_s,
-            s.factor_s,
-            s.solve_s,
-            s.max_volume_change,
-            r.error,
-            r.error_vs_finest,
-            opt(e.stress_rel),
-            opt(e.deflection_rel),
-            opt(e.deflection_signed),
-            opt(e.radius_rel),
-            opt(e.outer_radius_rel),
-            opt(e.axial_stress_rel),
-        );
-    }
-    csv
+    let s = &r.summary;
+    let e = s.errors.clone().unwrap_or_default();
+    format!(
+        "{},{},{},{},{},{},{},{:.4},{:.4},{:.4},{:.4},{:.3e},{:.6e},{:.6e},{},{},{},{},{},{}",
+        r.shape,
+        r.cells,
+        s.h,
+        s.dofs,
+        s.steps,
+        s.newton_iterations,
+        s.cutbacks,
+        s.wall_s,
+        s.assembly_s,
+        s.factor_s,
+        s.solve_s,
+        s.max_volume_change,
+        r.error,
+        r.error_vs_finest,
+        opt(e.stress_rel),
+        opt(e.deflection_rel),
+        opt(e.deflection_signed),
+        opt(e.radius_rel),
+        opt(e.outer_radius_rel),
+        opt(e.axial_stress_rel),
+    )
 }

@@ -2,7 +2,8 @@
 //! same state; one Newton iteration at a time converges quadratically to the state
 //! `solve` reaches; the response to a load direction (`K⁻¹ d`, what the multiplier
 //! solve asks for) matches the finite difference of the equilibrium under the
-//! interface forces; interface displacements are read at the exchange nodes.
+//! interface forces; interface displacements are read at the exchange nodes; the
+//! residual at the interface (the equilibrium the coupler checks) is round-off once solved.
 
 use fem::assembly::facet_vnodes;
 use fem::constraints::Constraints;
@@ -151,4 +152,23 @@ fn the_lifecycle_refuses_calls_out_of_order() {
         .set_interface_forces(vec![(usize::MAX, [0.0; 3])])
         .unwrap_err();
     assert!(e.0.contains("the solid has"), "{e}");
+}
+
+#[test]
+fn the_interface_imbalance_is_round_off_once_solved_and_not_before() {
+    for shape in [CellShape::Hex, CellShape::Tet] {
+        let (mut s, iface) = solved(shape);
+        let balanced = s.interface_imbalance(&iface).unwrap();
+        // 1.25 times the forces, not yet solved for: out of equilibrium by 0.25/1.25 of
+        // the largest
+        s.set_interface_forces(forces(&iface, 1.25)).unwrap();
+        let unsolved = s.interface_imbalance(&iface).unwrap();
+        s.solve().unwrap();
+        let resolved = s.interface_imbalance(&iface).unwrap();
+        println!(
+            "{shape:?}: interface imbalance solved {balanced:.2e}, forces × 1.25 {unsolved:.3}, solved again {resolved:.2e}"
+        );
+        assert!(balanced < 1e-9 && resolved < 1e-9, "{shape:?}");
+        assert!((unsolved - 0.2).abs() < 0.02, "{shape:?}: {unsolved}");
+    }
 }

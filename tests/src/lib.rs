@@ -113,13 +113,26 @@ pub fn assert_study_plots(dir: &std::path::Path) {
     }
 }
 
-/// Each `(key, value, expected)` override makes `parse` fail with one line that contains
-/// `expected`.
+/// The cases of `process` in `tests/scene-errors.toml`: each `[key, value, expected]`
+/// override makes `parse` fail with one line that contains `expected`.
 pub fn assert_scene_errors<T, E: std::fmt::Display>(
+    process: &str,
     parse: impl Fn(&[(String, String)]) -> Result<T, E>,
-    cases: &[(&str, &str, &str)],
 ) {
-    for (key, value, expect) in cases {
+    let table: toml::Table =
+        toml::from_str(include_str!("../scene-errors.toml")).expect("scene-errors.toml");
+    let cases = table
+        .get(process)
+        .and_then(|c| c.as_array())
+        .unwrap_or_else(|| panic!("scene-errors.toml: no list `{process}`"));
+    for case in cases {
+        let case: Vec<&str> = case
+            .as_array()
+            .map(|c| c.iter().filter_map(|v| v.as_str()).collect())
+            .unwrap_or_default();
+        let [key, value, expect] = case[..] else {
+            panic!("scene-errors.toml: {process}: {case:?} is not [key, value, expected]");
+        };
         let Err(e) = parse(&[(key.to_string(), value.to_string())]) else {
             panic!("{key} = {value} accepted");
         };

@@ -54,3 +54,79 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), Error> {
     std::fs::rename(&tmp, path)
         .map_err(|e| Error::new(format!("{}: cannot rename into place: {e}", path.display())))
 }
+
+/// The output directory of a run (none: no files): `summary.json`, other result files,
+/// and the time series `NAME-NNNNN.vtu` indexed by `NAME.pvd` for ParaView, a frame
+/// where the scene's `output` table ([`crate::scene::Output`]) makes it due.
+pub struct OutputDir {
+    dir: Option<std::path::PathBuf>,
+    name: &'static str,
+    settings: crate::scene::Output,
+    default_interval: usize,
+    pvd: Vec<(f64, String)>,
+}
+
+impl OutputDir {
+    /// Create `dir` (when given) for process `name` with its `output` settings and its
+    /// default interval ([`crate::scene::Output::due`]).
+    pub fn create(
+        dir: Option<&Path>,
+        name: &'static str,
+        settings: &crate::scene::Output,
+        default_interval: usize,
+    ) -> Result<OutputDir, Error> {
+        if let Some(d) = dir {
+            std::fs::create_dir_all(d)
+                .map_err(|e| Error::new(format!("{}: cannot create: {e}", d.display())))?;
+        }
+        Ok(OutputDir {
+            dir: dir.map(Path::to_path_buf),
+            name,
+            settings: settings.clone(),
+            default_interval,
+            pvd: Vec::new(),
+        })
+    }
+
+    /// The directory, if the run writes files.
+    pub fn dir(&self) -> Option<&Path> {
+        self.dir.as_deref()
+    }
+
+    /// After step `k` (1-based) of `steps`, at time `t`: where a frame is due, `write` the
+    /// VTU `NAME-{number:05}.vtu` to the path it is given and add it to `NAME.pvd`.
+    pub fn frame(
+        &mut self,
+        (k, steps): (usize, usize),
+        number: usize,
+        t: f64,
+        write: impl FnOnce(&Path) -> Result<(), Error>,
+    ) -> Result<(), Error> {
+        let Some(dir) = &self.dir else {
+            return Ok(());
+        };
+        if !self.settings.due(k, steps, self.default_interval) {
+            return Ok(());
+        }
+        let file = format!("{}-{number:05}.vtu", self.name);
+        write(&dir.join(&file))?;
+        self.pvd.push((t, file));
+        vtu::write_pvd(&dir.join(format!("{}.pvd", self.name)), &self.pvd)
+    }
+
+    /// Write `file` (atomically) where the run has a directory.
+    pub fn write(&self, file: &str, contents: &[u8]) -> Result<(), Error> {
+        match &self.dir {
+            Some(d) => write_atomic(&d.join(file), contents),
+            None => Ok(()),
+        }
+    }
+
+    /// Write `summary.json` where the run has a directory.
+    pub fn summary<T: serde::Serialize>(&self, summary: &T) -> Result<(), Error> {
+        match &self.dir {
+            Some(d) => write_json(&d.join("summary.json"), summary).map(|_| ()),
+            None => Ok(()),
+        }
+    }
+}
