@@ -41,6 +41,8 @@ pub struct Params<'a> {
     pub f0: &'a [M3],
     /// body force per unit reference volume
     pub body_force: [f64; 3],
+    /// and a field of the reference position, times a factor (a manufactured load)
+    pub body_force_field: Option<(&'a crate::solver::BodyForceFn, f64)>,
 }
 
 /// Element residual and Jacobian. `l.state` holds the displacements `u = x − X`
@@ -98,13 +100,20 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
                 sig[a][a] -= pr;
             }
         }
+        let body_force = match p.body_force_field {
+            Some((field, scale)) => {
+                let b = field(cv.x[q]);
+                [0, 1, 2].map(|a| p.body_force[a] + scale * b[a])
+            }
+            None => p.body_force,
+        };
         // residual
         for i in 0..nv {
             let phi = cv.phi(q, i);
             for a in 0..d {
                 let s: f64 = (0..3).map(|m| sig[a][m] * g[i][m]).sum();
                 // body force per unit reference volume (ρ f dΩ = ρ₀ f dΩ₀): a dead load
-                l.re[i * d + a] += w * s - cv.jxw[q] * p.body_force[a] * phi;
+                l.re[i * d + a] += w * s - cv.jxw[q] * body_force[a] * phi;
             }
         }
         for k in 0..np {
@@ -227,6 +236,7 @@ mod tests {
                     families: 2,
                     f0: &f0,
                     body_force: [0.1, 0.0, -0.2],
+                    body_force_field: None,
                 };
                 let worst =
                     fem::verify::element_mismatch(&state, &dir, 1e-6, |l| element(&p, &cv, l));

@@ -7,12 +7,13 @@
 //! stresses at every integration point at the peak load against the reference) and
 //! `solid-NNNNN.vtu` + `solid.pvd` (displacement, Cauchy stress, J) for ParaView.
 
+use crate::dynamics::GeneralizedAlpha;
 use crate::material::M3;
 use crate::reference::{
     beam_deflection, bending_modulus, plane_strain_uniaxial_szz, uniaxial_stress, uniaxial_stretch,
     Tube,
 };
-use crate::scene::{BcValue, LoadType, Reference, Scene};
+use crate::scene::{BcValue, LoadType, Reference, Scene, Start};
 use crate::solver::{Frame, FrameFn, PointStress, Problem, SolidSolver, TractionFn};
 use fem::assembly::facet_vnodes;
 use fem::constraints::Constraints;
@@ -82,6 +83,22 @@ pub struct Summary {
     /// what a user should look at (poorly resolved incompressibility, ...)
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub warnings: Vec<String>,
+    /// a dynamic run's energies
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub dynamics: Option<DynamicsSummary>,
+}
+
+/// The energies of a dynamic run: kinetic `½ vᵀ M v` and strain `∫ W dΩ₀`.
+#[derive(Clone, Debug, Serialize)]
+pub struct DynamicsSummary {
+    pub rho_infinity: f64,
+    /// at the last step
+    pub kinetic_energy: f64,
+    pub strain_energy: f64,
+    /// max over the steps of |E − E₀| / max(E₀, E), `E` the total (kinetic + strain),
+    /// `E₀` at the start: conserved (round-off and the scheme's error) in a free vibration with
+    /// ρ∞ = 1, decaying with ρ∞ < 1; loads doing work change it
+    pub max_energy_change: f64,
 }
 
 /// max |J − 1| above which the run warns: the weak incompressibility is poorly resolved
@@ -173,6 +190,11 @@ pub fn problem(scene: &Scene) -> Result<Problem, Error> {
         pressures,
         tractions,
         body_force: s.body_force,
+        density: scene.densities(),
+        dynamics: s
+            .dynamics
+            .as_ref()
+            .map(|d| GeneralizedAlpha::new(d.rho_infinity)),
         max_iterations: s.newton.max_iterations,
         rtol: s.newton.rtol,
         min_increment: s.newton.min_increment,
@@ -297,6 +319,8 @@ struct Checks {
     g: f64,
     /// 2: plane strain
     dim: usize,
+    /// a dynamic run: the history has the energies
+    energy_columns: bool,
     lo: [f64; 3],
     hi: [f64; 3],
     /// nodes of the loaded end (uniaxial) or its centre (bending)
@@ -354,6 +378,9 @@ impl Checks {
             ));
         }
         let mut history = String::from("step,time,load_factor,max_volume_change");
+        if s.dynamics.is_some() {
+            history.push_str(",kinetic_energy,strain_energy");
+        }
         history.push_str(match s.reference {
             Some(Reference::Uniaxial) => ",stretch,sigma_xx_min,sigma_xx_max,sigma_xx_ref",
             Some(Reference::Bending) => ",deflection,deflection_ref",
@@ -377,6 +404,7 @@ impl Checks {
                 _ => 0.0,
             },
             dim: mesh.dim(),
+            energy_columns: s.dynamics.is_some(),
             lo,
             hi,
             far,
@@ -395,7 +423,8 @@ impl Checks {
     }
 
     /// Check level `index` (time `t`, load factor `s`, max |J − 1| `vc`) and add its row
-    /// to the history.
+    /// to the history (with a dynamic run's kinetic and strain energies).
+    #[allow(clippy::too_many_arguments)]
     fn level(
         &mut self,
         index: usize,
@@ -405,8 +434,15 @@ impl Checks {
         dm: &DofMap,
         u: &[f64],
         stresses: &[PointStress],
+        energies: Option<(f64, f64)>,
     ) -> Result<(), Error> {
         write!(self.history, "{index},{t},{s},{vc:e}").ok();
+        match energies {
+            Some((k, w)) => write!(self.history, ",{k:e},{w:e}").ok(),
+            // the static start of a dynamic run
+            None if self.energy_columns => write!(self.history, ",,").ok(),
+            None => None,
+        };
         match self.reference {
             Some(Reference::Uniaxial) => self.uniaxial(s, u, stresses),
             Some(Reference::Bending) => self.bend(s, u),
@@ -571,6 +607,10 @@ pub struct SolidRun {
     out: fem::io::OutputDir,
     h: f64,
     start: Instant,
+    /// a dynamic run: the index of its first time step, the load factor at t = 0, ρ∞
+    dynamic: Option<(usize, f64, f64)>,
+    /// a dynamic run's total energy at the start and the largest change since
+    energy: (f64, f64),
 }
 
 impl SolidRun {
@@ -587,9 +627,15 @@ impl SolidRun {
         let mut times: Vec<f64> = (1..=steps)
             .map(|k| k as f64 * t_end / steps as f64)
             .collect();
-        if s.residual_stress.is_some() {
+        let equilibrium_start = s.dynamics.as_ref().map(|d| d.start) == Some(Start::Equilibrium);
+        if s.residual_stress.is_some() || equilibrium_start {
             times.insert(0, 0.0);
         }
+        // the time steps follow the initial equilibrium, if any
+        let dynamic = s.dynamics.as_ref().map(|d| {
+            let first = usize::from(times[0] == 0.0);
+            (first, s.load_curve.factor(0.0, t_end), d.rho_infinity)
+        });
         let levels: Vec<f64> = times
             .iter()
             .map(|&t| s.load_curve.factor(t, t_end))
@@ -607,6 +653,8 @@ impl SolidRun {
             out,
             h,
             start,
+            dynamic,
+            energy: (0.0, 0.0),
         })
     }
 
@@ -623,6 +671,15 @@ impl SolidRun {
     /// The summary (and, with an output directory, summary.json, profile.csv and the
     /// tube plots).
     fn summary(&mut self) -> Result<Summary, Error> {
+        let dynamics = match self.dynamic {
+            Some((.., rho_infinity)) => Some(DynamicsSummary {
+                rho_infinity,
+                kinetic_energy: self.solver.kinetic_energy(),
+                strain_energy: self.solver.strain_energy()?,
+                max_energy_change: self.energy.1,
+            }),
+            None => None,
+        };
         let solver = &self.solver;
         let (increments, newton_iterations, cutbacks, fallbacks) = solver.counts();
         let worst = solver.max_volume_change();
@@ -661,6 +718,7 @@ impl SolidRun {
             h: self.h,
             errors: self.checks.reference.map(|_| self.checks.errors.clone()),
             warnings,
+            dynamics,
         };
         if let Some(dir) = self.out.dir() {
             let c = &mut self.checks;
@@ -692,7 +750,19 @@ impl Lifecycle for SolidRun {
                 self.levels.len()
             )));
         };
-        self.solver.begin_step(level)
+        match self.dynamic {
+            Some((first, s0, _)) if self.done >= first => {
+                let k = self.done;
+                let t_prev = if k == 0 { 0.0 } else { self.times[k - 1] };
+                if !self.solver.dynamics_started() {
+                    self.solver.start_dynamics(s0)?;
+                    self.energy = (self.solver.strain_energy()?, 0.0);
+                }
+                self.solver
+                    .begin_dynamic_step(level, self.times[k] - t_prev)
+            }
+            _ => self.solver.begin_step(level),
+        }
     }
 
     /// Solve the level begun; the Newton iterations.
@@ -717,9 +787,20 @@ impl Lifecycle for SolidRun {
                 stresses[k].cell
             )));
         }
-        let (dm, u) = (self.solver.dofmap(), self.solver.state());
         let s = self.solver.load_factor();
-        self.checks.level(index, t, s, vc, dm, u, &stresses)?;
+        let energies = match self.dynamic {
+            Some((first, ..)) if index >= first => {
+                let (k, w) = (self.solver.kinetic_energy(), self.solver.strain_energy()?);
+                let e0 = self.energy.0;
+                let change = (k + w - e0).abs() / e0.abs().max((k + w).abs()).max(1e-300);
+                self.energy.1 = self.energy.1.max(change);
+                Some((k, w))
+            }
+            _ => None,
+        };
+        let (dm, u) = (self.solver.dofmap(), self.solver.state());
+        self.checks
+            .level(index, t, s, vc, dm, u, &stresses, energies)?;
         let mesh = &self.solver.problem.mesh;
         let steps = (index + 1, self.levels.len());
         self.out

@@ -54,6 +54,33 @@ pub struct LayerSpec {
     pub fibre_angle_deg: Option<f64>,
     /// fibre directions (unit vectors, any mesh)
     pub fibres: Option<Vec<[f64; 3]>>,
+    /// mass density per unit reference volume (dynamics; default: solid.density)
+    pub density: Option<f64>,
+}
+
+/// `dynamics = { rho_infinity, start }`: inertia, integrated by the generalized-α
+/// method ([`crate::dynamics`]); absent, the solid is quasi-static.
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Dynamics {
+    /// spectral radius at infinite frequency, 0 ≤ ρ∞ ≤ 1 (1: the Newmark average
+    /// acceleration scheme, no numerical damping; smaller: more damping of the
+    /// high frequencies)
+    #[serde(default = "unit")]
+    pub rho_infinity: f64,
+    /// "rest" (default): from the mesh (or residually stressed) state at rest, the loads
+    /// of t = 0 acting at once (consistent initial acceleration); "equilibrium": from
+    /// the static equilibrium under the loads of t = 0, at rest (a release)
+    #[serde(default)]
+    pub start: Start,
+}
+
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Start {
+    #[default]
+    Rest,
+    Equilibrium,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -255,6 +282,10 @@ pub struct SolidSection {
     pub newton: Newton,
     #[serde(default)]
     pub output: Output,
+    /// mass density per unit reference volume of cells without a layer entry (dynamics)
+    pub density: Option<f64>,
+    /// inertia and its integrator; absent: quasi-static
+    pub dynamics: Option<Dynamics>,
 }
 
 #[derive(Clone, Debug)]
@@ -324,6 +355,7 @@ impl Scene {
             return Err("solid.layer: the tube generator needs at least one [[solid.layer]] with a thickness (its wall layers, inner first)".into());
         }
         self.validate_layers()?;
+        self.validate_dynamics()?;
         self.validate_conditions()?;
         self.validate_reference()?;
         if !(s.newton.rtol > 0.0 && s.newton.rtol < 1.0) {
@@ -374,6 +406,48 @@ impl Scene {
             }
         }
         Ok(())
+    }
+
+    /// Inertia: ρ∞ and a positive density for every cell.
+    fn validate_dynamics(&self) -> Result<(), String> {
+        let s = &self.solid;
+        let positive = |key: &str, v: f64| match v > 0.0 && v.is_finite() {
+            true => Ok(()),
+            false => Err(format!("{key} = {v}: must be positive")),
+        };
+        if let Some(r) = s.density {
+            positive("solid.density", r)?;
+        }
+        for (k, l) in s.layer.iter().enumerate() {
+            if let Some(r) = l.density {
+                positive(&format!("solid.layer[{k}].density"), r)?;
+            }
+        }
+        let Some(d) = &s.dynamics else {
+            return Ok(());
+        };
+        if !(0.0..=1.0).contains(&d.rho_infinity) {
+            return Err(format!(
+                "solid.dynamics.rho_infinity = {}: allowed 0 <= rho_infinity <= 1",
+                d.rho_infinity
+            ));
+        }
+        if s.density.is_none()
+            && (s.layer.is_empty() || s.layer.iter().any(|l| l.density.is_none()))
+        {
+            return Err("solid.density: a dynamic solid needs a density (solid.density, or one per [[solid.layer]])".into());
+        }
+        Ok(())
+    }
+
+    /// The density of each material entry: `[0]` the cells without a layer entry, then
+    /// the layers (dynamics only).
+    pub fn densities(&self) -> Vec<f64> {
+        let s = &self.solid;
+        let base = s.density.unwrap_or(0.0);
+        std::iter::once(base)
+            .chain(s.layer.iter().map(|l| l.density.unwrap_or(base)))
+            .collect()
     }
 
     /// Essential conditions and loads.

@@ -11,6 +11,7 @@
 //! coupled run) are given per step and interpolated in the load factor from the last
 //! committed step's.
 
+use crate::dynamics::{mass_element, GeneralizedAlpha, Inertia, StepTerms};
 use crate::kernel::{element, Params};
 use crate::material::{Material, M3};
 use fem::assembly::{assemble_facets, assemble_parallel, CellCache, Local};
@@ -68,6 +69,9 @@ pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
     }
 }
 
+/// A body force per unit reference volume as a function of the reference position.
+pub type BodyForceFn = dyn Fn([f64; 3]) -> [f64; 3] + Send + Sync;
+
 /// A dead traction as a function of the reference position.
 pub type TractionFn = dyn Fn([f64; 3]) -> [f64; 3];
 
@@ -106,6 +110,9 @@ pub struct Problem {
     pub tractions: Vec<(Vec<BoundaryFacet>, Box<TractionFn>)>,
     /// body force per unit reference volume (full-load value)
     pub body_force: [f64; 3],
+    /// a body force field of the reference position (full-load value; a manufactured
+    /// solution's)
+    pub body_force_field: Option<Box<BodyForceFn>>,
     /// essential conditions at load factor s
     pub constraints: Box<ConstraintFn>,
     pub max_iterations: usize,
@@ -113,6 +120,11 @@ pub struct Problem {
     pub min_increment: f64,
     /// the most threads for assembly
     pub threads: usize,
+    /// mass density per unit reference volume of each material entry (`[0]`:
+    /// `material`, `[k]`: `region_materials[k − 1]`); used with `dynamics`
+    pub density: Vec<f64>,
+    /// the time integrator of a dynamic problem ([`crate::dynamics`]); None: quasi-static
+    pub dynamics: Option<GeneralizedAlpha>,
 }
 
 /// Where the time went, in seconds.
@@ -201,11 +213,14 @@ impl Problem {
             pressures: Vec::new(),
             tractions: Vec::new(),
             body_force: [0.0; 3],
+            body_force_field: None,
             constraints: Box::new(constraints),
             max_iterations: 25,
             rtol: 1e-12,
             min_increment: 1e-3,
             threads: 2,
+            density: Vec::new(),
+            dynamics: None,
         }
     }
 
@@ -255,6 +270,41 @@ impl Problem {
                 let (lo, hi) = self.mesh.bounding_box();
                 (0..3).map(|k| (hi[k] - lo[k]).powi(2)).sum::<f64>().sqrt()
             },
+        })
+    }
+
+    /// The consistent mass (densities per material entry) and the rates at rest.
+    fn inertia(&self, w: &mut Work, scheme: GeneralizedAlpha) -> Result<Inertia, Error> {
+        let entries = self.region_materials.len() + 1;
+        let used = |k: usize| w.frames.materials.contains(&k);
+        if self.density.len() != entries
+            || (0..entries).any(|k| used(k) && !(self.density[k] > 0.0))
+        {
+            return Err(Error::new(format!(
+                "a dynamic problem needs a positive density for each of its {entries} material entries (given {:?}; the first is that of cells outside the layers)",
+                self.density
+            )));
+        }
+        let n = w.dm.num_dofs();
+        let mut mass = SparseMatrix::zeros(w.a.pattern.clone());
+        let mut r = vec![0.0; n];
+        let (rho, mats) = (&self.density, &w.frames.materials);
+        assemble_parallel(
+            &w.cache,
+            &w.dm,
+            &r.clone(),
+            Some(&mut mass),
+            &mut r,
+            self.threads,
+            || |cv: &CellValues, l: &mut Local| mass_element(rho[mats[cv.cell]], cv, l),
+        )?;
+        Ok(Inertia {
+            scheme,
+            mass,
+            v_n: vec![0.0; n],
+            a_n: vec![0.0; n],
+            r_n: vec![0.0; n],
+            started: false,
         })
     }
 
@@ -337,6 +387,7 @@ impl Problem {
         } = &w.frames;
         let families = *families;
         let body_force = self.body_force.map(|v| v * s);
+        let body_force_field = self.body_force_field.as_deref().map(|f| (f, s));
         // the laws of the cells' entries (plain data: the threads share them)
         let laws: Vec<&Material> = (0..=self.region_materials.len())
             .map(|k| self.material(k))
@@ -350,6 +401,7 @@ impl Problem {
                         families,
                         f0: &f0[cv.cell],
                         body_force,
+                        body_force_field,
                     },
                     cv,
                     l,
@@ -442,6 +494,7 @@ impl Problem {
     }
 
     /// Newton at load factor `s` from `u`; the number of iterations, or why it failed.
+    #[allow(clippy::too_many_arguments)]
     fn newton(
         &self,
         w: &mut Work,
@@ -449,15 +502,19 @@ impl Problem {
         r: &mut [f64],
         s: f64,
         nodal: &[(usize, [f64; 3])],
+        inertia: Option<(&SparseMatrix, &StepTerms)>,
         timing: &mut Timing,
     ) -> Result<usize, String> {
         let n = u.len();
         let cons = (self.constraints)(&w.dm, s);
         cons.set_values(&w.dm, u);
-        let mut reference = 0.0;
+        let (mut reference, mut floor) = (0.0, 0.0);
         for it in 0..self.max_iterations {
             let t = Instant::now();
             let assembled = self.assemble(w, u, s, nodal, r);
+            if let (Ok(()), Some((m, terms))) = (&assembled, inertia) {
+                add_inertia(m, terms, u, r, &mut w.a);
+            }
             timing.assembly_s += t.elapsed().as_secs_f64();
             assembled.map_err(|e| e.to_string())?;
             r.iter_mut().for_each(|v| *v = -*v);
@@ -483,8 +540,17 @@ impl Problem {
             .sqrt();
             if it == 0 {
                 reference = norm.max(1e-300);
+                // a dynamic step's residual is the difference of the inertia terms
+                // c_m M u and b, large for short steps: round-off of their size is
+                // convergence
+                if let Some((m, terms)) = inertia {
+                    let mut mu = vec![0.0; n];
+                    m.mul_vec(u, &mut mu);
+                    let size = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+                    floor = 1e-12 * (terms.c_m * size(&mu) + size(&terms.b));
+                }
             }
-            if norm <= self.rtol * reference || norm < 1e-13 {
+            if norm <= self.rtol * reference || norm < 1e-13 || norm <= floor {
                 return Ok(it);
             }
             match (&mut w.ldlt, symmetric) {
@@ -609,14 +675,22 @@ pub struct SolidSolver {
     worst_volume: f64,
     /// the LU holds the Jacobian of the last [`SolidSolver::newton_iteration`]
     kept: bool,
+    /// a dynamic problem's mass, committed rates and residual
+    inertia: Option<Inertia>,
+    /// the terms of the dynamic step begun
+    terms: Option<StepTerms>,
 }
 
 impl SolidSolver {
     /// Set the problem up: spaces, frames at the integration points (checked), pattern,
     /// factorizations; the state is the undeformed body at load factor 0.
     pub fn new(problem: Problem) -> Result<SolidSolver, Error> {
-        let w = problem.work()?;
+        let mut w = problem.work()?;
         let n = w.dm.num_dofs();
+        let inertia = match problem.dynamics {
+            Some(scheme) => Some(problem.inertia(&mut w, scheme)?),
+            None => None,
+        };
         Ok(SolidSolver {
             problem,
             w,
@@ -636,6 +710,8 @@ impl SolidSolver {
             fallbacks: Vec::new(),
             worst_volume: 0.0,
             kept: false,
+            inertia,
+            terms: None,
         })
     }
 
@@ -665,8 +741,157 @@ impl SolidSolver {
         }
         self.target = Some(load_factor);
         self.kept = false;
+        self.terms = None;
         self.forces.clone_from(&self.forces_n);
         Ok(())
+    }
+
+    /// Begin a time step of length `dt` to `load_factor` (a dynamic problem, after
+    /// [`start_dynamics`](Self::start_dynamics)): the loads act at the step's end, the
+    /// inertia by the generalized-α method ([`crate::dynamics`]).
+    pub fn begin_dynamic_step(&mut self, load_factor: f64, dt: f64) -> Result<(), Error> {
+        let index = self.steps_done;
+        let Some(inertia) = &self.inertia else {
+            return Err(Error::new(
+                "begin_dynamic_step: the problem has no inertia (no density and dynamics)",
+            ));
+        };
+        if !inertia.started {
+            return Err(Error::new(
+                "begin_dynamic_step: no initial acceleration (start_dynamics first)",
+            ));
+        }
+        if !(dt > 0.0 && dt.is_finite()) {
+            return Err(Error::new(format!(
+                "time step {index}: length {dt}: must be positive"
+            )));
+        }
+        let terms = inertia.step_terms(&self.u_n, dt);
+        // Newton from the motion at constant acceleration, u_n + Δt v_n + Δt²/2 a_n
+        let nv = self.w.dm.num_velocity_dofs();
+        for i in 0..nv {
+            self.u[i] = self.u_n[i] + dt * inertia.v_n[i] + 0.5 * dt * dt * inertia.a_n[i];
+        }
+        self.begin_step(load_factor)?;
+        // the whole step at once: no load increments within a time step
+        self.s = load_factor;
+        self.terms = Some(terms);
+        Ok(())
+    }
+
+    /// Start the motion from the committed state at rest under the loads of
+    /// `load_factor`: the consistent initial acceleration and pressure,
+    /// `[M Bᵀ; B 0] [a₀; δp] = −R(u₀; s₀)`, the held unknowns not accelerating.
+    pub fn start_dynamics(&mut self, load_factor: f64) -> Result<(), Error> {
+        if self.target.is_some() {
+            return Err(Error::new(
+                "start_dynamics: a step is begun (commit or roll it back first)",
+            ));
+        }
+        let Some(inertia) = &mut self.inertia else {
+            return Err(Error::new(
+                "start_dynamics: the problem has no inertia (no density and dynamics)",
+            ));
+        };
+        let p = &self.problem;
+        let w = &mut self.w;
+        let cons = (p.constraints)(&w.dm, load_factor);
+        cons.set_values(&w.dm, &mut self.u);
+        let nodal = self.forces_n.clone();
+        let t = Instant::now();
+        p.assemble(w, &self.u, load_factor, &nodal, &mut self.r)?;
+        self.timing.assembly_s += t.elapsed().as_secs_f64();
+        // the displacement block of the Jacobian replaced by the mass
+        let nv = w.dm.num_velocity_dofs();
+        let pattern = w.a.pattern.clone();
+        for i in 0..nv {
+            for k in pattern.row_ptr[i]..pattern.row_ptr[i + 1] {
+                if pattern.col_idx[k] < nv {
+                    w.a.values[k] = inertia.mass.values[k];
+                }
+            }
+        }
+        let mut x: Vec<f64> = self.r.iter().map(|v| -v).collect();
+        cons.apply(&w.dm, &mut w.a, &mut x, &self.u);
+        w.lu.factor(&w.a)?;
+        w.lu.solve_in_place(&mut x)?;
+        self.kept = false;
+        for (k, xk) in x.iter().enumerate().skip(nv) {
+            self.u[k] += xk;
+        }
+        inertia.a_n = x
+            .iter()
+            .take(nv)
+            .copied()
+            .chain(std::iter::repeat(0.0))
+            .take(x.len())
+            .collect();
+        inertia.v_n = vec![0.0; x.len()];
+        // M a₀ + R(u₀) = 0 on the free unknowns
+        let mut ma = vec![0.0; x.len()];
+        inertia.mass.mul_vec(&inertia.a_n, &mut ma);
+        inertia.r_n = ma.iter().map(|v| -v).collect();
+        inertia.started = true;
+        self.u_n.clone_from(&self.u);
+        self.s = load_factor;
+        self.s_n = load_factor;
+        Ok(())
+    }
+
+    /// Give the committed state the velocity `v` (per unknown, the pressures' ignored) —
+    /// an initial velocity, after [`start_dynamics`](Self::start_dynamics) and before the
+    /// first step.
+    pub fn set_velocity(&mut self, v: &[f64]) -> Result<(), Error> {
+        let nv = self.w.dm.num_velocity_dofs();
+        let Some(inertia) = self.inertia.as_mut().filter(|i| i.started) else {
+            return Err(Error::new(
+                "set_velocity: the motion has not started (start_dynamics first)",
+            ));
+        };
+        if v.len() != inertia.v_n.len() || v[..nv].iter().any(|x| !x.is_finite()) {
+            return Err(Error::new(format!(
+                "set_velocity: {} values for {} unknowns (finite)",
+                v.len(),
+                inertia.v_n.len()
+            )));
+        }
+        inertia.v_n[..nv].copy_from_slice(&v[..nv]);
+        Ok(())
+    }
+
+    /// Whether the motion has started ([`start_dynamics`](Self::start_dynamics)).
+    pub fn dynamics_started(&self) -> bool {
+        self.inertia.as_ref().is_some_and(|i| i.started)
+    }
+
+    /// The kinetic energy `½ vᵀ M v` of the committed state (0 without inertia).
+    pub fn kinetic_energy(&self) -> f64 {
+        self.inertia.as_ref().map_or(0.0, Inertia::kinetic_energy)
+    }
+
+    /// The strain energy `∫ W(F F₀) dΩ₀` of the current state ([`Material::energy`]).
+    pub fn strain_energy(&mut self) -> Result<f64, Error> {
+        let p = &self.problem;
+        let w = &mut self.w;
+        let fr = &w.frames;
+        let mut total = 0.0;
+        for c in 0..p.mesh.num_cells() {
+            w.cv.reinit(&p.mesh, c)?;
+            let mat = p.material(fr.materials[c]);
+            for q in 0..w.cv.nq() {
+                let fe = deformation_gradient(&w.dm, &w.cv, &self.u, q);
+                let f = match fr.f0[c].get(q) {
+                    Some(f0) => crate::material::mul(&fe, f0),
+                    None => fe,
+                };
+                let fib = match fr.families {
+                    0 => &[][..],
+                    k => &fr.fibres[c][q * k..(q + 1) * k],
+                };
+                total += mat.energy(&f, fib) * w.cv.jxw[q];
+            }
+        }
+        Ok(total)
     }
 
     /// Dead nodal forces `(velocity node, force)` at the end of the step begun (a
@@ -726,12 +951,17 @@ impl SolidSolver {
             let saved = self.u.clone();
             let nodal = self.nodal_forces(target, level);
             let p = &self.problem;
+            let inertia = match (&self.inertia, &self.terms) {
+                (Some(i), Some(t)) => Some((&i.mass, t)),
+                _ => None,
+            };
             match p.newton(
                 &mut self.w,
                 &mut self.u,
                 &mut self.r,
                 target,
                 &nodal,
+                inertia,
                 &mut self.timing,
             ) {
                 Ok(k) => {
@@ -747,6 +977,14 @@ impl SolidSolver {
                     self.fallbacks
                         .push(format!("load factor {target:.6}: {failure}"));
                     first = true;
+                }
+                Err(failure) if self.terms.is_some() => {
+                    // a time step is not cut into load increments: the loads of a
+                    // dynamic step act at its end
+                    self.u = saved;
+                    return Err(Error::new(format!(
+                        "time step {index} (load factor {level:.6}): {failure}; a shorter time step (more scene.steps) may converge"
+                    )));
                 }
                 Err(failure) => {
                     self.u = saved;
@@ -783,6 +1021,9 @@ impl SolidSolver {
         cons.set_values(&w.dm, &mut self.u);
         let t = Instant::now();
         p.assemble(w, &self.u, level, &nodal, &mut self.r)?;
+        if let (Some(i), Some(terms)) = (&self.inertia, &self.terms) {
+            add_inertia(&i.mass, terms, &self.u, &mut self.r, &mut w.a);
+        }
         self.timing.assembly_s += t.elapsed().as_secs_f64();
         self.r.iter_mut().for_each(|v| *v = -*v);
         cons.apply(&w.dm, &mut w.a, &mut self.r, &self.u);
@@ -829,8 +1070,13 @@ impl SolidSolver {
     }
 
     /// The velocity at an interface's exchange nodes over a step of length `dt`:
-    /// `(u − uⁿ)/Δt` (the quasi-static solid's, backward Euler in time).
+    /// `(u − uⁿ)/Δt` (the quasi-static solid's, backward Euler in time); in a dynamic
+    /// step, the integrator's velocity `v_{n+1}` of the current iterate.
     pub fn interface_velocity(&self, iface: &Interface, dt: f64) -> Vec<[f64; 3]> {
+        if let (Some(i), Some(t)) = (&self.inertia, &self.terms) {
+            let (_, v) = i.rates(&self.u, &self.u_n, t.dt);
+            return iface.nodes.iter().map(|&n| self.nodal(&v, n)).collect();
+        }
         iface
             .nodes
             .iter()
@@ -857,6 +1103,9 @@ impl SolidSolver {
         let p = &self.problem;
         let vc = volume_change(&p.mesh, &self.w.dm, &mut self.w.cv, &self.u)?;
         self.worst_volume = self.worst_volume.max(vc);
+        if let (Some(i), Some(t)) = (&mut self.inertia, self.terms.take()) {
+            i.commit(&self.u, &self.u_n, &t);
+        }
         self.u_n.clone_from(&self.u);
         self.s_n = self.s;
         self.forces_n = std::mem::take(&mut self.forces);
@@ -952,6 +1201,19 @@ impl SolidSolver {
 }
 
 /// The residual term of dead nodal forces: `r[3 n + a] −= f_a` at velocity node `n`.
+/// The dynamic residual and Jacobian of a step from the quasi-static ones:
+/// `r ← c_k r + c_m M u + b`, `A ← c_k A + c_m M` ([`crate::dynamics`]).
+fn add_inertia(m: &SparseMatrix, t: &StepTerms, u: &[f64], r: &mut [f64], a: &mut SparseMatrix) {
+    let mut mu = vec![0.0; u.len()];
+    m.mul_vec(u, &mut mu);
+    for i in 0..r.len() {
+        r[i] = t.c_k * r[i] + t.c_m * mu[i] + t.b[i];
+    }
+    for (av, mv) in a.values.iter_mut().zip(&m.values) {
+        *av = t.c_k * *av + t.c_m * mv;
+    }
+}
+
 fn add_nodal_forces(dim: usize, nodal: &[(usize, [f64; 3])], r: &mut [f64]) {
     for (node, force) in nodal {
         for a in 0..dim {
@@ -1005,7 +1267,12 @@ mod tests {
     /// The follower-pressure Jacobian against central differences of its residual.
     #[test]
     fn follower_pressure_jacobian_matches_finite_differences() {
-        for shape in [CellShape::Hex, CellShape::Tet] {
+        for shape in [
+            CellShape::Hex,
+            CellShape::Tet,
+            CellShape::Quad,
+            CellShape::Tri,
+        ] {
             let wall = [mesher::Layer {
                 name: "wall".into(),
                 thickness: 1.0,
