@@ -1,12 +1,14 @@
-//! Solid process (paper sections 2.2, 4.2, 5.1): quasi-static updated-Lagrange
-//! finite-strain solid on the Crouzeix–Raviart pairs of `fem`.
+//! Solid process (paper sections 2.2, 4.2, 5.1): updated-Lagrange finite-strain solid on
+//! the Crouzeix–Raviart pairs of `fem`, in 3D and in plane strain (2D meshes),
+//! quasi-static or with inertia.
 //!
 //! * [`material`]: constitutive laws with their consistent spatial tangents (eq. 18–22,
 //!   32–34): neo-Hookean, fibre-reinforced (Holzapfel–Gasser–Ogden), compressible
 //!   neo-Hookean, St Venant–Kirchhoff;
 //! * [`kernel`]: the mixed displacement–pressure element, residual and consistent
 //!   Jacobian from one routine (eq. 23–31), with an initial deformation `F₀` at the
-//!   integration points for residual stress;
+//!   integration points for residual stress, 3D or plane strain;
+//! * [`dynamics`]: inertia, the generalized-α integrator, the consistent mass;
 //! * [`solver`]: follower pressure, dead tractions, load paths with automatic cutback;
 //! * [`reference`]: uniaxial tension, beam bending, the layered tube with residual
 //!   stress (semi-analytic);

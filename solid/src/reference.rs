@@ -2,6 +2,8 @@
 //!
 //! * uniaxial tension of the incompressible neo-Hookean cube (section 4.2.1):
 //!   `σ_xx = G (λ² − 1/λ)`; in plane strain `σ_xx = G (λ² − λ⁻²)`, `σ_zz = G (1 − λ⁻²)`;
+//! * the cantilever's first natural period (Euler–Bernoulli), and the period fitted to
+//!   a free vibration;
 //! * pure bending of the cantilever (section 4.2.2): `v = σ₁ L² / (E h)`, `E = 3G`
 //!   (incompressible) or `μ(3λ + 2μ)/(λ + μ)` (compressible laws); in plane strain
 //!   `E/(1 − ν²)`: `4G` or `4μ(λ + μ)/(λ + 2μ)`;
@@ -69,6 +71,65 @@ pub fn uniaxial_stretch(g: f64, sigma: f64, dim: usize) -> f64 {
 /// plane-strain modulus, [`bending_modulus`]).
 pub fn beam_deflection(sigma1: f64, length: f64, height: f64, young: f64) -> f64 {
     sigma1 * length * length / (young * height)
+}
+
+/// Euler–Bernoulli beam theory: the first natural period of a cantilever of length `L`,
+/// height `h` (rectangular section) and density `ρ`, `2π / (1.8751² √(E h² / (12 ρ L⁴)))`
+/// (`E` the bending modulus, [`bending_modulus`]).
+pub fn cantilever_period(young: f64, density: f64, length: f64, height: f64) -> f64 {
+    let omega = 1.875_104_068_711_961f64.powi(2)
+        * (young * height * height / (12.0 * density * length.powi(4))).sqrt();
+    2.0 * PI / omega
+}
+
+/// The period of the sinusoid `a cos ωt + b sin ωt + c` that fits the samples `(t, v)`
+/// best in least squares, searched in `[0.8, 1.2] ω₀` (a grid of 400, then golden
+/// sections): the period of a free vibration dominated by one mode.
+pub fn fitted_period(t: &[f64], v: &[f64], omega0: f64) -> f64 {
+    let misfit = |w: f64| {
+        let rows: Vec<[f64; 3]> = t
+            .iter()
+            .map(|&x| [(w * x).cos(), (w * x).sin(), 1.0])
+            .collect();
+        let (mut a, mut b) = ([[0.0; 3]; 3], [0.0; 3]);
+        for (r, &y) in rows.iter().zip(v) {
+            for i in 0..3 {
+                b[i] += r[i] * y;
+                for j in 0..3 {
+                    a[i][j] += r[i] * r[j];
+                }
+            }
+        }
+        // Cramer's rule on the normal equations
+        let d = crate::material::det(&a);
+        let c = [0, 1, 2].map(|k| {
+            let mut m = a;
+            for i in 0..3 {
+                m[i][k] = b[i];
+            }
+            crate::material::det(&m) / d
+        });
+        rows.iter()
+            .zip(v)
+            .map(|(r, &y)| (r[0] * c[0] + r[1] * c[1] + r[2] * c[2] - y).powi(2))
+            .sum::<f64>()
+    };
+    let (lo, hi) = (0.8 * omega0, 1.2 * omega0);
+    let h = (hi - lo) / 400.0;
+    let k = (0..=400)
+        .min_by(|&i, &j| misfit(lo + h * i as f64).total_cmp(&misfit(lo + h * j as f64)))
+        .unwrap_or(200);
+    let (mut a, mut b) = (lo + h * (k as f64 - 1.0), lo + h * (k as f64 + 1.0));
+    let g = (5f64.sqrt() - 1.0) / 2.0;
+    for _ in 0..60 {
+        let (x1, x2) = (b - g * (b - a), a + g * (b - a));
+        if misfit(x1) < misfit(x2) {
+            b = x2;
+        } else {
+            a = x1;
+        }
+    }
+    2.0 * PI / (0.5 * (a + b))
 }
 
 /// The small-strain Young's modulus of a law: `3G` for the incompressible laws,

@@ -42,6 +42,13 @@ pub struct Errors {
     /// bending: (v_h − v) / v, signed
     #[serde(skip_serializing_if = "Option::is_none")]
     pub deflection_signed: Option<f64>,
+    /// dynamic bending runs: the first period fitted to the tip deflection of the free
+    /// motion ([`crate::reference::fitted_period`])
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub period: Option<f64>,
+    /// and its relative difference to Euler–Bernoulli, (T − T_EB) / T_EB
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub period_rel: Option<f64>,
     /// tube: max |r_i − r_i,ref| / r_i,ref
     #[serde(skip_serializing_if = "Option::is_none")]
     pub radius_rel: Option<f64>,
@@ -321,6 +328,9 @@ struct Checks {
     dim: usize,
     /// a dynamic run: the history has the energies
     energy_columns: bool,
+    /// a dynamic bending run: the density, and the tip deflection against time
+    density: f64,
+    motion: Vec<(f64, f64)>,
     lo: [f64; 3],
     hi: [f64; 3],
     /// nodes of the loaded end (uniaxial) or its centre (bending)
@@ -405,6 +415,8 @@ impl Checks {
             },
             dim: mesh.dim(),
             energy_columns: s.dynamics.is_some(),
+            density: s.density.unwrap_or(0.0),
+            motion: Vec::new(),
             lo,
             hi,
             far,
@@ -445,7 +457,12 @@ impl Checks {
         };
         match self.reference {
             Some(Reference::Uniaxial) => self.uniaxial(s, u, stresses),
-            Some(Reference::Bending) => self.bend(s, u),
+            Some(Reference::Bending) => {
+                let v = self.bend(s, u);
+                if energies.is_some() {
+                    self.motion.push((t, v));
+                }
+            }
             Some(Reference::Tube) => self.tube(index, t, s, dm, u, stresses)?,
             None => {}
         }
@@ -488,7 +505,8 @@ impl Checks {
         write!(self.history, ",{lam},{smin:e},{smax:e},{exact:e}").ok();
     }
 
-    fn bend(&mut self, s: f64, u: &[f64]) {
+    /// The tip deflection, checked against beam theory where a bending load acts.
+    fn bend(&mut self, s: f64, u: &[f64]) -> f64 {
         let far = &self.far;
         let d = self.dim;
         let v = far.iter().map(|&n| u[n * d + 1]).sum::<f64>() / far.len() as f64;
@@ -500,6 +518,25 @@ impl Checks {
             self.errors.deflection_signed = Some((v - vref) / vref);
         }
         write!(self.history, ",{v:e},{vref:e}").ok();
+        v
+    }
+
+    /// After the last level: a dynamic bending run's period against beam theory.
+    fn finish(&mut self) {
+        if self.motion.len() < 8 || !(self.density > 0.0) {
+            return;
+        }
+        let (lo, hi) = (self.lo, self.hi);
+        let t_eb = crate::reference::cantilever_period(
+            self.bending.1,
+            self.density,
+            hi[0] - lo[0],
+            hi[1] - lo[1],
+        );
+        let (t, v): (Vec<f64>, Vec<f64>) = self.motion.iter().copied().unzip();
+        let period = crate::reference::fitted_period(&t, &v, 2.0 * std::f64::consts::PI / t_eb);
+        self.errors.period = Some(period);
+        self.errors.period_rel = Some(period / t_eb - 1.0);
     }
 
     fn tube(
@@ -671,6 +708,7 @@ impl SolidRun {
     /// The summary (and, with an output directory, summary.json, profile.csv and the
     /// tube plots).
     fn summary(&mut self) -> Result<Summary, Error> {
+        self.checks.finish();
         let dynamics = match self.dynamic {
             Some((.., rho_infinity)) => Some(DynamicsSummary {
                 rho_infinity,

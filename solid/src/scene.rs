@@ -4,9 +4,9 @@
 //! ```toml
 //! [scene]
 //! name = "tube"
-//! dim = 3
+//! dim = 3                # 2: plane strain (quad, tri meshes)
 //! t_end = 1.0            # the load curve runs over [0, t_end]
-//! steps = 10             # load levels (quasi-static: one Newton solve each)
+//! steps = 10             # load levels (quasi-static: one Newton solve each), or time steps
 //!
 //! [solid]
 //! load_curve = "linear"  # "quadratic", "half_sine", or { points = [[t, a], ...] }
@@ -25,6 +25,11 @@
 //! type = "pressure"      # follower; "normal_stress" (= −pressure), "traction" (dead,
 //! value = 0.4            # per reference area, a vector), "bending" (dead, σ₁ (1 − 2y/h) e_x)
 //! ```
+//!
+//! Inertia: `density = 1.0` (per unit reference volume; per layer `density`) and
+//! `dynamics = { rho_infinity = 1.0, start = "rest" }` (generalized-α, [`crate::dynamics`];
+//! `start = "equilibrium"`: released at rest from the static state under the loads of
+//! t = 0). Without `dynamics` the solid is quasi-static.
 //!
 //! `--set key=value` overrides any key by its full path (`solid.mesh.cells=[8, 8, 1]`).
 

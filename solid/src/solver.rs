@@ -1039,9 +1039,11 @@ impl SolidSolver {
         Ok(norm)
     }
 
-    /// The response of the state to a load `b` per DOF (a multiplier direction
-    /// `C_sᵀ dλ`, or an interface force direction): `K⁻¹ b` with the Jacobian of the
-    /// last [`newton_iteration`](Self::newton_iteration), the held DOFs held.
+    /// The response of the state to a load `b` per DOF acting at the step's end (a
+    /// multiplier direction `C_sᵀ dλ`, or an interface force direction): `K⁻¹ b` with
+    /// the Jacobian of the last [`newton_iteration`](Self::newton_iteration), the held
+    /// DOFs held; in a dynamic step `(c_k K + c_m M)⁻¹ c_k b` ([`crate::dynamics`]: the
+    /// loads enter the averaged residual with `c_k = 1 − α_f`).
     pub fn response(&mut self, b: &[f64]) -> Result<Vec<f64>, Error> {
         let (Some(level), true) = (self.target, self.kept) else {
             return Err(Error::new(
@@ -1049,9 +1051,39 @@ impl SolidSolver {
             ));
         };
         let cons = (self.problem.constraints)(&self.w.dm, level);
-        let mut x = cons.response_rhs(&self.w.dm, b, &self.u)?;
+        let c_k = self.terms.as_ref().map_or(1.0, |t| t.c_k);
+        let scaled: Vec<f64> = b.iter().map(|v| c_k * v).collect();
+        let mut x = cons.response_rhs(&self.w.dm, &scaled, &self.u)?;
         self.w.lu.solve_in_place(&mut x)?;
         Ok(x)
+    }
+
+    /// The response of the displacements at an interface's exchange nodes to forces
+    /// `df` there (a coupling scheme's interface Jacobian, one direction at a time):
+    /// `K⁻¹ df` with the Jacobian of the last
+    /// [`newton_iteration`](Self::newton_iteration), dynamic where the step is (the
+    /// velocity's response is then `γ/(βΔt)` times it).
+    pub fn interface_response(
+        &mut self,
+        iface: &Interface,
+        df: &[[f64; 3]],
+    ) -> Result<Vec<[f64; 3]>, Error> {
+        if df.len() != iface.nodes.len() {
+            return Err(Error::new(format!(
+                "interface_response: {} forces for {} exchange nodes",
+                df.len(),
+                iface.nodes.len()
+            )));
+        }
+        let d = self.w.dm.dim;
+        let mut b = vec![0.0; self.u.len()];
+        for (&n, f) in iface.nodes.iter().zip(df) {
+            for a in 0..d {
+                b[n * d + a] = f[a];
+            }
+        }
+        let x = self.response(&b)?;
+        Ok(iface.nodes.iter().map(|&n| self.nodal(&x, n)).collect())
     }
 
     /// The displacement of velocity node `n` in `u` (3 components, the third 0 in 2D).

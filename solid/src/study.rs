@@ -3,7 +3,9 @@
 //! [`fem::study`] (`h`: the largest cell diameter).
 //!
 //! `cells` refines the scene's generator: box and beam `cells = n` (the beam gets
-//! `n · length/height` cells along), tube `cells = [n, n, 1]`.
+//! `n · length/height` cells along), tube `cells = [n, n, 1]`; `steps` (optional)
+//! sweeps `scene.steps` as well — the time step of a dynamic scene, whose error is its
+//! first period (the cantilever's, against beam theory and against the finest run).
 
 use crate::run::{run, Summary};
 use crate::scene::{Reference, Scene};
@@ -14,6 +16,8 @@ use std::path::Path;
 pub struct Row {
     pub shape: String,
     pub cells: usize,
+    /// `scene.steps` where the study sweeps it
+    pub steps: Option<usize>,
     pub summary: Summary,
     /// the scene's main error (stress_rel, deflection_rel or radius_rel)
     pub error: f64,
@@ -27,7 +31,7 @@ pub fn main_error(reference: Option<Reference>, s: &Summary) -> f64 {
     let e = s.errors.clone().unwrap_or_default();
     match reference {
         Some(Reference::Uniaxial) => e.stress_rel,
-        Some(Reference::Bending) => e.deflection_rel,
+        Some(Reference::Bending) => e.deflection_rel.or(e.period_rel.map(f64::abs)),
         Some(Reference::Tube) => e.radius_rel,
         None => None,
     }
@@ -41,6 +45,7 @@ fn one(
     base: &Scene,
     shape: &str,
     n: usize,
+    steps: Option<usize>,
 ) -> Result<Row, Error> {
     let cells = match base.solid.mesh.generator.as_deref() {
         Some("tube") => format!("[{n}, {n}, 1]"),
@@ -52,39 +57,59 @@ fn one(
         ("solid.output.vtu".to_string(), "false".to_string()),
         ("solid.mesh.cells".to_string(), cells),
     ]);
+    if let Some(k) = steps {
+        s.push(("scene.steps".to_string(), k.to_string()));
+    }
     let scene = Scene::read(scene_path, &s)?;
-    let summary = run(&scene, None).map_err(|e| e.context(format!("{shape} cells={n}")))?;
+    let summary =
+        run(&scene, None).map_err(|e| e.context(format!("{shape} cells={n} steps={steps:?}")))?;
     let error = main_error(scene.solid.reference, &summary);
     eprintln!(
-        "[study] {shape} cells {n}: {} DOFs, {:.2} s, error {error:.3e}",
-        summary.dofs, summary.wall_s
+        "[study] {shape} cells {n}, {} steps: {} DOFs, {:.2} s, error {error:.3e}",
+        summary.steps, summary.dofs, summary.wall_s
     );
     Ok(Row {
         shape: shape.to_string(),
         cells: n,
+        steps,
         summary,
         error,
         error_vs_finest: f64::NAN,
     })
 }
 
-/// Run the sweep (every shape at every refinement) and write `study.csv` and the plots
-/// into `out`.
+/// Run the sweep (every shape at every refinement, and at every number of steps where
+/// `steps` is given) and write `study.csv` and the plots into `out`.
 pub fn study(
     scene_path: &Path,
     sets: &[(String, String)],
     cells: &[usize],
     shapes: &[String],
+    steps: &[usize],
     out: &Path,
 ) -> Result<Vec<Row>, Error> {
     fem::study::create(out)?;
     let base = Scene::read(scene_path, sets)?;
-    let mut rows = shapes
-        .iter()
-        .flat_map(|shape| cells.iter().map(move |&n| (shape, n)))
-        .map(|(shape, n)| one(scene_path, sets, &base, shape, n))
+    let step_counts: Vec<Option<usize>> = match steps {
+        [] => vec![None],
+        _ => steps.iter().map(|&k| Some(k)).collect(),
+    };
+    let mut runs = Vec::new();
+    for shape in shapes {
+        for &k in &step_counts {
+            for &n in cells {
+                runs.push((shape, n, k));
+            }
+        }
+    }
+    let mut rows = runs
+        .into_iter()
+        .map(|(shape, n, k)| one(scene_path, sets, &base, shape, n, k))
         .collect::<Result<Vec<Row>, Error>>()?;
-    let signed = |r: &Row| r.summary.errors.as_ref().and_then(|e| e.deflection_signed);
+    let signed = |r: &Row| {
+        let e = r.summary.errors.as_ref()?;
+        e.deflection_signed.or(e.period_rel)
+    };
     // the reference: the finest run of the first shape (hexahedra by default)
     let finest = rows
         .iter()
@@ -100,7 +125,11 @@ pub fn study(
     let self_convergence = rows.iter().any(|r| r.error_vs_finest.is_finite());
     fem::study::write(out, HEADER, &rows, line, |r| {
         let s = &r.summary;
-        let p = Point::new(&r.shape, s.h, s.dofs, s.wall_s).error("error", r.error);
+        let series = match r.steps {
+            Some(k) => format!("{} {k} steps", r.shape),
+            None => r.shape.clone(),
+        };
+        let p = Point::new(series, s.h, s.dofs, s.wall_s).error("error", r.error);
         match self_convergence {
             true => p.error("error_vs_finest", r.error_vs_finest),
             false => p,

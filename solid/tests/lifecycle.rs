@@ -172,3 +172,73 @@ fn the_interface_imbalance_is_round_off_once_solved_and_not_before() {
         assert!((unsolved - 0.2).abs() < 0.02, "{shape:?}: {unsolved}");
     }
 }
+
+/// The interface response in plane strain and in a dynamic step: `K⁻¹ df` at the
+/// exchange nodes against the finite difference of the solved step under perturbed
+/// forces.
+#[test]
+fn the_interface_response_is_the_derivative_in_plane_strain_and_in_time() {
+    let build = |dynamic: bool| {
+        let mesh = mesher::box_mesh(CellShape::Quad, &[2], [0.0; 3], [1.0; 3]).unwrap();
+        let m = mesh.clone();
+        let cons = move |dm: &DofMap, _s: f64| {
+            let mut c = Constraints::new(2);
+            for (name, comp) in [("xmin", 0), ("ymin", 1)] {
+                for node in facet_vnodes(dm, &m.facets_of(name).unwrap()) {
+                    c.component(node, comp, 0.0);
+                }
+            }
+            c
+        };
+        let mut p = Problem::new(mesh.clone(), Material::NeoHookean { g: 1.0 }, cons);
+        if dynamic {
+            p.density = vec![1.0];
+            p.dynamics = Some(solid::dynamics::GeneralizedAlpha::new(0.8));
+        }
+        let mut s = SolidSolver::new(p).unwrap();
+        let iface = Interface::new(&mesh, s.dofmap(), "xmax").unwrap();
+        if dynamic {
+            s.start_dynamics(0.0).unwrap();
+            s.begin_dynamic_step(1.0, 0.3).unwrap();
+        } else {
+            s.begin_step(1.0).unwrap();
+        }
+        (s, iface)
+    };
+    for dynamic in [false, true] {
+        let (mut a, iface) = build(dynamic);
+        a.set_interface_forces(forces(&iface, 1.0)).unwrap();
+        a.solve().unwrap();
+        a.newton_iteration().unwrap();
+        let df: Vec<[f64; 3]> = (0..iface.len())
+            .map(|k| [0.3 + 0.1 * k as f64, -0.2, 0.0])
+            .collect();
+        let x = a.interface_response(&iface, &df).unwrap();
+        let eps = 1e-6;
+        let (mut b, _) = build(dynamic);
+        let perturbed: NodalForces = forces(&iface, 1.0)
+            .iter()
+            .zip(&df)
+            .map(|((n, f), d)| (*n, [0, 1, 2].map(|c| f[c] + eps * d[c])))
+            .collect();
+        b.set_interface_forces(perturbed).unwrap();
+        b.solve().unwrap();
+        let (ua, ub) = (
+            a.interface_displacement(&iface),
+            b.interface_displacement(&iface),
+        );
+        let (mut err, mut size) = (0.0f64, 0.0f64);
+        for k in 0..x.len() {
+            for c in 0..2 {
+                let fd = (ub[k][c] - ua[k][c]) / eps;
+                err = err.max((fd - x[k][c]).abs());
+                size = size.max(x[k][c].abs());
+            }
+        }
+        println!(
+            "plane strain, dynamic {dynamic}: interface response against the finite difference {:.1e}",
+            err / size
+        );
+        assert!(err / size < 1e-5, "dynamic {dynamic}: {}", err / size);
+    }
+}

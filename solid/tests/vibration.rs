@@ -1,112 +1,40 @@
 //! The dynamic plane-strain cantilever (`runs/solid-cantilever-vibration.toml`): its
-//! first natural period, fitted to the tip deflection history, against
-//! Euler–Bernoulli beam theory, on three meshes.
+//! first natural period (fitted to the tip deflection of the free motion,
+//! `errors.period`) against Euler–Bernoulli beam theory, on three meshes; and the
+//! stiff and extreme cases in time.
 
 use solid::run::run;
 use solid::scene::Scene;
 use std::f64::consts::PI;
 use std::path::PathBuf;
 
-/// The period of the sinusoid `a cos ωt + b sin ωt + c` that fits `(t, v)` best in least
-/// squares, searched in `[0.8, 1.2] ω₀` (a grid, then golden sections).
-fn fitted_period(t: &[f64], v: &[f64], omega0: f64) -> f64 {
-    let misfit = |w: f64| {
-        // normal equations of the three coefficients
-        let rows: Vec<[f64; 3]> = t
-            .iter()
-            .map(|&x| [(w * x).cos(), (w * x).sin(), 1.0])
-            .collect();
-        let mut a = [[0.0; 3]; 3];
-        let mut b = [0.0; 3];
-        for (r, &y) in rows.iter().zip(v) {
-            for i in 0..3 {
-                b[i] += r[i] * y;
-                for j in 0..3 {
-                    a[i][j] += r[i] * r[j];
-                }
-            }
-        }
-        let c = solve3(a, b);
-        rows.iter()
-            .zip(v)
-            .map(|(r, &y)| (r[0] * c[0] + r[1] * c[1] + r[2] * c[2] - y).powi(2))
-            .sum::<f64>()
-    };
-    let (lo, hi) = (0.8 * omega0, 1.2 * omega0);
-    let k = (0..=400)
-        .min_by(|&i, &j| {
-            let w = |k: usize| lo + (hi - lo) * k as f64 / 400.0;
-            misfit(w(i)).total_cmp(&misfit(w(j)))
-        })
-        .unwrap();
-    let h = (hi - lo) / 400.0;
-    let (mut a, mut b) = (lo + h * (k as f64 - 1.0), lo + h * (k as f64 + 1.0));
-    let g = (5f64.sqrt() - 1.0) / 2.0;
-    for _ in 0..60 {
-        let (x1, x2) = (b - g * (b - a), a + g * (b - a));
-        if misfit(x1) < misfit(x2) {
-            b = x2;
-        } else {
-            a = x1;
-        }
-    }
-    2.0 * PI / (0.5 * (a + b))
-}
-
-fn solve3(a: [[f64; 3]; 3], b: [f64; 3]) -> [f64; 3] {
-    let det = |m: [[f64; 3]; 3]| {
-        m[0][0] * (m[1][1] * m[2][2] - m[1][2] * m[2][1])
-            - m[0][1] * (m[1][0] * m[2][2] - m[1][2] * m[2][0])
-            + m[0][2] * (m[1][0] * m[2][1] - m[1][1] * m[2][0])
-    };
-    let d = det(a);
-    [0, 1, 2].map(|k| {
-        let mut m = a;
-        for i in 0..3 {
-            m[i][k] = b[i];
-        }
-        det(m) / d
-    })
-}
-
 #[test]
 fn cantilever_vibration_has_the_beam_theory_period() {
     // Euler–Bernoulli, plane strain: E' = 4G, I = h³/12, A = h, L = 10, ρ = G = h = 1
     let omega_eb = 1.8751f64.powi(2) * (4.0 / 12.0 / 1e4f64).sqrt();
-    let t_eb = 2.0 * PI / omega_eb;
+    let t_eb = solid::reference::cantilever_period(4.0, 1.0, 10.0, 1.0);
+    assert!((t_eb * omega_eb / (2.0 * PI) - 1.0).abs() < 1e-4, "{t_eb}");
     let path =
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../runs/solid-cantilever-vibration.toml");
     let mut periods = Vec::new();
     for cells in ["1", "2", "3"] {
-        let dir = fsi_tests::scratch(&format!("cantilever-vibration-{cells}"));
         let scene = Scene::read(&path, &[("solid.mesh.cells".into(), cells.into())]).unwrap();
-        let s = run(&scene, Some(&dir)).unwrap();
-        let history = std::fs::read_to_string(dir.join("history.csv")).unwrap();
-        let header: Vec<&str> = history.lines().next().unwrap().split(',').collect();
-        let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
-        let (ct, cv) = (col("time"), col("deflection"));
-        // the free motion: the rows after the static start
-        let (t, v): (Vec<f64>, Vec<f64>) = history
-            .lines()
-            .skip(2)
-            .map(|l| {
-                let f: Vec<&str> = l.split(',').collect();
-                (f[ct].parse::<f64>().unwrap(), f[cv].parse::<f64>().unwrap())
-            })
-            .unzip();
-        let period = fitted_period(&t, &v, omega_eb);
+        let s = run(&scene, None).unwrap();
+        let e = s.errors.clone().unwrap();
+        let (period, rel) = (e.period.unwrap(), e.period_rel.unwrap());
         let d = s.dynamics.as_ref().unwrap();
         println!(
             "cantilever vibration, cells {cells} ({} DOFs, {:.2} s): period {period:.3}, Euler-Bernoulli {t_eb:.3} ({:+.3} %), energy change {:.2e}",
             s.dofs,
             s.wall_s,
-            100.0 * (period / t_eb - 1.0),
+            100.0 * rel,
             d.max_energy_change
         );
         assert!(
-            (period / t_eb - 1.0).abs() < 0.01,
-            "cells {cells}: {period}"
+            (period / t_eb - 1.0 - rel).abs() < 1e-12,
+            "the reported reference"
         );
+        assert!(rel.abs() < 0.01, "cells {cells}: {period}");
         periods.push(period);
     }
     // refinement softens the discrete beam: the period grows towards the continuum's
