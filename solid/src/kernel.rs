@@ -58,6 +58,8 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
     let st = l.state;
     let incompressible = p.material.is_incompressible();
     let mut g = vec![[0.0; 3]; nv];
+    // H of the Jacobian (below), 3 × 3 rows of nv·d
+    let mut h = vec![0.0; 9 * nv * d];
     l.ke.fill(0.0);
     for q in 0..cv.nq() {
         let g0 = &cv.grads[q * nv..(q + 1) * nv];
@@ -119,39 +121,53 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
         for k in 0..np {
             l.re[pofs + k] -= cv.jxw[q] * psi[k] * if incompressible { j - 1.0 } else { pr };
         }
-        // Jacobian
+        // Jacobian: K[(i,a),(j,b)] = w Σ_{m,l} ∂_m φ_i D[(a,m),(b,l)] ∂_l φ_j with
+        // D[(a,m),(b,l)] = c[a][m][b][l] − δ_mb σ[a][l] + σ[a][m] δ_bl (the material and
+        // the two geometric terms); first H[(a,m)][(j,b)] = w Σ_l D[(a,m),(b,l)] ∂_l φ_j,
+        // then each row of K is a sum of d rows of H (contiguous: vectorised)
         let ke = &mut *l.ke;
-        let sg: Vec<[f64; 3]> = g
-            .iter()
-            .map(|gi| [0, 1, 2].map(|a| (0..3).map(|m| sig[a][m] * gi[m]).sum()))
-            .collect();
-        for i in 0..nv {
-            // cg[a][b][l] = Σ_m c[a][m][b][l] ∂_m φ_i, contracted once per node
-            let mut cg = [[[0.0; 3]; 3]; 3];
-            for a in 0..d {
+        let nvd = nv * d;
+        for a in 0..d {
+            for m in 0..d {
+                let row = &mut h[(a * 3 + m) * nvd..(a * 3 + m + 1) * nvd];
                 for b in 0..d {
-                    for l2 in 0..3 {
-                        cg[a][b][l2] = (0..3).map(|m| c[a][m][b][l2] * g[i][m]).sum();
+                    let dl = [0, 1, 2].map(|l2| {
+                        let mut v = c[a][m][b][l2];
+                        if m == b {
+                            v -= sig[a][l2];
+                        }
+                        if b == l2 {
+                            v += sig[a][m];
+                        }
+                        w * v
+                    });
+                    for (jn, gj) in g.iter().enumerate() {
+                        row[jn * d + b] = dl[0] * gj[0] + dl[1] * gj[1] + dl[2] * gj[2];
                     }
                 }
             }
+        }
+        for i in 0..nv {
             for a in 0..d {
                 let row = (i * d + a) * n;
-                for jn in 0..nv {
-                    let gj = g[jn];
-                    for b in 0..d {
-                        let v = cg[a][b][0] * gj[0] + cg[a][b][1] * gj[1] + cg[a][b][2] * gj[2]
-                            - sg[jn][a] * g[i][b]
-                            + sg[i][a] * gj[b];
-                        ke[row + jn * d + b] += w * v;
+                let krow = &mut ke[row..row + nvd];
+                let hrow = |m: usize| &h[(a * 3 + m) * nvd..(a * 3 + m + 1) * nvd];
+                let gi = g[i];
+                if d == 3 {
+                    let (h0, h1, h2) = (hrow(0), hrow(1), hrow(2));
+                    for k in 0..nvd {
+                        krow[k] += gi[0] * h0[k] + gi[1] * h1[k] + gi[2] * h2[k];
+                    }
+                } else {
+                    let (h0, h1) = (hrow(0), hrow(1));
+                    for k in 0..nvd {
+                        krow[k] += gi[0] * h0[k] + gi[1] * h1[k];
                     }
                 }
-                for k in 0..np {
-                    ke[row + pofs + k] += if incompressible {
-                        -w * psi[k] * g[i][a]
-                    } else {
-                        0.0
-                    };
+                if incompressible {
+                    for k in 0..np {
+                        ke[row + pofs + k] -= w * psi[k] * g[i][a];
+                    }
                 }
             }
         }

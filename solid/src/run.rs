@@ -669,14 +669,21 @@ impl SolidRun {
             times.insert(0, 0.0);
         }
         // the time steps follow the initial equilibrium, if any
-        let dynamic = s.dynamics.as_ref().map(|d| {
-            let first = usize::from(times[0] == 0.0);
-            (first, s.load_curve.factor(0.0, t_end), d.rho_infinity)
-        });
         let levels: Vec<f64> = times
             .iter()
             .map(|&t| s.load_curve.factor(t, t_end))
             .collect();
+        // the motion starts under the loads of t = 0 ("rest": applied at once to the
+        // body at rest), or, released from the equilibrium under them, under those of
+        // the first time step ("equilibrium": the loads change at t = 0⁺)
+        let dynamic = s.dynamics.as_ref().map(|d| {
+            let first = usize::from(times[0] == 0.0);
+            let start = match d.start {
+                Start::Rest => s.load_curve.factor(0.0, t_end),
+                Start::Equilibrium => levels[first],
+            };
+            (first, start, d.rho_infinity)
+        });
         let checks = Checks::new(scene, &problem.mesh, &levels)?;
         let h = problem.mesh.diameter();
         Ok(SolidRun {

@@ -29,7 +29,8 @@
 //! Inertia: `density = 1.0` (per unit reference volume; per layer `density`) and
 //! `dynamics = { rho_infinity = 1.0, start = "rest" }` (generalized-α, [`crate::dynamics`];
 //! `start = "equilibrium"`: released at rest from the static state under the loads of
-//! t = 0). Without `dynamics` the solid is quasi-static.
+//! t = 0, the loads changing at t = 0⁺ to those of the first step). Without `dynamics`
+//! the solid is quasi-static.
 //!
 //! `--set key=value` overrides any key by its full path (`solid.mesh.cells=[8, 8, 1]`).
 
@@ -75,7 +76,8 @@ pub struct Dynamics {
     pub rho_infinity: f64,
     /// "rest" (default): from the mesh (or residually stressed) state at rest, the loads
     /// of t = 0 acting at once (consistent initial acceleration); "equilibrium": from
-    /// the static equilibrium under the loads of t = 0, at rest (a release)
+    /// the static equilibrium under the loads of t = 0, at rest, the loads changing at
+    /// t = 0⁺ to those of the first time step (a release)
     #[serde(default)]
     pub start: Start,
 }

@@ -940,6 +940,8 @@ impl SolidSolver {
         let mut ds = level - self.s;
         let mut first = true;
         let mut its = 0;
+        // a dynamic step tried from the committed state (after its predictor failed)
+        let mut from_committed = false;
         // at least one Newton solve per step (also for an unchanged load factor)
         while first || (level - self.s).abs() > 1e-14 * level.abs().max(1.0) {
             first = false;
@@ -976,6 +978,14 @@ impl SolidSolver {
                     self.w.use_ldlt = false;
                     self.fallbacks
                         .push(format!("load factor {target:.6}: {failure}"));
+                    first = true;
+                }
+                Err(_) if self.terms.is_some() && !from_committed => {
+                    // the constant-acceleration predictor can be far off where the step
+                    // is long against the periods (a stiff solid): Newton again from the
+                    // committed state
+                    from_committed = true;
+                    self.u.clone_from(&self.u_n);
                     first = true;
                 }
                 Err(failure) if self.terms.is_some() => {
