@@ -138,21 +138,14 @@ pub fn element(p: &Params, cv: &CellValues, hist: &[f64], grid: &[f64], l: &mut 
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fem::CellShape;
 
     /// The Jacobian is the derivative of the residual: directional finite differences on
     /// a curved cell, with convection, a moving grid, BDF2-like time terms and a strongly
     /// shear-thinning Carreau–Yasuda viscosity with the full Newton tangent.
     #[test]
     fn jacobian_matches_finite_differences_of_the_residual() {
-        for shape in [
-            CellShape::Tri,
-            CellShape::Quad,
-            CellShape::Tet,
-            CellShape::Hex,
-        ] {
-            let mesh = mesher::wavy_box(shape, 2, 0.05).unwrap();
-            let (dm, cv) = fem::verify::cell_values(&mesh, 1);
+        for shape in fsi_tests::SHAPES {
+            let (dm, cv) = fsi_tests::curved_cell(shape);
             let n = dm.dofs_per_cell();
             let nvd = dm.nodes_per_cell * dm.dim;
             let hist: Vec<f64> = (0..nvd).map(|i| (i as f64 * 0.37).sin()).collect();

@@ -38,14 +38,13 @@ fn main() -> std::process::ExitCode {
             args.run(|id, name, timeout| fluid::serve::serve(id, name, timeout).map_err(|e| e.0))
         }
         ProcessCommand::Study(FluidStudy { study: a, angles }) => {
-            let rows = fluid::study::study(&a.scene, &a.sets, &a.cells, &a.shapes, &angles, &a.out)
-                .map_err(|e| {
-                    if e.0.contains(".toml") {
-                        Failure::Usage(e.0)
-                    } else {
-                        Failure::Run(e.0)
-                    }
-                })?;
+            let rows = fluid::study::study(&a, &angles).map_err(|e| {
+                if e.0.contains(".toml") {
+                    Failure::Usage(e.0)
+                } else {
+                    Failure::Run(e.0)
+                }
+            })?;
             Ok(a.written(rows.len()))
         }
         ProcessCommand::Run(a) => a.run(fluid::scene::Scene::read, fluid::run::run, describe),

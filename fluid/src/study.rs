@@ -6,63 +6,67 @@ use crate::run::{run, Summary};
 use crate::scene::Scene;
 use fem::study::Point;
 use fem::Error;
-use std::path::Path;
+use wire::cli::StudyArgs;
 
 pub struct Row {
     pub shape: String,
     pub cells: usize,
     pub angle: f64,
+    /// `scene.steps` where the study sweeps it
+    pub steps: Option<usize>,
     pub summary: Summary,
 }
 
-/// Run the sweep and write `study.csv` and the plots into `out`.
-pub fn study(
-    scene_path: &Path,
-    sets: &[(String, String)],
-    cells: &[usize],
-    shapes: &[String],
-    angles: &[f64],
-    out: &Path,
-) -> Result<Vec<Row>, Error> {
-    fem::study::create(out)?;
+/// Run the sweep `a` at every skew angle of `angles` (and every number of steps where
+/// `--steps` is given) and write `study.csv` and the plots into `a.out`.
+pub fn study(a: &StudyArgs, angles: &[f64]) -> Result<Vec<Row>, Error> {
+    fem::study::create(&a.out)?;
     let mut rows = Vec::new();
-    for shape in shapes {
-        for &angle in angles {
-            for &n in cells {
-                let mut s = sets.to_vec();
-                s.push(("fluid.mesh.shape".into(), format!("\"{shape}\"")));
-                s.push(("fluid.mesh.cells".into(), n.to_string()));
-                s.push(("fluid.output.vtu".into(), "false".into()));
-                if angles.len() > 1 || angle != 0.0 {
-                    s.push(("fluid.mesh.generator".into(), "\"skewed\"".into()));
-                    s.push(("fluid.mesh.angle".into(), angle.to_string()));
-                }
-                let scene = Scene::read(scene_path, &s)?;
-                let summary = run(&scene, None)
-                    .map_err(|e| e.context(format!("{shape} cells={n} angle={angle}")))?;
-                let err = summary
-                    .errors
-                    .map(|e| format!("eps_v {:.3e} eps_p {:.3e}", e.eps_v, e.eps_p))
-                    .unwrap_or_default();
-                eprintln!(
-                    "[study] {shape} cells {n} angle {angle}: {} DOFs, {:.2} s, {err}",
-                    summary.dofs, summary.wall_s
-                );
-                rows.push(Row {
-                    shape: shape.clone(),
-                    cells: n,
-                    angle,
-                    summary,
-                });
-            }
+    let runs = a.shapes.iter().flat_map(|shape| {
+        angles.iter().flat_map(move |&angle| {
+            a.step_counts()
+                .into_iter()
+                .flat_map(move |k| a.cells.iter().map(move |&n| (shape, angle, k, n)))
+        })
+    });
+    for (shape, angle, steps, n) in runs {
+        let mut own = vec![
+            ("fluid.mesh.shape", format!("\"{shape}\"")),
+            ("fluid.mesh.cells", n.to_string()),
+            ("fluid.output.vtu", "false".to_string()),
+        ];
+        if angles.len() > 1 || angle != 0.0 {
+            own.push(("fluid.mesh.generator", "\"skewed\"".to_string()));
+            own.push(("fluid.mesh.angle", angle.to_string()));
         }
+        let scene = Scene::read(&a.scene, &a.sets_with(&own, steps))?;
+        let summary = run(&scene, None)
+            .map_err(|e| e.context(format!("{shape} cells={n} angle={angle} steps={steps:?}")))?;
+        let err = summary
+            .errors
+            .map(|e| format!("eps_v {:.3e} eps_p {:.3e}", e.eps_v, e.eps_p))
+            .unwrap_or_default();
+        eprintln!(
+            "[study] {shape} cells {n} angle {angle}: {} DOFs, {:.2} s, {err}",
+            summary.dofs, summary.wall_s
+        );
+        rows.push(Row {
+            shape: shape.clone(),
+            cells: n,
+            angle,
+            steps,
+            summary,
+        });
     }
-    fem::study::write(out, HEADER, &rows, line, |r| {
+    fem::study::write(&a.out, HEADER, &rows, line, |r| {
         let (s, e) = (&r.summary, r.summary.errors.unwrap_or_default());
-        let series = match angles.len() {
+        let mut series = match angles.len() {
             1 => r.shape.clone(),
             _ => format!("{} {}°", r.shape, r.angle),
         };
+        if let Some(k) = r.steps {
+            series.push_str(&format!(" {k} steps"));
+        }
         Point::new(series, s.h, s.dofs, s.wall_s)
             .error("eps_v", e.eps_v)
             .error("eps_p", e.eps_p)

@@ -409,23 +409,21 @@ fn study_writes_csv_and_plots() {
         "target/test-scratch/fluid-study-{}",
         std::process::id()
     ));
-    let sets = vec![
-        ("scene.steps".to_string(), "5".to_string()),
-        ("scene.t_end".to_string(), "0.005".to_string()),
-    ];
-    let rows = fluid::study::study(
-        &root.join("runs/beltrami.toml"),
-        &sets,
-        &[2, 3],
-        &["hex".to_string()],
-        &[0.0],
-        &out,
-    )
-    .unwrap();
-    assert_eq!(rows.len(), 2);
+    let args = wire::cli::StudyArgs {
+        scene: root.join("runs/beltrami.toml"),
+        cells: vec![2, 3],
+        shapes: vec!["hex".to_string()],
+        // the time step swept too: 5 and 10 steps to t = 0.005
+        steps: vec![5, 10],
+        out: out.clone(),
+        sets: vec![("scene.t_end".to_string(), "0.005".to_string())],
+    };
+    let rows = fluid::study::study(&args, &[0.0]).unwrap();
+    assert_eq!(rows.len(), 4);
+    assert_eq!(rows[2].summary.steps, 10);
     assert!(rows[1].summary.errors.unwrap().eps_v < rows[0].summary.errors.unwrap().eps_v);
     let csv = std::fs::read_to_string(out.join("study.csv")).unwrap();
-    assert_eq!(csv.lines().count(), 3);
+    assert_eq!(csv.lines().count(), 5);
     assert!(csv.starts_with("shape,cells,angle_deg,h,dofs"));
     fsi_tests::assert_study_plots(&out);
 }

@@ -191,7 +191,6 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use fem::CellShape;
 
     /// The consistent Jacobian against central differences of the residual, at a
     /// finite deformation, for every law and all four pairs (plane strain in 2D) on a
@@ -200,14 +199,8 @@ mod tests {
     fn jacobian_matches_finite_differences_of_the_residual() {
         let s = (0.5f64).sqrt();
         let fibres = [[s, s, 0.0], [s, -s, 0.0]];
-        for shape in [
-            CellShape::Hex,
-            CellShape::Tet,
-            CellShape::Quad,
-            CellShape::Tri,
-        ] {
-            let mesh = mesher::wavy_box(shape, 2, 0.05).unwrap();
-            let (dm, cv) = fem::verify::cell_values(&mesh, 1);
+        for shape in fsi_tests::SHAPES {
+            let (dm, cv) = fsi_tests::curved_cell(shape);
             let n = dm.dofs_per_cell();
             let nvd = dm.nodes_per_cell * dm.dim;
             let state: Vec<f64> = (0..n)

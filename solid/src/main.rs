@@ -5,16 +5,6 @@ use wire::cli::{Failure, ProcessCommand, StudyArgs};
 const ABOUT: &str = "Finite-strain solid (updated Lagrange, mixed u-p, Q2P1 / P2+P1; 3D and plane strain; quasi-static or generalized-alpha dynamics): neo-Hookean, fibre-reinforced and layered arterial walls";
 const LONG_ABOUT: &str = "Finite-strain solid (updated Lagrange, mixed u-p: Q2P1 hexahedra and quadrilaterals, P2+P1 tetrahedra and triangles; scene.dim = 2 is plane strain): incompressible neo-Hookean, fibre-reinforced (Holzapfel-Gasser-Ogden) and layered arterial walls with residual stress; compressible neo-Hookean and St Venant-Kirchhoff.\n\nA scene is a TOML file with [scene] and [solid] sections (see runs/solid-*.toml). The load curve is stepped over [0, scene.t_end] in scene.steps levels, Newton per level with automatic cutback; with solid.density and solid.dynamics = { rho_infinity, start } the steps are time steps of the generalized-alpha method (rho_infinity = 1: Newmark average acceleration). The run writes DIR/summary.json (wall time, DOFs, steps, Newton iterations, max |J-1|, time in assembly/factorization/solves, errors.* against the scene's reference), DIR/history.csv, DIR/profile.csv (tube scenes) and VTU/PVD files (displacement, Cauchy stress) for ParaView.\n\nExit codes: 0 done, 2 a bad argument or scene (one line naming the key and what is allowed), 1 the run failed.";
 
-/// The solid's study: the common sweep and, optionally, time steps.
-#[derive(clap::Args, Debug)]
-struct SolidStudy {
-    #[command(flatten)]
-    study: StudyArgs,
-    /// Numbers of steps (scene.steps), comma separated: sweep the time step too (dynamic scenes)
-    #[arg(long, value_delimiter = ',')]
-    steps: Vec<usize>,
-}
-
 /// The line a run prints.
 fn describe(s: &solid::run::Summary) -> String {
     let err = s
@@ -29,13 +19,12 @@ fn describe(s: &solid::run::Summary) -> String {
 }
 
 fn main() -> std::process::ExitCode {
-    wire::cli::process_main("solid", ABOUT, LONG_ABOUT, |command| match command {
+    wire::cli::process_main::<StudyArgs>("solid", ABOUT, LONG_ABOUT, |command| match command {
         ProcessCommand::Serve(args) => {
             args.run(|id, name, timeout| solid::serve::serve(id, name, timeout).map_err(|e| e.0))
         }
-        ProcessCommand::Study(SolidStudy { study: a, steps }) => {
-            let rows = solid::study::study(&a.scene, &a.sets, &a.cells, &a.shapes, &steps, &a.out)
-                .map_err(Failure::run)?;
+        ProcessCommand::Study(a) => {
+            let rows = solid::study::study(&a).map_err(Failure::run)?;
             Ok(a.written(rows.len()))
         }
         ProcessCommand::Run(a) => a.run(solid::scene::Scene::read, solid::run::run, describe),

@@ -173,6 +173,22 @@ struct Frames {
     f0: Vec<Vec<M3>>,
 }
 
+impl Frames {
+    /// At point `q` of cell `c` with the deformation gradient `fe` from the mesh state:
+    /// the total `F = fe F₀` the laws see, and the fibres there.
+    fn at(&self, c: usize, q: usize, fe: M3) -> (M3, &[[f64; 3]]) {
+        let f = match self.f0[c].get(q) {
+            Some(f0) => crate::material::mul(&fe, f0),
+            None => fe,
+        };
+        let fib = match self.families {
+            0 => &[][..],
+            k => &self.fibres[c][q * k..(q + 1) * k],
+        };
+        (f, fib)
+    }
+}
+
 struct Work {
     dm: DofMap,
     a: SparseMatrix,
@@ -608,14 +624,7 @@ impl Problem {
             for q in 0..cv.nq() {
                 let fe = deformation_gradient(dm, &cv, u, q);
                 let j = crate::material::det(&fe);
-                let f = match fr.f0[c].get(q) {
-                    Some(f0) => crate::material::mul(&fe, f0),
-                    None => fe,
-                };
-                let fib = match fr.families {
-                    0 => &[][..],
-                    k => &fr.fibres[c][q * k..(q + 1) * k],
-                };
+                let (f, fib) = fr.at(c, q, fe);
                 let (mut sigma, _) = mat.eval(&f, fib);
                 if mat.is_incompressible() {
                     let np = cv.np();
@@ -880,14 +889,7 @@ impl SolidSolver {
             let mat = p.material(fr.materials[c]);
             for q in 0..w.cv.nq() {
                 let fe = deformation_gradient(&w.dm, &w.cv, &self.u, q);
-                let f = match fr.f0[c].get(q) {
-                    Some(f0) => crate::material::mul(&fe, f0),
-                    None => fe,
-                };
-                let fib = match fr.families {
-                    0 => &[][..],
-                    k => &fr.fibres[c][q * k..(q + 1) * k],
-                };
+                let (f, fib) = fr.at(c, q, fe);
                 total += mat.energy(&f, fib) * w.cv.jxw[q];
             }
         }

@@ -11,7 +11,7 @@ use crate::run::{run, Summary};
 use crate::scene::{Reference, Scene};
 use fem::study::Point;
 use fem::Error;
-use std::path::Path;
+use wire::cli::StudyArgs;
 
 pub struct Row {
     pub shape: String,
@@ -38,10 +38,9 @@ pub fn main_error(reference: Option<Reference>, s: &Summary) -> f64 {
     .unwrap_or(f64::NAN)
 }
 
-/// One run of the sweep: `shape`, refinement `n`.
+/// One run of the sweep: `shape`, refinement `n`, `steps` (None: the scene's).
 fn one(
-    scene_path: &Path,
-    sets: &[(String, String)],
+    a: &StudyArgs,
     base: &Scene,
     shape: &str,
     n: usize,
@@ -51,16 +50,12 @@ fn one(
         Some("tube") => format!("[{n}, {n}, 1]"),
         _ => n.to_string(),
     };
-    let mut s = sets.to_vec();
-    s.extend([
-        ("solid.mesh.shape".to_string(), format!("\"{shape}\"")),
-        ("solid.output.vtu".to_string(), "false".to_string()),
-        ("solid.mesh.cells".to_string(), cells),
-    ]);
-    if let Some(k) = steps {
-        s.push(("scene.steps".to_string(), k.to_string()));
-    }
-    let scene = Scene::read(scene_path, &s)?;
+    let own = [
+        ("solid.mesh.shape", format!("\"{shape}\"")),
+        ("solid.output.vtu", "false".to_string()),
+        ("solid.mesh.cells", cells),
+    ];
+    let scene = Scene::read(&a.scene, &a.sets_with(&own, steps))?;
     let summary =
         run(&scene, None).map_err(|e| e.context(format!("{shape} cells={n} steps={steps:?}")))?;
     let error = main_error(scene.solid.reference, &summary);
@@ -78,34 +73,19 @@ fn one(
     })
 }
 
-/// Run the sweep (every shape at every refinement, and at every number of steps where
-/// `steps` is given) and write `study.csv` and the plots into `out`.
-pub fn study(
-    scene_path: &Path,
-    sets: &[(String, String)],
-    cells: &[usize],
-    shapes: &[String],
-    steps: &[usize],
-    out: &Path,
-) -> Result<Vec<Row>, Error> {
-    fem::study::create(out)?;
-    let base = Scene::read(scene_path, sets)?;
-    let step_counts: Vec<Option<usize>> = match steps {
-        [] => vec![None],
-        _ => steps.iter().map(|&k| Some(k)).collect(),
-    };
-    let mut runs = Vec::new();
-    for shape in shapes {
-        for &k in &step_counts {
-            for &n in cells {
-                runs.push((shape, n, k));
+/// Run the sweep `a` (every shape at every refinement, at every number of steps where
+/// `--steps` is given) and write `study.csv` and the plots into `a.out`.
+pub fn study(a: &StudyArgs) -> Result<Vec<Row>, Error> {
+    fem::study::create(&a.out)?;
+    let base = Scene::read(&a.scene, &a.sets)?;
+    let mut rows = Vec::new();
+    for shape in &a.shapes {
+        for k in a.step_counts() {
+            for &n in &a.cells {
+                rows.push(one(a, &base, shape, n, k)?);
             }
         }
     }
-    let mut rows = runs
-        .into_iter()
-        .map(|(shape, n, k)| one(scene_path, sets, &base, shape, n, k))
-        .collect::<Result<Vec<Row>, Error>>()?;
     let signed = |r: &Row| {
         let e = r.summary.errors.as_ref()?;
         e.deflection_signed.or(e.period_rel)
@@ -113,7 +93,7 @@ pub fn study(
     // the reference: the finest run of the first shape (hexahedra by default)
     let finest = rows
         .iter()
-        .filter(|r| Some(&r.shape) == shapes.first())
+        .filter(|r| Some(&r.shape) == a.shapes.first())
         .max_by_key(|r| r.summary.dofs);
     if let Some(best) = finest.and_then(signed) {
         for r in rows.iter_mut() {
@@ -123,7 +103,7 @@ pub fn study(
         }
     }
     let self_convergence = rows.iter().any(|r| r.error_vs_finest.is_finite());
-    fem::study::write(out, HEADER, &rows, line, |r| {
+    fem::study::write(&a.out, HEADER, &rows, line, |r| {
         let s = &r.summary;
         let series = match r.steps {
             Some(k) => format!("{} {k} steps", r.shape),

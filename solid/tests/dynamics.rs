@@ -126,9 +126,9 @@ fn a_manufactured_motion_converges_at_second_order_in_time() {
 }
 
 /// One Q2 quadrilateral held on its boundary: its centre node alone moves, a linear
-/// oscillator at small amplitude (SVK, ν = 0.3). From a small initial velocity, the
-/// amplitude after each period is read from the energy `½ vᵀMv + W`.
-fn oscillator(rho_inf: f64, steps_per_period: usize, period: f64, periods: usize) -> Vec<f64> {
+/// oscillator at small amplitude (SVK, ν = 0.3), started with a small velocity. The
+/// solver, and the centre node.
+fn oscillator_solver(rho_inf: f64) -> (SolidSolver, usize) {
     let mesh = mesher::box_mesh(CellShape::Quad, &[1], [0.0; 3], [1.0; 3]).unwrap();
     let cons = held(&mesh, ALL, |_, _| [0.0; 3]);
     let law = Material::StVenantKirchhoff {
@@ -150,6 +150,13 @@ fn oscillator(rho_inf: f64, steps_per_period: usize, period: f64, periods: usize
     let mut v = vec![0.0; dm.num_dofs()];
     v[centre * 2] = 1e-4;
     s.set_velocity(&v).unwrap();
+    (s, centre)
+}
+
+/// The oscillator's total energy `½ vᵀMv + W` after each of `periods` periods of
+/// `steps_per_period` steps.
+fn oscillator(rho_inf: f64, steps_per_period: usize, period: f64, periods: usize) -> Vec<f64> {
+    let (mut s, _) = oscillator_solver(rho_inf);
     let dt = period / steps_per_period as f64;
     let mut energies = vec![s.kinetic_energy()];
     for k in 1..=periods * steps_per_period {
@@ -163,30 +170,10 @@ fn oscillator(rho_inf: f64, steps_per_period: usize, period: f64, periods: usize
     energies
 }
 
-/// The oscillator's period: from the centre node's stiffness and mass, measured as
-/// the time between zero crossings of its displacement with ρ∞ = 1 and a fine step.
+/// The oscillator's period, measured as the time between zero crossings of its
+/// displacement with ρ∞ = 1 and a fine step.
 fn oscillator_period() -> f64 {
-    let mesh = mesher::box_mesh(CellShape::Quad, &[1], [0.0; 3], [1.0; 3]).unwrap();
-    let cons = held(&mesh, ALL, |_, _| [0.0; 3]);
-    let law = Material::StVenantKirchhoff {
-        mu: 1.0,
-        lambda: 1.5,
-    };
-    let mut p = Problem::new(mesh, law, cons);
-    p.density = vec![1.0];
-    p.dynamics = Some(GeneralizedAlpha::new(1.0));
-    p.rtol = 1e-13;
-    let mut s = SolidSolver::new(p).unwrap();
-    s.start_dynamics(0.0).unwrap();
-    let dm = s.dofmap().clone();
-    let centre = dm
-        .vnode_coords
-        .iter()
-        .position(|x| (x[0] - 0.5).abs() < 1e-12 && (x[1] - 0.5).abs() < 1e-12)
-        .unwrap();
-    let mut v = vec![0.0; dm.num_dofs()];
-    v[centre * 2] = 1e-4;
-    s.set_velocity(&v).unwrap();
+    let (mut s, centre) = oscillator_solver(1.0);
     let dt = 1e-3;
     let (mut prev, mut crossings) = (0.0, Vec::new());
     for k in 1..20000 {

@@ -144,3 +144,18 @@ pub fn assert_scene_errors<T, E: std::fmt::Display>(
         assert_eq!(e.lines().count(), 1, "one line: {e}");
     }
 }
+
+/// The four cell shapes of the element pairs.
+pub const SHAPES: [fem::CellShape; 4] = [
+    fem::CellShape::Tri,
+    fem::CellShape::Quad,
+    fem::CellShape::Tet,
+    fem::CellShape::Hex,
+];
+
+/// Cell 1 of a curved 2 × 2 (× 2) `shape` mesh ([`mesher::wavy_box`]): its dof map
+/// and values, where element tangents are checked against finite differences.
+pub fn curved_cell(shape: fem::CellShape) -> (fem::DofMap, fem::fe::CellValues) {
+    let mesh = mesher::wavy_box(shape, 2, 0.05).expect("wavy box");
+    fem::verify::cell_values(&mesh, 1)
+}

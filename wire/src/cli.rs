@@ -56,12 +56,35 @@ pub struct StudyArgs {
     /// Cell shapes, comma separated (hex,tet in 3D; quad,tri in 2D)
     #[arg(long, value_delimiter = ',', default_value = "hex,tet")]
     pub shapes: Vec<String>,
+    /// Numbers of time steps (scene.steps), comma separated: sweep the time step as well (default: the scene's)
+    #[arg(long, value_delimiter = ',')]
+    pub steps: Vec<usize>,
     /// Output directory (created)
     #[arg(long)]
     pub out: PathBuf,
     /// Override a scene key, as for run; repeatable
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
     pub sets: Vec<(String, String)>,
+}
+
+impl StudyArgs {
+    /// The numbers of steps to sweep: each of `--steps`, or once the scene's (None).
+    pub fn step_counts(&self) -> Vec<Option<usize>> {
+        match self.steps.as_slice() {
+            [] => vec![None],
+            k => k.iter().map(|&k| Some(k)).collect(),
+        }
+    }
+
+    /// The scene overrides of one run: `--set`, then the study's own.
+    pub fn sets_with(&self, own: &[(&str, String)], steps: Option<usize>) -> Vec<(String, String)> {
+        let mut s = self.sets.clone();
+        s.extend(own.iter().map(|(k, v)| (k.to_string(), v.clone())));
+        if let Some(k) = steps {
+            s.push(("scene.steps".into(), k.to_string()));
+        }
+        s
+    }
 }
 
 impl RunArgs {
