@@ -1,5 +1,6 @@
 //! The plane-strain solid (P2+P1 triangles, Q2P1 quadrilaterals) on the scenes of
-//! `runs/solid-*-2d.toml`: uniaxial tension and the patch test exact; bending on
+//! `runs/solid-*-2d.toml`: uniaxial tension (displacement and stress controlled) and
+//! the patch test exact; bending on
 //! rollers exact against plane-strain beam theory (`E' = 4G`, and
 //! `4μ(λ + μ)/(λ + 2μ)` for the compressible laws); the tube and the two-layer carotid
 //! against the exact and semi-analytic inflations, with observed orders; and every 2D
@@ -48,12 +49,22 @@ fn plane_strain_uniaxial_tension_and_the_patch_test_are_exact() {
                 Some(("solid.boundary[2].value", "-0.4")),
             ),
             ("solid-patch-2d.toml", None),
+            // stress controlled: a follower normal stress to stretch 2, and 0.8
+            ("solid-uniaxial-stress-2d.toml", None),
+            (
+                "solid-uniaxial-stress-2d.toml",
+                Some(("solid.load[0].value", "-0.5")),
+            ),
         ] {
             let mut sets = vec![("solid.mesh.shape", shape)];
             sets.extend(extra);
             let s = solve(name, &sets);
-            let e = errors(&s).stress_rel.unwrap();
-            assert!(e < 1e-9, "{name} {shape}: {e:e}");
+            let e = errors(&s);
+            assert!(e.stress_rel.unwrap() < 1e-9, "{name} {shape}: {e:?}");
+            assert!(
+                e.stretch_rel.unwrap_or(0.0) < 1e-10,
+                "{name} {shape}: {e:?}"
+            );
             assert!(s.max_volume_change < 1e-10, "{name} {shape}");
         }
     }
