@@ -186,24 +186,22 @@ impl TryFrom<fem::scene::Newton> for Newton {
                 "viscosity",
             ],
         )?;
-        let viscosity = match n.viscosity.as_deref() {
-            None | Some("picard") => ViscosityTangent::Picard,
-            Some("newton") => ViscosityTangent::Newton,
-            Some(v) => {
-                return Err(format!(
-                    "fluid.newton.viscosity = \"{v}\": allowed \"picard\", \"newton\""
-                ))
-            }
-        };
-        let matrix = match n.matrix.as_deref() {
-            None | Some("symmetric") => CorrectionMatrix::Symmetric,
-            Some("jacobian") => CorrectionMatrix::Jacobian,
-            Some(m) => {
-                return Err(format!(
-                    "fluid.newton.matrix = \"{m}\": allowed \"symmetric\", \"jacobian\""
-                ))
-            }
-        };
+        let viscosity = choice(
+            "viscosity",
+            n.viscosity.as_deref(),
+            &[
+                ("picard", ViscosityTangent::Picard),
+                ("newton", ViscosityTangent::Newton),
+            ],
+        )?;
+        let matrix = choice(
+            "matrix",
+            n.matrix.as_deref(),
+            &[
+                ("symmetric", CorrectionMatrix::Symmetric),
+                ("jacobian", CorrectionMatrix::Jacobian),
+            ],
+        )?;
         Ok(Newton {
             rtol: n.rtol.unwrap_or(1e-8),
             atol: n.atol.unwrap_or(1e-12),
@@ -215,6 +213,24 @@ impl TryFrom<fem::scene::Newton> for Newton {
             max_backtracks: n.max_backtracks.unwrap_or(6),
             matrix,
         })
+    }
+}
+
+/// The option named `value` of `fluid.newton.KEY` (none: the first), or an error that
+/// lists the allowed names.
+fn choice<T: Copy>(key: &str, value: Option<&str>, options: &[(&str, T)]) -> Result<T, String> {
+    let Some(v) = value else {
+        return Ok(options[0].1);
+    };
+    match options.iter().find(|(name, _)| *name == v) {
+        Some((_, t)) => Ok(*t),
+        None => {
+            let allowed: Vec<String> = options.iter().map(|(n, _)| format!("\"{n}\"")).collect();
+            Err(format!(
+                "fluid.newton.{key} = \"{v}\": allowed {}",
+                allowed.join(", ")
+            ))
+        }
     }
 }
 

@@ -58,8 +58,10 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
     let st = l.state;
     let incompressible = p.material.is_incompressible();
     let mut g = vec![[0.0; 3]; nv];
-    // H of the Jacobian (below), 3 × 3 rows of nv·d
-    let mut h = vec![0.0; 9 * nv * d];
+    // H of the Jacobian (below), 3 × 3 rows of nv·d (at most 27 nodes × 3 for Q2
+    // hexahedra): on the stack, not allocated per cell
+    assert!(nv * d <= 81, "{nv} velocity nodes in {d}D");
+    let mut h = [0.0f64; 9 * 81];
     l.ke.fill(0.0);
     for q in 0..cv.nq() {
         let g0 = &cv.grads[q * nv..(q + 1) * nv];

@@ -768,7 +768,7 @@ impl SolidRun {
         if let Some(dir) = self.out.dir() {
             let c = &mut self.checks;
             if !c.profile.is_empty() {
-                fem::io::write_atomic(&dir.join("profile.csv"), c.profile.as_bytes())?;
+                self.out.write("profile.csv", c.profile.as_bytes())?;
                 write_tube_plots(
                     dir,
                     &summary.shape,

@@ -11,7 +11,8 @@ use solid::run::{run, Summary};
 use solid::scene::Scene;
 use std::path::PathBuf;
 
-fn solve(name: &str, sets: &[(&str, &str)]) -> Summary {
+/// `runs/NAME` with the overrides `sets`.
+fn scene(name: &str, sets: &[(&str, &str)]) -> Scene {
     let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("../runs")
         .join(name);
@@ -19,7 +20,11 @@ fn solve(name: &str, sets: &[(&str, &str)]) -> Summary {
         .iter()
         .map(|(k, v)| (k.to_string(), v.to_string()))
         .collect();
-    let scene = Scene::read(&path, &sets).unwrap_or_else(|e| panic!("{name}: {e}"));
+    Scene::read(&path, &sets).unwrap_or_else(|e| panic!("{name} {sets:?}: {e}"))
+}
+
+fn solve(name: &str, sets: &[(&str, &str)]) -> Summary {
+    let scene = scene(name, sets);
     let s = run(&scene, None).unwrap_or_else(|e| panic!("{name} {sets:?}: {e}"));
     println!(
         "{name} {sets:?}: {} {} cells, {} DOFs, {} Newton iterations, max |J-1| {:.2e}, {:.2} s, errors {}",
@@ -89,16 +94,9 @@ fn plane_strain_bending_on_rollers_is_beam_theory_with_the_plane_strain_modulus(
 }
 
 /// The tip deflection (the last history row) of a bending run.
-fn tip(name: &str, sets: &[(&str, &str)]) -> f64 {
+fn tip(name: &str) -> f64 {
     let dir = fsi_tests::scratch(&format!("plane-strain-{}", name.replace('.', "-")));
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../runs")
-        .join(name);
-    let sets: Vec<(String, String)> = sets
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
-    let scene = Scene::read(&path, &sets).unwrap();
+    let scene = scene(name, &[]);
     run(&scene, Some(&dir)).unwrap();
     let history = std::fs::read_to_string(dir.join("history.csv")).unwrap();
     let last = history.lines().last().unwrap();
@@ -108,10 +106,7 @@ fn tip(name: &str, sets: &[(&str, &str)]) -> f64 {
 #[test]
 fn plane_strain_equals_a_held_slab() {
     // the clamped cantilever: 20 x 2 quadrilaterals against 20 x 2 x 1 hexahedra
-    let (v2, v3) = (
-        tip("solid-bending-2d.toml", &[]),
-        tip("solid-bending-slab.toml", &[]),
-    );
+    let (v2, v3) = (tip("solid-bending-2d.toml"), tip("solid-bending-slab.toml"));
     let rel = (v2 - v3).abs() / v3.abs();
     println!("clamped cantilever tip deflection: plane strain {v2:.12e}, slab {v3:.12e}, relative difference {rel:.1e}");
     assert!(rel < 1e-9, "{rel:e}");
