@@ -10,16 +10,19 @@
 //!   report names, outputs, interface exchange nodes);
 //! * [`mapping`]: interface node maps between two participants (conforming node
 //!   matching, one to one);
+//! * [`acceleration`]: the next iterate of an implicit coupling step (constant
+//!   relaxation, Aitken, IQN-ILS with reuse and filtering);
 //! * [`scheme`]: coupling schemes — the order of BeginStep, data, Solve, StepDone and
 //!   Commit across the participants (single process; explicit one-way staggered);
 //! * [`run`]: `coupler run` — the scene's processes, launch, set-up, scheme, summary;
 //! * [`record`]: the MCAP log (one channel per process, direction and kind);
 //! * [`replay`]: `coupler inspect` and `coupler replay`.
 //!
-//! Not yet: the implicit scheme with sub-iterations and acceleration (Aitken, IQN-ILS),
-//! the grid process, the fictitious-domain multiplier solve; their message kinds
+//! Not yet: the implicit scheme with sub-iterations driving [`acceleration`], the grid
+//! process (its solver is `mesher::grid`), the fictitious-domain multiplier solve; their message kinds
 //! (Rollback, Displacement, Velocity, Response, Compliance) are in the protocol.
 
+pub mod acceleration;
 pub mod mapping;
 pub mod process;
 pub mod record;

@@ -18,6 +18,9 @@
 //!   coincide with the `inner` nodes of [`quarter_tube`] with the same circumferential
 //!   cell count (`2 n_core`), for conforming fluid–solid interfaces;
 //! * [`merge`]: glue structured blocks along coinciding faces;
+//! * [`grid`]: the grid deformation of the ALE method (eq. 42–43): linear elasticity of
+//!   the mesh displacement with Jacobian-based stiffening, factored once, and the moved
+//!   mesh's quality;
 //! * [`spec`]: the `mesh = { ... }` table of a scene, one meaning in every process, and
 //!   the mesh it builds.
 //!
@@ -25,6 +28,7 @@
 //! process (no mesh file step between writing a scene and running it); `mesher` the
 //! binary writes the same meshes to files.
 
+pub mod grid;
 pub mod spec;
 
 use fem::element::CellShape;

@@ -92,6 +92,26 @@ impl GeneralizedAlpha {
         }
         m
     }
+
+    /// The spectral radius of [`amplification`](Self::amplification) at `Ω = ωΔt`: the
+    /// factor by which the scheme shrinks a free oscillation's amplitude per step
+    /// (`‖Aⁿ‖^(1/n)` at n = 2⁴⁰, by repeated squaring with rescaling).
+    pub fn spectral_radius(&self, omega_dt: f64) -> f64 {
+        let mut m = self.amplification(omega_dt);
+        let mut log_scale = 0.0;
+        for _ in 0..40 {
+            let mut p = [[0.0; 3]; 3];
+            for i in 0..3 {
+                for j in 0..3 {
+                    p[i][j] = (0..3).map(|k| m[i][k] * m[k][j]).sum();
+                }
+            }
+            let norm = p.iter().flatten().fold(0.0f64, |x, v| x.max(v.abs()));
+            m = p.map(|r| r.map(|v| v / norm));
+            log_scale = 2.0 * log_scale + norm.ln();
+        }
+        (log_scale / 2f64.powi(40)).exp()
+    }
 }
 
 /// The inertia of a solid: the scheme, the mass matrix and the committed velocity,

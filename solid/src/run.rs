@@ -13,7 +13,7 @@ use crate::reference::{
     beam_deflection, bending_modulus, plane_strain_uniaxial_szz, uniaxial_stress, uniaxial_stretch,
     Tube,
 };
-use crate::scene::{BcValue, LoadType, Reference, Scene, Start};
+use crate::scene::{BcValue, Exact, LoadType, Reference, Scene, Start};
 use crate::solver::{Frame, FrameFn, PointStress, Problem, SolidSolver, TractionFn};
 use fem::assembly::facet_vnodes;
 use fem::constraints::Constraints;
@@ -49,6 +49,21 @@ pub struct Errors {
     /// and its relative difference to Euler–Bernoulli, (T − T_EB) / T_EB
     #[serde(skip_serializing_if = "Option::is_none")]
     pub period_rel: Option<f64>,
+    /// exact motion: max over the steps and nodes of |u − u_exact| / amplitude
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub motion_rel: Option<f64>,
+    /// oscillator: ωΔt, ω from the Rayleigh quotient `2W(u)/(uᵀMu)` at the step of the
+    /// largest displacement
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub omega_dt: Option<f64>,
+    /// oscillator: the amplitude's decay per step, `√(E_{k+1}/E_k)` fitted (least
+    /// squares of ln E against k) over the steps
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decay_per_step: Option<f64>,
+    /// oscillator: the spectral radius of the scheme's amplification matrix at ωΔt
+    /// ([`crate::dynamics::GeneralizedAlpha::spectral_radius`])
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub decay_per_step_ref: Option<f64>,
     /// tube: max |r_i − r_i,ref| / r_i,ref
     #[serde(skip_serializing_if = "Option::is_none")]
     pub radius_rel: Option<f64>,
@@ -112,11 +127,15 @@ pub struct DynamicsSummary {
 /// (too coarse a mesh for the deformation, or a non-homogeneous equilibrium branch).
 pub const VOLUME_WARNING: f64 = 0.05;
 
-/// Resolve the facets of a list of regions, naming the key on failure.
+/// Resolve the facets of a list of regions (`"all"`: the whole boundary), naming the
+/// key on failure.
 fn facets(mesh: &Mesh, regions: &[String], key: &str) -> Result<Vec<BoundaryFacet>, Error> {
     let mut out = Vec::new();
     for r in regions {
-        out.extend(mesh.facets_of(r).map_err(|e| e.context(key))?);
+        match r.as_str() {
+            "all" => out.extend(mesh.exterior_boundary()),
+            _ => out.extend(mesh.facets_of(r).map_err(|e| e.context(key))?),
+        }
     }
     Ok(out)
 }
@@ -197,6 +216,10 @@ pub fn problem(scene: &Scene) -> Result<Problem, Error> {
         pressures,
         tractions,
         body_force: s.body_force,
+        body_force_field: s.exact.clone().map(|e| {
+            let rho = s.density.unwrap_or(0.0);
+            Box::new(move |x: [f64; 3]| e.body_force(rho, x)) as Box<_>
+        }),
         density: scene.densities(),
         dynamics: s
             .dynamics
@@ -240,20 +263,25 @@ fn frame(scene: &Scene, mesh: &Mesh, tags: Vec<u32>) -> Result<Box<FrameFn>, Err
     }))
 }
 
-/// The essential conditions: node lists once, values scaled by the load factor.
+/// The essential conditions: node lists once, values scaled by the load factor (None:
+/// the exact motion's displacement).
 fn constraints(
     scene: &Scene,
     mesh: &Mesh,
 ) -> Result<impl Fn(&DofMap, f64) -> Constraints + 'static, Error> {
-    let mut fixed: Vec<(Vec<usize>, Vec<usize>, [f64; 3])> = Vec::new();
+    // per boundary entry: its nodes, components and value (None: the exact motion's)
+    type Held = (Vec<usize>, Vec<usize>, Option<[f64; 3]>);
+    let mut fixed: Vec<Held> = Vec::new();
+    let exact = scene.solid.exact.clone();
     let dm0 = DofMap::new(mesh);
     let dim = mesh.dim();
     for (k, b) in scene.solid.boundary.iter().enumerate() {
         let f = facets(mesh, &b.regions, &format!("solid.boundary[{k}].regions"))?;
         let comps = b.components.clone().unwrap_or((0..dim).collect());
         let value = match b.value {
-            BcValue::Number(v) => [v; 3],
-            BcValue::Vector(v) => v,
+            BcValue::Number(v) => Some([v; 3]),
+            BcValue::Vector(v) => Some(v),
+            BcValue::Named(_) => None, // "exact", validated
         };
         let mut nodes = facet_vnodes(&dm0, &f);
         if let Some(w) = &b.within {
@@ -272,12 +300,17 @@ fn constraints(
         }
         fixed.push((nodes, comps, value));
     }
-    Ok(move |_dm: &DofMap, factor: f64| {
+    Ok(move |dm: &DofMap, factor: f64| {
         let mut c = Constraints::new(dim);
         for (nodes, comps, value) in &fixed {
             for &n in nodes {
+                let v = match (value, &exact) {
+                    (Some(v), _) => v.map(|x| factor * x),
+                    (None, Some(e)) => e.displacement(dm.vnode_coords[n], factor),
+                    (None, None) => unreachable!("validated: \"exact\" needs solid.exact"),
+                };
                 for &i in comps {
-                    c.component(n, i, factor * value[i]);
+                    c.component(n, i, v[i]);
                 }
             }
         }
@@ -331,6 +364,11 @@ struct Checks {
     /// a dynamic bending run: the density, and the tip deflection against time
     density: f64,
     motion: Vec<(f64, f64)>,
+    /// the exact motion
+    exact: Option<Exact>,
+    /// oscillator: the time step, the scheme, and per step (E, W, uᵀMu)
+    oscillator: Option<(f64, crate::dynamics::GeneralizedAlpha)>,
+    oscillation: Vec<[f64; 3]>,
     lo: [f64; 3],
     hi: [f64; 3],
     /// nodes of the loaded end (uniaxial) or its centre (bending)
@@ -369,7 +407,7 @@ impl Checks {
             .filter(|l| l.kind == LoadType::Pressure && l.regions.iter().any(|r| r == "inner"))
             .map(|l| match l.value {
                 BcValue::Number(p) => p,
-                BcValue::Vector(_) => 0.0,
+                _ => 0.0,
             })
             .sum();
         let tube = match (s.reference, scene.tube()) {
@@ -395,8 +433,11 @@ impl Checks {
             Some(Reference::Uniaxial) => ",stretch,sigma_xx_min,sigma_xx_max,sigma_xx_ref",
             Some(Reference::Bending) => ",deflection,deflection_ref",
             Some(Reference::Tube) => ",pressure,inner_radius,inner_radius_ref,outer_radius,outer_radius_ref,mean_sigma_zz,mean_sigma_zz_ref",
-            None => "",
+            Some(Reference::Oscillator) | None => "",
         });
+        if s.exact.is_some() {
+            history.push_str(",motion_error");
+        }
         history.push('\n');
         let peak = (0..levels.len()).fold(0, |k, i| {
             if levels[i].abs() > levels[k].abs() {
@@ -417,6 +458,15 @@ impl Checks {
             energy_columns: s.dynamics.is_some(),
             density: s.density.unwrap_or(0.0),
             motion: Vec::new(),
+            exact: s.exact.clone(),
+            oscillator: match (s.reference, &s.dynamics) {
+                (Some(Reference::Oscillator), Some(d)) => Some((
+                    scene.scene.t_end / scene.scene.steps as f64,
+                    crate::dynamics::GeneralizedAlpha::new(d.rho_infinity),
+                )),
+                _ => None,
+            },
+            oscillation: Vec::new(),
             lo,
             hi,
             far,
@@ -464,7 +514,10 @@ impl Checks {
                 }
             }
             Some(Reference::Tube) => self.tube(index, t, s, dm, u, stresses)?,
-            None => {}
+            Some(Reference::Oscillator) | None => {}
+        }
+        if let Some(e) = &self.exact {
+            self.exact_motion(e.clone(), s, dm, u);
         }
         self.history.push('\n');
         Ok(())
@@ -521,8 +574,62 @@ impl Checks {
         v
     }
 
+    /// The largest nodal error against the exact motion at load factor `s`.
+    fn exact_motion(&mut self, e: Exact, s: f64, dm: &DofMap, u: &[f64]) {
+        let d = dm.dim;
+        let worst = dm
+            .vnode_coords
+            .iter()
+            .enumerate()
+            .map(|(n, &x)| {
+                let ue = e.displacement(x, s);
+                (0..d)
+                    .map(|a| (u[n * d + a] - ue[a]).abs())
+                    .fold(0.0, f64::max)
+            })
+            .fold(0.0, f64::max)
+            / e.amplitude().abs().max(1e-300);
+        let m = &mut self.errors.motion_rel;
+        *m = Some(m.unwrap_or(0.0).max(worst));
+        write!(self.history, ",{worst:e}").ok();
+    }
+
+    /// An oscillator step: its total and strain energy and the mass norm `uᵀMu` of its
+    /// displacement.
+    fn oscillation(&mut self, total: f64, strain: f64, mass_u: f64) {
+        if self.oscillator.is_some() {
+            self.oscillation.push([total, strain, mass_u]);
+        }
+    }
+
+    /// After the last level: the oscillator's decay per step against the scheme's.
+    fn finish_oscillator(&mut self) {
+        let (Some((dt, scheme)), true) = (self.oscillator, self.oscillation.len() >= 3) else {
+            return;
+        };
+        let o = &self.oscillation;
+        let widest = o.iter().fold(o[0], |a, b| if b[2] > a[2] { *b } else { a });
+        let omega_dt = (2.0 * widest[1] / widest[2]).sqrt() * dt;
+        // ln E_k = ln E_0 + 2k ln r: the least-squares slope
+        let n = o.len() as f64;
+        let (mk, ml) = (
+            (n - 1.0) / 2.0,
+            o.iter().map(|e| e[0].ln()).sum::<f64>() / n,
+        );
+        let (mut num, mut den) = (0.0, 0.0);
+        for (k, e) in o.iter().enumerate() {
+            num += (k as f64 - mk) * (e[0].ln() - ml);
+            den += (k as f64 - mk).powi(2);
+        }
+        let e = &mut self.errors;
+        e.omega_dt = Some(omega_dt);
+        e.decay_per_step = Some((0.5 * num / den).exp());
+        e.decay_per_step_ref = Some(scheme.spectral_radius(omega_dt));
+    }
+
     /// After the last level: a dynamic bending run's period against beam theory.
     fn finish(&mut self) {
+        self.finish_oscillator();
         if self.motion.len() < 8 || !(self.density > 0.0) {
             return;
         }
@@ -648,6 +755,8 @@ pub struct SolidRun {
     dynamic: Option<(usize, f64, f64)>,
     /// a dynamic run's total energy at the start and the largest change since
     energy: (f64, f64),
+    /// the initial velocity: the exact motion's, or a uniform one
+    initial: (Option<Exact>, Option<[f64; 3]>),
 }
 
 impl SolidRun {
@@ -669,17 +778,14 @@ impl SolidRun {
             times.insert(0, 0.0);
         }
         // the time steps follow the initial equilibrium, if any
-        let levels: Vec<f64> = times
-            .iter()
-            .map(|&t| s.load_curve.factor(t, t_end))
-            .collect();
+        let levels: Vec<f64> = times.iter().map(|&t| s.load_factor(t, t_end)).collect();
         // the motion starts under the loads of t = 0 ("rest": applied at once to the
         // body at rest), or, released from the equilibrium under them, under those of
         // the first time step ("equilibrium": the loads change at t = 0⁺)
         let dynamic = s.dynamics.as_ref().map(|d| {
             let first = usize::from(times[0] == 0.0);
             let start = match d.start {
-                Start::Rest => s.load_curve.factor(0.0, t_end),
+                Start::Rest => s.load_factor(0.0, t_end),
                 Start::Equilibrium => levels[first],
             };
             (first, start, d.rho_infinity)
@@ -699,6 +805,7 @@ impl SolidRun {
             start,
             dynamic,
             energy: (0.0, 0.0),
+            initial: (s.exact.clone(), s.initial_velocity),
         })
     }
 
@@ -710,6 +817,33 @@ impl SolidRun {
             self.interface = Some(iface);
         }
         Ok(self)
+    }
+
+    /// The scene's initial velocity (the exact motion's, or a uniform one on the free
+    /// components) given to the motion just started.
+    fn set_initial_velocity(&mut self) -> Result<(), Error> {
+        let s = &self.solver;
+        let (dm, d) = (s.dofmap(), s.dofmap().dim);
+        let mut v = vec![0.0; dm.num_dofs()];
+        match (&self.initial.0, self.initial.1) {
+            (Some(e), _) => {
+                for (n, &x) in dm.vnode_coords.iter().enumerate() {
+                    v[n * d..n * d + d].copy_from_slice(&e.initial_velocity(x)[..d]);
+                }
+            }
+            (None, Some(v0)) => {
+                for n in 0..dm.vnode_coords.len() {
+                    v[n * d..n * d + d].copy_from_slice(&v0[..d]);
+                }
+                // the held components move with their prescribed values: at rest
+                let held = (s.problem.constraints)(dm, s.load_factor());
+                for k in held.cartesian_dofs(dm) {
+                    v[k] = 0.0;
+                }
+            }
+            (None, None) => return Ok(()),
+        }
+        self.solver.set_velocity(&v)
     }
 
     /// The summary (and, with an output directory, summary.json, profile.csv and the
@@ -761,7 +895,8 @@ impl SolidRun {
             solve_s: timing.solve_s,
             linear_solver: if timing.symmetric { "ldlt" } else { "lu" }.into(),
             h: self.h,
-            errors: self.checks.reference.map(|_| self.checks.errors.clone()),
+            errors: (self.checks.reference.is_some() || self.checks.exact.is_some())
+                .then(|| self.checks.errors.clone()),
             warnings,
             dynamics,
         };
@@ -801,7 +936,11 @@ impl Lifecycle for SolidRun {
                 let t_prev = if k == 0 { 0.0 } else { self.times[k - 1] };
                 if !self.solver.dynamics_started() {
                     self.solver.start_dynamics(s0)?;
-                    self.energy = (self.solver.strain_energy()?, 0.0);
+                    self.set_initial_velocity()?;
+                    self.energy = (
+                        self.solver.kinetic_energy() + self.solver.strain_energy()?,
+                        0.0,
+                    );
                 }
                 self.solver
                     .begin_dynamic_step(level, self.times[k] - t_prev)
@@ -839,6 +978,10 @@ impl Lifecycle for SolidRun {
                 let e0 = self.energy.0;
                 let change = (k + w - e0).abs() / e0.abs().max((k + w).abs()).max(1e-300);
                 self.energy.1 = self.energy.1.max(change);
+                if self.checks.oscillator.is_some() {
+                    let mass_u = self.solver.mass_inner(self.solver.state()).unwrap_or(0.0);
+                    self.checks.oscillation(k + w, w, mass_u);
+                }
                 Some((k, w))
             }
             _ => None,

@@ -10,14 +10,14 @@
 //!
 //! [solid]
 //! load_curve = "linear"  # "quadratic", "half_sine", or { points = [[t, a], ...] }
-//! reference = "tube"     # checks against: "uniaxial", "bending", "tube" (optional)
+//! reference = "tube"     # checks against: "uniaxial", "bending", "tube", "oscillator"
 //! material = { law = "neo_hookean", g = 1.0 }
 //! mesh = { generator = "tube", shape = "hex", cells = [4, 4, 1], inner_radius = 1.0 }
 //! [[solid.layer]]        # cell regions: material, fibres; the tube's wall layers
 //! region = "wall"
 //! thickness = 1.0
 //! [[solid.boundary]]     # prescribed displacement (scaled by the load curve)
-//! regions = ["ysym"]
+//! regions = ["ysym"]     # boundary regions of the mesh, or ["all"]
 //! components = [1]       # leave out: all three
 //! value = 0.0            # one number for the listed components, or a vector
 //! [[solid.load]]
@@ -30,7 +30,14 @@
 //! `dynamics = { rho_infinity = 1.0, start = "rest" }` (generalized-α, [`crate::dynamics`];
 //! `start = "equilibrium"`: released at rest from the static state under the loads of
 //! t = 0, the loads changing at t = 0⁺ to those of the first step). Without `dynamics`
-//! the solid is quasi-static.
+//! the solid is quasi-static. `initial_velocity = [vx, vy, vz]`: a uniform velocity of
+//! the free components at the start.
+//!
+//! Verification: `exact = { shear_motion = { gamma = 0.3, omega = 6.28 } }` — a motion
+//! known in closed form ([`Exact`]): boundaries with `value = "exact"` hold it, its body
+//! force drives it, it scales the run instead of a load curve, and `errors.motion_rel`
+//! measures the integrator. `reference = "oscillator"`: a free vibration started with
+//! `initial_velocity`, its damping per step against the scheme's formula.
 //!
 //! `--set key=value` overrides any key by its full path (`solid.mesh.cells=[8, 8, 1]`).
 
@@ -114,6 +121,58 @@ pub struct Within {
 pub enum BcValue {
     Number(f64),
     Vector([f64; 3]),
+    /// "exact": the displacement of `solid.exact` at the node (boundaries only)
+    Named(String),
+}
+
+/// `exact = { shear_motion = { gamma, omega } }`: a motion known in closed form
+/// (verification). Boundaries with `value = "exact"` hold it, the body force `ρ₀ ü`
+/// drives it, the run starts from its state at t = 0, and `errors.motion_rel` is the
+/// largest nodal error over the steps.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case", deny_unknown_fields)]
+pub enum Exact {
+    /// homogeneous finite simple shear oscillating in time, `u = γ sin(ωt) X₂ e₁`: the
+    /// deformation gradient is uniform, so the element spaces hold it and the only error
+    /// is the time integrator's; u = 0, v = ωγ X₂ e₁ at t = 0
+    ShearMotion { gamma: f64, omega: f64 },
+}
+
+impl Exact {
+    /// The time function that scales the motion and its body force: sin(ωt).
+    pub fn factor(&self, t: f64) -> f64 {
+        match *self {
+            Exact::ShearMotion { omega, .. } => (omega * t).sin(),
+        }
+    }
+
+    /// The displacement at reference position `x` for the factor `s` (= sin ωt).
+    pub fn displacement(&self, x: [f64; 3], s: f64) -> [f64; 3] {
+        match *self {
+            Exact::ShearMotion { gamma, .. } => [s * gamma * x[1], 0.0, 0.0],
+        }
+    }
+
+    /// The velocity at x at t = 0.
+    pub fn initial_velocity(&self, x: [f64; 3]) -> [f64; 3] {
+        match *self {
+            Exact::ShearMotion { gamma, omega } => [omega * gamma * x[1], 0.0, 0.0],
+        }
+    }
+
+    /// The body force `ρ₀ ü` at x for the factor 1 (it scales with sin ωt).
+    pub fn body_force(&self, rho: f64, x: [f64; 3]) -> [f64; 3] {
+        match *self {
+            Exact::ShearMotion { gamma, omega } => [-rho * omega * omega * gamma * x[1], 0.0, 0.0],
+        }
+    }
+
+    /// The motion's amplitude (errors are relative to it).
+    pub fn amplitude(&self) -> f64 {
+        match *self {
+            Exact::ShearMotion { gamma, .. } => gamma,
+        }
+    }
 }
 
 #[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
@@ -226,6 +285,10 @@ pub enum Reference {
     Uniaxial,
     Bending,
     Tube,
+    /// a free linear vibration in one mode (a dynamic run started with a velocity):
+    /// its frequency from the Rayleigh quotient `ω² = 2W(u)/(uᵀMu)`, the energy's decay
+    /// per step against the spectral radius of the scheme's amplification matrix at `ωΔt`
+    Oscillator,
 }
 
 /// The solid's Newton settings: the shared `newton` table ([`fem::scene::Newton`]) with
@@ -281,8 +344,8 @@ pub struct SolidSection {
     /// body force per unit reference volume (scaled by the load curve)
     #[serde(default)]
     pub body_force: [f64; 3],
-    #[serde(default)]
-    pub load_curve: LoadCurve,
+    /// default "linear"; with `exact`, the exact motion's own (not to be given)
+    pub load_curve: Option<LoadCurve>,
     pub residual_stress: Option<ResidualStress>,
     pub reference: Option<Reference>,
     #[serde(default)]
@@ -293,6 +356,22 @@ pub struct SolidSection {
     pub density: Option<f64>,
     /// inertia and its integrator; absent: quasi-static
     pub dynamics: Option<Dynamics>,
+    /// a uniform initial velocity of the free components (dynamics; the held ones move
+    /// with their prescribed values)
+    pub initial_velocity: Option<[f64; 3]>,
+    /// a motion known in closed form (dynamics)
+    pub exact: Option<Exact>,
+}
+
+impl SolidSection {
+    /// The load factor at time t: the load curve's, or the exact motion's.
+    pub fn load_factor(&self, t: f64, t_end: f64) -> f64 {
+        match (&self.exact, &self.load_curve) {
+            (Some(e), _) => e.factor(t),
+            (None, Some(c)) => c.factor(t, t_end),
+            (None, None) => LoadCurve::default().factor(t, t_end),
+        }
+    }
 }
 
 #[derive(Clone, Debug)]
@@ -351,7 +430,9 @@ impl Scene {
             return Err("scene.steps = 0: at least 1".into());
         }
         s.material.validate("solid.material")?;
-        s.load_curve.validate()?;
+        if let Some(c) = &s.load_curve {
+            c.validate()?;
+        }
         let m = &s.mesh;
         let generator = m.generator.as_deref();
         m.validate("solid.mesh", self.scene.dim)?;
@@ -363,6 +444,7 @@ impl Scene {
         }
         self.validate_layers()?;
         self.validate_dynamics()?;
+        self.validate_motion()?;
         self.validate_conditions()?;
         self.validate_reference()?;
         if !(s.newton.rtol > 0.0 && s.newton.rtol < 1.0) {
@@ -447,6 +529,53 @@ impl Scene {
         Ok(())
     }
 
+    /// The exact motion, the initial velocity and the oscillator reference: a dynamic
+    /// run, and nothing that would spoil them.
+    fn validate_motion(&self) -> Result<(), String> {
+        let s = &self.solid;
+        let dynamic = s.dynamics.is_some();
+        if let Some(v) = &s.initial_velocity {
+            if !dynamic {
+                return Err("solid.initial_velocity: needs solid.dynamics (a quasi-static solid has no velocity)".into());
+            }
+            if v.iter().any(|x| !x.is_finite()) || (self.scene.dim == 2 && v[2] != 0.0) {
+                return Err(format!(
+                    "solid.initial_velocity = {v:?}: finite values, the third 0 in plane strain (scene.dim = 2)"
+                ));
+            }
+        }
+        if s.reference == Some(Reference::Oscillator)
+            && !(dynamic && s.initial_velocity.is_some() && s.load.is_empty())
+        {
+            return Err("solid.reference = \"oscillator\": needs solid.dynamics, solid.initial_velocity and no solid.load (a free vibration)".into());
+        }
+        let Some(e) = &s.exact else {
+            return Ok(());
+        };
+        let Exact::ShearMotion { gamma, omega } = *e;
+        if !(gamma.is_finite() && omega.is_finite() && omega > 0.0) {
+            return Err(format!(
+                "solid.exact.shear_motion = {{ gamma = {gamma}, omega = {omega} }}: finite, omega > 0"
+            ));
+        }
+        let dynamics = s.dynamics.as_ref().ok_or(
+            "solid.exact: needs solid.dynamics (the exact motion is a motion in time)".to_string(),
+        )?;
+        if dynamics.start != Start::Rest {
+            return Err("solid.exact: needs solid.dynamics.start = \"rest\" (the run starts from the exact motion's state at t = 0)".into());
+        }
+        if s.load_curve.is_some() {
+            return Err("solid.load_curve: not with solid.exact (the exact motion's sin(omega t) scales its boundary values and body force)".into());
+        }
+        if !s.load.is_empty() || s.body_force != [0.0; 3] || s.initial_velocity.is_some() {
+            return Err("solid.exact: no solid.load, body_force or initial_velocity with it (the exact motion brings its own)".into());
+        }
+        if s.density.is_none() || s.layer.iter().any(|l| l.density.is_some()) {
+            return Err("solid.exact: needs one solid.density (no [[solid.layer]] density)".into());
+        }
+        Ok(())
+    }
+
     /// The density of each material entry: `[0]` the cells without a layer entry, then
     /// the layers (dynamics only).
     pub fn densities(&self) -> Vec<f64> {
@@ -463,6 +592,13 @@ impl Scene {
         for (k, b) in s.boundary.iter().enumerate() {
             if b.regions.is_empty() {
                 return Err(format!("solid.boundary[{k}].regions: at least one region"));
+            }
+            if let BcValue::Named(n) = &b.value {
+                if !(n == "exact" && s.exact.is_some()) {
+                    return Err(format!(
+                        "solid.boundary[{k}].value = \"{n}\": allowed a number, a vector [x, y, z], or \"exact\" with solid.exact"
+                    ));
+                }
             }
             if let Some(w) = &b.within {
                 if (0..3).any(|i| !(w.max[i] >= w.min[i])) {
@@ -487,7 +623,7 @@ impl Scene {
                 return Err(format!("solid.load[{k}].regions: at least one region"));
             }
             let vector = matches!(l.value, BcValue::Vector(_));
-            if vector != (l.kind == LoadType::Traction) {
+            if vector != (l.kind == LoadType::Traction) || matches!(l.value, BcValue::Named(_)) {
                 return Err(format!(
                     "solid.load[{k}].value: a traction takes a vector [x, y, z], pressure, normal_stress and bending a number"
                 ));

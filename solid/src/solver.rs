@@ -873,6 +873,15 @@ impl SolidSolver {
         self.inertia.as_ref().is_some_and(|i| i.started)
     }
 
+    /// `xᵀ M x` with the consistent mass (None without inertia): twice the kinetic
+    /// energy of the velocity `x`, or the mass norm of a displacement.
+    pub fn mass_inner(&self, x: &[f64]) -> Option<f64> {
+        let inertia = self.inertia.as_ref()?;
+        let mut mx = vec![0.0; x.len()];
+        inertia.mass.mul_vec(x, &mut mx);
+        Some(x.iter().zip(&mx).map(|(a, b)| a * b).sum())
+    }
+
     /// The kinetic energy `½ vᵀ M v` of the committed state (0 without inertia).
     pub fn kinetic_energy(&self) -> f64 {
         self.inertia.as_ref().map_or(0.0, Inertia::kinetic_energy)

@@ -33,7 +33,11 @@ pub fn main_error(reference: Option<Reference>, s: &Summary) -> f64 {
         Some(Reference::Uniaxial) => e.stress_rel,
         Some(Reference::Bending) => e.deflection_rel.or(e.period_rel.map(f64::abs)),
         Some(Reference::Tube) => e.radius_rel,
-        None => None,
+        Some(Reference::Oscillator) => e
+            .decay_per_step
+            .zip(e.decay_per_step_ref)
+            .map(|(a, b)| (a - b).abs()),
+        None => e.motion_rel,
     }
     .unwrap_or(f64::NAN)
 }

@@ -6,7 +6,10 @@
 //! * the damping that ρ∞ < 1 gives: the decay per step of a one-mode oscillation
 //!   against the spectral radius of the scheme's amplification matrix at the measured
 //!   `ωΔt` (and no decay with ρ∞ = 1);
-//! * the energy of the undamped scheme over 100 periods of a nonlinear free vibration.
+//! * the energy of the undamped scheme over 100 periods of a nonlinear free vibration;
+//! * the scenes of the first two, `runs/solid-shear-motion-2d.toml` and
+//!   `runs/solid-damping.toml`, report the same checks (`errors.motion_rel`,
+//!   `errors.decay_per_step` against `decay_per_step_ref`), and refuse bad values.
 
 use fem::assembly::facet_vnodes;
 use fem::constraints::Constraints;
@@ -192,37 +195,19 @@ fn oscillator_period() -> f64 {
     (crossings[2] - crossings[0]) / 2.0
 }
 
-/// Spectral radius of a 3×3 matrix: ‖Aⁿ‖^(1/n), n = 2⁴⁰.
-fn spectral_radius(a: [[f64; 3]; 3]) -> f64 {
-    let mut m = a;
-    let mut log_scale = 0.0;
-    for _ in 0..40 {
-        let mut p = [[0.0; 3]; 3];
-        for i in 0..3 {
-            for j in 0..3 {
-                p[i][j] = (0..3).map(|k| m[i][k] * m[k][j]).sum();
-            }
-        }
-        let norm = p.iter().flatten().fold(0.0f64, |x, v| x.max(v.abs()));
-        m = p.map(|r| r.map(|v| v / norm));
-        log_scale = 2.0 * log_scale + norm.ln();
-    }
-    (log_scale / 2f64.powi(40)).exp()
-}
-
 #[test]
 fn numerical_damping_matches_the_amplification_matrix() {
     let period = oscillator_period();
     println!("one-node oscillator: period {period:.6}");
     // the formula's limits
     for rho in [0.0, 0.5, 0.8, 1.0] {
-        let r = spectral_radius(GeneralizedAlpha::new(rho).amplification(1e6));
+        let r = GeneralizedAlpha::new(rho).spectral_radius(1e6);
         assert!((r - rho).abs() < 1e-3, "rho_inf {rho}: {r}");
     }
     for (rho_inf, steps) in [(1.0, 8), (0.5, 8), (0.5, 4), (0.8, 2), (0.0, 4)] {
         let e = oscillator(rho_inf, steps, period, 6);
         let omega_dt = 2.0 * PI / steps as f64;
-        let radius = spectral_radius(GeneralizedAlpha::new(rho_inf).amplification(omega_dt));
+        let radius = GeneralizedAlpha::new(rho_inf).spectral_radius(omega_dt);
         // energy ∝ amplitude²: per period the spectral radius to the power 2·steps
         let measured = (e[6] / e[1]).powf(1.0 / (5.0 * 2.0 * steps as f64));
         println!(
@@ -314,4 +299,84 @@ fn the_undamped_scheme_keeps_the_energy_of_a_nonlinear_free_vibration() {
     assert!(e1 < 2e-2 && e2 < 5e-3, "{e1:e} {e2:e}");
     assert!(e1 < 2.0 * h1 && e2 < 2.0 * h2, "drift");
     assert!(e1 / e2 > 3.0, "second order: {}", e1 / e2);
+}
+
+/// `runs/NAME` with `--set` overrides, run without output: its errors.
+fn scene_errors(name: &str, sets: &[(&str, String)]) -> solid::run::Errors {
+    let sets: Vec<(&str, &str)> = sets.iter().map(|(k, v)| (*k, v.as_str())).collect();
+    let (path, sets) = fsi_tests::scene_file(name, &sets);
+    let scene = solid::scene::Scene::read(&path, &sets).unwrap();
+    let s = solid::run::run(&scene, None).unwrap_or_else(|e| panic!("{name} {sets:?}: {e}"));
+    s.errors.expect("errors")
+}
+
+#[test]
+fn the_shear_motion_scene_converges_at_second_order() {
+    for (dim, shape) in [("2", "quad"), ("2", "tri"), ("3", "hex")] {
+        let e: Vec<f64> = [24, 48, 96]
+            .iter()
+            .map(|n| {
+                let sets = [
+                    ("scene.steps", n.to_string()),
+                    ("scene.dim", dim.to_string()),
+                    ("solid.mesh.shape", format!("\"{shape}\"")),
+                ];
+                scene_errors("solid-shear-motion-2d.toml", &sets)
+                    .motion_rel
+                    .unwrap()
+            })
+            .collect();
+        let orders: Vec<f64> = e.windows(2).map(|w| (w[0] / w[1]).log2()).collect();
+        println!(
+            "shear-motion scene {shape}: motion_rel {:?}, orders {orders:.3?}",
+            e.iter().map(|v| format!("{v:.3e}")).collect::<Vec<_>>()
+        );
+        assert!(
+            orders.iter().all(|o| (o - 2.0).abs() < 0.1),
+            "{shape}: {orders:?}"
+        );
+    }
+}
+
+#[test]
+fn the_damping_scene_reports_the_schemes_decay() {
+    let mut omegas = Vec::new();
+    for (rho_inf, steps) in [(1.0, 48), (0.5, 48), (0.5, 26), (0.8, 13), (0.0, 26)] {
+        let sets = [
+            ("solid.dynamics.rho_infinity", format!("{rho_inf}")),
+            ("scene.steps", steps.to_string()),
+        ];
+        let e = scene_errors("solid-damping.toml", &sets);
+        let (w, decay, radius) = (
+            e.omega_dt.unwrap(),
+            e.decay_per_step.unwrap(),
+            e.decay_per_step_ref.unwrap(),
+        );
+        println!(
+            "damping scene rho_inf {rho_inf}, {steps} steps: omega dt {w:.4}, decay per step {decay:.6}, spectral radius {radius:.6}"
+        );
+        omegas.push(w * steps as f64 / 6.0);
+        assert!(
+            (decay - radius).abs() < 2e-3,
+            "{rho_inf} {steps}: {decay} {radius}"
+        );
+        if rho_inf == 1.0 {
+            assert!((decay - 1.0).abs() < 1e-6, "undamped: {decay}");
+        }
+    }
+    // the Rayleigh quotient of the one free node (linear at this amplitude): the same ω
+    // whatever the step and the damping
+    assert!(
+        omegas.iter().all(|w| (w / omegas[0] - 1.0).abs() < 1e-6),
+        "{omegas:?}"
+    );
+}
+
+#[test]
+fn dynamic_scene_errors_name_the_key() {
+    let (path, _) = fsi_tests::scene_file("solid-shear-motion-2d.toml", &[]);
+    let text = std::fs::read_to_string(path).unwrap();
+    fsi_tests::assert_scene_errors("solid-dynamic", |sets| {
+        solid::scene::Scene::parse(&text, "shear-motion-2d.toml", sets)
+    });
 }

@@ -9,17 +9,10 @@
 
 use solid::run::{run, Summary};
 use solid::scene::Scene;
-use std::path::PathBuf;
 
 /// `runs/NAME` with the overrides `sets`.
 fn scene(name: &str, sets: &[(&str, &str)]) -> Scene {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../runs")
-        .join(name);
-    let sets: Vec<(String, String)> = sets
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
+    let (path, sets) = fsi_tests::scene_file(name, sets);
     Scene::read(&path, &sets).unwrap_or_else(|e| panic!("{name} {sets:?}: {e}"))
 }
 
@@ -155,7 +148,7 @@ fn plane_strain_tube_converges_to_the_exact_inflation() {
 
 #[test]
 fn plane_strain_scene_errors_name_the_key() {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("../runs/solid-tube-2d.toml");
+    let (path, _) = fsi_tests::scene_file("solid-tube-2d.toml", &[]);
     let text = std::fs::read_to_string(&path).unwrap();
     fsi_tests::assert_scene_errors("solid-2d", |sets| Scene::parse(&text, "tube-2d.toml", sets));
 }

@@ -6,17 +6,10 @@
 
 use solid::run::{run, Summary};
 use solid::scene::Scene;
-use std::path::PathBuf;
 
 fn scene(name: &str, sets: &[(&str, &str)]) -> Scene {
-    let path = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-        .join("../runs")
-        .join(name);
-    let sets: Vec<(String, String)> = sets
-        .iter()
-        .map(|(k, v)| (k.to_string(), v.to_string()))
-        .collect();
-    Scene::read(&path, &sets).unwrap_or_else(|e| panic!("{name}: {e}"))
+    let (path, sets) = fsi_tests::scene_file(name, sets);
+    Scene::read(&path, &sets).unwrap_or_else(|e| panic!("{name} {sets:?}: {e}"))
 }
 
 fn solve(name: &str, sets: &[(&str, &str)]) -> Summary {

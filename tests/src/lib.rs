@@ -59,6 +59,15 @@ pub fn workspace_root() -> PathBuf {
         .to_path_buf()
 }
 
+/// `runs/NAME` of the workspace and `--set` overrides as the scene readers take them.
+pub fn scene_file(name: &str, sets: &[(&str, &str)]) -> (PathBuf, Vec<(String, String)>) {
+    let sets = sets
+        .iter()
+        .map(|(k, v)| (k.to_string(), v.to_string()))
+        .collect();
+    (workspace_root().join("runs").join(name), sets)
+}
+
 /// Path of a workspace binary built by cargo for the integration tests.
 pub fn binary(name: &str) -> PathBuf {
     let exe = std::env::current_exe().expect("test executable");
