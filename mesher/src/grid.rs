@@ -26,9 +26,11 @@
 use fem::element::RefElement;
 use fem::fe::{inverse, isoparametric, CellValues};
 use fem::linsolve::SymmetricLdlt;
+use fem::mesh::BoundaryFacet;
 use fem::quadrature::Quadrature;
 use fem::sparse::{Pattern, SparseMatrix};
 use fem::{Error, Mesh};
+use std::collections::HashSet;
 use std::sync::Arc;
 
 /// The grid-deformation problem on a fluid mesh.
@@ -79,12 +81,16 @@ fn node_pattern(mesh: &Mesh) -> Pattern {
     }
 }
 
-/// The mesh nodes on the facets of boundary region `name` (`"all"`: the whole boundary).
-fn region_nodes(mesh: &Mesh, name: &str, key: &str) -> Result<Vec<usize>, Error> {
-    let facets = match name {
-        "all" => mesh.exterior_boundary(),
-        _ => mesh.facets_of(name).map_err(|e| e.context(key))?,
-    };
+/// The facets of boundary region `name`, naming `key` on failure.
+fn region_facets(mesh: &Mesh, name: &str, key: &str) -> Result<Vec<BoundaryFacet>, Error> {
+    match name {
+        "all" => Ok(mesh.exterior_boundary()),
+        _ => mesh.facets_of(name).map_err(|e| e.context(key)),
+    }
+}
+
+/// The mesh nodes of `facets`, sorted.
+fn facet_nodes(mesh: &Mesh, facets: &[BoundaryFacet]) -> Vec<usize> {
     let fnodes = mesh.shape.facet_nodes();
     let mut nodes: Vec<usize> = facets
         .iter()
@@ -95,7 +101,7 @@ fn region_nodes(mesh: &Mesh, name: &str, key: &str) -> Result<Vec<usize>, Error>
         .collect();
     nodes.sort_unstable();
     nodes.dedup();
-    Ok(nodes)
+    nodes
 }
 
 impl Grid {
@@ -126,14 +132,17 @@ impl Grid {
         }
         let d = mesh.dim();
         let nn = mesh.nodes.len();
+        // a node's components are held where any of its boundaries holds them: the
+        // normal one of each sliding plane, all of them on the other boundaries (and
+        // the interface data last, over everything)
         let mut held = vec![0u8; nn * d];
-        for n in region_nodes(mesh, "all", "grid")? {
-            held[n * d..n * d + d].fill(2);
-        }
+        let mut special: HashSet<(usize, usize)> = HashSet::new();
         let (lo, hi) = mesh.bounding_box();
         let size = (0..d).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
         for (k, r) in sliding.iter().enumerate() {
-            let nodes = region_nodes(mesh, r, &format!("grid.sliding[{k}]"))?;
+            let facets = region_facets(mesh, r, &format!("grid.sliding[{k}]"))?;
+            special.extend(facets.iter().map(|f| (f.cell, f.facet)));
+            let nodes = facet_nodes(mesh, &facets);
             // the axis the region's nodes share a coordinate along
             let axis = (0..d).find(|&a| {
                 let (mn, mx) = nodes
@@ -149,17 +158,23 @@ impl Grid {
                 )));
             };
             for n in nodes {
-                for b in 0..d {
-                    held[n * d + b] = if b == axis { 2 } else { 0 };
-                }
+                held[n * d + axis] = 2;
             }
         }
-        let mut moving_nodes = Vec::new();
+        let mut moving_facets = Vec::new();
         for (k, r) in moving.iter().enumerate() {
-            moving_nodes.extend(region_nodes(mesh, r, &format!("grid.moving[{k}]"))?);
+            moving_facets.extend(region_facets(mesh, r, &format!("grid.moving[{k}]"))?);
         }
-        moving_nodes.sort_unstable();
-        moving_nodes.dedup();
+        special.extend(moving_facets.iter().map(|f| (f.cell, f.facet)));
+        let fixed: Vec<BoundaryFacet> = mesh
+            .exterior_boundary()
+            .into_iter()
+            .filter(|f| !special.contains(&(f.cell, f.facet)))
+            .collect();
+        for n in facet_nodes(mesh, &fixed) {
+            held[n * d..n * d + d].fill(2);
+        }
+        let moving_nodes = facet_nodes(mesh, &moving_facets);
         for &n in &moving_nodes {
             held[n * d..n * d + d].fill(1);
         }
@@ -437,6 +452,11 @@ mod tests {
             .map(|_| [0.0, amplitude, 0.0])
             .collect();
         let (nodes, q, _) = grid.deform(&data)?;
+        // the held top wall stays put, its corners on the sliding sides included
+        let top = facet_nodes(&mesh, &mesh.facets_of("ymax").unwrap());
+        for n in top {
+            assert_eq!(nodes[n], mesh.nodes[n], "top node {n}");
+        }
         let mut moved = mesh.clone();
         moved.nodes = nodes;
         let geo = RefElement::geometry(shape);
