@@ -50,9 +50,7 @@ impl Interface {
         let facets = mesh
             .facets_of(region)
             .map_err(|e| e.context(format!("interface \"{region}\"")))?;
-        let mut nodes: Vec<usize> = facets.iter().flat_map(|f| mesh.facet_node_ids(f)).collect();
-        nodes.sort_unstable();
-        nodes.dedup();
+        let nodes = mesh.facets_node_ids(&facets);
         let vnodes = crate::assembly::facet_vnodes(dm, &facets);
         let ng = dm.geometry.len();
         let (mut gv, mut gg) = (vec![0.0; ng], vec![[0.0; 3]; ng]);

@@ -20,6 +20,10 @@ pub struct BoundaryFacet {
     pub tag: u32,
 }
 
+/// The boundary region name that means the whole exterior boundary (scenes:
+/// `regions = ["all"]`).
+pub const ALL: &str = "all";
+
 /// Unstructured mesh of one quadratic cell shape.
 #[derive(Clone, Debug)]
 pub struct Mesh {
@@ -58,6 +62,14 @@ impl Mesh {
             .collect()
     }
 
+    /// The mesh nodes of `facets`, sorted, each once.
+    pub fn facets_node_ids(&self, facets: &[BoundaryFacet]) -> Vec<usize> {
+        let mut nodes: Vec<usize> = facets.iter().flat_map(|f| self.facet_node_ids(f)).collect();
+        nodes.sort_unstable();
+        nodes.dedup();
+        nodes
+    }
+
     /// Tag of the boundary region called `name`; the error lists the names there are.
     pub fn boundary_tag(&self, name: &str) -> Result<u32, Error> {
         find_region(&self.boundary_regions, name, "boundary region")
@@ -68,8 +80,12 @@ impl Mesh {
         find_region(&self.cell_regions, name, "cell region")
     }
 
-    /// Boundary facets of the region called `name`.
+    /// Boundary facets of the region called `name`; [`ALL`] names the whole exterior
+    /// boundary ([`exterior_boundary`](Self::exterior_boundary)).
     pub fn facets_of(&self, name: &str) -> Result<Vec<BoundaryFacet>, Error> {
+        if name == ALL {
+            return Ok(self.exterior_boundary());
+        }
         let tag = self.boundary_tag(name)?;
         Ok(self
             .boundary

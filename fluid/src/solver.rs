@@ -162,21 +162,16 @@ fn profile_velocity(p: &Profile, x: [f64; 3], t: f64, dim: usize) -> [f64; 3] {
 }
 
 /// The boundary conditions of the scene, resolved on the mesh (`"all"`: the whole
-/// exterior boundary).
+/// exterior boundary, [`fem::mesh::ALL`]).
 fn boundary_conditions(mesh: &Mesh, f: &crate::scene::FluidSection) -> Result<Vec<Bc>, Error> {
-    let exterior = mesh.exterior_boundary();
     let mut bcs = Vec::new();
     for (i, b) in f.boundary.iter().enumerate() {
         let mut facets = Vec::new();
         for r in &b.regions {
-            if r == "all" {
-                facets.extend(exterior.iter().copied());
-            } else {
-                facets.extend(
-                    mesh.facets_of(r)
-                        .map_err(|e| e.context(format!("fluid.boundary[{i}].regions")))?,
-                );
-            }
+            facets.extend(
+                mesh.facets_of(r)
+                    .map_err(|e| e.context(format!("fluid.boundary[{i}].regions")))?,
+            );
         }
         bcs.push(Bc {
             kind: b.kind,

@@ -81,27 +81,127 @@ fn node_pattern(mesh: &Mesh) -> Pattern {
     }
 }
 
-/// The facets of boundary region `name`, naming `key` on failure.
-fn region_facets(mesh: &Mesh, name: &str, key: &str) -> Result<Vec<BoundaryFacet>, Error> {
-    match name {
-        "all" => Ok(mesh.exterior_boundary()),
-        _ => mesh.facets_of(name).map_err(|e| e.context(key)),
+/// The facets of the boundary regions `names` (`"all"`: the whole boundary), naming
+/// `key[k]` on failure.
+fn facets_of(mesh: &Mesh, names: &[String], key: &str) -> Result<Vec<BoundaryFacet>, Error> {
+    let mut out = Vec::new();
+    for (k, r) in names.iter().enumerate() {
+        out.extend(
+            mesh.facets_of(r)
+                .map_err(|e| e.context(format!("{key}[{k}]")))?,
+        );
     }
+    Ok(out)
 }
 
-/// The mesh nodes of `facets`, sorted.
-fn facet_nodes(mesh: &Mesh, facets: &[BoundaryFacet]) -> Vec<usize> {
-    let fnodes = mesh.shape.facet_nodes();
-    let mut nodes: Vec<usize> = facets
-        .iter()
-        .flat_map(|f| {
-            let cn = mesh.cell_nodes(f.cell);
-            fnodes[f.facet].iter().map(move |&i| cn[i])
-        })
+/// What holds each DOF (node · d + component): 1 the interface data, 2 zero, 0 free —
+/// a component is held where any of the node's boundaries holds it: the normal one of
+/// each sliding plane, all of them on the boundaries neither moving nor sliding (eq.
+/// 43), the interface data over everything. And the moving nodes, sorted.
+fn holds(
+    mesh: &Mesh,
+    moving: &[String],
+    sliding: &[String],
+) -> Result<(Vec<u8>, Vec<usize>), Error> {
+    let d = mesh.dim();
+    let mut held = vec![0u8; mesh.nodes.len() * d];
+    let mut special: HashSet<(usize, usize)> = HashSet::new();
+    let (lo, hi) = mesh.bounding_box();
+    let size = (0..d).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
+    for (k, r) in sliding.iter().enumerate() {
+        let facets = mesh
+            .facets_of(r)
+            .map_err(|e| e.context(format!("grid.sliding[{k}]")))?;
+        special.extend(facets.iter().map(|f| (f.cell, f.facet)));
+        let nodes = mesh.facets_node_ids(&facets);
+        // the axis along which the region's nodes share a coordinate
+        let axis = (0..d).find(|&a| {
+            let (mn, mx) = nodes
+                .iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |m, &n| {
+                    (m.0.min(mesh.nodes[n][a]), m.1.max(mesh.nodes[n][a]))
+                });
+            mx - mn <= 1e-9 * size
+        });
+        let Some(axis) = axis else {
+            return Err(Error::new(format!(
+                "grid.sliding[{k}] = \"{r}\": not a plane normal to x, y or z (sliding is supported on such planes only)"
+            )));
+        };
+        for n in nodes {
+            held[n * d + axis] = 2;
+        }
+    }
+    let moving_facets = facets_of(mesh, moving, "grid.moving")?;
+    special.extend(moving_facets.iter().map(|f| (f.cell, f.facet)));
+    let fixed: Vec<BoundaryFacet> = mesh
+        .exterior_boundary()
+        .into_iter()
+        .filter(|f| !special.contains(&(f.cell, f.facet)))
         .collect();
-    nodes.sort_unstable();
-    nodes.dedup();
-    nodes
+    for n in mesh.facets_node_ids(&fixed) {
+        held[n * d..n * d + d].fill(2);
+    }
+    let moving_nodes = mesh.facets_node_ids(&moving_facets);
+    for &n in &moving_nodes {
+        held[n * d..n * d + d].fill(1);
+    }
+    Ok((held, moving_nodes))
+}
+
+/// The stiffness of eq. 42 with Jacobian stiffening, in one pass over the cells:
+/// `τ_e (μ (∇φ_i·∇φ_j δ_ab + ∂_b φ_i ∂_a φ_j) + λ ∂_a φ_i ∂_b φ_j)` with
+/// `τ_e = V_max^χ V_e^−χ`, the cells assembled with `V_e^−χ` and the sum scaled by
+/// `V_max^χ` at the end. And the factors τ_e.
+fn stiffness(mesh: &Mesh, chi: f64, nu: f64) -> Result<(SparseMatrix, Vec<f64>), Error> {
+    let d = mesh.dim();
+    let (lambda, mu) = (nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), 0.5 / (1.0 + nu));
+    let geo = RefElement::geometry(mesh.shape);
+    let quad = Quadrature::for_shape(mesh.shape, fem::fe::default_degree(mesh.shape));
+    let mut cv = CellValues::new(&geo, &geo, &quad);
+    let mut k_mat = SparseMatrix::zeros(Arc::new(node_pattern(mesh)));
+    let nv = geo.len();
+    let mut ke = vec![0.0; nv * d * nv * d];
+    let mut dofs = vec![0usize; nv * d];
+    let mut volumes = Vec::with_capacity(mesh.num_cells());
+    for c in 0..mesh.num_cells() {
+        cv.reinit(mesh, c)
+            .map_err(|e| e.context("grid: the reference fluid mesh"))?;
+        volumes.push(cv.volume);
+        let scale = cv.volume.powf(-chi);
+        let (lam, m) = (scale * lambda, scale * mu);
+        ke.fill(0.0);
+        for q in 0..cv.nq() {
+            let w = cv.jxw[q];
+            let g = &cv.grads[q * nv..(q + 1) * nv];
+            for i in 0..nv {
+                for j in 0..nv {
+                    let gg: f64 = (0..d).map(|k| g[i][k] * g[j][k]).sum();
+                    for a in 0..d {
+                        let row = (i * d + a) * nv * d;
+                        ke[row + j * d + a] += w * m * gg;
+                        for b in 0..d {
+                            ke[row + j * d + b] +=
+                                w * (m * g[i][b] * g[j][a] + lam * g[i][a] * g[j][b]);
+                        }
+                    }
+                }
+            }
+        }
+        for (i, &n) in mesh.cell_nodes(c).iter().enumerate() {
+            for a in 0..d {
+                dofs[i * d + a] = n * d + a;
+            }
+        }
+        k_mat.add_element(&dofs, &ke);
+    }
+    let vmax = volumes.iter().fold(0.0f64, |m, &v| m.max(v));
+    let top = vmax.powf(chi);
+    for v in &mut k_mat.values {
+        *v *= top;
+    }
+    let stiffening = volumes.iter().map(|&v| (vmax / v).powf(chi)).collect();
+    Ok((k_mat, stiffening))
 }
 
 impl Grid {
@@ -130,100 +230,9 @@ impl Grid {
                 "grid.moving: at least one boundary region (the fluid-solid interface)",
             ));
         }
-        let d = mesh.dim();
-        let nn = mesh.nodes.len();
-        // a node's components are held where any of its boundaries holds them: the
-        // normal one of each sliding plane, all of them on the other boundaries (and
-        // the interface data last, over everything)
-        let mut held = vec![0u8; nn * d];
-        let mut special: HashSet<(usize, usize)> = HashSet::new();
-        let (lo, hi) = mesh.bounding_box();
-        let size = (0..d).map(|k| hi[k] - lo[k]).fold(0.0, f64::max);
-        for (k, r) in sliding.iter().enumerate() {
-            let facets = region_facets(mesh, r, &format!("grid.sliding[{k}]"))?;
-            special.extend(facets.iter().map(|f| (f.cell, f.facet)));
-            let nodes = facet_nodes(mesh, &facets);
-            // the axis the region's nodes share a coordinate along
-            let axis = (0..d).find(|&a| {
-                let (mn, mx) = nodes
-                    .iter()
-                    .fold((f64::INFINITY, f64::NEG_INFINITY), |m, &n| {
-                        (m.0.min(mesh.nodes[n][a]), m.1.max(mesh.nodes[n][a]))
-                    });
-                mx - mn <= 1e-9 * size
-            });
-            let Some(axis) = axis else {
-                return Err(Error::new(format!(
-                    "grid.sliding[{k}] = \"{r}\": not a plane normal to x, y or z (sliding is supported on such planes only)"
-                )));
-            };
-            for n in nodes {
-                held[n * d + axis] = 2;
-            }
-        }
-        let mut moving_facets = Vec::new();
-        for (k, r) in moving.iter().enumerate() {
-            moving_facets.extend(region_facets(mesh, r, &format!("grid.moving[{k}]"))?);
-        }
-        special.extend(moving_facets.iter().map(|f| (f.cell, f.facet)));
-        let fixed: Vec<BoundaryFacet> = mesh
-            .exterior_boundary()
-            .into_iter()
-            .filter(|f| !special.contains(&(f.cell, f.facet)))
-            .collect();
-        for n in facet_nodes(mesh, &fixed) {
-            held[n * d..n * d + d].fill(2);
-        }
-        let moving_nodes = facet_nodes(mesh, &moving_facets);
-        for &n in &moving_nodes {
-            held[n * d..n * d + d].fill(1);
-        }
-        // assembly: τ_e (μ (∇φ_i·∇φ_j δ_ab + ∂_b φ_i ∂_a φ_j) + λ ∂_a φ_i ∂_b φ_j)
-        let (lambda, mu) = (nu / ((1.0 + nu) * (1.0 - 2.0 * nu)), 0.5 / (1.0 + nu));
-        let geo = RefElement::geometry(mesh.shape);
-        let quad = Quadrature::for_shape(mesh.shape, fem::fe::default_degree(mesh.shape));
-        let mut cv = CellValues::new(&geo, &geo, &quad);
-        let mut volumes = Vec::with_capacity(mesh.num_cells());
-        for c in 0..mesh.num_cells() {
-            cv.reinit(mesh, c)
-                .map_err(|e| e.context("grid: the reference fluid mesh"))?;
-            volumes.push(cv.volume);
-        }
-        let vmax = volumes.iter().fold(0.0f64, |m, &v| m.max(v));
-        let stiffening: Vec<f64> = volumes.iter().map(|&v| (vmax / v).powf(chi)).collect();
-        let pattern = Arc::new(node_pattern(mesh));
-        let mut k_mat = SparseMatrix::zeros(pattern.clone());
-        let nv = geo.len();
-        let mut ke = vec![0.0; nv * d * nv * d];
-        let mut dofs = vec![0usize; nv * d];
-        for c in 0..mesh.num_cells() {
-            cv.reinit(mesh, c)?;
-            ke.fill(0.0);
-            let (lam, m) = (stiffening[c] * lambda, stiffening[c] * mu);
-            for q in 0..cv.nq() {
-                let w = cv.jxw[q];
-                let g = &cv.grads[q * nv..(q + 1) * nv];
-                for i in 0..nv {
-                    for j in 0..nv {
-                        let gg: f64 = (0..d).map(|k| g[i][k] * g[j][k]).sum();
-                        for a in 0..d {
-                            let row = (i * d + a) * nv * d;
-                            ke[row + j * d + a] += w * m * gg;
-                            for b in 0..d {
-                                ke[row + j * d + b] +=
-                                    w * (m * g[i][b] * g[j][a] + lam * g[i][a] * g[j][b]);
-                            }
-                        }
-                    }
-                }
-            }
-            for (i, &n) in mesh.cell_nodes(c).iter().enumerate() {
-                for a in 0..d {
-                    dofs[i * d + a] = n * d + a;
-                }
-            }
-            k_mat.add_element(&dofs, &ke);
-        }
+        let (held, moving_nodes) = holds(mesh, moving, sliding)?;
+        let (k_mat, stiffening) = stiffness(mesh, chi, nu)?;
+        let pattern = k_mat.pattern.clone();
         // the held rows and columns replaced by the identity (the data enter the
         // right-hand side through the kept matrix)
         let mut a = k_mat.clone();
@@ -453,7 +462,7 @@ mod tests {
             .collect();
         let (nodes, q, _) = grid.deform(&data)?;
         // the held top wall stays put, its corners on the sliding sides included
-        let top = facet_nodes(&mesh, &mesh.facets_of("ymax").unwrap());
+        let top = mesh.facets_node_ids(&mesh.facets_of("ymax").unwrap());
         for n in top {
             assert_eq!(nodes[n], mesh.nodes[n], "top node {n}");
         }

@@ -127,15 +127,12 @@ pub struct DynamicsSummary {
 /// (too coarse a mesh for the deformation, or a non-homogeneous equilibrium branch).
 pub const VOLUME_WARNING: f64 = 0.05;
 
-/// Resolve the facets of a list of regions (`"all"`: the whole boundary), naming the
-/// key on failure.
+/// Resolve the facets of a list of regions (`"all"`: the whole boundary,
+/// [`fem::mesh::ALL`]), naming the key on failure.
 fn facets(mesh: &Mesh, regions: &[String], key: &str) -> Result<Vec<BoundaryFacet>, Error> {
     let mut out = Vec::new();
     for r in regions {
-        match r.as_str() {
-            "all" => out.extend(mesh.exterior_boundary()),
-            _ => out.extend(mesh.facets_of(r).map_err(|e| e.context(key))?),
-        }
+        out.extend(mesh.facets_of(r).map_err(|e| e.context(key))?);
     }
     Ok(out)
 }
@@ -216,7 +213,7 @@ pub fn problem(scene: &Scene) -> Result<Problem, Error> {
         pressures,
         tractions,
         body_force: s.body_force,
-        body_force_field: s.exact.clone().map(|e| {
+        body_force_field: s.exact.map(|e| {
             let rho = s.density.unwrap_or(0.0);
             Box::new(move |x: [f64; 3]| e.body_force(rho, x)) as Box<_>
         }),
@@ -272,7 +269,7 @@ fn constraints(
     // per boundary entry: its nodes, components and value (None: the exact motion's)
     type Held = (Vec<usize>, Vec<usize>, Option<[f64; 3]>);
     let mut fixed: Vec<Held> = Vec::new();
-    let exact = scene.solid.exact.clone();
+    let exact = scene.solid.exact;
     let dm0 = DofMap::new(mesh);
     let dim = mesh.dim();
     for (k, b) in scene.solid.boundary.iter().enumerate() {
@@ -458,7 +455,7 @@ impl Checks {
             energy_columns: s.dynamics.is_some(),
             density: s.density.unwrap_or(0.0),
             motion: Vec::new(),
-            exact: s.exact.clone(),
+            exact: s.exact,
             oscillator: match (s.reference, &s.dynamics) {
                 (Some(Reference::Oscillator), Some(d)) => Some((
                     scene.scene.t_end / scene.scene.steps as f64,
@@ -516,8 +513,8 @@ impl Checks {
             Some(Reference::Tube) => self.tube(index, t, s, dm, u, stresses)?,
             Some(Reference::Oscillator) | None => {}
         }
-        if let Some(e) = &self.exact {
-            self.exact_motion(e.clone(), s, dm, u);
+        if let Some(e) = self.exact {
+            self.exact_motion(e, s, dm, u);
         }
         self.history.push('\n');
         Ok(())
@@ -592,14 +589,6 @@ impl Checks {
         let m = &mut self.errors.motion_rel;
         *m = Some(m.unwrap_or(0.0).max(worst));
         write!(self.history, ",{worst:e}").ok();
-    }
-
-    /// An oscillator step: its total and strain energy and the mass norm `uᵀMu` of its
-    /// displacement.
-    fn oscillation(&mut self, total: f64, strain: f64, mass_u: f64) {
-        if self.oscillator.is_some() {
-            self.oscillation.push([total, strain, mass_u]);
-        }
     }
 
     /// After the last level: the oscillator's decay per step against the scheme's.
@@ -755,8 +744,9 @@ pub struct SolidRun {
     dynamic: Option<(usize, f64, f64)>,
     /// a dynamic run's total energy at the start and the largest change since
     energy: (f64, f64),
-    /// the initial velocity: the exact motion's, or a uniform one
-    initial: (Option<Exact>, Option<[f64; 3]>),
+    /// a uniform initial velocity of the free components (the exact motion brings its
+    /// own, `checks.exact`)
+    initial_velocity: Option<[f64; 3]>,
 }
 
 impl SolidRun {
@@ -805,7 +795,7 @@ impl SolidRun {
             start,
             dynamic,
             energy: (0.0, 0.0),
-            initial: (s.exact.clone(), s.initial_velocity),
+            initial_velocity: s.initial_velocity,
         })
     }
 
@@ -825,7 +815,7 @@ impl SolidRun {
         let s = &self.solver;
         let (dm, d) = (s.dofmap(), s.dofmap().dim);
         let mut v = vec![0.0; dm.num_dofs()];
-        match (&self.initial.0, self.initial.1) {
+        match (self.checks.exact, self.initial_velocity) {
             (Some(e), _) => {
                 for (n, &x) in dm.vnode_coords.iter().enumerate() {
                     v[n * d..n * d + d].copy_from_slice(&e.initial_velocity(x)[..d]);
@@ -979,8 +969,9 @@ impl Lifecycle for SolidRun {
                 let change = (k + w - e0).abs() / e0.abs().max((k + w).abs()).max(1e-300);
                 self.energy.1 = self.energy.1.max(change);
                 if self.checks.oscillator.is_some() {
+                    // the oscillator's step: total and strain energy, and uᵀMu
                     let mass_u = self.solver.mass_inner(self.solver.state()).unwrap_or(0.0);
-                    self.checks.oscillation(k + w, w, mass_u);
+                    self.checks.oscillation.push([k + w, w, mass_u]);
                 }
                 Some((k, w))
             }

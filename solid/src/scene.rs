@@ -129,7 +129,7 @@ pub enum BcValue {
 /// (verification). Boundaries with `value = "exact"` hold it, the body force `ρ₀ ü`
 /// drives it, the run starts from its state at t = 0, and `errors.motion_rel` is the
 /// largest nodal error over the steps.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
 #[serde(rename_all = "snake_case", deny_unknown_fields)]
 pub enum Exact {
     /// homogeneous finite simple shear oscillating in time, `u = γ sin(ωt) X₂ e₁`: the
