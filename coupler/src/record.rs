@@ -54,9 +54,36 @@ pub fn parse_topic(t: &str) -> Option<(String, Direction, Kind)> {
     Some((process, dir, kind))
 }
 
+/// The topic of the coupler's diagnostics: one JSON record per coupling iteration.
+pub const DIAGNOSTICS_TOPIC: &str = "/coupler/diagnostics";
+/// Its schema (JSON Schema, encoding `jsonschema`; messages encoded `json`), for MCAP
+/// viewers (Foxglove) and the official readers to plot the convergence history without
+/// our decoder.
+pub const DIAGNOSTICS_SCHEMA: &str = r#"{
+  "$schema": "https://json-schema.org/draft/2020-12/schema",
+  "title": "fsi.coupler.Iteration",
+  "description": "One coupling iteration of an implicit (two-way) step",
+  "type": "object",
+  "properties": {
+    "step": {"type": "integer", "description": "time step, from 0"},
+    "iteration": {"type": "integer", "description": "coupling iteration within the step, from 0"},
+    "t": {"type": "number", "description": "end time of the step"},
+    "residual": {"type": "number", "description": "relative interface displacement residual |d~ - d| / |d~|"},
+    "force_change": {"type": ["number", "null"], "description": "relative change of the fluid's interface forces since the last iteration"},
+    "relaxation": {"type": "number", "description": "relaxation factor of the update (IQN-ILS: of its relaxed first iteration)"},
+    "columns": {"type": "integer", "description": "IQN-ILS columns used in the update"},
+    "filtered": {"type": "integer", "description": "IQN-ILS columns filtered out in the update"},
+    "converged": {"type": "boolean"},
+    "solve_s": {"type": "object", "description": "seconds each process took for this iteration", "additionalProperties": {"type": "number"}}
+  },
+  "required": ["step", "iteration", "t", "residual", "relaxation", "converged", "solve_s"]
+}"#;
+
 pub struct Recorder {
     writer: Option<mcap::Writer<BufWriter<std::fs::File>>>,
     schema: u16,
+    /// the diagnostics channel, once used
+    diagnostics: Option<u16>,
     channels: HashMap<String, u16>,
     sequence: u32,
     pub messages: usize,
@@ -84,6 +111,7 @@ impl Recorder {
         Ok(Recorder {
             writer: Some(writer),
             schema,
+            diagnostics: None,
             channels: HashMap::new(),
             sequence: 0,
             messages: 0,
@@ -131,6 +159,48 @@ impl Recorder {
         )
         .map_err(mcap_err)?;
         self.messages += 1;
+        self.bytes += bytes.len();
+        Ok(())
+    }
+
+    /// Record one JSON diagnostics message on [`DIAGNOSTICS_TOPIC`].
+    pub fn diagnostics(&mut self, value: &serde_json::Value) -> Result<(), Error> {
+        let Some(w) = self.writer.as_mut() else {
+            return Ok(());
+        };
+        let channel = match self.diagnostics {
+            Some(c) => c,
+            None => {
+                let schema = w
+                    .add_schema(
+                        "fsi.coupler.Iteration",
+                        "jsonschema",
+                        DIAGNOSTICS_SCHEMA.as_bytes(),
+                    )
+                    .map_err(mcap_err)?;
+                let c = w
+                    .add_channel(schema, DIAGNOSTICS_TOPIC, "json", &BTreeMap::new())
+                    .map_err(mcap_err)?;
+                self.diagnostics = Some(c);
+                c
+            }
+        };
+        let now = std::time::SystemTime::now()
+            .duration_since(std::time::UNIX_EPOCH)
+            .map(|d| d.as_nanos() as u64)
+            .unwrap_or(0);
+        let bytes = serde_json::to_vec(value).expect("json");
+        self.sequence += 1;
+        w.write_to_known_channel(
+            &mcap::records::MessageHeader {
+                channel_id: channel,
+                sequence: self.sequence,
+                log_time: now,
+                publish_time: now,
+            },
+            &bytes,
+        )
+        .map_err(mcap_err)?;
         self.bytes += bytes.len();
         Ok(())
     }

@@ -8,8 +8,17 @@
 //! Processes are the scene's sections: every top-level table but `[scene]` and
 //! `[coupling]` is a process of that name (`[fluid]`, `[solid]`, `[grid]`, or any name
 //! whose command speaks the protocol). `[coupling]` holds the coupler's own keys:
-//! `scheme` (`"one_way"`: the fluid's interface forces load the solid every step),
-//! `timeout_s` (per request, default 3600), `NAME_command` (default: the workspace
+//! `scheme` (`"one_way"`: the fluid's interface forces load the solid every step, on a
+//! fixed fluid mesh; `"implicit"`: two-way ALE coupling of `[fluid]`, `[solid]` and
+//! `[grid]` with sub-iterations, [`crate::scheme::implicit`]), and for `"implicit"`
+//! `acceleration` (a table, [`crate::acceleration::Acceleration`]; default IQN-ILS),
+//! `tolerance` (relative interface displacement residual, default 1e-6),
+//! `force_tolerance` (relative change of the interface forces, default none),
+//! `max_iterations` (per step, default 50) and `on_nonconvergence` (`"stop"`, the
+//! default, or `"continue"`), `predictor` (the first iterate of a step: `"linear"`, the
+//! default, `dⁿ + Δt vⁿ`, or `"constant"`, `dⁿ`) and `wall_velocity` (`"solid"`, the
+//! default: the solid's interface velocity, eq. 47; `"mesh"`: the fluid's grid velocity
+//! on the wall); `timeout_s` (per request, default 3600), `NAME_command` (default: the workspace
 //! binary next to the coupler for `fluid`, `solid`; `mesher` for `grid`) and
 //! `NAME_interface` (the process's interface region; defaults `wall` for the fluid,
 //! `inner` for the solid). Each process gets only the `[scene]` header, its own section
@@ -23,11 +32,31 @@ use serde_json::json;
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+/// The keys of `[coupling]` besides `NAME_command` and `NAME_interface`.
+const KEYS: [&str; 9] = [
+    "wall_velocity",
+    "predictor",
+    "scheme",
+    "timeout_s",
+    "acceleration",
+    "tolerance",
+    "force_tolerance",
+    "max_iterations",
+    "on_nonconvergence",
+];
+
 /// What `[coupling]` says.
 #[derive(Clone, Debug, Default)]
 pub struct Coupling {
     pub timeout_s: Option<f64>,
     pub scheme: Option<String>,
+    pub acceleration: Option<crate::acceleration::Acceleration>,
+    pub tolerance: Option<f64>,
+    pub force_tolerance: Option<f64>,
+    pub max_iterations: Option<usize>,
+    pub on_nonconvergence: Option<String>,
+    pub wall_velocity: Option<String>,
+    pub predictor: Option<String>,
     /// `NAME_command`
     pub commands: Vec<(String, String)>,
     /// `NAME_interface`
@@ -52,41 +81,114 @@ impl Coupling {
                 .map(str::to_string)
                 .ok_or_else(|| Error::new(format!("{file}: coupling.{k} = {v}: must be a string")))
         };
+        let number = |k: &str, v: &toml::Value| {
+            let x = v
+                .as_float()
+                .or(v.as_integer().map(|i| i as f64))
+                .ok_or_else(|| {
+                    Error::new(format!("{file}: coupling.{k} = {v}: must be a number"))
+                })?;
+            if !(x > 0.0 && x.is_finite()) {
+                return Err(Error::new(format!(
+                    "{file}: coupling.{k} = {v}: must be positive and finite"
+                )));
+            }
+            Ok(x)
+        };
         for (k, v) in t {
             let per = |suffix: &str| {
                 k.strip_suffix(suffix)
                     .filter(|n| names.iter().any(|p| p == n))
                     .map(str::to_string)
             };
-            if k == "timeout_s" {
-                c.timeout_s = Some(
-                    v.as_float()
-                        .or(v.as_integer().map(|i| i as f64))
-                        .ok_or_else(|| {
+            match k.as_str() {
+                "timeout_s" => c.timeout_s = Some(number(k, v)?),
+                "tolerance" => c.tolerance = Some(number(k, v)?),
+                "force_tolerance" => c.force_tolerance = Some(number(k, v)?),
+                "scheme" => c.scheme = Some(string(k, v)?),
+                "on_nonconvergence" => {
+                    let s = string(k, v)?;
+                    if s != "stop" && s != "continue" {
+                        return Err(Error::new(format!(
+                            "{file}: coupling.on_nonconvergence = {s:?}: allowed \"stop\" (an error naming the step) or \"continue\" (counted in the summary)"
+                        )));
+                    }
+                    c.on_nonconvergence = Some(s);
+                }
+                "wall_velocity" => {
+                    let s = string(k, v)?;
+                    if s != "solid" && s != "mesh" {
+                        return Err(Error::new(format!(
+                            "{file}: coupling.wall_velocity = {s:?}: allowed \"solid\" (the solid's interface velocity, eq. 47) or \"mesh\" (the fluid's grid velocity on the wall)"
+                        )));
+                    }
+                    c.wall_velocity = Some(s);
+                }
+                "predictor" => {
+                    let s = string(k, v)?;
+                    if s != "linear" && s != "constant" {
+                        return Err(Error::new(format!(
+                            "{file}: coupling.predictor = {s:?}: allowed \"linear\" (d + dt v of the last step, the default) or \"constant\" (the last step's d)"
+                        )));
+                    }
+                    c.predictor = Some(s);
+                }
+                "max_iterations" => {
+                    let m = v.as_integer().filter(|&m| (1..=10_000).contains(&m));
+                    c.max_iterations = Some(m.ok_or_else(|| {
+                        Error::new(format!(
+                            "{file}: coupling.max_iterations = {v}: allowed an integer 1..=10000"
+                        ))
+                    })? as usize);
+                }
+                "acceleration" => {
+                    let a: crate::acceleration::Acceleration =
+                        v.clone().try_into().map_err(|e: toml::de::Error| {
                             Error::new(format!(
-                                "{file}: coupling.timeout_s = {v}: must be a number"
+                                "{file}: coupling.acceleration: {} (allowed type = \"constant\" {{ omega }}, \"aitken\" {{ initial_relaxation }}, \"iqn_ils\" {{ initial_relaxation, reuse, filter }})",
+                                e.message().trim()
                             ))
-                        })?,
-                );
-            } else if k == "scheme" {
-                c.scheme = Some(string(k, v)?);
-            } else if let Some(n) = per("_command") {
-                c.commands.push((n, string(k, v)?));
-            } else if let Some(n) = per("_interface") {
-                c.interfaces.push((n, string(k, v)?));
-            } else {
-                let allowed: Vec<String> = ["scheme", "timeout_s"]
-                    .iter()
-                    .map(|s| s.to_string())
-                    .chain(
-                        names
-                            .iter()
-                            .flat_map(|n| [format!("{n}_command"), format!("{n}_interface")]),
-                    )
-                    .collect();
+                        })?;
+                    a.validate("coupling.acceleration")
+                        .map_err(|e| Error::new(format!("{file}: {e}")))?;
+                    c.acceleration = Some(a);
+                }
+                _ => {
+                    if let Some(n) = per("_command") {
+                        c.commands.push((n, string(k, v)?));
+                    } else if let Some(n) = per("_interface") {
+                        c.interfaces.push((n, string(k, v)?));
+                    } else {
+                        let allowed: Vec<String> =
+                            KEYS.iter()
+                                .map(|s| s.to_string())
+                                .chain(names.iter().flat_map(|n| {
+                                    [format!("{n}_command"), format!("{n}_interface")]
+                                }))
+                                .collect();
+                        return Err(Error::new(format!(
+                            "{file}: coupling.{k}: unknown key (allowed: {})",
+                            allowed.join(", ")
+                        )));
+                    }
+                }
+            }
+        }
+        let implicit_keys = [
+            ("acceleration", c.acceleration.is_some()),
+            ("tolerance", c.tolerance.is_some()),
+            ("force_tolerance", c.force_tolerance.is_some()),
+            ("max_iterations", c.max_iterations.is_some()),
+            ("on_nonconvergence", c.on_nonconvergence.is_some()),
+            ("wall_velocity", c.wall_velocity.is_some()),
+            ("predictor", c.predictor.is_some()),
+        ];
+        // (another scheme's name is refused with the schemes allowed, by the plan)
+        if matches!(c.scheme.as_deref(), None | Some("one_way")) {
+            if let Some((k, _)) = implicit_keys.iter().find(|(_, set)| *set) {
                 return Err(Error::new(format!(
-                    "{file}: coupling.{k}: unknown key (allowed: {})",
-                    allowed.join(", ")
+                    "{file}: coupling.{k}: only the \"implicit\" scheme iterates (coupling.scheme = {:?})",
+                    c.scheme.as_deref().unwrap_or("(missing)")
                 )));
             }
         }
@@ -138,18 +240,27 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
         )));
     }
     let coupling = Coupling::parse(table.get("coupling"), &names, file)?;
-    if names.len() > 1 && coupling.scheme.as_deref() != Some("one_way") {
-        return Err(Error::new(format!(
-            "{file}: [{}]: coupling.scheme = {:?}: allowed \"one_way\" (the fluid's wall forces load the solid; two-way ALE and fictitious-domain coupling are not implemented yet)",
-            names.join("], ["),
-            coupling.scheme.as_deref().unwrap_or("(missing)")
-        )));
-    }
-    if names.len() > 1 && names != ["fluid", "solid"] {
-        return Err(Error::new(format!(
-            "{file}: the one_way scheme couples [fluid] and [solid]; the scene has [{}]",
-            names.join("], [")
-        )));
+    if names.len() > 1 {
+        let (scheme, needs): (&str, &[&str]) = match coupling.scheme.as_deref() {
+            Some("one_way") => ("one_way", &["fluid", "solid"]),
+            Some("implicit") => ("implicit", &["fluid", "grid", "solid"]),
+            other => {
+                return Err(Error::new(format!(
+                    "{file}: [{}]: coupling.scheme = {:?}: allowed \"one_way\" (the fluid's wall forces load the solid, the fluid mesh fixed) or \"implicit\" (two-way ALE: [fluid], [solid] and [grid], sub-iterations per step; fictitious-domain coupling is not implemented yet)",
+                    names.join("], ["),
+                    other.unwrap_or("(missing)")
+                )));
+            }
+        };
+        let mut sorted = names.clone();
+        sorted.sort();
+        if sorted != needs {
+            return Err(Error::new(format!(
+                "{file}: the {scheme} scheme couples [{}]; the scene has [{}]",
+                needs.join("], ["),
+                names.join("], [")
+            )));
+        }
     }
     Ok(Plan {
         header,
@@ -197,7 +308,7 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
                 "wall_s": start.elapsed().as_secs_f64(),
                 "exchange_s": exchange_s,
                 "interface": interface,
-                "coupling_iterations": 0,
+                "coupling_iterations": interface.get("coupling_iterations").cloned().unwrap_or(json!(0)),
                 "messages": rec.messages,
                 "logged_bytes": rec.bytes,
                 "processes": per,
@@ -260,35 +371,130 @@ fn drive(
             .unwrap_or_else(|| default_command(name));
         procs.push(Process::launch(name, &command, run_id, timeout)?);
     }
+    let implicit = c.scheme.as_deref() == Some("implicit");
+    let fluid_interface = Coupling::get(&c.interfaces, "fluid").unwrap_or("wall");
     for p in procs.iter_mut() {
         let interface = coupled.then(|| {
             Coupling::get(&c.interfaces, &p.name)
-                .unwrap_or(if p.name == "fluid" { "wall" } else { "inner" })
+                .unwrap_or(match p.name.as_str() {
+                    "fluid" => "wall",
+                    // the grid moves the fluid's interface
+                    "grid" => fluid_interface,
+                    _ => "inner",
+                })
                 .to_string()
         });
-        let needs: &[&str] = if coupled {
-            &["step", "nodal_force"]
-        } else {
-            &["step"]
+        let needs: &[&str] = match (coupled, implicit, p.name.as_str()) {
+            (false, ..) => &["step"],
+            (true, false, _) => &["step", "nodal_force"],
+            (true, true, "fluid") => &["step", "rollback", "nodal_force", "geometry", "velocity"],
+            (true, true, "grid") => &["step", "rollback", "displacement", "geometry"],
+            (true, true, _) => &[
+                "step",
+                "rollback",
+                "nodal_force",
+                "displacement",
+                "velocity",
+            ],
         };
-        let text = setup_text(table, &p.name, &opts.out, interface.as_deref())?;
+        let mut table = table.clone();
+        if p.name == "grid" {
+            grid_mesh(&mut table)?;
+        }
+        let text = setup_text(&table, &p.name, &opts.out, interface.as_deref())?;
         p.set_up(rec, run_id, &text, needs)?;
     }
     let t_end = plan.header.t_end;
-    let interface = match procs.as_mut_slice() {
-        [p] => crate::scheme::single(p, rec, run_id, t_end)?,
-        [fluid, solid] => {
-            let map = NodeMap::conforming(
+    let at = |name: &str| plan.names.iter().position(|n| n == name).expect("planned");
+    let interface = if !coupled {
+        crate::scheme::single(&mut procs[0], rec, run_id, t_end)?
+    } else if !implicit {
+        let (f, s) = (at("fluid"), at("solid"));
+        let [fluid, solid] = procs.get_disjoint_mut([f, s]).expect("two processes");
+        let map = NodeMap::conforming(
+            &fluid.ready.coordinates,
+            &solid.ready.coordinates,
+            ("fluid", "solid"),
+        )?;
+        crate::scheme::explicit(fluid, solid, &map, rec, run_id, t_end)?
+    } else {
+        let (f, s, g) = (at("fluid"), at("solid"), at("grid"));
+        let [fluid, solid, grid] = procs.get_disjoint_mut([f, s, g]).expect("three processes");
+        same_mesh(fluid, grid)?;
+        let ale = crate::scheme::Ale {
+            solid_to_fluid: NodeMap::conforming(
+                &solid.ready.coordinates,
+                &fluid.ready.coordinates,
+                ("solid", "fluid"),
+            )?,
+            solid_to_grid: NodeMap::conforming(
+                &solid.ready.coordinates,
+                &grid.ready.coordinates,
+                ("solid", "grid"),
+            )?,
+            fluid_to_solid: NodeMap::conforming(
                 &fluid.ready.coordinates,
                 &solid.ready.coordinates,
                 ("fluid", "solid"),
-            )?;
-            crate::scheme::explicit(fluid, solid, &map, rec, run_id, t_end)?
-        }
-        _ => unreachable!("planned"),
+            )?,
+            fluid,
+            solid,
+            grid,
+        };
+        let settings = crate::scheme::Implicit {
+            acceleration: c.acceleration.clone().unwrap_or_default(),
+            tolerance: c.tolerance.unwrap_or(1e-6),
+            force_tolerance: c.force_tolerance,
+            max_iterations: c.max_iterations.unwrap_or(50),
+            on_nonconvergence: match c.on_nonconvergence.as_deref() {
+                Some("continue") => crate::scheme::OnNonConvergence::Continue,
+                _ => crate::scheme::OnNonConvergence::Stop,
+            },
+            solid_velocity: c.wall_velocity.as_deref() != Some("mesh"),
+            predictor: match c.predictor.as_deref() {
+                Some("constant") => crate::scheme::Predictor::Constant,
+                _ => crate::scheme::Predictor::Linear,
+            },
+        };
+        crate::scheme::implicit(ale, &settings, rec, run_id, t_end)?
     };
     let summaries = shut_down(rec, procs, run_id)?;
     Ok((summaries, interface))
+}
+
+/// `[grid] mesh` defaults to `[fluid] mesh`: the grid deforms the fluid's mesh.
+fn grid_mesh(table: &mut toml::Table) -> Result<(), Error> {
+    let fluid_mesh = table.get("fluid").and_then(|f| f.get("mesh")).cloned();
+    let Some(grid) = table.get_mut("grid").and_then(|g| g.as_table_mut()) else {
+        return Ok(());
+    };
+    if !grid.contains_key("mesh") {
+        let m = fluid_mesh.ok_or_else(|| {
+            Error::new(
+                "[grid] has no mesh and [fluid] none to take: give grid.mesh (the fluid's mesh)",
+            )
+        })?;
+        grid.insert("mesh".into(), m);
+    }
+    Ok(())
+}
+
+/// The grid must deform the fluid's mesh: the same node count and node coordinates.
+fn same_mesh(fluid: &Process, grid: &Process) -> Result<(), Error> {
+    let (f, g) = (&fluid.ready, &grid.ready);
+    if f.mesh_nodes == 0 || g.mesh_nodes == 0 {
+        return Err(Error::new(format!(
+            "the {} and the {} must name their meshes in Ready (mesh_nodes, mesh_checksum) for the coupler to check that the grid moves the fluid's mesh",
+            fluid.name, grid.name
+        )));
+    }
+    if (f.mesh_nodes, f.mesh_checksum) != (g.mesh_nodes, g.mesh_checksum) {
+        return Err(Error::new(format!(
+            "the {}'s mesh is not the {}'s: {} nodes (coordinate checksum {:016x}) against {} nodes ({:016x}); leave grid.mesh out to take fluid.mesh",
+            grid.name, fluid.name, g.mesh_nodes, g.mesh_checksum, f.mesh_nodes, f.mesh_checksum
+        )));
+    }
+    Ok(())
 }
 
 /// Shut every process down and collect its summary.

@@ -5,8 +5,10 @@
 //! * [`explicit`]: staggered one-way coupling, one iteration per step: the force
 //!   provider (the fluid) solves its step and hands its consistent nodal forces on the
 //!   interface to the receiver (the solid), through the [`crate::mapping`]; then both
-//!   commit. The implicit scheme with sub-iterations and acceleration comes next
-//!   (Rollback and repeated Solve are in the protocol).
+//!   commit;
+//! * [`implicit`]: strong two-way ALE coupling of fluid, solid and grid with
+//!   sub-iterations per step (Rollback and a repeated Solve) and the
+//!   [`crate::acceleration`] of the interface fixed point.
 
 use crate::mapping::NodeMap;
 use crate::process::Process;
@@ -198,5 +200,298 @@ pub fn explicit(
         "force_mismatch": worst,
         "interface_imbalance": imbalance,
         "peak_wall_force": peak,
+    }))
+}
+
+/// What happens when a step's coupling iterations reach the maximum unconverged.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum OnNonConvergence {
+    /// stop the run with an error that names the step and the residual history
+    Stop,
+    /// accept the last iterate, count the step in the summary, go on
+    Continue,
+}
+
+/// The first iterate of a step's interface displacement (the velocity: the last step's).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Predictor {
+    /// the last step's: `dⁿ`
+    Constant,
+    /// extrapolated with the last step's velocity: `dⁿ + Δt vⁿ`
+    Linear,
+}
+
+/// The implicit scheme's settings (`[coupling]`).
+#[derive(Clone, Debug)]
+pub struct Implicit {
+    pub acceleration: crate::acceleration::Acceleration,
+    /// converged when `‖d̃ − d‖ ≤ tolerance ‖d̃‖` (the relative interface displacement
+    /// residual) …
+    pub tolerance: f64,
+    /// … and, where given, the relative change of the fluid's interface forces since the
+    /// last iteration is below this
+    pub force_tolerance: Option<f64>,
+    pub max_iterations: usize,
+    pub on_nonconvergence: OnNonConvergence,
+    /// the first iterate of a step
+    pub predictor: Predictor,
+    /// the fluid's wall velocity: the solid's (sent, and iterated with the
+    /// displacement) or, false, the grid velocity of the moved mesh (not sent)
+    pub solid_velocity: bool,
+}
+
+/// The three processes of an ALE run and the maps between their interfaces (all from
+/// the solid's exchange-node order, in which the coupler iterates).
+pub struct Ale<'a> {
+    pub fluid: &'a mut Process,
+    pub solid: &'a mut Process,
+    pub grid: &'a mut Process,
+    pub solid_to_fluid: NodeMap,
+    pub solid_to_grid: NodeMap,
+    pub fluid_to_solid: NodeMap,
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// The output of kind `kind` among `outputs`, with `per` values per node of `nodes`.
+fn output<'m>(
+    p: &Process,
+    outputs: &'m [Message],
+    kind: Kind,
+    len: usize,
+) -> Result<&'m [f64], Error> {
+    let m = outputs
+        .iter()
+        .find(|m| m.kind() == Some(kind))
+        .ok_or_else(|| Error::new(format!("{}: sent no {}", p.name, kind.name())))?;
+    if m.numbers.len() != len {
+        return Err(Error::new(format!(
+            "{}: {} with {} values, {len} expected",
+            p.name,
+            kind.name(),
+            m.numbers.len()
+        )));
+    }
+    Ok(&m.numbers)
+}
+
+/// Strong (implicit) Dirichlet–Neumann coupling of the ALE method with sub-iterations
+/// (paper section 2.5, Figure 5): per time step and coupling iteration `k`
+///
+/// 1. the grid takes the interface displacement `d_k` and moves the fluid mesh
+///    (eq. 42–43) — Geometry, every mesh node;
+/// 2. the fluid takes the moved mesh and the wall velocity `v_k` (eq. 47), solves the
+///    step from its start, and hands its consistent nodal forces on the interface —
+///    on the current configuration, so the solid's loads follow the wall;
+/// 3. the solid solves the step from its start under them and returns `d̃, ṽ`;
+///
+/// the iterate `x = (d, Δt v)` goes to the next by the [`crate::acceleration`] chosen,
+/// from `x̃ = H(x)`, until `‖d̃ − d‖ ≤ tol ‖d̃‖`; every process is rolled back before
+/// the next iteration and all three commit together when the step has converged. The
+/// first iterate of a step is `dⁿ + Δt vⁿ` ([`Predictor::Linear`]) or `dⁿ`, with the
+/// last step's velocity. The force balance between
+/// what the fluid hands over and what the solid's residual carries is checked every
+/// iteration, as in [`explicit`].
+pub fn implicit(
+    ale: Ale,
+    settings: &Implicit,
+    rec: &mut Recorder,
+    run_id: u64,
+    t_end: f64,
+) -> Result<serde_json::Value, Error> {
+    use crate::acceleration::Accelerator;
+    let Ale {
+        fluid,
+        solid,
+        grid,
+        solid_to_fluid,
+        solid_to_grid,
+        fluid_to_solid,
+    } = ale;
+    let steps_n = fluid.ready.steps;
+    for p in [&*solid, &*grid] {
+        if p.ready.steps != steps_n {
+            return Err(Error::new(format!(
+                "{} takes {} steps, {} takes {}: a coupled run needs the same steps",
+                fluid.name, steps_n, p.name, p.ready.steps
+            )));
+        }
+    }
+    let n = solid_to_fluid.to.len();
+    let force_at: Option<Vec<usize>> = ["x", "y", "z"]
+        .iter()
+        .map(|a| solid.report_index(&format!("interface_force_{a}")))
+        .collect();
+    let quality_at = grid.report_index("min_scaled_jacobian");
+    let mut acc = Accelerator::new(settings.acceleration.clone());
+    let (mut d_n, mut v_n) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
+    let mut iterations: Vec<usize> = Vec::new();
+    let mut unconverged = Vec::new();
+    let mut worst_mismatch = 0.0f64;
+    let mut min_quality = f64::INFINITY;
+    let mut worst_residual = 0.0f64;
+    let mut per_process = [0.0f64; 3];
+    let mut peak = [0.0f64; 3];
+    for step in steps(t_end, steps_n) {
+        acc.begin_step();
+        let dt = step.dt;
+        let mut x: Vec<f64> = match settings.predictor {
+            Predictor::Constant => d_n.clone(),
+            Predictor::Linear => d_n.iter().zip(&v_n).map(|(d, v)| d + dt * v).collect(),
+        };
+        if settings.solid_velocity {
+            x.extend(v_n.iter().map(|v| dt * v));
+        }
+        let mut history = Vec::new();
+        let mut last_forces: Option<Vec<f64>> = None;
+        let mut accepted = None;
+        for k in 0..settings.max_iterations as u32 {
+            if k > 0 {
+                for p in [&mut *grid, &mut *fluid, &mut *solid] {
+                    p.send(
+                        rec,
+                        &Message::new(Kind::Rollback, run_id, step.index, step.t, "", &[])
+                            .iteration(k),
+                    )?;
+                }
+            }
+            let waited = [fluid.wait_s, solid.wait_s, grid.wait_s];
+            let d = x[..3 * n].to_vec();
+            let data = [(Kind::Displacement, solid_to_grid.forward(&d, 3))];
+            let (gd, gout) = solve(grid, rec, run_id, step, k, &data)?;
+            if let Some(q) = quality_at {
+                min_quality = min_quality.min(gd.numbers[q]);
+            }
+            let nodes = output(grid, &gout, Kind::Geometry, 3 * grid.ready.mesh_nodes)?;
+            let mut data = vec![(Kind::Geometry, nodes.to_vec())];
+            if settings.solid_velocity {
+                let v: Vec<f64> = x[3 * n..].iter().map(|w| w / dt).collect();
+                data.push((Kind::Velocity, solid_to_fluid.forward(&v, 3)));
+            }
+            let (_, fout) = solve(fluid, rec, run_id, step, k, &data)?;
+            let forces = output(fluid, &fout, Kind::NodalForce, 3 * n)?.to_vec();
+            let total = fem::interface::total(
+                &forces
+                    .chunks(3)
+                    .map(|c| [c[0], c[1], c[2]])
+                    .collect::<Vec<_>>(),
+            );
+            let data = [(Kind::NodalForce, fluid_to_solid.forward(&forces, 3))];
+            let (sd, sout) = solve(solid, rec, run_id, step, k, &data)?;
+            if let Some(at) = &force_at {
+                let applied = [sd.numbers[at[0]], sd.numbers[at[1]], sd.numbers[at[2]]];
+                let diff = norm(&[0, 1, 2].map(|a| applied[a] - total[a]));
+                worst_mismatch = worst_mismatch.max(diff / norm(&total).max(1e-300));
+            }
+            let d_tilde = output(solid, &sout, Kind::Displacement, 3 * n)?.to_vec();
+            let v_tilde = output(solid, &sout, Kind::Velocity, 3 * n)?.to_vec();
+            let mut x_tilde = d_tilde.clone();
+            if settings.solid_velocity {
+                x_tilde.extend(v_tilde.iter().map(|v| dt * v));
+            }
+            let r: Vec<f64> = d_tilde.iter().zip(&d).map(|(a, b)| a - b).collect();
+            let residual = norm(&r) / norm(&d_tilde).max(1e-300);
+            let residual = if norm(&r) == 0.0 { 0.0 } else { residual };
+            let force_change = last_forces.as_ref().map(|f: &Vec<f64>| {
+                let df: Vec<f64> = forces.iter().zip(f).map(|(a, b)| a - b).collect();
+                norm(&df) / norm(&forces).max(1e-300)
+            });
+            history.push(residual);
+            let converged = residual <= settings.tolerance
+                && settings
+                    .force_tolerance
+                    .is_none_or(|ft| force_change.is_some_and(|c| c <= ft));
+            let spent = [
+                fluid.wait_s - waited[0],
+                solid.wait_s - waited[1],
+                grid.wait_s - waited[2],
+            ];
+            for (a, b) in per_process.iter_mut().zip(spent) {
+                *a += b;
+            }
+            let last = k as usize + 1 == settings.max_iterations;
+            if !converged && !last {
+                x = acc.update(&x, &x_tilde)?;
+            }
+            rec.diagnostics(&json!({
+                "step": step.index,
+                "iteration": k,
+                "t": step.t,
+                "residual": residual,
+                "force_change": force_change,
+                "relaxation": acc.relaxation(),
+                "columns": acc.columns,
+                "filtered": acc.filtered,
+                "converged": converged,
+                "solve_s": {fluid.name.clone(): spent[0], solid.name.clone(): spent[1], grid.name.clone(): spent[2]},
+            }))?;
+            last_forces = Some(forces);
+            if converged || last {
+                if norm(&total) > norm(&peak) {
+                    peak = total;
+                }
+                accepted = Some((converged, k as usize + 1, d_tilde, v_tilde));
+                break;
+            }
+        }
+        let (converged, its, d_tilde, v_tilde) = accepted.expect("at least one iteration");
+        if !converged {
+            let h: Vec<String> = history.iter().map(|r| format!("{r:.3e}")).collect();
+            match settings.on_nonconvergence {
+                OnNonConvergence::Stop => {
+                    return Err(Error::new(format!(
+                        "step {} (t = {}): the coupling did not converge in {its} iterations (tolerance {:.1e}); residual history {} (coupling.max_iterations, a stronger coupling.acceleration, or coupling.on_nonconvergence = \"continue\")",
+                        step.index + 1,
+                        step.t,
+                        settings.tolerance,
+                        h.join(" ")
+                    )));
+                }
+                OnNonConvergence::Continue => {
+                    eprintln!(
+                        "[coupler] warning: step {} (t = {}) not converged in {its} iterations: residual {}",
+                        step.index + 1,
+                        step.t,
+                        h.last().expect("one")
+                    );
+                    unconverged.push(step.index + 1);
+                }
+            }
+        }
+        worst_residual = worst_residual.max(*history.last().expect("one"));
+        iterations.push(its);
+        eprintln!(
+            "[coupler] step {}/{steps_n} t = {:.4e}: {its} coupling iterations, residual {:.2e}",
+            step.index + 1,
+            step.t,
+            history.last().expect("one")
+        );
+        d_n = d_tilde;
+        v_n = v_tilde;
+        commit(
+            &mut [&mut *grid, &mut *fluid, &mut *solid],
+            rec,
+            run_id,
+            step,
+        )?;
+    }
+    let total: usize = iterations.iter().sum();
+    Ok(json!({
+        "scheme": "implicit",
+        "acceleration": settings.acceleration.name(),
+        "nodes": n,
+        "tolerance": settings.tolerance,
+        "iterations": iterations,
+        "coupling_iterations": total,
+        "iterations_mean": total as f64 / iterations.len().max(1) as f64,
+        "iterations_max": iterations.iter().copied().max().unwrap_or(0),
+        "unconverged_steps": unconverged,
+        "max_final_residual": worst_residual,
+        "force_mismatch": force_at.is_some().then_some(worst_mismatch),
+        "min_scaled_jacobian": quality_at.is_some().then_some(min_quality),
+        "peak_wall_force": peak,
+        "solve_s": {fluid.name.clone(): per_process[0], solid.name.clone(): per_process[1], grid.name.clone(): per_process[2]},
     }))
 }

@@ -55,6 +55,8 @@ pub struct FluidRun {
     last_iterations: usize,
     start: Instant,
     tty: bool,
+    /// [`wire::serve::mesh_checksum`] of the reference mesh
+    pub reference_checksum: u64,
 }
 
 impl FluidRun {
@@ -70,7 +72,9 @@ impl FluidRun {
         } else {
             scene.scene.t_end / steps as f64
         };
+        let reference_checksum = wire::serve::mesh_checksum(&solver.mesh.nodes);
         Ok(FluidRun {
+            reference_checksum,
             solver,
             interface: None,
             name: scene.scene.name.clone(),
@@ -83,6 +87,11 @@ impl FluidRun {
             start,
             tty: std::io::stderr().is_terminal(),
         })
+    }
+
+    /// The time step.
+    pub fn dt(&self) -> f64 {
+        self.dt
     }
 
     /// With the interface of boundary region `region` (a coupled run).

@@ -8,6 +8,18 @@
 //! ([`fem::interface::Interface`]) and `outputs = ["nodal_force"]`: after each StepDone
 //! the consistent nodal forces the fluid exerts on each exchange node (3 per node, face
 //! bubbles condensed onto the geometry nodes), whose sum is the region's total force.
+//! The Ready then also gives `mesh_nodes` and `mesh_checksum` of the reference mesh, for
+//! the coupler to check that the grid process deforms this very mesh.
+//!
+//! Interface data (ALE, two-way): before a Solve the coupler may send a Geometry — the
+//! position of every mesh node, 3 per node, from the grid process (eq. 42–43) — and a
+//! Velocity — the wall velocity at the exchange nodes, 3 per node, from the solid
+//! (eq. 47, v_f = v_s on Γ_fs); a Geometry alone makes the wall move with the mesh (its
+//! grid velocity, the time scheme's derivative of the positions). The fluid moves its mesh there (the grid velocity from
+//! the positions of the last commit, [`crate::solver::FluidSolver::move_mesh`]), sets
+//! the wall velocity on the interface's velocity nodes (extended isoparametrically from
+//! the exchange nodes) and solves; a Rollback and a new Geometry/Velocity repeat the step
+//! from its start (a coupling iteration). Without them the mesh stays where it is.
 
 use crate::run::FluidRun;
 use crate::scene::Scene;
@@ -18,7 +30,8 @@ use wire::serve::{Lifecycle, Participant, Ready};
 use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
-pub const CAPABILITIES: &str = "fluid protocol=2 capabilities=setup,step,summary,nodal_force";
+pub const CAPABILITIES: &str =
+    "fluid protocol=2 capabilities=setup,step,rollback,summary,nodal_force,geometry,velocity";
 
 /// The Setup: the scene, the output directory, the interface.
 fn setup(text: &str, out: Option<PathBuf>) -> Result<FluidRun, String> {
@@ -39,16 +52,13 @@ impl Participant for FluidRun {
             outputs: iface.map_or(Vec::new(), |_| vec![Kind::NodalForce]),
             interface: iface.map_or(String::new(), |i| i.region.clone()),
             coordinates: iface.map_or(Vec::new(), |i| i.coordinates(&self.solver.mesh)),
+            mesh_nodes: iface.map_or(0, |_| self.solver.mesh.nodes.len()),
+            mesh_checksum: iface.map_or(0, |_| self.reference_checksum),
         }
     }
 
     fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
-        if let Some(m) = data.first() {
-            return Err(format!(
-                "{} for a fluid on a fixed mesh (it takes no interface data)",
-                m.kind().expect("validated").name()
-            ));
-        }
+        take_motion(self, data)?;
         let its = Lifecycle::solve(self).map_err(|e| e.0)?;
         Ok(vec![its as f64])
     }
@@ -60,6 +70,62 @@ impl Participant for FluidRun {
         let forces = self.solver.interface_forces(iface).map_err(|e| e.0)?;
         Ok(vec![(Kind::NodalForce, forces.concat())])
     }
+}
+
+/// The coupling iteration's Geometry and Velocity, if sent: the mesh moved and the wall
+/// velocity set.
+fn take_motion(run: &mut FluidRun, data: &[Message]) -> Result<(), String> {
+    let find = |k: Kind| data.iter().find(|m| m.kind() == Some(k));
+    if let Some(m) = data
+        .iter()
+        .find(|m| !matches!(m.kind(), Some(Kind::Geometry | Kind::Velocity)))
+    {
+        return Err(format!(
+            "{}: the fluid takes geometry and velocity only",
+            m.kind().expect("validated").name()
+        ));
+    }
+    let (geometry, velocity) = (find(Kind::Geometry), find(Kind::Velocity));
+    if geometry.is_none() && velocity.is_none() {
+        return Ok(());
+    }
+    let Some(iface) = &run.interface else {
+        return Err(
+            "geometry or velocity for a fluid without an interface ([serve] interface)".into(),
+        );
+    };
+    let mesh = &run.solver.mesh;
+    let nodes: Vec<[f64; 3]> = match geometry {
+        Some(m) if m.numbers.len() != 3 * mesh.nodes.len() => {
+            return Err(format!(
+                "geometry with {} values for {} mesh nodes (3 per node expected)",
+                m.numbers.len(),
+                mesh.nodes.len()
+            ))
+        }
+        Some(m) => m.numbers.chunks(3).map(|c| [c[0], c[1], c[2]]).collect(),
+        None => mesh.nodes.clone(),
+    };
+    use crate::solver::Wall;
+    let wall = match velocity {
+        Some(m) if m.numbers.len() != 3 * iface.len() => {
+            return Err(format!(
+                "velocity with {} values for {} interface nodes (3 per node expected)",
+                m.numbers.len(),
+                iface.len()
+            ))
+        }
+        Some(m) => {
+            let v: Vec<[f64; 3]> = m.numbers.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+            Wall::Given(iface.extend(&v))
+        }
+        // the wall moves with the mesh
+        None => Wall::Mesh(iface.vnodes.clone()),
+    };
+    let dt = run.dt();
+    run.solver
+        .set_interface_motion(&nodes, wall, dt)
+        .map_err(|e| e.0)
 }
 
 /// Serve run `run_id` as process `name`.

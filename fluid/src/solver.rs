@@ -68,6 +68,14 @@ struct Step {
     start: Vec<f64>,
 }
 
+/// The wall velocity of a coupling iteration ([`FluidSolver::set_interface_motion`]).
+pub enum Wall {
+    /// (velocity node, value): given, e.g. the solid's
+    Given(Vec<(usize, [f64; 3])>),
+    /// the grid velocity at these velocity nodes
+    Mesh(Vec<usize>),
+}
+
 /// A boundary condition resolved on the mesh.
 struct Bc {
     kind: BcType,
@@ -117,8 +125,13 @@ pub struct FluidSolver {
     load: Vec<f64>,
     /// the LU holds the Jacobian of this step's last [`FluidSolver::newton_iteration`]
     kept: bool,
-    /// mesh node positions one step back (for the BDF2 grid velocity)
+    /// mesh node positions at the last commit (xⁿ) and one step before (xⁿ⁻¹, for the
+    /// BDF2 grid velocity)
+    x_n: Vec<[f64; 3]>,
     x_prev: Vec<[f64; 3]>,
+    /// wall velocities set by the coupler (velocity node, value): they replace the
+    /// scene's values there (eq. 47, v_f = v_s on the interface)
+    wall: Vec<(usize, [f64; 3])>,
     pub t: f64,
     pub steps_done: usize,
     /// the time, time-derivative coefficient and history of the last step begun (for
@@ -303,7 +316,9 @@ impl FluidSolver {
             grid: vec![0.0; nvel],
             load: Vec::new(),
             kept: false,
+            x_n: mesh.nodes.clone(),
             x_prev: mesh.nodes.clone(),
+            wall: Vec::new(),
             t: 0.0,
             steps_done: 0,
             last_t: 0.0,
@@ -354,7 +369,12 @@ impl FluidSolver {
     /// Essential conditions at time t.
     fn constraints(&self, t: f64) -> Result<Constraints, Error> {
         let mut cons = Constraints::new(self.dim);
-        // normal components first (they hold where a node is also on a velocity region)
+        // the coupler's wall velocity first: it holds over the scene's values there (the
+        // first prescription of a direction at a node wins)
+        for &(node, v) in &self.wall {
+            cons.vector(node, v);
+        }
+        // normal components next (they hold where a node is also on a velocity region)
         for b in self.bcs.iter().filter(|b| b.kind == BcType::NormalVelocity) {
             let vn = if let Value::Number(v) = b.value {
                 v
@@ -839,11 +859,12 @@ impl FluidSolver {
         Ok(())
     }
 
-    /// Move the mesh nodes to `nodes` over the next step of length `dt` (ALE): the grid
-    /// velocity at the mesh nodes — the time scheme's derivative of the node positions,
-    /// `(xⁿ⁺¹ − xⁿ)/Δt` (backward Euler) or `(3xⁿ⁺¹ − 4xⁿ + xⁿ⁻¹)/(2Δt)` (BDF2) —
-    /// extended isoparametrically to all velocity nodes, enters the convective velocity
-    /// `v − v_g` (eq. 39–41).
+    /// Move the mesh nodes to `nodes` at the end of the step (ALE): the grid velocity at
+    /// the mesh nodes — the time scheme's derivative of the node positions from those of
+    /// the last commit, `(xⁿ⁺¹ − xⁿ)/Δt` (backward Euler) or `(3xⁿ⁺¹ − 4xⁿ + xⁿ⁻¹)/(2Δt)`
+    /// (BDF2) — extended isoparametrically to all velocity nodes, enters the convective
+    /// velocity `v − v_g` (eq. 39–41). Called again within a step (a coupling
+    /// iteration), it replaces the positions of the last call.
     pub fn move_mesh(&mut self, nodes: &[[f64; 3]], dt: f64) -> Result<(), Error> {
         if nodes.len() != self.mesh.nodes.len() {
             return Err(Error::new(format!(
@@ -852,10 +873,16 @@ impl FluidSolver {
                 self.mesh.nodes.len()
             )));
         }
+        if let Some(k) = nodes.iter().position(|x| x.iter().any(|v| !v.is_finite())) {
+            return Err(Error::new(format!(
+                "move_mesh: node {k} at {:?} (positions must be finite)",
+                nodes[k]
+            )));
+        }
         let d = self.dim;
         let bdf2 = self.scheme == TimeScheme::Bdf2 && self.steps_done >= 1;
         let mut vg = vec![0.0; nodes.len() * d];
-        for (i, (new, old)) in nodes.iter().zip(&self.mesh.nodes).enumerate() {
+        for (i, (new, old)) in nodes.iter().zip(&self.x_n).enumerate() {
             for k in 0..d {
                 vg[i * d + k] = if bdf2 {
                     (3.0 * new[k] - 4.0 * old[k] + self.x_prev[i][k]) / (2.0 * dt)
@@ -864,7 +891,6 @@ impl FluidSolver {
                 };
             }
         }
-        self.x_prev.copy_from_slice(&self.mesh.nodes);
         self.mesh.nodes.copy_from_slice(nodes);
         self.dm
             .extend_from_mesh_nodes(&self.mesh, &vg, &mut self.grid);
@@ -880,8 +906,64 @@ impl FluidSolver {
         Ok(())
     }
 
+    /// The interface motion of a coupling iteration of the step begun: the mesh moved to
+    /// `nodes` ([`move_mesh`](Self::move_mesh)) and the wall velocity prescribed on the
+    /// interface's velocity nodes: `Wall::Given` values (the solid's, eq. 47), or
+    /// `Wall::Mesh` the grid velocity there (the wall moves with the mesh: the fluid
+    /// volume then changes by exactly the flux through the moving wall). The step's
+    /// essential conditions are set again with them.
+    pub fn set_interface_motion(
+        &mut self,
+        nodes: &[[f64; 3]],
+        wall: Wall,
+        dt: f64,
+    ) -> Result<(), Error> {
+        let Some(t) = self.current.as_ref().map(|s| s.t) else {
+            return Err(Error::new(
+                "set_interface_motion: no step begun (begin_step first)",
+            ));
+        };
+        let nv = self.dm.vnode_coords.len();
+        let bad = match &wall {
+            Wall::Given(w) => w.iter().map(|(n, _)| *n).find(|&n| n >= nv),
+            Wall::Mesh(v) => v.iter().copied().find(|&n| n >= nv),
+        };
+        if let Some(n) = bad {
+            return Err(Error::new(format!(
+                "set_interface_motion: velocity node {n} of {nv}"
+            )));
+        }
+        self.move_mesh(nodes, dt)?;
+        let d = self.dim;
+        let wall = match wall {
+            Wall::Given(w) => w,
+            Wall::Mesh(vnodes) => vnodes
+                .iter()
+                .map(|&n| {
+                    (
+                        n,
+                        [0, 1, 2].map(|c| if c < d { self.grid[n * d + c] } else { 0.0 }),
+                    )
+                })
+                .collect(),
+        };
+        self.move_mesh(nodes, dt)?;
+        self.wall = wall;
+        let cons = self.constraints(t)?;
+        cons.set_values(&self.dm, &mut self.u);
+        if self.use_symmetric && !cons.is_cartesian() {
+            self.use_symmetric = false;
+        }
+        if let Some(step) = self.current.as_mut() {
+            step.cons = cons;
+        }
+        Ok(())
+    }
+
     fn finish_step(&mut self, t: f64) {
         self.t = t;
+        std::mem::swap(&mut self.x_prev, &mut self.x_n);
+        self.x_n.copy_from_slice(&self.mesh.nodes);
         self.steps_done += 1;
         std::mem::swap(&mut self.u_nm2, &mut self.u_nm1);
         std::mem::swap(&mut self.u_nm1, &mut self.u_n);

@@ -12,6 +12,8 @@
 //!   (x=L) and `ymin ymax zmin zmax`;
 //! * [`quarter_tube`]: the quarter thick-walled tube (Figure 17), faces `inner outer ysym
 //!   (y=0) xsym (x=0) zmin zmax`, radial wall layers as cell regions;
+//! * [`block`]: the beam's block with a channel's face names `inlet outlet ymin ymax
+//!   zmin zmax` (generator `channel`; `origin` moves any generated mesh);
 //! * [`wavy_box`]: a box with curved interior cells (for convergence tests on curved cells);
 //! * [`lumen`]: the lumen of a quarter tube as an O-grid (a core square and two curved
 //!   blocks to the wall; hexahedra, or 6 tetrahedra each), faces `wall xsym ysym inlet outlet` — its wall nodes
@@ -21,6 +23,7 @@
 //! * [`grid`]: the grid deformation of the ALE method (eq. 42–43): linear elasticity of
 //!   the mesh displacement with Jacobian-based stiffening, factored once, and the moved
 //!   mesh's quality;
+//! * [`serve`]: the grid-deformation process of an ALE run (`mesher serve`);
 //! * [`spec`]: the `mesh = { ... }` table of a scene, one meaning in every process, and
 //!   the mesh it builds.
 //!
@@ -29,6 +32,7 @@
 //! binary writes the same meshes to files.
 
 pub mod grid;
+pub mod serve;
 pub mod spec;
 
 use fem::element::CellShape;
@@ -361,10 +365,25 @@ pub fn beam(shape: CellShape, n_len: usize, n_cross: usize, size: [f64; 3]) -> R
 /// Beam `[0,L] x [0,H] (x [0,W])` with `cells = [along, across the height, across the
 /// width]` (the last unused in 2D).
 pub fn beam_cells(shape: CellShape, cells: [usize; 3], size: [f64; 3]) -> Result<Mesh, Error> {
+    block(shape, cells, size, BEAM_FACES)
+}
+
+/// The beam's faces.
+pub const BEAM_FACES: FaceNames = ["fixed", "loaded", "ymin", "ymax", "zmin", "zmax"];
+/// A channel's faces (the same block as the beam, for flow along x).
+pub const CHANNEL_FACES: FaceNames = ["inlet", "outlet", "ymin", "ymax", "zmin", "zmax"];
+
+/// The block `[0,L] x [0,H] (x [0,W])` with `cells = [along x, y, z]` and face names
+/// `faces` (`x = 0, x = L, y = 0, ...`).
+pub fn block(
+    shape: CellShape,
+    cells: [usize; 3],
+    size: [f64; 3],
+    faces: FaceNames,
+) -> Result<Mesh, Error> {
     let dim = shape.dim();
     check_shape_dim(shape, dim)?;
     let map = move |s: [f64; 3]| [0, 1, 2].map(|k| if k < dim { s[k] * size[k] } else { 0.0 });
-    let faces: FaceNames = ["fixed", "loaded", "ymin", "ymax", "zmin", "zmax"];
     structured(
         shape,
         [cells[0], cells[1], if dim == 3 { cells[2] } else { 1 }],

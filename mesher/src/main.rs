@@ -64,6 +64,8 @@ struct BoxArgs {
 
 #[derive(Subcommand)]
 enum Command {
+    /// Serve as the grid-deformation process of a coupled ALE run (launched by the coupler: `[grid]` in the scene; see mesher::serve)
+    Serve(wire::serve::ServeArgs),
     /// Rectangle or box [MIN,MAX]^dim; faces xmin xmax ymin ymax (zmin zmax)
     Box(BoxArgs),
     /// Box whose vertical edges lean by --angle degrees towards +x (Figure 11)
@@ -213,6 +215,10 @@ fn describe(mesh: &Mesh) -> String {
 fn run(cli: Cli) -> Result<(), Failure> {
     let usage = |e: fem::Error| Failure::Usage(e.to_string());
     let (mesh, out) = match cli.command {
+        Command::Serve(args) => {
+            args.run(|id, name, timeout| mesher::serve::serve(id, name, timeout).map_err(|e| e.0))?;
+            return Ok(());
+        }
         Command::Box(b) => {
             let (dim, shape) = (b.dim as usize, b.shape.cell());
             check_dim(shape, dim)?;

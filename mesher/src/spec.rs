@@ -23,7 +23,7 @@ use serde::Deserialize;
 use std::path::Path;
 
 /// The generators.
-pub const GENERATORS: [&str; 5] = ["box", "skewed", "beam", "tube", "lumen"];
+pub const GENERATORS: [&str; 6] = ["box", "skewed", "beam", "channel", "tube", "lumen"];
 
 #[derive(Clone, Debug, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -47,9 +47,12 @@ pub struct MeshSpec {
     /// keeping boundary nodes on their faces (irregular, curved cells)
     #[serde(default)]
     pub perturb: f64,
-    /// beam: [length, height, width]
+    /// beam, channel: [length, height, width]
     #[serde(default = "beam_size")]
     pub size: [f64; 3],
+    /// every generated mesh: moved by this vector (a channel's wall layer above it)
+    #[serde(default)]
+    pub origin: [f64; 3],
     /// tube, lumen: the inner radius (of the tube; the lumen's radius)
     #[serde(default = "unit")]
     pub inner_radius: f64,
@@ -140,6 +143,9 @@ impl MeshSpec {
         if let Some((k, v)) = positive.iter().find(|(_, v)| !(*v > 0.0)) {
             return Err(format!("{key}.{k} = {v}: must be positive"));
         }
+        if self.origin.iter().any(|v| !v.is_finite()) {
+            return Err(format!("{key}.origin = {:?}: must be finite", self.origin));
+        }
         if self.size.iter().any(|v| !(*v > 0.0)) {
             return Err(format!("{key}.size = {:?}: must be positive", self.size));
         }
@@ -183,7 +189,7 @@ impl MeshSpec {
                 mesh
             }
             "skewed" => crate::skewed_box(shape, &cells, lo, hi, self.angle)?,
-            "beam" => {
+            "beam" | "channel" => {
                 let cells = match cells.as_slice() {
                     [n] => {
                         let along = ((self.size[0] / self.size[1]).round() as usize).max(1) * n;
@@ -192,7 +198,12 @@ impl MeshSpec {
                     [a, b] => [*a, *b, *b],
                     _ => [cells[0], cells[1], cells[2]],
                 };
-                crate::beam_cells(shape, cells, self.size)?
+                let faces = if self.generator.as_deref() == Some("beam") {
+                    crate::BEAM_FACES
+                } else {
+                    crate::CHANNEL_FACES
+                };
+                crate::block(shape, cells, self.size, faces)?
             }
             "lumen" => crate::lumen(shape, self.inner_radius, self.length, [c(0), c(1), c(2)])?,
             _ => {
@@ -208,6 +219,14 @@ impl MeshSpec {
                 crate::quarter_tube(shape, ri, self.length, [c(0), c(1), c(2)], &layers)?
             }
         };
+        let mut mesh = mesh;
+        if self.origin != [0.0; 3] {
+            for x in mesh.nodes.iter_mut() {
+                for k in 0..3 {
+                    x[k] += self.origin[k];
+                }
+            }
+        }
         Ok(mesh)
     }
 }

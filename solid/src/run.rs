@@ -799,6 +799,13 @@ impl SolidRun {
         })
     }
 
+    /// The length of the step begun (or of the next one).
+    pub fn step_length(&self) -> f64 {
+        let k = self.done.min(self.times.len() - 1);
+        let t_prev = if k == 0 { 0.0 } else { self.times[k - 1] };
+        (self.times[k] - t_prev).max(f64::MIN_POSITIVE)
+    }
+
     /// With the interface of boundary region `region` (a coupled run).
     pub fn with_interface(mut self, region: Option<&str>) -> Result<SolidRun, Error> {
         if let Some(r) = region {

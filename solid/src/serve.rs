@@ -9,7 +9,11 @@
 //! exchange node, in that order) as dead nodal forces at the step's end (interpolated in
 //! the load factor within it), and the report adds `interface_force_x`, `_y`, `_z`: the
 //! total interface force as the solid's residual carries it at the solution (its
-//! nodal-force term on the solid's DOFs).
+//! nodal-force term on the solid's DOFs). After each StepDone it sends the interface's
+//! Displacement (from the reference configuration) and Velocity at the exchange nodes
+//! (3 per node): what the grid and the fluid take in a two-way coupled run (eq. 47).
+//! Each coupling iteration brings the fluid's forces on the current configuration
+//! (follower loads, recomputed every iteration).
 
 use crate::run::SolidRun;
 use crate::scene::Scene;
@@ -21,7 +25,8 @@ use wire::serve::{Lifecycle, Participant, Ready};
 use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
-pub const CAPABILITIES: &str = "solid protocol=2 capabilities=setup,step,summary,nodal_force";
+pub const CAPABILITIES: &str =
+    "solid protocol=2 capabilities=setup,step,rollback,summary,nodal_force,displacement,velocity";
 
 /// The Setup: the scene, the output directory, the interface.
 fn setup(text: &str, out: Option<PathBuf>) -> Result<SolidRun, String> {
@@ -79,10 +84,24 @@ impl Participant for SolidRun {
         Ready {
             steps: self.steps(),
             report,
-            outputs: Vec::new(),
+            outputs: iface.map_or(Vec::new(), |_| vec![Kind::Displacement, Kind::Velocity]),
             interface: iface.map_or(String::new(), |i| i.region.clone()),
             coordinates: iface.map_or(Vec::new(), |i| i.coordinates(mesh)),
+            ..Ready::default()
         }
+    }
+
+    fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
+        let Some(iface) = &self.interface else {
+            return Ok(Vec::new());
+        };
+        let dt = self.step_length();
+        let u = self.solver.interface_displacement(iface);
+        let v = self.solver.interface_velocity(iface, dt);
+        Ok(vec![
+            (Kind::Displacement, u.concat()),
+            (Kind::Velocity, v.concat()),
+        ])
     }
 
     fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {

@@ -1177,8 +1177,8 @@ impl SolidSolver {
     }
 
     /// The equilibrium at the interface after a solve: the residual of the solved state
-    /// (assembled by the routine Newton uses, the interface forces included, held DOFs
-    /// excluded) condensed onto the exchange nodes, its largest nodal norm relative to
+    /// (assembled by the routine Newton uses, the interface forces and in a dynamic step
+    /// the inertia included, held DOFs excluded) condensed onto the exchange nodes, its largest nodal norm relative to
     /// the largest interface force. Round-off to Newton's tolerance when the solid
     /// carries the forces it received; 0 without interface forces.
     pub fn interface_imbalance(&mut self, iface: &Interface) -> Result<f64, Error> {
@@ -1194,6 +1194,15 @@ impl SolidSolver {
         let mut r = vec![0.0; self.u.len()];
         let t = Instant::now();
         p.assemble(w, &self.u, self.s, &nodal, &mut r)?;
+        if let (Some(i), Some(terms)) = (&self.inertia, &self.terms) {
+            // a dynamic step's residual carries the inertia (generalized-α weights),
+            // here in force units
+            let mut mu = vec![0.0; r.len()];
+            i.mass.mul_vec(&self.u, &mut mu);
+            for k in 0..r.len() {
+                r[k] += (terms.c_m * mu[k] + terms.b[k]) / terms.c_k;
+            }
+        }
         self.timing.assembly_s += t.elapsed().as_secs_f64();
         (p.constraints)(&w.dm, self.s).apply_rhs(&w.dm, &mut r, &self.u);
         let worst = iface

@@ -66,6 +66,26 @@ pub struct Ready {
     pub interface: String,
     /// exchange-node coordinates, x y z per node
     pub coordinates: Vec<f64>,
+    /// the process's whole mesh, where the coupler must check that two processes share
+    /// it (the fluid and the grid of an ALE run): its node count and a checksum of its
+    /// node coordinates ([`mesh_checksum`]); 0 when not given
+    pub mesh_nodes: usize,
+    pub mesh_checksum: u64,
+}
+
+/// A checksum of mesh node coordinates (FNV-1a over the bits of x y z per node): two
+/// processes that built the same mesh give the same number.
+pub fn mesh_checksum(nodes: &[[f64; 3]]) -> u64 {
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for x in nodes.iter().flatten() {
+        // -0.0 and 0.0 are the same coordinate
+        let bits = if *x == 0.0 { 0 } else { x.to_bits() };
+        for b in bits.to_le_bytes() {
+            h ^= b as u64;
+            h = h.wrapping_mul(0x0000_0100_0000_01b3);
+        }
+    }
+    h
 }
 
 impl Ready {
@@ -84,6 +104,16 @@ impl Ready {
         );
         let nodes = (self.coordinates.len() / 3) as i64;
         t.insert("interface_nodes".into(), toml::Value::Integer(nodes));
+        if self.mesh_nodes > 0 {
+            t.insert(
+                "mesh_nodes".into(),
+                toml::Value::Integer(self.mesh_nodes as i64),
+            );
+            t.insert(
+                "mesh_checksum".into(),
+                toml::Value::String(format!("{:016x}", self.mesh_checksum)),
+            );
+        }
         let text = toml::to_string(&t).expect("a table serializes");
         Message::new(Kind::Ready, run_id, 0, 0.0, &text, &self.coordinates)
     }
@@ -138,6 +168,16 @@ impl Ready {
                 .unwrap_or("")
                 .to_string(),
             coordinates: m.numbers.clone(),
+            mesh_nodes: t
+                .get("mesh_nodes")
+                .and_then(|v| v.as_integer())
+                .filter(|&n| n >= 0)
+                .unwrap_or(0) as usize,
+            mesh_checksum: match t.get("mesh_checksum").and_then(|v| v.as_str()) {
+                Some(h) => u64::from_str_radix(h, 16)
+                    .map_err(|_| format!("Ready 'mesh_checksum' = {h:?}: not hexadecimal"))?,
+                None => 0,
+            },
         })
     }
 }

@@ -1,0 +1,304 @@
+//! Two-way ALE coupling end to end (coupler + fluid + solid + grid, `coupling.scheme =
+//! "implicit"`): every step converges to the scene's tolerance with the force balance
+//! held; interface quasi-Newton needs at most half of Aitken's iterations on the
+//! added-mass cases and converges where the plain fixed point diverges; a stiff wall
+//! gives the rigid (one-way) wall force; the log carries every iteration — its JSON
+//! diagnostics read by the official Python reader, the solid and the grid replayed
+//! exactly; bad input gets one error naming it.
+//!
+//! Needs the `fluid`, `solid` and `mesher` binaries beside the coupler (`cargo nextest
+//! run --workspace` builds them).
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn coupler(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_coupler"))
+        .args(args)
+        .current_dir(fsi_tests::workspace_root())
+        .output()
+        .expect("run coupler")
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap()
+}
+
+/// `coupler run SCENE --out OUT --set ...`; the summary (None: the run failed, its
+/// stderr in the error).
+fn run(scene: &str, out: &Path, sets: &[String]) -> Result<serde_json::Value, String> {
+    let mut args = vec!["run", scene, "--out", out.to_str().unwrap()];
+    for s in sets {
+        args.extend(["--set", s.as_str()]);
+    }
+    let o = coupler(&args);
+    if o.status.success() {
+        Ok(json(&out.join("summary.json")))
+    } else {
+        Err(String::from_utf8_lossy(&o.stderr).to_string())
+    }
+}
+
+/// The channel at a short time step (dt = 0.005, where the wall's inertia is small
+/// against the fluid's added mass): `solid.density` and `coupling.acceleration` set.
+fn channel(
+    out: &Path,
+    density: f64,
+    acceleration: &str,
+    extra: &[&str],
+) -> Result<serde_json::Value, String> {
+    let mut sets = vec![
+        "scene.t_end=0.05".to_string(),
+        "scene.steps=10".into(),
+        "solid.material.g=200.0".into(),
+        format!("solid.density={density}"),
+        format!("coupling.acceleration={acceleration}"),
+    ];
+    sets.extend(extra.iter().map(|s| s.to_string()));
+    run("runs/fsi-channel-2d.toml", out, &sets)
+}
+
+fn f(v: &serde_json::Value) -> f64 {
+    v.as_f64().unwrap_or_else(|| panic!("not a number: {v}"))
+}
+
+/// Every step converged to the tolerance, the force balance held, the mesh valid.
+fn assert_converged(s: &serde_json::Value, what: &str) {
+    let i = &s["interface"];
+    assert_eq!(i["scheme"], "implicit", "{what}");
+    assert!(
+        i["unconverged_steps"].as_array().unwrap().is_empty(),
+        "{what}: {i}"
+    );
+    assert!(
+        f(&i["max_final_residual"]) <= f(&i["tolerance"]),
+        "{what}: {i}"
+    );
+    // the solid's residual carries the forces the fluid handed over
+    assert!(f(&i["force_mismatch"]) < 1e-12, "{what}: {i}");
+    assert!(f(&i["min_scaled_jacobian"]) > 0.3, "{what}: {i}");
+    assert_eq!(s["coupling_iterations"], i["coupling_iterations"], "{what}");
+}
+
+#[test]
+fn the_added_mass_cases_converge_and_iqn_ils_needs_at_most_half_of_aitkens_iterations() {
+    let dir = fsi_tests::scratch("ale-added-mass");
+    let iqn = r#"{ type = "iqn_ils" }"#;
+    let aitken = r#"{ type = "aitken" }"#;
+    let plain = r#"{ type = "constant", omega = 1.0 }"#;
+    let mut table = Vec::new();
+    for density in [10.0, 1.0, 0.1] {
+        let a = channel(&dir.join(format!("aitken-{density}")), density, aitken, &[]).unwrap();
+        let q = channel(&dir.join(format!("iqn-{density}")), density, iqn, &[]).unwrap();
+        assert_converged(&a, "aitken");
+        assert_converged(&q, "iqn_ils");
+        let (ma, mq) = (
+            f(&a["interface"]["iterations_mean"]),
+            f(&q["interface"]["iterations_mean"]),
+        );
+        table.push((density, ma, mq));
+        assert!(
+            mq <= 0.5 * ma,
+            "rho_s/rho_f = {density}: IQN-ILS {mq} iterations per step against Aitken's {ma}"
+        );
+    }
+    for (d, a, q) in &table {
+        println!("rho_s/rho_f = {d}: Aitken {a:.1}, IQN-ILS {q:.1} coupling iterations per step");
+    }
+    // the plain fixed point diverges where the wall is light
+    // (or its iterates grow until the solid cannot take them)
+    let e = channel(&dir.join("plain"), 0.1, plain, &[]).unwrap_err();
+    assert!(
+        e.contains("did not converge in 100 iterations") || e.contains("coupler: solid:"),
+        "{e}"
+    );
+    // … and a scene may accept an unconverged step and count it
+    let s = channel(
+        &dir.join("continue"),
+        10.0,
+        plain,
+        &[
+            "coupling.max_iterations=3",
+            "coupling.on_nonconvergence=\"continue\"",
+        ],
+    )
+    .unwrap();
+    let unconverged = s["interface"]["unconverged_steps"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert!(unconverged > 0, "{}", s["interface"]);
+    assert!(f(&s["interface"]["max_final_residual"]) > 1e-6);
+    assert_eq!(s["interface"]["iterations_max"], 3);
+}
+
+/// A stiff wall barely moves: the two-way run gives the wall force of the one-way run on
+/// the rigid channel; a compliant wall changes it. (The wall must be very stiff: the
+/// fluid's added mass turns even small wall accelerations into pressure — at G = 1e8,
+/// 3e-6 of wall motion changed the force by 1.3 %.)
+#[test]
+fn a_stiff_wall_gives_the_rigid_wall_force_and_a_compliant_one_does_not() {
+    let dir = fsi_tests::scratch("ale-stiff");
+    let text =
+        std::fs::read_to_string(fsi_tests::workspace_root().join("runs/fsi-channel-2d.toml"))
+            .unwrap();
+    // the same scene one-way: no [grid], the fluid mesh fixed
+    let grid = text.find("[grid]").unwrap();
+    let fluid = text.find("[fluid]").unwrap();
+    let coupling = text.find("[coupling]").unwrap();
+    let one_way = format!(
+        "{}[coupling]\nscheme = \"one_way\"\nfluid_interface = \"ymax\"\nsolid_interface = \"ymin\"\n\n{}",
+        &text[..coupling],
+        &text[fluid..]
+    );
+    assert!(grid > coupling && grid < fluid);
+    let rigid_scene = dir.join("rigid.toml");
+    std::fs::write(&rigid_scene, one_way).unwrap();
+    let rigid = run(rigid_scene.to_str().unwrap(), &dir.join("rigid"), &[]).unwrap();
+    let peak = |s: &serde_json::Value| -> Vec<f64> {
+        s["interface"]["peak_wall_force"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(f)
+            .collect()
+    };
+    let rel = |a: &[f64], b: &[f64]| {
+        let d: f64 = (0..3).map(|k| (a[k] - b[k]).powi(2)).sum::<f64>().sqrt();
+        d / b.iter().map(|v| v * v).sum::<f64>().sqrt()
+    };
+    let r = peak(&rigid);
+    let stiff = run(
+        "runs/fsi-channel-2d.toml",
+        &dir.join("stiff"),
+        &["solid.material.g=1e10".into()],
+    )
+    .unwrap();
+    assert_converged(&stiff, "stiff");
+    let soft = run("runs/fsi-channel-2d.toml", &dir.join("soft"), &[]).unwrap();
+    assert_converged(&soft, "soft");
+    let (ds, dc) = (rel(&peak(&stiff), &r), rel(&peak(&soft), &r));
+    let moved = |s: &serde_json::Value| f(&s["processes"]["solid"]["summary"]["max_displacement"]);
+    println!(
+        "wall force: rigid {r:?}; stiff wall (max displacement {:.2e}) differs by {ds:.2e}, compliant ({:.2e}) by {dc:.2e}",
+        moved(&stiff),
+        moved(&soft)
+    );
+    assert!(r[1] > 0.1, "the pressure pushes the wall up: {r:?}");
+    assert!(ds < 1e-4, "{ds}");
+    assert!(dc > 1e-2, "{dc}");
+}
+
+/// The log of a two-way run: Rollback and the iterations in it, the JSON diagnostics for
+/// the official reader, the solid and the grid replayed exactly, inspect's iterations.
+#[test]
+fn a_two_way_log_carries_every_iteration_and_replays() {
+    let dir = fsi_tests::scratch("ale-log");
+    let out = dir.join("run");
+    let s = run("runs/fsi-channel-2d.toml", &out, &["scene.steps=4".into()]).unwrap();
+    assert_converged(&s, "channel");
+    let iterations: Vec<u64> = s["interface"]["iterations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let log = out.join("exchange.mcap");
+    let check = r#"
+import sys, json
+from mcap.reader import make_reader
+steps = {}
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    for schema, channel, message in r.iter_messages(topics=["/coupler/diagnostics"]):
+        assert schema.encoding == "jsonschema" and channel.message_encoding == "json"
+        json.loads(schema.data)
+        d = json.loads(message.data)
+        steps.setdefault(d["step"], []).append(d)
+for s in sorted(steps):
+    its = steps[s]
+    assert [d["iteration"] for d in its] == list(range(len(its)))
+    assert its[-1]["converged"] and not any(d["converged"] for d in its[:-1])
+    assert set(its[0]["solve_s"]) == {"fluid", "solid", "grid"}
+print(" ".join(str(len(steps[s])) for s in sorted(steps)))
+"#;
+    let r = Command::new(fsi_tests::python())
+        .args(["-c", check, log.to_str().unwrap()])
+        .output()
+        .expect("python with mcap");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let per_step = String::from_utf8_lossy(&r.stdout).trim().to_string();
+    let expect: Vec<String> = iterations.iter().map(|i| i.to_string()).collect();
+    assert_eq!(per_step, expect.join(" "));
+    for process in ["solid", "grid"] {
+        let o = coupler(&[
+            "replay",
+            log.to_str().unwrap(),
+            "--process",
+            process,
+            "--out",
+            dir.join(format!("replay-{process}")).to_str().unwrap(),
+        ]);
+        let text = format!(
+            "{}{}",
+            String::from_utf8_lossy(&o.stdout),
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(
+            o.status.success() && text.contains("equal within 0e0"),
+            "{process}: {text}"
+        );
+    }
+    let o = coupler(&["inspect", log.to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("/solid/down/rollback"), "{text}");
+    let total: u64 = iterations.iter().sum();
+    let rollbacks = total - iterations.len() as u64;
+    assert!(
+        text.lines().any(|l| l.starts_with("/grid/down/rollback")
+            && l.split_whitespace().nth(1) == Some(&rollbacks.to_string())),
+        "{rollbacks} rollbacks: {text}"
+    );
+}
+
+/// Bad input: each gets one error that names it; an inverted mesh names the cell.
+#[test]
+fn bad_coupled_scenes_are_refused_by_name() {
+    let dir = fsi_tests::scratch("ale-bad");
+    for (set, expect) in [
+        ("coupling.tolerance=0", "coupling.tolerance = 0: must be positive"),
+        ("coupling.acceleration={ type = \"broyden\" }", "unknown variant `broyden`"),
+        ("coupling.acceleration={ type = \"constant\", omega = 1.5 }", "allowed 0 < omega <= 1"),
+        ("coupling.max_iterations=0", "coupling.max_iterations = 0"),
+        ("coupling.on_nonconvergence=\"ignore\"", "allowed \"stop\""),
+        ("coupling.wall_velocity=\"fluid\"", "allowed \"solid\""),
+        ("coupling.scheme=\"one_way\"", "only the \"implicit\" scheme iterates"),
+        ("coupling.scheme=\"monolithic\"", "allowed \"one_way\""),
+        ("solid.mesh.cells=[10, 2]", "does not conform"),
+        (
+            "grid.mesh={ generator = \"channel\", shape = \"quad\", cells = [20, 5], size = [5.0, 1.0, 1.0] }",
+            "the grid's mesh is not the fluid's",
+        ),
+        ("grid.stiffening=-1.0", "grid.stiffening"),
+        ("grid.sliding=[\"nowhere\"]", "nowhere"),
+    ] {
+        let e = run("runs/fsi-channel-2d.toml", &dir.join("bad"), &[set.to_string()]).unwrap_err();
+        let last = e.lines().last().unwrap_or("");
+        assert!(last.contains(expect), "{set}: {e}");
+    }
+    // the wall pushed beyond the channel's height: the grid names the inverted cell
+    let e = run(
+        "runs/fsi-channel-2d.toml",
+        &dir.join("inverted"),
+        &[
+            "fluid.boundary[2].value={ pressure = 10.0 }".into(),
+            "fluid.boundary[3].value={ pressure = 10.0 }".into(),
+        ],
+    )
+    .unwrap_err();
+    assert!(
+        e.contains("grid: step") && e.contains("inverted by the interface motion"),
+        "{e}"
+    );
+    assert!(dir.join("inverted/exchange.mcap").exists());
+}
