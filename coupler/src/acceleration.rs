@@ -32,6 +32,13 @@ fn half() -> f64 {
     0.5
 }
 
+/// The first relaxation of Aitken and IQN-ILS: small, since the first iterations of a
+/// run see the full added-mass instability (0.5 let the light-walled tube's first
+/// iterate invert the solid: runs/results/added-mass)
+fn initial() -> f64 {
+    0.1
+}
+
 fn default_reuse() -> usize {
     8
 }
@@ -41,7 +48,7 @@ fn default_filter() -> f64 {
 }
 
 /// `acceleration = { type = "iqn_ils", initial_relaxation = 0.1, reuse = 8,
-/// filter = 1e-8 }` in `[coupling]`.
+/// filter = 1e-8 }` in `[coupling]` (the defaults; `constant`: `omega = 0.5`).
 #[derive(Clone, Debug, Deserialize, PartialEq)]
 #[serde(tag = "type", rename_all = "snake_case", deny_unknown_fields)]
 pub enum Acceleration {
@@ -52,13 +59,13 @@ pub enum Acceleration {
     },
     /// Aitken's dynamic relaxation, starting each step at `initial_relaxation`
     Aitken {
-        #[serde(default = "half")]
+        #[serde(default = "initial")]
         initial_relaxation: f64,
     },
     /// interface quasi-Newton, inverse least squares
     IqnIls {
         /// the relaxation of the first iteration, before any column exists
-        #[serde(default = "half")]
+        #[serde(default = "initial")]
         initial_relaxation: f64,
         /// time steps whose columns are reused (0: this step's only)
         #[serde(default = "default_reuse")]
@@ -72,7 +79,7 @@ pub enum Acceleration {
 impl Default for Acceleration {
     fn default() -> Self {
         Acceleration::IqnIls {
-            initial_relaxation: half(),
+            initial_relaxation: initial(),
             reuse: default_reuse(),
             filter: default_filter(),
         }
@@ -490,7 +497,7 @@ mod tests {
         assert_eq!(
             parse("a = { type = \"aitken\" }").unwrap(),
             Acceleration::Aitken {
-                initial_relaxation: 0.5
+                initial_relaxation: 0.1
             }
         );
         assert!(parse("a = { type = \"broyden\" }")

@@ -61,6 +61,34 @@ pub fn inspect(log: &Path) -> Result<String, Error> {
         )
         .ok();
     }
+    // coupling iterations per step: the Solves of each step (the most of any process)
+    let mut per: BTreeMap<(String, u64), u32> = BTreeMap::new();
+    for r in msgs
+        .iter()
+        .filter(|r| r.direction == Direction::Down && r.message.kind() == Some(Kind::Solve))
+    {
+        let h = &r.message.header;
+        let e = per.entry((r.process.clone(), h.step)).or_insert(0);
+        *e = (*e).max(h.iteration + 1);
+    }
+    let mut steps: BTreeMap<u64, u32> = BTreeMap::new();
+    for ((_, step), n) in per {
+        let e = steps.entry(step).or_insert(0);
+        *e = (*e).max(n);
+    }
+    if steps.values().any(|&n| n > 1) {
+        let total: u32 = steps.values().sum();
+        let list: Vec<String> = steps.values().map(|n| n.to_string()).collect();
+        writeln!(
+            s,
+            "coupling iterations per step: mean {:.2}, max {} over {} steps: {}",
+            total as f64 / steps.len() as f64,
+            steps.values().max().expect("steps"),
+            steps.len(),
+            list.join(" ")
+        )
+        .ok();
+    }
     Ok(s)
 }
 

@@ -307,6 +307,7 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
                 "run_id": format!("{run_id:x}"),
                 "wall_s": start.elapsed().as_secs_f64(),
                 "exchange_s": exchange_s,
+                "exchange_share": exchange_s / start.elapsed().as_secs_f64().max(1e-300),
                 "interface": interface,
                 "coupling_iterations": interface.get("coupling_iterations").cloned().unwrap_or(json!(0)),
                 "messages": rec.messages,

@@ -10,7 +10,8 @@
 //! run --workspace` builds them).
 
 use std::path::Path;
-use std::process::{Command, Output};
+use std::process::{Command, Output, Stdio};
+use std::time::{Duration, Instant};
 
 fn coupler(args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_coupler"))
@@ -252,6 +253,10 @@ print(" ".join(str(len(steps[s])) for s in sorted(steps)))
     let o = coupler(&["inspect", log.to_str().unwrap()]);
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("/solid/down/rollback"), "{text}");
+    assert!(
+        text.contains(&format!("over 4 steps: {}", expect.join(" "))),
+        "{text}"
+    );
     let total: u64 = iterations.iter().sum();
     let rollbacks = total - iterations.len() as u64;
     assert!(
@@ -301,4 +306,64 @@ fn bad_coupled_scenes_are_refused_by_name() {
         "{e}"
     );
     assert!(dir.join("inverted/exchange.mcap").exists());
+}
+
+/// SIGKILL the grid mid-run: the coupler names it and the signal, leaves no child and the
+/// log readable.
+#[test]
+fn a_killed_grid_stops_the_run_cleanly() {
+    let dir = fsi_tests::scratch("ale-kill");
+    let out = dir.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
+        .args([
+            "run",
+            "runs/fsi-channel-2d.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "scene.steps=2000",
+            "--set",
+            "scene.t_end=10.0",
+        ])
+        .current_dir(fsi_tests::workspace_root())
+        .stderr(Stdio::piped())
+        .stdout(Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = Instant::now();
+    let grid = loop {
+        let steps =
+            std::fs::read_to_string(out.join("grid/quality.csv")).map_or(0, |s| s.lines().count());
+        let grid = fsi_tests::children_of(child.id()).into_iter().find(|&p| {
+            std::fs::read_to_string(format!("/proc/{p}/cmdline"))
+                .is_ok_and(|c| c.contains("mesher"))
+        });
+        if let (Some(g), true) = (grid, steps > 3) {
+            break g;
+        }
+        assert!(
+            start.elapsed() < Duration::from_secs(60),
+            "the grid never stepped"
+        );
+        std::thread::sleep(Duration::from_millis(20));
+    };
+    Command::new("kill")
+        .args(["-9", &grid.to_string()])
+        .status()
+        .unwrap();
+    let coupler_pid = child.id();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("coupler: grid") && err.contains("signal: 9"),
+        "{err}"
+    );
+    assert!(fsi_tests::children_of(coupler_pid).is_empty());
+    let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success() && text.contains("/grid/up/geometry"),
+        "{text}"
+    );
 }

@@ -200,17 +200,7 @@ fn replay_finds_the_first_difference() {
     assert!(err.contains("recorded with protocol version 1"), "{err}");
 }
 
-fn children_of(pid: u32) -> Vec<u32> {
-    let mut out = Vec::new();
-    if let Ok(tasks) = std::fs::read_dir(format!("/proc/{pid}/task")) {
-        for t in tasks.flatten() {
-            if let Ok(s) = std::fs::read_to_string(t.path().join("children")) {
-                out.extend(s.split_whitespace().filter_map(|v| v.parse::<u32>().ok()));
-            }
-        }
-    }
-    out
-}
+use fsi_tests::children_of;
 
 /// SIGKILL the solid mid-run: the coupler names it and the signal, exits non-zero, leaves
 /// the log readable up to the kill and no child behind; a rerun at once works.

@@ -18,6 +18,7 @@ import math
 import os
 import subprocess
 import sys
+import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -26,8 +27,8 @@ COUPLER = os.path.join(ROOT, "target", "release", "coupler")
 ACCELERATIONS = [
     ("constant 1.0", '{ type = "constant", omega = 1.0 }'),
     ("constant 0.5", '{ type = "constant", omega = 0.5 }'),
-    ("aitken", '{ type = "aitken" }'),
-    ("iqn_ils", '{ type = "iqn_ils" }'),
+    ("aitken", '{ type = "aitken", initial_relaxation = 0.1 }'),
+    ("iqn_ils", '{ type = "iqn_ils", initial_relaxation = 0.1 }'),
 ]
 
 CASES = {
@@ -99,20 +100,22 @@ def main():
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "added-mass"))
     ap.add_argument("--quick", action="store_true", help="the 2D case only")
     ap.add_argument("--ratios", default="10,3,1,0.3,0.1")
+    ap.add_argument("--case", choices=sorted(CASES), help="one case only")
     a = ap.parse_args()
     if not os.path.exists(COUPLER):
         sys.exit(f"{COUPLER} not built: cargo build --release")
     os.makedirs(a.out, exist_ok=True)
     ratios = [float(r) for r in a.ratios.split(",")]
     rows = []
+    work = tempfile.mkdtemp(prefix="added-mass-")
     for case, (scene, base) in CASES.items():
-        if a.quick and case != "channel-2d":
+        if (a.quick and case != "channel-2d") or (a.case and case != a.case):
             continue
         series = []
         for name, acc in ACCELERATIONS:
             pts = []
             for r in ratios:
-                out = os.path.join(a.out, "runs", f"{case}-{name.replace(' ', '-')}-{r:g}")
+                out = os.path.join(work, f"{case}-{name.replace(' ', '-')}-{r:g}")
                 sets = base + [f"solid.density={r}", f"coupling.acceleration={acc}"]
                 s, wall, err = run(scene, sets, out)
                 row = {"case": case, "density_ratio": r, "acceleration": name, "wall_s": f"{wall:.2f}"}
@@ -137,12 +140,13 @@ def main():
             "rho_s / rho_f", "coupling iterations per step (mean)")
     keys = ["case", "density_ratio", "acceleration", "iterations_mean", "iterations_max",
             "coupling_iterations", "wall_s", "fluid_s", "solid_s", "grid_s", "exchange_s", "failure"]
-    with open(os.path.join(a.out, "added-mass.csv"), "w", newline="") as f:
+    name = "added-mass.csv" if not a.case else f"added-mass-{a.case}.csv"
+    with open(os.path.join(a.out, name), "w", newline="") as f:
         wr = csv.DictWriter(f, fieldnames=keys)
         wr.writeheader()
         for r in rows:
             wr.writerow(r)
-    print(f"wrote {a.out}/added-mass.csv")
+    print(f"wrote {a.out}/{name} (runs in {work})")
 
 
 if __name__ == "__main__":
