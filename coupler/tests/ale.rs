@@ -367,3 +367,96 @@ fn a_killed_grid_stops_the_run_cleanly() {
         "{text}"
     );
 }
+
+/// The radial displacement `r(p) − R` of the tube of `runs/fsi-tube-steady.toml` (inner
+/// radius 1, thickness 0.2, neo-Hookean `g`, plane strain) under internal pressure `p`.
+fn tube_radius(g: f64, p: f64) -> f64 {
+    use solid::reference::{Tube, WallLayer};
+    let tube = Tube {
+        inner_radius: 1.0,
+        layers: vec![WallLayer {
+            name: "wall".into(),
+            thickness: 0.2,
+            material: solid::material::Material::NeoHookean { g },
+            fibre_angle_deg: None,
+        }],
+        opening_angle_deg: 0.0,
+        axial_stretch: 1.0,
+    };
+    tube.inner_radius(p).unwrap()
+}
+
+/// Steady flow through a compliant straight tube: the wall's radial displacement along
+/// the axis follows the lubrication ODE `dp/dz = −8μQ/(π r(p)⁴)`, `p(L) = 0`, with `r(p)`
+/// the exact inflation law — and not the displacement the rigid tube's linear pressure
+/// would give.
+#[test]
+fn a_compliant_tube_in_steady_flow_follows_the_lubrication_ode() {
+    let dir = fsi_tests::scratch("ale-tube-steady");
+    let out = dir.join("run");
+    let s = run("runs/fsi-tube-steady.toml", &out, &[]).unwrap();
+    assert_converged(&s, "tube");
+    let (g, mu, length) = (1000.0, 1.0, 16.0);
+    // the interface: the solid's exchange nodes and their converged displacement
+    let (log, _) = coupler::record::read(&out.join("exchange.mcap")).unwrap();
+    let up = |kind: wire::Kind| {
+        log.iter()
+            .filter(|r| r.process == "solid" && r.message.kind() == Some(kind))
+            .last()
+            .map(|r| r.message.numbers.clone())
+            .unwrap()
+    };
+    let (x, u) = (up(wire::Kind::Ready), up(wire::Kind::Displacement));
+    // the radial displacement, averaged over each ring of nodes
+    let mut rings: std::collections::BTreeMap<i64, (f64, f64, usize)> = Default::default();
+    for (c, d) in x.chunks(3).zip(u.chunks(3)) {
+        let r = c[0].hypot(c[1]);
+        let e = rings
+            .entry((c[2] * 1e6).round() as i64)
+            .or_insert((c[2], 0.0, 0));
+        e.1 += (c[0] * d[0] + c[1] * d[1]) / r;
+        e.2 += 1;
+    }
+    let rings: Vec<(f64, f64)> = rings.values().map(|&(z, s, n)| (z, s / n as f64)).collect();
+    // the inflow through the widened inlet: ∫ (1 − r²) over the disc of radius r_in
+    let r_in = 1.0 + rings[0].1;
+    let q = std::f64::consts::PI * (r_in * r_in - r_in.powi(4) / 2.0);
+    // the ODE from the outlet up, RK4
+    let n = 800;
+    let h = -length / n as f64;
+    let slope = |p: f64| -8.0 * mu * q / (std::f64::consts::PI * tube_radius(g, p).powi(4));
+    let mut ode = vec![(length, 0.0)];
+    let (mut z, mut p) = (length, 0.0);
+    for _ in 0..n {
+        let k1 = slope(p);
+        let k2 = slope(p + 0.5 * h * k1);
+        let k3 = slope(p + 0.5 * h * k2);
+        let k4 = slope(p + h * k3);
+        p += h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        z += h;
+        ode.push((z, p));
+    }
+    let p_at = |z: f64| {
+        let k = ((length - z) / -h).round() as usize;
+        ode[k.min(n)].1
+    };
+    let scale = tube_radius(g, p_at(0.0)) - 1.0;
+    let (mut worst, mut rigid_worst) = (0.0f64, 0.0f64);
+    for &(z, ur) in rings
+        .iter()
+        .filter(|(z, _)| *z >= 1.0 && *z <= length - 1.0)
+    {
+        let ode_ur = tube_radius(g, p_at(z)) - 1.0;
+        // the rigid tube's pressure 8μQ(L − z)/(π R⁴)
+        let rigid_ur = tube_radius(g, 8.0 * mu * q * (length - z) / std::f64::consts::PI) - 1.0;
+        worst = worst.max((ur - ode_ur).abs() / scale);
+        rigid_worst = rigid_worst.max((ur - rigid_ur).abs() / scale);
+    }
+    println!(
+        "compliant tube, steady: inlet widened by {:.4} (ODE {scale:.4}, inlet pressure {:.3}); largest deviation of the wall displacement from the ODE's {worst:.3e}, from the rigid pressure's {rigid_worst:.3e} (of the inlet's)",
+        rings[0].1,
+        p_at(0.0)
+    );
+    assert!(worst < 0.05, "{worst}");
+    assert!(rigid_worst > 0.15, "{rigid_worst}");
+}

@@ -863,7 +863,7 @@ impl FluidSolver {
     /// the mesh nodes — the time scheme's derivative of the node positions from those of
     /// the last commit, `(xⁿ⁺¹ − xⁿ)/Δt` (backward Euler) or `(3xⁿ⁺¹ − 4xⁿ + xⁿ⁻¹)/(2Δt)`
     /// (BDF2) — extended isoparametrically to all velocity nodes, enters the convective
-    /// velocity `v − v_g` (eq. 39–41). Called again within a step (a coupling
+    /// velocity `v − v_g` (eq. 39–41); zero for a steady flow. Called again within a step (a coupling
     /// iteration), it replaces the positions of the last call.
     pub fn move_mesh(&mut self, nodes: &[[f64; 3]], dt: f64) -> Result<(), Error> {
         if nodes.len() != self.mesh.nodes.len() {
@@ -882,7 +882,9 @@ impl FluidSolver {
         let d = self.dim;
         let bdf2 = self.scheme == TimeScheme::Bdf2 && self.steps_done >= 1;
         let mut vg = vec![0.0; nodes.len() * d];
-        for (i, (new, old)) in nodes.iter().zip(&self.x_n).enumerate() {
+        // a steady flow on a moved mesh: the mesh has no velocity
+        let steady = self.scheme == TimeScheme::Steady;
+        for (i, (new, old)) in nodes.iter().zip(&self.x_n).enumerate().filter(|_| !steady) {
             for k in 0..d {
                 vg[i * d + k] = if bdf2 {
                     (3.0 * new[k] - 4.0 * old[k] + self.x_prev[i][k]) / (2.0 * dt)
