@@ -142,11 +142,20 @@ impl Recorder {
                 c
             }
         };
+        self.write(channel, &m.to_bytes())?;
+        self.messages += 1;
+        Ok(())
+    }
+
+    /// One message on a channel, stamped now.
+    fn write(&mut self, channel: u16, bytes: &[u8]) -> Result<(), Error> {
+        let Some(w) = self.writer.as_mut() else {
+            return Ok(());
+        };
         let now = std::time::SystemTime::now()
             .duration_since(std::time::UNIX_EPOCH)
             .map(|d| d.as_nanos() as u64)
             .unwrap_or(0);
-        let bytes = m.to_bytes();
         self.sequence += 1;
         w.write_to_known_channel(
             &mcap::records::MessageHeader {
@@ -155,10 +164,9 @@ impl Recorder {
                 log_time: now,
                 publish_time: now,
             },
-            &bytes,
+            bytes,
         )
         .map_err(mcap_err)?;
-        self.messages += 1;
         self.bytes += bytes.len();
         Ok(())
     }
@@ -185,24 +193,7 @@ impl Recorder {
                 c
             }
         };
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
-        let bytes = serde_json::to_vec(value).expect("json");
-        self.sequence += 1;
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: channel,
-                sequence: self.sequence,
-                log_time: now,
-                publish_time: now,
-            },
-            &bytes,
-        )
-        .map_err(mcap_err)?;
-        self.bytes += bytes.len();
-        Ok(())
+        self.write(channel, &serde_json::to_vec(value).expect("json"))
     }
 
     /// Close the current chunk and write it out if a second has passed since the last

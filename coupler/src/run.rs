@@ -81,6 +81,21 @@ impl Coupling {
                 .map(str::to_string)
                 .ok_or_else(|| Error::new(format!("{file}: coupling.{k} = {v}: must be a string")))
         };
+        // one of the named strings, else an error listing them with their meaning
+        let choice = |k: &str, v: &toml::Value, allowed: &[(&str, &str)]| {
+            let s = string(k, v)?;
+            if allowed.iter().any(|(a, _)| *a == s) {
+                return Ok(s);
+            }
+            let list: Vec<String> = allowed
+                .iter()
+                .map(|(a, what)| format!("\"{a}\" ({what})"))
+                .collect();
+            Err(Error::new(format!(
+                "{file}: coupling.{k} = {s:?}: allowed {}",
+                list.join(" or ")
+            )))
+        };
         let number = |k: &str, v: &toml::Value| {
             let x = v
                 .as_float()
@@ -107,31 +122,34 @@ impl Coupling {
                 "force_tolerance" => c.force_tolerance = Some(number(k, v)?),
                 "scheme" => c.scheme = Some(string(k, v)?),
                 "on_nonconvergence" => {
-                    let s = string(k, v)?;
-                    if s != "stop" && s != "continue" {
-                        return Err(Error::new(format!(
-                            "{file}: coupling.on_nonconvergence = {s:?}: allowed \"stop\" (an error naming the step) or \"continue\" (counted in the summary)"
-                        )));
-                    }
-                    c.on_nonconvergence = Some(s);
+                    c.on_nonconvergence = Some(choice(
+                        k,
+                        v,
+                        &[
+                            ("stop", "an error naming the step"),
+                            ("continue", "counted in the summary"),
+                        ],
+                    )?)
                 }
                 "wall_velocity" => {
-                    let s = string(k, v)?;
-                    if s != "solid" && s != "mesh" {
-                        return Err(Error::new(format!(
-                            "{file}: coupling.wall_velocity = {s:?}: allowed \"solid\" (the solid's interface velocity, eq. 47) or \"mesh\" (the fluid's grid velocity on the wall)"
-                        )));
-                    }
-                    c.wall_velocity = Some(s);
+                    c.wall_velocity = Some(choice(
+                        k,
+                        v,
+                        &[
+                            ("solid", "the solid's interface velocity, eq. 47"),
+                            ("mesh", "the fluid's grid velocity on the wall"),
+                        ],
+                    )?)
                 }
                 "predictor" => {
-                    let s = string(k, v)?;
-                    if s != "linear" && s != "constant" {
-                        return Err(Error::new(format!(
-                            "{file}: coupling.predictor = {s:?}: allowed \"linear\" (d + dt v of the last step, the default) or \"constant\" (the last step's d)"
-                        )));
-                    }
-                    c.predictor = Some(s);
+                    c.predictor = Some(choice(
+                        k,
+                        v,
+                        &[
+                            ("linear", "d + dt v of the last step, the default"),
+                            ("constant", "the last step's d"),
+                        ],
+                    )?)
                 }
                 "max_iterations" => {
                     let m = v.as_integer().filter(|&m| (1..=10_000).contains(&m));

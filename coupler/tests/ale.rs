@@ -401,8 +401,8 @@ fn a_compliant_tube_in_steady_flow_follows_the_lubrication_ode() {
     let (log, _) = coupler::record::read(&out.join("exchange.mcap")).unwrap();
     let up = |kind: wire::Kind| {
         log.iter()
-            .filter(|r| r.process == "solid" && r.message.kind() == Some(kind))
-            .last()
+            .rev()
+            .find(|r| r.process == "solid" && r.message.kind() == Some(kind))
             .map(|r| r.message.numbers.clone())
             .unwrap()
     };
