@@ -291,9 +291,11 @@ fn output<'m>(
 /// from `x̃ = H(x)`, until `‖d̃ − d‖ ≤ tol ‖d̃‖`; every process is rolled back before
 /// the next iteration and all three commit together when the step has converged. The
 /// first iterate of a step is `dⁿ + Δt vⁿ` ([`Predictor::Linear`]) or `dⁿ`, with the
-/// last step's velocity. The force balance between
-/// what the fluid hands over and what the solid's residual carries is checked every
-/// iteration, as in [`explicit`].
+/// last step's velocity. Every iteration the solid's residual must carry the forces the
+/// fluid handed over (`interface.force_mismatch`: the transfer is conservative), and on
+/// the accepted iterate the solid must be in equilibrium with them
+/// (`interface_imbalance` ≤ [`MAX_IMBALANCE`]) and every process at the coupler's time,
+/// as in [`explicit`].
 pub fn implicit(
     ale: Ale,
     settings: &Implicit,
@@ -325,6 +327,8 @@ pub fn implicit(
         .map(|a| solid.report_index(&format!("interface_force_{a}")))
         .collect();
     let quality_at = grid.report_index("min_scaled_jacobian");
+    let imbalance_at = solid.report_index("interface_imbalance");
+    let mut imbalance: Option<f64> = None;
     let mut acc = Accelerator::new(settings.acceleration.clone());
     let (mut d_n, mut v_n) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
     let mut iterations: Vec<usize> = Vec::new();
@@ -394,6 +398,12 @@ pub fn implicit(
             let r: Vec<f64> = d_tilde.iter().zip(&d).map(|(a, b)| a - b).collect();
             let residual = norm(&r) / norm(&d_tilde).max(1e-300);
             let residual = if norm(&r) == 0.0 { 0.0 } else { residual };
+            if !residual.is_finite() {
+                return Err(Error::new(format!(
+                    "step {} iteration {k}: the interface residual is {residual} (the solid's displacement overflowed)",
+                    step.index + 1
+                )));
+            }
             let force_change = last_forces.as_ref().map(|f: &Vec<f64>| {
                 let df: Vec<f64> = forces.iter().zip(f).map(|(a, b)| a - b).collect();
                 norm(&df) / norm(&forces).max(1e-300)
@@ -431,6 +441,29 @@ pub fn implicit(
             if converged || last {
                 if norm(&total) > norm(&peak) {
                     peak = total;
+                }
+                if let Some(at) = imbalance_at {
+                    let b = sd.numbers[at];
+                    if !(b <= MAX_IMBALANCE) {
+                        return Err(Error::new(format!(
+                            "step {}: {} is not in equilibrium with the interface forces: residual {b:.3e} of the largest force at the interface (allowed {MAX_IMBALANCE:.0e})",
+                            step.index + 1,
+                            solid.name
+                        )));
+                    }
+                    imbalance = Some(imbalance.unwrap_or(0.0).max(b));
+                }
+                let scale = t_end.abs().max(1.0);
+                // (a steady fluid's time is nominal)
+                for (p, time) in [(&*grid, gd.header.time), (&*solid, sd.header.time)] {
+                    if (time - step.t).abs() > 1e-9 * scale {
+                        return Err(Error::new(format!(
+                            "step {}: {} is at t = {time}, the coupler at t = {}",
+                            step.index + 1,
+                            p.name,
+                            step.t
+                        )));
+                    }
                 }
                 accepted = Some((converged, k as usize + 1, d_tilde, v_tilde));
                 break;
@@ -490,6 +523,7 @@ pub fn implicit(
         "unconverged_steps": unconverged,
         "max_final_residual": worst_residual,
         "force_mismatch": force_at.is_some().then_some(worst_mismatch),
+        "interface_imbalance": imbalance,
         "min_scaled_jacobian": quality_at.is_some().then_some(min_quality),
         "peak_wall_force": peak,
         "solve_s": {fluid.name.clone(): per_process[0], solid.name.clone(): per_process[1], grid.name.clone(): per_process[2]},

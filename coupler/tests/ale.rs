@@ -75,8 +75,10 @@ fn assert_converged(s: &serde_json::Value, what: &str) {
         f(&i["max_final_residual"]) <= f(&i["tolerance"]),
         "{what}: {i}"
     );
-    // the solid's residual carries the forces the fluid handed over
+    // the solid's residual carries the forces the fluid handed over, and the solid is in
+    // equilibrium with them
     assert!(f(&i["force_mismatch"]) < 1e-12, "{what}: {i}");
+    assert!(f(&i["interface_imbalance"]) < 1e-6, "{what}: {i}");
     assert!(f(&i["min_scaled_jacobian"]) > 0.3, "{what}: {i}");
     assert_eq!(s["coupling_iterations"], i["coupling_iterations"], "{what}");
 }
@@ -110,7 +112,9 @@ fn the_added_mass_cases_converge_and_iqn_ils_needs_at_most_half_of_aitkens_itera
     // (or its iterates grow until the solid cannot take them)
     let e = channel(&dir.join("plain"), 0.1, plain, &[]).unwrap_err();
     assert!(
-        e.contains("did not converge in 100 iterations") || e.contains("coupler: solid:"),
+        e.contains("did not converge in 100 iterations")
+            || e.contains("coupler: solid: time step 0")
+            || e.contains("coupler: fluid: step 1"),
         "{e}"
     );
     // … and a scene may accept an unconverged step and count it
@@ -136,7 +140,8 @@ fn the_added_mass_cases_converge_and_iqn_ils_needs_at_most_half_of_aitkens_itera
 /// A stiff wall barely moves: the two-way run gives the wall force of the one-way run on
 /// the rigid channel; a compliant wall changes it. (The wall must be very stiff: the
 /// fluid's added mass turns even small wall accelerations into pressure — at G = 1e8,
-/// 3e-6 of wall motion changed the force by 1.3 %.)
+/// 3e-6 of wall motion changed the force by 1.3 %. Beyond G ≈ 2e9 the solid's round-off
+/// in G(FFᵀ − I) exceeds the imbalance allowed at the interface, 1e-6.)
 #[test]
 fn a_stiff_wall_gives_the_rigid_wall_force_and_a_compliant_one_does_not() {
     let dir = fsi_tests::scratch("ale-stiff");
@@ -172,7 +177,7 @@ fn a_stiff_wall_gives_the_rigid_wall_force_and_a_compliant_one_does_not() {
     let stiff = run(
         "runs/fsi-channel-2d.toml",
         &dir.join("stiff"),
-        &["solid.material.g=1e10".into()],
+        &["solid.material.g=1e9".into()],
     )
     .unwrap();
     assert_converged(&stiff, "stiff");
@@ -274,6 +279,7 @@ fn bad_coupled_scenes_are_refused_by_name() {
         ("coupling.tolerance=0", "coupling.tolerance = 0: must be positive"),
         ("coupling.acceleration={ type = \"broyden\" }", "unknown variant `broyden`"),
         ("coupling.acceleration={ type = \"constant\", omega = 1.5 }", "allowed 0 < omega <= 1"),
+        ("coupling.acceleration={ type = \"aitken\", omega = 0.5 }", "unknown field `omega`"),
         ("coupling.max_iterations=0", "coupling.max_iterations = 0"),
         ("coupling.on_nonconvergence=\"ignore\"", "allowed \"stop\""),
         ("coupling.wall_velocity=\"fluid\"", "allowed \"solid\""),

@@ -66,7 +66,16 @@ struct Step {
     hist: Vec<f64>,
     cons: Constraints,
     start: Vec<f64>,
+    /// the mesh positions, grid velocity and wall velocity at the start of the step,
+    /// kept at its first [`FluidSolver::set_interface_motion`] (for the rollback)
+    motion_start: Option<Motion>,
+    /// rolled back after a motion: the start's motion returns at the next solve unless a
+    /// new one is set first
+    restore: bool,
 }
+
+/// Mesh positions, grid velocity and wall velocity.
+type Motion = (Vec<[f64; 3]>, Vec<f64>, Vec<(usize, [f64; 3])>);
 
 /// The wall velocity of a coupling iteration ([`FluidSolver::set_interface_motion`]).
 pub enum Wall {
@@ -601,6 +610,8 @@ impl FluidSolver {
             hist,
             cons,
             start: self.u.clone(),
+            motion_start: None,
+            restore: false,
         });
         Ok(())
     }
@@ -608,6 +619,7 @@ impl FluidSolver {
     /// Newton from the current iterate to the step's solution (eq. 11–14). Returns the
     /// iterations used; the iterate stays uncommitted.
     pub fn solve(&mut self) -> Result<usize, Error> {
+        self.restore_motion()?;
         let Some(step) = self.current.take() else {
             return Err(Error::new("solve: no step begun (begin_step first)"));
         };
@@ -817,8 +829,9 @@ impl FluidSolver {
     /// kept (modified Newton reuses them), so the repeated solve reaches the same
     /// solution to the Newton tolerance, not bit for bit.
     pub fn rollback(&mut self) {
-        if let Some(step) = &self.current {
+        if let Some(step) = self.current.as_mut() {
             self.u.clone_from(&step.start);
+            step.restore = step.motion_start.is_some();
         }
         self.kept = false;
     }
@@ -893,9 +906,14 @@ impl FluidSolver {
                 };
             }
         }
-        self.mesh.nodes.copy_from_slice(nodes);
         self.dm
             .extend_from_mesh_nodes(&self.mesh, &vg, &mut self.grid);
+        self.place_nodes(nodes)
+    }
+
+    /// The mesh nodes at `nodes`: coordinates and cell values updated.
+    fn place_nodes(&mut self, nodes: &[[f64; 3]]) -> Result<(), Error> {
+        self.mesh.nodes.copy_from_slice(nodes);
         self.dm.update_coords(&self.mesh);
         self.cache.update(&self.mesh)?;
         if let Some((c, centroid)) = self.fix_pressure.as_mut() {
@@ -908,12 +926,40 @@ impl FluidSolver {
         Ok(())
     }
 
+    /// The step's essential conditions set again (the wall velocity changed).
+    fn reset_constraints(&mut self, t: f64) -> Result<(), Error> {
+        let cons = self.constraints(t)?;
+        cons.set_values(&self.dm, &mut self.u);
+        if self.use_symmetric && !cons.is_cartesian() {
+            self.use_symmetric = false;
+        }
+        if let Some(step) = self.current.as_mut() {
+            step.cons = cons;
+        }
+        Ok(())
+    }
+
+    /// After a rollback with no new motion: the motion of the step's start back.
+    fn restore_motion(&mut self) -> Result<(), Error> {
+        let Some(step) = self.current.as_mut().filter(|s| s.restore) else {
+            return Ok(());
+        };
+        step.restore = false;
+        let t = step.t;
+        let (nodes, grid, wall) = step.motion_start.clone().expect("kept with the motion");
+        self.grid = grid;
+        self.wall = wall;
+        self.place_nodes(&nodes)?;
+        self.reset_constraints(t)
+    }
+
     /// The interface motion of a coupling iteration of the step begun: the mesh moved to
     /// `nodes` ([`move_mesh`](Self::move_mesh)) and the wall velocity prescribed on the
-    /// interface's velocity nodes: `Wall::Given` values (the solid's, eq. 47), or
-    /// `Wall::Mesh` the grid velocity there (the wall moves with the mesh: the fluid
-    /// volume then changes by exactly the flux through the moving wall). The step's
-    /// essential conditions are set again with them.
+    /// interface's velocity nodes: `Wall::Given` values (the solid's, eq. 47; zero for a
+    /// steady flow), or `Wall::Mesh` the grid velocity there (the wall moves with the
+    /// mesh, as the ALE kinematics assume). The step's essential conditions are set again
+    /// with them; a [`rollback`](Self::rollback) returns to the step's start, mesh and
+    /// wall included, unless a new motion is set before the next solve.
     pub fn set_interface_motion(
         &mut self,
         nodes: &[[f64; 3]],
@@ -935,9 +981,30 @@ impl FluidSolver {
                 "set_interface_motion: velocity node {n} of {nv}"
             )));
         }
+        if let Some((k, _)) = match &wall {
+            Wall::Given(w) => w.iter().find(|(_, v)| v.iter().any(|x| !x.is_finite())),
+            Wall::Mesh(_) => None,
+        } {
+            return Err(Error::new(format!(
+                "set_interface_motion: non-finite wall velocity at velocity node {k}"
+            )));
+        }
+        if let Some(step) = self.current.as_mut() {
+            if step.motion_start.is_none() {
+                step.motion_start = Some((
+                    self.mesh.nodes.clone(),
+                    self.grid.clone(),
+                    self.wall.clone(),
+                ));
+            }
+            step.restore = false;
+        }
         self.move_mesh(nodes, dt)?;
         let d = self.dim;
+        let steady = self.scheme == TimeScheme::Steady;
         let wall = match wall {
+            // a steady flow's wall does not move in time
+            Wall::Given(w) if steady => w.into_iter().map(|(n, _)| (n, [0.0; 3])).collect(),
             Wall::Given(w) => w,
             Wall::Mesh(vnodes) => vnodes
                 .iter()
@@ -949,17 +1016,8 @@ impl FluidSolver {
                 })
                 .collect(),
         };
-        self.move_mesh(nodes, dt)?;
         self.wall = wall;
-        let cons = self.constraints(t)?;
-        cons.set_values(&self.dm, &mut self.u);
-        if self.use_symmetric && !cons.is_cartesian() {
-            self.use_symmetric = false;
-        }
-        if let Some(step) = self.current.as_mut() {
-            step.cons = cons;
-        }
-        Ok(())
+        self.reset_constraints(t)
     }
 
     fn finish_step(&mut self, t: f64) {

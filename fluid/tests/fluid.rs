@@ -181,6 +181,84 @@ value = [1.0, 0.5]
     }
 }
 
+/// A coupling iteration's motion is undone by the rollback: after a solve on a moved mesh
+/// with a moving wall, rolling back and solving again without a new motion gives the
+/// solution of the unmoved step; a second motion after a rollback replaces the first.
+#[test]
+fn a_rollback_undoes_the_interface_motion() {
+    let text = r#"
+[scene]
+name = "rollback"
+dim = 2
+t_end = 0.1
+steps = 2
+[fluid]
+density = 1.0
+viscosity = { eta0 = 0.1 }
+mesh = { generator = "box", shape = "quad", cells = 3 }
+newton = { rtol = 1e-13, utol = 1e-14 }
+[[fluid.boundary]]
+regions = ["ymax"]
+type = "velocity"
+value = [1.0, 0.0]
+[[fluid.boundary]]
+regions = ["xmin", "xmax", "ymin"]
+type = "velocity"
+value = "zero"
+"#;
+    let s = scene(text, &[]);
+    let (dt, t) = (0.05, 0.05);
+    let reference = {
+        let mut f = FluidSolver::new(&s).unwrap();
+        f.begin_step(t, dt).unwrap();
+        f.solve().unwrap();
+        f.u.clone()
+    };
+    let mut f = FluidSolver::new(&s).unwrap();
+    let x0 = f.mesh.nodes.clone();
+    let moved = |a: f64| -> Vec<[f64; 3]> {
+        x0.iter()
+            .map(|x| {
+                [
+                    x[0],
+                    x[1] + a * x[1] * (1.0 - x[1]) * (3.0 * x[0]).sin(),
+                    0.0,
+                ]
+            })
+            .collect()
+    };
+    let iface = fem::interface::Interface::new(&f.mesh, &f.dm, "ymin").unwrap();
+    let wall = iface.extend(&vec![[0.3, 0.0, 0.0]; iface.len()]);
+    f.begin_step(t, dt).unwrap();
+    f.set_interface_motion(&moved(0.2), fluid::solver::Wall::Given(wall.clone()), dt)
+        .unwrap();
+    f.solve().unwrap();
+    let first = f.u.clone();
+    // rolled back, no new motion: the unmoved step
+    f.rollback();
+    f.solve().unwrap();
+    let diff = |a: &[f64], b: &[f64]| {
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| (x - y).abs())
+            .fold(0.0, f64::max)
+    };
+    let back = diff(&f.u, &reference);
+    assert_eq!(f.mesh.nodes, x0);
+    // a motion after the rollback: the same as the first time
+    f.rollback();
+    f.set_interface_motion(&moved(0.2), fluid::solver::Wall::Given(wall), dt)
+        .unwrap();
+    f.solve().unwrap();
+    let again = diff(&f.u, &first);
+    println!(
+        "rollback: back at the unmoved solution to {back:.2e}, the motion repeated to {again:.2e} (the moved step differs by {:.2e})",
+        diff(&first, &reference)
+    );
+    assert!(back < 1e-10 && again < 1e-10, "{back} {again}");
+    assert!(diff(&first, &reference) > 1e-2);
+}
+
 const POISEUILLE: &str = include_str!("../../runs/poiseuille.toml");
 
 /// Steady Poiseuille flow with a fully developed outflow (tangential velocity zero,
