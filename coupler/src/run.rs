@@ -13,7 +13,9 @@
 //! `[grid]` with sub-iterations, [`crate::scheme::implicit`]), and for `"implicit"`
 //! `acceleration` (a table, [`crate::acceleration::Acceleration`]; default IQN-ILS),
 //! `tolerance` (relative interface displacement residual, default 1e-6),
-//! `force_tolerance` (relative change of the interface forces, default none),
+//! `absolute_tolerance` (on `‖d̃ − d‖` itself, for a wall near its reference position;
+//! default none), `force_tolerance` (relative change of the interface forces, default
+//! none),
 //! `max_iterations` (per step, default 50) and `on_nonconvergence` (`"stop"`, the
 //! default, or `"continue"`), `predictor` (the first iterate of a step: `"linear"`, the
 //! default, `dⁿ + Δt vⁿ`, or `"constant"`, `dⁿ`) and `wall_velocity` (`"solid"`, the
@@ -33,7 +35,7 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The keys of `[coupling]` besides `NAME_command` and `NAME_interface`.
-const KEYS: [&str; 9] = [
+const KEYS: [&str; 10] = [
     "wall_velocity",
     "predictor",
     "scheme",
@@ -41,6 +43,7 @@ const KEYS: [&str; 9] = [
     "acceleration",
     "tolerance",
     "force_tolerance",
+    "absolute_tolerance",
     "max_iterations",
     "on_nonconvergence",
 ];
@@ -53,6 +56,7 @@ pub struct Coupling {
     pub acceleration: Option<crate::acceleration::Acceleration>,
     pub tolerance: Option<f64>,
     pub force_tolerance: Option<f64>,
+    pub absolute_tolerance: Option<f64>,
     pub max_iterations: Option<usize>,
     pub on_nonconvergence: Option<String>,
     pub wall_velocity: Option<String>,
@@ -120,6 +124,7 @@ impl Coupling {
                 "timeout_s" => c.timeout_s = Some(number(k, v)?),
                 "tolerance" => c.tolerance = Some(number(k, v)?),
                 "force_tolerance" => c.force_tolerance = Some(number(k, v)?),
+                "absolute_tolerance" => c.absolute_tolerance = Some(number(k, v)?),
                 "scheme" => c.scheme = Some(string(k, v)?),
                 "on_nonconvergence" => {
                     c.on_nonconvergence = Some(choice(
@@ -196,6 +201,7 @@ impl Coupling {
             ("acceleration", c.acceleration.is_some()),
             ("tolerance", c.tolerance.is_some()),
             ("force_tolerance", c.force_tolerance.is_some()),
+            ("absolute_tolerance", c.absolute_tolerance.is_some()),
             ("max_iterations", c.max_iterations.is_some()),
             ("on_nonconvergence", c.on_nonconvergence.is_some()),
             ("wall_velocity", c.wall_velocity.is_some()),
@@ -464,6 +470,7 @@ fn drive(
             acceleration: c.acceleration.clone().unwrap_or_default(),
             tolerance: c.tolerance.unwrap_or(1e-6),
             force_tolerance: c.force_tolerance,
+            absolute_tolerance: c.absolute_tolerance.unwrap_or(0.0),
             max_iterations: c.max_iterations.unwrap_or(50),
             on_nonconvergence: match c.on_nonconvergence.as_deref() {
                 Some("continue") => crate::scheme::OnNonConvergence::Continue,

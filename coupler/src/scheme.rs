@@ -231,6 +231,9 @@ pub struct Implicit {
     /// … and, where given, the relative change of the fluid's interface forces since the
     /// last iteration is below this
     pub force_tolerance: Option<f64>,
+    /// … or `‖d̃ − d‖ ≤ absolute_tolerance` (0: none), for a wall near its reference
+    /// position, where the relative residual measures round-off
+    pub absolute_tolerance: f64,
     pub max_iterations: usize,
     pub on_nonconvergence: OnNonConvergence,
     /// the first iterate of a step
@@ -409,7 +412,8 @@ pub fn implicit(
                 norm(&df) / norm(&forces).max(1e-300)
             });
             history.push(residual);
-            let converged = residual <= settings.tolerance
+            let converged = (residual <= settings.tolerance
+                || norm(&r) <= settings.absolute_tolerance)
                 && settings
                     .force_tolerance
                     .is_none_or(|ft| force_change.is_some_and(|c| c <= ft));

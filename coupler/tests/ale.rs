@@ -277,6 +277,7 @@ fn bad_coupled_scenes_are_refused_by_name() {
     let dir = fsi_tests::scratch("ale-bad");
     for (set, expect) in [
         ("coupling.tolerance=0", "coupling.tolerance = 0: must be positive"),
+        ("coupling.absolute_tolerance=-1.0", "coupling.absolute_tolerance = -1.0: must be positive"),
         ("coupling.acceleration={ type = \"broyden\" }", "unknown variant `broyden`"),
         ("coupling.acceleration={ type = \"constant\", omega = 1.5 }", "allowed 0 < omega <= 1"),
         ("coupling.acceleration={ type = \"aitken\", omega = 0.5 }", "unknown field `omega`"),
