@@ -121,6 +121,67 @@ pub fn single(
 /// gives round-off).
 pub const MAX_IMBALANCE: f64 = 1e-6;
 
+/// The receiver's checks of the interface forces it solved under, kept over the run: the
+/// total its residual carries (`interface_force_x/_y/_z`) against the provider's total
+/// (`force_mismatch`, relative), and its equilibrium under them (`interface_imbalance`,
+/// at most [`MAX_IMBALANCE`]) — for the reports the receiver's Ready names.
+struct ForceChecks {
+    force_at: Option<Vec<usize>>,
+    imbalance_at: Option<usize>,
+    mismatch: Option<f64>,
+    imbalance: Option<f64>,
+}
+
+impl ForceChecks {
+    fn new(receiver: &Process) -> ForceChecks {
+        ForceChecks {
+            force_at: ["x", "y", "z"]
+                .iter()
+                .map(|a| receiver.report_index(&format!("interface_force_{a}")))
+                .collect(),
+            imbalance_at: receiver.report_index("interface_imbalance"),
+            mismatch: None,
+            imbalance: None,
+        }
+    }
+
+    /// The receiver's StepDone `done` against the provider's total force `total`.
+    fn transfer(&mut self, done: &Message, total: [f64; 3]) {
+        let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        if let Some(at) = &self.force_at {
+            let applied = [0, 1, 2].map(|a| done.numbers[at[a]]);
+            let diff = norm([0, 1, 2].map(|a| applied[a] - total[a]));
+            let rel = diff / norm(total).max(1e-300);
+            self.mismatch = Some(self.mismatch.unwrap_or(0.0).max(rel));
+        }
+    }
+
+    /// The receiver `name` in equilibrium in its StepDone `done` of step `label`.
+    fn equilibrium(&mut self, done: &Message, name: &str, label: u64) -> Result<(), Error> {
+        let Some(at) = self.imbalance_at else {
+            return Ok(());
+        };
+        let b = done.numbers[at];
+        if !(b <= MAX_IMBALANCE) {
+            return Err(Error::new(format!(
+                "step {label}: {name} is not in equilibrium with the interface forces: residual {b:.3e} of the largest force at the interface (allowed {MAX_IMBALANCE:.0e})"
+            )));
+        }
+        self.imbalance = Some(self.imbalance.unwrap_or(0.0).max(b));
+        Ok(())
+    }
+}
+
+/// The total of nodal forces given x y z per node.
+fn total_force(forces: &[f64]) -> [f64; 3] {
+    fem::interface::total(
+        &forces
+            .chunks(3)
+            .map(|c| [c[0], c[1], c[2]])
+            .collect::<Vec<_>>(),
+    )
+}
+
 pub fn explicit(
     provider: &mut Process,
     receiver: &mut Process,
@@ -135,36 +196,13 @@ pub fn explicit(
             provider.name, provider.ready.steps, receiver.name, receiver.ready.steps
         )));
     }
-    let force_at: Option<Vec<usize>> = ["x", "y", "z"]
-        .iter()
-        .map(|a| receiver.report_index(&format!("interface_force_{a}")))
-        .collect();
-    let imbalance_at = receiver.report_index("interface_imbalance");
-    let mut worst: Option<f64> = None;
-    let mut imbalance: Option<f64> = None;
+    let mut checks = ForceChecks::new(receiver);
     let mut peak = [0.0f64; 3];
     let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     for step in steps(t_end, provider.ready.steps) {
         let (done, outputs) = solve(provider, rec, run_id, step, 0, &[])?;
-        let forces = &outputs
-            .iter()
-            .find(|m| m.kind() == Some(Kind::NodalForce))
-            .ok_or_else(|| Error::new(format!("{}: sent no nodal_force", provider.name)))?
-            .numbers;
-        if forces.len() != 3 * map.to.len() {
-            return Err(Error::new(format!(
-                "{}: nodal_force with {} values for {} interface nodes",
-                provider.name,
-                forces.len(),
-                map.to.len()
-            )));
-        }
-        let total = fem::interface::total(
-            &forces
-                .chunks(3)
-                .map(|c| [c[0], c[1], c[2]])
-                .collect::<Vec<_>>(),
-        );
+        let forces = output(provider, &outputs, Kind::NodalForce, 3 * map.to.len())?;
+        let total = total_force(forces);
         let data = [(Kind::NodalForce, map.forward(forces, 3))];
         let (sd, _) = solve(receiver, rec, run_id, step, 0, &data)?;
         let scale = t_end.abs().max(1.0);
@@ -174,21 +212,8 @@ pub fn explicit(
                 step.index, provider.name, done.header.time, receiver.name, sd.header.time
             )));
         }
-        if let Some(at) = &force_at {
-            let applied = [sd.numbers[at[0]], sd.numbers[at[1]], sd.numbers[at[2]]];
-            let diff = norm([0, 1, 2].map(|a| applied[a] - total[a]));
-            worst = Some(worst.unwrap_or(0.0).max(diff / norm(total).max(1e-300)));
-        }
-        if let Some(at) = imbalance_at {
-            let b = sd.numbers[at];
-            if !(b <= MAX_IMBALANCE) {
-                return Err(Error::new(format!(
-                    "step {}: {} is not in equilibrium with the interface forces: residual {b:.3e} of the largest force at the interface (allowed {MAX_IMBALANCE:.0e})",
-                    step.index, receiver.name
-                )));
-            }
-            imbalance = Some(imbalance.unwrap_or(0.0).max(b));
-        }
+        checks.transfer(&sd, total);
+        checks.equilibrium(&sd, &receiver.name, step.index)?;
         if norm(total) > norm(peak) {
             peak = total;
         }
@@ -197,8 +222,8 @@ pub fn explicit(
     Ok(json!({
         "scheme": "explicit",
         "nodes": map.to.len(),
-        "force_mismatch": worst,
-        "interface_imbalance": imbalance,
+        "force_mismatch": checks.mismatch,
+        "interface_imbalance": checks.imbalance,
         "peak_wall_force": peak,
     }))
 }
@@ -325,18 +350,12 @@ pub fn implicit(
         }
     }
     let n = solid_to_fluid.to.len();
-    let force_at: Option<Vec<usize>> = ["x", "y", "z"]
-        .iter()
-        .map(|a| solid.report_index(&format!("interface_force_{a}")))
-        .collect();
+    let mut checks = ForceChecks::new(solid);
     let quality_at = grid.report_index("min_scaled_jacobian");
-    let imbalance_at = solid.report_index("interface_imbalance");
-    let mut imbalance: Option<f64> = None;
     let mut acc = Accelerator::new(settings.acceleration.clone());
     let (mut d_n, mut v_n) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
     let mut iterations: Vec<usize> = Vec::new();
     let mut unconverged = Vec::new();
-    let mut worst_mismatch = 0.0f64;
     let mut min_quality = f64::INFINITY;
     let mut worst_residual = 0.0f64;
     let mut per_process = [0.0f64; 3];
@@ -379,19 +398,10 @@ pub fn implicit(
             }
             let (_, fout) = solve(fluid, rec, run_id, step, k, &data)?;
             let forces = output(fluid, &fout, Kind::NodalForce, 3 * n)?.to_vec();
-            let total = fem::interface::total(
-                &forces
-                    .chunks(3)
-                    .map(|c| [c[0], c[1], c[2]])
-                    .collect::<Vec<_>>(),
-            );
+            let total = total_force(&forces);
             let data = [(Kind::NodalForce, fluid_to_solid.forward(&forces, 3))];
             let (sd, sout) = solve(solid, rec, run_id, step, k, &data)?;
-            if let Some(at) = &force_at {
-                let applied = [sd.numbers[at[0]], sd.numbers[at[1]], sd.numbers[at[2]]];
-                let diff = norm(&[0, 1, 2].map(|a| applied[a] - total[a]));
-                worst_mismatch = worst_mismatch.max(diff / norm(&total).max(1e-300));
-            }
+            checks.transfer(&sd, total);
             let d_tilde = output(solid, &sout, Kind::Displacement, 3 * n)?.to_vec();
             let v_tilde = output(solid, &sout, Kind::Velocity, 3 * n)?.to_vec();
             let mut x_tilde = d_tilde.clone();
@@ -446,17 +456,7 @@ pub fn implicit(
                 if norm(&total) > norm(&peak) {
                     peak = total;
                 }
-                if let Some(at) = imbalance_at {
-                    let b = sd.numbers[at];
-                    if !(b <= MAX_IMBALANCE) {
-                        return Err(Error::new(format!(
-                            "step {}: {} is not in equilibrium with the interface forces: residual {b:.3e} of the largest force at the interface (allowed {MAX_IMBALANCE:.0e})",
-                            step.index + 1,
-                            solid.name
-                        )));
-                    }
-                    imbalance = Some(imbalance.unwrap_or(0.0).max(b));
-                }
+                checks.equilibrium(&sd, &solid.name, step.index + 1)?;
                 let scale = t_end.abs().max(1.0);
                 // (a steady fluid's time is nominal)
                 for (p, time) in [(&*grid, gd.header.time), (&*solid, sd.header.time)] {
@@ -526,8 +526,8 @@ pub fn implicit(
         "iterations_max": iterations.iter().copied().max().unwrap_or(0),
         "unconverged_steps": unconverged,
         "max_final_residual": worst_residual,
-        "force_mismatch": force_at.is_some().then_some(worst_mismatch),
-        "interface_imbalance": imbalance,
+        "force_mismatch": checks.mismatch,
+        "interface_imbalance": checks.imbalance,
         "min_scaled_jacobian": quality_at.is_some().then_some(min_quality),
         "peak_wall_force": peak,
         "solve_s": {fluid.name.clone(): per_process[0], solid.name.clone(): per_process[1], grid.name.clone(): per_process[2]},
