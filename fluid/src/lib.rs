@@ -14,6 +14,7 @@
 //! * [`serve`]: the fluid as a process of a coupled run (the `wire` protocol).
 
 pub mod exact;
+pub mod history;
 pub mod kernel;
 pub mod run;
 pub mod scene;

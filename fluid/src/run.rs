@@ -5,9 +5,11 @@
 //! the same calls when the coupler's messages ask for them, so a single-physics scene
 //! gives the same numbers either way.
 //!
-//! Output directory: `summary.json` ([`Summary`]) and `fluid-NNNNN.vtu` + `fluid.pvd`
-//! every `output.interval` steps and at the last.
+//! Output directory: `summary.json` ([`Summary`]), `fluid-NNNNN.vtu` + `fluid.pvd`
+//! every `output.interval` steps and at the last, and with `[fluid.history]` the time
+//! series `boundaries.csv` and `probes.csv` ([`crate::history`]).
 
+use crate::history::History;
 use crate::scene::{Scene, TimeScheme};
 use crate::solver::{Errors, FluidSolver};
 use fem::Error;
@@ -38,6 +40,15 @@ pub struct Summary {
     pub t_end: f64,
     #[serde(skip_serializing_if = "Option::is_none")]
     pub errors: Option<Errors>,
+    /// the mesh node of each history probe and its distance from the point asked for
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub probes: Vec<Probe>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct Probe {
+    pub node: usize,
+    pub distance: f64,
 }
 
 /// A fluid scene being run: the solver, the step length, the output files so far.
@@ -57,6 +68,8 @@ pub struct FluidRun {
     tty: bool,
     /// [`wire::serve::mesh_checksum`] of the reference mesh
     pub reference_checksum: u64,
+    /// `boundaries.csv`, `probes.csv`
+    history: History,
 }
 
 impl FluidRun {
@@ -73,13 +86,16 @@ impl FluidRun {
             scene.scene.t_end / steps as f64
         };
         let reference_checksum = wire::serve::mesh_checksum(&solver.mesh.nodes);
+        // the fluid's frames: the last step only unless `output.interval` asks for more
+        let out = fem::io::OutputDir::create(out, "fluid", &scene.fluid.output, 0)?;
+        let history = History::new(&scene.fluid.history, &solver, out.dir())?;
         Ok(FluidRun {
             reference_checksum,
+            history,
             solver,
             interface: None,
             name: scene.scene.name.clone(),
-            // the fluid's frames: the last step only unless `output.interval` asks for more
-            out: fem::io::OutputDir::create(out, "fluid", &scene.fluid.output, 0)?,
+            out,
             steps,
             dt,
             done: 0,
@@ -130,6 +146,12 @@ impl FluidRun {
             us_per_dof_step: wall_s * 1e6 / (s.num_dofs() as f64 * self.steps as f64),
             t_end: s.t,
             errors,
+            probes: self
+                .history
+                .probes(s)
+                .into_iter()
+                .map(|(node, distance)| Probe { node, distance })
+                .collect(),
         };
         if let Some(e) = &summary.errors {
             if !(e.eps_v.is_finite() && e.eps_p.is_finite()) {
@@ -189,6 +211,7 @@ impl Lifecycle for FluidRun {
             );
         }
         let s = &mut self.solver;
+        self.history.record(k, s)?;
         let t = s.t;
         self.out
             .frame((k, self.steps), k, t, |path| s.write_vtu(path))

@@ -268,6 +268,9 @@ pub struct FluidSection {
     pub newton: Newton,
     #[serde(default)]
     pub output: Output,
+    /// time series per step: boundary quantities and probes ([`crate::history`])
+    #[serde(default)]
+    pub history: crate::history::HistorySpec,
     /// quadrature degree (default: the element's default)
     pub quadrature: Option<usize>,
 }

@@ -10,6 +10,7 @@
 //! time and the residual history — nothing non-finite is written.
 
 use crate::exact::ExactSolution;
+use crate::history::BoundaryQuantities;
 use crate::kernel::{element, Params};
 use crate::scene::{
     BcType, CorrectionMatrix, Exact, Profile, Scene, TimeScheme, Value, ViscosityTangent,
@@ -1077,6 +1078,91 @@ impl FluidSolver {
             .iter()
             .map(|&n| [0, 1, 2].map(|c| if c < d { self.u[n * d + c] } else { 0.0 }))
             .collect()
+    }
+
+    /// The fluid domain's volume ∫_Ω dx on the current mesh.
+    pub fn volume(&mut self) -> Result<f64, Error> {
+        let mut v = 0.0;
+        for c in 0..self.mesh.num_cells() {
+            self.cv.reinit(&self.mesh, c)?;
+            v += self.cv.jxw.iter().sum::<f64>();
+        }
+        Ok(v)
+    }
+
+    /// Flow ∫ v·n dΓ (n outward), mean pressure, area and consistent force of boundary
+    /// region `region` at the current state ([`crate::history`]).
+    pub fn boundary_quantities(&mut self, region: &str) -> Result<BoundaryQuantities, Error> {
+        let d = self.dim;
+        let np = self.dm.pressure_per_cell();
+        let mut psi = vec![0.0; np];
+        let (mut flow, mut pint, mut area) = (0.0, 0.0, 0.0);
+        for f in self.mesh.facets_of(region)? {
+            self.fv.reinit(&self.mesh, f.cell, f.facet)?;
+            self.cv.reinit(&self.mesh, f.cell)?;
+            let vn = self.dm.cell_vnodes(f.cell);
+            for q in 0..self.fv.nq() {
+                let mut vdotn = 0.0;
+                for (i, &n) in vn.iter().enumerate() {
+                    let phi = self.fv.phi(q, i);
+                    for c in 0..d {
+                        vdotn += phi * self.u[n * d + c] * self.fv.normals[q][c];
+                    }
+                }
+                self.cv.psi_at(self.fv.x[q], &mut psi);
+                let p: f64 = (0..np)
+                    .map(|k| psi[k] * self.u[self.dm.pressure_dof(f.cell, k)])
+                    .sum();
+                let w = self.fv.jxw[q];
+                flow += w * vdotn;
+                pint += w * p;
+                area += w;
+            }
+        }
+        // the fluid's force on the region: minus the residual of the volume terms, i.e.
+        // with the applied tractions taken back out (on a traction region the full
+        // residual vanishes at the free DOFs)
+        let mut r = self.step_residual()?;
+        let mut applied = vec![0.0; r.len()];
+        self.traction_boundaries(self.last_t, &mut applied)?;
+        for (r, a) in r.iter_mut().zip(&applied) {
+            *r -= a;
+        }
+        let mut force = [0.0; 3];
+        for n in facet_vnodes(&self.dm, &self.mesh.facets_of(region)?) {
+            for c in 0..d {
+                force[c] -= r[n * d + c];
+            }
+        }
+        Ok(BoundaryQuantities {
+            flow,
+            pressure: pint / area,
+            area,
+            force,
+        })
+    }
+
+    /// Pressure and velocity at mesh node `node`: the P1 pressures of the cells around
+    /// it at the node, averaged (as in the VTU).
+    pub fn node_state(&mut self, node: usize) -> Result<(f64, [f64; 3]), Error> {
+        let d = self.dim;
+        let np = self.dm.pressure_per_cell();
+        let mut psi = vec![0.0; np];
+        let x = self.mesh.nodes[node];
+        let (mut p, mut count) = (0.0, 0.0);
+        for c in 0..self.mesh.num_cells() {
+            if !self.mesh.cell_nodes(c).contains(&node) {
+                continue;
+            }
+            self.cv.reinit(&self.mesh, c)?;
+            self.cv.psi_at(x, &mut psi);
+            p += (0..np)
+                .map(|k| psi[k] * self.u[self.dm.pressure_dof(c, k)])
+                .sum::<f64>();
+            count += 1.0;
+        }
+        let v = [0, 1, 2].map(|c| if c < d { self.u[node * d + c] } else { 0.0 });
+        Ok((p / count, v))
     }
 
     /// Errors against the exact solution at the current time.

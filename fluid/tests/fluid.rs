@@ -324,6 +324,85 @@ fn steady_poiseuille_is_exact() {
     }
 }
 
+/// `[fluid.history]` on steady Poiseuille flow (exact in the discrete space): flow rates
+/// ∓2/3 through inlet and outlet, mean pressures 2 + 8μ = 2.8 and 2, unit areas and
+/// volume, a probe at the centre (p = 2.4, u = 1), and the consistent forces of the fluid
+/// on the bottom wall and the outlet. With 3 quadratic cells along a side a boundary's
+/// corner node has the 1D Simpson weight h/6 = 1/18 of each of its two facets, so the
+/// wall carries a share of the inflow and outflow pressures (2.8 − 2)/18 against its
+/// shear μ u'(0) = 0.4, the outlet a share of both walls' shear; the wall's normal force
+/// is −∫p dx = −2.4 (the inlet's and outlet's shear shares at its corners cancel).
+#[test]
+fn history_gives_poiseuille_flow_pressure_area_and_forces() {
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .unwrap()
+        .to_path_buf();
+    let out = root.join(format!(
+        "target/test-scratch/fluid-history-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&out);
+    let text = format!(
+        "{POISEUILLE}\n[fluid.history]\nboundaries = [\"xmin\", \"xmax\", \"ymin\"]\nprobes = [[0.5, 0.5, 0.0], [0.49, 0.02, 0.0]]\n"
+    );
+    let s = scene(&text, &[]);
+    let summary = run(&s, Some(&out)).unwrap();
+    let read = |file: &str| {
+        let t = std::fs::read_to_string(out.join(file)).unwrap();
+        let mut lines = t.lines();
+        let header: Vec<String> = lines.next().unwrap().split(',').map(String::from).collect();
+        let rows: Vec<Vec<f64>> = lines
+            .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+            .collect();
+        assert_eq!(rows.len(), 1, "{file}: one steady step");
+        move |col: &str| rows[0][header.iter().position(|h| h == col).unwrap()]
+    };
+    let b = read("boundaries.csv");
+    let p = read("probes.csv");
+    let (mu, w) = (0.1, 1.0 / 18.0);
+    let expected = [
+        ("volume", b("volume"), 1.0),
+        ("xmin.flow", b("xmin.flow"), -2.0 / 3.0),
+        ("xmax.flow", b("xmax.flow"), 2.0 / 3.0),
+        ("ymin.flow", b("ymin.flow"), 0.0),
+        ("xmin.pressure", b("xmin.pressure"), 2.0 + 8.0 * mu),
+        ("xmax.pressure", b("xmax.pressure"), 2.0),
+        ("xmin.area", b("xmin.area"), 1.0),
+        ("ymin.area", b("ymin.area"), 1.0),
+        ("ymin.fx", b("ymin.fx"), 4.0 * mu - (2.8 - 2.0) * w),
+        ("ymin.fy", b("ymin.fy"), -2.4),
+        ("xmax.fx", b("xmax.fx"), 2.0 + 2.0 * 4.0 * mu * w),
+        ("xmax.fy", b("xmax.fy"), 0.0),
+        ("0.p", p("0.p"), 2.4),
+        ("0.vx", p("0.vx"), 1.0),
+        ("0.x", p("0.x"), 0.5),
+        // the second probe snaps to the node (1/2, 0) on the wall
+        ("1.y", p("1.y"), 0.0),
+        ("1.vx", p("1.vx"), 0.0),
+    ];
+    for (name, got, want) in expected {
+        println!("history {name}: {got:.12} (exact {want:.12})");
+        assert!((got - want).abs() < 1e-9, "{name}: {got} against {want}");
+    }
+    assert_eq!(summary.probes.len(), 2);
+    assert!(
+        (summary.probes[1].distance - (0.01f64.powi(2) + 0.02f64.powi(2)).sqrt()).abs() < 1e-12
+    );
+    // a region that does not exist is named
+    let bad = text.replace("\"ymin\"]", "\"ymim\"]");
+    let e = FluidSolver::new(&scene(&bad, &[]))
+        .and_then(|_| run(&scene(&bad, &[]), None))
+        .err()
+        .unwrap()
+        .0;
+    assert!(
+        e.contains("fluid.history.boundaries") && e.contains("ymim"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
+
 /// Shear-thinning channel flow driven by a body force G between walls at y = 0, 1:
 /// τ(y) = G (1/2 − y) = η(γ̇) γ̇ u'(y); the 1D profile is integrated independently
 /// (bisection for γ̇ at each y, Simpson's rule on a fine grid).
