@@ -920,10 +920,11 @@ impl FluidSolver {
         if let Some((c, centroid)) = self.fix_pressure.as_mut() {
             *centroid = self.cache.cells[*c].centroid;
         }
-        // the matrices depend on the geometry
-        self.factored = false;
+        // the matrices depend on the geometry: the factorizations are those of a nearby
+        // geometry now (the last coupling iteration's or step's), which modified Newton
+        // may go on using — the residual is always that of the new geometry, and a
+        // contraction slower than `newton.reuse_ratio` refactors (see `newton`)
         self.kept = false;
-        self.ldlt_c0 = f64::NAN;
         Ok(())
     }
 

@@ -43,6 +43,8 @@ pub struct Params<'a> {
     pub body_force: [f64; 3],
     /// and a field of the reference position, times a factor (a manufactured load)
     pub body_force_field: Option<(&'a crate::solver::BodyForceFn, f64)>,
+    /// compute the Jacobian too (false: the residual alone, for modified Newton)
+    pub jacobian: bool,
 }
 
 /// Element residual and Jacobian. `l.state` holds the displacements `u = x − X`
@@ -122,6 +124,9 @@ pub fn element(p: &Params, cv: &CellValues, l: &mut Local) {
         }
         for k in 0..np {
             l.re[pofs + k] -= cv.jxw[q] * psi[k] * if incompressible { j - 1.0 } else { pr };
+        }
+        if !p.jacobian {
+            continue;
         }
         // Jacobian: K[(i,a),(j,b)] = w Σ_{m,l} ∂_m φ_i D[(a,m),(b,l)] ∂_l φ_j with
         // D[(a,m),(b,l)] = c[a][m][b][l] − δ_mb σ[a][l] + σ[a][m] δ_bl (the material and
@@ -248,6 +253,7 @@ mod tests {
                     f0: &f0,
                     body_force: [0.1, 0.0, -0.2],
                     body_force_field: None,
+                    jacobian: true,
                 };
                 let worst =
                     fem::verify::element_mismatch(&state, &dir, 1e-6, |l| element(&p, &cv, l));

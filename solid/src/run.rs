@@ -95,6 +95,9 @@ pub struct Summary {
     pub assembly_s: f64,
     pub factor_s: f64,
     pub solve_s: f64,
+    /// numerical factorizations (fewer than Newton iterations with
+    /// `newton.reuse_factorization`)
+    pub factorizations: usize,
     /// "ldlt" (symmetric Jacobian: supernodal LDLᵀ) or "lu"
     pub linear_solver: String,
     /// mesh size: the largest cell diameter (distance between two vertices), reference
@@ -224,6 +227,7 @@ pub fn problem(scene: &Scene) -> Result<Problem, Error> {
             .map(|d| GeneralizedAlpha::new(d.rho_infinity)),
         max_iterations: s.newton.max_iterations,
         rtol: s.newton.rtol,
+        reuse_ratio: s.newton.reuse_factorization.then_some(s.newton.reuse_ratio),
         min_increment: s.newton.min_increment,
         threads: scene.scene.threads(),
         ..Problem::new(mesh, s.material.clone(), constraints)
@@ -890,6 +894,7 @@ impl SolidRun {
             assembly_s: timing.assembly_s,
             factor_s: timing.factor_s,
             solve_s: timing.solve_s,
+            factorizations: timing.factorizations,
             linear_solver: if timing.symmetric { "ldlt" } else { "lu" }.into(),
             h: self.h,
             errors: (self.checks.reference.is_some() || self.checks.exact.is_some())

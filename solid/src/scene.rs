@@ -292,7 +292,8 @@ pub enum Reference {
 }
 
 /// The solid's Newton settings: the shared `newton` table ([`fem::scene::Newton`]) with
-/// the solid's defaults (it takes `rtol`, `max_iterations`, `min_increment`).
+/// the solid's defaults (it takes `rtol`, `max_iterations`, `min_increment`,
+/// `reuse_factorization`, `reuse_ratio`).
 #[derive(Clone, Debug, Deserialize)]
 #[serde(try_from = "fem::scene::Newton")]
 pub struct Newton {
@@ -301,6 +302,12 @@ pub struct Newton {
     pub max_iterations: usize,
     /// smallest load increment of a cutback (in load factor)
     pub min_increment: f64,
+    /// modified Newton: keep the factorization across iterations, steps and coupling
+    /// iterations while the residual contracts by at least `reuse_ratio` per iteration
+    /// (default false: full Newton, quadratic; a coupled run's sub-iterations repeat a
+    /// step with nearly the same Jacobian, where reuse saves most of the solid's time)
+    pub reuse_factorization: bool,
+    pub reuse_ratio: f64,
 }
 
 impl Default for Newton {
@@ -309,6 +316,8 @@ impl Default for Newton {
             rtol: 1e-10,
             max_iterations: 25,
             min_increment: 1e-4,
+            reuse_factorization: false,
+            reuse_ratio: 0.1,
         }
     }
 }
@@ -317,12 +326,29 @@ impl TryFrom<fem::scene::Newton> for Newton {
     type Error = String;
 
     fn try_from(n: fem::scene::Newton) -> Result<Newton, String> {
-        n.uses("solid", &["rtol", "max_iterations", "min_increment"])?;
+        n.uses(
+            "solid",
+            &[
+                "rtol",
+                "max_iterations",
+                "min_increment",
+                "reuse_factorization",
+                "reuse_ratio",
+            ],
+        )?;
         let d = Newton::default();
+        let reuse_ratio = n.reuse_ratio.unwrap_or(d.reuse_ratio);
+        if !(reuse_ratio > 0.0 && reuse_ratio < 1.0) {
+            return Err(format!(
+                "solid.newton.reuse_ratio = {reuse_ratio}: allowed 0 < reuse_ratio < 1"
+            ));
+        }
         Ok(Newton {
             rtol: n.rtol.unwrap_or(d.rtol),
             max_iterations: n.max_iterations.unwrap_or(d.max_iterations),
             min_increment: n.min_increment.unwrap_or(d.min_increment),
+            reuse_factorization: n.reuse_factorization.unwrap_or(d.reuse_factorization),
+            reuse_ratio,
         })
     }
 }

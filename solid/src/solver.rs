@@ -117,6 +117,10 @@ pub struct Problem {
     pub constraints: Box<ConstraintFn>,
     pub max_iterations: usize,
     pub rtol: f64,
+    /// modified Newton: go on with the last factorization (of an earlier iterate, step
+    /// or coupling iteration) while the residual contracts by at least this ratio per
+    /// iteration, refactoring the Jacobian when it does not; None: full Newton
+    pub reuse_ratio: Option<f64>,
     pub min_increment: f64,
     /// the most threads for assembly
     pub threads: usize,
@@ -133,6 +137,8 @@ pub struct Timing {
     pub assembly_s: f64,
     pub factor_s: f64,
     pub solve_s: f64,
+    /// numerical factorizations (LU and LDLᵀ)
+    pub factorizations: usize,
     /// the run ended on the symmetric LDLᵀ (else the LU of the Jacobian)
     pub symmetric: bool,
 }
@@ -200,6 +206,9 @@ struct Work {
     use_ldlt: bool,
     /// the symmetry of the Jacobian has been checked
     checked_symmetry: bool,
+    /// a factorization of an earlier Jacobian is at hand: whether it is the LDLᵀ (true)
+    /// or the LU (false); None: none
+    factored: Option<bool>,
     cv: CellValues,
     fv: FacetValues,
     /// the reference cells' values (the updated-Lagrange integrals are pulled back)
@@ -233,6 +242,7 @@ impl Problem {
             constraints: Box::new(constraints),
             max_iterations: 25,
             rtol: 1e-12,
+            reuse_ratio: None,
             min_increment: 1e-3,
             threads: 2,
             density: Vec::new(),
@@ -272,6 +282,7 @@ impl Problem {
             ldlt: Some((SymmetricLdlt::new(pattern.clone())?, signs)),
             use_ldlt: true,
             checked_symmetry: false,
+            factored: None,
             lu: SparseLu::new(pattern.clone())?,
             a: SparseMatrix::zeros(pattern),
             cv,
@@ -384,7 +395,8 @@ impl Problem {
         })
     }
 
-    /// Residual (and Jacobian) at load factor s, with the dead nodal forces `nodal`.
+    /// Residual and, with `jacobian`, the Jacobian (into `w.a`) at load factor s, with
+    /// the dead nodal forces `nodal`.
     fn assemble(
         &self,
         w: &mut Work,
@@ -392,9 +404,12 @@ impl Problem {
         s: f64,
         nodal: &[(usize, [f64; 3])],
         r: &mut [f64],
+        jacobian: bool,
     ) -> Result<(), Error> {
         r.fill(0.0);
-        w.a.clear();
+        if jacobian {
+            w.a.clear();
+        }
         let Frames {
             materials: mats,
             fibres,
@@ -408,7 +423,8 @@ impl Problem {
         let laws: Vec<&Material> = (0..=self.region_materials.len())
             .map(|k| self.material(k))
             .collect();
-        assemble_parallel(&w.cache, &w.dm, u, Some(&mut w.a), r, self.threads, || {
+        let a = if jacobian { Some(&mut w.a) } else { None };
+        assemble_parallel(&w.cache, &w.dm, u, a, r, self.threads, || {
             |cv: &CellValues, l: &mut Local| {
                 element(
                     &Params {
@@ -418,6 +434,7 @@ impl Problem {
                         f0: &f0[cv.cell],
                         body_force,
                         body_force_field,
+                        jacobian,
                     },
                     cv,
                     l,
@@ -431,7 +448,7 @@ impl Problem {
                 &mut w.fv,
                 facets,
                 u,
-                Some(&mut w.a),
+                if jacobian { Some(&mut w.a) } else { None },
                 r,
                 |fv, l| follower_pressure(p * s, fv, l),
             )?;
@@ -525,35 +542,55 @@ impl Problem {
         let cons = (self.constraints)(&w.dm, s);
         cons.set_values(&w.dm, u);
         let (mut reference, mut floor) = (0.0, 0.0);
+        let mut prev_norm = f64::INFINITY;
         for it in 0..self.max_iterations {
-            let t = Instant::now();
-            let assembled = self.assemble(w, u, s, nodal, r);
-            if let (Ok(()), Some((m, terms))) = (&assembled, inertia) {
-                add_inertia(m, terms, u, r, &mut w.a);
-            }
-            timing.assembly_s += t.elapsed().as_secs_f64();
-            assembled.map_err(|e| e.to_string())?;
-            r.iter_mut().for_each(|v| *v = -*v);
-            if !w.checked_symmetry && (s != 0.0 || self.pressures.is_empty()) {
-                w.checked_symmetry = true;
-                if !(cons.is_cartesian() && self.symmetric_load_stiffness(w, u, s, &cons)?) {
-                    w.ldlt = None;
+            // modified Newton: the factorization at hand while it contracts fast enough
+            let mut fresh = self.reuse_ratio.is_none() || w.factored.is_none();
+            let (norm, symmetric) = loop {
+                let t = Instant::now();
+                let assembled = self.assemble(w, u, s, nodal, r, fresh);
+                if let (Ok(()), Some((m, terms))) = (&assembled, inertia) {
+                    add_inertia(m, terms, u, r, fresh.then_some(&mut w.a));
                 }
-            }
-            let symmetric = w.checked_symmetry && w.use_ldlt && w.ldlt.is_some();
-            if symmetric {
-                cons.apply_matrix_symmetric(&w.dm, &mut w.a)
-                    .map_err(|e| e.to_string())?;
-                cons.apply_rhs_symmetric(&w.dm, r, u);
-            } else {
-                cons.apply(&w.dm, &mut w.a, r, u);
-            }
-            // momentum in force units, the incompressibility ∫ q (J − 1) weighted by the
-            // modulus so that both count alike
-            let nv = w.dm.num_velocity_dofs();
-            let norm = (r[..nv].iter().map(|v| v * v).sum::<f64>()
-                + r[nv..].iter().map(|v| (w.modulus * v).powi(2)).sum::<f64>())
-            .sqrt();
+                timing.assembly_s += t.elapsed().as_secs_f64();
+                assembled.map_err(|e| e.to_string())?;
+                r.iter_mut().for_each(|v| *v = -*v);
+                if fresh && !w.checked_symmetry && (s != 0.0 || self.pressures.is_empty()) {
+                    w.checked_symmetry = true;
+                    if !(cons.is_cartesian() && self.symmetric_load_stiffness(w, u, s, &cons)?) {
+                        w.ldlt = None;
+                    }
+                }
+                let symmetric = w.checked_symmetry && w.use_ldlt && w.ldlt.is_some();
+                if !fresh && w.factored != Some(symmetric) {
+                    // the factorization at hand is of the other kind
+                    fresh = true;
+                    continue;
+                }
+                match (symmetric, fresh) {
+                    (true, true) => {
+                        cons.apply_matrix_symmetric(&w.dm, &mut w.a)
+                            .map_err(|e| e.to_string())?;
+                        cons.apply_rhs_symmetric(&w.dm, r, u);
+                    }
+                    (true, false) => cons.apply_rhs_symmetric(&w.dm, r, u),
+                    (false, true) => cons.apply(&w.dm, &mut w.a, r, u),
+                    (false, false) => cons.apply_rhs(&w.dm, r, u),
+                }
+                // momentum in force units, the incompressibility ∫ q (J − 1) weighted by
+                // the modulus so that both count alike
+                let nv = w.dm.num_velocity_dofs();
+                let norm = (r[..nv].iter().map(|v| v * v).sum::<f64>()
+                    + r[nv..].iter().map(|v| (w.modulus * v).powi(2)).sum::<f64>())
+                .sqrt();
+                let slow = self.reuse_ratio.is_some_and(|q| norm > q * prev_norm);
+                if !fresh && it > 0 && slow {
+                    // too slow a contraction: the Jacobian of this iterate
+                    fresh = true;
+                    continue;
+                }
+                break (norm, symmetric);
+            };
             if it == 0 {
                 reference = norm.max(1e-300);
                 // a dynamic step's residual is the difference of the inertia terms
@@ -569,21 +606,27 @@ impl Problem {
             if norm <= self.rtol * reference || norm < 1e-13 || norm <= floor {
                 return Ok(it);
             }
+            prev_norm = norm;
             match (&mut w.ldlt, symmetric) {
                 (Some((ldlt, signs)), true) => {
-                    let mut sg = signs.clone();
-                    for d in cons.cartesian_dofs(&w.dm) {
-                        sg[d] = 1;
+                    if fresh {
+                        let mut sg = signs.clone();
+                        for d in cons.cartesian_dofs(&w.dm) {
+                            sg[d] = 1;
+                        }
+                        ldlt.factor(&w.a, &sg).map_err(|e| e.to_string())?;
                     }
-                    ldlt.factor(&w.a, &sg)
-                        .and_then(|_| ldlt.solve_in_place(r))
-                        .map_err(|e| e.to_string())?
+                    ldlt.solve_in_place(r).map_err(|e| e.to_string())?
                 }
                 _ => {
-                    w.lu.factor(&w.a)
-                        .and_then(|_| w.lu.solve_in_place(r))
-                        .map_err(|e| e.to_string())?
+                    if fresh {
+                        w.lu.factor(&w.a).map_err(|e| e.to_string())?;
+                    }
+                    w.lu.solve_in_place(r).map_err(|e| e.to_string())?
                 }
+            }
+            if fresh {
+                w.factored = Some(symmetric);
             }
             let mut step: f64 = 0.0;
             for i in 0..n {
@@ -595,7 +638,7 @@ impl Problem {
             // an exact (LU) correction at round-off of the geometry is convergence: a
             // stiff solid under a small load has its residual at round-off of G before
             // rtol is met
-            if !symmetric && step <= 1e-14 * w.size {
+            if fresh && !symmetric && step <= 1e-14 * w.size {
                 return Ok(it + 1);
             }
             if it + 1 == self.max_iterations {
@@ -808,7 +851,7 @@ impl SolidSolver {
         cons.set_values(&w.dm, &mut self.u);
         let nodal = self.forces_n.clone();
         let t = Instant::now();
-        p.assemble(w, &self.u, load_factor, &nodal, &mut self.r)?;
+        p.assemble(w, &self.u, load_factor, &nodal, &mut self.r, true)?;
         self.timing.assembly_s += t.elapsed().as_secs_f64();
         // the displacement block of the Jacobian replaced by the mass
         let nv = w.dm.num_velocity_dofs();
@@ -1041,15 +1084,16 @@ impl SolidSolver {
         let cons = (p.constraints)(&w.dm, level);
         cons.set_values(&w.dm, &mut self.u);
         let t = Instant::now();
-        p.assemble(w, &self.u, level, &nodal, &mut self.r)?;
+        p.assemble(w, &self.u, level, &nodal, &mut self.r, true)?;
         if let (Some(i), Some(terms)) = (&self.inertia, &self.terms) {
-            add_inertia(&i.mass, terms, &self.u, &mut self.r, &mut w.a);
+            add_inertia(&i.mass, terms, &self.u, &mut self.r, Some(&mut w.a));
         }
         self.timing.assembly_s += t.elapsed().as_secs_f64();
         self.r.iter_mut().for_each(|v| *v = -*v);
         cons.apply(&w.dm, &mut w.a, &mut self.r, &self.u);
         let norm = self.r.iter().map(|v| v * v).sum::<f64>().sqrt();
         w.lu.factor(&w.a)?;
+        w.factored = Some(false);
         w.lu.solve_in_place(&mut self.r)?;
         for (u, d) in self.u.iter_mut().zip(&self.r) {
             *u += d;
@@ -1193,7 +1237,7 @@ impl SolidSolver {
         let w = &mut self.w;
         let mut r = vec![0.0; self.u.len()];
         let t = Instant::now();
-        p.assemble(w, &self.u, self.s, &nodal, &mut r)?;
+        p.assemble(w, &self.u, self.s, &nodal, &mut r, false)?;
         if let (Some(i), Some(terms)) = (&self.inertia, &self.terms) {
             // a dynamic step's residual carries the inertia (generalized-α weights),
             // here in force units
@@ -1218,9 +1262,11 @@ impl SolidSolver {
         let mut t = self.timing;
         t.factor_s = self.w.lu.stats.factor_s;
         t.solve_s = self.w.lu.stats.solve_s;
+        t.factorizations = self.w.lu.stats.factorizations;
         if let Some((l, _)) = &self.w.ldlt {
             t.factor_s += l.stats.factor_s;
             t.solve_s += l.stats.solve_s;
+            t.factorizations += l.stats.factorizations;
         }
         t.symmetric = self.w.checked_symmetry && self.w.ldlt.is_some() && self.w.use_ldlt;
         t
@@ -1265,14 +1311,22 @@ impl SolidSolver {
 /// The residual term of dead nodal forces: `r[3 n + a] −= f_a` at velocity node `n`.
 /// The dynamic residual and Jacobian of a step from the quasi-static ones:
 /// `r ← c_k r + c_m M u + b`, `A ← c_k A + c_m M` ([`crate::dynamics`]).
-fn add_inertia(m: &SparseMatrix, t: &StepTerms, u: &[f64], r: &mut [f64], a: &mut SparseMatrix) {
+fn add_inertia(
+    m: &SparseMatrix,
+    t: &StepTerms,
+    u: &[f64],
+    r: &mut [f64],
+    a: Option<&mut SparseMatrix>,
+) {
     let mut mu = vec![0.0; u.len()];
     m.mul_vec(u, &mut mu);
     for i in 0..r.len() {
         r[i] = t.c_k * r[i] + t.c_m * mu[i] + t.b[i];
     }
-    for (av, mv) in a.values.iter_mut().zip(&m.values) {
-        *av = t.c_k * *av + t.c_m * mv;
+    if let Some(a) = a {
+        for (av, mv) in a.values.iter_mut().zip(&m.values) {
+            *av = t.c_k * *av + t.c_m * mv;
+        }
     }
 }
 

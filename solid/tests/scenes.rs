@@ -238,3 +238,61 @@ fn stiff_and_extreme_cases_converge_or_stop_with_a_clear_error() {
         "{e}"
     );
 }
+
+/// Modified Newton (`solid.newton.reuse_factorization`): the inflated tube (quasi-static,
+/// ten load levels) and the vibrating cantilever (dynamic, generalized-α) reach the
+/// full-Newton solutions to the Newton tolerance with fewer factorizations.
+#[test]
+fn modified_newton_reaches_the_full_newton_solution_with_fewer_factorizations() {
+    for (name, sets) in [
+        ("solid-tube.toml", vec![("solid.mesh.cells", "[2, 2, 1]")]),
+        (
+            "solid-cantilever-vibration.toml",
+            vec![("scene.steps", "40"), ("scene.t_end", "200.0")],
+        ),
+    ] {
+        let full = solve(name, &sets);
+        let mut reuse = sets.clone();
+        reuse.push(("solid.newton.reuse_factorization", "true"));
+        let modified = solve(name, &reuse);
+        // every error measure of the scene's reference, full against modified Newton
+        let measures = |s: &Summary| -> Vec<(String, f64)> {
+            let v = serde_json::to_value(s.errors.as_ref().expect("a reference")).unwrap();
+            v.as_object()
+                .unwrap()
+                .iter()
+                .filter_map(|(k, x)| x.as_f64().map(|x| (k.clone(), x)))
+                .collect()
+        };
+        let (a, b) = (measures(&full), measures(&modified));
+        assert!(!a.is_empty() && a.len() == b.len(), "{a:?} {b:?}");
+        let mut worst: f64 = 0.0;
+        for ((k, x), (_, y)) in a.iter().zip(&b) {
+            worst = worst.max((x - y).abs() / x.abs().max(1e-300));
+            println!("{name}: {k} {x:.10e} (full) {y:.10e} (modified)");
+        }
+        println!(
+            "{name}: full Newton {} iterations, {} factorizations; modified {} iterations, {} factorizations; error measures differ by {worst:.2e} (relative)",
+            full.newton_iterations,
+            full.factorizations,
+            modified.newton_iterations,
+            modified.factorizations
+        );
+        assert!(worst < 1e-6, "{name}: {worst:e}");
+        assert!(
+            2 * modified.factorizations <= full.factorizations,
+            "{name}: {} against {}",
+            modified.factorizations,
+            full.factorizations
+        );
+    }
+    // the ratio is checked
+    let e = Scene::read(
+        &fsi_tests::scene_file("solid-tube.toml", &[]).0,
+        &[("solid.newton.reuse_ratio".into(), "1.5".into())],
+    )
+    .err()
+    .unwrap()
+    .0;
+    assert!(e.contains("solid.newton.reuse_ratio = 1.5"), "{e}");
+}
