@@ -467,3 +467,97 @@ fn a_compliant_tube_in_steady_flow_follows_the_lubrication_ode() {
     assert!(worst < 0.05, "{worst}");
     assert!(rigid_worst > 0.15, "{rigid_worst}");
 }
+
+/// A CSV of the fluid's history: its columns by name.
+fn csv_columns(path: &Path) -> std::collections::HashMap<String, Vec<f64>> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let mut cols: std::collections::HashMap<String, Vec<f64>> =
+        head.iter().map(|h| (h.to_string(), Vec::new())).collect();
+    for l in lines {
+        for (h, v) in head.iter().zip(l.split(',')) {
+            cols.get_mut(*h).unwrap().push(v.parse().unwrap());
+        }
+    }
+    cols
+}
+
+/// The time at which `p` first rises through `level` (linear between samples).
+fn rise_time(t: &[f64], p: &[f64], level: f64) -> f64 {
+    let k = (1..p.len())
+        .find(|&k| p[k] >= level && p[k - 1] < level)
+        .unwrap_or_else(|| panic!("never reaches {level}"));
+    t[k - 1] + (level - p[k - 1]) / (p[k] - p[k - 1]) * (t[k] - t[k - 1])
+}
+
+/// Least-squares slope of y against x.
+fn slope(x: &[f64], y: &[f64]) -> f64 {
+    let n = x.len() as f64;
+    let (mx, my) = (x.iter().sum::<f64>() / n, y.iter().sum::<f64>() / n);
+    let sxy: f64 = x.iter().zip(y).map(|(a, b)| (a - mx) * (b - my)).sum();
+    let sxx: f64 = x.iter().map(|a| (a - mx).powi(2)).sum();
+    sxy / sxx
+}
+
+/// A pressure pulse along the elastic tube (runs/fsi-tube-pulse.toml, shortened to
+/// L = 10 on 10 cells along, Δt = 0.05): the wave front (where it passes half the inlet's
+/// peak) travels at the thick-wall Moens–Korteweg speed c0² = G (b² − a²)/(ρ b²), the
+/// pulse doubles at the closed end, and on the moving mesh the discrete incompressibility
+/// holds to round-off (inflow + wall flow + end flow = 0) and the domain's volume
+/// changes at the wall's flow rate (its BDF2 derivative: second order in Δt, not
+/// round-off: the wall flux is taken on the step's end configuration).
+#[test]
+fn a_pressure_pulse_travels_at_the_moens_korteweg_speed_and_doubles_at_the_closed_end() {
+    let dir = fsi_tests::scratch("ale-tube-pulse");
+    let out = dir.join("run");
+    let sets = [
+        "scene.t_end=2.75",
+        "scene.steps=55",
+        "fluid.mesh.length=10.0",
+        "fluid.mesh.cells=[2, 2, 10]",
+        "solid.mesh.length=10.0",
+        "solid.mesh.cells=[2, 4, 10]",
+        "fluid.history.probes=[[0.0, 0.0, 0.0], [0.0, 0.0, 2.5], [0.0, 0.0, 5.0], [0.0, 0.0, 7.5], [0.0, 0.0, 10.0]]",
+    ]
+    .map(String::from);
+    let s = run("runs/fsi-tube-pulse.toml", &out, &sets).unwrap();
+    assert_converged(&s, "pulse");
+    let pr = csv_columns(&out.join("fluid/probes.csv"));
+    let t = &pr["t"];
+    let (g, a, b) = (100.0f64, 1.0f64, 1.2f64);
+    let c0 = (g * (b * b - a * a) / (b * b)).sqrt();
+    let p = |i: usize| &pr[&format!("{i}.p")];
+    let peak = |i: usize| p(i).iter().cloned().fold(f64::MIN, f64::max);
+    let zs = [2.5, 5.0, 7.5];
+    let fronts: Vec<f64> = (1..4).map(|i| rise_time(t, p(i), 0.5 * peak(0))).collect();
+    let c_front = slope(&fronts, &zs);
+    let doubling = peak(4) / peak(3);
+    println!(
+        "pressure pulse: front arrivals {fronts:.4?} at z = {zs:?}: c = {c_front:.4} (Moens–Korteweg, thick wall: {c0:.4}, {:+.2} %); peak {:.4e} at z = 7.5, {:.4e} at the closed end ({doubling:.3} times); coupling iterations mean {}",
+        100.0 * (c_front / c0 - 1.0),
+        peak(3),
+        peak(4),
+        s["interface"]["iterations_mean"]
+    );
+    assert!((c_front / c0 - 1.0).abs() < 0.05, "{c_front} against {c0}");
+    assert!(doubling > 1.7 && doubling < 2.3, "{doubling}");
+    // the volume balance on the moving mesh
+    let bd = csv_columns(&out.join("fluid/boundaries.csv"));
+    let (inflow, wall, end) = (&bd["inlet.flow"], &bd["wall.flow"], &bd["outlet.flow"]);
+    let scale = inflow.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let closure = (0..inflow.len())
+        .map(|k| (inflow[k] + wall[k] + end[k]).abs())
+        .fold(0.0, f64::max)
+        / scale;
+    let (v, dt) = (&bd["volume"], bd["t"][1] - bd["t"][0]);
+    let defect = (2..v.len())
+        .map(|k| ((3.0 * v[k] - 4.0 * v[k - 1] + v[k - 2]) / (2.0 * dt) - wall[k]).abs())
+        .fold(0.0, f64::max)
+        / scale;
+    println!(
+        "pressure pulse: |inflow + wall + end flow| <= {closure:.2e}, |dV/dt - wall flow| <= {defect:.2e} (of the largest inflow {scale:.4e})"
+    );
+    assert!(closure < 1e-9, "{closure:e}");
+    assert!(defect < 1e-2, "{defect:e}");
+}

@@ -4,6 +4,7 @@
 //! [fluid.history]
 //! boundaries = ["inlet", "outlet"]     # regions: flow, mean pressure, area, force
 //! probes = [[0.0, 0.0, 2.0]]           # points: pressure and velocity
+//! wall_shear_stress = ["wall"]         # the VTU's point field wall_shear_stress
 //! ```
 //!
 //! `boundaries.csv`: `step, t, volume` (the fluid domain's volume, ∫_Ω dx on the current
@@ -38,6 +39,10 @@ pub struct HistorySpec {
     /// points whose pressure and velocity are written
     #[serde(default)]
     pub probes: Vec<[f64; 3]>,
+    /// wall regions whose wall shear stress goes into the VTU as the point field
+    /// `wall_shear_stress` ([`FluidSolver::wall_shear_stress`]; zero off these regions)
+    #[serde(default)]
+    pub wall_shear_stress: Vec<String>,
 }
 
 /// The quantities of one boundary region at the current state.
@@ -70,11 +75,22 @@ impl History {
         solver: &FluidSolver,
         dir: Option<&Path>,
     ) -> Result<History, Error> {
-        for r in &spec.boundaries {
-            solver
-                .mesh
-                .facets_of(r)
-                .map_err(|e| Error::new(format!("fluid.history.boundaries: {}", e.0)))?;
+        for (key, regions) in [
+            ("boundaries", &spec.boundaries),
+            ("wall_shear_stress", &spec.wall_shear_stress),
+        ] {
+            for r in regions {
+                solver
+                    .mesh
+                    .facets_of(r)
+                    .map_err(|e| Error::new(format!("fluid.history.{key}: {}", e.0)))?;
+            }
+        }
+        if !spec.wall_shear_stress.is_empty() && solver.mesh.shape.is_simplex() {
+            return Err(Error::new(format!(
+                "fluid.history.wall_shear_stress: quadrilaterals or hexahedra only (the mesh has {})",
+                solver.mesh.shape.name()
+            )));
         }
         let mut probe_nodes = Vec::new();
         for (i, p) in spec.probes.iter().enumerate() {

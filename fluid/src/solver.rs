@@ -73,6 +73,9 @@ struct Step {
     /// rolled back after a motion: the start's motion returns at the next solve unless a
     /// new one is set first
     restore: bool,
+    /// the last converged solution of this step: a rolled-back step's Newton starts
+    /// there (a coupling iteration's interface data change a little between iterations)
+    last: Option<Vec<f64>>,
 }
 
 /// Mesh positions, grid velocity and wall velocity.
@@ -144,6 +147,9 @@ pub struct FluidSolver {
     wall: Vec<(usize, [f64; 3])>,
     pub t: f64,
     pub steps_done: usize,
+    /// boundary regions whose wall shear stress goes into the VTU
+    /// (`fluid.history.wall_shear_stress`)
+    pub wss_regions: Vec<String>,
     /// the time, time-derivative coefficient and history of the last step begun (for
     /// the reactions)
     last_t: f64,
@@ -331,6 +337,7 @@ impl FluidSolver {
             wall: Vec::new(),
             t: 0.0,
             steps_done: 0,
+            wss_regions: f.history.wall_shear_stress.clone(),
             last_t: 0.0,
             last_c0: 0.0,
             last_hist: Vec::new(),
@@ -613,6 +620,7 @@ impl FluidSolver {
             start: self.u.clone(),
             motion_start: None,
             restore: false,
+            last: None,
         });
         Ok(())
     }
@@ -625,6 +633,8 @@ impl FluidSolver {
             return Err(Error::new("solve: no step begun (begin_step first)"));
         };
         let result = self.newton(&step);
+        let mut step = step;
+        step.last = result.is_ok().then(|| self.u.clone());
         self.current = Some(step);
         result
     }
@@ -825,13 +835,16 @@ impl FluidSolver {
         }
     }
 
-    /// Return to the start of the step (the predictor, the essential conditions set):
-    /// the next [`solve`](Self::solve) solves the step again. The factorizations are
-    /// kept (modified Newton reuses them), so the repeated solve reaches the same
-    /// solution to the Newton tolerance, not bit for bit.
+    /// Return to the start of the step: the next [`solve`](Self::solve) solves the step
+    /// again (from the same committed state, with the motion and wall velocity set
+    /// since). Its Newton starts from the step's last converged solution if it has one
+    /// (a coupling iteration: the interface data change a little), else from the
+    /// predictor; the essential conditions are set again at the solve. The
+    /// factorizations are kept (modified Newton reuses them), so the repeated solve
+    /// reaches the same solution to the Newton tolerance, not bit for bit.
     pub fn rollback(&mut self) {
         if let Some(step) = self.current.as_mut() {
-            self.u.clone_from(&step.start);
+            self.u.clone_from(step.last.as_ref().unwrap_or(&step.start));
             step.restore = step.motion_start.is_some();
         }
         self.kept = false;
@@ -1120,15 +1133,7 @@ impl FluidSolver {
                 area += w;
             }
         }
-        // the fluid's force on the region: minus the residual of the volume terms, i.e.
-        // with the applied tractions taken back out (on a traction region the full
-        // residual vanishes at the free DOFs)
-        let mut r = self.step_residual()?;
-        let mut applied = vec![0.0; r.len()];
-        self.traction_boundaries(self.last_t, &mut applied)?;
-        for (r, a) in r.iter_mut().zip(&applied) {
-            *r -= a;
-        }
+        let r = self.volume_residual()?;
         let mut force = [0.0; 3];
         for n in facet_vnodes(&self.dm, &self.mesh.facets_of(region)?) {
             for c in 0..d {
@@ -1141,6 +1146,106 @@ impl FluidSolver {
             area,
             force,
         })
+    }
+
+    /// The residual of the volume terms at the current state: the step's residual with
+    /// the applied tractions taken back out. Minus its entries at a boundary's nodes are
+    /// the fluid's consistent forces there, on traction regions too (where the full
+    /// residual vanishes at the free DOFs).
+    fn volume_residual(&mut self) -> Result<Vec<f64>, Error> {
+        let mut r = self.step_residual()?;
+        let mut applied = vec![0.0; r.len()];
+        self.traction_boundaries(self.last_t, &mut applied)?;
+        for (r, a) in r.iter_mut().zip(&applied) {
+            *r -= a;
+        }
+        Ok(r)
+    }
+
+    /// The wall shear stress on boundary region `region` at its mesh nodes: the
+    /// tangential part of the fluid's consistent nodal force over the node's share of the
+    /// area, `(f_i − (f_i·n_i) n_i) / ∫ φ_i dΓ` (n_i the nodal normal of the curved
+    /// surface) — a weighted mean of the traction about the node, exact for a uniform
+    /// one. At nodes the region shares with another boundary region (an inflow edge, a
+    /// symmetry plane) the nodal force also carries that region's reaction, so there the
+    /// traction of the velocity gradient, `−2η(γ̇) D(v) n`, tangential part, is projected
+    /// onto the node instead (lumped). Quadrilateral/hexahedral meshes (the P2 triangle's
+    /// vertex functions integrate to zero over a facet).
+    pub fn wall_shear_stress(&mut self, region: &str) -> Result<Vec<(usize, [f64; 3])>, Error> {
+        if self.mesh.shape.is_simplex() {
+            return Err(Error::new(format!(
+                "wall shear stress on {region}: quadrilaterals or hexahedra only (the P2 facet functions of the vertices integrate to zero on triangles)"
+            )));
+        }
+        let d = self.dim;
+        let facets = self.mesh.facets_of(region)?;
+        let mut area: std::collections::BTreeMap<usize, f64> = Default::default();
+        let mut projected: std::collections::BTreeMap<usize, [f64; 3]> = Default::default();
+        for f in &facets {
+            self.fv.reinit(&self.mesh, f.cell, f.facet)?;
+            let vn = self.dm.cell_vnodes(f.cell);
+            let on_facet = self.dm.element.facet_nodes(f.facet);
+            let nv = self.fv.tab().nv;
+            for q in 0..self.fv.nq() {
+                // 2η(γ̇) D(v) at the point
+                let mut g = [[0.0; 3]; 3];
+                for (i, &n) in vn.iter().enumerate() {
+                    let gi = self.fv.grads[q * nv + i];
+                    for a in 0..d {
+                        for b in 0..d {
+                            g[a][b] += self.u[n * d + a] * gi[b];
+                        }
+                    }
+                }
+                let dd = |a: usize, b: usize| 0.5 * (g[a][b] + g[b][a]);
+                let dsq: f64 = (0..3)
+                    .flat_map(|a| (0..3).map(move |b| (a, b)))
+                    .map(|(a, b)| dd(a, b).powi(2))
+                    .sum();
+                let (eta, _) = self.params_visc.eval((2.0 * dsq).sqrt());
+                let nq = self.fv.normals[q];
+                // the fluid's traction on the wall: −σn (n out of the fluid)
+                let t =
+                    [0, 1, 2].map(|a| -2.0 * eta * (0..3).map(|b| dd(a, b) * nq[b]).sum::<f64>());
+                let tn: f64 = (0..3).map(|a| t[a] * nq[a]).sum();
+                for &i in &on_facet {
+                    let w = self.fv.jxw[q] * self.fv.phi(q, i);
+                    *area.entry(vn[i]).or_insert(0.0) += w;
+                    let e = projected.entry(vn[i]).or_insert([0.0; 3]);
+                    for a in 0..3 {
+                        e[a] += w * (t[a] - tn * nq[a]);
+                    }
+                }
+            }
+        }
+        // the nodes this region shares with the other boundary regions
+        let mut shared = std::collections::BTreeSet::new();
+        for other in self
+            .mesh
+            .boundary_regions
+            .iter()
+            .filter(|r| r.name != region)
+        {
+            let f = self.mesh.facets_of(&other.name)?;
+            shared.extend(self.mesh.facets_node_ids(&f));
+        }
+        let normals = nodal_normals(&self.mesh, &self.dm, &facets)?;
+        let r = self.volume_residual()?;
+        let mut out = Vec::new();
+        for (&n, &a) in area
+            .iter()
+            .filter(|(&n, &a)| n < self.mesh.nodes.len() && a > 0.0)
+        {
+            if shared.contains(&n) {
+                out.push((n, projected[&n].map(|v| v / a)));
+                continue;
+            }
+            let f = [0, 1, 2].map(|c| if c < d { -r[n * d + c] } else { 0.0 });
+            let nn = normals[&n];
+            let fn_: f64 = (0..3).map(|c| f[c] * nn[c]).sum();
+            out.push((n, [0, 1, 2].map(|c| (f[c] - fn_ * nn[c]) / a)));
+        }
+        Ok(out)
     }
 
     /// Pressure and velocity at mesh node `node`: the P1 pressures of the cells around
@@ -1262,21 +1367,36 @@ impl FluidSolver {
         for (p, c) in pn.iter_mut().zip(&count) {
             *p /= c;
         }
+        let mut wss = vec![0.0; 3 * nn];
+        for region in self.wss_regions.clone() {
+            for (n, t) in self.wall_shear_stress(&region)? {
+                wss[3 * n..3 * n + 3].copy_from_slice(&t);
+            }
+        }
+        let wss_field = Field {
+            name: "wall_shear_stress",
+            ncomp: 3,
+            values: &wss,
+        };
+        let mut point_fields = vec![
+            Field {
+                name: "velocity",
+                ncomp: 3,
+                values: &vel,
+            },
+            Field {
+                name: "pressure",
+                ncomp: 1,
+                values: &pn,
+            },
+        ];
+        if !self.wss_regions.is_empty() {
+            point_fields.push(wss_field);
+        }
         write_fields(
             path,
             &self.mesh,
-            &[
-                Field {
-                    name: "velocity",
-                    ncomp: 3,
-                    values: &vel,
-                },
-                Field {
-                    name: "pressure",
-                    ncomp: 1,
-                    values: &pn,
-                },
-            ],
+            &point_fields,
             &[Field {
                 name: "pressure",
                 ncomp: 1,

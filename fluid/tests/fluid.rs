@@ -403,6 +403,64 @@ fn history_gives_poiseuille_flow_pressure_area_and_forces() {
     let _ = std::fs::remove_dir_all(&out);
 }
 
+/// The wall shear stress of Poiseuille flow in the pipe (the O-grid lumen, curved
+/// hexahedra): μ du/dr = 2μU/a = 0.2 along +z at every wall node (the consistent force
+/// inside the wall, the projected gradient traction on its edges with the inflow, the
+/// outflow and the symmetry planes), converging under refinement; in the VTU as
+/// `wall_shear_stress`; refused on tetrahedra.
+#[test]
+fn wall_shear_stress_is_poiseuilles() {
+    let text = include_str!("../../runs/pipe-poiseuille.toml");
+    let mut errs = Vec::new();
+    for n in [1, 2] {
+        let cells = format!("[{n}, {n}, {}]", 2 * n);
+        let s = scene(
+            text,
+            &[
+                ("fluid.mesh.cells", &cells),
+                ("fluid.history.wall_shear_stress", "[\"wall\"]"),
+            ],
+        );
+        let mut f = FluidSolver::new(&s).unwrap();
+        f.step(1.0).unwrap();
+        let wss = f.wall_shear_stress("wall").unwrap();
+        let mut worst: f64 = 0.0;
+        let mut count = 0;
+        for (_, t) in &wss {
+            count += 1;
+            worst = worst
+                .max((t[2] - 0.2).abs() / 0.2)
+                .max(t[0].hypot(t[1]) / 0.2);
+        }
+        println!(
+            "pipe poiseuille, O-grid {n}: wall shear stress at all {count} wall nodes within {worst:.3e} of 2 mu U / a = 0.2"
+        );
+        errs.push(worst);
+        if n == 2 {
+            let dir = std::env::temp_dir().join(format!("fluid-wss-{}", std::process::id()));
+            std::fs::create_dir_all(&dir).unwrap();
+            let path = dir.join("wss.vtu");
+            f.write_vtu(&path).unwrap();
+            let vtu = std::fs::read_to_string(&path).unwrap();
+            assert!(vtu.contains("Name=\"wall_shear_stress\""));
+            let _ = std::fs::remove_dir_all(&dir);
+        }
+    }
+    assert!(errs[1] < 0.02 && errs[1] < errs[0] / 2.0, "{errs:?}");
+    let tet = scene(
+        text,
+        &[
+            ("fluid.mesh.shape", "\"tet\""),
+            ("fluid.history.wall_shear_stress", "[\"wall\"]"),
+        ],
+    );
+    let e = run(&tet, None).err().unwrap().0;
+    assert!(
+        e.contains("fluid.history.wall_shear_stress") && e.contains("hexahedra"),
+        "{e}"
+    );
+}
+
 /// Shear-thinning channel flow driven by a body force G between walls at y = 0, 1:
 /// τ(y) = G (1/2 − y) = η(γ̇) γ̇ u'(y); the 1D profile is integrated independently
 /// (bisection for γ̇ at each y, Simpson's rule on a fine grid).

@@ -659,6 +659,92 @@ pub fn lumen(shape: CellShape, radius: f64, length: f64, cells: [usize; 3]) -> R
     merge(&blocks, 1e-9 * radius.max(length))
 }
 
+/// The half `y ≥ 0` of a tube or lumen from its quarter `x, y ≥ 0` (faces `xsym` at
+/// x = 0 and `ysym` at y = 0): the quarter and its copy turned by 90° about z (a rotation
+/// keeps the cells' orientation), glued along x = 0. The half's symmetry plane y = 0 is
+/// `ysym`. Hexahedra only (the tetrahedral O-grid's face diagonals on x = 0 and y = 0
+/// do not match).
+pub fn half_about_y(quarter: &Mesh) -> Result<Mesh, Error> {
+    if quarter.shape != CellShape::Hex {
+        return Err(Error::new(format!(
+            "a half tube or lumen is made of hexahedra (got {})",
+            quarter.shape.name()
+        )));
+    }
+    let rename = |m: &mut Mesh, from: &str, to: &str| {
+        if let Some(r) = m.boundary_regions.iter_mut().find(|r| r.name == from) {
+            r.name = to.to_string();
+        }
+    };
+    let mut first = quarter.clone();
+    rename(&mut first, "xsym", "interface-half");
+    let mut turned = quarter.clone();
+    for x in turned.nodes.iter_mut() {
+        *x = [-x[1], x[0], x[2]];
+    }
+    rename(&mut turned, "ysym", "interface-half");
+    rename(&mut turned, "xsym", "ysym");
+    let size = quarter
+        .nodes
+        .iter()
+        .flat_map(|x| x.iter().map(|v| v.abs()))
+        .fold(0.0, f64::max);
+    merge(&[first, turned], 1e-9 * size)
+}
+
+/// A curved centreline for a tube or lumen generated along z: a straight inflow of
+/// length `inlet`, an arc of `radius` through `angle` degrees bending towards +x in the
+/// plane y = 0, and a straight outflow of length `outlet`.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Bend {
+    pub radius: f64,
+    /// degrees
+    pub angle: f64,
+    #[serde(default)]
+    pub inlet: f64,
+    #[serde(default)]
+    pub outlet: f64,
+}
+
+impl Bend {
+    /// The centreline's length.
+    pub fn length(&self) -> f64 {
+        self.inlet + self.radius * self.angle.to_radians() + self.outlet
+    }
+
+    /// The point of the bent tube for a point `[x, y, s]` of the straight one (s the
+    /// arc length along the centreline): the centreline point at s plus x times the
+    /// in-plane normal and y times e_y. Node by node, so the quadratic cells follow the
+    /// torus.
+    pub fn map(&self, p: [f64; 3]) -> [f64; 3] {
+        let [x, y, s] = p;
+        let theta = self.angle.to_radians();
+        let arc = self.radius * theta;
+        let frame = |phi: f64| {
+            let (sn, c) = phi.sin_cos();
+            // centreline point, tangent, in-plane normal
+            (
+                [self.radius * (1.0 - c), 0.0, self.inlet + self.radius * sn],
+                [sn, 0.0, c],
+                [c, 0.0, -sn],
+            )
+        };
+        let (centre, along) = if s <= self.inlet {
+            ([0.0, 0.0, s], 0.0)
+        } else if s <= self.inlet + arc {
+            let (c, _, _) = frame((s - self.inlet) / self.radius);
+            (c, (s - self.inlet) / self.radius)
+        } else {
+            let (c, t, _) = frame(theta);
+            let d = s - self.inlet - arc;
+            ([c[0] + d * t[0], c[1] + d * t[1], c[2] + d * t[2]], theta)
+        };
+        let (_, _, n) = frame(along);
+        [centre[0] + x * n[0], centre[1] + y, centre[2] + x * n[2]]
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -728,6 +814,101 @@ mod tests {
     /// The O-grid lumen: volume and face areas of the quarter cylinder (isoparametric
     /// quadratic arcs: error O(h⁴)), every exterior facet named, the wall nodes on the
     /// circle and at the angles of the quarter tube's inner nodes.
+    /// The half lumen along a bent centreline (through the spec, as scenes give it): its
+    /// volume converges to the half disc times the centreline length (Pappus: the half
+    /// disc's centroid lies on the bend's plane of curvature), every exterior facet is
+    /// named, the symmetry plane is y = 0, the outlet is the plane normal to the bend's
+    /// end tangent, and the lumen's wall nodes are the half tube's inner nodes.
+    #[test]
+    fn a_half_bent_lumen_has_the_pappus_volume_and_conforms_with_the_bent_tube() {
+        use std::f64::consts::PI;
+        // the spec as a scene's `mesh = { ... }` table gives it (here in JSON)
+        let spec = |json: &str| -> crate::spec::MeshSpec {
+            serde_json::from_str(json).unwrap_or_else(|e| panic!("{json}: {e}"))
+        };
+        let bend = r#""bend": { "radius": 4.0, "angle": 90.0, "inlet": 1.0, "outlet": 2.0 }"#;
+        let (a, arc) = (1.0, 4.0 * PI / 2.0);
+        let mut last = f64::INFINITY;
+        for n in [1, 2] {
+            let lumen_spec = spec(&format!(
+                r#"{{ "generator": "lumen", "shape": "hex", "cells": [{n}, {n}, {}], "inner_radius": {a}, "half": true, {bend} }}"#,
+                6 * n
+            ));
+            lumen_spec.validate("fluid.mesh", 3).unwrap();
+            let m = lumen_spec
+                .build("fluid.mesh", std::path::Path::new("."), 3, "fluid", None)
+                .unwrap();
+            let dm = fem::DofMap::new(&m);
+            let q = fem::quadrature::Quadrature::for_shape(m.shape, 5);
+            let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
+            let mut vol = 0.0;
+            for c in 0..m.num_cells() {
+                cv.reinit(&m, c).unwrap();
+                vol += cv.jxw.iter().sum::<f64>();
+            }
+            let exact = PI * a * a / 2.0 * (1.0 + arc + 2.0);
+            let err = (vol - exact).abs() / exact;
+            println!(
+                "half bent lumen n = {n}: volume {vol:.8} (Pappus {exact:.8}), error {err:.2e}"
+            );
+            assert!(err < 2e-3 && err < last / 8.0, "n {n}: {err:e}");
+            last = err;
+            assert_eq!(m.exterior_facets().len(), m.boundary.len());
+            for (region, test) in [
+                ("ysym", (|x: [f64; 3]| x[1].abs()) as fn([f64; 3]) -> f64),
+                // the outlet: the plane x = radius + outlet length
+                ("outlet", |x: [f64; 3]| (x[0] - 6.0).abs()),
+                ("inlet", |x: [f64; 3]| x[2].abs()),
+            ] {
+                let worst = m
+                    .facets_node_ids(&m.facets_of(region).unwrap())
+                    .iter()
+                    .map(|&i| test(m.nodes[i]))
+                    .fold(0.0, f64::max);
+                assert!(worst < 1e-12, "{region}: {worst:e}");
+            }
+            let tube_spec = spec(&format!(
+                r#"{{ "generator": "tube", "shape": "hex", "cells": [1, {}, {}], "inner_radius": {a}, "thickness": 0.1, "half": true, {bend} }}"#,
+                2 * n,
+                6 * n
+            ));
+            tube_spec.validate("solid.mesh", 3).unwrap();
+            let t = tube_spec
+                .build("solid.mesh", std::path::Path::new("."), 3, "wall", None)
+                .unwrap();
+            let key = |p: [f64; 3]| p.map(|v| (v * 1e9).round() as i64);
+            let nodes = |m: &Mesh, r: &str| {
+                let mut v: Vec<_> = m
+                    .facets_node_ids(&m.facets_of(r).unwrap())
+                    .into_iter()
+                    .map(|i| key(m.nodes[i]))
+                    .collect();
+                v.sort_unstable();
+                v.dedup();
+                v
+            };
+            assert_eq!(nodes(&m, "wall"), nodes(&t, "inner"), "n {n}");
+        }
+        // bad bends are named
+        let e = spec(r#"{ "generator": "lumen", "shape": "hex", "cells": [1, 1, 4], "length": 2.0, "bend": { "radius": 4.0, "angle": 90.0 } }"#)
+            .validate("fluid.mesh", 3)
+            .unwrap_err();
+        assert!(e.contains("length or bend"), "{e}");
+        let e = spec(r#"{ "generator": "tube", "shape": "hex", "cells": [1, 2, 4], "bend": { "radius": 1.5, "angle": 90.0 }, "thickness": 0.6 }"#)
+            .build("solid.mesh", std::path::Path::new("."), 3, "wall", None)
+            .unwrap_err()
+            .0;
+        assert!(
+            e.contains("solid.mesh.bend.radius = 1.5") && e.contains("outer radius 1.6"),
+            "{e}"
+        );
+        let e =
+            spec(r#"{ "generator": "lumen", "shape": "tet", "cells": [1, 1, 4], "half": true }"#)
+                .validate("fluid.mesh", 3)
+                .unwrap_err();
+        assert!(e.contains("hexahedra only"), "{e}");
+    }
+
     #[test]
     fn lumen_o_grid_has_the_quarter_cylinder_volume_and_conforms_with_the_tube() {
         use std::f64::consts::PI;

@@ -14,6 +14,12 @@
 //! | `tube` | quarter tube about z: `inner_radius` (1), `length` (1), `cells` = [radial, circumferential, axial]; the wall layers are the process's (the solid's `[[solid.layer]]`), else one layer `thickness` (1) named after the process |
 //! | `lumen` | the O-grid of the quarter pipe inside such a tube: `inner_radius` (1), `length` (1), `cells` = [core, outer, axial] |
 //!
+//! `tube` and `lumen` also take `half = true` (the half `y ≥ 0`, symmetry plane `ysym`;
+//! hexahedra) and `bend = { radius, angle, inlet, outlet }` (the centreline bent towards
+//! +x in the plane y = 0 through `angle` degrees after a straight `inlet`, then straight
+//! for `outlet`; instead of `length`). The same keys on the lumen and the tube give
+//! conforming interfaces.
+//!
 //! `shape` is `quad` or `tri` for `scene.dim = 2`, `hex` or `tet` for 3.
 
 use crate::Layer;
@@ -56,9 +62,14 @@ pub struct MeshSpec {
     /// tube, lumen: the inner radius (of the tube; the lumen's radius)
     #[serde(default = "unit")]
     pub inner_radius: f64,
-    /// tube, lumen: axial length
-    #[serde(default = "unit")]
-    pub length: f64,
+    /// tube, lumen: axial length (default 1; with `bend`, the bend's centreline length)
+    pub length: Option<f64>,
+    /// tube, lumen: the half `y ≥ 0` (two quarters, symmetry plane `ysym`; hexahedra)
+    #[serde(default)]
+    pub half: bool,
+    /// tube, lumen: along a bent centreline ([`crate::Bend`]: `radius`, `angle` in
+    /// degrees, straight `inlet` and `outlet` lengths) instead of the z axis
+    pub bend: Option<crate::Bend>,
     /// tube: the wall thickness where the process gives no layers
     #[serde(default = "unit")]
     pub thickness: f64,
@@ -137,9 +148,38 @@ impl MeshSpec {
         }
         let positive = [
             ("inner_radius", self.inner_radius),
-            ("length", self.length),
+            ("length", self.length()),
             ("thickness", self.thickness),
         ];
+        if (self.half || self.bend.is_some()) && !matches!(g, "tube" | "lumen") {
+            return Err(format!(
+                "{key}: half and bend are for the tube and lumen generators (got \"{g}\")"
+            ));
+        }
+        if self.half && shape != "hex" {
+            return Err(format!(
+                "{key}.half = true: hexahedra only (shape = \"hex\"; got \"{shape}\")"
+            ));
+        }
+        if let Some(b) = &self.bend {
+            if self.length.is_some() {
+                return Err(format!(
+                    "{key}: give length or bend, not both (the bend's length is inlet + radius * angle + outlet)"
+                ));
+            }
+            if !(b.radius > 0.0 && b.angle > 0.0 && b.angle <= 180.0) {
+                return Err(format!(
+                    "{key}.bend: radius = {}, angle = {}: the radius must be positive, the angle in (0, 180] degrees",
+                    b.radius, b.angle
+                ));
+            }
+            if !(b.inlet >= 0.0 && b.outlet >= 0.0) {
+                return Err(format!(
+                    "{key}.bend: inlet = {}, outlet = {}: lengths must be >= 0",
+                    b.inlet, b.outlet
+                ));
+            }
+        }
         if let Some((k, v)) = positive.iter().find(|(_, v)| !(*v > 0.0)) {
             return Err(format!("{key}.{k} = {v}: must be positive"));
         }
@@ -150,6 +190,15 @@ impl MeshSpec {
             return Err(format!("{key}.size = {:?}: must be positive", self.size));
         }
         Ok(())
+    }
+
+    /// The axial length of a tube or lumen: `length`, the bend's, or 1.
+    pub fn length(&self) -> f64 {
+        match (&self.bend, self.length) {
+            (Some(b), _) => b.length(),
+            (None, Some(l)) => l,
+            (None, None) => 1.0,
+        }
     }
 
     /// Build the mesh (a file relative to `base`, which must be of dimension `dim`).
@@ -205,7 +254,7 @@ impl MeshSpec {
                 };
                 crate::block(shape, cells, self.size, faces)?
             }
-            "lumen" => crate::lumen(shape, self.inner_radius, self.length, [c(0), c(1), c(2)])?,
+            "lumen" => crate::lumen(shape, self.inner_radius, self.length(), [c(0), c(1), c(2)])?,
             _ => {
                 let (ri, layers) = wall.unwrap_or_else(|| {
                     (
@@ -216,10 +265,33 @@ impl MeshSpec {
                         }],
                     )
                 });
-                crate::quarter_tube(shape, ri, self.length, [c(0), c(1), c(2)], &layers)?
+                crate::quarter_tube(shape, ri, self.length(), [c(0), c(1), c(2)], &layers)?
             }
         };
-        let mut mesh = mesh;
+        let mut mesh = if self.half {
+            crate::half_about_y(&mesh).map_err(|e| e.context(format!("{key}.half")))?
+        } else {
+            mesh
+        };
+        if let Some(b) = &self.bend {
+            // the tube's outer radius (its layers may be the process's)
+            let outer = mesh
+                .nodes
+                .iter()
+                .map(|x| x[0].hypot(x[1]))
+                .fold(0.0, f64::max);
+            if !(outer < b.radius) {
+                return Err(Error::new(format!(
+                    "{key}.bend.radius = {}: must exceed the tube's outer radius {outer} (the wall would fold)",
+                    b.radius
+                )));
+            }
+            for x in mesh.nodes.iter_mut() {
+                *x = b.map(*x);
+            }
+            mesh.validate()
+                .map_err(|e| e.context(format!("{key}.bend")))?;
+        }
         if self.origin != [0.0; 3] {
             for x in mesh.nodes.iter_mut() {
                 for k in 0..3 {

@@ -7,13 +7,14 @@ refinement in space and time.
     python3 runs/studies/pulse_wave.py [--levels 1,2] [--out runs/results/pulse-wave]
     python3 runs/studies/pulse_wave.py --analyse DIR     # a finished run's output
 
-Level k: lumen cells [2, 2, 15 k] (wall [2, 4, 15 k]), 240 k time steps over t = 12
-(BDF2 fluid, generalized-alpha solid). From DIR/fluid/probes.csv (pressure on the axis
+Levels n (--levels, default 15,20,30): lumen cells [2, 2, n] (wall [2, 4, n]), 16 n
+time steps over t = 12 (BDF2 fluid, generalized-alpha solid; n = 30 is the scene's). From DIR/fluid/probes.csv (pressure on the axis
 at z = 0, 5, ..., 30) and DIR/fluid/boundaries.csv:
 
   - c_peak: least-squares slope of z against the time of the incident peak at
     z = 5 ... 25 (parabolic interpolation of the samples around the maximum);
-    c_front: the same for the half-rise time of the leading front;
+    c_front, c_foot: the same for the times the leading front passes 1/2 and 1/10 of
+    the peak;
   - the theory: c0^2 = G (b^2 - a^2) / (rho b^2) (the massless, inviscid, long-wave
     limit for the incompressible tube in plane strain; c0 = 5.528);
   - reflection: the peak at the closed end z = 30 over the incident peak at z = 25
@@ -98,6 +99,8 @@ def analyse(out):
     c_peak = slope([first[i][0] for i in inner], [zs[i] for i in inner])
     fronts = [front(t, p[i], 0.5 * first[i][1]) for i in inner]
     c_front = slope(fronts, [zs[i] for i in inner])
+    feet = [front(t, p[i], 0.1 * first[i][1]) for i in inner]
+    c_foot = slope(feet, [zs[i] for i in inner])
     back = [i for i in range(1, 6) if not math.isnan(second[i][0])]
     c_back = slope([second[i][0] for i in back], [2 * L - zs[i] for i in back]) if len(back) > 1 else float("nan")
     # incompressibility and volume on the moving mesh
@@ -110,8 +113,9 @@ def analyse(out):
     scale_in = max(abs(v) for v in flow_in)
     scale_wall = max(abs(v) for v in flow_wall)
     return {
-        "c0": C0, "c_peak": c_peak, "c_front": c_front, "c_reflected": c_back,
+        "c0": C0, "c_peak": c_peak, "c_front": c_front, "c_foot": c_foot, "c_reflected": c_back,
         "c_peak_error": c_peak / C0 - 1, "c_front_error": c_front / C0 - 1,
+        "c_foot_error": c_foot / C0 - 1,
         "incident_peak_z25": first[5][1], "closed_end_peak": first[6][1],
         "reflection": first[6][1] / first[5][1],
         "mass_closure": closure / scale_in, "volume_defect": gcl / scale_wall,
@@ -150,7 +154,7 @@ def lines(path, title, t, series, ylabel):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "pulse-wave"))
-    ap.add_argument("--levels", default="1,2")
+    ap.add_argument("--levels", default="15,20,30", help="cells along the tube, 16 time steps per cell")
     ap.add_argument("--analyse", help="analyse a finished run's output directory")
     a = ap.parse_args()
     if a.analyse:
@@ -161,23 +165,22 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     work = tempfile.mkdtemp(prefix="pulse-wave-")
     rows, finest = [], None
-    for k in [int(v) for v in a.levels.split(",")]:
-        out = os.path.join(work, f"k{k}")
-        n = 15 * k
+    for n in [int(v) for v in a.levels.split(",")]:
+        out = os.path.join(work, f"n{n}")
         cmd = [COUPLER, "run", "runs/fsi-tube-pulse.toml", "--out", out,
                "--set", f"fluid.mesh.cells=[2, 2, {n}]", "--set", f"solid.mesh.cells=[2, 4, {n}]",
-               "--set", f"scene.steps={240 * k}"]
+               "--set", f"scene.steps={16 * n}"]
         start = time.time()
         p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
         if p.returncode != 0:
-            sys.exit(f"k = {k}: {p.stderr.strip().splitlines()[-1]}")
+            sys.exit(f"n = {n}: {p.stderr.strip().splitlines()[-1]}")
         with open(os.path.join(out, "summary.json")) as f:
             s = json.load(f)
         r = analyse(out)
         finest = r.pop("series")
         i, pr = s["interface"], s["processes"]
         rows.append({
-            "level": k, "cells_along": n, "steps": 240 * k,
+            "cells_along": n, "steps": 16 * n,
             "fluid_dofs": pr["fluid"]["summary"]["dofs"], "solid_dofs": pr["solid"]["summary"]["dofs"],
             "iterations_mean": round(i["iterations_mean"], 2), "iterations_max": i["iterations_max"],
             "wall_s": round(time.time() - start, 1), "fluid_s": round(i["solve_s"]["fluid"], 1),
@@ -194,7 +197,9 @@ def main():
           f"pressure on the axis (c0 = {C0:.3f}; closed end at z = {L:g})", t,
           [(f"z = {z:g}", v) for z, v in zip(zs, p)], "p")
     loglog(os.path.join(a.out, "pulse-wave-error.svg"), "pulse wave speed against Moens-Korteweg (thick wall)",
-           [("|c_peak / c0 - 1|", [(r["wall_s"], abs(r["c_peak_error"])) for r in rows])])
+           [("|c_peak / c0 - 1|", [(r["wall_s"], abs(r["c_peak_error"])) for r in rows]),
+            ("|c_front / c0 - 1|", [(r["wall_s"], abs(r["c_front_error"])) for r in rows])],
+           ylabel="relative deviation from c0")
     print(f"wrote {a.out}/pulse-wave.csv (runs in {work})")
 
 

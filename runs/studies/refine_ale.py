@@ -82,7 +82,7 @@ def main():
     print(f"wrote {a.out}/refine-ale.csv (runs in {work})")
 
 
-def loglog(path, title, series):
+def loglog(path, title, series, ylabel="relative error against the finest mesh"):
     """Error (log) against wall time (log)."""
     w, h, m = 640, 420, 70
     xs = [x for _, p in series for x, _ in p]
@@ -101,7 +101,7 @@ def loglog(path, title, series):
            f'<line x1="{m}" y1="{h-m}" x2="{w-m}" y2="{h-m}" stroke="black"/>',
            f'<line x1="{m}" y1="{m}" x2="{m}" y2="{h-m}" stroke="black"/>',
            f'<text x="{w/2}" y="{h-20}" text-anchor="middle">wall time [s]</text>',
-           f'<text x="15" y="{h/2}" text-anchor="middle" transform="rotate(-90 15 {h/2})">relative error against the finest mesh</text>']
+           f'<text x="15" y="{h/2}" text-anchor="middle" transform="rotate(-90 15 {h/2})">{ylabel}</text>']
     for e in range(int(ly0), int(ly1) + 1):
         out.append(f'<text x="{m-5}" y="{py(10**e)+4:.1f}" text-anchor="end">1e{e}</text>')
     for x in xs:

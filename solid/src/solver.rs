@@ -727,6 +727,9 @@ pub struct SolidSolver {
     worst_volume: f64,
     /// the LU holds the Jacobian of the last [`SolidSolver::newton_iteration`]
     kept: bool,
+    /// the last converged state of the step begun: a rolled-back step's Newton starts
+    /// there (a coupling iteration's loads change a little between iterations)
+    last: Option<Vec<f64>>,
     /// a dynamic problem's mass, committed rates and residual
     inertia: Option<Inertia>,
     /// the terms of the dynamic step begun
@@ -762,6 +765,7 @@ impl SolidSolver {
             fallbacks: Vec::new(),
             worst_volume: 0.0,
             kept: false,
+            last: None,
             inertia,
             terms: None,
         })
@@ -793,6 +797,7 @@ impl SolidSolver {
         }
         self.target = Some(load_factor);
         self.kept = false;
+        self.last = None;
         self.terms = None;
         self.forces.clone_from(&self.forces_n);
         Ok(())
@@ -1065,6 +1070,7 @@ impl SolidSolver {
             }
         }
         self.newton_iterations += its;
+        self.last = Some(self.u.clone());
         Ok(its)
     }
 
@@ -1185,9 +1191,11 @@ impl SolidSolver {
     }
 
     /// Back to the start of the step begun (a factorization kept for
-    /// [`response`](Self::response) is dropped with the iterate).
+    /// [`response`](Self::response) is dropped with the iterate). The repeated solve's
+    /// Newton starts from the step's last converged state if it has one (a coupling
+    /// iteration), so it reaches the same solution to the Newton tolerance.
     pub fn rollback(&mut self) {
-        self.u.clone_from(&self.u_n);
+        self.u.clone_from(self.last.as_ref().unwrap_or(&self.u_n));
         self.s = self.s_n;
         self.kept = false;
     }
