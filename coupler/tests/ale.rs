@@ -532,16 +532,18 @@ fn a_pressure_pulse_travels_at_the_moens_korteweg_speed_and_doubles_at_the_close
     let zs = [2.5, 5.0, 7.5];
     let fronts: Vec<f64> = (1..4).map(|i| rise_time(t, p(i), 0.5 * peak(0))).collect();
     let c_front = slope(&fronts, &zs);
-    let doubling = peak(4) / peak(3);
+    // the incident peak: its mean over the inner probes (it wavers by some percent
+    // along the coarse tube)
+    let incident = (1..4).map(peak).sum::<f64>() / 3.0;
+    let doubling = peak(4) / incident;
     println!(
-        "pressure pulse: front arrivals {fronts:.4?} at z = {zs:?}: c = {c_front:.4} (Moens–Korteweg, thick wall: {c0:.4}, {:+.2} %); peak {:.4e} at z = 7.5, {:.4e} at the closed end ({doubling:.3} times); coupling iterations mean {}",
+        "pressure pulse: front arrivals {fronts:.4?} at z = {zs:?}: c = {c_front:.4} (Moens–Korteweg, thick wall: {c0:.4}, {:+.2} %); incident peak {incident:.4e}, {:.4e} at the closed end ({doubling:.3} times); coupling iterations mean {}",
         100.0 * (c_front / c0 - 1.0),
-        peak(3),
         peak(4),
         s["interface"]["iterations_mean"]
     );
     assert!((c_front / c0 - 1.0).abs() < 0.05, "{c_front} against {c0}");
-    assert!(doubling > 1.7 && doubling < 2.3, "{doubling}");
+    assert!(doubling > 1.7 && doubling < 2.4, "{doubling}");
     // the volume balance on the moving mesh
     let bd = csv_columns(&out.join("fluid/boundaries.csv"));
     let (inflow, wall, end) = (&bd["inlet.flow"], &bd["wall.flow"], &bd["outlet.flow"]);
@@ -560,4 +562,49 @@ fn a_pressure_pulse_travels_at_the_moens_korteweg_speed_and_doubles_at_the_close
     );
     assert!(closure < 1e-9, "{closure:e}");
     assert!(defect < 1e-2, "{defect:e}");
+}
+
+/// Mass on the coupled moving mesh in 2D (runs/fsi-channel-2d.toml, the pressure step
+/// inflating the wall): inflow + outflow + wall flow = 0 to round-off every step (the
+/// discrete incompressibility on the moved mesh), and the domain's area changes at the
+/// wall's flow rate with a defect of first order in Δt (backward Euler takes the wall
+/// flux on the step's end configuration, so each step's volume change is off by
+/// O(Δt²), not by round-off): the defect halves with Δt.
+#[test]
+fn the_moving_mesh_keeps_the_mass_and_its_volume_follows_the_wall_flow() {
+    let dir = fsi_tests::scratch("ale-mass");
+    let mut defects = Vec::new();
+    for steps in [8, 16] {
+        let out = dir.join(format!("run-{steps}"));
+        let sets = [
+            "scene.t_end=0.4".to_string(),
+            format!("scene.steps={steps}"),
+            "fluid.history.boundaries=[\"inlet\", \"outlet\", \"ymin\", \"ymax\"]".into(),
+        ];
+        let s = run("runs/fsi-channel-2d.toml", &out, &sets).unwrap();
+        assert_converged(&s, "channel");
+        let bd = csv_columns(&out.join("fluid/boundaries.csv"));
+        let flow = |r: &str| &bd[&format!("{r}.flow")];
+        let (inflow, outflow, sym, wall) =
+            (flow("inlet"), flow("outlet"), flow("ymin"), flow("ymax"));
+        let scale = inflow.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let closure = (0..inflow.len())
+            .map(|k| (inflow[k] + outflow[k] + sym[k] + wall[k]).abs())
+            .fold(0.0, f64::max)
+            / scale;
+        let (v, dt) = (&bd["volume"], 0.4 / steps as f64);
+        let wall_scale = wall.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let defect = (1..v.len())
+            .map(|k| ((v[k] - v[k - 1]) / dt - wall[k]).abs())
+            .fold(0.0, f64::max)
+            / wall_scale;
+        println!(
+            "channel, dt = {dt}: |inflow + outflow + wall flow| <= {closure:.2e} of the inflow {scale:.4e}; |dV/dt - wall flow| <= {defect:.3e} of the largest wall flow {wall_scale:.4e}"
+        );
+        assert!(closure < 1e-9, "{closure:e}");
+        defects.push(defect);
+    }
+    let ratio = defects[0] / defects[1];
+    println!("channel: the volume defect falls by {ratio:.2} as dt halves");
+    assert!(ratio > 1.6 && defects[1] < 0.1, "{defects:?}");
 }

@@ -196,7 +196,8 @@ impl Lifecycle for FluidRun {
 
     /// Back to the start of the step begun.
     fn rollback(&mut self) {
-        self.solver.rollback();
+        // a coupled run's sub-iteration: Newton again from the step's last solution
+        self.solver.rollback_warm();
     }
 
     /// Commit the step solved; write its output files where they are due.

@@ -835,19 +835,28 @@ impl FluidSolver {
         }
     }
 
-    /// Return to the start of the step: the next [`solve`](Self::solve) solves the step
-    /// again (from the same committed state, with the motion and wall velocity set
-    /// since). Its Newton starts from the step's last converged solution if it has one
-    /// (a coupling iteration: the interface data change a little), else from the
-    /// predictor; the essential conditions are set again at the solve. The
-    /// factorizations are kept (modified Newton reuses them), so the repeated solve
-    /// reaches the same solution to the Newton tolerance, not bit for bit.
+    /// Return to the start of the step (the predictor, the essential conditions set):
+    /// the next [`solve`](Self::solve) solves the step again. The factorizations are
+    /// kept (modified Newton reuses them), so the repeated solve reaches the same
+    /// solution to the Newton tolerance, not bit for bit.
     pub fn rollback(&mut self) {
         if let Some(step) = self.current.as_mut() {
-            self.u.clone_from(step.last.as_ref().unwrap_or(&step.start));
+            self.u.clone_from(&step.start);
             step.restore = step.motion_start.is_some();
         }
         self.kept = false;
+    }
+
+    /// [`rollback`](Self::rollback) for a coupling iteration: the repeated solve's
+    /// Newton starts from the step's last converged solution if it has one (the
+    /// interface data change a little between iterations; the essential conditions of
+    /// a new motion are set on it), so it reaches the same solution to the Newton
+    /// tolerance, in fewer iterations.
+    pub fn rollback_warm(&mut self) {
+        self.rollback();
+        if let Some(last) = self.current.as_ref().and_then(|s| s.last.as_ref()) {
+            self.u.clone_from(last);
+        }
     }
 
     /// Impose the constraints on the right-hand side in the row order of the matrix in

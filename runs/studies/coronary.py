@@ -20,10 +20,13 @@ end-diastole (step 128, t = 1.5 s):
     forces: the tangential nodal force over the node's share of the wall area, in the
     fluid's VTU as `wall_shear_stress`);
   - curves.png: inflow, outflow, outlet pressure and the wall's radial displacement at
-    mid-bend (outer, inner, top) over the two cycles (fluid/boundaries.csv, probes.csv);
+    mid-bend (outer, inner, top: the distance of the wall node from the 45-degree
+    centreline point, less its reference) over the two cycles (fluid/boundaries.csv,
+    probes.csv);
   - coronary.csv: per run DOFs, steps, wall time per process, coupling iterations, and
-    at peak systole the largest axial velocity, the largest secondary speed in each
-    section, the mean and peak wall shear stress and the rigid-compliant WSS difference.
+    at peak systole the largest axial and secondary velocity in each section, the mean
+    and peak wall shear stress, the rigid-compliant WSS difference (relative, over the
+    wall nodes) and the wall's radial motion at mid-bend over the second cycle.
 """
 import argparse
 import csv
@@ -193,9 +196,9 @@ def main():
                         "fluid_s": round(i["solve_s"]["fluid"], 1), "solid_s": round(i["solve_s"]["solid"], 1),
                         "grid_s": round(i["solve_s"]["grid"], 1), "exchange_share": round(s["exchange_share"], 4),
                         "min_scaled_jacobian": round(i["min_scaled_jacobian"], 3)})
-        row["max_axial_velocity"] = round(float(np.linalg.norm(m.point_data["velocity"], axis=1).max()), 4)
         for idx, deg in secs:
-            _, _, _, sx, sy = section_fields(m, idx, deg)
+            _, _, axial, sx, sy = section_fields(m, idx, deg)
+            row[f"max_axial_{deg:.0f}deg"] = round(float(axial.max()), 4)
             row[f"max_secondary_{deg:.0f}deg"] = round(float(np.hypot(sx, sy).max()), 4)
         if w:
             row["wss_mean"] = round(float(w[1].mean()), 3)
@@ -227,12 +230,17 @@ def main():
         axes[1].plot(b["t"], b["outletpressure"] / 1e3, style, color="C2", label=f"outlet {k}")
         axes[1].plot(b["t"], b["inletpressure"] / 1e3, style, color="C3", label=f"inlet {k}")
         if k == "compliant":
+            # the probes' reference positions: the rigid run's (its mesh does not move)
+            p0 = np.genfromtxt(os.path.join(dirs["rigid"], "probes.csv"), delimiter=",", names=True)
             p = np.genfromtxt(os.path.join(fluid_dir(k, dirs[k]), "probes.csv"), delimiter=",", names=True)
             c = frame_at(math.radians(45.0))[0]
             for i, name in enumerate(("outer", "inner", "top")):
                 x = np.stack([p[f"{i}x"], p[f"{i}y"], p[f"{i}z"]], axis=1)
-                r = np.linalg.norm(x - c, axis=1)
-                axes[2].plot(p["t"], (r - r[0]) * 1e6, label=name)
+                x0 = np.array([p0[f"{i}x"][0], p0[f"{i}y"][0], p0[f"{i}z"][0]])
+                r = np.linalg.norm(x - c, axis=1) - np.linalg.norm(x0 - c)
+                axes[2].plot(p["t"], r * 1e6, label=name)
+                rows[1][f"wall_radial_{name}_um_max"] = round(float(r[len(r) // 2:].max() * 1e6), 1)
+                rows[1][f"wall_radial_{name}_um_min"] = round(float(r[len(r) // 2:].min() * 1e6), 1)
     axes[0].set_ylabel("flow [ml/min]")
     axes[1].set_ylabel("mean pressure [kPa]")
     axes[2].set_ylabel("radial wall displacement at mid-bend [um]")

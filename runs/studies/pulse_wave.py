@@ -2,24 +2,24 @@
 """A pressure pulse along the elastic tube (runs/fsi-tube-pulse.toml): wave speed from
 arrival times against Moens-Korteweg with the thick-wall correction, the reflection at
 the closed end, and the volume balance on the moving mesh; error against run time under
-refinement in space and time.
+refinement along the tube.
 
-    python3 runs/studies/pulse_wave.py [--levels 1,2] [--out runs/results/pulse-wave]
+    python3 runs/studies/pulse_wave.py [--levels 5,10,20,20:0.025] [--length 10]
+                 [--dt 0.05] [--t-end 3.5] [--runs DIR] [--out runs/results/pulse-wave]
     python3 runs/studies/pulse_wave.py --analyse DIR     # a finished run's output
 
-Levels n (--levels, default 15,20,30): lumen cells [2, 2, n] (wall [2, 4, n]), 16 n
-time steps over t = 12 (BDF2 fluid, generalized-alpha solid; n = 30 is the scene's). From DIR/fluid/probes.csv (pressure on the axis
-at z = 0, 5, ..., 30) and DIR/fluid/boundaries.csv:
+Level n[:dt]: the scene's tube shortened to --length (default 10, the test's; the
+scene's is 30) on lumen cells [2, 2, n] (wall [2, 4, n]), time step dt (default --dt),
+probes on the axis at 0, L/4, L/2, 3L/4, L. From DIR/fluid/probes.csv and DIR/fluid/boundaries.csv:
 
-  - c_peak: least-squares slope of z against the time of the incident peak at
-    z = 5 ... 25 (parabolic interpolation of the samples around the maximum);
-    c_front, c_foot: the same for the times the leading front passes 1/2 and 1/10 of
-    the peak;
+  - c_front: least-squares slope of z against the time the front passes half the
+    inlet's peak at the inner probes; c_foot: a tenth of it; c_peak: the time of the
+    incident peak (parabolic interpolation of the samples around the maximum);
   - the theory: c0^2 = G (b^2 - a^2) / (rho b^2) (the massless, inviscid, long-wave
     limit for the incompressible tube in plane strain; c0 = 5.528);
-  - reflection: the peak at the closed end z = 30 over the incident peak at z = 25
-    (2 for a rigid closed end), and the speed of the reflected wave (its peak times at
-    z = 25 ... 5 against the distance travelled 2 L - z);
+  - reflection: the peak at the closed end over the incident peak at 3L/4 (2 for a rigid
+    closed end), and the speed of the reflected wave (its peak times against the
+    distance travelled 2 L - z);
   - mass: max over steps of |flow(inlet) + flow(wall) + flow(outlet)| (the discrete
     incompressibility on the moving mesh, relative to the largest inflow) and of
     |dV/dt - flow(wall)| with dV/dt the BDF2 derivative of the domain's volume (the
@@ -27,7 +27,7 @@ at z = 0, 5, ..., 30) and DIR/fluid/boundaries.csv:
     flow).
 
 Writes pulse-wave.csv, pulse-wave.svg (the probe pressures against time, finest
-level) and pulse-wave-error.svg (|c_peak / c0 - 1| against wall time).
+level) and pulse-wave-error.svg (|c / c0 - 1| against wall time).
 """
 import argparse
 import csv
@@ -43,7 +43,8 @@ sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from added_mass import ROOT, COUPLER  # noqa: E402
 from refine_ale import loglog  # noqa: E402
 
-G, A, H, RHO, L, T0 = 100.0, 1.0, 0.2, 1.0, 30.0, 1.0
+G, A, H, RHO, T0 = 100.0, 1.0, 0.2, 1.0, 1.0
+L = 30.0
 B = A + H
 C0 = math.sqrt(G * (B * B - A * A) / (RHO * B * B))
 C_THIN = math.sqrt(3 * G * H / (2 * RHO * A))
@@ -87,37 +88,39 @@ def analyse(out):
     pr = table(os.path.join(out, "fluid", "probes.csv"))
     bd = table(os.path.join(out, "fluid", "boundaries.csv"))
     t = pr["t"]
-    zs = [pr[f"{i}.z"][0] for i in range(7)]
-    p = [pr[f"{i}.p"] for i in range(7)]
+    n = len([k for k in pr if k.endswith(".p")])
+    zs = [pr[f"{i}.z"][0] for i in range(n)]
+    length = zs[-1]
+    p = [pr[f"{i}.p"] for i in range(n)]
     amp = max(p[0])
     first, second = [], []
-    for i in range(7):
+    for i in range(n):
         pk = peaks(t, p[i], 0.3 * amp)
         first.append(pk[0] if pk else (float("nan"), float("nan")))
         second.append(pk[1] if len(pk) > 1 else (float("nan"), float("nan")))
-    inner = [i for i in range(7) if 1 <= i <= 5]
+    inner = list(range(1, n - 1))
     c_peak = slope([first[i][0] for i in inner], [zs[i] for i in inner])
-    fronts = [front(t, p[i], 0.5 * first[i][1]) for i in inner]
+    fronts = [front(t, p[i], 0.5 * amp) for i in inner]
     c_front = slope(fronts, [zs[i] for i in inner])
-    feet = [front(t, p[i], 0.1 * first[i][1]) for i in inner]
+    feet = [front(t, p[i], 0.1 * amp) for i in inner]
     c_foot = slope(feet, [zs[i] for i in inner])
-    back = [i for i in range(1, 6) if not math.isnan(second[i][0])]
-    c_back = slope([second[i][0] for i in back], [2 * L - zs[i] for i in back]) if len(back) > 1 else float("nan")
+    back = [i for i in inner if not math.isnan(second[i][0])]
+    c_back = slope([second[i][0] for i in back], [2 * length - zs[i] for i in back]) if len(back) > 1 else float("nan")
     # incompressibility and volume on the moving mesh
     flow_in, flow_wall, flow_out = bd["inlet.flow"], bd["wall.flow"], bd["outlet.flow"]
     closure = max(abs(a + b + c) for a, b, c in zip(flow_in, flow_wall, flow_out))
     vol, tb = bd["volume"], bd["t"]
     dt = tb[1] - tb[0]
-    gcl = max(abs((3 * vol[n] - 4 * vol[n - 1] + vol[n - 2]) / (2 * dt) - flow_wall[n])
-              for n in range(2, len(vol)))
+    gcl = max(abs((3 * vol[k] - 4 * vol[k - 1] + vol[k - 2]) / (2 * dt) - flow_wall[k])
+              for k in range(2, len(vol)))
     scale_in = max(abs(v) for v in flow_in)
     scale_wall = max(abs(v) for v in flow_wall)
     return {
         "c0": C0, "c_peak": c_peak, "c_front": c_front, "c_foot": c_foot, "c_reflected": c_back,
         "c_peak_error": c_peak / C0 - 1, "c_front_error": c_front / C0 - 1,
         "c_foot_error": c_foot / C0 - 1,
-        "incident_peak_z25": first[5][1], "closed_end_peak": first[6][1],
-        "reflection": first[6][1] / first[5][1],
+        "incident_peak": first[n - 2][1], "closed_end_peak": first[n - 1][1],
+        "reflection": first[n - 1][1] / first[n - 2][1],
         "mass_closure": closure / scale_in, "volume_defect": gcl / scale_wall,
         "series": (t, zs, p),
     }
@@ -154,7 +157,12 @@ def lines(path, title, t, series, ylabel):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "pulse-wave"))
-    ap.add_argument("--levels", default="15,20,30", help="cells along the tube, 16 time steps per cell")
+    ap.add_argument("--levels", default="5,10,20,20:0.025",
+                    help="cells along the tube, each optionally with its own time step (n:dt)")
+    ap.add_argument("--runs", help="the runs' directory (runs found there are not repeated)")
+    ap.add_argument("--length", type=float, default=10.0, help="tube length (the scene's is 30)")
+    ap.add_argument("--dt", type=float, default=0.05)
+    ap.add_argument("--t-end", type=float, default=3.5)
     ap.add_argument("--analyse", help="analyse a finished run's output directory")
     a = ap.parse_args()
     if a.analyse:
@@ -163,29 +171,36 @@ def main():
         print(json.dumps(r, indent=1))
         return
     os.makedirs(a.out, exist_ok=True)
-    work = tempfile.mkdtemp(prefix="pulse-wave-")
+    work = a.runs or tempfile.mkdtemp(prefix="pulse-wave-")
     rows, finest = [], None
-    for n in [int(v) for v in a.levels.split(",")]:
-        out = os.path.join(work, f"n{n}")
+    length = a.length
+    probes = ", ".join(f"[0.0, 0.0, {length * k / 4}]" for k in range(5))
+    for level in a.levels.split(","):
+        n, dt = (int(level.split(":")[0]), float(level.split(":")[1]) if ":" in level else a.dt)
+        out = os.path.join(work, f"n{n}-dt{dt:g}")
+        steps = round(a.t_end / dt)
         cmd = [COUPLER, "run", "runs/fsi-tube-pulse.toml", "--out", out,
                "--set", f"fluid.mesh.cells=[2, 2, {n}]", "--set", f"solid.mesh.cells=[2, 4, {n}]",
-               "--set", f"scene.steps={16 * n}"]
+               "--set", f"fluid.mesh.length={length}", "--set", f"solid.mesh.length={length}",
+               "--set", f"scene.t_end={a.t_end}", "--set", f"scene.steps={steps}",
+               "--set", f"fluid.history.probes=[{probes}]"]
         start = time.time()
-        p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
-        if p.returncode != 0:
-            sys.exit(f"n = {n}: {p.stderr.strip().splitlines()[-1]}")
+        if not os.path.exists(os.path.join(out, "summary.json")):
+            p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+            if p.returncode != 0:
+                sys.exit(f"n = {n}: {p.stderr.strip().splitlines()[-1]}")
         with open(os.path.join(out, "summary.json")) as f:
             s = json.load(f)
         r = analyse(out)
         finest = r.pop("series")
         i, pr = s["interface"], s["processes"]
         rows.append({
-            "cells_along": n, "steps": 16 * n,
+            "length": length, "cells_along": n, "dt": dt, "steps": steps,
             "fluid_dofs": pr["fluid"]["summary"]["dofs"], "solid_dofs": pr["solid"]["summary"]["dofs"],
             "iterations_mean": round(i["iterations_mean"], 2), "iterations_max": i["iterations_max"],
-            "wall_s": round(time.time() - start, 1), "fluid_s": round(i["solve_s"]["fluid"], 1),
+            "wall_s": round(s["wall_s"], 1), "fluid_s": round(i["solve_s"]["fluid"], 1),
             "solid_s": round(i["solve_s"]["solid"], 1), "grid_s": round(i["solve_s"]["grid"], 1),
-            **{key: (round(v, 5) if isinstance(v, float) else v) for key, v in r.items()},
+            **{key: (float(f"{v:.5g}") if isinstance(v, float) else v) for key, v in r.items()},
         })
         print(rows[-1], flush=True)
     with open(os.path.join(a.out, "pulse-wave.csv"), "w", newline="") as f:
@@ -194,7 +209,7 @@ def main():
         w.writerows(rows)
     t, zs, p = finest
     lines(os.path.join(a.out, "pulse-wave.svg"),
-          f"pressure on the axis (c0 = {C0:.3f}; closed end at z = {L:g})", t,
+          f"pressure on the axis (c0 = {C0:.3f}; closed end at z = {length:g})", t,
           [(f"z = {z:g}", v) for z, v in zip(zs, p)], "p")
     loglog(os.path.join(a.out, "pulse-wave-error.svg"), "pulse wave speed against Moens-Korteweg (thick wall)",
            [("|c_peak / c0 - 1|", [(r["wall_s"], abs(r["c_peak_error"])) for r in rows]),

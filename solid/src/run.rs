@@ -1008,7 +1008,8 @@ impl Lifecycle for SolidRun {
 
     /// Back to the start of the level begun.
     fn rollback(&mut self) {
-        self.solver.rollback();
+        // a coupled run's sub-iteration: Newton again from the step's last solution
+        self.solver.rollback_warm();
     }
 
     /// Load levels (steps) of the run.

@@ -1191,13 +1191,22 @@ impl SolidSolver {
     }
 
     /// Back to the start of the step begun (a factorization kept for
-    /// [`response`](Self::response) is dropped with the iterate). The repeated solve's
-    /// Newton starts from the step's last converged state if it has one (a coupling
-    /// iteration), so it reaches the same solution to the Newton tolerance.
+    /// [`response`](Self::response) is dropped with the iterate).
     pub fn rollback(&mut self) {
-        self.u.clone_from(self.last.as_ref().unwrap_or(&self.u_n));
+        self.u.clone_from(&self.u_n);
         self.s = self.s_n;
         self.kept = false;
+    }
+
+    /// [`rollback`](Self::rollback) for a coupling iteration: the repeated solve's
+    /// Newton starts from the step's last converged state if it has one (the loads
+    /// change a little between iterations), so it reaches the same solution to the
+    /// Newton tolerance, in fewer iterations.
+    pub fn rollback_warm(&mut self) {
+        self.rollback();
+        if let Some(last) = &self.last {
+            self.u.clone_from(last);
+        }
     }
 
     /// Accept the step solved; returns its max |J − 1|.
