@@ -18,9 +18,13 @@
 //! none),
 //! `max_iterations` (per step, default 50) and `on_nonconvergence` (`"stop"`, the
 //! default, or `"continue"`), `predictor` (the first iterate of a step: `"linear"`, the
-//! default, `dⁿ + Δt vⁿ`, or `"constant"`, `dⁿ`) and `wall_velocity` (`"solid"`, the
-//! default: the solid's interface velocity, eq. 47; `"mesh"`: the fluid's grid velocity
-//! on the wall); `timeout_s` (per request, default 3600), `NAME_command` (default: the workspace
+//! default, `dⁿ + Δt vⁿ`, or `"constant"`, `dⁿ`) and `wall_velocity` (`"mesh"`, the
+//! default: the wall moves with the mesh, its velocity the fluid's time-scheme
+//! derivative of the interface position, so the domain's volume follows the wall flux;
+//! `"solid"`: the solid's own interface velocity, eq. 47 taken literally, whose
+//! generalized-α value differs from the mesh's by O(Δt) and puts a first-order defect
+//! into the volume balance — 8.5 % of the wall flow against 0.18 % on the 2D channel at
+//! Δt = 0.05, tested); `timeout_s` (per request, default 3600), `NAME_command` (default: the workspace
 //! binary next to the coupler for `fluid`, `solid`; `mesher` for `grid`) and
 //! `NAME_interface` (the process's interface region; defaults `wall` for the fluid,
 //! `inner` for the solid). Each process gets only the `[scene]` header, its own section
@@ -141,8 +145,8 @@ impl Coupling {
                         k,
                         v,
                         &[
-                            ("solid", "the solid's interface velocity, eq. 47"),
                             ("mesh", "the fluid's grid velocity on the wall"),
+                            ("solid", "the solid's interface velocity, eq. 47"),
                         ],
                     )?)
                 }
@@ -476,7 +480,7 @@ fn drive(
                 Some("continue") => crate::scheme::OnNonConvergence::Continue,
                 _ => crate::scheme::OnNonConvergence::Stop,
             },
-            solid_velocity: c.wall_velocity.as_deref() != Some("mesh"),
+            solid_velocity: c.wall_velocity.as_deref() == Some("solid"),
             predictor: match c.predictor.as_deref() {
                 Some("constant") => crate::scheme::Predictor::Constant,
                 _ => crate::scheme::Predictor::Linear,

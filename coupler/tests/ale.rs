@@ -283,7 +283,7 @@ fn bad_coupled_scenes_are_refused_by_name() {
         ("coupling.acceleration={ type = \"aitken\", omega = 0.5 }", "unknown field `omega`"),
         ("coupling.max_iterations=0", "coupling.max_iterations = 0"),
         ("coupling.on_nonconvergence=\"ignore\"", "allowed \"stop\""),
-        ("coupling.wall_velocity=\"fluid\"", "allowed \"solid\""),
+        ("coupling.wall_velocity=\"fluid\"", "allowed \"mesh\""),
         ("coupling.scheme=\"one_way\"", "only the \"implicit\" scheme iterates"),
         ("coupling.scheme=\"monolithic\"", "allowed \"one_way\""),
         ("solid.mesh.cells=[10, 2]", "does not conform"),
@@ -567,44 +567,54 @@ fn a_pressure_pulse_travels_at_the_moens_korteweg_speed_and_doubles_at_the_close
 /// Mass on the coupled moving mesh in 2D (runs/fsi-channel-2d.toml, the pressure step
 /// inflating the wall): inflow + outflow + wall flow = 0 to round-off every step (the
 /// discrete incompressibility on the moved mesh), and the domain's area changes at the
-/// wall's flow rate with a defect of first order in Δt (backward Euler takes the wall
-/// flux on the step's end configuration, so each step's volume change is off by
-/// O(Δt²), not by round-off): the defect halves with Δt.
+/// wall's flow rate with a defect of first order in Δt: it halves with Δt. With the
+/// solid's velocity on the wall (the default, eq. 47) the defect is the difference of
+/// the solid's generalized-α velocity from the mesh's backward-Euler one, several
+/// percent; with `wall_velocity = "mesh"` only backward Euler's flux on the step's end
+/// configuration is left (O(Δt²) per step), well over ten times smaller.
 #[test]
 fn the_moving_mesh_keeps_the_mass_and_its_volume_follows_the_wall_flow() {
     let dir = fsi_tests::scratch("ale-mass");
-    let mut defects = Vec::new();
-    for steps in [8, 16] {
-        let out = dir.join(format!("run-{steps}"));
-        let sets = [
-            "scene.t_end=0.4".to_string(),
-            format!("scene.steps={steps}"),
-            "fluid.history.boundaries=[\"inlet\", \"outlet\", \"ymin\", \"ymax\"]".into(),
-        ];
-        let s = run("runs/fsi-channel-2d.toml", &out, &sets).unwrap();
-        assert_converged(&s, "channel");
-        let bd = csv_columns(&out.join("fluid/boundaries.csv"));
-        let flow = |r: &str| &bd[&format!("{r}.flow")];
-        let (inflow, outflow, sym, wall) =
-            (flow("inlet"), flow("outlet"), flow("ymin"), flow("ymax"));
-        let scale = inflow.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let closure = (0..inflow.len())
-            .map(|k| (inflow[k] + outflow[k] + sym[k] + wall[k]).abs())
-            .fold(0.0, f64::max)
-            / scale;
-        let (v, dt) = (&bd["volume"], 0.4 / steps as f64);
-        let wall_scale = wall.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let defect = (1..v.len())
-            .map(|k| ((v[k] - v[k - 1]) / dt - wall[k]).abs())
-            .fold(0.0, f64::max)
-            / wall_scale;
-        println!(
-            "channel, dt = {dt}: |inflow + outflow + wall flow| <= {closure:.2e} of the inflow {scale:.4e}; |dV/dt - wall flow| <= {defect:.3e} of the largest wall flow {wall_scale:.4e}"
-        );
-        assert!(closure < 1e-9, "{closure:e}");
-        defects.push(defect);
+    let mut defects = std::collections::BTreeMap::new();
+    for wall_velocity in ["solid", "mesh"] {
+        for steps in [8, 16] {
+            let out = dir.join(format!("run-{wall_velocity}-{steps}"));
+            let sets = [
+                "scene.t_end=0.4".to_string(),
+                format!("scene.steps={steps}"),
+                format!("coupling.wall_velocity=\"{wall_velocity}\""),
+                "fluid.history.boundaries=[\"inlet\", \"outlet\", \"ymin\", \"ymax\"]".into(),
+            ];
+            let s = run("runs/fsi-channel-2d.toml", &out, &sets).unwrap();
+            assert_converged(&s, "channel");
+            let bd = csv_columns(&out.join("fluid/boundaries.csv"));
+            let flow = |r: &str| &bd[&format!("{r}.flow")];
+            let (inflow, outflow, sym, wall) =
+                (flow("inlet"), flow("outlet"), flow("ymin"), flow("ymax"));
+            let scale = inflow.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let closure = (0..inflow.len())
+                .map(|k| (inflow[k] + outflow[k] + sym[k] + wall[k]).abs())
+                .fold(0.0, f64::max)
+                / scale;
+            let (v, dt) = (&bd["volume"], 0.4 / steps as f64);
+            let wall_scale = wall.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            let defect = (1..v.len())
+                .map(|k| ((v[k] - v[k - 1]) / dt - wall[k]).abs())
+                .fold(0.0, f64::max)
+                / wall_scale;
+            println!(
+                "channel, wall velocity {wall_velocity}, dt = {dt}: |inflow + outflow + wall flow| <= {closure:.2e} of the inflow {scale:.4e}; |dV/dt - wall flow| <= {defect:.3e} of the largest wall flow {wall_scale:.4e}"
+            );
+            assert!(closure < 1e-9, "{closure:e}");
+            defects.insert((wall_velocity, steps), defect);
+        }
+        let ratio = defects[&(wall_velocity, 8)] / defects[&(wall_velocity, 16)];
+        println!("channel, wall velocity {wall_velocity}: the volume defect falls by {ratio:.2} as dt halves");
+        assert!(ratio > 1.6, "{wall_velocity}: {defects:?}");
     }
-    let ratio = defects[0] / defects[1];
-    println!("channel: the volume defect falls by {ratio:.2} as dt halves");
-    assert!(ratio > 1.6 && defects[1] < 0.1, "{defects:?}");
+    assert!(
+        defects[&("mesh", 16)] < 0.1 * defects[&("solid", 16)],
+        "{defects:?}"
+    );
+    assert!(defects[&("mesh", 16)] < 5e-3, "{defects:?}");
 }

@@ -26,7 +26,9 @@ end-diastole (step 128, t = 1.5 s):
   - coronary.csv: per run DOFs, steps, wall time per process, coupling iterations, and
     at peak systole the largest axial and secondary velocity in each section, the mean
     and peak wall shear stress, the rigid-compliant WSS difference (relative, over the
-    wall nodes) and the wall's radial motion at mid-bend over the second cycle.
+    wall nodes), the wall's radial motion at mid-bend over the second cycle, the mass
+    closure max |inflow + outflow + wall flow| / max |inflow| and the volume defect
+    max |dV/dt - wall flow| / max |wall flow| (backward-Euler dV/dt).
 """
 import argparse
 import csv
@@ -200,6 +202,13 @@ def main():
             _, _, axial, sx, sy = section_fields(m, idx, deg)
             row[f"max_axial_{deg:.0f}deg"] = round(float(axial.max()), 4)
             row[f"max_secondary_{deg:.0f}deg"] = round(float(np.hypot(sx, sy).max()), 4)
+        b = np.genfromtxt(os.path.join(fluid_dir(k, dirs[k]), "boundaries.csv"), delimiter=",", names=True)
+        flows = b["inletflow"] + b["outletflow"] + b["wallflow"]
+        row["mass_closure"] = float(f"{abs(flows).max() / abs(b['inletflow']).max():.3e}")
+        if k == "compliant":
+            dt = b["t"][1] - b["t"][0]
+            dv = np.diff(b["volume"]) / dt - b["wallflow"][1:]
+            row["volume_defect"] = float(f"{abs(dv).max() / abs(b['wallflow']).max():.3e}")
         if w:
             row["wss_mean"] = round(float(w[1].mean()), 3)
             row["wss_max"] = round(float(w[1].max()), 3)
