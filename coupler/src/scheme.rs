@@ -310,12 +310,14 @@ fn output<'m>(
 ///
 /// 1. the grid takes the interface displacement `d_k` and moves the fluid mesh
 ///    (eq. 42–43) — Geometry, every mesh node;
-/// 2. the fluid takes the moved mesh and the wall velocity `v_k` (eq. 47), solves the
+/// 2. the fluid takes the moved mesh — and with `wall_velocity = "solid"` the solid's
+///    wall velocity `v_k` (eq. 47; by default the wall moves with the mesh) — solves the
 ///    step from its start, and hands its consistent nodal forces on the interface —
 ///    on the current configuration, so the solid's loads follow the wall;
 /// 3. the solid solves the step from its start under them and returns `d̃, ṽ`;
 ///
-/// the iterate `x = (d, Δt v)` goes to the next by the [`crate::acceleration`] chosen,
+/// the iterate `x = d` (with the solid's wall velocity `x = (d, Δt v)`) goes to the
+/// next by the [`crate::acceleration`] chosen,
 /// from `x̃ = H(x)`, until `‖d̃ − d‖ ≤ tol ‖d̃‖`; every process is rolled back before
 /// the next iteration and all three commit together when the step has converged. The
 /// first iterate of a step is `dⁿ + Δt vⁿ` ([`Predictor::Linear`]) or `dⁿ`, with the

@@ -12,8 +12,12 @@
 //! eq. 39), then per region `R`: `R.flow` = ∫_R v·n dΓ (n outward: positive out of the
 //! domain), `R.pressure` = ∫_R p dΓ / ∫_R dΓ (the discontinuous P1 pressure of the cell
 //! behind each facet), `R.area` = ∫_R dΓ, and `R.fx, R.fy, R.fz`: the consistent force
-//! the fluid exerts on the region ([`FluidSolver::boundary_forces`], the residual tested
-//! with the region's velocity basis, not a surface integral of reconstructed gradients).
+//! the fluid exerts on the region (minus the residual of the volume terms at the
+//! region's velocity nodes, applied tractions taken back out: the residual tested with
+//! the region's velocity basis, not a surface integral of reconstructed gradients).
+//! Nodes a region shares with another (a rim of an inflow, a symmetry plane) count in
+//! both and carry both regions' reactions, so the forces of adjacent regions do not add
+//! up to their union's.
 //!
 //! `probes.csv`: `step, t`, then per probe `i` (from 0): `i.x, i.y, i.z` (where the probe
 //! is now), `i.p` (pressure: the P1 pressures of the cells around the node at the node,
@@ -86,11 +90,10 @@ impl History {
                     .map_err(|e| Error::new(format!("fluid.history.{key}: {}", e.0)))?;
             }
         }
-        if !spec.wall_shear_stress.is_empty() && solver.mesh.shape.is_simplex() {
-            return Err(Error::new(format!(
-                "fluid.history.wall_shear_stress: quadrilaterals or hexahedra only (the mesh has {})",
-                solver.mesh.shape.name()
-            )));
+        if !spec.wall_shear_stress.is_empty() && solver.mesh.shape == fem::CellShape::Tet {
+            return Err(Error::new(
+                "fluid.history.wall_shear_stress: not on tetrahedra (the P2 functions of a triangular facet's vertices integrate to zero over it); use hexahedra",
+            ));
         }
         let mut probe_nodes = Vec::new();
         for (i, p) in spec.probes.iter().enumerate() {

@@ -945,8 +945,13 @@ impl FluidSolver {
         // the matrices depend on the geometry: the factorizations are those of a nearby
         // geometry now (the last coupling iteration's or step's), which modified Newton
         // may go on using — the residual is always that of the new geometry, and a
-        // contraction slower than `newton.reuse_ratio` refactors (see `newton`)
+        // contraction slower than `newton.reuse_ratio` refactors (see `newton`); without
+        // reuse they are dropped
         self.kept = false;
+        if !self.newton.reuse_factorization {
+            self.factored = false;
+            self.ldlt_c0 = f64::NAN;
+        }
         Ok(())
     }
 
@@ -1178,12 +1183,12 @@ impl FluidSolver {
     /// one. At nodes the region shares with another boundary region (an inflow edge, a
     /// symmetry plane) the nodal force also carries that region's reaction, so there the
     /// traction of the velocity gradient, `−2η(γ̇) D(v) n`, tangential part, is projected
-    /// onto the node instead (lumped). Quadrilateral/hexahedral meshes (the P2 triangle's
-    /// vertex functions integrate to zero over a facet).
+    /// onto the node instead (lumped). Not on tetrahedra (the P2 functions of a
+    /// triangular facet's vertices integrate to zero over it).
     pub fn wall_shear_stress(&mut self, region: &str) -> Result<Vec<(usize, [f64; 3])>, Error> {
-        if self.mesh.shape.is_simplex() {
+        if self.mesh.shape == fem::CellShape::Tet {
             return Err(Error::new(format!(
-                "wall shear stress on {region}: quadrilaterals or hexahedra only (the P2 facet functions of the vertices integrate to zero on triangles)"
+                "wall shear stress on {region}: not on tetrahedra (the P2 functions of a triangular facet's vertices integrate to zero over it)"
             )));
         }
         let d = self.dim;

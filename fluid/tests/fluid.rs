@@ -456,7 +456,7 @@ fn wall_shear_stress_is_poiseuilles() {
     );
     let e = run(&tet, None).err().unwrap().0;
     assert!(
-        e.contains("fluid.history.wall_shear_stress") && e.contains("hexahedra"),
+        e.contains("fluid.history.wall_shear_stress") && e.contains("not on tetrahedra"),
         "{e}"
     );
 }

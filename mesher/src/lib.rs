@@ -811,9 +811,19 @@ mod tests {
         }
     }
 
-    /// The O-grid lumen: volume and face areas of the quarter cylinder (isoparametric
-    /// quadratic arcs: error O(h⁴)), every exterior facet named, the wall nodes on the
-    /// circle and at the angles of the quarter tube's inner nodes.
+    /// The volume of an isoparametric mesh (degree-5 quadrature).
+    fn volume(m: &Mesh) -> f64 {
+        let dm = fem::DofMap::new(m);
+        let q = fem::quadrature::Quadrature::for_shape(m.shape, 5);
+        let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
+        let mut vol = 0.0;
+        for c in 0..m.num_cells() {
+            cv.reinit(m, c).unwrap();
+            vol += cv.jxw.iter().sum::<f64>();
+        }
+        vol
+    }
+
     /// The half lumen along a bent centreline (through the spec, as scenes give it): its
     /// volume converges to the half disc times the centreline length (Pappus: the half
     /// disc's centroid lies on the bend's plane of curvature), every exterior facet is
@@ -838,14 +848,7 @@ mod tests {
             let m = lumen_spec
                 .build("fluid.mesh", std::path::Path::new("."), 3, "fluid", None)
                 .unwrap();
-            let dm = fem::DofMap::new(&m);
-            let q = fem::quadrature::Quadrature::for_shape(m.shape, 5);
-            let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
-            let mut vol = 0.0;
-            for c in 0..m.num_cells() {
-                cv.reinit(&m, c).unwrap();
-                vol += cv.jxw.iter().sum::<f64>();
-            }
+            let vol = volume(&m);
             let exact = PI * a * a / 2.0 * (1.0 + arc + 2.0);
             let err = (vol - exact).abs() / exact;
             println!(
@@ -909,6 +912,9 @@ mod tests {
         assert!(e.contains("hexahedra only"), "{e}");
     }
 
+    /// The O-grid lumen: volume and face areas of the quarter cylinder (isoparametric
+    /// quadratic arcs: error O(h⁴)), every exterior facet named, the wall nodes on the
+    /// circle and at the angles of the quarter tube's inner nodes.
     #[test]
     fn lumen_o_grid_has_the_quarter_cylinder_volume_and_conforms_with_the_tube() {
         use std::f64::consts::PI;
@@ -920,14 +926,7 @@ mod tests {
                 let m = lumen(shape, r, l, [n, n, 1]).unwrap();
                 m.validate().unwrap();
                 assert_eq!(m.num_cells(), 3 * n * n * per);
-                let dm = fem::DofMap::new(&m);
-                let q = fem::quadrature::Quadrature::for_shape(m.shape, 5);
-                let mut cv = fem::fe::CellValues::new(&dm.geometry, &dm.element, &q);
-                let mut vol = 0.0;
-                for c in 0..m.num_cells() {
-                    cv.reinit(&m, c).unwrap();
-                    vol += cv.jxw.iter().sum::<f64>();
-                }
+                let vol = volume(&m);
                 let err = (vol - PI * r * r * l / 4.0).abs() / (PI * r * r * l / 4.0);
                 assert!(
                     err < 1e-3 && err < last / 8.0,

@@ -18,7 +18,10 @@
 //! hexahedra) and `bend = { radius, angle, inlet, outlet }` (the centreline bent towards
 //! +x in the plane y = 0 through `angle` degrees after a straight `inlet`, then straight
 //! for `outlet`; instead of `length`). The same keys on the lumen and the tube give
-//! conforming interfaces.
+//! conforming interfaces. The faces keep their names (the lumen's `inlet`/`outlet`, the
+//! tube's `zmin`/`zmax` are the ends; at 90° the outflow end is the plane
+//! x = radius + outlet). The grid process slides nodes on Cartesian planes only, so a
+//! coupled bend's outflow end must be one: angles of 90° or 180°.
 //!
 //! `shape` is `quad` or `tri` for `scene.dim = 2`, `hex` or `tet` for 3.
 
@@ -166,6 +169,12 @@ impl MeshSpec {
                 return Err(format!(
                     "{key}: give length or bend, not both (the bend's length is inlet + radius * angle + outlet)"
                 ));
+            }
+            if ![b.radius, b.angle, b.inlet, b.outlet]
+                .iter()
+                .all(|v| v.is_finite())
+            {
+                return Err(format!("{key}.bend = {b:?}: every value must be finite"));
             }
             if !(b.radius > 0.0 && b.angle > 0.0 && b.angle <= 180.0) {
                 return Err(format!(

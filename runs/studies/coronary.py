@@ -12,8 +12,8 @@ end-diastole (step 128, t = 1.5 s):
 
   - sections.png: axial velocity (colour) and secondary velocity (arrows) in four
     cross-sections at 0, 30, 60 and 90 degrees of the bend (the node planes nearest to
-    them), the half model mirrored to the full section, viewed from upstream with the
-    inner side of the bend to the right; rows: rigid and compliant at peak systole and
+    them), the half model mirrored to the full section, viewed from downstream (the flow
+    towards the viewer) with the inner side of the bend to the right; rows: rigid and compliant at peak systole and
     at end-diastole; the dashed circle is the diastolic (reference) wall;
   - wss.png: the magnitude of the wall shear stress along the outer and the inner line
     of the bend (y = 0) at peak systole, rigid and compliant (from the consistent wall
@@ -50,6 +50,7 @@ import numpy as np  # noqa: E402
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 BIN = os.path.join(ROOT, "target", "release")
 SCENE = "runs/coronary-bend.toml"
+# the scene's geometry (arc_coordinate assumes the 90-degree bend)
 A, RB, INLET, ANGLE = 1.5e-3, 15e-3, 5e-3, 90.0
 SYSTOLE, DIASTOLE = 80, 128
 SETS = []
@@ -126,7 +127,8 @@ def draw_sections(path, frames, secs):
         for col, (idx, deg) in enumerate(secs):
             ax = axes[row][col]
             xl, yl, ax_v, sx, sy = section_fields(mesh, idx, deg)
-            # viewed from upstream: the inner side of the bend (+n) to the right
+            # viewed from downstream (t = n x e_y towards the viewer): the inner side of the
+            # bend (+n) to the right
             tri = mtri.Triangulation(xl * 1e3, yl * 1e3)
             cs = ax.tricontourf(tri, ax_v, levels=np.linspace(min(0, ax_v.min()), vmax, 15), cmap="viridis")
             step = max(1, len(xl) // 120)
@@ -165,7 +167,8 @@ def wall_lines(mesh, reference):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "coronary"))
-    ap.add_argument("--runs", default="/tmp/coronary-runs")
+    ap.add_argument("--runs", default="/tmp/coronary-runs",
+                    help="the runs' directory: runs found there (a summary.json) are reused as they are, --set or not")
     ap.add_argument("--frames", help="the steps drawn as peak systole and end-diastole (default 80,128)")
     ap.add_argument("--set", action="append", default=[], help="scene overrides for both runs")
     a = ap.parse_args()

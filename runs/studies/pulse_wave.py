@@ -177,7 +177,7 @@ def main():
     probes = ", ".join(f"[0.0, 0.0, {length * k / 4}]" for k in range(5))
     for level in a.levels.split(","):
         n, dt = (int(level.split(":")[0]), float(level.split(":")[1]) if ":" in level else a.dt)
-        out = os.path.join(work, f"n{n}-dt{dt:g}")
+        out = os.path.join(work, f"L{length:g}-t{a.t_end:g}-n{n}-dt{dt:g}")
         steps = round(a.t_end / dt)
         cmd = [COUPLER, "run", "runs/fsi-tube-pulse.toml", "--out", out,
                "--set", f"fluid.mesh.cells=[2, 2, {n}]", "--set", f"solid.mesh.cells=[2, 4, {n}]",

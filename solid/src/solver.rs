@@ -209,6 +209,10 @@ struct Work {
     /// a factorization of an earlier Jacobian is at hand: whether it is the LDLᵀ (true)
     /// or the LU (false); None: none
     factored: Option<bool>,
+    /// the first residual of the step's first (cold) solve, and whether a warm-started
+    /// repeat measures its convergence against it (the warm start's own first residual
+    /// is only the change of the loads, which vanishes as the coupling converges)
+    step_reference: (Option<f64>, bool),
     cv: CellValues,
     fv: FacetValues,
     /// the reference cells' values (the updated-Lagrange integrals are pulled back)
@@ -283,6 +287,7 @@ impl Problem {
             use_ldlt: true,
             checked_symmetry: false,
             factored: None,
+            step_reference: (None, false),
             lu: SparseLu::new(pattern.clone())?,
             a: SparseMatrix::zeros(pattern),
             cv,
@@ -592,7 +597,11 @@ impl Problem {
                 break (norm, symmetric);
             };
             if it == 0 {
-                reference = norm.max(1e-300);
+                reference = match w.step_reference {
+                    (Some(r), true) => norm.max(r),
+                    _ => norm.max(1e-300),
+                };
+                w.step_reference.0.get_or_insert(reference);
                 // a dynamic step's residual is the difference of the inertia terms
                 // c_m M u and b, large for short steps: round-off of their size is
                 // convergence
@@ -798,6 +807,7 @@ impl SolidSolver {
         self.target = Some(load_factor);
         self.kept = false;
         self.last = None;
+        self.w.step_reference = (None, false);
         self.terms = None;
         self.forces.clone_from(&self.forces_n);
         Ok(())
@@ -871,6 +881,8 @@ impl SolidSolver {
         let mut x: Vec<f64> = self.r.iter().map(|v| -v).collect();
         cons.apply(&w.dm, &mut w.a, &mut x, &self.u);
         w.lu.factor(&w.a)?;
+        // not the Jacobian: modified Newton must not go on with it
+        w.factored = None;
         w.lu.solve_in_place(&mut x)?;
         self.kept = false;
         for (k, xk) in x.iter().enumerate().skip(nv) {
@@ -1200,12 +1212,14 @@ impl SolidSolver {
 
     /// [`rollback`](Self::rollback) for a coupling iteration: the repeated solve's
     /// Newton starts from the step's last converged state if it has one (the loads
-    /// change a little between iterations), so it reaches the same solution to the
+    /// change a little between iterations) and measures its convergence against the
+    /// first residual of the step's first solve, so it reaches the same solution to the
     /// Newton tolerance, in fewer iterations.
     pub fn rollback_warm(&mut self) {
         self.rollback();
         if let Some(last) = &self.last {
             self.u.clone_from(last);
+            self.w.step_reference.1 = true;
         }
     }
 
