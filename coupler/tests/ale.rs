@@ -375,6 +375,57 @@ fn a_killed_grid_stops_the_run_cleanly() {
     );
 }
 
+/// The grid process misbehaving (the fake peer as `--command grid=...`, claiming the
+/// two-way grid's capabilities): one that exits after the handshake, one that never
+/// answers its Setup, one that speaks another protocol version — each stops the two-way
+/// run naming the grid, exit code 1, no child left, the log readable.
+#[test]
+fn a_crashing_hanging_or_foreign_grid_stops_the_run_naming_it() {
+    let dir = fsi_tests::scratch("ale-grid-faults");
+    let fake = env!("CARGO_BIN_EXE_fsi-fake-peer");
+    for (k, (mode, expect)) in [
+        ("crash", "exit status: 3"),
+        ("hang", "no reply within the timeout"),
+        ("wrong-version", "protocol version 99"),
+    ]
+    .into_iter()
+    .enumerate()
+    {
+        let out = dir.join(format!("case{k}"));
+        let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
+            .args([
+                "run",
+                "runs/fsi-channel-2d.toml",
+                "--out",
+                out.to_str().unwrap(),
+                "--command",
+                &format!("grid={fake} {mode} setup,step,rollback,displacement,geometry"),
+                "--set",
+                "coupling.timeout_s=1.0",
+            ])
+            .current_dir(fsi_tests::workspace_root())
+            .stdout(Stdio::null())
+            .stderr(Stdio::piped())
+            .spawn()
+            .unwrap();
+        let pid = child.id();
+        let o = child.wait_with_output().unwrap();
+        let err = String::from_utf8_lossy(&o.stderr);
+        println!("grid {mode}: {}", err.trim().lines().last().unwrap_or(""));
+        assert_eq!(o.status.code(), Some(1), "{mode}: {err}");
+        assert!(
+            err.contains("coupler: grid") && err.contains(expect),
+            "{mode}: {err}"
+        );
+        assert!(
+            fsi_tests::children_of(pid).is_empty(),
+            "{mode}: a child is left"
+        );
+        let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+        assert!(o.status.success(), "{mode}: the log stays readable");
+    }
+}
+
 /// The radial displacement `r(p) − R` of the tube of `runs/fsi-tube-steady.toml` (inner
 /// radius 1, thickness 0.2, neo-Hookean `g`, plane strain) under internal pressure `p`.
 fn tube_radius(g: f64, p: f64) -> f64 {

@@ -1,7 +1,9 @@
 //! A protocol peer that misbehaves on purpose, for the coupler's fault tests:
-//! `fsi-fake-peer MODE serve --run-id HEX --name NAME` with MODE one of
+//! `fsi-fake-peer MODE [CAPABILITIES] serve --run-id HEX --name NAME` with MODE one of
 //! `wrong-version` (a Hello of protocol version 99), `nan` (a StepDone with a NaN),
-//! `crash` (exits with status 3 after the handshake), `hang` (never answers Setup).
+//! `crash` (exits with status 3 after the handshake), `hang` (never answers Setup);
+//! CAPABILITIES (default `setup,step`) is what its Hello claims, so that it passes the
+//! handshake of a scheme that needs more (the two-way grid's `rollback,displacement,…`).
 
 use std::time::Duration;
 use wire::{Kind, Link, Message, Side};
@@ -9,6 +11,10 @@ use wire::{Kind, Link, Message, Side};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let mode = args.get(1).cloned().unwrap_or_default();
+    let capabilities = match args.get(2) {
+        Some(c) if c != "serve" => c.clone(),
+        _ => "setup,step".to_string(),
+    };
     let arg = |flag: &str| {
         args.iter()
             .position(|a| a == flag)
@@ -24,7 +30,7 @@ fn main() {
         run_id,
         0,
         0.0,
-        "fake protocol=2 capabilities=setup,step",
+        &format!("fake protocol=2 capabilities={capabilities}"),
         &[],
     );
     if mode == "wrong-version" {
