@@ -65,8 +65,8 @@ pub struct BoundaryQuantities {
 /// The open history files of a run.
 pub struct History {
     spec: HistorySpec,
-    /// the mesh node of each probe
-    probe_nodes: Vec<usize>,
+    /// the mesh node of each probe and the cells around it
+    probe_nodes: Vec<(usize, Vec<usize>)>,
     boundaries: Option<std::io::BufWriter<std::fs::File>>,
     probes: Option<std::io::BufWriter<std::fs::File>>,
 }
@@ -102,7 +102,12 @@ impl History {
                     "fluid.history.probes[{i}] = {p:?}: coordinates must be finite"
                 )));
             }
-            probe_nodes.push(nearest_node(&solver.mesh.nodes, *p));
+            let node = nearest_node(&solver.mesh.nodes, *p);
+            let mesh = &solver.mesh;
+            let cells = (0..mesh.num_cells())
+                .filter(|&c| mesh.cell_nodes(c).contains(&node))
+                .collect();
+            probe_nodes.push((node, cells));
         }
         let create = |name: &str, header: String| -> Result<_, Error> {
             let Some(d) = dir else { return Ok(None) };
@@ -144,7 +149,7 @@ impl History {
         self.probe_nodes
             .iter()
             .zip(&self.spec.probes)
-            .map(|(&n, p)| (n, dist(solver.mesh.nodes[n], *p)))
+            .map(|((n, _), p)| (*n, dist(solver.mesh.nodes[*n], *p)))
             .collect()
     }
 
@@ -153,8 +158,8 @@ impl History {
         let t = solver.t;
         if let Some(f) = &mut self.boundaries {
             let mut row = format!("{step},{t:.10e},{:.15e}", solver.volume()?);
-            for r in &self.spec.boundaries {
-                let b = solver.boundary_quantities(r)?;
+            let quantities = solver.boundary_quantities(&self.spec.boundaries)?;
+            for (r, b) in self.spec.boundaries.iter().zip(quantities) {
                 for v in [
                     b.flow, b.pressure, b.area, b.force[0], b.force[1], b.force[2],
                 ] {
@@ -165,9 +170,9 @@ impl History {
         }
         if let Some(f) = &mut self.probes {
             let mut row = format!("{step},{t:.10e}");
-            for &n in &self.probe_nodes {
-                let x = solver.mesh.nodes[n];
-                let (p, v) = solver.node_state(n)?;
+            for (n, cells) in &self.probe_nodes {
+                let x = solver.mesh.nodes[*n];
+                let (p, v) = solver.node_state(*n, cells)?;
                 for q in [x[0], x[1], x[2], p, v[0], v[1], v[2]] {
                     row.push_str(&format!(",{}", number(q, &format!("probe at node {n}"))?));
                 }

@@ -1118,9 +1118,23 @@ impl FluidSolver {
         Ok(v)
     }
 
-    /// Flow ∫ v·n dΓ (n outward), mean pressure, area and consistent force of boundary
-    /// region `region` at the current state ([`crate::history`]).
-    pub fn boundary_quantities(&mut self, region: &str) -> Result<BoundaryQuantities, Error> {
+    /// Flow ∫ v·n dΓ (n outward), mean pressure, area and consistent force of each of the
+    /// boundary `regions` at the current state ([`crate::history`]); the residual behind
+    /// the forces is assembled once for all.
+    pub fn boundary_quantities(
+        &mut self,
+        regions: &[String],
+    ) -> Result<Vec<BoundaryQuantities>, Error> {
+        let r = self.volume_residual()?;
+        regions
+            .iter()
+            .map(|region| self.region_quantities(region, &r))
+            .collect()
+    }
+
+    /// [`boundary_quantities`](Self::boundary_quantities) of one region, with the volume
+    /// residual `r`.
+    fn region_quantities(&mut self, region: &str, r: &[f64]) -> Result<BoundaryQuantities, Error> {
         let d = self.dim;
         let np = self.dm.pressure_per_cell();
         let mut psi = vec![0.0; np];
@@ -1137,17 +1151,13 @@ impl FluidSolver {
                         vdotn += phi * self.u[n * d + c] * self.fv.normals[q][c];
                     }
                 }
-                self.cv.psi_at(self.fv.x[q], &mut psi);
-                let p: f64 = (0..np)
-                    .map(|k| psi[k] * self.u[self.dm.pressure_dof(f.cell, k)])
-                    .sum();
+                let p = self.pressure_at(f.cell, self.fv.x[q], &mut psi);
                 let w = self.fv.jxw[q];
                 flow += w * vdotn;
                 pint += w * p;
                 area += w;
             }
         }
-        let r = self.volume_residual()?;
         let mut force = [0.0; 3];
         for n in facet_vnodes(&self.dm, &self.mesh.facets_of(region)?) {
             for c in 0..d {
@@ -1160,6 +1170,15 @@ impl FluidSolver {
             area,
             force,
         })
+    }
+
+    /// The discontinuous P1 pressure of cell `c` at point `x`; `self.cv` must be at `c`
+    /// (`psi`: work space for the pressure basis).
+    fn pressure_at(&self, c: usize, x: [f64; 3], psi: &mut [f64]) -> f64 {
+        self.cv.psi_at(x, psi);
+        (0..psi.len())
+            .map(|k| psi[k] * self.u[self.dm.pressure_dof(c, k)])
+            .sum()
     }
 
     /// The residual of the volume terms at the current state: the step's residual with
@@ -1186,6 +1205,16 @@ impl FluidSolver {
     /// onto the node instead (lumped). Not on tetrahedra (the P2 functions of a
     /// triangular facet's vertices integrate to zero over it).
     pub fn wall_shear_stress(&mut self, region: &str) -> Result<Vec<(usize, [f64; 3])>, Error> {
+        let r = self.volume_residual()?;
+        self.wall_shear_stress_with(region, &r)
+    }
+
+    /// [`wall_shear_stress`](Self::wall_shear_stress) with the volume residual `r`.
+    fn wall_shear_stress_with(
+        &mut self,
+        region: &str,
+        r: &[f64],
+    ) -> Result<Vec<(usize, [f64; 3])>, Error> {
         if self.mesh.shape == fem::CellShape::Tet {
             return Err(Error::new(format!(
                 "wall shear stress on {region}: not on tetrahedra (the P2 functions of a triangular facet's vertices integrate to zero over it)"
@@ -1244,7 +1273,6 @@ impl FluidSolver {
             shared.extend(self.mesh.facets_node_ids(&f));
         }
         let normals = nodal_normals(&self.mesh, &self.dm, &facets)?;
-        let r = self.volume_residual()?;
         let mut out = Vec::new();
         for (&n, &a) in area
             .iter()
@@ -1262,27 +1290,19 @@ impl FluidSolver {
         Ok(out)
     }
 
-    /// Pressure and velocity at mesh node `node`: the P1 pressures of the cells around
-    /// it at the node, averaged (as in the VTU).
-    pub fn node_state(&mut self, node: usize) -> Result<(f64, [f64; 3]), Error> {
+    /// Pressure and velocity at mesh node `node`, whose cells are `cells`: their P1
+    /// pressures at the node, averaged (as in the VTU).
+    pub fn node_state(&mut self, node: usize, cells: &[usize]) -> Result<(f64, [f64; 3]), Error> {
         let d = self.dim;
-        let np = self.dm.pressure_per_cell();
-        let mut psi = vec![0.0; np];
+        let mut psi = vec![0.0; self.dm.pressure_per_cell()];
         let x = self.mesh.nodes[node];
-        let (mut p, mut count) = (0.0, 0.0);
-        for c in 0..self.mesh.num_cells() {
-            if !self.mesh.cell_nodes(c).contains(&node) {
-                continue;
-            }
+        let mut p = 0.0;
+        for &c in cells {
             self.cv.reinit(&self.mesh, c)?;
-            self.cv.psi_at(x, &mut psi);
-            p += (0..np)
-                .map(|k| psi[k] * self.u[self.dm.pressure_dof(c, k)])
-                .sum::<f64>();
-            count += 1.0;
+            p += self.pressure_at(c, x, &mut psi);
         }
         let v = [0, 1, 2].map(|c| if c < d { self.u[node * d + c] } else { 0.0 });
-        Ok((p / count, v))
+        Ok((p / cells.len() as f64, v))
     }
 
     /// Errors against the exact solution at the current time.
@@ -1371,10 +1391,7 @@ impl FluidSolver {
             self.cv.reinit(&self.mesh, c)?;
             pc[c] = self.u[self.dm.pressure_dof(c, 0)];
             for &n in self.mesh.cell_nodes(c) {
-                self.cv.psi_at(self.mesh.nodes[n], &mut psi);
-                pn[n] += (0..np)
-                    .map(|k| psi[k] * self.u[self.dm.pressure_dof(c, k)])
-                    .sum::<f64>();
+                pn[n] += self.pressure_at(c, self.mesh.nodes[n], &mut psi);
                 count[n] += 1.0;
             }
         }
@@ -1382,9 +1399,12 @@ impl FluidSolver {
             *p /= c;
         }
         let mut wss = vec![0.0; 3 * nn];
-        for region in self.wss_regions.clone() {
-            for (n, t) in self.wall_shear_stress(&region)? {
-                wss[3 * n..3 * n + 3].copy_from_slice(&t);
+        if !self.wss_regions.is_empty() {
+            let r = self.volume_residual()?;
+            for region in self.wss_regions.clone() {
+                for (n, t) in self.wall_shear_stress_with(&region, &r)? {
+                    wss[3 * n..3 * n + 3].copy_from_slice(&t);
+                }
             }
         }
         let wss_field = Field {

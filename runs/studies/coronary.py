@@ -164,6 +164,17 @@ def wall_lines(mesh, reference):
     return lines, mag[on_wall]
 
 
+def write_rows(path, rows):
+    """A CSV of dicts whose keys differ: the union of the keys, in order of appearance."""
+    keys = []
+    for r in rows:
+        keys += [k for k in r if k not in keys]
+    with open(path, "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=keys)
+        w.writeheader()
+        w.writerows(rows)
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "coronary"))
@@ -262,13 +273,7 @@ def main():
     fig.tight_layout()
     fig.savefig(os.path.join(a.out, "curves.png"), dpi=110)
     plt.close(fig)
-    keys = []
-    for r in rows:
-        keys += [k for k in r if k not in keys]
-    with open(os.path.join(a.out, "coronary.csv"), "w", newline="") as f:
-        wr = csv.DictWriter(f, fieldnames=keys)
-        wr.writeheader()
-        wr.writerows(rows)
+    write_rows(os.path.join(a.out, "coronary.csv"), rows)
     for r in rows:
         print(r)
     print(f"wrote {a.out}")

@@ -17,6 +17,7 @@ import subprocess
 import sys
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from coronary import write_rows  # noqa: E402
 from refine_ale import loglog  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
@@ -60,13 +61,7 @@ def main():
                 if name != "fine":
                     row[f"{run}_{k}_rel_to_fine"] = f"{abs(float(v) - f) / abs(f):.3e}"
         table.append(row)
-    keys = []
-    for r in table:
-        keys += [k for k in r if k not in keys]
-    with open(os.path.join(a.out, "refinement.csv"), "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=keys)
-        w.writeheader()
-        w.writerows(table)
+    write_rows(os.path.join(a.out, "refinement.csv"), table)
     series = []
     for run, k in (("compliant", "wss_mean"), ("rigid", "wss_mean"), ("compliant", "wall_radial_outer_um_max")):
         pts = [(float(r[f"{run}_wall_s"]), float(r[f"{run}_{k}_rel_to_fine"]))
