@@ -109,12 +109,13 @@ fn the_added_mass_cases_converge_and_iqn_ils_needs_at_most_half_of_aitkens_itera
         println!("rho_s/rho_f = {d}: Aitken {a:.1}, IQN-ILS {q:.1} coupling iterations per step");
     }
     // the plain fixed point diverges where the wall is light
-    // (or its iterates grow until the solid cannot take them)
+    // (or its iterates grow until the solid cannot take them, or invert the fluid mesh)
     let e = channel(&dir.join("plain"), 0.1, plain, &[]).unwrap_err();
     assert!(
         e.contains("did not converge in 100 iterations")
             || e.contains("coupler: solid: time step 0")
-            || e.contains("coupler: fluid: step 1"),
+            || e.contains("coupler: fluid: step 1")
+            || e.contains("coupler: grid: step 1"),
         "{e}"
     );
     // … and a scene may accept an unconverged step and count it
@@ -554,10 +555,9 @@ fn slope(x: &[f64], y: &[f64]) -> f64 {
 /// A pressure pulse along the elastic tube (runs/fsi-tube-pulse.toml, shortened to
 /// L = 10 on 10 cells along, Δt = 0.05): the wave front (where it passes half the inlet's
 /// peak) travels at the thick-wall Moens–Korteweg speed c0² = G (b² − a²)/(ρ b²), the
-/// pulse doubles at the closed end, and on the moving mesh the discrete incompressibility
-/// holds to round-off (inflow + wall flow + end flow = 0) and the domain's volume
-/// changes at the wall's flow rate (its BDF2 derivative: second order in Δt, not
-/// round-off: the wall flux is taken on the step's end configuration).
+/// pulse doubles at the closed end, and on the moving mesh the volume the tube gains
+/// (BDF2's rate) is the fluid that flows in, to round-off (the conservative ALE
+/// continuity, the discrete geometric conservation law in 3D).
 #[test]
 fn a_pressure_pulse_travels_at_the_moens_korteweg_speed_and_doubles_at_the_closed_end() {
     let dir = fsi_tests::scratch("ale-tube-pulse");
@@ -599,42 +599,51 @@ fn a_pressure_pulse_travels_at_the_moens_korteweg_speed_and_doubles_at_the_close
     let bd = csv_columns(&out.join("fluid/boundaries.csv"));
     let (inflow, wall, end) = (&bd["inlet.flow"], &bd["wall.flow"], &bd["outlet.flow"]);
     let scale = inflow.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-    let closure = (0..inflow.len())
+    let (v, dt) = (&bd["volume"], bd["t"][1] - bd["t"][0]);
+    // rows from step 1: BDF2's rate from step 3 on
+    let rate = |k: usize| (3.0 * v[k] - 4.0 * v[k - 1] + v[k - 2]) / (2.0 * dt);
+    let missed = (2..v.len())
+        .map(|k| (rate(k) + inflow[k] + end[k]).abs())
+        .fold(0.0, f64::max)
+        / scale;
+    // the flow through the whole boundary of the end configuration: not round-off here
+    let closure = (2..v.len())
         .map(|k| (inflow[k] + wall[k] + end[k]).abs())
         .fold(0.0, f64::max)
         / scale;
-    let (v, dt) = (&bd["volume"], bd["t"][1] - bd["t"][0]);
-    let defect = (2..v.len())
-        .map(|k| ((3.0 * v[k] - 4.0 * v[k - 1] + v[k - 2]) / (2.0 * dt) - wall[k]).abs())
-        .fold(0.0, f64::max)
-        / scale;
     println!(
-        "pressure pulse: |inflow + wall + end flow| <= {closure:.2e}, |dV/dt - wall flow| <= {defect:.2e} (of the largest inflow {scale:.4e})"
+        "pressure pulse: |dV/dt + inflow + end flow| <= {missed:.2e}, |inflow + wall + end flow| <= {closure:.2e} (of the largest inflow {scale:.4e})"
     );
-    assert!(closure < 1e-9, "{closure:e}");
-    assert!(defect < 1e-2, "{defect:e}");
+    assert!(missed < 1e-9, "{missed:e}");
 }
 
 /// Mass on the coupled moving mesh in 2D (runs/fsi-channel-2d.toml, the pressure step
-/// inflating the wall): inflow + outflow + wall flow = 0 to round-off every step (the
-/// discrete incompressibility on the moved mesh), and the domain's area changes at the
-/// wall's flow rate with a defect of first order in Δt (it falls by about 1.7 as Δt
-/// halves). With the solid's velocity on the wall (`wall_velocity = "solid"`, eq. 47
-/// literally) the defect is the difference of the solid's generalized-α velocity from
-/// the mesh's backward-Euler one, several percent; with the mesh's (the default) only
-/// backward Euler's flux on the step's end configuration is left (O(Δt²) per step),
-/// well over ten times smaller.
+/// inflating the wall). With the conservative ALE continuity (the default) and the
+/// mesh's velocity on the wall (the default), the area the domain gains in a step is the
+/// fluid that flows in through the inlet and outlet, to round-off: the discrete
+/// geometric conservation law. With the continuity on the end configuration
+/// (`fluid.ale_continuity = "current"`, eq. 9 as written) the flow through the whole
+/// boundary of Ωⁿ⁺¹ vanishes to round-off instead, and the area follows the wall's flow
+/// with backward Euler's defect (first order in Δt relative to the flow: it falls by
+/// about 1.7 as Δt halves). With the solid's generalized-α velocity on the wall
+/// (`wall_velocity = "solid"`, eq. 47 literally) the fluid crosses the moving mesh at
+/// the wall: the balance misses by the difference of the two velocities, several percent.
 #[test]
 fn the_moving_mesh_keeps_the_mass_and_its_volume_follows_the_wall_flow() {
     let dir = fsi_tests::scratch("ale-mass");
-    let mut defects = std::collections::BTreeMap::new();
-    for wall_velocity in ["solid", "mesh"] {
+    let mut balance = std::collections::BTreeMap::new();
+    for (wall_velocity, continuity) in [
+        ("mesh", "conservative"),
+        ("mesh", "current"),
+        ("solid", "conservative"),
+    ] {
         for steps in [8, 16] {
-            let out = dir.join(format!("run-{wall_velocity}-{steps}"));
+            let out = dir.join(format!("run-{wall_velocity}-{continuity}-{steps}"));
             let sets = [
                 "scene.t_end=0.4".to_string(),
                 format!("scene.steps={steps}"),
                 format!("coupling.wall_velocity=\"{wall_velocity}\""),
+                format!("fluid.ale_continuity=\"{continuity}\""),
                 "fluid.history.boundaries=[\"inlet\", \"outlet\", \"ymin\", \"ymax\"]".into(),
             ];
             let s = run("runs/fsi-channel-2d.toml", &out, &sets).unwrap();
@@ -644,29 +653,33 @@ fn the_moving_mesh_keeps_the_mass_and_its_volume_follows_the_wall_flow() {
             let (inflow, outflow, sym, wall) =
                 (flow("inlet"), flow("outlet"), flow("ymin"), flow("ymax"));
             let scale = inflow.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            // the flow through the whole boundary of the end configuration
             let closure = (0..inflow.len())
                 .map(|k| (inflow[k] + outflow[k] + sym[k] + wall[k]).abs())
                 .fold(0.0, f64::max)
                 / scale;
+            // the area gained against the fluid that came in (backward Euler)
             let (v, dt) = (&bd["volume"], 0.4 / steps as f64);
-            let wall_scale = wall.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-            let defect = (1..v.len())
-                .map(|k| ((v[k] - v[k - 1]) / dt - wall[k]).abs())
+            let missed = (1..v.len())
+                .map(|k| ((v[k] - v[k - 1]) / dt + inflow[k] + outflow[k] + sym[k]).abs())
                 .fold(0.0, f64::max)
-                / wall_scale;
+                / scale;
             println!(
-                "channel, wall velocity {wall_velocity}, dt = {dt}: |inflow + outflow + wall flow| <= {closure:.2e} of the inflow {scale:.4e}; |dV/dt - wall flow| <= {defect:.3e} of the largest wall flow {wall_scale:.4e}"
+                "channel, wall velocity {wall_velocity}, continuity {continuity}, dt = {dt}: |dV/dt + inflow + outflow| <= {missed:.3e}, |inflow + outflow + wall flow| <= {closure:.3e} (of the largest inflow {scale:.4e})"
             );
-            assert!(closure < 1e-9, "{closure:e}");
-            defects.insert((wall_velocity, steps), defect);
+            balance.insert((wall_velocity, continuity, steps), (missed, closure));
         }
-        let ratio = defects[&(wall_velocity, 8)] / defects[&(wall_velocity, 16)];
-        println!("channel, wall velocity {wall_velocity}: the volume defect falls by {ratio:.2} as dt halves");
-        assert!(ratio > 1.4, "{wall_velocity}: {defects:?}");
     }
-    assert!(
-        defects[&("mesh", 16)] < 0.1 * defects[&("solid", 16)],
-        "{defects:?}"
-    );
-    assert!(defects[&("mesh", 16)] < 5e-3, "{defects:?}");
+    for steps in [8, 16] {
+        let (missed, _) = balance[&("mesh", "conservative", steps)];
+        assert!(missed < 1e-9, "conservative: {balance:?}");
+        let (missed_current, closure) = balance[&("mesh", "current", steps)];
+        assert!(closure < 1e-9, "current: {balance:?}");
+        assert!(missed_current > 1e-5, "current: {balance:?}");
+        let (missed_solid, _) = balance[&("solid", "conservative", steps)];
+        assert!(missed_solid > 10.0 * missed_current, "{balance:?}");
+    }
+    let ratio = balance[&("mesh", "current", 8)].0 / balance[&("mesh", "current", 16)].0;
+    println!("channel, continuity on the end configuration: the volume defect falls by {ratio:.2} as dt halves");
+    assert!(ratio > 1.4, "{balance:?}");
 }

@@ -12,6 +12,15 @@
 //! `c₀ = 0, h = 0`) and `η(γ̇)` the Carreau–Yasuda viscosity (eq. 7–8). The continuity
 //! equation carries a minus sign so that the Stokes part of the Jacobian is symmetric.
 //!
+//! On a moving mesh the continuity equation is by default the conservative ALE mass
+//! balance (the discrete geometric conservation law):
+//! `R_q = −∫ q (∇·v − ∇·v_g + δₜJ/J) dΩ = 0`, with `J` the Jacobian determinant of the
+//! map from the reference cell and `δₜJ = c₀J + h_J` its rate by the scheme that gives the
+//! grid velocity. For `q = 1` on a cell it reads `δₜ|K| + ∫_∂K (v − v_g)·n dΓ = 0`: the
+//! volume a cell gains in a step is the fluid that flows into it relative to its moving
+//! boundary, to round-off. As `δₜJ → J ∇·v_g` it tends to eq. 9's `∇·v = 0`; the extra
+//! terms do not depend on `(v, p)`, so the Jacobian is unchanged.
+//!
 //! Jacobian (eq. 11–14): the Newton linearization of the convective term,
 //! `ρ[(c·∇)δv + (δv·∇)v]`, the viscous term with the viscosity of the current iterate
 //! (successive substitution, eq. 14) and, when `full_newton_viscosity` is set, the
@@ -36,8 +45,16 @@ pub struct Params<'a> {
 }
 
 /// Element residual (and Jacobian). `hist` and `grid` are the history term `h` and the
-/// grid velocity at the element's velocity nodes (`i * dim + c`).
-pub fn element(p: &Params, cv: &CellValues, hist: &[f64], grid: &[f64], l: &mut Local) {
+/// grid velocity at the element's velocity nodes (`i * dim + c`); `volume_rate`, on a
+/// moving mesh with the conservative continuity, `δₜJ/J` at the quadrature points.
+pub fn element(
+    p: &Params,
+    cv: &CellValues,
+    hist: &[f64],
+    grid: &[f64],
+    volume_rate: Option<&[f64]>,
+    l: &mut Local,
+) {
     let (d, nv, np) = (cv.dim, cv.nv(), cv.np());
     let n = nv * d + np;
     let pofs = nv * d;
@@ -88,6 +105,19 @@ pub fn element(p: &Params, cv: &CellValues, hist: &[f64], grid: &[f64], l: &mut 
                 l.re[i * d + a] += w * (m[a] * phi + visc - pr * g[i][a]);
             }
         }
+        // the conservative ALE mass balance: ∇·v − ∇·v_g + δₜJ/J
+        let div = match volume_rate {
+            Some(rate) => {
+                let mut div_g = 0.0;
+                for i in 0..nv {
+                    for a in 0..d {
+                        div_g += grid[i * d + a] * g[i][a];
+                    }
+                }
+                div - div_g + rate[q]
+            }
+            None => div,
+        };
         for k in 0..np {
             l.re[pofs + k] -= w * psi[k] * div;
         }
@@ -157,6 +187,7 @@ mod tests {
                 .map(|i| ((i * 104729) % 17) as f64 / 17.0 - 0.5)
                 .collect();
             let f = |x: [f64; 3]| [x[1], -x[0], 0.5];
+            let rate: Vec<f64> = (0..cv.nq()).map(|q| 0.2 * (q as f64).sin()).collect();
             for (visc, full) in [
                 (CarreauYasuda::newtonian(0.8), false),
                 (
@@ -180,7 +211,7 @@ mod tests {
                     body_force: &f,
                 };
                 let worst = fem::verify::element_mismatch(&state, &dir, 1e-6, |l| {
-                    element(&p, &cv, &hist, &grid, l)
+                    element(&p, &cv, &hist, &grid, Some(&rate), l)
                 });
                 assert!(
                     worst < 1e-7,

@@ -138,6 +138,21 @@ pub struct Boundary {
     pub components: Option<Vec<usize>>,
 }
 
+/// The continuity equation on a moving mesh (ALE).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum AleContinuity {
+    /// the conservative ALE mass balance of each cell,
+    /// `δₜ|K| + ∫_∂K (v − v_g)·n dΓ = 0` with the volume's rate `δₜ` the time scheme's
+    /// (the discrete geometric conservation law): the volume the mesh gains in a step is
+    /// the fluid that flows in, to round-off
+    #[default]
+    Conservative,
+    /// `∇·v = 0` on the step's end configuration Ωⁿ⁺¹ (the paper's eq. 9 as written):
+    /// the volume balance holds to the time scheme's error
+    Current,
+}
+
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 pub enum ViscosityTangent {
     /// successive substitution (eq. 14)
@@ -273,6 +288,9 @@ pub struct FluidSection {
     pub history: crate::history::HistorySpec,
     /// quadrature degree (default: the element's default)
     pub quadrature: Option<usize>,
+    /// the continuity equation when the mesh moves: "conservative" (default) or "current"
+    #[serde(default)]
+    pub ale_continuity: AleContinuity,
 }
 
 fn be() -> TimeScheme {

@@ -13,7 +13,8 @@ use crate::exact::ExactSolution;
 use crate::history::BoundaryQuantities;
 use crate::kernel::{element, Params};
 use crate::scene::{
-    BcType, CorrectionMatrix, Exact, Profile, Scene, TimeScheme, Value, ViscosityTangent,
+    AleContinuity, BcType, CorrectionMatrix, Exact, Profile, Scene, TimeScheme, Value,
+    ViscosityTangent,
 };
 use fem::assembly::{assemble_cached, assemble_facets, facet_vnodes, nodal_normals, CellCache};
 use fem::constraints::Constraints;
@@ -142,6 +143,16 @@ pub struct FluidSolver {
     /// BDF2 grid velocity)
     x_n: Vec<[f64; 3]>,
     x_prev: Vec<[f64; 3]>,
+    /// the continuity equation on a moving mesh (`fluid.ale_continuity`)
+    ale_continuity: AleContinuity,
+    /// the mesh has moved (the conservative continuity's volume rate applies from then on)
+    moving: bool,
+    /// `|J| w` at the quadrature points of each cell (cell-major) at the last commit and
+    /// one step before: the history of the cells' volume rate `δₜJ`
+    jxw_n: Vec<f64>,
+    jxw_prev: Vec<f64>,
+    /// the length of the step begun
+    last_dt: f64,
     /// wall velocities set by the coupler (velocity node, value): they replace the
     /// scene's values there (eq. 47, v_f = v_s on the interface)
     wall: Vec<(usize, [f64; 3])>,
@@ -334,6 +345,11 @@ impl FluidSolver {
             kept: false,
             x_n: mesh.nodes.clone(),
             x_prev: mesh.nodes.clone(),
+            ale_continuity: f.ale_continuity,
+            moving: false,
+            jxw_n: Vec::new(),
+            jxw_prev: Vec::new(),
+            last_dt: 0.0,
             wall: Vec::new(),
             t: 0.0,
             steps_done: 0,
@@ -353,6 +369,8 @@ impl FluidSolver {
         }
         s.u_n.clone_from(&s.u);
         s.u_nm1.clone_from(&s.u);
+        s.jxw_n = s.cell_measures();
+        s.jxw_prev.clone_from(&s.jxw_n);
         if let (Some(b), TimeScheme::Bdf2) = (s.exact, s.scheme) {
             let dt = scene.scene.t_end / scene.scene.steps as f64;
             s.u_nm1 = s.exact_state(&b, -dt)?;
@@ -469,6 +487,9 @@ impl FluidSolver {
         };
         let d = self.dim;
         let nvd = self.dm.nodes_per_cell * d;
+        let nq = self.cv.nq();
+        let volume_rate = self.volume_rate();
+        let volume_rate = volume_rate.as_deref();
         let dm = &self.dm;
         let grid = &self.grid;
         // each thread gets its own gather buffers
@@ -482,7 +503,8 @@ impl FluidSolver {
                         lg[i * d + c] = grid[n * d + c];
                     }
                 }
-                element(params, cv, &lh, &lg, l)
+                let rate = volume_rate.map(|r| &r[cv.cell * nq..(cv.cell + 1) * nq]);
+                element(params, cv, &lh, &lg, rate, l)
             }
         };
         if jacobian {
@@ -592,6 +614,7 @@ impl FluidSolver {
         }
         let (c0, hist) = self.time_terms(dt);
         self.kept = false;
+        self.last_dt = dt;
         if self.scheme != TimeScheme::Steady {
             if self.steps_done >= 2 {
                 for i in 0..self.u.len() {
@@ -916,22 +939,63 @@ impl FluidSolver {
             )));
         }
         let d = self.dim;
-        let bdf2 = self.scheme == TimeScheme::Bdf2 && self.steps_done >= 1;
         let mut vg = vec![0.0; nodes.len() * d];
         // a steady flow on a moved mesh: the mesh has no velocity
-        let steady = self.scheme == TimeScheme::Steady;
-        for (i, (new, old)) in nodes.iter().zip(&self.x_n).enumerate().filter(|_| !steady) {
-            for k in 0..d {
-                vg[i * d + k] = if bdf2 {
-                    (3.0 * new[k] - 4.0 * old[k] + self.x_prev[i][k]) / (2.0 * dt)
-                } else {
-                    (new[k] - old[k]) / dt
-                };
+        if let Some(rate) = self.mesh_rate(dt) {
+            for (i, (new, old)) in nodes.iter().zip(&self.x_n).enumerate() {
+                for k in 0..d {
+                    vg[i * d + k] = rate(new[k], old[k], self.x_prev[i][k]);
+                }
             }
+            self.moving = true;
         }
         self.dm
             .extend_from_mesh_nodes(&self.mesh, &vg, &mut self.grid);
         self.place_nodes(nodes)
+    }
+
+    /// The time scheme's derivative of a mesh quantity (a node coordinate, a cell's
+    /// `|J| w`) from its values at the step's end, at the last commit and one step
+    /// before: `(yⁿ⁺¹ − yⁿ)/Δt` (backward Euler, and BDF2's first step) or
+    /// `(3yⁿ⁺¹ − 4yⁿ + yⁿ⁻¹)/(2Δt)` (BDF2); none for a steady flow. One formula for the
+    /// grid velocity and the volume rate, so that they are the same scheme's.
+    fn mesh_rate(&self, dt: f64) -> Option<impl Fn(f64, f64, f64) -> f64> {
+        let bdf2 = match self.scheme {
+            TimeScheme::Steady => return None,
+            TimeScheme::Bdf2 => self.steps_done >= 1,
+            TimeScheme::BackwardEuler => false,
+        };
+        Some(move |new: f64, old: f64, prev: f64| {
+            if bdf2 {
+                (3.0 * new - 4.0 * old + prev) / (2.0 * dt)
+            } else {
+                (new - old) / dt
+            }
+        })
+    }
+
+    /// `|J| w` at the quadrature points of every cell of the current mesh (cell-major).
+    fn cell_measures(&self) -> Vec<f64> {
+        self.cache
+            .cells
+            .iter()
+            .flat_map(|cv| cv.jxw.iter().copied())
+            .collect()
+    }
+
+    /// The conservative continuity's `δₜJ/J` at the quadrature points of every cell
+    /// (cell-major) for the step begun, once the mesh has moved; none otherwise.
+    fn volume_rate(&self) -> Option<Vec<f64>> {
+        if !self.moving || self.ale_continuity != AleContinuity::Conservative {
+            return None;
+        }
+        let rate = self.mesh_rate(self.last_dt)?;
+        let jxw = self.cell_measures();
+        Some(
+            (0..jxw.len())
+                .map(|k| rate(jxw[k], self.jxw_n[k], self.jxw_prev[k]) / jxw[k])
+                .collect(),
+        )
     }
 
     /// The mesh nodes at `nodes`: coordinates and cell values updated.
@@ -1053,6 +1117,10 @@ impl FluidSolver {
         self.t = t;
         std::mem::swap(&mut self.x_prev, &mut self.x_n);
         self.x_n.copy_from_slice(&self.mesh.nodes);
+        if self.moving {
+            std::mem::swap(&mut self.jxw_prev, &mut self.jxw_n);
+            self.jxw_n = self.cell_measures();
+        }
         self.steps_done += 1;
         std::mem::swap(&mut self.u_nm2, &mut self.u_nm1);
         std::mem::swap(&mut self.u_nm1, &mut self.u_n);

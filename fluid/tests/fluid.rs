@@ -72,8 +72,10 @@ fn taylor_green_time_orders_of_backward_euler_and_bdf2() {
     }
 }
 
-/// Interior nodes oscillate; the grid velocity enters the convective velocity. The error
-/// stays that of the fixed mesh (and is far larger when the grid velocity is dropped).
+/// Interior nodes oscillate (two independent bumps, so the cells' areas change
+/// nonlinearly); the grid velocity enters the convective velocity. The error stays that
+/// of the fixed mesh with either continuity (and is far larger when the grid velocity is
+/// dropped).
 #[test]
 fn taylor_green_on_a_moving_mesh_matches_the_fixed_mesh() {
     let s = scene(
@@ -85,22 +87,31 @@ fn taylor_green_on_a_moving_mesh_matches_the_fixed_mesh() {
         ],
     );
     let fixed = run(&s, None).unwrap().errors.unwrap().eps_v;
-    let mut moving = [0.0; 2];
-    for (k, honour_grid) in [true, false].into_iter().enumerate() {
+    let mut moving = std::collections::BTreeMap::new();
+    for (continuity, honour_grid) in [
+        ("conservative", true),
+        ("current", true),
+        ("conservative", false),
+    ] {
+        let mut s = s.clone();
+        s.fluid.ale_continuity = match continuity {
+            "current" => fluid::scene::AleContinuity::Current,
+            _ => fluid::scene::AleContinuity::Conservative,
+        };
         let mut f = FluidSolver::new(&s).unwrap();
         let x0 = f.mesh.nodes.clone();
         let dt = 1.0 / 40.0;
+        let pi = std::f64::consts::PI;
         for step in 1..=40 {
             let t = step as f64 * dt;
             let nodes: Vec<[f64; 3]> = x0
                 .iter()
                 .map(|x| {
-                    let bump = 0.08
-                        * (std::f64::consts::PI * x[0]).sin()
-                        * (std::f64::consts::PI * x[1]).sin();
+                    let bump = 0.08 * (pi * x[0]).sin() * (pi * x[1]).sin();
+                    let other = 0.08 * (pi * x[0]).sin() * (2.0 * pi * x[1]).sin();
                     [
                         x[0] + bump * (6.0 * t).sin(),
-                        x[1] + 0.5 * bump * (4.0 * t).sin(),
+                        x[1] + 0.5 * other * (4.0 * t).sin(),
                         0.0,
                     ]
                 })
@@ -111,26 +122,33 @@ fn taylor_green_on_a_moving_mesh_matches_the_fixed_mesh() {
             }
             f.step(dt).unwrap();
         }
-        moving[k] = f.errors().unwrap().unwrap().eps_v;
+        moving.insert(
+            (continuity, honour_grid),
+            f.errors().unwrap().unwrap().eps_v,
+        );
     }
-    println!(
-        "taylor-green ALE: fixed {fixed:.3e}, moving {:.3e}, moving without grid velocity {:.3e}",
-        moving[0], moving[1]
-    );
+    println!("taylor-green ALE: fixed {fixed:.3e}, moving {moving:?}");
+    for continuity in ["conservative", "current"] {
+        let e = moving[&(continuity, true)];
+        assert!(
+            e < 1.5 * fixed,
+            "{continuity}: {e:.3e} vs fixed {fixed:.3e}"
+        );
+    }
     assert!(
-        moving[0] < 1.5 * fixed,
-        "moving mesh error {:.3e} vs fixed {fixed:.3e}",
-        moving[0]
-    );
-    assert!(
-        moving[1] > 3.0 * moving[0],
+        moving[&("conservative", false)] > 3.0 * moving[&("conservative", true)],
         "dropping the grid velocity must show"
     );
 }
 
-/// Geometric conservation: a uniform flow stays exact to round-off on a moving mesh.
+/// Geometric conservation on a mesh whose cells change their area nonlinearly in time.
+/// With the continuity on the end configuration (`ale_continuity = "current"`) a uniform
+/// flow stays exact to round-off. The conservative continuity (the default) instead makes
+/// each cell's area gain equal its inflow relative to the moving boundary; backward
+/// Euler's flux on Ωⁿ⁺¹ misses that gain by O(Δt) per unit time, so the uniform flow
+/// carries a perturbation that falls at first order as Δt halves.
 #[test]
-fn uniform_flow_stays_exact_on_a_moving_mesh() {
+fn uniform_flow_on_a_moving_mesh() {
     for shape in ["\"quad\"", "\"tri\""] {
         let text = r#"
 [scene]
@@ -147,37 +165,50 @@ regions = ["all"]
 type = "velocity"
 value = [1.0, 0.5]
 "#;
-        let s = scene(
-            text,
-            &[
-                ("fluid.mesh.shape", shape),
-                ("fluid.newton.rtol", "1e-13"),
-                ("fluid.newton.utol", "1e-14"),
-            ],
-        );
-        let mut f = FluidSolver::new(&s).unwrap();
-        let x0 = f.mesh.nodes.clone();
-        for step in 1..=10 {
-            let t = step as f64 * 0.05;
-            let nodes: Vec<[f64; 3]> = x0
-                .iter()
-                .map(|x| {
-                    let b = 0.1
-                        * (std::f64::consts::PI * x[0]).sin()
-                        * (std::f64::consts::PI * x[1]).sin()
-                        * (5.0 * t).sin();
-                    [x[0] + b, x[1] - b, 0.0]
-                })
-                .collect();
-            f.move_mesh(&nodes, 0.05).unwrap();
-            f.step(0.05).unwrap();
+        let mut worst = std::collections::BTreeMap::new();
+        for (continuity, steps) in [("current", 10), ("conservative", 10), ("conservative", 20)] {
+            let s = scene(
+                text,
+                &[
+                    ("fluid.mesh.shape", shape),
+                    ("fluid.newton.rtol", "1e-13"),
+                    ("fluid.newton.utol", "1e-14"),
+                    ("fluid.ale_continuity", &format!("\"{continuity}\"")),
+                ],
+            );
+            let mut f = FluidSolver::new(&s).unwrap();
+            let x0 = f.mesh.nodes.clone();
+            let dt = 0.5 / steps as f64;
+            for step in 1..=steps {
+                let t = step as f64 * dt;
+                let pi = std::f64::consts::PI;
+                // two independent bumps: the cells' areas are quadratic in the motion
+                let nodes: Vec<[f64; 3]> = x0
+                    .iter()
+                    .map(|x| {
+                        let b = (pi * x[0]).sin() * (pi * x[1]).sin();
+                        let c = (2.0 * pi * x[0]).sin() * (pi * x[1]).sin();
+                        [
+                            x[0] + 0.1 * b * (5.0 * t).sin(),
+                            x[1] + 0.1 * c * (3.0 * t).sin(),
+                            0.0,
+                        ]
+                    })
+                    .collect();
+                f.move_mesh(&nodes, dt).unwrap();
+                f.step(dt).unwrap();
+            }
+            let nv = f.dm.num_vnodes();
+            let e = (0..nv)
+                .map(|n| (f.u[2 * n] - 1.0).abs().max((f.u[2 * n + 1] - 0.5).abs()))
+                .fold(0.0, f64::max);
+            worst.insert((continuity, steps), e);
         }
-        let nv = f.dm.num_vnodes();
-        let worst = (0..nv)
-            .map(|n| (f.u[2 * n] - 1.0).abs().max((f.u[2 * n + 1] - 0.5).abs()))
-            .fold(0.0, f64::max);
-        println!("uniform flow {shape} on a moving mesh: max velocity error {worst:.2e}");
-        assert!(worst < 1e-12);
+        let order = (worst[&("conservative", 10)] / worst[&("conservative", 20)]).log2();
+        println!("uniform flow {shape} on a moving mesh: max velocity error {worst:?}; conservative continuity: order {order:.2}");
+        assert!(worst[&("current", 10)] < 1e-12, "{worst:?}");
+        assert!(worst[&("conservative", 10)] > 1e-8, "{worst:?}");
+        assert!(order > 0.8, "{worst:?}");
     }
 }
 

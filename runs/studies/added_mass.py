@@ -22,7 +22,10 @@ import tempfile
 import time
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-COUPLER = os.path.join(ROOT, "target", "release", "coupler")
+# the binaries: target/release, or the directory FSI_BIN names (a copy, so that a study
+# can run on while the tree is rebuilt)
+BIN = os.environ.get("FSI_BIN", os.path.join(ROOT, "target", "release"))
+COUPLER = os.path.join(BIN, "coupler")
 
 ACCELERATIONS = [
     ("constant 1.0", '{ type = "constant", omega = 1.0 }'),

@@ -27,8 +27,10 @@ end-diastole (step 128, t = 1.5 s):
     at peak systole the largest axial and secondary velocity in each section, the mean
     and peak wall shear stress, the rigid-compliant WSS difference (relative, over the
     wall nodes), the wall's radial motion at mid-bend over the second cycle, the mass
-    closure max |inflow + outflow + wall flow| / max |inflow| and the volume defect
-    max |dV/dt - wall flow| / max |wall flow| (backward-Euler dV/dt).
+    balance max |dV/dt + inflow + outflow| / max |inflow| (backward-Euler dV/dt; round-off
+    with the conservative ALE continuity) and the closure on the end configuration
+    max |inflow + outflow + wall flow| / max |inflow| (round-off with
+    fluid.ale_continuity = "current", and on the rigid wall).
 """
 import argparse
 import csv
@@ -48,7 +50,7 @@ import meshio  # noqa: E402
 import numpy as np  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-BIN = os.path.join(ROOT, "target", "release")
+BIN = os.environ.get("FSI_BIN", os.path.join(ROOT, "target", "release"))
 SCENE = "runs/coronary-bend.toml"
 # the scene's geometry (arc_coordinate assumes the 90-degree bend)
 A, RB, INLET, ANGLE = 1.5e-3, 15e-3, 5e-3, 90.0
@@ -219,10 +221,9 @@ def main():
         b = np.genfromtxt(os.path.join(fluid_dir(k, dirs[k]), "boundaries.csv"), delimiter=",", names=True)
         flows = b["inletflow"] + b["outletflow"] + b["wallflow"]
         row["mass_closure"] = float(f"{abs(flows).max() / abs(b['inletflow']).max():.3e}")
-        if k == "compliant":
-            dt = b["t"][1] - b["t"][0]
-            dv = np.diff(b["volume"]) / dt - b["wallflow"][1:]
-            row["volume_defect"] = float(f"{abs(dv).max() / abs(b['wallflow']).max():.3e}")
+        dt = b["t"][1] - b["t"][0]
+        gain = np.diff(b["volume"]) / dt + b["inletflow"][1:] + b["outletflow"][1:]
+        row["mass_balance"] = float(f"{abs(gain).max() / abs(b['inletflow']).max():.3e}")
         if w:
             row["wss_mean"] = round(float(w[1].mean()), 3)
             row["wss_max"] = round(float(w[1].max()), 3)

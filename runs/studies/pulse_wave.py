@@ -111,17 +111,17 @@ def analyse(out):
     closure = max(abs(a + b + c) for a, b, c in zip(flow_in, flow_wall, flow_out))
     vol, tb = bd["volume"], bd["t"]
     dt = tb[1] - tb[0]
-    gcl = max(abs((3 * vol[k] - 4 * vol[k - 1] + vol[k - 2]) / (2 * dt) - flow_wall[k])
-              for k in range(2, len(vol)))
+    # the volume gained (BDF2's rate; the rows start at step 1) against the inflow
+    gain = max(abs((3 * vol[k] - 4 * vol[k - 1] + vol[k - 2]) / (2 * dt) + flow_in[k] + flow_out[k])
+               for k in range(2, len(vol)))
     scale_in = max(abs(v) for v in flow_in)
-    scale_wall = max(abs(v) for v in flow_wall)
     return {
         "c0": C0, "c_peak": c_peak, "c_front": c_front, "c_foot": c_foot, "c_reflected": c_back,
         "c_peak_error": c_peak / C0 - 1, "c_front_error": c_front / C0 - 1,
         "c_foot_error": c_foot / C0 - 1,
         "incident_peak": first[n - 2][1], "closed_end_peak": first[n - 1][1],
         "reflection": first[n - 1][1] / first[n - 2][1],
-        "mass_closure": closure / scale_in, "volume_defect": gcl / scale_wall,
+        "mass_closure": closure / scale_in, "mass_balance": gain / scale_in,
         "series": (t, zs, p),
     }
 
