@@ -32,6 +32,9 @@ pub struct Process {
     pub capabilities: Vec<String>,
     /// what its Ready said (after [`Process::set_up`])
     pub ready: wire::serve::Ready,
+    /// the last message sent to it: its kind, step, coupling iteration and time (named
+    /// when it does not answer)
+    last_sent: Option<(Kind, u64, u32, f64)>,
 }
 
 impl Process {
@@ -83,6 +86,7 @@ impl Process {
             timeout,
             capabilities: Vec::new(),
             ready: Default::default(),
+            last_sent: None,
         })
     }
 
@@ -117,7 +121,25 @@ impl Process {
         })?;
         self.messages += 1;
         self.exchange_s += t.elapsed().as_secs_f64();
+        self.last_sent = m
+            .kind()
+            .map(|k| (k, m.header.step, m.header.iteration, m.header.time));
         Ok(())
+    }
+
+    /// What the process was last asked: " after its solve of step 9 (iteration 2, t =
+    /// 0.45)", or nothing before the first message.
+    fn asked(&self) -> String {
+        match self.last_sent {
+            // the wire counts from 0, the coupler's messages from 1
+            Some((k, step, iteration, t)) => format!(
+                " after its {} of step {} (iteration {}, t = {t})",
+                k.name(),
+                step + 1,
+                iteration + 1
+            ),
+            None => String::new(),
+        }
     }
 
     /// The process's next message, which must be one of `kinds` (an Error message, a
@@ -158,19 +180,21 @@ impl Process {
             if let Ok(Some(status)) = self.child.try_wait() {
                 let tail = self.stderr_tail();
                 return Err(Error::new(format!(
-                    "{} ({}) exited ({status}) while the coupler waited for {:?}; its last stderr lines:\n  {tail}",
+                    "{} ({}) exited ({status}) while the coupler waited for {:?}{}; its last stderr lines:\n  {tail}",
                     self.name,
                     self.command,
-                    kinds.iter().map(|k| k.name()).collect::<Vec<_>>()
+                    kinds.iter().map(|k| k.name()).collect::<Vec<_>>(),
+                    self.asked()
                 )));
             }
             if start.elapsed() > self.timeout {
                 let tail = self.stderr_tail();
                 return Err(Error::new(format!(
-                    "{}: no reply within the timeout of {:.1} s (waiting for {:?}); its last stderr lines:\n  {tail}",
+                    "{}: no reply within the timeout of {:.1} s (waiting for {:?}{}); its last stderr lines:\n  {tail}",
                     self.name,
                     self.timeout.as_secs_f64(),
-                    kinds.iter().map(|k| k.name()).collect::<Vec<_>>()
+                    kinds.iter().map(|k| k.name()).collect::<Vec<_>>(),
+                    self.asked()
                 )));
             }
         }

@@ -427,6 +427,86 @@ fn a_crashing_hanging_or_foreign_grid_stops_the_run_naming_it() {
     }
 }
 
+/// The real grid process hanging in the middle of a two-way run (a wrapper stops it
+/// with SIGSTOP a second after it started, while the run has hundreds of steps to go):
+/// the coupler names the grid and the step it waited for, exits with 1, leaves no child
+/// (the stopped grid is killed) and a readable log of the steps before.
+#[test]
+fn a_grid_that_hangs_mid_run_stops_the_run_naming_it() {
+    let dir = fsi_tests::scratch("ale-grid-hang");
+    let mesher = Path::new(env!("CARGO_BIN_EXE_coupler"))
+        .parent()
+        .unwrap()
+        .join("mesher");
+    let wrapper = dir.join("hanging-grid.sh");
+    std::fs::write(
+        &wrapper,
+        format!(
+            "#!/bin/sh\n(sleep 1; kill -STOP $$) &\nexec {} \"$@\"\n",
+            mesher.display()
+        ),
+    )
+    .unwrap();
+    std::fs::set_permissions(
+        &wrapper,
+        std::os::unix::fs::PermissionsExt::from_mode(0o755),
+    )
+    .unwrap();
+    let out = dir.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
+        .args([
+            "run",
+            "runs/fsi-channel-2d.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--command",
+            &format!("grid={}", wrapper.display()),
+            "--set",
+            "coupling.timeout_s=2.0",
+            "--set",
+            "scene.steps=2000",
+            "--set",
+            "scene.t_end=100.0",
+        ])
+        .current_dir(fsi_tests::workspace_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    let last = err
+        .trim()
+        .lines()
+        .find(|l| l.starts_with("coupler:"))
+        .unwrap_or("");
+    println!("grid stopped mid-run: {last}");
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        last.contains("coupler: grid")
+            && last.contains("no reply within the timeout")
+            && last.contains("of step "),
+        "{err}"
+    );
+    // mid-run: steps were done before
+    let step: u64 = last
+        .split("of step ")
+        .nth(1)
+        .unwrap()
+        .split(' ')
+        .next()
+        .unwrap()
+        .parse()
+        .unwrap();
+    assert!(step > 1, "{last}");
+    assert!(fsi_tests::children_of(pid).is_empty(), "a child is left");
+    let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+    assert!(o.status.success(), "the log stays readable");
+    let listing = String::from_utf8_lossy(&o.stdout);
+    println!("{}", listing.lines().take(3).collect::<Vec<_>>().join("\n"));
+}
+
 /// The radial displacement `r(p) − R` of the tube of `runs/fsi-tube-steady.toml` (inner
 /// radius 1, thickness 0.2, neo-Hookean `g`, plane strain) under internal pressure `p`.
 fn tube_radius(g: f64, p: f64) -> f64 {
