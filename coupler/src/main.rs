@@ -54,6 +54,8 @@ enum Command {
 }
 
 fn main() -> std::process::ExitCode {
+    // SIGTERM, SIGINT, SIGHUP end the run through its error path (wire::lifetime)
+    wire::lifetime::catch_termination();
     wire::cli::main("coupler", |cli: Cli| match cli.command {
         Command::Run {
             run,

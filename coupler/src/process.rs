@@ -50,7 +50,10 @@ impl Process {
         let program = words
             .next()
             .ok_or_else(|| Error::new(format!("{name}: empty command")))?;
-        let mut child = Command::new(program)
+        let mut command_line = Command::new(program);
+        // its own process group, SIGKILL when the coupler dies (wire::lifetime)
+        wire::lifetime::own_group_dying_with_parent(&mut command_line);
+        let mut child = command_line
             .args(words)
             .args(["serve", "--run-id", &format!("{run_id:x}"), "--name", name])
             .args(["--timeout", &timeout.as_secs_f64().to_string()])
@@ -147,7 +150,18 @@ impl Process {
     /// process and the reason).
     pub fn receive(&mut self, rec: &mut Recorder, kinds: &[Kind]) -> Result<Message, Error> {
         let start = Instant::now();
+        let interrupted = |p: &Process, name: &str| {
+            Error::new(format!(
+                "interrupted by {name} while waiting for {}'s {:?}{}: the processes are stopped and the log is closed",
+                p.name,
+                kinds.iter().map(|k| k.name()).collect::<Vec<_>>(),
+                p.asked()
+            ))
+        };
         loop {
+            if let Some((_, name)) = wire::lifetime::termination() {
+                return Err(interrupted(self, name));
+            }
             match self.link.receive(Duration::from_millis(50)) {
                 Ok(Some(m)) => {
                     self.wait_s += start.elapsed().as_secs_f64();
@@ -170,6 +184,11 @@ impl Process {
                     return Ok(m);
                 }
                 Ok(None) => {}
+                // the signal interrupted the wait
+                Err(_) if wire::lifetime::termination().is_some() => {
+                    let (_, name) = wire::lifetime::termination().expect("caught");
+                    return Err(interrupted(self, name));
+                }
                 Err(e) => {
                     return Err(Error::new(format!(
                         "{}: a malformed message: {e}",
@@ -258,7 +277,7 @@ impl Process {
                 return Some(s);
             }
             if start.elapsed() > grace {
-                let _ = self.child.kill();
+                wire::lifetime::kill_group(self.child.id());
                 let s = self.child.wait().ok();
                 if let Some(h) = self.reader.take() {
                     let _ = h.join();
@@ -269,10 +288,21 @@ impl Process {
         }
     }
 
-    /// Stop the process now (a failed run).
-    pub fn kill(mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
+    /// Stop the process now (a failed run): SIGKILL to its process group (a wrapper's
+    /// children too), then reap it.
+    pub fn kill(self) {
+        drop(self)
+    }
+}
+
+impl Drop for Process {
+    /// A process not finished is killed with its group and reaped, whatever path drops
+    /// it (an error, a panic unwinding the coupler).
+    fn drop(&mut self) {
+        if let Ok(None) = self.child.try_wait() {
+            wire::lifetime::kill_group(self.child.id());
+            let _ = self.child.wait();
+        }
         if let Some(h) = self.reader.take() {
             let _ = h.join();
         }

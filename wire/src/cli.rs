@@ -207,7 +207,11 @@ fn entry<C: clap::FromArgMatches>(
         }
         Err(Failure::Run(m)) => {
             eprintln!("{program}: {m}");
-            ExitCode::from(1)
+            // a run ended by a termination signal exits as the shell expects: 128 + signal
+            match crate::lifetime::termination() {
+                Some((sig, _)) => ExitCode::from(u8::try_from(128 + sig).unwrap_or(1)),
+                None => ExitCode::from(1),
+            }
         }
     }
 }

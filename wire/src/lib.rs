@@ -46,6 +46,7 @@ use iceoryx2::prelude::*;
 use std::time::Duration;
 
 pub mod cli;
+pub mod lifetime;
 pub mod serve;
 
 /// Protocol version; a peer with another version is refused at the handshake.

@@ -353,6 +353,8 @@ pub fn serve<P: Participant>(
     timeout: Duration,
     setup: impl FnOnce(&str, Option<PathBuf>) -> Result<P, String>,
 ) -> Result<(), String> {
+    // under a wrapper script too, a served process dies with its parent
+    crate::lifetime::die_with_parent();
     let link = Link::open(run_id, name, Side::Process)?;
     let send = |kind: Kind, text: &str| link.send(&Message::new(kind, run_id, 0, 0.0, text, &[]));
     send(Kind::Hello, capabilities)?;
