@@ -12,6 +12,8 @@
 //! * [`stokes`]: the Stokes kernel (the linear part of eq. 9) used to verify the pairs;
 //! * [`interface`]: the trace of the velocity space on a boundary region; consistent
 //!   nodal forces and nodal values at the exchange (geometry) nodes;
+//! * [`locate`]: the cell holding a point and its reference coordinates (the inverse
+//!   isoparametric map on curved cells), for immersed (fictitious-domain) interfaces;
 //! * [`io`]: Gmsh MSH 4.1 and VTK XML (`.vtu`, `.pvd`) files;
 //! * [`verify`]: the finite-difference check of Jacobians used by every process's tests;
 //! * [`scene`]: what every process's TOML scene shares (`--set` overrides, sections);
@@ -25,6 +27,7 @@ pub mod fe;
 pub mod interface;
 pub mod io;
 pub mod linsolve;
+pub mod locate;
 pub mod mesh;
 pub mod plot;
 pub mod quadrature;

@@ -11,10 +11,13 @@
 //! * [`run`]: a run of a scene, standalone a loop over the solver's lifecycle;
 //! * [`scene`]: TOML scenes; [`exact`]: Beltrami flow (eq. 66–67), Taylor–Green vortices;
 //! * [`study`]: error against spacing, DOFs and run time (Figures 9–10);
-//! * [`serve`]: the fluid as a process of a coupled run (the `wire` protocol).
+//! * [`serve`]: the fluid as a process of a coupled run (the `wire` protocol);
+//! * [`immersed`]: the fictitious-domain interface Γ_fd (eq. 46, 48, 65): an immersed
+//!   polyline, its coupling operator and the multiplier solve for a prescribed motion.
 
 pub mod exact;
 pub mod history;
+pub mod immersed;
 pub mod kernel;
 pub mod run;
 pub mod scene;

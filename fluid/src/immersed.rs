@@ -1,0 +1,250 @@
+//! The fictitious-domain interface Γ_fd in the fluid (paper section 2.4, eq. 46, 48, 51,
+//! 53 and 65): an immersed interface, given as a polyline of segments (2D) that need not
+//! follow the fluid mesh, on which the fluid's velocity is constrained to the
+//! interface's velocity `v_s` by a Lagrange multiplier.
+//!
+//! The multiplier is the traction `s_fd` the interface exerts on the fluid, piecewise
+//! constant per segment (eq. 65, the paper's choice against over-constraining the
+//! velocity): `λ_j ∈ R^dim` on segment `Γ_j`. With the coupling operator
+//!
+//! `(C_f)_{(j,a),(i,b)} = δ_ab ∫_{Γ_j} φ_i dΓ`,
+//!
+//! the fluid's momentum equation gets the interface force, `R_f(v, p) − C_fᵀ λ = 0` (eq. 46
+//! with the term `∫ w·s_fd dΓ`; [`crate::solver::FluidSolver::set_load`]), and the
+//! constraint tested with the piecewise constants reads `C_f v − g = 0`,
+//! `g_j = ∫_{Γ_j} v_s dΓ` (eq. 48). Per Newton iteration, with `K` the fluid's Jacobian:
+//!
+//! `K δv − C_fᵀ δλ = −(R_f − C_fᵀ λ)`,  `C_f δv = −(C_f v − g)`,
+//!
+//! and eliminating `δv` gives the interface system `(C_f K⁻¹ C_fᵀ) δλ = −(C_f v* − g)` at
+//! the state `v*` after the plain Newton update (the "multiplier solve"; a flexible
+//! interface adds its own `C_s K_s⁻¹ C_sᵀ`). The quadrature on each segment is
+//! Gauss–Legendre, its points located in the fluid mesh by [`fem::locate`] (the inverse
+//! isoparametric map on curved cells); the fluid's basis there is its reference basis at
+//! the located point. A segment that crosses cells is integrated by its own Gauss points
+//! (exact for a segment within one cell or on a cell facet).
+
+use crate::solver::FluidSolver;
+use fem::locate::Locator;
+use fem::{DofMap, Error, Mesh};
+
+/// One quadrature point of the interface: its segment, weight (the segment's length
+/// element), position, and the fluid's velocity nodes and basis values there.
+#[derive(Clone, Debug)]
+struct Point {
+    segment: usize,
+    weight: f64,
+    x: [f64; 3],
+    vnodes: Vec<usize>,
+    phi: Vec<f64>,
+}
+
+/// An immersed polyline located in the fluid mesh.
+#[derive(Clone, Debug)]
+pub struct ImmersedInterface {
+    pub dim: usize,
+    pub segments: usize,
+    points: Vec<Point>,
+}
+
+impl ImmersedInterface {
+    /// The polyline through `vertices` (segment `j` from vertex `j` to `j + 1`), with
+    /// `gauss` Gauss points per segment, located in `mesh` (its `dm`). Fails naming the
+    /// first quadrature point outside the fluid mesh, or a segment of zero length.
+    pub fn polyline(
+        mesh: &Mesh,
+        dm: &DofMap,
+        locator: &Locator,
+        vertices: &[[f64; 3]],
+        gauss: usize,
+    ) -> Result<ImmersedInterface, Error> {
+        let dim = mesh.dim();
+        if dim != 2 {
+            return Err(Error::new(
+                "immersed interface: a polyline is an interface of a 2D fluid (dim = 2)",
+            ));
+        }
+        if vertices.len() < 2 || gauss == 0 {
+            return Err(Error::new(format!(
+                "immersed interface: {} vertices and {gauss} Gauss points per segment (at least 2 and 1)",
+                vertices.len()
+            )));
+        }
+        let q = fem::quadrature::line(2 * gauss - 1);
+        let element = &dm.element;
+        let mut vals = vec![0.0; element.len()];
+        let mut grads = vec![[0.0; 3]; element.len()];
+        let mut points = Vec::new();
+        for (j, w) in vertices.windows(2).enumerate() {
+            let (a, b) = (w[0], w[1]);
+            let length = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+            if !(length > 0.0) {
+                return Err(Error::new(format!(
+                    "immersed interface: segment {j} from {a:?} to {b:?} has no length"
+                )));
+            }
+            for (p, wq) in q.points.iter().zip(&q.weights) {
+                let s = 0.5 * (p[0] + 1.0);
+                let x = [a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), 0.0];
+                let Some((cell, xi)) = locator.locate(mesh, x) else {
+                    return Err(Error::new(format!(
+                        "immersed interface: segment {j}: the point {x:?} is outside the fluid mesh"
+                    )));
+                };
+                element.eval(xi, &mut vals, &mut grads);
+                points.push(Point {
+                    segment: j,
+                    weight: 0.5 * wq * length,
+                    x,
+                    vnodes: dm.cell_vnodes(cell).to_vec(),
+                    phi: vals.clone(),
+                });
+            }
+        }
+        Ok(ImmersedInterface {
+            dim,
+            segments: vertices.len() - 1,
+            points,
+        })
+    }
+
+    /// Multiplier unknowns: `dim` per segment (`j * dim + a`).
+    pub fn len(&self) -> usize {
+        self.segments * self.dim
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.segments == 0
+    }
+
+    /// `C_f v`: the integral of the fluid velocity over each segment (`u` the fluid's
+    /// state, velocity DOFs first).
+    pub fn apply(&self, u: &[f64]) -> Vec<f64> {
+        let d = self.dim;
+        let mut out = vec![0.0; self.len()];
+        for p in &self.points {
+            for (n, phi) in p.vnodes.iter().zip(&p.phi) {
+                for a in 0..d {
+                    out[p.segment * d + a] += p.weight * phi * u[n * d + a];
+                }
+            }
+        }
+        out
+    }
+
+    /// `C_fᵀ λ`: the interface force on the fluid's DOFs (`ndofs` of them, zero at the
+    /// pressures).
+    pub fn transpose(&self, lambda: &[f64], ndofs: usize) -> Vec<f64> {
+        let d = self.dim;
+        let mut out = vec![0.0; ndofs];
+        for p in &self.points {
+            for (n, phi) in p.vnodes.iter().zip(&p.phi) {
+                for a in 0..d {
+                    out[n * d + a] += p.weight * phi * lambda[p.segment * d + a];
+                }
+            }
+        }
+        out
+    }
+
+    /// `g_j = ∫_{Γ_j} v_s dΓ` for an interface velocity given as a function of position.
+    pub fn interface_integral(&self, v_s: impl Fn([f64; 3]) -> [f64; 3]) -> Vec<f64> {
+        let d = self.dim;
+        let mut out = vec![0.0; self.len()];
+        for p in &self.points {
+            let v = v_s(p.x);
+            for a in 0..d {
+                out[p.segment * d + a] += p.weight * v[a];
+            }
+        }
+        out
+    }
+
+    /// The dense interface compliance `C_f K⁻¹ C_fᵀ` (row-major, `len × len`), one column
+    /// per multiplier unknown from the fluid's factorization of the last Newton iteration
+    /// ([`FluidSolver::response`]).
+    pub fn compliance(&self, f: &mut FluidSolver) -> Result<Vec<f64>, Error> {
+        let m = self.len();
+        let ndofs = f.u.len();
+        let mut s = vec![0.0; m * m];
+        let mut e = vec![0.0; m];
+        for col in 0..m {
+            e.fill(0.0);
+            e[col] = 1.0;
+            let x = f.response(&self.transpose(&e, ndofs))?;
+            for (row, v) in self.apply(&x).into_iter().enumerate() {
+                s[row * m + col] = v;
+            }
+        }
+        Ok(s)
+    }
+}
+
+/// Residual norms of one Newton iteration of the constrained step: the fluid's
+/// (constrained, before the update) and the constraint's `|C_f v − g|` (before).
+#[derive(Clone, Copy, Debug)]
+pub struct Iterate {
+    pub fluid: f64,
+    pub constraint: f64,
+}
+
+/// Newton for a fluid step with the velocity prescribed on an immersed interface (a rigid
+/// or prescribed-motion body: `g` from [`ImmersedInterface::interface_integral`]): per
+/// iteration the fluid's Newton update, then the multiplier solve
+/// `(C_f K⁻¹ C_fᵀ) δλ = −(C_f v* − g)` (dense) and the fluid's response to `C_fᵀ δλ`.
+/// `lambda` holds the multipliers (the traction on the fluid per segment), updated.
+/// Stops when both residuals are below `tol` (absolute); the history of the iterations.
+pub fn solve_prescribed(
+    f: &mut FluidSolver,
+    iface: &ImmersedInterface,
+    g: &[f64],
+    lambda: &mut [f64],
+    tol: f64,
+    max_iterations: usize,
+) -> Result<Vec<Iterate>, Error> {
+    let ndofs = f.u.len();
+    let m = iface.len();
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let mut history = Vec::new();
+    for _ in 0..max_iterations {
+        let gap0: Vec<f64> = iface
+            .apply(&f.u)
+            .iter()
+            .zip(g)
+            .map(|(a, b)| a - b)
+            .collect();
+        f.set_load(iface.transpose(lambda, ndofs))?;
+        let fluid = f.newton_iteration()?;
+        let it = Iterate {
+            fluid,
+            constraint: norm(&gap0),
+        };
+        history.push(it);
+        if it.fluid < tol && it.constraint < tol {
+            return Ok(history);
+        }
+        let gap: Vec<f64> = iface
+            .apply(&f.u)
+            .iter()
+            .zip(g)
+            .map(|(a, b)| a - b)
+            .collect();
+        let s = iface.compliance(f)?;
+        let s = nalgebra::DMatrix::from_row_slice(m, m, &s);
+        let rhs = nalgebra::DVector::from_iterator(m, gap.iter().map(|v| -v));
+        let dl = s.lu().solve(&rhs).ok_or_else(|| {
+            Error::new("immersed interface: the interface compliance C_f K⁻¹ C_fᵀ is singular (too many multipliers for the fluid mesh, or a segment outside its velocity space)")
+        })?;
+        let du = f.response(&iface.transpose(dl.as_slice(), ndofs))?;
+        for (u, d) in f.u.iter_mut().zip(&du) {
+            *u += d;
+        }
+        for (l, d) in lambda.iter_mut().zip(dl.iter()) {
+            *l += d;
+        }
+    }
+    let last = history.last().copied();
+    Err(Error::new(format!(
+        "immersed interface: Newton did not converge in {max_iterations} iterations (last residuals {last:?}, tolerance {tol:e})"
+    )))
+}
