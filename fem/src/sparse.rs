@@ -20,6 +20,13 @@ pub struct Pattern {
 impl Pattern {
     /// Pattern of the mixed system on a DOF map.
     pub fn from_dofmap(dm: &DofMap) -> Pattern {
+        Self::with_groups(dm, &[])
+    }
+
+    /// [`from_dofmap`](Self::from_dofmap) with `groups` of velocity nodes whose DOFs are
+    /// all coupled to each other (the rank-one Jacobian of a lumped outlet model on a
+    /// boundary region).
+    pub fn with_groups(dm: &DofMap, groups: &[Vec<usize>]) -> Pattern {
         let nvn = dm.num_vnodes();
         let ncell = dm.num_cells;
         // cells around each velocity node
@@ -44,11 +51,22 @@ impl Pattern {
         let mut col_idx = Vec::new();
         let mut cols = Vec::new();
         let mut cd = Vec::new();
+        let mut node_groups = vec![Vec::new(); nvn];
+        for (g, nodes) in groups.iter().enumerate() {
+            for &n in nodes {
+                node_groups[n].push(g);
+            }
+        }
         for node in 0..nvn {
             cols.clear();
             for &c in &node_cells[count[node]..count[node + 1]] {
                 dm.cell_dofs(c, &mut cd);
                 cols.extend_from_slice(&cd);
+            }
+            for &g in &node_groups[node] {
+                for &n in &groups[g] {
+                    cols.extend((0..dm.dim).map(|c| n * dm.dim + c));
+                }
             }
             cols.sort_unstable();
             cols.dedup();

@@ -5,6 +5,7 @@
 //! boundaries = ["inlet", "outlet"]     # regions: flow, mean pressure, area, force
 //! probes = [[0.0, 0.0, 2.0]]           # points: pressure and velocity
 //! wall_shear_stress = ["wall"]         # the VTU's point field wall_shear_stress
+//! wss_average = [0.75, 1.5]            # TAWSS and OSI over this window (a cardiac cycle)
 //! ```
 //!
 //! `boundaries.csv`: `step, t, volume` (the fluid domain's volume, ∫_Ω dx on the current
@@ -25,8 +26,21 @@
 //! point in the reference mesh, chosen once and followed as the mesh moves (ALE); the
 //! summary's log names the node and its distance from the point asked for.
 //!
+//! `windkessel.csv` (with `[[fluid.windkessel]]` outlets): `step, t`, then per outlet
+//! region `R`: `R.flow` (Q out), `R.pressure` (P = R_p Q + P_c, the traction's), `R.pc`
+//! (the capacitor's pressure) and `R.volume` (C P_c, the volume the capacitor holds).
+//!
 //! The rows are appended and flushed at every commit, so a run that stops keeps the steps
 //! it made.
+//!
+//! `wss_average = [t0, t1]` (with `wall_shear_stress`): over the steps that end in
+//! `(t0, t1]`, with each step's wall shear stress `τ` held over the step (the backward
+//! Euler rectangle), the time-averaged wall shear stress `TAWSS = (1/T) ∫ |τ| dt`, the
+//! mean vector `τ̄ = (1/T) ∫ τ dt` and the oscillatory shear index
+//! `OSI = ½ (1 − |∫ τ dt| / ∫ |τ| dt)` (0 for a shear of fixed direction, ½ for a purely
+//! oscillating one) at every wall node; written once the window is over to
+//! `wss-average.vtu` (point fields `tawss`, `osi`, `wss_mean`, zero off the walls; on the
+//! mesh of the window's end) and summarised in `summary.json` (`wss_average`).
 
 use crate::solver::FluidSolver;
 use fem::Error;
@@ -47,6 +61,40 @@ pub struct HistorySpec {
     /// `wall_shear_stress` ([`FluidSolver::wall_shear_stress`]; zero off these regions)
     #[serde(default)]
     pub wall_shear_stress: Vec<String>,
+    /// `[t0, t1]`: TAWSS and OSI of the wall shear stress over the steps ending in
+    /// `(t0, t1]` (`wss-average.vtu`)
+    #[serde(default)]
+    pub wss_average: Option<[f64; 2]>,
+}
+
+/// The time average of the wall shear stress over a window, node by node.
+#[derive(Clone, Debug)]
+struct WssAverage {
+    window: [f64; 2],
+    /// ∫ τ dt and ∫ |τ| dt per mesh node
+    integral: Vec<[f64; 3]>,
+    magnitude: Vec<f64>,
+    /// wall nodes
+    wall: Vec<bool>,
+    duration: f64,
+    /// the time of the last step recorded
+    last_t: f64,
+    summary: Option<WssSummary>,
+}
+
+/// What `summary.json` says of the time-averaged wall shear stress.
+#[derive(Clone, Copy, Debug, serde::Serialize)]
+pub struct WssSummary {
+    pub t0: f64,
+    pub t1: f64,
+    /// the steps' total length in the window
+    pub duration: f64,
+    pub steps: usize,
+    pub wall_nodes: usize,
+    pub tawss_mean: f64,
+    pub tawss_max: f64,
+    pub osi_mean: f64,
+    pub osi_max: f64,
 }
 
 /// The quantities of one boundary region at the current state.
@@ -69,6 +117,10 @@ pub struct History {
     probe_nodes: Vec<(usize, Vec<usize>)>,
     boundaries: Option<std::io::BufWriter<std::fs::File>>,
     probes: Option<std::io::BufWriter<std::fs::File>>,
+    windkessel: Option<std::io::BufWriter<std::fs::File>>,
+    average: Option<WssAverage>,
+    steps_averaged: usize,
+    dir: Option<std::path::PathBuf>,
 }
 
 impl History {
@@ -95,6 +147,39 @@ impl History {
                 "fluid.history.wall_shear_stress: not on tetrahedra (the P2 functions of a triangular facet's vertices integrate to zero over it); use hexahedra",
             ));
         }
+        let average = match spec.wss_average {
+            None => None,
+            Some(w) => {
+                if spec.wall_shear_stress.is_empty() {
+                    return Err(Error::new(
+                        "fluid.history.wss_average: needs the wall regions in fluid.history.wall_shear_stress",
+                    ));
+                }
+                if !(w[0].is_finite() && w[1].is_finite() && w[1] > w[0]) {
+                    return Err(Error::new(format!(
+                        "fluid.history.wss_average = {w:?}: allowed [t0, t1] with t0 < t1, finite"
+                    )));
+                }
+                let nn = solver.mesh.nodes.len();
+                let mut wall = vec![false; nn];
+                for r in &spec.wall_shear_stress {
+                    for f in solver.mesh.facets_of(r)? {
+                        for n in solver.mesh.facet_node_ids(&f) {
+                            wall[n] = true;
+                        }
+                    }
+                }
+                Some(WssAverage {
+                    window: w,
+                    integral: vec![[0.0; 3]; nn],
+                    magnitude: vec![0.0; nn],
+                    wall,
+                    duration: 0.0,
+                    last_t: solver.t,
+                    summary: None,
+                })
+            }
+        };
         let mut probe_nodes = Vec::new();
         for (i, p) in spec.probes.iter().enumerate() {
             if p.iter().any(|v| !v.is_finite()) {
@@ -131,6 +216,18 @@ impl History {
             }
         }
         let boundaries = create("boundaries.csv", bh)?;
+        let outlets = solver.windkessel_regions();
+        let windkessel = if outlets.is_empty() {
+            None
+        } else {
+            let mut wh = String::from("step,t");
+            for r in &outlets {
+                for q in ["flow", "pressure", "pc", "volume"] {
+                    wh.push_str(&format!(",{r}.{q}"));
+                }
+            }
+            create("windkessel.csv", wh)?
+        };
         let probes = if spec.probes.is_empty() {
             None
         } else {
@@ -141,7 +238,95 @@ impl History {
             probe_nodes,
             boundaries,
             probes,
+            windkessel,
+            average,
+            steps_averaged: 0,
+            dir: dir.map(Path::to_path_buf),
         })
+    }
+
+    /// The time-averaged wall shear stress once its window is over.
+    pub fn wss_summary(&self) -> Option<WssSummary> {
+        self.average.as_ref().and_then(|a| a.summary)
+    }
+
+    /// Add the step that ended at `solver.t` to the wall shear stress's time average,
+    /// and write the average when the window is over.
+    fn average(&mut self, solver: &mut FluidSolver) -> Result<(), Error> {
+        let Some(a) = self.average.as_mut() else {
+            return Ok(());
+        };
+        let t = solver.t;
+        let dt = t - a.last_t;
+        a.last_t = t;
+        let eps = 1e-9 * dt.abs().max(f64::MIN_POSITIVE);
+        let [t0, t1] = a.window;
+        if a.summary.is_some() || t <= t0 + eps || t > t1 + eps {
+            return Ok(());
+        }
+        for (n, tau) in solver.wall_shear_stress_of(&self.spec.wall_shear_stress)? {
+            for k in 0..3 {
+                a.integral[n][k] += tau[k] * dt;
+            }
+            a.magnitude[n] += (tau[0] * tau[0] + tau[1] * tau[1] + tau[2] * tau[2]).sqrt() * dt;
+        }
+        a.duration += dt;
+        self.steps_averaged += 1;
+        if t < t1 - eps {
+            return Ok(());
+        }
+        // the window is over: TAWSS, OSI and the mean vector at the wall nodes
+        let nn = a.magnitude.len();
+        let (mut tawss, mut osi, mut mean) = (vec![0.0; nn], vec![0.0; nn], vec![0.0; 3 * nn]);
+        let (mut sum_t, mut max_t, mut sum_o, mut max_o, mut count) = (0.0, 0.0f64, 0.0, 0.0f64, 0);
+        for n in (0..nn).filter(|&n| a.wall[n]) {
+            let m = a.magnitude[n];
+            let v = a.integral[n];
+            tawss[n] = m / a.duration;
+            for k in 0..3 {
+                mean[3 * n + k] = v[k] / a.duration;
+            }
+            let net = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            osi[n] = if m > 0.0 { 0.5 * (1.0 - net / m) } else { 0.0 };
+            sum_t += tawss[n];
+            max_t = max_t.max(tawss[n]);
+            sum_o += osi[n];
+            max_o = max_o.max(osi[n]);
+            count += 1;
+        }
+        a.summary = Some(WssSummary {
+            t0,
+            t1,
+            duration: a.duration,
+            steps: self.steps_averaged,
+            wall_nodes: count,
+            tawss_mean: sum_t / count.max(1) as f64,
+            tawss_max: max_t,
+            osi_mean: sum_o / count.max(1) as f64,
+            osi_max: max_o,
+        });
+        if let Some(d) = &self.dir {
+            use fem::io::vtu::{write_fields, Field};
+            let fields = [
+                Field {
+                    name: "tawss",
+                    ncomp: 1,
+                    values: &tawss,
+                },
+                Field {
+                    name: "osi",
+                    ncomp: 1,
+                    values: &osi,
+                },
+                Field {
+                    name: "wss_mean",
+                    ncomp: 3,
+                    values: &mean,
+                },
+            ];
+            write_fields(&d.join("wss-average.vtu"), &solver.mesh, &fields, &[])?;
+        }
+        Ok(())
     }
 
     /// The mesh node of each probe and its distance from the point asked for.
@@ -153,8 +338,10 @@ impl History {
             .collect()
     }
 
-    /// Append the rows of committed step `step`.
+    /// Append the rows of committed step `step` (and add it to the wall shear stress's
+    /// time average).
     pub fn record(&mut self, step: usize, solver: &mut FluidSolver) -> Result<(), Error> {
+        self.average(solver)?;
         let t = solver.t;
         if let Some(f) = &mut self.boundaries {
             let mut row = format!("{step},{t:.10e},{:.15e}", solver.volume()?);
@@ -167,6 +354,15 @@ impl History {
                 }
             }
             line(f, &row, "boundaries.csv")?;
+        }
+        if let Some(f) = &mut self.windkessel {
+            let mut row = format!("{step},{t:.10e}");
+            for (r, v) in solver.windkessels()? {
+                for q in v {
+                    row.push_str(&format!(",{}", number(q, &format!("windkessel {r}"))?));
+                }
+            }
+            line(f, &row, "windkessel.csv")?;
         }
         if let Some(f) = &mut self.probes {
             let mut row = format!("{step},{t:.10e}");

@@ -43,6 +43,9 @@ pub struct Summary {
     /// the mesh node of each history probe and its distance from the point asked for
     #[serde(skip_serializing_if = "Vec::is_empty")]
     pub probes: Vec<Probe>,
+    /// TAWSS and OSI over `fluid.history.wss_average`'s window, once it is over
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub wss_average: Option<crate::history::WssSummary>,
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -152,6 +155,7 @@ impl FluidRun {
                 .into_iter()
                 .map(|(node, distance)| Probe { node, distance })
                 .collect(),
+            wss_average: self.history.wss_summary(),
         };
         if let Some(e) = &summary.errors {
             if !(e.eps_v.is_finite() && e.eps_p.is_finite()) {

@@ -138,6 +138,31 @@ pub struct Boundary {
     pub components: Option<Vec<usize>>,
 }
 
+/// A lumped outlet model on a boundary region (`[[fluid.windkessel]]`): the three-element
+/// Windkessel (RCR) `P = R_p Q + P_c`, `C dP_c/dt = Q − (P_c − P_d)/R_d`, with `Q` the
+/// flow out through the region and `P` the pressure it puts on it (traction `−P n`);
+/// `capacitance = 0` is a resistance `R_p + R_d`. Implicit: `P(Q)` and its derivative are
+/// in the fluid's Newton ([`crate::solver`]).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Windkessel {
+    pub region: String,
+    /// R_p (default 0)
+    #[serde(default)]
+    pub proximal_resistance: f64,
+    /// C (default 0: a resistance)
+    #[serde(default)]
+    pub capacitance: f64,
+    /// R_d (> 0)
+    pub distal_resistance: f64,
+    /// P_d (default 0)
+    #[serde(default)]
+    pub distal_pressure: f64,
+    /// P_c at t = 0 (default P_d)
+    #[serde(default)]
+    pub initial_pressure: Option<f64>,
+}
+
 /// The continuity equation on a moving mesh (ALE).
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -291,6 +316,9 @@ pub struct FluidSection {
     /// the continuity equation when the mesh moves: "conservative" (default) or "current"
     #[serde(default)]
     pub ale_continuity: AleContinuity,
+    /// lumped outlet models (RCR Windkessel, resistance), one per region
+    #[serde(default)]
+    pub windkessel: Vec<Windkessel>,
 }
 
 fn be() -> TimeScheme {
@@ -365,6 +393,49 @@ impl Scene {
             }
         }
         self.validate_boundaries()?;
+        for (i, w) in f.windkessel.iter().enumerate() {
+            let key = format!("fluid.windkessel[{i}]");
+            for (name, v) in [
+                ("proximal_resistance", w.proximal_resistance),
+                ("capacitance", w.capacitance),
+            ] {
+                if !(v >= 0.0 && v.is_finite()) {
+                    return Err(format!("{key}.{name} = {v}: allowed finite and >= 0"));
+                }
+            }
+            if !(w.distal_resistance > 0.0 && w.distal_resistance.is_finite()) {
+                return Err(format!(
+                    "{key}.distal_resistance = {}: allowed finite and > 0",
+                    w.distal_resistance
+                ));
+            }
+            for (name, v) in [
+                ("distal_pressure", Some(w.distal_pressure)),
+                ("initial_pressure", w.initial_pressure),
+            ] {
+                if let Some(v) = v.filter(|v| !v.is_finite()) {
+                    return Err(format!("{key}.{name} = {v}: must be finite"));
+                }
+            }
+            if f.windkessel[..i].iter().any(|o| o.region == w.region) {
+                return Err(format!(
+                    "{key}.region = \"{}\": a second Windkessel on the same region",
+                    w.region
+                ));
+            }
+            if f.boundary.iter().any(|b| {
+                b.regions.contains(&w.region)
+                    && matches!(
+                        b.kind,
+                        BcType::Velocity | BcType::NormalVelocity | BcType::Traction
+                    )
+            }) {
+                return Err(format!(
+                    "{key}.region = \"{}\": has a velocity, normal-velocity or traction condition too (allowed beside it: tangential_velocity)",
+                    w.region
+                ));
+            }
+        }
         match f.exact {
             Some(Exact::Beltrami { .. }) if s.dim != 3 => {
                 return Err(format!(

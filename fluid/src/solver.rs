@@ -90,6 +90,20 @@ pub enum Wall {
     Mesh(Vec<usize>),
 }
 
+/// A Windkessel outlet resolved on the mesh ([`crate::scene::Windkessel`]).
+struct Outlet {
+    spec: crate::scene::Windkessel,
+    facets: Vec<BoundaryFacet>,
+    /// its velocity nodes: the group the Jacobian's `α N Nᵀ` couples
+    nodes: Vec<usize>,
+    /// the capacitor's pressure at the last commit and one step before
+    pc: f64,
+    pc_prev: f64,
+    /// this step's `P_c = a Q + b` (the scheme's discrete ODE solved for P_c)
+    a: f64,
+    b: f64,
+}
+
 /// A boundary condition resolved on the mesh.
 struct Bc {
     kind: BcType,
@@ -134,6 +148,8 @@ pub struct FluidSolver {
     u_nm2: Vec<f64>,
     /// grid velocity at the velocity nodes (velocity-DOF layout), zero on a fixed mesh
     pub grid: Vec<f64>,
+    /// Windkessel outlets (`fluid.windkessel`)
+    outlets: Vec<Outlet>,
     /// an external load per DOF added to the residual as `−load` (the multiplier term
     /// `C_fᵀ λ` of a fictitious-domain coupling); empty: none
     load: Vec<f64>,
@@ -293,7 +309,24 @@ impl FluidSolver {
         let f = &scene.fluid;
         let dim = mesh.dim();
         let dm = DofMap::new(&mesh);
-        let pattern = Arc::new(Pattern::from_dofmap(&dm));
+        let mut outlets = Vec::new();
+        for w in &f.windkessel {
+            let facets = mesh
+                .facets_of(&w.region)
+                .map_err(|e| Error::new(format!("fluid.windkessel: {}", e.0)))?;
+            let pc = w.initial_pressure.unwrap_or(w.distal_pressure);
+            outlets.push(Outlet {
+                nodes: facet_vnodes(&dm, &facets),
+                facets,
+                spec: w.clone(),
+                pc,
+                pc_prev: pc,
+                a: 0.0,
+                b: pc,
+            });
+        }
+        let groups: Vec<Vec<usize>> = outlets.iter().map(|o| o.nodes.clone()).collect();
+        let pattern = Arc::new(Pattern::with_groups(&dm, &groups));
         let lu = SparseLu::new(pattern.clone())?;
         let matrix = SparseMatrix::zeros(pattern.clone());
         let nvel_dofs = dm.num_velocity_dofs();
@@ -341,6 +374,7 @@ impl FluidSolver {
             u_nm1: vec![0.0; n],
             u_nm2: vec![0.0; n],
             grid: vec![0.0; nvel],
+            outlets,
             load: Vec::new(),
             kept: false,
             x_n: mesh.nodes.clone(),
@@ -527,6 +561,9 @@ impl FluidSolver {
             )?;
         }
         self.traction_boundaries(t, r)?;
+        if jacobian {
+            self.outlet_terms(None, true)?;
+        }
         for (r, l) in r.iter_mut().zip(&self.load) {
             *r -= l;
         }
@@ -546,6 +583,95 @@ impl FluidSolver {
         let its = self.solve()?;
         self.commit();
         Ok(its)
+    }
+
+    /// `N_i = ∫_Γ φ_i n dΓ` of outlet `k` at its velocity DOFs (node-major, `dim` per
+    /// node, in the order of its nodes), on the current mesh: `Q = N·u`.
+    fn outlet_normals(&mut self, k: usize) -> Result<(Vec<usize>, Vec<f64>), Error> {
+        let d = self.dim;
+        let o = &self.outlets[k];
+        let dofs: Vec<usize> = o
+            .nodes
+            .iter()
+            .flat_map(|&n| (0..d).map(move |c| n * d + c))
+            .collect();
+        let index: std::collections::HashMap<usize, usize> =
+            dofs.iter().enumerate().map(|(i, &g)| (g, i)).collect();
+        let mut n = vec![0.0; dofs.len()];
+        for f in &o.facets {
+            self.fv.reinit(&self.mesh, f.cell, f.facet)?;
+            let vn = self.dm.cell_vnodes(f.cell);
+            for q in 0..self.fv.nq() {
+                for (i, &node) in vn.iter().enumerate() {
+                    let w = self.fv.jxw[q] * self.fv.phi(q, i);
+                    if w == 0.0 {
+                        continue;
+                    }
+                    for c in 0..d {
+                        if let Some(&j) = index.get(&(node * d + c)) {
+                            n[j] += w * self.fv.normals[q][c];
+                        }
+                    }
+                }
+            }
+        }
+        Ok((dofs, n))
+    }
+
+    /// The Windkessel outlets: `P(Q) ∫ w·n dΓ` into `r` (the traction `−P n`, `P = (R_p +
+    /// a) Q + b` by this step's discrete ODE), and with `jacobian` its derivative
+    /// `(R_p + a) N Nᵀ` into the matrix.
+    fn outlet_terms(&mut self, mut r: Option<&mut [f64]>, jacobian: bool) -> Result<(), Error> {
+        for k in 0..self.outlets.len() {
+            let (dofs, n) = self.outlet_normals(k)?;
+            let o = &self.outlets[k];
+            let alpha = o.spec.proximal_resistance + o.a;
+            let q: f64 = dofs.iter().zip(&n).map(|(&g, v)| v * self.u[g]).sum();
+            let p = alpha * q + o.b;
+            if let Some(r) = r.as_deref_mut() {
+                for (&g, v) in dofs.iter().zip(&n) {
+                    r[g] += p * v;
+                }
+            }
+            if jacobian {
+                let m = dofs.len();
+                let mut ke = vec![0.0; m * m];
+                for i in 0..m {
+                    for j in 0..m {
+                        ke[i * m + j] = alpha * n[i] * n[j];
+                    }
+                }
+                self.matrix.add_element(&dofs, &ke);
+            }
+        }
+        Ok(())
+    }
+
+    /// The regions of the Windkessel outlets.
+    pub fn windkessel_regions(&self) -> Vec<String> {
+        self.outlets.iter().map(|o| o.spec.region.clone()).collect()
+    }
+
+    /// Each Windkessel outlet's flow `Q`, pressure `P = R_p Q + P_c`, capacitor pressure
+    /// `P_c` and stored volume `C P_c` at the last commit (`region, [Q, P, P_c, C P_c]`).
+    pub fn windkessels(&mut self) -> Result<Vec<(String, [f64; 4])>, Error> {
+        let mut out = Vec::new();
+        for k in 0..self.outlets.len() {
+            let (dofs, n) = self.outlet_normals(k)?;
+            let q: f64 = dofs.iter().zip(&n).map(|(&g, v)| v * self.u[g]).sum();
+            let o = &self.outlets[k];
+            let w = &o.spec;
+            out.push((
+                w.region.clone(),
+                [
+                    q,
+                    w.proximal_resistance * q + o.pc,
+                    o.pc,
+                    w.capacitance * o.pc,
+                ],
+            ));
+        }
+        Ok(out)
     }
 
     /// Traction boundaries at time t: `−∫ w·s dΓ` into `r`.
@@ -580,7 +706,7 @@ impl FluidSolver {
                 },
             )?;
         }
-        Ok(())
+        self.outlet_terms(Some(r), false)
     }
 
     /// The time-derivative coefficient `c₀` and the history term of the scheme for a
@@ -615,6 +741,22 @@ impl FluidSolver {
         let (c0, hist) = self.time_terms(dt);
         self.kept = false;
         self.last_dt = dt;
+        // the outlets' discrete ODE C δₜP_c = Q − (P_c − P_d)/R_d by the step's scheme,
+        // solved for P_c = a Q + b
+        let bdf2 =
+            self.scheme == TimeScheme::Bdf2 && (self.steps_done >= 1 || self.exact.is_some());
+        for o in &mut self.outlets {
+            let w = &o.spec;
+            let h = if c0 == 0.0 {
+                0.0
+            } else if bdf2 {
+                -(4.0 * o.pc - o.pc_prev) / (2.0 * dt)
+            } else {
+                -o.pc / dt
+            };
+            o.a = 1.0 / (w.capacitance * c0 + 1.0 / w.distal_resistance);
+            o.b = o.a * (w.distal_pressure / w.distal_resistance - w.capacitance * h);
+        }
         if self.scheme != TimeScheme::Steady {
             if self.steps_done >= 2 {
                 for i in 0..self.u.len() {
@@ -1115,6 +1257,15 @@ impl FluidSolver {
 
     fn finish_step(&mut self, t: f64) {
         self.t = t;
+        for k in 0..self.outlets.len() {
+            // (the normals were computed in this step's assemblies: they do not fail here)
+            if let Ok((dofs, n)) = self.outlet_normals(k) {
+                let q: f64 = dofs.iter().zip(&n).map(|(&g, v)| v * self.u[g]).sum();
+                let o = &mut self.outlets[k];
+                o.pc_prev = o.pc;
+                o.pc = o.a * q + o.b;
+            }
+        }
         std::mem::swap(&mut self.x_prev, &mut self.x_n);
         self.x_n.copy_from_slice(&self.mesh.nodes);
         if self.moving {
@@ -1275,6 +1426,20 @@ impl FluidSolver {
     pub fn wall_shear_stress(&mut self, region: &str) -> Result<Vec<(usize, [f64; 3])>, Error> {
         let r = self.volume_residual()?;
         self.wall_shear_stress_with(region, &r)
+    }
+
+    /// [`wall_shear_stress`](Self::wall_shear_stress) of several regions, the volume
+    /// residual assembled once (a node shared by two regions: the last region's value).
+    pub fn wall_shear_stress_of(
+        &mut self,
+        regions: &[String],
+    ) -> Result<Vec<(usize, [f64; 3])>, Error> {
+        let r = self.volume_residual()?;
+        let mut out = Vec::new();
+        for region in regions {
+            out.extend(self.wall_shear_stress_with(region, &r)?);
+        }
+        Ok(out)
     }
 
     /// [`wall_shear_stress`](Self::wall_shear_stress) with the volume residual `r`.
@@ -1468,11 +1633,8 @@ impl FluidSolver {
         }
         let mut wss = vec![0.0; 3 * nn];
         if !self.wss_regions.is_empty() {
-            let r = self.volume_residual()?;
-            for region in self.wss_regions.clone() {
-                for (n, t) in self.wall_shear_stress_with(&region, &r)? {
-                    wss[3 * n..3 * n + 3].copy_from_slice(&t);
-                }
+            for (n, t) in self.wall_shear_stress_of(&self.wss_regions.clone())? {
+                wss[3 * n..3 * n + 3].copy_from_slice(&t);
             }
         }
         let wss_field = Field {
@@ -1527,5 +1689,81 @@ impl FluidSolver {
 
     pub fn num_dofs(&self) -> usize {
         self.dm.num_dofs()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The assembled Jacobian, the Windkessel outlet's `(R_p + a) N Nᵀ` included, is the
+    /// derivative of the assembled residual: central differences along a direction, at a
+    /// state with convection, in the middle of a BDF2 run with a capacitor.
+    #[test]
+    fn the_jacobian_with_a_windkessel_outlet_matches_finite_differences() {
+        let text = r#"
+[scene]
+name = "wk"
+dim = 2
+t_end = 1.0
+steps = 10
+[fluid]
+density = 1.3
+viscosity = { eta0 = 0.1 }
+time_scheme = "bdf2"
+mesh = { generator = "box", shape = "quad", cells = 3 }
+[[fluid.boundary]]
+regions = ["xmin", "ymin", "ymax"]
+type = "velocity"
+value = "zero"
+[[fluid.windkessel]]
+region = "xmax"
+proximal_resistance = 3.0
+capacitance = 0.4
+distal_resistance = 2.0
+distal_pressure = 0.5
+"#;
+        let s = Scene::parse(text, "wk.toml", &[]).unwrap();
+        let mut f = FluidSolver::new(&s).unwrap();
+        f.outlets[0].pc = 0.7;
+        f.outlets[0].pc_prev = 0.2;
+        f.steps_done = 3;
+        f.begin_step(0.4, 0.1).unwrap();
+        let n = f.u.len();
+        let state: Vec<f64> = (0..n).map(|i| (i as f64 * 0.73).sin()).collect();
+        let dir: Vec<f64> = (0..n).map(|i| (i as f64 * 1.37).cos()).collect();
+        let (c0, hist) = (f.last_c0, f.last_hist.clone());
+        let mut r = vec![0.0; n];
+        f.u.clone_from(&state);
+        f.assemble(0.4, c0, &hist, true, &mut r).unwrap();
+        let mut jd = vec![0.0; n];
+        f.matrix.mul_vec(&dir, &mut jd);
+        let eps = 1e-6;
+        let mut plus = vec![0.0; n];
+        let mut minus = vec![0.0; n];
+        f.u = state.iter().zip(&dir).map(|(u, d)| u + eps * d).collect();
+        f.assemble(0.4, c0, &hist, false, &mut plus).unwrap();
+        f.u = state.iter().zip(&dir).map(|(u, d)| u - eps * d).collect();
+        f.assemble(0.4, c0, &hist, false, &mut minus).unwrap();
+        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let diff: Vec<f64> = (0..n)
+            .map(|i| (plus[i] - minus[i]) / (2.0 * eps) - jd[i])
+            .collect();
+        let rel = norm(&diff) / norm(&jd);
+        // the outlet term alone is large here (R_p + a = 3.17): dropping it must show
+        let mut without = vec![0.0; n];
+        f.u.clone_from(&state);
+        let outlets = std::mem::take(&mut f.outlets);
+        f.assemble(0.4, c0, &hist, true, &mut without).unwrap();
+        f.outlets = outlets;
+        let mut jd0 = vec![0.0; n];
+        f.matrix.mul_vec(&dir, &mut jd0);
+        let gap: Vec<f64> = jd.iter().zip(&jd0).map(|(a, b)| a - b).collect();
+        println!(
+            "windkessel Jacobian: relative mismatch {rel:.2e}; the outlet's part {:.2e} of J d",
+            norm(&gap) / norm(&jd)
+        );
+        assert!(rel < 1e-7, "{rel:e}");
+        assert!(norm(&gap) > 1e-2 * norm(&jd));
     }
 }

@@ -492,6 +492,95 @@ fn wall_shear_stress_is_poiseuilles() {
     );
 }
 
+/// Time-averaged wall shear stress and oscillatory shear index over one period of
+/// Womersley flow between plates (runs/womersley.toml, BDF2, 80 steps): at every wall
+/// node TAWSS and OSI against those of the exact wall shear stress `μ ∂u/∂y` sampled at
+/// the same steps (the exact OSI is ½, a purely oscillating shear, up to the
+/// sampling); then the same window over a steady Poiseuille flow: OSI 0 and TAWSS the
+/// steady shear. Written to `wss-average.vtu` and summarised in summary.json.
+#[test]
+fn tawss_and_osi_of_womersley_and_poiseuille_flow() {
+    let text = include_str!("../../runs/womersley.toml");
+    let steps = 80;
+    let s = scene(
+        text,
+        &[
+            ("fluid.time_scheme", "\"bdf2\""),
+            ("scene.steps", &steps.to_string()),
+            ("fluid.history.wall_shear_stress", "[\"ymin\", \"ymax\"]"),
+            ("fluid.history.wss_average", "[0.0, 1.0]"),
+        ],
+    );
+    let dir = std::env::temp_dir().join(format!("fluid-tawss-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    let sum = run(&s, Some(&dir)).unwrap();
+    let w = sum.wss_average.expect("the window is over");
+    // the exact wall shear stress at the walls, sampled at the steps
+    let ex = fluid::exact::Womersley {
+        amplitude: 1.0,
+        omega: 2.0 * std::f64::consts::PI,
+        centre: 0.5,
+        half_width: 0.5,
+        nu: 0.1,
+        rho: 1.0,
+    };
+    let (mu, dt, d) = (0.1, 1.0 / steps as f64, 1e-5);
+    let tau = |t: f64| {
+        mu * (ex.velocity([0.5, d, 0.0], t)[0] - ex.velocity([0.5, -d, 0.0], t)[0]) / (2.0 * d)
+    };
+    let (mut net, mut mag) = (0.0, 0.0);
+    for k in 1..=steps {
+        let v = tau(k as f64 * dt);
+        net += v * dt;
+        mag += v.abs() * dt;
+    }
+    let (tawss_e, osi_e) = (mag, 0.5 * (1.0 - net.abs() / mag));
+    let vtu = fem::io::vtu::read_point_data(&dir.join("wss-average.vtu")).unwrap();
+    let (tawss, osi) = (&vtu["tawss"], &vtu["osi"]);
+    let f = FluidSolver::new(&s).unwrap();
+    let mut worst: (f64, f64) = (0.0, 0.0);
+    let mut walls = 0;
+    for (n, x) in f.mesh.nodes.iter().enumerate() {
+        if x[1].abs() < 1e-12 || (x[1] - 1.0).abs() < 1e-12 {
+            walls += 1;
+            worst.0 = worst.0.max((tawss[n] - tawss_e).abs() / tawss_e);
+            worst.1 = worst.1.max((osi[n] - osi_e).abs());
+        } else {
+            assert_eq!((tawss[n], osi[n]), (0.0, 0.0), "off the walls");
+        }
+    }
+    println!(
+        "womersley, one period, {steps} BDF2 steps: exact TAWSS {tawss_e:.5e}, OSI {osi_e:.5}; at all {walls} wall nodes TAWSS within {:.2e} (relative), OSI within {:.2e}; summary {w:?}",
+        worst.0, worst.1
+    );
+    assert_eq!(w.steps, steps);
+    assert!((w.duration - 1.0).abs() < 1e-12);
+    assert!(worst.0 < 2e-2 && worst.1 < 1e-2, "{worst:?}");
+    assert!((osi_e - 0.5).abs() < 1e-2, "{osi_e}");
+    let _ = std::fs::remove_dir_all(&dir);
+    // steady Poiseuille over the same window: a shear of fixed direction
+    let text = include_str!("../../runs/pipe-poiseuille.toml");
+    let s = scene(
+        text,
+        &[
+            ("fluid.mesh.cells", "[2, 2, 4]"),
+            ("fluid.history.wall_shear_stress", "[\"wall\"]"),
+            ("fluid.history.wss_average", "[0.0, 1.0]"),
+        ],
+    );
+    let w = run(&s, None)
+        .unwrap()
+        .wss_average
+        .expect("the window is over");
+    println!("pipe poiseuille: {w:?}");
+    assert!(w.osi_max < 1e-12, "{w:?}");
+    assert!((w.tawss_mean - 0.2).abs() < 0.02 * 0.2, "{w:?}");
+    let bad = scene(text, &[("fluid.history.wss_average", "[1.0, 0.5]")]);
+    let e = FluidSolver::new(&bad)
+        .and_then(|f| fluid::history::History::new(&bad.fluid.history, &f, None).map(|_| ()));
+    assert!(e.unwrap_err().0.contains("fluid.history.wss_average"));
+}
+
 /// Shear-thinning channel flow driven by a body force G between walls at y = 0, 1:
 /// τ(y) = G (1/2 − y) = η(γ̇) γ̇ u'(y); the 1D profile is integrated independently
 /// (bisection for γ̇ at each y, Simpson's rule on a fine grid).

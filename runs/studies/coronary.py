@@ -19,6 +19,8 @@ end-diastole (step 128, t = 1.5 s):
     of the bend (y = 0) at peak systole, rigid and compliant (from the consistent wall
     forces: the tangential nodal force over the node's share of the wall area, in the
     fluid's VTU as `wall_shear_stress`);
+  - tawss.png: the time-averaged wall shear stress and the oscillatory shear index over
+    the second cycle along the same lines (fluid.history.wss_average, wss-average.vtu);
   - curves.png: inflow, outflow, outlet pressure and the wall's radial displacement at
     mid-bend (outer, inner, top: the distance of the wall node from the 45-degree
     centreline point, less its reference) over the two cycles (fluid/boundaries.csv,
@@ -146,12 +148,13 @@ def draw_sections(path, frames, secs):
     plt.close(fig)
 
 
-def wall_lines(mesh, reference):
-    """WSS magnitude along the outer (x < centreline) and inner line of y = 0 on the wall."""
-    wss = mesh.point_data.get("wall_shear_stress")
+def wall_lines(mesh, reference, field="wall_shear_stress"):
+    """A wall field (the WSS's magnitude by default) along the outer (x < centreline) and
+    inner line of y = 0 on the wall."""
+    wss = mesh.point_data.get(field)
     if wss is None:
         return None
-    mag = np.linalg.norm(wss, axis=1)
+    mag = np.linalg.norm(wss, axis=1) if wss.ndim > 1 else wss
     s = arc_coordinate(reference)
     on_wall = mag > 0
     lines = {}
@@ -244,6 +247,34 @@ def main():
         ax.legend()
         fig.tight_layout()
         fig.savefig(os.path.join(a.out, "wss.png"), dpi=110)
+        plt.close(fig)
+    # the second cycle's time average: TAWSS and OSI (fluid.history.wss_average)
+    avg = {k: os.path.join(fluid_dir(k, dirs[k]), "wss-average.vtu") for k in dirs}
+    if all(os.path.exists(p) for p in avg.values()):
+        m = {k: meshio.read(p) for k, p in avg.items()}
+        for i, k in enumerate(("rigid", "compliant")):
+            s = summaries[k] if k == "rigid" else summaries[k]["processes"]["fluid"]["summary"]
+            w = s.get("wss_average", {})
+            for key in ("tawss_mean", "tawss_max", "osi_mean", "osi_max"):
+                if key in w:
+                    rows[i][key] = round(w[key], 4)
+        r, c = m["rigid"].point_data["tawss"], m["compliant"].point_data["tawss"]
+        on = r > 0
+        rows[1]["tawss_rel_difference"] = round(float(np.linalg.norm(c[on] - r[on]) / np.linalg.norm(r[on])), 4)
+        fig, axes = plt.subplots(2, 1, figsize=(7, 6), sharex=True)
+        for k, style in (("rigid", "-"), ("compliant", "--")):
+            for ax, field, label in ((axes[0], "tawss", "TAWSS [Pa]"), (axes[1], "osi", "OSI")):
+                lines, _ = wall_lines(m[k], reference, field)
+                for side, colour in (("outer", "C0"), ("inner", "C3")):
+                    pts = lines[side]
+                    ax.plot([p[0] * 1e3 for p in pts], [p[1] for p in pts], style, color=colour,
+                            label=f"{k}, {side}")
+                ax.set_ylabel(label)
+        axes[0].set_title("second cycle (0.75-1.5 s)")
+        axes[1].set_xlabel("centreline coordinate s [mm] (bend from 5 to 28.6)")
+        axes[0].legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(os.path.join(a.out, "tawss.png"), dpi=110)
         plt.close(fig)
     # curves over the cycles
     fig, axes = plt.subplots(3, 1, figsize=(7, 8), sharex=True)

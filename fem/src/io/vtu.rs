@@ -215,6 +215,48 @@ fn array_text<'a>(text: &'a str, key: &str) -> Option<&'a str> {
     Some(&text[open_end..close])
 }
 
+/// The point-data arrays of an ASCII `.vtu` (as [`write_fields`] writes them), by name:
+/// `ncomp` values per point, point-major.
+pub fn read_point_data(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
+    let name = path.display().to_string();
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| Error::new(format!("{name}: cannot read: {e}")))?;
+    let err = |m: &str| Error::new(format!("{name}: {m}"));
+    let start = text
+        .find("<PointData")
+        .ok_or_else(|| err("no <PointData>"))?;
+    let end = start
+        + text[start..]
+            .find("</PointData>")
+            .ok_or_else(|| err("no </PointData>"))?;
+    let mut rest = &text[start..end];
+    let mut out = std::collections::HashMap::new();
+    while let Some(k) = rest.find("<DataArray") {
+        rest = &rest[k..];
+        let tag_end = rest
+            .find('>')
+            .ok_or_else(|| err("an unclosed DataArray tag"))?;
+        let tag = &rest[..tag_end];
+        let field = tag
+            .split("Name=\"")
+            .nth(1)
+            .and_then(|v| v.split('"').next())
+            .ok_or_else(|| err("a DataArray without a Name"))?
+            .to_string();
+        let body = array_text(rest, "<DataArray").ok_or_else(|| err("an unclosed DataArray"))?;
+        let values = body
+            .split_whitespace()
+            .map(|v| {
+                v.parse::<f64>()
+                    .map_err(|_| err(&format!("bad number '{v}' in {field}")))
+            })
+            .collect::<Result<Vec<f64>, Error>>()?;
+        out.insert(field, values);
+        rest = &rest[tag_end..];
+    }
+    Ok(out)
+}
+
 /// Read an ASCII `.vtu` mesh as written by [`write_mesh`] (or by meshio with
 /// `binary=False`): the highest-dimensional quadratic cells become the mesh, facets with a
 /// `region` value become boundary facets.
