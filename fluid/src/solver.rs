@@ -1657,16 +1657,53 @@ impl FluidSolver {
         if !self.wss_regions.is_empty() {
             point_fields.push(wss_field);
         }
-        write_fields(
-            path,
-            &self.mesh,
-            &point_fields,
-            &[Field {
+        // the discrete solution exactly: the P1 pressure of each cell,
+        // p(x) = pressure + pressure_gradient · (x − pressure_centre), and on simplices the
+        // velocity's bubble coefficients (the values at the face centres of a
+        // tetrahedron, in the order of its facets, then at the cell's centre)
+        let (mut grad, mut centre) = (vec![0.0; 3 * nc], vec![0.0; 3 * nc]);
+        for c in 0..nc {
+            self.cv.reinit(&self.mesh, c)?;
+            for a in 0..d {
+                grad[3 * c + a] = self.u[self.dm.pressure_dof(c, 1 + a)] / self.cv.h;
+            }
+            centre[3 * c..3 * c + 3].copy_from_slice(&self.cv.centroid);
+        }
+        let ng = self.mesh.shape.num_nodes();
+        let nb = self.dm.nodes_per_cell - ng;
+        let bubbles: Vec<f64> = (0..nc)
+            .flat_map(|c| {
+                self.dm.cell_vnodes(c)[ng..]
+                    .iter()
+                    .flat_map(|&n| [0, 1, 2].map(|k| if k < d { self.u[n * d + k] } else { 0.0 }))
+                    .collect::<Vec<f64>>()
+            })
+            .collect();
+        let mut cell_fields = vec![
+            Field {
                 name: "pressure",
                 ncomp: 1,
                 values: &pc,
-            }],
-        )
+            },
+            Field {
+                name: "pressure_gradient",
+                ncomp: 3,
+                values: &grad,
+            },
+            Field {
+                name: "pressure_centre",
+                ncomp: 3,
+                values: &centre,
+            },
+        ];
+        if nb > 0 {
+            cell_fields.push(Field {
+                name: "velocity_bubbles",
+                ncomp: 3 * nb,
+                values: &bubbles,
+            });
+        }
+        write_fields(path, &self.mesh, &point_fields, &cell_fields)
     }
 
     /// Solver time of the LU and the LDLᵀ together.

@@ -492,6 +492,82 @@ fn wall_shear_stress_is_poiseuilles() {
     );
 }
 
+/// The VTU keeps the discrete solution: from its point velocity, cell pressure, pressure
+/// gradient and centre, and (simplices) the velocity's bubble values, the velocity and
+/// pressure at every quadrature point of every cell are the solver's, to round-off
+/// (Taylor–Green after 5 steps: convection, a pressure gradient in every cell; triangles
+/// and quadrilaterals).
+#[test]
+fn the_vtu_keeps_the_discrete_velocity_and_pressure() {
+    for shape in ["tri", "quad"] {
+        let s = scene(
+            TAYLOR_GREEN,
+            &[
+                ("fluid.mesh.shape", &format!("\"{shape}\"")),
+                ("scene.steps", "5"),
+                ("scene.t_end", "0.1"),
+            ],
+        );
+        let mut f = FluidSolver::new(&s).unwrap();
+        for _ in 0..5 {
+            f.step(0.02).unwrap();
+        }
+        let dir =
+            std::env::temp_dir().join(format!("fluid-vtu-exact-{shape}-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let path = dir.join("f.vtu");
+        f.write_vtu(&path).unwrap();
+        let point = fem::io::vtu::read_point_data(&path).unwrap();
+        let cell = fem::io::vtu::read_cell_data(&path).unwrap();
+        let (dm, mut cv) = fem::verify::cell_values(&f.mesh, 0);
+        let ng = f.mesh.shape.num_nodes();
+        let nb = dm.nodes_per_cell - ng;
+        let (mut eu, mut ep, mut scale) = (0.0f64, 0.0f64, 0.0f64);
+        for c in 0..f.mesh.num_cells() {
+            cv.reinit(&f.mesh, c).unwrap();
+            let vn = dm.cell_vnodes(c);
+            for q in 0..cv.nq() {
+                // the solver's values
+                let mut u = [0.0; 2];
+                let mut uv = [0.0; 2];
+                for (i, &n) in vn.iter().enumerate() {
+                    for k in 0..2 {
+                        u[k] += cv.phi(q, i) * f.u[2 * n + k];
+                        // from the file: mesh nodes' point data, bubbles' cell data
+                        let v = if i < ng {
+                            point["velocity"][3 * f.mesh.cell_nodes(c)[i] + k]
+                        } else {
+                            cell["velocity_bubbles"][c * 3 * nb + 3 * (i - ng) + k]
+                        };
+                        uv[k] += cv.phi(q, i) * v;
+                    }
+                }
+                let p: f64 = (0..3)
+                    .map(|k| cv.psi[q * 3 + k] * f.u[dm.pressure_dof(c, k)])
+                    .sum();
+                let x = cv.x[q];
+                let pv = cell["pressure"][c]
+                    + (0..2)
+                        .map(|a| {
+                            cell["pressure_gradient"][3 * c + a]
+                                * (x[a] - cell["pressure_centre"][3 * c + a])
+                        })
+                        .sum::<f64>();
+                eu = eu.max((u[0] - uv[0]).abs()).max((u[1] - uv[1]).abs());
+                ep = ep.max((p - pv).abs());
+                scale = scale.max(u[0].abs()).max(p.abs());
+            }
+        }
+        println!("{shape}: the VTU's velocity within {eu:.1e}, pressure within {ep:.1e} of the solver's (scale {scale:.2})");
+        assert!(
+            eu < 1e-12 * scale.max(1.0) && ep < 1e-12 * scale.max(1.0),
+            "{eu:e} {ep:e}"
+        );
+        assert_eq!(cell.contains_key("velocity_bubbles"), shape == "tri");
+        let _ = std::fs::remove_dir_all(&dir);
+    }
+}
+
 /// Time-averaged wall shear stress and oscillatory shear index over one period of
 /// Womersley flow between plates (runs/womersley.toml, BDF2, 80 steps): at every wall
 /// node TAWSS and OSI against those of the exact wall shear stress `μ ∂u/∂y` sampled at

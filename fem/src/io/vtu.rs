@@ -218,17 +218,29 @@ fn array_text<'a>(text: &'a str, key: &str) -> Option<&'a str> {
 /// The point-data arrays of an ASCII `.vtu` (as [`write_fields`] writes them), by name:
 /// `ncomp` values per point, point-major.
 pub fn read_point_data(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
+    read_arrays(path, "PointData")
+}
+
+/// The cell-data arrays of an ASCII `.vtu`, by name (`ncomp` values per cell).
+pub fn read_cell_data(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
+    read_arrays(path, "CellData")
+}
+
+fn read_arrays(
+    path: &Path,
+    section: &str,
+) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
     let name = path.display().to_string();
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::new(format!("{name}: cannot read: {e}")))?;
     let err = |m: &str| Error::new(format!("{name}: {m}"));
     let start = text
-        .find("<PointData")
-        .ok_or_else(|| err("no <PointData>"))?;
+        .find(&format!("<{section}"))
+        .ok_or_else(|| err(&format!("no <{section}>")))?;
     let end = start
         + text[start..]
-            .find("</PointData>")
-            .ok_or_else(|| err("no </PointData>"))?;
+            .find(&format!("</{section}>"))
+            .ok_or_else(|| err(&format!("no </{section}>")))?;
     let mut rest = &text[start..end];
     let mut out = std::collections::HashMap::new();
     while let Some(k) = rest.find("<DataArray") {
