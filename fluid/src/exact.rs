@@ -84,6 +84,170 @@ impl Womersley {
     }
 }
 
+impl C {
+    fn add(self, o: C) -> C {
+        C(self.0 + o.0, self.1 + o.1)
+    }
+    fn scale(self, s: f64) -> C {
+        C(self.0 * s, self.1 * s)
+    }
+    fn abs(self) -> f64 {
+        self.0.hypot(self.1)
+    }
+    /// `e^{iθ}`
+    fn cis(theta: f64) -> C {
+        C(theta.cos(), theta.sin())
+    }
+}
+
+/// Bessel functions `J0(z), J1(z)` of a complex argument by their power series (to
+/// round-off for `|z|` up to about 25: beyond, [`WomersleyPipe`] refuses the harmonic).
+fn bessel_j01(z: C) -> (C, C) {
+    let q = z.mul(z).scale(-0.25);
+    let (mut t0, mut t1) = (C(1.0, 0.0), z.scale(0.5));
+    let (mut j0, mut j1) = (t0, t1);
+    for m in 1..200 {
+        t0 = t0.mul(q).scale(1.0 / (m * m) as f64);
+        t1 = t1.mul(q).scale(1.0 / (m * (m + 1)) as f64);
+        j0 = j0.add(t0);
+        j1 = j1.add(t1);
+        if t0.abs() <= 1e-17 * j0.abs()
+            && t1.abs() <= 1e-17 * j1.abs().max(f64::MIN_POSITIVE)
+            && m > 4
+        {
+            break;
+        }
+    }
+    (j0, j1)
+}
+
+/// The largest Womersley number of a harmonic [`WomersleyPipe`] takes.
+pub const MAX_WOMERSLEY: f64 = 25.0;
+
+/// Womersley flow in a straight circular pipe of radius `a` for a periodic flow rate
+/// `Q(t) = Q_0 + Σ_k Re(Q_k e^{ikωt})` (Womersley 1955): per harmonic, with
+/// `α_k = a √(kω/ν)` and `Λ_k = i^{3/2} α_k`,
+/// `u_k(r) = (Q_k / πa²) (1 − J0(Λ_k r/a)/J0(Λ_k)) / (1 − 2J1(Λ_k)/(Λ_k J0(Λ_k)))`,
+/// and the mean's Poiseuille profile `2Q_0/(πa²) (1 − r²/a²)`. The pressure gradient
+/// `−∂p/∂z = Re(A_k e^{ikωt})`, `A_k = iρkω Q_k / (πa² (1 − 2J1/(ΛJ0)))` (`8μQ_0/(πa⁴)` for
+/// the mean), and the wall shear stress `τ = −μ ∂u/∂r (a)`.
+#[derive(Clone, Debug)]
+pub struct WomersleyPipe {
+    pub radius: f64,
+    pub rho: f64,
+    pub mu: f64,
+    pub omega: f64,
+    /// Q_0
+    pub mean: f64,
+    /// per harmonic k ≥ 1: Q_k, Λ_k, J0(Λ_k), the flow factor 1 − 2J1/(ΛJ0)
+    modes: Vec<(usize, C, C, C, C)>,
+}
+
+impl WomersleyPipe {
+    /// The series of the periodic flow `q(t)` (period `period`) up to `harmonics`,
+    /// from 4096 samples over a period.
+    pub fn from_flow(
+        q: impl Fn(f64) -> f64,
+        period: f64,
+        harmonics: usize,
+        radius: f64,
+        rho: f64,
+        mu: f64,
+    ) -> Result<WomersleyPipe, String> {
+        if !(period > 0.0 && radius > 0.0 && rho > 0.0 && mu > 0.0) {
+            return Err(format!(
+                "womersley: period {period}, radius {radius}, density {rho}, viscosity {mu} must be positive"
+            ));
+        }
+        let omega = 2.0 * std::f64::consts::PI / period;
+        let n = 4096;
+        let samples: Vec<f64> = (0..n).map(|j| q(period * j as f64 / n as f64)).collect();
+        let mean = samples.iter().sum::<f64>() / n as f64;
+        let mut modes = Vec::new();
+        for k in 1..=harmonics {
+            let mut qk = C(0.0, 0.0);
+            for (j, v) in samples.iter().enumerate() {
+                let th = -(((k * j) % n) as f64) * 2.0 * std::f64::consts::PI / n as f64;
+                qk = qk.add(C::cis(th).scale(2.0 * v / n as f64));
+            }
+            let alpha = radius * (k as f64 * omega * rho / mu).sqrt();
+            if alpha > MAX_WOMERSLEY {
+                return Err(format!(
+                    "womersley: harmonic {k} has the Womersley number {alpha:.1} (at most {MAX_WOMERSLEY}: fewer harmonics)"
+                ));
+            }
+            // i^{3/2} = e^{3πi/4}
+            let lam = C::cis(0.75 * std::f64::consts::PI).scale(alpha);
+            let (j0, j1) = bessel_j01(lam);
+            let factor = C(1.0, 0.0).add(j1.scale(-2.0).div(lam.mul(j0)));
+            modes.push((k, qk, lam, j0, factor));
+        }
+        Ok(WomersleyPipe {
+            radius,
+            rho,
+            mu,
+            omega,
+            mean,
+            modes,
+        })
+    }
+
+    /// The axial velocity at distance `r` from the axis at time `t`.
+    pub fn axial_velocity(&self, r: f64, t: f64) -> f64 {
+        let a = self.radius;
+        let area = std::f64::consts::PI * a * a;
+        let s = (r / a).min(1.0);
+        let mut u = 2.0 * self.mean / area * (1.0 - s * s);
+        for &(k, qk, lam, j0, factor) in &self.modes {
+            let (j0r, _) = bessel_j01(lam.scale(s));
+            let shape = C(1.0, 0.0).add(j0r.div(j0).scale(-1.0));
+            let uk = qk.scale(1.0 / area).mul(shape).div(factor);
+            u += uk.mul(C::cis(k as f64 * self.omega * t)).0;
+        }
+        u
+    }
+
+    /// The flow rate of the series at time `t`.
+    pub fn flow(&self, t: f64) -> f64 {
+        self.mean
+            + self
+                .modes
+                .iter()
+                .map(|&(k, qk, ..)| qk.mul(C::cis(k as f64 * self.omega * t)).0)
+                .sum::<f64>()
+    }
+
+    /// The wall shear stress `−μ ∂u/∂r` at `r = a` (positive for a forward flow).
+    pub fn wall_shear(&self, t: f64) -> f64 {
+        let a = self.radius;
+        let area = std::f64::consts::PI * a * a;
+        let mut tau = self.mu * 4.0 * self.mean / (area * a);
+        for &(k, qk, lam, j0, factor) in &self.modes {
+            let (_, j1) = bessel_j01(lam);
+            // ∂/∂r (1 − J0(Λr/a)/J0(Λ)) = (Λ/a) J1(Λr/a)/J0(Λ)
+            let d = lam.scale(1.0 / a).mul(j1).div(j0);
+            let duk = qk.scale(1.0 / area).mul(d).div(factor);
+            tau -= self.mu * duk.mul(C::cis(k as f64 * self.omega * t)).0;
+        }
+        tau
+    }
+
+    /// The pressure gradient `−∂p/∂z` at time `t`.
+    pub fn pressure_gradient(&self, t: f64) -> f64 {
+        let a = self.radius;
+        let area = std::f64::consts::PI * a * a;
+        let mut g = 8.0 * self.mu * self.mean / (area * a * a);
+        for &(k, qk, _, _, factor) in &self.modes {
+            let ak = C(0.0, self.rho * k as f64 * self.omega)
+                .mul(qk)
+                .scale(1.0 / area)
+                .div(factor);
+            g += ak.mul(C::cis(k as f64 * self.omega * t)).0;
+        }
+        g
+    }
+}
+
 /// The exact solutions a scene can name.
 #[derive(Clone, Copy, Debug)]
 pub enum ExactSolution {
@@ -148,6 +312,67 @@ impl Beltrami {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The Womersley pipe series of a flow curve (a made-up cardiac flow with a mean and
+    /// back flow, α = 4 on the fundamental, 12 harmonics): its flow rate is the curve's
+    /// truncated series (∫ u 2πr dr = Q(t) by Simpson), it satisfies the momentum
+    /// equation `ρ ∂u/∂t = −∂p/∂z + μ (1/r) ∂/∂r (r ∂u/∂r)` (central differences), its
+    /// wall shear stress is `−μ ∂u/∂r`, and at small α it is quasi-steady Poiseuille.
+    #[test]
+    fn womersley_pipe_flow_has_its_flow_satisfies_the_momentum_equation_and_its_wall_shear() {
+        let curve = |t: f64| {
+            let s = 2.0 * std::f64::consts::PI * t;
+            1.0 + 2.0 * s.sin() + 0.7 * (2.0 * s).cos() - 0.3 * (3.0 * s + 0.4).sin()
+        };
+        let (a, rho) = (0.5, 1.0);
+        // α = a √(ω ρ/μ) = 4 at ω = 2π
+        let mu = rho * 2.0 * std::f64::consts::PI * a * a / 16.0;
+        let w = WomersleyPipe::from_flow(curve, 1.0, 12, a, rho, mu).unwrap();
+        let (mut flow_err, mut mom, mut shear) = (0.0f64, 0.0f64, 0.0f64);
+        for j in 0..10 {
+            let t = 0.1 * j as f64 + 0.013;
+            // Simpson on [0, a]
+            let n = 400;
+            let h = a / n as f64;
+            let q: f64 = (0..=n)
+                .map(|i| {
+                    let r = i as f64 * h;
+                    let c = if i == 0 || i == n {
+                        1.0
+                    } else if i % 2 == 1 {
+                        4.0
+                    } else {
+                        2.0
+                    };
+                    c * w.axial_velocity(r, t) * 2.0 * std::f64::consts::PI * r
+                })
+                .sum::<f64>()
+                * h
+                / 3.0;
+            flow_err = flow_err.max((q - curve(t)).abs());
+            let (r, dr, dt) = (0.3 * a, 1e-4, 1e-5);
+            let u = |r: f64, t: f64| w.axial_velocity(r, t);
+            let ut = (u(r, t + dt) - u(r, t - dt)) / (2.0 * dt);
+            let ur = (u(r + dr, t) - u(r - dr, t)) / (2.0 * dr);
+            let urr = (u(r + dr, t) - 2.0 * u(r, t) + u(r - dr, t)) / (dr * dr);
+            let res = rho * ut - w.pressure_gradient(t) - mu * (urr + ur / r);
+            mom = mom.max(res.abs() / w.pressure_gradient(t).abs().max(1.0));
+            let wall2 =
+                -mu * (3.0 * u(a, t) - 4.0 * u(a - dr, t) + u(a - 2.0 * dr, t)) / (2.0 * dr);
+            shear = shear.max((w.wall_shear(t) - wall2).abs() / w.wall_shear(t).abs().max(1e-3));
+        }
+        println!("womersley pipe: flow {flow_err:.1e}, momentum {mom:.1e}, wall shear {shear:.1e}");
+        assert!(flow_err < 1e-8, "{flow_err:e}");
+        assert!(mom < 1e-4, "{mom:e}");
+        assert!(shear < 1e-5, "{shear:e}");
+        // small α: quasi-steady Poiseuille
+        let slow = WomersleyPipe::from_flow(curve, 1.0, 3, a, rho, 1e3).unwrap();
+        let t = 0.37;
+        let pois = 2.0 * slow.flow(t) / (std::f64::consts::PI * a * a) * (1.0 - 0.09);
+        let rel = (slow.axial_velocity(0.3 * a, t) - pois).abs() / pois.abs();
+        assert!(rel < 1e-4, "{rel:e}");
+        assert!(WomersleyPipe::from_flow(curve, 1.0, 100, 1.0, 1.0, 1e-6).is_err());
+    }
 
     /// Residual of ρ(∂u/∂t + u·∇u) + ∇p − μΔu by central differences.
     #[test]

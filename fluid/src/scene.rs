@@ -86,6 +86,18 @@ pub enum Value {
 pub struct Profile {
     pub parabolic: Option<f64>,
     pub plug: Option<f64>,
+    /// Womersley's pulsatile profile on a circular inlet (3D) for the flow rate
+    /// `womersley · a(t)` (a flow, not a speed), from the Fourier series of `a(t)` over
+    /// its period (`curve` with `period`, or `cos ωt`; [`crate::exact::WomersleyPipe`])
+    #[serde(default)]
+    pub womersley: Option<f64>,
+    /// harmonics of the Womersley series (default 16)
+    #[serde(default)]
+    pub harmonics: Option<usize>,
+    /// the Newtonian viscosity of the Womersley profile (default: `fluid.viscosity.eta0`
+    /// of a Newtonian fluid; required for Carreau–Yasuda)
+    #[serde(default)]
+    pub viscosity: Option<f64>,
     pub pressure: Option<f64>,
     #[serde(default)]
     pub direction: Option<[f64; 3]>,
@@ -476,7 +488,12 @@ impl Scene {
                 (BcType::Velocity, Value::Name(n)) => n == "exact" || n == "zero",
                 (BcType::Velocity, Value::Vector(v)) => v.len() == s.dim,
                 (BcType::Velocity, Value::Profile(p)) => {
-                    p.parabolic.is_some() != p.plug.is_some() && p.pressure.is_none()
+                    [p.parabolic, p.plug, p.womersley]
+                        .iter()
+                        .filter(|v| v.is_some())
+                        .count()
+                        == 1
+                        && p.pressure.is_none()
                 }
                 (BcType::NormalVelocity, Value::Number(_)) => true,
                 (BcType::TangentialVelocity, Value::Name(n)) => n == "zero" || n == "exact",
@@ -489,7 +506,7 @@ impl Scene {
             };
             if !ok {
                 return Err(format!(
-                    "{key} = {:?} does not fit type {:?}: velocity takes \"exact\", \"zero\", [{}], {{ parabolic = U, .. }} or {{ plug = U, .. }}; normal_velocity a number; tangential_velocity \"zero\", \"exact\" or a vector; traction [{}] or {{ pressure = p }}",
+                    "{key} = {:?} does not fit type {:?}: velocity takes \"exact\", \"zero\", [{}], {{ parabolic = U, .. }}, {{ plug = U, .. }} or {{ womersley = Q, .. }}; normal_velocity a number; tangential_velocity \"zero\", \"exact\" or a vector; traction [{}] or {{ pressure = p }}",
                     b.value,
                     b.kind,
                     if s.dim == 2 { "vx, vy" } else { "vx, vy, vz" },
@@ -500,8 +517,54 @@ impl Scene {
                 return Err(format!("{key} = \"exact\" needs fluid.exact"));
             }
             if let Value::Profile(Profile { curve: Some(c), .. }) = &b.value {
-                if c.is_empty() || c.windows(2).any(|w| !(w[1][0] > w[0][0])) {
-                    return Err(format!("fluid.boundary[{i}].value.curve: needs [time, value] points with increasing times"));
+                if c.len() < 2 || c.windows(2).any(|w| !(w[1][0] > w[0][0])) {
+                    return Err(format!("fluid.boundary[{i}].value.curve: needs two or more [time, value] points with increasing times"));
+                }
+                if c.iter().flatten().any(|v| !v.is_finite()) {
+                    return Err(format!(
+                        "fluid.boundary[{i}].value.curve: the points must be finite"
+                    ));
+                }
+            }
+            if let Value::Profile(Profile {
+                period: Some(t), ..
+            }) = &b.value
+            {
+                if !(*t > 0.0 && t.is_finite()) {
+                    return Err(format!(
+                        "fluid.boundary[{i}].value.period = {t}: must be positive"
+                    ));
+                }
+            }
+            if let Value::Profile(p) = &b.value {
+                if p.womersley.is_some() {
+                    let key = format!("fluid.boundary[{i}].value");
+                    if s.dim != 3 {
+                        return Err(format!(
+                            "{key}: the Womersley profile is for a circular inlet (scene.dim = 3)"
+                        ));
+                    }
+                    let periodic = (p.curve.is_some() && p.period.is_some_and(|t| t > 0.0))
+                        || (p.curve.is_none() && p.omega > 0.0);
+                    if !periodic {
+                        return Err(format!("{key}: the Womersley profile needs a periodic flow: a curve with period > 0, or omega > 0"));
+                    }
+                    if p.harmonics.is_some_and(|h| !(1..=64).contains(&h)) {
+                        return Err(format!(
+                            "{key}.harmonics = {:?}: allowed 1..=64",
+                            p.harmonics
+                        ));
+                    }
+                    let newtonian = f.viscosity.is_newtonian();
+                    if p.viscosity.is_none() && !newtonian {
+                        return Err(format!("{key}.viscosity: the Womersley profile needs a Newtonian viscosity; give it (the blood's eta_inf, say)"));
+                    }
+                    if p.viscosity.is_some_and(|v| !(v > 0.0 && v.is_finite())) {
+                        return Err(format!(
+                            "{key}.viscosity = {:?}: must be positive",
+                            p.viscosity
+                        ));
+                    }
                 }
             }
             if let Some(comps) = &b.components {

@@ -110,6 +110,8 @@ struct Bc {
     value: Value,
     components: Option<Vec<usize>>,
     facets: Vec<BoundaryFacet>,
+    /// a Womersley profile's series (computed once)
+    womersley: Option<crate::exact::WomersleyPipe>,
 }
 
 pub struct FluidSolver {
@@ -195,26 +197,34 @@ fn fmt_history(h: &[f64]) -> String {
         .join(" ")
 }
 
-fn profile_velocity(p: &Profile, x: [f64; 3], t: f64, dim: usize) -> [f64; 3] {
+fn profile_velocity(
+    p: &Profile,
+    womersley: Option<&crate::exact::WomersleyPipe>,
+    x: [f64; 3],
+    t: f64,
+    dim: usize,
+) -> [f64; 3] {
     let e = p.direction.unwrap_or([1.0, 0.0, 0.0]);
     let len = (e[0] * e[0] + e[1] * e[1] + e[2] * e[2]).sqrt();
     let e = e.map(|v| v / len);
-    let amp = p.amplitude(t);
-    let speed = if let Some(peak) = p.parabolic {
-        let c = p.centre.unwrap_or([0.0; 3]);
-        let d = [
-            x[0] - c[0],
-            x[1] - c[1],
-            if dim == 3 { x[2] - c[2] } else { 0.0 },
-        ];
-        let along = d[0] * e[0] + d[1] * e[1] + d[2] * e[2];
-        let r2 = d.iter().map(|v| v * v).sum::<f64>() - along * along;
+    let c = p.centre.unwrap_or([0.0; 3]);
+    let d = [
+        x[0] - c[0],
+        x[1] - c[1],
+        if dim == 3 { x[2] - c[2] } else { 0.0 },
+    ];
+    let along = d[0] * e[0] + d[1] * e[1] + d[2] * e[2];
+    let r2 = (d.iter().map(|v| v * v).sum::<f64>() - along * along).max(0.0);
+    let speed = if let Some(w) = womersley {
+        // the series carries the time dependence
+        w.axial_velocity(r2.sqrt(), t)
+    } else if let Some(peak) = p.parabolic {
         let r = p.radius.unwrap_or(1.0);
-        peak * (1.0 - r2 / (r * r))
+        peak * (1.0 - r2 / (r * r)) * p.amplitude(t)
     } else {
-        p.plug.unwrap_or(0.0)
+        p.plug.unwrap_or(0.0) * p.amplitude(t)
     };
-    e.map(|v| v * speed * amp)
+    e.map(|v| v * speed)
 }
 
 /// The boundary conditions of the scene, resolved on the mesh (`"all"`: the whole
@@ -229,11 +239,34 @@ fn boundary_conditions(mesh: &Mesh, f: &crate::scene::FluidSection) -> Result<Ve
                     .map_err(|e| e.context(format!("fluid.boundary[{i}].regions")))?,
             );
         }
+        let womersley = match &b.value {
+            Value::Profile(p) if p.womersley.is_some() => {
+                let period = match (&p.curve, p.period) {
+                    (Some(_), Some(t)) => t,
+                    _ => 2.0 * std::f64::consts::PI / p.omega,
+                };
+                let mu = p.viscosity.unwrap_or(f.viscosity.eta0);
+                let scale = p.womersley.expect("womersley");
+                Some(
+                    crate::exact::WomersleyPipe::from_flow(
+                        |t| scale * p.amplitude(t),
+                        period,
+                        p.harmonics.unwrap_or(16),
+                        p.radius.unwrap_or(1.0),
+                        f.density,
+                        mu,
+                    )
+                    .map_err(|e| Error::new(format!("fluid.boundary[{i}].value: {e}")))?,
+                )
+            }
+            _ => None,
+        };
         bcs.push(Bc {
             kind: b.kind,
             value: b.value.clone(),
             components: b.components.clone(),
             facets,
+            womersley,
         });
     }
     Ok(bcs)
@@ -426,11 +459,11 @@ impl FluidSolver {
         Ok(u)
     }
 
-    fn velocity_value(&self, v: &Value, x: [f64; 3], t: f64) -> [f64; 3] {
-        match v {
+    fn velocity_value(&self, b: &Bc, x: [f64; 3], t: f64) -> [f64; 3] {
+        match &b.value {
             Value::Name(n) if n == "exact" => self.exact.expect("validated").velocity(x, t),
             Value::Vector(c) => [c[0], c[1], *c.get(2).unwrap_or(&0.0)],
-            Value::Profile(p) => profile_velocity(p, x, t, self.dim),
+            Value::Profile(p) => profile_velocity(p, b.womersley.as_ref(), x, t, self.dim),
             _ => [0.0; 3],
         }
     }
@@ -460,13 +493,13 @@ impl FluidSolver {
             .filter(|b| b.kind == BcType::TangentialVelocity)
         {
             for (node, n) in nodal_normals(&self.mesh, &self.dm, &b.facets)? {
-                let v = self.velocity_value(&b.value, self.dm.vnode_coords[node], t);
+                let v = self.velocity_value(b, self.dm.vnode_coords[node], t);
                 cons.tangential(node, n, v);
             }
         }
         for b in self.bcs.iter().filter(|b| b.kind == BcType::Velocity) {
             for node in facet_vnodes(&self.dm, &b.facets) {
-                let v = self.velocity_value(&b.value, self.dm.vnode_coords[node], t);
+                let v = self.velocity_value(b, self.dm.vnode_coords[node], t);
                 match &b.components {
                     Some(comps) => comps.iter().for_each(|&c| cons.component(node, c, v[c])),
                     None => cons.vector(node, v),

@@ -13,44 +13,7 @@
 use fluid::run::run;
 use fluid::scene::Scene;
 
-const CHANNEL: &str = r#"
-[scene]
-name = "windkessel-channel"
-dim = 2
-t_end = 1.0
-steps = 100
-
-[fluid]
-density = 1.0
-viscosity = { eta0 = 0.1 }
-time_scheme = "backward_euler"
-mesh = { generator = "box", shape = "quad", cells = 4 }
-
-[fluid.history]
-boundaries = ["xmin", "xmax"]
-
-[[fluid.boundary]]
-regions = ["xmin"]
-type = "velocity"
-value = { parabolic = 1.5, direction = [1.0, 0.0, 0.0], centre = [0.0, 0.5, 0.0], radius = 0.5 }
-
-[[fluid.boundary]]
-regions = ["ymin", "ymax"]
-type = "velocity"
-value = "zero"
-
-[[fluid.boundary]]
-regions = ["xmax"]
-type = "tangential_velocity"
-value = "zero"
-
-[[fluid.windkessel]]
-region = "xmax"
-proximal_resistance = 0.5
-capacitance = 0.2
-distal_resistance = 2.0
-distal_pressure = 1.0
-"#;
+const CHANNEL: &str = include_str!("../../runs/windkessel-channel.toml");
 
 fn columns(path: &std::path::Path) -> std::collections::HashMap<String, Vec<f64>> {
     let text = std::fs::read_to_string(path).unwrap();
