@@ -331,6 +331,24 @@ pub struct FluidSection {
     /// lumped outlet models (RCR Windkessel, resistance), one per region
     #[serde(default)]
     pub windkessel: Vec<Windkessel>,
+    /// backflow stabilization on outlets ([`crate::kernel::backflow_facet`])
+    #[serde(default)]
+    pub backflow: Option<Backflow>,
+}
+
+/// `[fluid.backflow]`: the stabilization `−(β ρ/2) ∫ (v·n)₋ v·w dΓ` on outlet regions
+/// (traction, Windkessel or traction-free ones).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Backflow {
+    pub regions: Vec<String>,
+    /// β (default 1: the convective energy inflow taken out entirely)
+    #[serde(default = "one")]
+    pub beta: f64,
+}
+
+fn one() -> f64 {
+    1.0
 }
 
 fn be() -> TimeScheme {
@@ -405,6 +423,27 @@ impl Scene {
             }
         }
         self.validate_boundaries()?;
+        if let Some(b) = &f.backflow {
+            if !(b.beta >= 0.0 && b.beta.is_finite()) {
+                return Err(format!(
+                    "fluid.backflow.beta = {}: allowed finite and >= 0",
+                    b.beta
+                ));
+            }
+            if b.regions.is_empty() {
+                return Err("fluid.backflow.regions = []: name the outlet regions".into());
+            }
+            for r in &b.regions {
+                if f.boundary.iter().any(|c| {
+                    c.regions.contains(r)
+                        && matches!(c.kind, BcType::Velocity | BcType::NormalVelocity)
+                }) {
+                    return Err(format!(
+                        "fluid.backflow.regions: \"{r}\" has a velocity or normal-velocity condition (backflow stabilization is for outlets with a traction, a Windkessel or none)"
+                    ));
+                }
+            }
+        }
         for (i, w) in f.windkessel.iter().enumerate() {
             let key = format!("fluid.windkessel[{i}]");
             for (name, v) in [

@@ -152,6 +152,8 @@ pub struct FluidSolver {
     pub grid: Vec<f64>,
     /// Windkessel outlets (`fluid.windkessel`)
     outlets: Vec<Outlet>,
+    /// backflow stabilization: β ρ and the outlet facets (`fluid.backflow`)
+    backflow: Option<(f64, Vec<BoundaryFacet>)>,
     /// an external load per DOF added to the residual as `−load` (the multiplier term
     /// `C_fᵀ λ` of a fictitious-domain coupling); empty: none
     load: Vec<f64>,
@@ -359,6 +361,19 @@ impl FluidSolver {
             });
         }
         let groups: Vec<Vec<usize>> = outlets.iter().map(|o| o.nodes.clone()).collect();
+        let backflow = match &f.backflow {
+            None => None,
+            Some(b) => {
+                let mut facets = Vec::new();
+                for r in &b.regions {
+                    facets.extend(
+                        mesh.facets_of(r)
+                            .map_err(|e| Error::new(format!("fluid.backflow: {}", e.0)))?,
+                    );
+                }
+                Some((b.beta * f.density, facets))
+            }
+        };
         let pattern = Arc::new(Pattern::with_groups(&dm, &groups));
         let lu = SparseLu::new(pattern.clone())?;
         let matrix = SparseMatrix::zeros(pattern.clone());
@@ -408,6 +423,7 @@ impl FluidSolver {
             u_nm2: vec![0.0; n],
             grid: vec![0.0; nvel],
             outlets,
+            backflow,
             load: Vec::new(),
             kept: false,
             x_n: mesh.nodes.clone(),
@@ -597,6 +613,21 @@ impl FluidSolver {
         if jacobian {
             self.outlet_terms(None, true)?;
         }
+        // the backflow term's Jacobian (its residual is among the applied tractions)
+        if let (Some((beta_rho, facets)), true) = (&self.backflow, jacobian && !symmetric_only) {
+            let beta_rho = *beta_rho;
+            let mut unused = vec![0.0; r.len()];
+            assemble_facets(
+                &self.mesh,
+                &self.dm,
+                &mut self.fv,
+                facets,
+                &self.u,
+                Some(&mut self.matrix),
+                &mut unused,
+                |fv, l| crate::kernel::backflow_facet(beta_rho, fv, true, l),
+            )?;
+        }
         for (r, l) in r.iter_mut().zip(&self.load) {
             *r -= l;
         }
@@ -737,6 +768,19 @@ impl FluidSolver {
                         }
                     }
                 },
+            )?;
+        }
+        if let Some((beta_rho, facets)) = &self.backflow {
+            let beta_rho = *beta_rho;
+            assemble_facets(
+                &self.mesh,
+                &self.dm,
+                &mut self.fv,
+                facets,
+                &self.u,
+                None,
+                r,
+                |fv, l| crate::kernel::backflow_facet(beta_rho, fv, false, l),
             )?;
         }
         self.outlet_terms(Some(r), false)
@@ -1766,11 +1810,12 @@ impl FluidSolver {
 mod tests {
     use super::*;
 
-    /// The assembled Jacobian, the Windkessel outlet's `(R_p + a) N Nᵀ` included, is the
-    /// derivative of the assembled residual: central differences along a direction, at a
-    /// state with convection, in the middle of a BDF2 run with a capacitor.
+    /// The assembled Jacobian, the Windkessel outlet's `(R_p + a) N Nᵀ` and the backflow
+    /// term included, is the derivative of the assembled residual: central differences
+    /// along a direction, at a state with convection and fluid entering through the
+    /// outlet, in the middle of a BDF2 run with a capacitor.
     #[test]
-    fn the_jacobian_with_a_windkessel_outlet_matches_finite_differences() {
+    fn the_jacobian_with_windkessel_and_backflow_outlets_matches_finite_differences() {
         let text = r#"
 [scene]
 name = "wk"
@@ -1786,6 +1831,9 @@ mesh = { generator = "box", shape = "quad", cells = 3 }
 regions = ["xmin", "ymin", "ymax"]
 type = "velocity"
 value = "zero"
+[fluid.backflow]
+regions = ["xmax"]
+beta = 0.7
 [[fluid.windkessel]]
 region = "xmax"
 proximal_resistance = 3.0
@@ -1824,13 +1872,15 @@ distal_pressure = 0.5
         let mut without = vec![0.0; n];
         f.u.clone_from(&state);
         let outlets = std::mem::take(&mut f.outlets);
+        let backflow = f.backflow.take();
         f.assemble(0.4, c0, &hist, true, &mut without).unwrap();
         f.outlets = outlets;
+        f.backflow = backflow;
         let mut jd0 = vec![0.0; n];
         f.matrix.mul_vec(&dir, &mut jd0);
         let gap: Vec<f64> = jd.iter().zip(&jd0).map(|(a, b)| a - b).collect();
         println!(
-            "windkessel Jacobian: relative mismatch {rel:.2e}; the outlet's part {:.2e} of J d",
+            "windkessel and backflow Jacobian: relative mismatch {rel:.2e}; the outlet's terms {:.2e} of J d",
             norm(&gap) / norm(&jd)
         );
         assert!(rel < 1e-7, "{rel:e}");
