@@ -26,6 +26,9 @@
 //! point in the reference mesh, chosen once and followed as the mesh moves (ALE); the
 //! summary's log names the node and its distance from the point asked for.
 //!
+//! At the end of a run `boundaries-flow.svg` and `boundaries-pressure.svg` draw each
+//! region's flow and mean pressure against time.
+//!
 //! `windkessel.csv` (with `[[fluid.windkessel]]` outlets): `step, t`, then per outlet
 //! region `R`: `R.flow` (Q out), `R.pressure` (P = R_p Q + P_c, the traction's), `R.pc`
 //! (the capacitor's pressure) and `R.volume` (C P_c, the volume the capacitor holds).
@@ -121,6 +124,9 @@ pub struct History {
     average: Option<WssAverage>,
     steps_averaged: usize,
     dir: Option<std::path::PathBuf>,
+    /// per recorded step: t, then each boundary region's flow and mean pressure (for the
+    /// plots)
+    rows: Vec<(f64, Vec<(f64, f64)>)>,
 }
 
 impl History {
@@ -242,7 +248,42 @@ impl History {
             average,
             steps_averaged: 0,
             dir: dir.map(Path::to_path_buf),
+            rows: Vec::new(),
         })
+    }
+
+    /// Draw the boundary regions' flow and mean pressure against time
+    /// (`boundaries-flow.svg`, `boundaries-pressure.svg`; at the end of a run).
+    pub fn plot(&self) -> Result<(), Error> {
+        let Some(d) = &self.dir else { return Ok(()) };
+        if self.rows.is_empty() {
+            return Ok(());
+        }
+        for (file, what, pick) in [
+            ("boundaries-flow.svg", "flow ∫ v·n dΓ (n outward)", 0),
+            ("boundaries-pressure.svg", "mean pressure", 1),
+        ] {
+            let series: Vec<fem::plot::Series> = self
+                .spec
+                .boundaries
+                .iter()
+                .enumerate()
+                .map(|(k, r)| fem::plot::Series {
+                    name: r.clone(),
+                    points: self
+                        .rows
+                        .iter()
+                        .map(|(t, q)| (*t, if pick == 0 { q[k].0 } else { q[k].1 }))
+                        .collect(),
+                    style: fem::plot::Style::Line,
+                })
+                .collect();
+            let svg = fem::plot::linear(&format!("boundaries: {what}"), "t", what, &series);
+            let path = d.join(file);
+            std::fs::write(&path, svg)
+                .map_err(|e| Error::new(format!("{}: cannot write: {e}", path.display())))?;
+        }
+        Ok(())
     }
 
     /// The time-averaged wall shear stress once its window is over.
@@ -346,6 +387,8 @@ impl History {
         if let Some(f) = &mut self.boundaries {
             let mut row = format!("{step},{t:.10e},{:.15e}", solver.volume()?);
             let quantities = solver.boundary_quantities(&self.spec.boundaries)?;
+            self.rows
+                .push((t, quantities.iter().map(|b| (b.flow, b.pressure)).collect()));
             for (r, b) in self.spec.boundaries.iter().zip(quantities) {
                 for v in [
                     b.flow, b.pressure, b.area, b.force[0], b.force[1], b.force[2],

@@ -128,6 +128,7 @@ impl FluidRun {
         if self.tty {
             eprintln!();
         }
+        self.history.plot()?;
         let s = &mut self.solver;
         let errors = s.errors()?;
         let lu = s.lu_stats();

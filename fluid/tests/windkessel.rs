@@ -62,6 +62,14 @@ fn steady_flow_through_an_rcr_outlet_gives_q_times_the_resistances() {
         (b["xmax.pressure"][0] - p).abs() < 1e-9,
         "the traction's pressure"
     );
+    // the history's plots against time, one line per region
+    for svg in ["boundaries-flow.svg", "boundaries-pressure.svg"] {
+        let text = std::fs::read_to_string(dir.join(svg)).unwrap();
+        assert!(
+            text.starts_with("<svg") && text.contains("xmin") && text.contains("xmax"),
+            "{svg}"
+        );
+    }
     let _ = std::fs::remove_dir_all(&dir);
     // the outlet's term is in the Jacobian: with a proximal resistance 200 times larger,
     // Newton on the full Jacobian needs no more iterations than with the converged
