@@ -301,7 +301,8 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
 pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error> {
     let start = Instant::now();
     let file = scene_path.display().to_string();
-    let table = fem::scene::read_table(scene_path, &opts.sets)?;
+    let named: Vec<String> = opts.commands.iter().map(|(n, _)| n.clone()).collect();
+    let table = fem::scene::read_table_with(scene_path, &opts.sets, &named)?;
     let plan = plan(&table, &file)?;
     let timeout = Duration::from_secs_f64(plan.coupling.timeout_s.unwrap_or(3600.0).max(0.001));
     std::fs::create_dir_all(&opts.out)

@@ -215,19 +215,74 @@ pub fn set_key(table: &mut toml::Table, path: &str, value: &str) -> Result<(), E
 
 /// Parse scene text (`name` is the file, for messages) and apply the overrides.
 pub fn table(text: &str, name: &str, sets: &[(String, String)]) -> Result<toml::Table, Error> {
+    table_with(text, name, sets, &[])
+}
+
+/// [`table`] allowing the process sections `extra` too ([`check_sections`]).
+pub fn table_with(
+    text: &str,
+    name: &str,
+    sets: &[(String, String)],
+    extra: &[String],
+) -> Result<toml::Table, Error> {
     let mut table: toml::Table = toml::from_str(text)
         .map_err(|e| Error::new(format!("{name}: {}", e.to_string().trim())))?;
     for (k, v) in sets {
         set_key(&mut table, k, v)?;
     }
+    check_sections(&table, name, extra)?;
     Ok(table)
+}
+
+/// The top-level sections a scene may have: `[scene]`, `[coupling]`, the processes
+/// `[fluid]`, `[solid]`, `[grid]`, and any process the scene names a command for
+/// (`coupling.NAME_command`). Anything else — a misspelled section, a `--set` path that
+/// matches no section — is an error naming it and what is allowed (within a section,
+/// each process refuses the keys it does not know). `extra`: more process names (the
+/// coupler's `--command NAME=…`). A Setup text from the coupler (it has `[serve]`) was
+/// checked by the coupler.
+pub fn check_sections(table: &toml::Table, name: &str, extra: &[String]) -> Result<(), Error> {
+    if table.contains_key("serve") {
+        return Ok(());
+    }
+    let mut allowed: Vec<String> = ["scene", "coupling", "fluid", "solid", "grid"]
+        .iter()
+        .map(|s| s.to_string())
+        .chain(extra.iter().cloned())
+        .collect();
+    if let Some(c) = table.get("coupling").and_then(|c| c.as_table()) {
+        allowed.extend(
+            c.keys()
+                .filter_map(|k| k.strip_suffix("_command"))
+                .map(str::to_string),
+        );
+    }
+    for k in table.keys() {
+        if !allowed.contains(k) {
+            let list: Vec<String> = allowed.iter().map(|a| format!("[{a}]")).collect();
+            return Err(Error::new(format!(
+                "{name}: unknown section [{k}] (or a --set path under it): allowed {}, or a process named by coupling.NAME_command",
+                list.join(", ")
+            )));
+        }
+    }
+    Ok(())
 }
 
 /// Read a scene file into a table with the overrides applied.
 pub fn read_table(path: &std::path::Path, sets: &[(String, String)]) -> Result<toml::Table, Error> {
+    read_table_with(path, sets, &[])
+}
+
+/// [`read_table`] for a coupler that also runs the processes named in `extra`.
+pub fn read_table_with(
+    path: &std::path::Path,
+    sets: &[(String, String)],
+    extra: &[String],
+) -> Result<toml::Table, Error> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
-    table(&text, &path.display().to_string(), sets)
+    table_with(&text, &path.display().to_string(), sets, extra)
 }
 
 /// The typed section `[key]` of a scene table.

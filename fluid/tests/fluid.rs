@@ -741,6 +741,38 @@ fn bad_scene_values_name_the_key() {
     });
 }
 
+/// Nothing silently ignored: a misspelled or unknown top-level section, and a `--set`
+/// path under no section, are errors naming it and the sections allowed; a process the
+/// scene names a command for has a section of its own; an unknown key inside a section
+/// is named by the section's reader.
+#[test]
+fn unknown_sections_and_set_paths_are_refused() {
+    let parse = |text: &str, sets: &[(&str, &str)]| {
+        let sets: Vec<(String, String)> = sets
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.to_string()))
+            .collect();
+        Scene::parse(text, "beltrami.toml", &sets).map(|_| ())
+    };
+    let e = parse(BELTRAMI, &[("nosuch.key", "1")]).unwrap_err().0;
+    assert!(
+        e.contains("unknown section [nosuch]") && e.contains("[fluid], [solid], [grid]"),
+        "{e}"
+    );
+    let e = parse(&format!("{BELTRAMI}\n[solver]\ntolerance = 1e-6\n"), &[])
+        .unwrap_err()
+        .0;
+    assert!(e.contains("unknown section [solver]"), "{e}");
+    let e = parse(BELTRAMI, &[("fluid.nosuch", "1")]).unwrap_err().0;
+    assert!(e.contains("nosuch"), "{e}");
+    // a process of the scene's own
+    parse(
+        &format!("{BELTRAMI}\n[valve]\nangle = 1.0\n"),
+        &[("coupling.valve_command", "\"/bin/valve\"")],
+    )
+    .unwrap();
+}
+
 #[test]
 fn the_binary_writes_a_summary_and_vtu_and_rejects_bad_input() {
     use std::process::Command;
