@@ -193,3 +193,41 @@ fn sigkill_to_the_coupler_takes_its_children_and_a_wrappers_children_with_it() {
         assert!(left.is_empty(), "shared memory left: {left:?}");
     }
 }
+
+/// A signal the user has the coupler ignore stays ignored (`nohup` ignores SIGHUP): a
+/// SIGHUP to a coupler started under `trap '' HUP` does not end the run; SIGTERM does.
+#[test]
+fn an_ignored_sighup_stays_ignored() {
+    let dir = fsi_tests::scratch("lifetime-nohup");
+    let out = dir.join("run");
+    let mut child = Command::new("sh")
+        .args([
+            "-c",
+            &format!(
+                "trap '' HUP; exec {} run runs/beltrami.toml --out {} --set fluid.mesh.cells=3 --set scene.steps=100000 --set scene.t_end=100.0",
+                env!("CARGO_BIN_EXE_coupler"),
+                out.display()
+            ),
+        ])
+        .current_dir(fsi_tests::workspace_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    wait_for_steps(&child, &out);
+    signal(pid, "HUP");
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        child.try_wait().unwrap().is_none(),
+        "SIGHUP ended a nohup run"
+    );
+    signal(pid, "TERM");
+    let o = child.wait_with_output().unwrap();
+    println!(
+        "nohup: SIGHUP ignored; then SIGTERM: exit {:?}",
+        o.status.code()
+    );
+    assert_eq!(o.status.code(), Some(143));
+    assert!(children_of(pid).is_empty());
+}

@@ -170,6 +170,11 @@ impl WomersleyPipe {
                 let th = -(((k * j) % n) as f64) * 2.0 * std::f64::consts::PI / n as f64;
                 qk = qk.add(C::cis(th).scale(2.0 * v / n as f64));
             }
+            // a harmonic the flow does not have is left out (a pure cos ωt has one)
+            let scale = samples.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if qk.abs() <= 1e-12 * scale {
+                continue;
+            }
             let alpha = radius * (k as f64 * omega * rho / mu).sqrt();
             if alpha > MAX_WOMERSLEY {
                 return Err(format!(

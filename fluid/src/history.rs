@@ -38,7 +38,7 @@
 //!
 //! `wss_average = [t0, t1]` (with `wall_shear_stress`): over the steps that end in
 //! `(t0, t1]`, with each step's wall shear stress `τ` held over the step (the backward
-//! Euler rectangle), the time-averaged wall shear stress `TAWSS = (1/T) ∫ |τ| dt`, the
+//! Euler rectangle; a step that straddles `t0` or `t1` counts with its part inside), the time-averaged wall shear stress `TAWSS = (1/T) ∫ |τ| dt`, the
 //! mean vector `τ̄ = (1/T) ∫ τ dt` and the oscillatory shear index
 //! `OSI = ½ (1 − |∫ τ dt| / ∫ |τ| dt)` (0 for a shear of fixed direction, ½ for a purely
 //! oscillating one) at every wall node; written once the window is over to
@@ -286,6 +286,18 @@ impl History {
         Ok(())
     }
 
+    /// A `wss_average` window the run did not reach the end of (a warning for the
+    /// console: no `wss-average.vtu` is written).
+    pub fn unfinished_window(&self, t: f64) -> Option<String> {
+        let a = self.average.as_ref()?;
+        a.summary.is_none().then(|| {
+            format!(
+                "fluid.history.wss_average = {:?}: the run ended at t = {t} before the window did; no wss-average.vtu written",
+                a.window
+            )
+        })
+    }
+
     /// The time-averaged wall shear stress once its window is over.
     pub fn wss_summary(&self) -> Option<WssSummary> {
         self.average.as_ref().and_then(|a| a.summary)
@@ -298,11 +310,14 @@ impl History {
             return Ok(());
         };
         let t = solver.t;
-        let dt = t - a.last_t;
+        let start = a.last_t;
         a.last_t = t;
-        let eps = 1e-9 * dt.abs().max(f64::MIN_POSITIVE);
+        let eps = 1e-9 * (t - start).abs().max(f64::MIN_POSITIVE);
         let [t0, t1] = a.window;
-        if a.summary.is_some() || t <= t0 + eps || t > t1 + eps {
+        // the part of the step (start, t] inside the window (all of it when the window
+        // ends on step ends)
+        let dt = t.min(t1) - start.max(t0);
+        if a.summary.is_some() || dt <= eps {
             return Ok(());
         }
         for (n, tau) in solver.wall_shear_stress_of(&self.spec.wall_shear_stress)? {

@@ -129,6 +129,9 @@ impl FluidRun {
             eprintln!();
         }
         self.history.plot()?;
+        if let Some(w) = self.history.unfinished_window(self.solver.t) {
+            eprintln!("fluid: warning: {w}");
+        }
         let s = &mut self.solver;
         let errors = s.errors()?;
         let lu = s.lu_stats();

@@ -173,6 +173,8 @@ pub struct FluidSolver {
     jxw_prev: Vec<f64>,
     /// the length of the step begun
     last_dt: f64,
+    /// the mesh was moved for the step begun (before or after begin_step)
+    moved_this_step: bool,
     /// wall velocities set by the coupler (velocity node, value): they replace the
     /// scene's values there (eq. 47, v_f = v_s on the interface)
     wall: Vec<(usize, [f64; 3])>,
@@ -433,6 +435,7 @@ impl FluidSolver {
             jxw_n: Vec::new(),
             jxw_prev: Vec::new(),
             last_dt: 0.0,
+            moved_this_step: false,
             wall: Vec::new(),
             t: 0.0,
             steps_done: 0,
@@ -818,6 +821,13 @@ impl FluidSolver {
         let (c0, hist) = self.time_terms(dt);
         self.kept = false;
         self.last_dt = dt;
+        // a mesh that has moved and gets no motion for this step stays where it is: its
+        // grid velocity is that of standing still at xⁿ (zero for backward Euler), so
+        // that it matches the conservative continuity's volume rate
+        if self.moving && !self.moved_this_step {
+            let x_n = self.x_n.clone();
+            self.set_grid_velocity(&x_n, dt);
+        }
         // the outlets' discrete ODE C δₜP_c = Q − (P_c − P_d)/R_d by the step's scheme,
         // solved for P_c = a Q + b
         let bdf2 =
@@ -1157,6 +1167,15 @@ impl FluidSolver {
                 nodes[k]
             )));
         }
+        self.set_grid_velocity(nodes, dt);
+        self.moved_this_step = true;
+        self.place_nodes(nodes)
+    }
+
+    /// The grid velocity of a mesh at `nodes` at the step's end: the scheme's derivative
+    /// from the positions of the last commits, extended to all velocity nodes; zero for
+    /// a steady flow.
+    fn set_grid_velocity(&mut self, nodes: &[[f64; 3]], dt: f64) {
         let d = self.dim;
         let mut vg = vec![0.0; nodes.len() * d];
         // a steady flow on a moved mesh: the mesh has no velocity
@@ -1170,7 +1189,6 @@ impl FluidSolver {
         }
         self.dm
             .extend_from_mesh_nodes(&self.mesh, &vg, &mut self.grid);
-        self.place_nodes(nodes)
     }
 
     /// The time scheme's derivative of a mesh quantity (a node coordinate, a cell's
@@ -1334,6 +1352,7 @@ impl FluidSolver {
 
     fn finish_step(&mut self, t: f64) {
         self.t = t;
+        self.moved_this_step = false;
         for k in 0..self.outlets.len() {
             // (the normals were computed in this step's assemblies: they do not fail here)
             if let Ok((dofs, n)) = self.outlet_normals(k) {

@@ -634,6 +634,21 @@ fn tawss_and_osi_of_womersley_and_poiseuille_flow() {
     assert!(worst.0 < 2e-2 && worst.1 < 1e-2, "{worst:?}");
     assert!((osi_e - 0.5).abs() < 1e-2, "{osi_e}");
     let _ = std::fs::remove_dir_all(&dir);
+    // a window that does not end on a step's end counts the straddling step's part in it
+    let odd = scene(
+        text,
+        &[
+            ("fluid.time_scheme", "\"bdf2\""),
+            ("scene.steps", &steps.to_string()),
+            ("fluid.history.wall_shear_stress", "[\"ymin\", \"ymax\"]"),
+            ("fluid.history.wss_average", "[0.003, 0.995]"),
+        ],
+    );
+    let w = run(&odd, None)
+        .unwrap()
+        .wss_average
+        .expect("the window is over");
+    assert!((w.duration - 0.992).abs() < 1e-12, "{w:?}");
     // steady Poiseuille over the same window: a shear of fixed direction
     let text = include_str!("../../runs/pipe-poiseuille.toml");
     let s = scene(

@@ -118,4 +118,22 @@ fn bad_womersley_profiles_and_flow_curves_are_named() {
     .unwrap();
     let e = FluidSolver::new(&s).map(|_| ()).unwrap_err();
     assert!(e.0.contains("Womersley number"), "{}", e.0);
+    // a pure cos ωt has one harmonic: 16 asked for, the absent ones are left out
+    let s = Scene::parse(
+        text,
+        "w.toml",
+        &[
+            (
+                "fluid.boundary[0].value.curve".to_string(),
+                "[[0.0, 1.0], [1.0, 1.0]]".to_string(),
+            ),
+            (
+                "fluid.boundary[0].value.harmonics".to_string(),
+                "16".to_string(),
+            ),
+            ("fluid.viscosity".to_string(), "{ eta0 = 5e-3 }".to_string()),
+        ],
+    )
+    .unwrap();
+    FluidSolver::new(&s).unwrap();
 }

@@ -26,11 +26,19 @@ extern "C" fn on_signal(sig: libc::c_int) {
 }
 
 /// Catch SIGTERM, SIGINT and SIGHUP: the first is recorded for [`termination`], the
-/// second exits at once.
+/// second exits at once. A signal the caller ignores (`nohup`'s SIGHUP, a background
+/// job's SIGINT) stays ignored.
 pub fn catch_termination() {
     for sig in [libc::SIGTERM, libc::SIGINT, libc::SIGHUP] {
-        // SAFETY: the handler only touches an atomic and calls _exit
+        // SAFETY: sigaction with a null new action only reads the disposition; the
+        // handler only touches an atomic and calls _exit
         unsafe {
+            let mut old: libc::sigaction = std::mem::zeroed();
+            if libc::sigaction(sig, std::ptr::null(), &mut old) == 0
+                && old.sa_sigaction == libc::SIG_IGN
+            {
+                continue;
+            }
             libc::signal(
                 sig,
                 on_signal as extern "C" fn(libc::c_int) as libc::sighandler_t,
