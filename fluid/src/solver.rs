@@ -617,19 +617,9 @@ impl FluidSolver {
             self.outlet_terms(None, true)?;
         }
         // the backflow term's Jacobian (its residual is among the applied tractions)
-        if let (Some((beta_rho, facets)), true) = (&self.backflow, jacobian && !symmetric_only) {
-            let beta_rho = *beta_rho;
+        if jacobian && !symmetric_only && self.backflow.is_some() {
             let mut unused = vec![0.0; r.len()];
-            assemble_facets(
-                &self.mesh,
-                &self.dm,
-                &mut self.fv,
-                facets,
-                &self.u,
-                Some(&mut self.matrix),
-                &mut unused,
-                |fv, l| crate::kernel::backflow_facet(beta_rho, fv, true, l),
-            )?;
+            self.backflow_terms(&mut unused, true)?;
         }
         for (r, l) in r.iter_mut().zip(&self.load) {
             *r -= l;
@@ -773,20 +763,27 @@ impl FluidSolver {
                 },
             )?;
         }
-        if let Some((beta_rho, facets)) = &self.backflow {
-            let beta_rho = *beta_rho;
-            assemble_facets(
-                &self.mesh,
-                &self.dm,
-                &mut self.fv,
-                facets,
-                &self.u,
-                None,
-                r,
-                |fv, l| crate::kernel::backflow_facet(beta_rho, fv, false, l),
-            )?;
-        }
+        self.backflow_terms(r, false)?;
         self.outlet_terms(Some(r), false)
+    }
+
+    /// The backflow stabilization ([`crate::kernel::backflow_facet`]) into `r`, and with
+    /// `jacobian` its derivative into the matrix.
+    fn backflow_terms(&mut self, r: &mut [f64], jacobian: bool) -> Result<(), Error> {
+        let Some((beta_rho, facets)) = &self.backflow else {
+            return Ok(());
+        };
+        let beta_rho = *beta_rho;
+        assemble_facets(
+            &self.mesh,
+            &self.dm,
+            &mut self.fv,
+            facets,
+            &self.u,
+            jacobian.then_some(&mut self.matrix),
+            r,
+            |fv, l| crate::kernel::backflow_facet(beta_rho, fv, jacobian, l),
+        )
     }
 
     /// The time-derivative coefficient `c₀` and the history term of the scheme for a
