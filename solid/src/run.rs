@@ -867,6 +867,10 @@ impl SolidRun {
             .iter()
             .map(|f| format!("the symmetric LDLT stalled, the LU took over at {f}"))
             .collect();
+        // every warning reaches the console too, not only summary.json
+        for w in &warnings {
+            eprintln!("solid: warning: {w}");
+        }
         if worst > VOLUME_WARNING {
             let w = format!(
                 "max |J-1| = {worst:.3e} exceeds {VOLUME_WARNING}: the incompressibility is poorly resolved (refine the mesh; in extreme compression check for a non-homogeneous equilibrium)"
