@@ -422,3 +422,20 @@ fn one_way_fsi_transfers_the_wall_force_conservatively() {
         assert!(err.contains(expect), "{set}: {err}");
     }
 }
+
+/// `fsi-fake-peer --help` prints its usage (it panicked); without a mode and a run id it
+/// says what it takes and exits 2.
+#[test]
+fn the_fake_peer_explains_itself() {
+    let fake = env!("CARGO_BIN_EXE_fsi-fake-peer");
+    let o = Command::new(fake).arg("--help").output().unwrap();
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(o.status.success() && text.contains("MODE"), "{o:?}");
+    let o = Command::new(fake).output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("wrong-version | nan | crash | hang") && !err.contains("panicked"),
+        "{err}"
+    );
+}

@@ -331,8 +331,8 @@ fn run(cli: Cli) -> Result<(), Failure> {
         Command::Info { file } => {
             let m = fem::io::read_mesh(&file).map_err(|e| Failure::Run(e.to_string()))?;
             let (lo, hi) = m.bounding_box();
-            println!("{}: {}", file.display(), describe(&m));
-            println!("bounding box {lo:?} .. {hi:?}");
+            wire::cli::print_line(&format!("{}: {}", file.display(), describe(&m)));
+            wire::cli::print_line(&format!("bounding box {lo:?} .. {hi:?}"));
             return Ok(());
         }
     };
@@ -350,7 +350,7 @@ fn run(cli: Cli) -> Result<(), Failure> {
             .map_err(|e| Failure::Run(format!("cannot create {}: {e}", dir.display())))?;
     }
     fem::io::write_mesh(&out, &mesh).map_err(|e| Failure::Run(e.to_string()))?;
-    println!("wrote {}: {}", out.display(), describe(&mesh));
+    wire::cli::print_line(&format!("wrote {}: {}", out.display(), describe(&mesh)));
     Ok(())
 }
 

@@ -379,3 +379,24 @@ fn gmsh_reads_what_mesher_writes_with_positive_jacobians() {
         );
     }
 }
+
+/// `mesher info FILE | head` and the like: a closed pipe on stdout ends the program
+/// quietly with success (it panicked with "failed printing to stdout").
+#[test]
+fn a_closed_stdout_pipe_is_not_a_panic() {
+    let (reader, writer) = std::io::pipe().expect("a pipe");
+    drop(reader);
+    let fixture = workspace_root().join("tests/fixtures/bent_tube.msh");
+    let o = Command::new(env!("CARGO_BIN_EXE_mesher"))
+        .args(["info", fixture.to_str().unwrap()])
+        .stdout(writer)
+        .stderr(std::process::Stdio::piped())
+        .output()
+        .expect("run mesher");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.success() && !err.contains("panicked"),
+        "{:?} {err}",
+        o.status
+    );
+}

@@ -197,7 +197,7 @@ fn entry<C: clap::FromArgMatches>(
     match run(cli) {
         Ok(text) => {
             if !text.is_empty() {
-                println!("{text}");
+                print_line(&text);
             }
             ExitCode::SUCCESS
         }
@@ -213,6 +213,20 @@ fn entry<C: clap::FromArgMatches>(
                 None => ExitCode::from(1),
             }
         }
+    }
+}
+
+/// Print a line on stdout; a closed pipe (`… | head`) ends the program quietly with
+/// success instead of a panic.
+pub fn print_line(text: &str) {
+    use std::io::Write;
+    let mut out = std::io::stdout().lock();
+    if let Err(e) = writeln!(out, "{text}").and_then(|_| out.flush()) {
+        if e.kind() == std::io::ErrorKind::BrokenPipe {
+            std::process::exit(0);
+        }
+        eprintln!("stdout: {e}");
+        std::process::exit(1);
     }
 }
 

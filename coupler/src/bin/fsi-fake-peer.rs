@@ -11,6 +11,17 @@ use wire::{Kind, Link, Message, Side};
 fn main() {
     let args: Vec<String> = std::env::args().collect();
     let mode = args.get(1).cloned().unwrap_or_default();
+    const USAGE: &str = "fsi-fake-peer MODE [CAPABILITIES] serve --run-id HEX --name NAME\n  MODE: wrong-version | nan | crash | hang (a misbehaving protocol peer for the coupler's fault tests; the coupler starts it)";
+    if matches!(mode.as_str(), "--help" | "-h" | "help") {
+        println!("{USAGE}");
+        return;
+    }
+    if !["wrong-version", "nan", "crash", "hang"].contains(&mode.as_str())
+        || !args.iter().any(|a| a == "--run-id")
+    {
+        eprintln!("fsi-fake-peer: {USAGE}");
+        std::process::exit(2);
+    }
     let capabilities = match args.get(2) {
         Some(c) if c != "serve" => c.clone(),
         _ => "setup,step".to_string(),
