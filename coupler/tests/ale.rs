@@ -113,7 +113,7 @@ fn the_added_mass_cases_converge_and_iqn_ils_needs_at_most_half_of_aitkens_itera
     let e = channel(&dir.join("plain"), 0.1, plain, &[]).unwrap_err();
     assert!(
         e.contains("did not converge in 100 iterations")
-            || e.contains("coupler: solid: time step 0")
+            || e.contains("coupler: solid: time step 1")
             || e.contains("coupler: fluid: step 1")
             || e.contains("coupler: grid: step 1"),
         "{e}"

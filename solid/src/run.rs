@@ -89,7 +89,7 @@ pub struct Summary {
     pub cutbacks: usize,
     /// max |J − 1| over the integration points and the levels
     pub max_volume_change: f64,
-    /// largest displacement magnitude at the mesh nodes, last level
+    /// largest displacement magnitude at the mesh nodes over the levels
     pub max_displacement: f64,
     pub wall_s: f64,
     pub assembly_s: f64,
@@ -751,6 +751,8 @@ pub struct SolidRun {
     /// a uniform initial velocity of the free components (the exact motion brings its
     /// own, `checks.exact`)
     initial_velocity: Option<[f64; 3]>,
+    /// the largest nodal displacement magnitude over the levels committed
+    max_displacement: f64,
 }
 
 impl SolidRun {
@@ -800,6 +802,7 @@ impl SolidRun {
             dynamic,
             energy: (0.0, 0.0),
             initial_velocity: s.initial_velocity,
+            max_displacement: 0.0,
         })
     }
 
@@ -880,7 +883,6 @@ impl SolidRun {
         }
         let timing = solver.timing();
         let mesh = &solver.problem.mesh;
-        let (u, d) = (solver.state(), mesh.dim());
         let summary = Summary {
             scene: self.name.clone(),
             shape: mesh.shape.name().to_string(),
@@ -891,9 +893,7 @@ impl SolidRun {
             newton_iterations,
             cutbacks,
             max_volume_change: worst,
-            max_displacement: (0..mesh.nodes.len())
-                .map(|n| (0..d).map(|a| u[n * d + a].powi(2)).sum::<f64>().sqrt())
-                .fold(0.0, f64::max),
+            max_displacement: self.max_displacement,
             wall_s: self.start.elapsed().as_secs_f64(),
             assembly_s: timing.assembly_s,
             factor_s: timing.factor_s,
@@ -997,9 +997,15 @@ impl Lifecycle for SolidRun {
         self.checks
             .level(index, t, s, vc, dm, u, &stresses, energies)?;
         let mesh = &self.solver.problem.mesh;
+        let d = mesh.dim();
+        self.max_displacement = (0..mesh.nodes.len())
+            .map(|n| (0..d).map(|a| u[n * d + a].powi(2)).sum::<f64>().sqrt())
+            .fold(self.max_displacement, f64::max);
+        // numbered from 1 like the progress lines (and the fluid's frames)
         let steps = (index + 1, self.levels.len());
-        self.out
-            .frame(steps, index, t, |path| write_vtu(path, mesh, u, &stresses))?;
+        self.out.frame(steps, index + 1, t, |path| {
+            write_vtu(path, mesh, u, &stresses)
+        })?;
         self.out
             .write("history.csv", self.checks.history.as_bytes())?;
         eprintln!(

@@ -801,7 +801,7 @@ impl SolidSolver {
         if !load_factor.is_finite() {
             return Err(Error::new(format!(
                 "load level {} is {load_factor}: must be finite",
-                self.steps_done
+                self.steps_done + 1
             )));
         }
         self.target = Some(load_factor);
@@ -830,7 +830,8 @@ impl SolidSolver {
         }
         if !(dt > 0.0 && dt.is_finite()) {
             return Err(Error::new(format!(
-                "time step {index}: length {dt}: must be positive"
+                "time step {}: length {dt}: must be positive",
+                index + 1
             )));
         }
         let terms = inertia.step_terms(&self.u_n, dt);
@@ -1064,7 +1065,8 @@ impl SolidSolver {
                     // dynamic step act at its end
                     self.u = saved;
                     return Err(Error::new(format!(
-                        "time step {index} (load factor {level:.6}): {failure}; a shorter time step (more scene.steps) may converge"
+                        "time step {} (load factor {level:.6}): {failure}; a shorter time step (more scene.steps) may converge",
+                        index + 1
                     )));
                 }
                 Err(failure) => {
@@ -1073,8 +1075,8 @@ impl SolidSolver {
                     self.cutbacks += 1;
                     if ds.abs() < p.min_increment {
                         return Err(Error::new(format!(
-                            "load level {index} (load factor {level:.6}): stopped at load factor {:.6} trying {target:.6}: {failure}; increment cut below the minimum {:.1e}",
-                            self.s, p.min_increment
+                            "load level {} (load factor {level:.6}): stopped at load factor {:.6} trying {target:.6}: {failure}; increment cut below the minimum {:.1e}",
+                            index + 1, self.s, p.min_increment
                         )));
                     }
                     first = true;

@@ -77,7 +77,7 @@ assert (r1[r0 < r0.min() + 1e-9] > r0.min()).all()
 print("ok", len(m.cells[0].data))
 "#;
     let r = Command::new(fsi_tests::python())
-        .args(["-c", check, dir.join("solid-00002.vtu").to_str().unwrap()])
+        .args(["-c", check, dir.join("solid-00003.vtu").to_str().unwrap()])
         .output()
         .expect("python with meshio");
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
@@ -141,7 +141,7 @@ fn bad_input_gives_one_clear_error_and_a_non_zero_exit() {
                 "solid.newton.min_increment=0.1",
             ],
             1,
-            "load level 0",
+            "load level 1",
         ),
     ] {
         let mut a = vec!["run", "runs/solid-uniaxial.toml", "--out", out];

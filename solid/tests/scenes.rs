@@ -234,7 +234,7 @@ fn stiff_and_extreme_cases_converge_or_stop_with_a_clear_error() {
     )
     .expect_err("two Newton iterations are too few");
     assert!(
-        e.0.contains("load level 0") && e.0.contains("no convergence in 2 Newton iterations"),
+        e.0.contains("load level 1") && e.0.contains("no convergence in 2 Newton iterations"),
         "{e}"
     );
 }
