@@ -152,3 +152,16 @@ fn plane_strain_scene_errors_name_the_key() {
     let text = std::fs::read_to_string(&path).unwrap();
     fsi_tests::assert_scene_errors("solid-2d", |sets| Scene::parse(&text, "tube-2d.toml", sets));
 }
+
+/// The summary's largest displacement is over the run: under the tube's half-sine load
+/// the last level is unloaded (it was 1.4e-16 there), the peak level is not.
+#[test]
+fn the_largest_displacement_is_over_the_run() {
+    let s = solve("solid-tube-2d.toml", &[]);
+    println!(
+        "half-sine tube: max displacement over the run {:.4e}",
+        s.max_displacement
+    );
+    // the plane-strain tube of inner radius 1 moves by 0.44 at the peak (measured)
+    assert!(s.max_displacement > 1e-3, "{}", s.max_displacement);
+}
