@@ -139,8 +139,8 @@ pub struct WomersleyPipe {
     pub omega: f64,
     /// Q_0
     pub mean: f64,
-    /// per harmonic k ≥ 1: Q_k, Λ_k, J0(Λ_k), the flow factor 1 − 2J1/(ΛJ0)
-    modes: Vec<(usize, C, C, C, C)>,
+    /// per harmonic k ≥ 1: Q_k, Λ_k, J0(Λ_k), J1(Λ_k), the flow factor 1 − 2J1/(ΛJ0)
+    modes: Vec<(usize, C, C, C, C, C)>,
 }
 
 impl WomersleyPipe {
@@ -185,7 +185,7 @@ impl WomersleyPipe {
             let lam = C::cis(0.75 * std::f64::consts::PI).scale(alpha);
             let (j0, j1) = bessel_j01(lam);
             let factor = C(1.0, 0.0).add(j1.scale(-2.0).div(lam.mul(j0)));
-            modes.push((k, qk, lam, j0, factor));
+            modes.push((k, qk, lam, j0, j1, factor));
         }
         Ok(WomersleyPipe {
             radius,
@@ -203,7 +203,7 @@ impl WomersleyPipe {
         let area = std::f64::consts::PI * a * a;
         let s = (r / a).min(1.0);
         let mut u = 2.0 * self.mean / area * (1.0 - s * s);
-        for &(k, qk, lam, j0, factor) in &self.modes {
+        for &(k, qk, lam, j0, _, factor) in &self.modes {
             let (j0r, _) = bessel_j01(lam.scale(s));
             let shape = C(1.0, 0.0).add(j0r.div(j0).scale(-1.0));
             let uk = qk.scale(1.0 / area).mul(shape).div(factor);
@@ -227,8 +227,7 @@ impl WomersleyPipe {
         let a = self.radius;
         let area = std::f64::consts::PI * a * a;
         let mut tau = self.mu * 4.0 * self.mean / (area * a);
-        for &(k, qk, lam, j0, factor) in &self.modes {
-            let (_, j1) = bessel_j01(lam);
+        for &(k, qk, lam, j0, j1, factor) in &self.modes {
             // ∂/∂r (1 − J0(Λr/a)/J0(Λ)) = (Λ/a) J1(Λr/a)/J0(Λ)
             let d = lam.scale(1.0 / a).mul(j1).div(j0);
             let duk = qk.scale(1.0 / area).mul(d).div(factor);
@@ -242,7 +241,7 @@ impl WomersleyPipe {
         let a = self.radius;
         let area = std::f64::consts::PI * a * a;
         let mut g = 8.0 * self.mu * self.mean / (area * a * a);
-        for &(k, qk, _, _, factor) in &self.modes {
+        for &(k, qk, _, _, _, factor) in &self.modes {
             let ak = C(0.0, self.rho * k as f64 * self.omega)
                 .mul(qk)
                 .scale(1.0 / area)

@@ -80,6 +80,8 @@ struct WssAverage {
     /// wall nodes
     wall: Vec<bool>,
     duration: f64,
+    /// the steps averaged
+    steps: usize,
     /// the time of the last step recorded
     last_t: f64,
     summary: Option<WssSummary>,
@@ -122,7 +124,6 @@ pub struct History {
     probes: Option<std::io::BufWriter<std::fs::File>>,
     windkessel: Option<std::io::BufWriter<std::fs::File>>,
     average: Option<WssAverage>,
-    steps_averaged: usize,
     dir: Option<std::path::PathBuf>,
     /// per recorded step: t, then each boundary region's flow and mean pressure (for the
     /// plots)
@@ -181,6 +182,7 @@ impl History {
                     magnitude: vec![0.0; nn],
                     wall,
                     duration: 0.0,
+                    steps: 0,
                     last_t: solver.t,
                     summary: None,
                 })
@@ -246,7 +248,6 @@ impl History {
             probes,
             windkessel,
             average,
-            steps_averaged: 0,
             dir: dir.map(Path::to_path_buf),
             rows: Vec::new(),
         })
@@ -327,7 +328,7 @@ impl History {
             a.magnitude[n] += (tau[0] * tau[0] + tau[1] * tau[1] + tau[2] * tau[2]).sqrt() * dt;
         }
         a.duration += dt;
-        self.steps_averaged += 1;
+        a.steps += 1;
         if t < t1 - eps {
             return Ok(());
         }
@@ -354,7 +355,7 @@ impl History {
             t0,
             t1,
             duration: a.duration,
-            steps: self.steps_averaged,
+            steps: a.steps,
             wall_nodes: count,
             tawss_mean: sum_t / count.max(1) as f64,
             tawss_max: max_t,

@@ -206,13 +206,11 @@ pub fn solve_prescribed(
     let m = iface.len();
     let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     let mut history = Vec::new();
+    // the constraint's residual C_f v − g
+    let gap =
+        |u: &[f64]| -> Vec<f64> { iface.apply(u).iter().zip(g).map(|(a, b)| a - b).collect() };
     for _ in 0..max_iterations {
-        let gap0: Vec<f64> = iface
-            .apply(&f.u)
-            .iter()
-            .zip(g)
-            .map(|(a, b)| a - b)
-            .collect();
+        let gap0 = gap(&f.u);
         f.set_load(iface.transpose(lambda, ndofs))?;
         let fluid = f.newton_iteration()?;
         let it = Iterate {
@@ -223,12 +221,7 @@ pub fn solve_prescribed(
         if it.fluid < tol && it.constraint < tol {
             return Ok(history);
         }
-        let gap: Vec<f64> = iface
-            .apply(&f.u)
-            .iter()
-            .zip(g)
-            .map(|(a, b)| a - b)
-            .collect();
+        let gap = gap(&f.u);
         let s = iface.compliance(f)?;
         let s = nalgebra::DMatrix::from_row_slice(m, m, &s);
         let rhs = nalgebra::DVector::from_iterator(m, gap.iter().map(|v| -v));

@@ -612,15 +612,8 @@ impl FluidSolver {
                 make_kernel,
             )?;
         }
-        self.traction_boundaries(t, r)?;
-        if jacobian {
-            self.outlet_terms(None, true)?;
-        }
-        // the backflow term's Jacobian (its residual is among the applied tractions)
-        if jacobian && !symmetric_only && self.backflow.is_some() {
-            let mut unused = vec![0.0; r.len()];
-            self.backflow_terms(&mut unused, true)?;
-        }
+        // (the backflow term is not symmetric: left out of the symmetric matrix)
+        self.boundary_terms(t, r, jacobian, jacobian && !symmetric_only)?;
         for (r, l) in r.iter_mut().zip(&self.load) {
             *r -= l;
         }
@@ -675,20 +668,23 @@ impl FluidSolver {
         Ok((dofs, n))
     }
 
+    /// `Q = N·u`: an outlet's flow from its [`outlet_normals`](Self::outlet_normals).
+    fn outlet_flow(&self, dofs: &[usize], n: &[f64]) -> f64 {
+        dofs.iter().zip(n).map(|(&g, v)| v * self.u[g]).sum()
+    }
+
     /// The Windkessel outlets: `P(Q) ∫ w·n dΓ` into `r` (the traction `−P n`, `P = (R_p +
     /// a) Q + b` by this step's discrete ODE), and with `jacobian` its derivative
     /// `(R_p + a) N Nᵀ` into the matrix.
-    fn outlet_terms(&mut self, mut r: Option<&mut [f64]>, jacobian: bool) -> Result<(), Error> {
+    fn outlet_terms(&mut self, r: &mut [f64], jacobian: bool) -> Result<(), Error> {
         for k in 0..self.outlets.len() {
             let (dofs, n) = self.outlet_normals(k)?;
             let o = &self.outlets[k];
             let alpha = o.spec.proximal_resistance + o.a;
-            let q: f64 = dofs.iter().zip(&n).map(|(&g, v)| v * self.u[g]).sum();
+            let q = self.outlet_flow(&dofs, &n);
             let p = alpha * q + o.b;
-            if let Some(r) = r.as_deref_mut() {
-                for (&g, v) in dofs.iter().zip(&n) {
-                    r[g] += p * v;
-                }
+            for (&g, v) in dofs.iter().zip(&n) {
+                r[g] += p * v;
             }
             if jacobian {
                 let m = dofs.len();
@@ -715,7 +711,7 @@ impl FluidSolver {
         let mut out = Vec::new();
         for k in 0..self.outlets.len() {
             let (dofs, n) = self.outlet_normals(k)?;
-            let q: f64 = dofs.iter().zip(&n).map(|(&g, v)| v * self.u[g]).sum();
+            let q = self.outlet_flow(&dofs, &n);
             let o = &self.outlets[k];
             let w = &o.spec;
             out.push((
@@ -731,8 +727,17 @@ impl FluidSolver {
         Ok(out)
     }
 
-    /// Traction boundaries at time t: `−∫ w·s dΓ` into `r`.
-    fn traction_boundaries(&mut self, t: f64, r: &mut [f64]) -> Result<(), Error> {
+    /// The applied boundary terms at time t into `r` — the tractions `−∫ w·s dΓ`, the
+    /// backflow stabilization and the Windkessel outlets — and the derivatives of the
+    /// outlets (`outlet_jacobian`) and of the backflow term (`backflow_jacobian`) into
+    /// the matrix.
+    fn boundary_terms(
+        &mut self,
+        t: f64,
+        r: &mut [f64],
+        outlet_jacobian: bool,
+        backflow_jacobian: bool,
+    ) -> Result<(), Error> {
         for b in self.bcs.iter().filter(|b| b.kind == BcType::Traction) {
             let value = b.value.clone();
             assemble_facets(
@@ -763,8 +768,8 @@ impl FluidSolver {
                 },
             )?;
         }
-        self.backflow_terms(r, false)?;
-        self.outlet_terms(Some(r), false)
+        self.backflow_terms(r, backflow_jacobian)?;
+        self.outlet_terms(r, outlet_jacobian)
     }
 
     /// The backflow stabilization ([`crate::kernel::backflow_facet`]) into `r`, and with
@@ -1353,7 +1358,7 @@ impl FluidSolver {
         for k in 0..self.outlets.len() {
             // (the normals were computed in this step's assemblies: they do not fail here)
             if let Ok((dofs, n)) = self.outlet_normals(k) {
-                let q: f64 = dofs.iter().zip(&n).map(|(&g, v)| v * self.u[g]).sum();
+                let q = self.outlet_flow(&dofs, &n);
                 let o = &mut self.outlets[k];
                 o.pc_prev = o.pc;
                 o.pc = o.a * q + o.b;
@@ -1500,7 +1505,7 @@ impl FluidSolver {
     fn volume_residual(&mut self) -> Result<Vec<f64>, Error> {
         let mut r = self.step_residual()?;
         let mut applied = vec![0.0; r.len()];
-        self.traction_boundaries(self.last_t, &mut applied)?;
+        self.boundary_terms(self.last_t, &mut applied, false, false)?;
         for (r, a) in r.iter_mut().zip(&applied) {
             *r -= a;
         }
