@@ -87,6 +87,46 @@ struct WssAverage {
     summary: Option<WssSummary>,
 }
 
+impl WssAverage {
+    /// The average over `window` of the wall regions of `spec`, from the solver's time.
+    fn new(
+        window: [f64; 2],
+        spec: &HistorySpec,
+        solver: &FluidSolver,
+    ) -> Result<WssAverage, Error> {
+        if spec.wall_shear_stress.is_empty() {
+            return Err(Error::new(
+                "fluid.history.wss_average: needs the wall regions in fluid.history.wall_shear_stress",
+            ));
+        }
+        let w = window;
+        if !(w[0].is_finite() && w[1].is_finite() && w[1] > w[0]) {
+            return Err(Error::new(format!(
+                "fluid.history.wss_average = {w:?}: allowed [t0, t1] with t0 < t1, finite"
+            )));
+        }
+        let nn = solver.mesh.nodes.len();
+        let mut wall = vec![false; nn];
+        for r in &spec.wall_shear_stress {
+            for f in solver.mesh.facets_of(r)? {
+                for n in solver.mesh.facet_node_ids(&f) {
+                    wall[n] = true;
+                }
+            }
+        }
+        Ok(WssAverage {
+            window,
+            integral: vec![[0.0; 3]; nn],
+            magnitude: vec![0.0; nn],
+            wall,
+            duration: 0.0,
+            steps: 0,
+            last_t: solver.t,
+            summary: None,
+        })
+    }
+}
+
 /// What `summary.json` says of the time-averaged wall shear stress.
 #[derive(Clone, Copy, Debug, serde::Serialize)]
 pub struct WssSummary {
@@ -154,40 +194,10 @@ impl History {
                 "fluid.history.wall_shear_stress: not on tetrahedra (the P2 functions of a triangular facet's vertices integrate to zero over it); use hexahedra",
             ));
         }
-        let average = match spec.wss_average {
-            None => None,
-            Some(w) => {
-                if spec.wall_shear_stress.is_empty() {
-                    return Err(Error::new(
-                        "fluid.history.wss_average: needs the wall regions in fluid.history.wall_shear_stress",
-                    ));
-                }
-                if !(w[0].is_finite() && w[1].is_finite() && w[1] > w[0]) {
-                    return Err(Error::new(format!(
-                        "fluid.history.wss_average = {w:?}: allowed [t0, t1] with t0 < t1, finite"
-                    )));
-                }
-                let nn = solver.mesh.nodes.len();
-                let mut wall = vec![false; nn];
-                for r in &spec.wall_shear_stress {
-                    for f in solver.mesh.facets_of(r)? {
-                        for n in solver.mesh.facet_node_ids(&f) {
-                            wall[n] = true;
-                        }
-                    }
-                }
-                Some(WssAverage {
-                    window: w,
-                    integral: vec![[0.0; 3]; nn],
-                    magnitude: vec![0.0; nn],
-                    wall,
-                    duration: 0.0,
-                    steps: 0,
-                    last_t: solver.t,
-                    summary: None,
-                })
-            }
-        };
+        let average = spec
+            .wss_average
+            .map(|w| WssAverage::new(w, spec, solver))
+            .transpose()?;
         let mut probe_nodes = Vec::new();
         for (i, p) in spec.probes.iter().enumerate() {
             if p.iter().any(|v| !v.is_finite()) {

@@ -423,6 +423,41 @@ impl Scene {
             }
         }
         self.validate_boundaries()?;
+        self.validate_outlets()?;
+        match f.exact {
+            Some(Exact::Beltrami { .. }) if s.dim != 3 => {
+                return Err(format!(
+                    "fluid.exact = beltrami needs scene.dim = 3, not {}",
+                    s.dim
+                ));
+            }
+            Some(Exact::TaylorGreen { .. }) if s.dim != 2 => {
+                return Err(format!(
+                    "fluid.exact = taylor_green needs scene.dim = 2, not {}",
+                    s.dim
+                ));
+            }
+            _ => {}
+        }
+        let n = &f.newton;
+        if !(n.rtol > 0.0 && n.rtol < 1.0) {
+            return Err(format!("fluid.newton.rtol = {}: allowed (0, 1)", n.rtol));
+        }
+        if !(n.utol >= 0.0 && n.utol < 1.0) {
+            return Err(format!("fluid.newton.utol = {}: allowed [0, 1)", n.utol));
+        }
+        if !(n.atol >= 0.0) {
+            return Err(format!("fluid.newton.atol = {}: must be >= 0", n.atol));
+        }
+        if n.max_iterations == 0 {
+            return Err("fluid.newton.max_iterations = 0: at least 1".into());
+        }
+        Ok(())
+    }
+
+    /// The outlet models: backflow stabilization and Windkessels (parameters, regions).
+    fn validate_outlets(&self) -> Result<(), String> {
+        let f = &self.fluid;
         if let Some(b) = &f.backflow {
             if !(b.beta >= 0.0 && b.beta.is_finite()) {
                 return Err(format!(
@@ -486,34 +521,6 @@ impl Scene {
                     w.region
                 ));
             }
-        }
-        match f.exact {
-            Some(Exact::Beltrami { .. }) if s.dim != 3 => {
-                return Err(format!(
-                    "fluid.exact = beltrami needs scene.dim = 3, not {}",
-                    s.dim
-                ));
-            }
-            Some(Exact::TaylorGreen { .. }) if s.dim != 2 => {
-                return Err(format!(
-                    "fluid.exact = taylor_green needs scene.dim = 2, not {}",
-                    s.dim
-                ));
-            }
-            _ => {}
-        }
-        let n = &f.newton;
-        if !(n.rtol > 0.0 && n.rtol < 1.0) {
-            return Err(format!("fluid.newton.rtol = {}: allowed (0, 1)", n.rtol));
-        }
-        if !(n.utol >= 0.0 && n.utol < 1.0) {
-            return Err(format!("fluid.newton.utol = {}: allowed [0, 1)", n.utol));
-        }
-        if !(n.atol >= 0.0) {
-            return Err(format!("fluid.newton.atol = {}: must be >= 0", n.atol));
-        }
-        if n.max_iterations == 0 {
-            return Err("fluid.newton.max_iterations = 0: at least 1".into());
         }
         Ok(())
     }
