@@ -130,11 +130,35 @@ impl Output {
 }
 
 /// Cells per edge of a generated mesh: one number or one per direction.
-#[derive(Clone, Debug, Deserialize)]
-#[serde(untagged)]
+#[derive(Clone, Debug)]
 pub enum Cells {
     One(usize),
     Each(Vec<usize>),
+}
+
+impl<'de> Deserialize<'de> for Cells {
+    /// One count or a list of counts, each a whole number; anything else (a negative,
+    /// fractional or empty value) is named with what is allowed (an untagged enum would
+    /// say only that no variant matched).
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let allowed = "allowed: a whole number of cells per edge (1 or more), or one per direction such as [8, 4]";
+        let v = toml::Value::deserialize(d)?;
+        let count = |c: &toml::Value| match c.as_integer() {
+            // 0 is the generator's to name with its allowed range
+            Some(n) if n >= 0 => Ok(n as usize),
+            _ => Err(D::Error::custom(format!("mesh.cells = {v}: {allowed}"))),
+        };
+        match &v {
+            toml::Value::Array(a) if !a.is_empty() => a
+                .iter()
+                .map(count)
+                .collect::<Result<_, _>>()
+                .map(Cells::Each),
+            toml::Value::Array(_) => Err(D::Error::custom(format!("mesh.cells = []: {allowed}"))),
+            _ => count(&v).map(Cells::One),
+        }
+    }
 }
 
 impl Default for Cells {
@@ -231,7 +255,35 @@ pub fn table_with(
         set_key(&mut table, k, v)?;
     }
     check_sections(&table, name, extra)?;
+    check_finite(&table, name)?;
     Ok(table)
+}
+
+/// Every number of a scene is finite: TOML's `inf` and `nan` are refused where they are
+/// read, with their key, before any process starts work (no scene quantity has an
+/// infinite or undefined value; a value without bound is a key left out).
+pub fn check_finite(table: &toml::Table, name: &str) -> Result<(), Error> {
+    fn walk(v: &toml::Value, key: &str, name: &str) -> Result<(), Error> {
+        match v {
+            toml::Value::Float(x) if !x.is_finite() => Err(Error::new(format!(
+                "{name}: {key} = {x}: must be a finite number (inf and nan are not allowed)"
+            ))),
+            toml::Value::Table(t) => t.iter().try_for_each(|(k, v)| {
+                let path = if key.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{key}.{k}")
+                };
+                walk(v, &path, name)
+            }),
+            toml::Value::Array(a) => a
+                .iter()
+                .enumerate()
+                .try_for_each(|(i, v)| walk(v, &format!("{key}[{i}]"), name)),
+            _ => Ok(()),
+        }
+    }
+    table.iter().try_for_each(|(k, v)| walk(v, k, name))
 }
 
 /// The top-level sections a scene may have: `[scene]`, `[coupling]`, the processes
@@ -339,5 +391,48 @@ mod tests {
         let e = set_key(&mut a, "solid.load[2].value", "1").unwrap_err();
         assert!(e.0.contains("has 2 entries"), "{e}");
         assert!(set_key(&mut a, "solid.load[x].value", "1").is_err());
+    }
+
+    #[test]
+    fn non_finite_numbers_are_named_with_their_key() {
+        for (text, key) in [
+            ("[fluid]\ndensity = inf", "fluid.density = inf"),
+            (
+                "[fluid]\nviscosity = { eta0 = nan }",
+                "fluid.viscosity.eta0 = NaN",
+            ),
+            (
+                "[[solid.load]]\nvalue = [0.0, -inf]",
+                "solid.load[0].value[1] = -inf",
+            ),
+        ] {
+            let e = table(text, "s.toml", &[]).unwrap_err().0;
+            assert!(e.starts_with("s.toml: ") && e.contains(key), "{e}");
+        }
+        let sets = [("coupling.timeout_s".to_string(), "nan".to_string())];
+        let e = table("[scene]\nname = 'x'", "s.toml", &sets).unwrap_err().0;
+        assert!(e.contains("coupling.timeout_s = NaN"), "{e}");
+        assert!(table("[fluid]\ndensity = 1e300", "s.toml", &[]).is_ok());
+    }
+
+    #[test]
+    fn cells_are_whole_counts() {
+        #[derive(Deserialize)]
+        struct M {
+            cells: Cells,
+        }
+        let cells = |t: &str| toml::from_str::<M>(t).map(|m| m.cells.to_vec());
+        assert_eq!(cells("cells = 4").unwrap(), vec![4]);
+        assert_eq!(cells("cells = [4, 2]").unwrap(), vec![4, 2]);
+        for bad in [
+            "cells = -2",
+            "cells = 2.5",
+            "cells = []",
+            "cells = [4, -1]",
+            "cells = 'x'",
+        ] {
+            let e = cells(bad).err().expect(bad).to_string();
+            assert!(e.contains("a whole number of cells per edge"), "{bad}: {e}");
+        }
     }
 }

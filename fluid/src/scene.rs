@@ -11,7 +11,7 @@
 //! [fluid]
 //! density = 1.0
 //! time_scheme = "backward_euler"      # or "bdf2", "steady"
-//! viscosity = { eta0 = 1.0 }          # Carreau–Yasuda: eta0, eta_inf, lambda, a, n
+//! viscosity = { eta0 = 1.0 }          # Carreau–Yasuda: eta0, eta_inf, lambda, a, n (a number: Newtonian)
 //! exact = { beltrami = { a = 0.7853981633974483, d = 1.5707963267948966 } }
 //! mesh = { generator = "box", shape = "hex", cells = 4, min = -1.0, max = 1.0 }
 //! [[fluid.boundary]]

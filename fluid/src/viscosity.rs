@@ -4,23 +4,60 @@
 
 use serde::Deserialize;
 
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
-#[serde(deny_unknown_fields)]
+/// Read from a scene as a table `{ eta0, eta_inf, lambda, a, n }` or, for a Newtonian
+/// fluid, as one number (`viscosity = 0.0035` is `{ eta0 = 0.0035 }`).
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CarreauYasuda {
     /// zero-shear viscosity η0 [Pa s]
     pub eta0: f64,
     /// infinite-shear viscosity η∞ [Pa s]
-    #[serde(default)]
     pub eta_inf: f64,
     /// time constant λ [s]; 0 gives a Newtonian fluid
-    #[serde(default)]
     pub lambda: f64,
     /// Yasuda exponent a
-    #[serde(default = "two")]
     pub a: f64,
     /// power-law index n
-    #[serde(default = "one")]
     pub n: f64,
+}
+
+impl<'de> Deserialize<'de> for CarreauYasuda {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        use serde::de::Error as _;
+        let v = toml::Value::deserialize(d)?;
+        if let Some(eta) = v.as_float().or(v.as_integer().map(|i| i as f64)) {
+            return Ok(CarreauYasuda::newtonian(eta));
+        }
+        if !v.is_table() {
+            return Err(D::Error::custom(format!(
+                "viscosity = {v}: allowed a number (Newtonian η in Pa s) or a table {{ eta0, eta_inf, lambda, a, n }} (Carreau–Yasuda)"
+            )));
+        }
+        let p: Parameters = v.try_into().map_err(|e: toml::de::Error| {
+            D::Error::custom(format!("viscosity: {}", e.message()))
+        })?;
+        Ok(CarreauYasuda {
+            eta0: p.eta0,
+            eta_inf: p.eta_inf,
+            lambda: p.lambda,
+            a: p.a,
+            n: p.n,
+        })
+    }
+}
+
+/// The table form of a viscosity in a scene, with the defaults of [`CarreauYasuda`].
+#[derive(Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Parameters {
+    eta0: f64,
+    #[serde(default)]
+    eta_inf: f64,
+    #[serde(default)]
+    lambda: f64,
+    #[serde(default = "two")]
+    a: f64,
+    #[serde(default = "one")]
+    n: f64,
 }
 
 fn two() -> f64 {

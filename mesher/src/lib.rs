@@ -277,6 +277,20 @@ fn counts3(counts: &[usize], dim: usize) -> Result<[usize; 3], Error> {
     }
 }
 
+/// A box's corners: finite, and `lo < hi` in each of the `dim` directions (otherwise
+/// every cell would be inverted or flat).
+fn check_extent(lo: [f64; 3], hi: [f64; 3], dim: usize) -> Result<(), Error> {
+    for k in 0..dim {
+        if !(lo[k].is_finite() && hi[k].is_finite() && hi[k] > lo[k]) {
+            return Err(Error::new(format!(
+                "box extent [{}, {}] in direction {k}: allowed finite min < max",
+                lo[k], hi[k]
+            )));
+        }
+    }
+    Ok(())
+}
+
 fn one_layer() -> Vec<String> {
     vec!["domain".to_string()]
 }
@@ -290,6 +304,7 @@ pub fn box_mesh(
 ) -> Result<Mesh, Error> {
     let dim = shape.dim();
     check_shape_dim(shape, dim)?;
+    check_extent(lo, hi, dim)?;
     let c = counts3(counts, dim)?;
     let map = move |s: [f64; 3]| {
         [0, 1, 2].map(|k| {
@@ -320,6 +335,7 @@ pub fn skewed_box(
     }
     let dim = shape.dim();
     check_shape_dim(shape, dim)?;
+    check_extent(lo, hi, dim)?;
     let c = counts3(counts, dim)?;
     let t = angle_deg.to_radians().tan();
     let up = dim - 1;

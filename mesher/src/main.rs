@@ -345,6 +345,14 @@ fn run(cli: Cli) -> Result<(), Failure> {
             )))
         }
     }
+    // every generator's options are checked, and this is the net under them: no mesh
+    // with an inverted or flat cell is written
+    let (q, cell) = mesher::grid::min_scaled_jacobian(&mesh, &mesh.nodes);
+    if !(q > 0.0) {
+        return Err(Failure::Usage(format!(
+            "the mesh would have an inverted or flat cell {cell} (scaled Jacobian {q:.3e}): check the dimensions given; nothing written"
+        )));
+    }
     if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)
             .map_err(|e| Failure::Run(format!("cannot create {}: {e}", dir.display())))?;

@@ -267,6 +267,20 @@ fn bad_arguments_give_one_line_and_exit_code_2() {
             vec!["tube", "--shape", "hex", "--layer", "media", "--out", o],
             "NAME:THICKNESS",
         ),
+        (
+            vec![
+                "box", "--dim", "2", "--cells", "2", "--shape", "quad", "--min", "1", "--max",
+                "-1", "--out", o,
+            ],
+            "box extent [1, -1] in direction 0: allowed finite min < max",
+        ),
+        (
+            vec![
+                "skewed", "--dim", "3", "--cells", "2", "--shape", "hex", "--angle", "10", "--max",
+                "0", "--out", o,
+            ],
+            "allowed finite min < max",
+        ),
     ] {
         let r = mesher(&args);
         let err = String::from_utf8_lossy(&r.stderr);
@@ -285,6 +299,45 @@ fn bad_arguments_give_one_line_and_exit_code_2() {
     let r = mesher(&["convert", "/nonexistent.msh", o]);
     assert_eq!(r.status.code(), Some(1));
     assert!(String::from_utf8_lossy(&r.stderr).contains("/nonexistent.msh"));
+}
+
+/// Files that are not ASCII MSH or VTU — random bytes, a binary MSH, an empty file, a
+/// JSON file — are named with what they are and what is read, exit code 1, no panic.
+#[test]
+fn unreadable_mesh_files_are_named() {
+    let dir = scratch("unreadable");
+    // deterministic "random" bytes (xorshift), most of them not UTF-8
+    let mut x = 0x9e37_79b9_7f4a_7c15u64;
+    let noise: Vec<u8> = (0..4096)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as u8
+        })
+        .collect();
+    let mut binary_msh = b"$MeshFormat\n4.1 1 8\n".to_vec();
+    binary_msh.extend_from_slice(&[1, 0, 0, 0, 0xff, 0xfe, 0x80]);
+    binary_msh.extend_from_slice(b"\n$EndMeshFormat\n");
+    for (file, bytes, needle) in [
+        ("noise.msh", noise.clone(), "not a Gmsh MSH file"),
+        ("noise.vtu", noise, "not a VTK XML file"),
+        ("binary.msh", binary_msh, "binary MSH is not supported"),
+        ("empty.msh", Vec::new(), "not a Gmsh MSH file"),
+        ("empty.vtu", Vec::new(), "not a VTK XML file"),
+        ("json.vtu", b"{\"cells\": 4}".to_vec(), "not a VTK XML file"),
+    ] {
+        let path = dir.join(file);
+        std::fs::write(&path, bytes).unwrap();
+        let r = mesher(&["info", path.to_str().unwrap()]);
+        let err = String::from_utf8_lossy(&r.stderr);
+        assert_eq!(r.status.code(), Some(1), "{file}: {err}");
+        assert_eq!(err.trim().lines().count(), 1, "{file}: one line, got {err}");
+        assert!(
+            err.contains(file) && err.contains(needle),
+            "{file}: '{err}' should name {needle}"
+        );
+    }
 }
 
 const GMSH_CHECK: &str = r#"

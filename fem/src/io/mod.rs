@@ -9,6 +9,18 @@ use crate::mesh::Mesh;
 use crate::Error;
 use std::path::Path;
 
+/// A file's text for the ASCII readers. Bytes that are not UTF-8 (a binary MSH or VTU,
+/// random data) are read lossily, so the reader sees the file's header and names what the
+/// file is and what is allowed, instead of failing on the first byte.
+pub(crate) fn read_text(path: &Path) -> Result<String, Error> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    Ok(match String::from_utf8(bytes) {
+        Ok(s) => s,
+        Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
+    })
+}
+
 /// Read a mesh, choosing the format by extension (`.msh` or `.vtu`).
 pub fn read_mesh(path: &Path) -> Result<Mesh, Error> {
     match path.extension().and_then(|e| e.to_str()) {

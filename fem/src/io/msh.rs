@@ -229,8 +229,7 @@ impl<'a> Lines<'a> {
 
 /// Read an MSH 4.1 ASCII file.
 pub fn read(path: &Path) -> Result<Mesh, Error> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    let text = super::read_text(path)?;
     from_str(&text, &path.display().to_string())
 }
 

@@ -231,8 +231,7 @@ fn read_arrays(
     section: &str,
 ) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::new(format!("{name}: cannot read: {e}")))?;
+    let text = super::read_text(path)?;
     let err = |m: &str| Error::new(format!("{name}: {m}"));
     let start = text
         .find(&format!("<{section}"))
@@ -274,9 +273,11 @@ fn read_arrays(
 /// `region` value become boundary facets.
 pub fn read(path: &Path) -> Result<Mesh, Error> {
     let name = path.display().to_string();
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| Error::new(format!("{name}: cannot read: {e}")))?;
+    let text = super::read_text(path)?;
     let err = |m: &str| Error::new(format!("{name}: {m}"));
+    if !text.contains("<VTKFile") {
+        return Err(err("not a VTK XML file (no <VTKFile> element; allowed: an ASCII .vtu as ParaView or meshio write it)"));
+    }
     if text.contains("format=\"binary\"") || text.contains("format=\"appended\"") {
         return Err(err("binary or appended VTU data is not supported (allowed: format=\"ascii\"; with meshio use binary=False)"));
     }
