@@ -22,10 +22,10 @@ enum Command {
     Run {
         #[command(flatten)]
         run: RunArgs,
-        /// The command that runs the solid process (default: the `solid` binary next to this one); any program that speaks the protocol
+        /// The command that runs the solid process (default: the `solid` binary next to this one); any program that speaks the protocol. Split as a shell splits it: quote a path with a space ('/my dir/solid')
         #[arg(long)]
         solid_command: Option<String>,
-        /// The command of process NAME (a section of the scene), e.g. --command solid=./my-solid; repeatable
+        /// The command of process NAME (a section of the scene), e.g. --command solid=./my-solid, split as a shell splits it; repeatable
         #[arg(long = "command", value_name = "NAME=COMMAND", value_parser = wire::cli::parse_set)]
         commands: Vec<(String, String)>,
     },
@@ -41,7 +41,7 @@ enum Command {
         /// Which process's conversation to replay
         #[arg(long)]
         process: String,
-        /// The command to start instead of the workspace binary
+        /// The command to start instead of the workspace binary (split as a shell splits it)
         #[arg(long)]
         command: Option<String>,
         /// Largest absolute difference of a number that counts as equal
@@ -90,7 +90,12 @@ fn main() -> std::process::ExitCode {
             tol,
             out,
         } => {
-            let command = command.unwrap_or_else(|| coupler::run::default_command(&process));
+            let command = match command {
+                Some(line) => {
+                    coupler::run::cli_command(&process, &line).map_err(|e| Failure::Usage(e.0))?
+                }
+                None => vec![coupler::run::default_command(&process)],
+            };
             let out = out.unwrap_or_else(|| {
                 log.parent()
                     .map(|p| p.join("replay"))

@@ -15,6 +15,10 @@ use wire::{Kind, Link, Message, Side};
 /// stderr lines kept for the error message of a failed process
 const TAIL: usize = 12;
 
+/// The default time a launched program has for its Hello, in seconds
+/// (`coupling.handshake_timeout_s`): the processes send it before any work.
+pub const HANDSHAKE_S: u64 = 30;
+
 pub struct Process {
     pub name: String,
     pub command: String,
@@ -28,6 +32,9 @@ pub struct Process {
     pub exchange_s: f64,
     pub messages: usize,
     pub timeout: Duration,
+    /// how long its Hello may take (a program that never speaks the protocol is named
+    /// after this, not after `timeout`)
+    pub handshake: Duration,
     /// the capabilities its Hello named
     pub capabilities: Vec<String>,
     /// what its Ready said (after [`Process::set_up`])
@@ -38,18 +45,19 @@ pub struct Process {
 }
 
 impl Process {
-    /// Open the link, then launch `command serve --run-id RUN --name NAME`.
+    /// Open the link, then launch `COMMAND… serve --run-id RUN --name NAME` (`command`:
+    /// the program and its arguments, as words).
     pub fn launch(
         name: &str,
-        command: &str,
+        command: &[String],
         run_id: u64,
         timeout: Duration,
     ) -> Result<Process, Error> {
         let link = Link::open(run_id, name, Side::Coupler).map_err(Error::new)?;
-        let mut words = command.split_whitespace();
-        let program = words
-            .next()
+        let (program, words) = command
+            .split_first()
             .ok_or_else(|| Error::new(format!("{name}: empty command")))?;
+        let shown = wire::cli::shell_join(command);
         let mut command_line = Command::new(program);
         // its own process group, SIGKILL when the coupler dies (wire::lifetime)
         wire::lifetime::own_group_dying_with_parent(&mut command_line);
@@ -61,13 +69,24 @@ impl Process {
             .stdout(Stdio::null())
             .stderr(Stdio::piped())
             .spawn()
-            .map_err(|e| Error::new(format!("{name}: cannot start '{command}': {e}")))?;
+            .map_err(|e| Error::new(format!("{name}: cannot start {shown}: {e}")))?;
         let tail = Arc::new(Mutex::new(VecDeque::new()));
         let stderr = child.stderr.take().expect("piped");
         let t = tail.clone();
         let reader = std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines() {
-                let Ok(line) = line else { break };
+            // bytes, shown lossily: a byte that is not UTF-8 must not stop the reading
+            // (the child would block on a full pipe, its last words would be lost)
+            let mut stderr = BufReader::new(stderr);
+            let mut bytes = Vec::new();
+            loop {
+                bytes.clear();
+                match stderr.read_until(b'\n', &mut bytes) {
+                    Ok(0) | Err(_) => break,
+                    Ok(_) => {}
+                }
+                let line = String::from_utf8_lossy(&bytes)
+                    .trim_end_matches(['\n', '\r'])
+                    .to_string();
                 eprintln!("{line}");
                 let mut q = t.lock().expect("tail");
                 if q.len() == TAIL {
@@ -78,7 +97,7 @@ impl Process {
         });
         Ok(Process {
             name: name.to_string(),
-            command: command.to_string(),
+            command: shown,
             child,
             link,
             tail,
@@ -87,6 +106,7 @@ impl Process {
             exchange_s: 0.0,
             messages: 0,
             timeout,
+            handshake: timeout.min(Duration::from_secs(HANDSHAKE_S)),
             capabilities: Vec::new(),
             ready: Default::default(),
             last_sent: None,
@@ -149,6 +169,16 @@ impl Process {
     /// malformed message, the process's death or the timeout are errors naming the
     /// process and the reason).
     pub fn receive(&mut self, rec: &mut Recorder, kinds: &[Kind]) -> Result<Message, Error> {
+        self.receive_within(rec, kinds, self.timeout)
+    }
+
+    /// [`Process::receive`] with its own timeout.
+    fn receive_within(
+        &mut self,
+        rec: &mut Recorder,
+        kinds: &[Kind],
+        timeout: Duration,
+    ) -> Result<Message, Error> {
         let start = Instant::now();
         let interrupted = |p: &Process, name: &str| {
             Error::new(format!(
@@ -206,12 +236,22 @@ impl Process {
                     self.asked()
                 )));
             }
-            if start.elapsed() > self.timeout {
+            if start.elapsed() > timeout && kinds == [Kind::Hello] {
+                let tail = self.stderr_tail();
+                return Err(Error::new(format!(
+                    "{}: no Hello within the handshake timeout of {:.1} s: {} does not speak the protocol (it is started as `… serve --run-id ID --name {}` and must answer with a Hello, see wire::serve), or starts slowly (coupling.handshake_timeout_s); its last stderr lines:\n  {tail}",
+                    self.name,
+                    timeout.as_secs_f64(),
+                    self.command,
+                    self.name
+                )));
+            }
+            if start.elapsed() > timeout {
                 let tail = self.stderr_tail();
                 return Err(Error::new(format!(
                     "{}: no reply within the timeout of {:.1} s (waiting for {:?}{}); its last stderr lines:\n  {tail}",
                     self.name,
-                    self.timeout.as_secs_f64(),
+                    timeout.as_secs_f64(),
                     kinds.iter().map(|k| k.name()).collect::<Vec<_>>(),
                     self.asked()
                 )));
@@ -229,7 +269,7 @@ impl Process {
         setup: &str,
         needs: &[&str],
     ) -> Result<(), Error> {
-        let hello = self.receive(rec, &[Kind::Hello])?;
+        let hello = self.receive_within(rec, &[Kind::Hello], self.handshake)?;
         let protocol = format!("protocol={}", wire::VERSION);
         if !hello.text.split_whitespace().any(|w| w == protocol) {
             return Err(Error::new(format!(

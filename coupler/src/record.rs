@@ -237,14 +237,30 @@ pub struct Recorded {
 pub fn read(path: &Path) -> Result<(Vec<Recorded>, bool), Error> {
     let buf = std::fs::read(path)
         .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    // the MCAP magic first: an empty file, a JSON file, random bytes are not logs
+    if !buf.starts_with(b"\x89MCAP0\r\n") {
+        return Err(Error::new(format!(
+            "{}: not an MCAP log of the coupler ({}; a log is the DIR/exchange.mcap of `coupler run`)",
+            path.display(),
+            if buf.is_empty() { "the file is empty".to_string() } else { format!("{} bytes without the MCAP magic", buf.len()) }
+        )));
+    }
     let finished = mcap::Summary::read(&buf).ok().flatten().is_some();
     let stream =
         mcap::MessageStream::new_with_options(&buf, mcap::read::Options::IgnoreEndMagic.into())
             .map_err(|e| Error::new(format!("{}: not an MCAP file: {e}", path.display())))?;
     let mut out = Vec::new();
     for m in stream {
-        let Ok(m) = m else {
-            break; // the unfinished tail of a log whose writer died
+        let m = match m {
+            Ok(m) => m,
+            // nothing readable at all: not a log (random bytes, JSON, an empty file)
+            Err(e) if out.is_empty() && !finished => {
+                return Err(Error::new(format!(
+                    "{}: not an MCAP log of the coupler ({e}; a log is the DIR/exchange.mcap of `coupler run`)",
+                    path.display()
+                )))
+            }
+            Err(_) => break, // the unfinished tail of a log whose writer died
         };
         let Some((process, direction, _)) = parse_topic(&m.channel.topic) else {
             continue;

@@ -104,11 +104,16 @@ pub struct Replay {
 pub fn replay(
     log: &Path,
     process: &str,
-    command: &str,
+    command: &[String],
     tol: f64,
     out: &Path,
 ) -> Result<Replay, Error> {
-    let (msgs, _) = read(log)?;
+    if !(tol.is_finite() && tol >= 0.0) {
+        return Err(Error::new(format!(
+            "--tol {tol}: allowed a finite number >= 0 (the largest absolute difference that counts as equal)"
+        )));
+    }
+    let (msgs, finished) = read(log)?;
     let msgs: Vec<_> = msgs.into_iter().filter(|r| r.process == process).collect();
     if msgs.is_empty() {
         return Err(Error::new(format!(
@@ -120,6 +125,19 @@ pub fn replay(
         .map_err(|e| Error::new(format!("{}: cannot create: {e}", out.display())))?;
     let mut rec = Recorder::create(&out.join("replay.mcap"))?;
     let run_id = wire::new_run_id();
+    // a log that stops before the process's Shutdown (its run failed or was killed) is
+    // replayed as far as it goes, and the report says so
+    let stopped = msgs
+        .iter()
+        .rev()
+        .find(|r| r.direction == Direction::Down)
+        .filter(|r| r.message.kind() != Some(Kind::Shutdown))
+        .map(|r| {
+            (
+                r.message.header.step + 1,
+                r.message.kind().expect("kind").name(),
+            )
+        });
     let mut p = Process::launch(process, command, run_id, Duration::from_secs(3600))?;
     let mut worst: BTreeMap<String, f64> = BTreeMap::new();
     let mut first: Option<String> = None;
@@ -194,6 +212,11 @@ pub fn replay(
                 }
             }
         }
+        if stopped.is_some() {
+            let step = msgs.last().map_or(0, |r| r.message.header.step);
+            let bye = wire::Message::new(Kind::Shutdown, run_id, step, 0.0, "", &[]);
+            p.send(&mut rec, &bye)?;
+        }
         Ok(())
     })();
     match result {
@@ -209,12 +232,21 @@ pub fn replay(
     let mut report = String::new();
     writeln!(
         report,
-        "replayed {} messages to {process} ({command}), compared {compared} replies",
+        "replayed {} messages to {process} ({}), compared {compared} replies",
         msgs.iter()
             .filter(|r| r.direction == Direction::Down)
-            .count()
+            .count(),
+        wire::cli::shell_join(command)
     )
     .ok();
+    if let Some((step, kind)) = stopped {
+        writeln!(
+            report,
+            "the log stops early: its last request to {process} is the {kind} of step {step}, with no Shutdown after it{} (replayed up to there)",
+            if finished { "" } else { "; the log is unfinished, its writer died" }
+        )
+        .ok();
+    }
     for (t, d) in &worst {
         writeln!(report, "  {t:<32} largest difference {d:e}").ok();
     }
@@ -222,7 +254,11 @@ pub fn replay(
     writeln!(
         report,
         "{}",
-        first.unwrap_or_else(|| format!("equal within {tol:e}"))
+        first.unwrap_or_else(|| match stopped {
+            Some((step, _)) =>
+                format!("equal within {tol:e} up to step {step}, where the log stops"),
+            None => format!("equal within {tol:e}"),
+        })
     )
     .ok();
     Ok(Replay { report, equal })

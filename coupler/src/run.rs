@@ -24,7 +24,10 @@
 //! `"solid"`: the solid's own interface velocity, eq. 47 taken literally, whose
 //! generalized-α value differs from the mesh's by O(Δt) and puts a first-order defect
 //! into the volume balance — 8.5 % of the wall flow against 0.18 % on the 2D channel at
-//! Δt = 0.05, tested); `timeout_s` (per request, default 3600), `NAME_command` (default: the workspace
+//! Δt = 0.05, tested); `timeout_s` (per request, default 3600), `handshake_timeout_s`
+//! (for a launched program's Hello, default 30: a program that does not speak the
+//! protocol is named after it), `NAME_command` (the program and its arguments, as an
+//! array of words or one string split as a shell splits it; default: the workspace
 //! binary next to the coupler for `fluid`, `solid`; `mesher` for `grid`) and
 //! `NAME_interface` (the process's interface region; defaults `wall` for the fluid,
 //! `inner` for the solid). Each process gets only the `[scene]` header, its own section
@@ -39,11 +42,12 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The keys of `[coupling]` besides `NAME_command` and `NAME_interface`.
-const KEYS: [&str; 10] = [
+const KEYS: [&str; 11] = [
     "wall_velocity",
     "predictor",
     "scheme",
     "timeout_s",
+    "handshake_timeout_s",
     "acceleration",
     "tolerance",
     "force_tolerance",
@@ -56,6 +60,7 @@ const KEYS: [&str; 10] = [
 #[derive(Clone, Debug, Default)]
 pub struct Coupling {
     pub timeout_s: Option<f64>,
+    pub handshake_timeout_s: Option<f64>,
     pub scheme: Option<String>,
     pub acceleration: Option<crate::acceleration::Acceleration>,
     pub tolerance: Option<f64>,
@@ -65,8 +70,9 @@ pub struct Coupling {
     pub on_nonconvergence: Option<String>,
     pub wall_velocity: Option<String>,
     pub predictor: Option<String>,
-    /// `NAME_command`
-    pub commands: Vec<(String, String)>,
+    /// `NAME_command`: the program and its arguments (an array of words, or one string
+    /// split as a shell splits it)
+    pub commands: Vec<(String, Vec<String>)>,
     /// `NAME_interface`
     pub interfaces: Vec<(String, String)>,
 }
@@ -126,6 +132,7 @@ impl Coupling {
             };
             match k.as_str() {
                 "timeout_s" => c.timeout_s = Some(number(k, v)?),
+                "handshake_timeout_s" => c.handshake_timeout_s = Some(number(k, v)?),
                 "tolerance" => c.tolerance = Some(number(k, v)?),
                 "force_tolerance" => c.force_tolerance = Some(number(k, v)?),
                 "absolute_tolerance" => c.absolute_tolerance = Some(number(k, v)?),
@@ -182,7 +189,8 @@ impl Coupling {
                 }
                 _ => {
                     if let Some(n) = per("_command") {
-                        c.commands.push((n, string(k, v)?));
+                        c.commands
+                            .push((n, command_words(&format!("{file}: coupling.{k}"), v)?));
                     } else if let Some(n) = per("_interface") {
                         c.interfaces.push((n, string(k, v)?));
                     } else {
@@ -223,11 +231,36 @@ impl Coupling {
         Ok(c)
     }
 
-    fn get<'a>(list: &'a [(String, String)], name: &str) -> Option<&'a str> {
-        list.iter()
-            .find(|(n, _)| n == name)
-            .map(|(_, v)| v.as_str())
+    fn get<'a, T>(list: &'a [(String, T)], name: &str) -> Option<&'a T> {
+        list.iter().find(|(n, _)| n == name).map(|(_, v)| v)
     }
+}
+
+/// A process's command from a scene value: an array of words (`["/my dir/solid",
+/// "--flag"]`) or a string split as a shell splits it (`"'/my dir/solid' --flag"`).
+fn command_words(key: &str, v: &toml::Value) -> Result<Vec<String>, Error> {
+    let words = match v {
+        toml::Value::String(s) => wire::cli::shell_words(s).map_err(|e| Error::new(format!("{key}: {e}")))?,
+        toml::Value::Array(a) => a
+            .iter()
+            .map(|w| w.as_str().map(str::to_string))
+            .collect::<Option<Vec<_>>>()
+            .ok_or_else(|| Error::new(format!("{key} = {v}: allowed an array of strings (the program and its arguments) or one string")))?,
+        _ => return Err(Error::new(format!("{key} = {v}: allowed an array of strings (the program and its arguments) or one string"))),
+    };
+    if words.first().is_none_or(|w| w.is_empty()) {
+        return Err(Error::new(format!("{key} = {v}: no program")));
+    }
+    Ok(words)
+}
+
+/// A command line from the command line (`--command NAME=…`, `--solid-command`): split
+/// as a shell splits it.
+pub fn cli_command(name: &str, line: &str) -> Result<Vec<String>, Error> {
+    command_words(
+        &format!("--command {name}"),
+        &toml::Value::String(line.to_string()),
+    )
 }
 
 /// The command of a process: the binary of that name next to ours (`grid`: `mesher`).
@@ -253,6 +286,8 @@ struct Plan {
     header: fem::scene::Header,
     coupling: Coupling,
     names: Vec<String>,
+    /// the scene file's directory: the processes' relative mesh paths are its
+    base: std::path::PathBuf,
 }
 
 fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
@@ -290,10 +325,12 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
             )));
         }
     }
+    let base = fem::scene::base_dir(table, file);
     Ok(Plan {
         header,
         coupling,
         names,
+        base: std::path::absolute(&base).unwrap_or(base),
     })
 }
 
@@ -304,9 +341,12 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
     let named: Vec<String> = opts.commands.iter().map(|(n, _)| n.clone()).collect();
     let table = fem::scene::read_table_with(scene_path, &opts.sets, &named)?;
     let plan = plan(&table, &file)?;
+    for (name, line) in &opts.commands {
+        cli_command(name, line)?;
+    }
     let timeout = Duration::from_secs_f64(plan.coupling.timeout_s.unwrap_or(3600.0).max(0.001));
-    std::fs::create_dir_all(&opts.out)
-        .map_err(|e| Error::new(format!("{}: cannot create: {e}", opts.out.display())))?;
+    // one run per directory; the previous run's files go (wire::cli::OutDir)
+    let _claim = wire::cli::OutDir::claim(&opts.out).map_err(Error::new)?;
     let mut rec = Recorder::create(&opts.out.join("exchange.mcap"))?;
     let run_id = wire::new_run_id();
     eprintln!("[coupler] run {run_id:x}: {}", plan.names.join(", "));
@@ -364,6 +404,7 @@ fn setup_text(
     table: &toml::Table,
     name: &str,
     out: &Path,
+    base: &Path,
     interface: Option<&str>,
 ) -> Result<String, Error> {
     let mut section = toml::Table::new();
@@ -373,6 +414,11 @@ fn setup_text(
     serve.insert(
         "out".into(),
         toml::Value::String(out.join(name).display().to_string()),
+    );
+    // relative mesh paths are the scene file's, as standalone (fem::scene::base_dir)
+    serve.insert(
+        "base".into(),
+        toml::Value::String(base.display().to_string()),
     );
     if let Some(r) = interface {
         serve.insert("interface".into(), toml::Value::String(r.into()));
@@ -395,17 +441,24 @@ fn drive(
     let coupled = plan.names.len() > 1;
     let c = &plan.coupling;
     for name in &plan.names {
-        let command = Coupling::get(&opts.commands, name)
-            .or(Coupling::get(&c.commands, name))
-            .map(str::to_string)
-            .unwrap_or_else(|| default_command(name));
-        procs.push(Process::launch(name, &command, run_id, timeout)?);
+        let command = match Coupling::get(&opts.commands, name) {
+            Some(line) => cli_command(name, line)?,
+            None => Coupling::get(&c.commands, name)
+                .cloned()
+                .unwrap_or_else(|| vec![default_command(name)]),
+        };
+        let mut p = Process::launch(name, &command, run_id, timeout)?;
+        if let Some(h) = c.handshake_timeout_s {
+            p.handshake = Duration::from_secs_f64(h);
+        }
+        procs.push(p);
     }
     let implicit = c.scheme.as_deref() == Some("implicit");
-    let fluid_interface = Coupling::get(&c.interfaces, "fluid").unwrap_or("wall");
+    let fluid_interface = Coupling::get(&c.interfaces, "fluid").map_or("wall", String::as_str);
     for p in procs.iter_mut() {
         let interface = coupled.then(|| {
             Coupling::get(&c.interfaces, &p.name)
+                .map(String::as_str)
                 .unwrap_or(match p.name.as_str() {
                     "fluid" => "wall",
                     // the grid moves the fluid's interface
@@ -431,7 +484,7 @@ fn drive(
         if p.name == "grid" {
             grid_mesh(&mut table)?;
         }
-        let text = setup_text(&table, &p.name, &opts.out, interface.as_deref())?;
+        let text = setup_text(&table, &p.name, &opts.out, &plan.base, interface.as_deref())?;
         p.set_up(rec, run_id, &text, needs)?;
     }
     let t_end = plan.header.t_end;

@@ -351,8 +351,17 @@ pub fn section<T: serde::de::DeserializeOwned>(
         .map_err(|e: toml::de::Error| Error::new(format!("{name}: [{key}]: {}", e.message())))
 }
 
-/// The directory of a scene file (its mesh files are relative to it).
-pub fn base_dir(name: &str) -> std::path::PathBuf {
+/// The directory of a scene file: its mesh files are relative to it. A Setup text from
+/// the coupler names the scene's directory in `[serve] base`, so a relative path means
+/// the same file under the coupler as standalone.
+pub fn base_dir(table: &toml::Table, name: &str) -> std::path::PathBuf {
+    if let Some(base) = table
+        .get("serve")
+        .and_then(|s| s.get("base"))
+        .and_then(|b| b.as_str())
+    {
+        return std::path::PathBuf::from(base);
+    }
     std::path::Path::new(name)
         .parent()
         .map(|p| p.to_path_buf())
@@ -431,7 +440,7 @@ mod tests {
             "cells = [4, -1]",
             "cells = 'x'",
         ] {
-            let e = cells(bad).err().expect(bad).to_string();
+            let e = cells(bad).expect_err(bad).to_string();
             assert!(e.contains("a whole number of cells per edge"), "{bad}: {e}");
         }
     }

@@ -382,7 +382,7 @@ impl Scene {
         let s = Scene {
             scene,
             fluid,
-            base: fem::scene::base_dir(name),
+            base: fem::scene::base_dir(&table, name),
         };
         fem::scene::checked(s, name, Scene::validate)
     }

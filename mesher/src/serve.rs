@@ -111,7 +111,7 @@ impl GridRun {
         })?;
         let mesh = g.mesh.build(
             "grid.mesh",
-            std::path::Path::new(""),
+            &fem::scene::base_dir(&table, name),
             header.dim,
             "fluid",
             None,

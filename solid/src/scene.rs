@@ -424,7 +424,7 @@ impl Scene {
         let s = Scene {
             scene: fem::scene::section(table, "scene", name)?,
             solid: fem::scene::section(table, "solid", name)?,
-            base: fem::scene::base_dir(name),
+            base: fem::scene::base_dir(table, name),
         };
         fem::scene::checked(s, name, Scene::validate)
     }

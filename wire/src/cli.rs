@@ -97,6 +97,7 @@ impl RunArgs {
         describe: impl FnOnce(&R) -> String,
     ) -> Result<String, Failure> {
         let scene = read(&self.scene, &self.sets).map_err(Failure::usage)?;
+        let _claim = OutDir::claim(&self.out).map_err(Failure::Usage)?;
         let summary = run(&scene, Some(&self.out)).map_err(Failure::run)?;
         Ok(describe(&summary))
     }
@@ -113,6 +114,130 @@ impl StudyArgs {
     }
 }
 
+/// The lock file of an output directory in use: the writing run's process id.
+const LOCK: &str = ".fsi-lock";
+/// The files the last run into a directory wrote, one relative path per line.
+const WRITTEN: &str = ".fsi-written";
+
+/// An output directory claimed by one run (`--out`). Claiming it (1) refuses a directory
+/// another live run writes to (its lock names the process), and (2) removes the files
+/// the previous run into it wrote, as listed when that run ended, so no stale VTU, log
+/// or summary of an earlier run stays beside the new ones; files that no run wrote (a
+/// user's own) are kept. Dropping the claim — at the end of the run, on its error path
+/// and on a caught signal — lists what this run wrote and releases the lock.
+pub struct OutDir {
+    dir: PathBuf,
+    before: std::collections::BTreeSet<PathBuf>,
+}
+
+impl OutDir {
+    pub fn claim(dir: &std::path::Path) -> Result<OutDir, String> {
+        let shown = dir.display();
+        std::fs::create_dir_all(dir).map_err(|e| format!("{shown}: cannot create: {e}"))?;
+        let lock = dir.join(LOCK);
+        let me = std::process::id();
+        for _ in 0..2 {
+            match std::fs::OpenOptions::new()
+                .write(true)
+                .create_new(true)
+                .open(&lock)
+            {
+                Ok(mut f) => {
+                    use std::io::Write as _;
+                    writeln!(f, "{me}").map_err(|e| format!("{}: {e}", lock.display()))?;
+                    break;
+                }
+                Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists => {
+                    let pid = std::fs::read_to_string(&lock)
+                        .ok()
+                        .and_then(|t| t.trim().parse::<u32>().ok());
+                    if let Some(pid) = pid.filter(|&p| p != me && alive(p)) {
+                        return Err(format!(
+                            "{shown}: in use by another run (process {pid}, lock {}): choose another --out, or wait for it (if no run writes there, remove the lock)",
+                            lock.display()
+                        ));
+                    }
+                    // the lock of a run that died without releasing it
+                    let _ = std::fs::remove_file(&lock);
+                }
+                Err(e) => return Err(format!("{}: cannot create: {e}", lock.display())),
+            }
+        }
+        if !lock.exists() {
+            return Err(format!("{shown}: another run claimed it at the same time"));
+        }
+        if let Ok(list) = std::fs::read_to_string(dir.join(WRITTEN)) {
+            for rel in list.lines().map(std::path::Path::new) {
+                // only relative paths below the directory (a damaged list removes nothing else)
+                if rel
+                    .components()
+                    .all(|c| matches!(c, std::path::Component::Normal(_)))
+                {
+                    let _ = std::fs::remove_file(dir.join(rel));
+                    // and the folders the run made, once empty
+                    let mut parent = rel.parent();
+                    while let Some(p) = parent.filter(|p| !p.as_os_str().is_empty()) {
+                        if std::fs::remove_dir(dir.join(p)).is_err() {
+                            break;
+                        }
+                        parent = p.parent();
+                    }
+                }
+            }
+            let _ = std::fs::remove_file(dir.join(WRITTEN));
+        }
+        Ok(OutDir {
+            dir: dir.to_path_buf(),
+            before: files_below(dir),
+        })
+    }
+}
+
+impl Drop for OutDir {
+    fn drop(&mut self) {
+        let written: Vec<String> = files_below(&self.dir)
+            .difference(&self.before)
+            .map(|p| p.display().to_string())
+            .collect();
+        let _ = std::fs::write(self.dir.join(WRITTEN), written.join("\n") + "\n");
+        let _ = std::fs::remove_file(self.dir.join(LOCK));
+    }
+}
+
+/// Whether process `pid` is alive (Linux: it has a /proc entry that is not a zombie).
+fn alive(pid: u32) -> bool {
+    match std::fs::read_to_string(format!("/proc/{pid}/stat")) {
+        // the state follows the parenthesized command name
+        Ok(stat) => stat
+            .rsplit_once(')')
+            .is_some_and(|(_, rest)| !rest.trim_start().starts_with('Z')),
+        Err(_) => false,
+    }
+}
+
+/// The files below `dir`, relative to it (links not followed; the claim's own files left
+/// out).
+fn files_below(dir: &std::path::Path) -> std::collections::BTreeSet<PathBuf> {
+    let mut out = std::collections::BTreeSet::new();
+    let mut stack = vec![PathBuf::new()];
+    while let Some(rel) = stack.pop() {
+        let Ok(entries) = std::fs::read_dir(dir.join(&rel)) else {
+            continue;
+        };
+        for e in entries.flatten() {
+            let r = rel.join(e.file_name());
+            match e.file_type() {
+                Ok(t) if t.is_dir() => stack.push(r),
+                Ok(_) if r != std::path::Path::new(LOCK) && r != std::path::Path::new(WRITTEN) => {
+                    out.insert(r);
+                }
+                _ => {}
+            }
+        }
+    }
+    out
+}
+
 /// Parse a `KEY=VALUE` command-line override.
 pub fn parse_set(s: &str) -> Result<(String, String), String> {
     let (k, v) = s
@@ -122,6 +247,83 @@ pub fn parse_set(s: &str) -> Result<(String, String), String> {
         return Err(format!("'{s}' is not KEY=VALUE"));
     }
     Ok((k.trim().to_string(), v.trim().to_string()))
+}
+
+/// Split a command line into words as a POSIX shell does, without expanding anything:
+/// blanks separate words; `'…'` is literal; `"…"` is literal but for `\"`, `\\`,
+/// `\$` and `` \` ``; a backslash outside quotes takes the next character. A path with
+/// a space is written `'/my dir/solid'` or `/my\ dir/solid`. An unclosed quote is an
+/// error.
+pub fn shell_words(line: &str) -> Result<Vec<String>, String> {
+    let mut words = Vec::new();
+    let mut word: Option<String> = None;
+    let mut chars = line.chars();
+    while let Some(c) = chars.next() {
+        match c {
+            c if c.is_whitespace() => {
+                if let Some(w) = word.take() {
+                    words.push(w);
+                }
+            }
+            '\'' => {
+                let w = word.get_or_insert_with(String::new);
+                loop {
+                    match chars.next() {
+                        Some('\'') => break,
+                        Some(c) => w.push(c),
+                        None => return Err(format!("'{line}': an unclosed ' quote")),
+                    }
+                }
+            }
+            '"' => {
+                let w = word.get_or_insert_with(String::new);
+                loop {
+                    match chars.next() {
+                        Some('"') => break,
+                        Some('\\') => match chars.next() {
+                            Some(c @ ('"' | '\\' | '$' | '`')) => w.push(c),
+                            Some(c) => {
+                                w.push('\\');
+                                w.push(c);
+                            }
+                            None => return Err(format!("'{line}': an unclosed \" quote")),
+                        },
+                        Some(c) => w.push(c),
+                        None => return Err(format!("'{line}': an unclosed \" quote")),
+                    }
+                }
+            }
+            '\\' => {
+                let w = word.get_or_insert_with(String::new);
+                match chars.next() {
+                    Some(c) => w.push(c),
+                    None => return Err(format!("'{line}': a trailing backslash")),
+                }
+            }
+            c => word.get_or_insert_with(String::new).push(c),
+        }
+    }
+    words.extend(word);
+    Ok(words)
+}
+
+/// Words joined into one line that [`shell_words`] splits back into them (for messages
+/// and logs): a word with a blank, a quote or a backslash is single-quoted.
+pub fn shell_join(words: &[String]) -> String {
+    words
+        .iter()
+        .map(|w| {
+            let plain = !w.is_empty()
+                && w.chars()
+                    .all(|c| !c.is_whitespace() && !matches!(c, '\'' | '"' | '\\' | '$' | '`'));
+            if plain {
+                w.clone()
+            } else {
+                format!("'{}'", w.replace('\'', "'\\''"))
+            }
+        })
+        .collect::<Vec<_>>()
+        .join(" ")
 }
 
 /// The subcommands of every process binary: `run`, `serve`, `study` (with the process's
@@ -274,5 +476,27 @@ mod tests {
         assert_eq!(super::parse_set("a.b=2"), Ok(("a.b".into(), "2".into())));
         assert!(super::parse_set("a.b").is_err());
         assert!(super::parse_set("=2").is_err());
+    }
+
+    #[test]
+    fn command_lines_split_as_a_shell_splits_them() {
+        let w = |s: &str| super::shell_words(s).unwrap();
+        assert_eq!(w("  ./solid  --x 1 "), ["./solid", "--x", "1"]);
+        assert_eq!(w("'/my dir/solid' a"), ["/my dir/solid", "a"]);
+        assert_eq!(w(r"/my\ dir/solid"), ["/my dir/solid"]);
+        assert_eq!(w(r#""a \"b\" \n" c''d"#), [r#"a "b" \n"#, "cd"]);
+        assert_eq!(w("x ''"), ["x", ""]);
+        assert!(w("").is_empty());
+        for bad in ["'open", "\"open", "trailing\\"] {
+            assert!(super::shell_words(bad).is_err(), "{bad}");
+        }
+        // joined words split back into themselves
+        let words: Vec<String> = ["/a b/c", "it's", "", "$HOME", "plain"]
+            .map(String::from)
+            .to_vec();
+        assert_eq!(
+            super::shell_words(&super::shell_join(&words)).unwrap(),
+            words
+        );
     }
 }
