@@ -70,11 +70,12 @@ fn main() -> std::process::ExitCode {
             };
             let s = coupler::run::run(&run.scene, &opts).map_err(|e| Failure::Run(e.0))?;
             Ok(format!(
-                "{}: {} messages, wall {:.2} s, exchange {:.4} s; {} and {} written",
+                "{}: {} messages, wall {:.2} s, exchange {:.4} s{}; {} and {} written",
                 s["scene"].as_str().unwrap_or(""),
                 s["messages"],
                 s["wall_s"].as_f64().unwrap_or(0.0),
                 s["exchange_s"].as_f64().unwrap_or(0.0),
+                coupler::run::key_results(&s),
                 run.out.join("summary.json").display(),
                 run.out.join("exchange.mcap").display()
             ))

@@ -234,6 +234,111 @@ pub struct Recorded {
 
 /// Read a log linearly (also an unfinished one: every whole chunk). The flag says
 /// whether the log was finished.
+/// The MCAP records' framing, walked before the mcap reader sees the file: a chunk
+/// whose declared uncompressed size no compression ratio can give (the mcap crate 0.26
+/// reserves that size before it decompresses: 7·10¹⁸ bytes from one damaged field
+/// aborted the process) is refused. Truncation is not an error here (an unfinished log
+/// is read up to its last whole record). Returns the longest record or chunk content
+/// that reading may need.
+fn check_chunk_sizes(buf: &[u8]) -> Result<usize, String> {
+    const CHUNK: u8 = 0x06;
+    // zstd of our payloads compresses some 3–10×; a thousand is beyond any real log
+    const RATIO: u64 = 1000;
+    let u64_at = |b: &[u8], at: usize| -> Option<u64> {
+        b.get(at..at + 8)
+            .map(|s| u64::from_le_bytes(s.try_into().expect("8 bytes")))
+    };
+    let mut at = 8; // the magic
+    let mut largest = buf.len();
+    while at < buf.len() {
+        let Some(len) = u64_at(buf, at + 1) else {
+            return Ok(largest);
+        };
+        let body = at + 9;
+        let Some(end) = usize::try_from(len).ok().and_then(|l| body.checked_add(l)) else {
+            return Err(format!(
+                "record at byte {at} declares {len} bytes, beyond the file"
+            ));
+        };
+        if end > buf.len() {
+            return Ok(largest); // a truncated last record
+        }
+        if buf[at] == CHUNK {
+            let uncompressed = u64_at(buf, body + 16).unwrap_or(0);
+            if uncompressed > RATIO * len + (1 << 20) {
+                return Err(format!(
+                    "chunk at byte {at} declares {uncompressed} uncompressed bytes from {len}: a damaged log"
+                ));
+            }
+            largest = largest.max(uncompressed as usize);
+        }
+        at = end;
+    }
+    Ok(largest)
+}
+
+/// A message record of a log: its channel's topic and the record's fields.
+struct Raw {
+    topic: String,
+    sequence: u32,
+    log_time: u64,
+    data: Vec<u8>,
+}
+
+/// The message records of a log in file order, read with the mcap crate's sans-io
+/// reader: each chunk's CRC checked before its records are parsed and no record longer
+/// than `limit` ([`check_chunk_sizes`]; a damaged length inside a chunk made the
+/// streaming reader reserve 7·10¹⁸ bytes), and the first error, where reading stopped.
+fn raw_messages(buf: &[u8], limit: usize) -> (Vec<Raw>, Option<String>) {
+    use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+    let mut reader = LinearReader::new_with_options(
+        LinearReaderOptions::default()
+            .with_skip_end_magic(true)
+            .with_prevalidate_chunk_crcs(true)
+            .with_record_length_limit(limit),
+    );
+    let mut topics: std::collections::HashMap<u16, String> = Default::default();
+    let (mut out, mut at) = (Vec::new(), 0usize);
+    while let Some(event) = reader.next_event() {
+        match event {
+            Ok(LinearReadEvent::ReadRequest(n)) => {
+                let n = n.min(buf.len() - at);
+                reader.insert(n).copy_from_slice(&buf[at..at + n]);
+                reader.notify_read(n);
+                at += n;
+            }
+            Ok(LinearReadEvent::Record { data, opcode }) => {
+                match mcap::parse_record(opcode, data) {
+                    Ok(mcap::records::Record::Channel(c)) => {
+                        topics.insert(c.id, c.topic);
+                    }
+                    Ok(mcap::records::Record::Message { header, data }) => {
+                        let Some(topic) = topics.get(&header.channel_id) else {
+                            return (
+                                out,
+                                Some(format!(
+                                    "a message on unknown channel {}",
+                                    header.channel_id
+                                )),
+                            );
+                        };
+                        out.push(Raw {
+                            topic: topic.clone(),
+                            sequence: header.sequence,
+                            log_time: header.log_time,
+                            data: data.into_owned(),
+                        });
+                    }
+                    Ok(_) => {}
+                    Err(e) => return (out, Some(e.to_string())),
+                }
+            }
+            Err(e) => return (out, Some(e.to_string())),
+        }
+    }
+    (out, None)
+}
+
 pub fn read(path: &Path) -> Result<(Vec<Recorded>, bool), Error> {
     let buf = std::fs::read(path)
         .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
@@ -245,24 +350,21 @@ pub fn read(path: &Path) -> Result<(Vec<Recorded>, bool), Error> {
             if buf.is_empty() { "the file is empty".to_string() } else { format!("{} bytes without the MCAP magic", buf.len()) }
         )));
     }
+    let limit =
+        check_chunk_sizes(&buf).map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
     let finished = mcap::Summary::read(&buf).ok().flatten().is_some();
-    let stream =
-        mcap::MessageStream::new_with_options(&buf, mcap::read::Options::IgnoreEndMagic.into())
-            .map_err(|e| Error::new(format!("{}: not an MCAP file: {e}", path.display())))?;
+    let (records, stopped) = raw_messages(&buf, limit);
+    if let (true, Some(e)) = (records.is_empty() && !finished, &stopped) {
+        // nothing readable at all: not a log
+        return Err(Error::new(format!(
+            "{}: not an MCAP log of the coupler ({e}; a log is the DIR/exchange.mcap of `coupler run`)",
+            path.display()
+        )));
+    }
     let mut out = Vec::new();
-    for m in stream {
-        let m = match m {
-            Ok(m) => m,
-            // nothing readable at all: not a log (random bytes, JSON, an empty file)
-            Err(e) if out.is_empty() && !finished => {
-                return Err(Error::new(format!(
-                    "{}: not an MCAP log of the coupler ({e}; a log is the DIR/exchange.mcap of `coupler run`)",
-                    path.display()
-                )))
-            }
-            Err(_) => break, // the unfinished tail of a log whose writer died
-        };
-        let Some((process, direction, _)) = parse_topic(&m.channel.topic) else {
+    // the unfinished tail of a log whose writer died (or a damaged chunk) ends the list
+    for m in records {
+        let Some((process, direction, _)) = parse_topic(&m.topic) else {
             continue;
         };
         if let Ok(h) = wire::Header::from_bytes(&m.data) {
@@ -280,7 +382,7 @@ pub fn read(path: &Path) -> Result<(Vec<Recorded>, bool), Error> {
                 "{}: message {} on {}: {e}",
                 path.display(),
                 m.sequence,
-                m.channel.topic
+                m.topic
             ))
         })?;
         out.push(Recorded {

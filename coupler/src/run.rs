@@ -273,6 +273,37 @@ pub fn default_command(name: &str) -> String {
         .unwrap_or_else(|| program.to_string())
 }
 
+/// The processes' key results for the coupler's last line: per process its Newton
+/// iterations, wall time and every error against a reference or exact solution
+/// (`; fluid: 273 Newton iterations, 0.19 s, eps_v 5.342e-3, eps_p 7.792e-2`).
+pub fn key_results(summary: &serde_json::Value) -> String {
+    let Some(processes) = summary["processes"].as_object() else {
+        return String::new();
+    };
+    let mut out = String::new();
+    for (name, p) in processes {
+        let s = &p["summary"];
+        let mut parts = Vec::new();
+        if let Some(n) = s["newton_iterations"].as_u64() {
+            parts.push(format!("{n} Newton iterations"));
+        }
+        if let Some(w) = s["wall_s"].as_f64() {
+            parts.push(format!("{w:.2} s"));
+        }
+        if let Some(errors) = s["errors"].as_object() {
+            for (k, v) in errors {
+                if let Some(v) = v.as_f64() {
+                    parts.push(format!("{k} {v:.3e}"));
+                }
+            }
+        }
+        if !parts.is_empty() {
+            out.push_str(&format!("; {name}: {}", parts.join(", ")));
+        }
+    }
+    out
+}
+
 /// What `coupler run` needs besides the scene.
 pub struct Options {
     pub out: PathBuf,

@@ -410,3 +410,80 @@ fn one_run_per_directory_and_no_stale_files() {
         Some(1)
     );
 }
+
+/// Fuzzing the wire decoder and the MCAP log reader (issue: hardening, item 8):
+/// mutations of recorded messages (headers with huge or negative lengths, truncations,
+/// flipped bits) and of a whole log are decoded or refused with an error, never a
+/// panic, never an allocation from an unchecked length.
+#[test]
+fn the_wire_decoder_and_the_log_reader_never_panic() {
+    let dir = fsi_tests::scratch("edges-fuzz");
+    let scene = scene_with_mesh_file(&dir, "");
+    let out = dir.join("run");
+    let o = coupler(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let log = out.join("exchange.mcap");
+    let (msgs, _) = coupler::record::read(&log).unwrap();
+    let mut inputs = Vec::new();
+    for (k, r) in msgs.iter().enumerate() {
+        inputs.extend(fsi_tests::mutations(
+            &r.message.to_bytes(),
+            200,
+            0x1000 + k as u64,
+        ));
+    }
+    fsi_tests::assert_never_panics("wire message", &inputs, |b| {
+        wire::Message::from_bytes(b).is_ok()
+    });
+    let bytes = std::fs::read(&log).unwrap();
+    let probe = dir.join("probe.mcap");
+    let inputs = fsi_tests::mutations(&bytes, 1000, 0x2000);
+    fsi_tests::assert_never_panics("MCAP log", &inputs, |b| {
+        std::fs::write(&probe, b).unwrap();
+        coupler::record::read(&probe).is_ok()
+    });
+}
+
+/// Progress and results on the console (issue: hardening, item 7): under the coupler
+/// (stderr a pipe) the fluid prints its first and last step and a line every few
+/// seconds between, and the coupler's last line carries each process's Newton
+/// iterations, wall time and errors.
+#[test]
+fn a_coupled_run_shows_progress_and_its_results() {
+    let dir = fsi_tests::scratch("edges-progress");
+    let o = coupler(&[
+        "run",
+        "runs/beltrami.toml",
+        "--out",
+        dir.join("run").to_str().unwrap(),
+        "--set",
+        "fluid.mesh.cells=2",
+    ]);
+    let (out, err) = (String::from_utf8_lossy(&o.stdout), stderr(&o));
+    assert!(o.status.success(), "{err}");
+    assert!(
+        err.contains("[fluid] step 1/100 t = 1.0000e-3 Newton"),
+        "{err}"
+    );
+    assert!(
+        err.contains("[fluid] step 100/100 t = 1.0000e-1 Newton"),
+        "{err}"
+    );
+    let lines = err
+        .lines()
+        .filter(|l| l.starts_with("[fluid] step"))
+        .count();
+    assert!(
+        lines < 20,
+        "not every step of a short run: {lines} lines\n{err}"
+    );
+    assert!(
+        out.contains("; fluid: ") && out.contains("Newton iterations") && out.contains("eps_v "),
+        "{out}"
+    );
+}

@@ -206,6 +206,24 @@ impl Constraints {
         })
     }
 
+    /// Whether each row of the system is a constraint's row once the constraints are
+    /// applied ([`Constraints::apply`]): a Dirichlet row `c·u = g`, in the units of
+    /// the state, not of the residual; a norm or round-off floor in the residual's units
+    /// leaves them out.
+    pub fn row_mask(&self, dm: &DofMap) -> Vec<bool> {
+        let mut mask = vec![false; dm.num_dofs()];
+        for (&node, nc) in &self.nodes {
+            let base = dm.velocity_dof(node, 0);
+            for j in 0..nc.dirs.len() {
+                mask[base + j] = true;
+            }
+        }
+        for &dof in self.scalars.keys() {
+            mask[dof] = true;
+        }
+        mask
+    }
+
     /// Constrained global DOFs (Cartesian constraints only).
     pub fn cartesian_dofs(&self, dm: &DofMap) -> Vec<usize> {
         let mut out: Vec<usize> = self.scalars.keys().copied().collect();

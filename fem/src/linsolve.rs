@@ -143,16 +143,50 @@ impl SparseLu {
 /// ordering computed once per pattern. Saddle-point matrices are factored without
 /// pivoting: `signs` gives the expected sign of each pivot (+1 velocity, −1 pressure) and
 /// pivots of the wrong sign or below `1e-13 ·` scale are regularized (faer's dynamic
-/// regularization). Much cheaper than the LU, whose fill is that of
+/// regularization), on the equilibrated matrix `S A S` ([`equilibrate`]). Much cheaper than the LU, whose fill is that of
 /// AᵀA: 0.28 s against 4.6 s for the Q2P1 Stokes matrix with 16 787 DOFs on this machine.
 pub struct SymmetricLdlt {
     pattern: Arc<Pattern>,
     symbolic: faer::sparse::linalg::cholesky::SymbolicCholesky<usize>,
     values: Vec<f64>,
+    /// the symmetric equilibration `S A S` that is factored (S diagonal, [`equilibrate`])
+    scaling: Vec<f64>,
+    scaled: Vec<f64>,
     factored: bool,
     factor_scratch: MemBuffer,
     solve_scratch: MemBuffer,
     pub stats: LuStats,
+}
+
+/// A symmetric diagonal scaling `S` for a saddle-point matrix: `1/sqrt|a_ii|` on rows
+/// with a diagonal (velocities, displacements, constrained rows), and on rows without
+/// one (the pressures' zero block) the inverse of the row's largest scaled entry, so
+/// that both blocks of `S A S` have entries near 1. The factorization, its
+/// regularization thresholds and its pivots then do not depend on the units of the
+/// unknowns — a fluid whose momentum entries are 10⁻¹⁰ beside the unit-free pressure
+/// coupling ∫ q div v, a Dirichlet row's unit diagonal beside stiffnesses of 10⁹.
+fn equilibrate(a: &SparseMatrix) -> Vec<f64> {
+    let p = &*a.pattern;
+    let diag = |i: usize| p.find(i, i).map_or(0.0, |k| a.values[k].abs());
+    let mut s: Vec<f64> = (0..p.n)
+        .map(|i| match diag(i) {
+            d if d > 0.0 && d.is_finite() => 1.0 / d.sqrt(),
+            _ => 0.0,
+        })
+        .collect();
+    for i in 0..p.n {
+        if s[i] == 0.0 {
+            let m = (p.row_ptr[i]..p.row_ptr[i + 1])
+                .map(|k| (a.values[k] * s[p.col_idx[k]]).abs())
+                .fold(0.0, f64::max);
+            s[i] = if m > 0.0 && m.is_finite() {
+                1.0 / m
+            } else {
+                1.0
+            };
+        }
+    }
+    s
 }
 
 impl SymmetricLdlt {
@@ -175,6 +209,8 @@ impl SymmetricLdlt {
         let solve_scratch = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
         Ok(SymmetricLdlt {
             values: vec![0.0; symbolic.len_val()],
+            scaling: vec![1.0; n],
+            scaled: vec![0.0; pattern.nnz()],
             pattern,
             symbolic,
             factored: false,
@@ -194,12 +230,21 @@ impl SymmetricLdlt {
         check_matrix(a)?;
         let t = Instant::now();
         let sym = structure(&self.pattern);
-        let scale = a.values.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        // factor the equilibrated S A S: regularization thresholds relative to its
+        // unit-sized entries mean the same in any units
+        self.scaling = equilibrate(a);
+        let (p, sc) = (&*a.pattern, &self.scaling);
+        for i in 0..p.n {
+            for k in p.row_ptr[i]..p.row_ptr[i + 1] {
+                self.scaled[k] = sc[i] * a.values[k] * sc[p.col_idx[k]];
+            }
+        }
+        let scale = self.scaled.iter().fold(0.0f64, |m, v| m.max(v.abs()));
         self.factored = false;
         self.symbolic
             .factorize_numeric_ldlt(
                 &mut self.values,
-                SparseColMatRef::new(sym, &a.values),
+                SparseColMatRef::new(sym, &self.scaled),
                 faer::Side::Upper,
                 LdltRegularization {
                     dynamic_regularization_signs: Some(signs),
@@ -224,6 +269,10 @@ impl SymmetricLdlt {
         }
         let t = Instant::now();
         let n = self.pattern.n;
+        // A x = b as (S A S)(S⁻¹ x) = S b
+        for (bi, si) in b.iter_mut().zip(&self.scaling) {
+            *bi *= si;
+        }
         let rhs = MatMut::from_column_major_slice_mut(b, n, 1);
         LdltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
             Conj::No,
@@ -231,6 +280,9 @@ impl SymmetricLdlt {
             Par::Seq,
             MemStack::new(&mut self.solve_scratch),
         );
+        for (bi, si) in b.iter_mut().zip(&self.scaling) {
+            *bi *= si;
+        }
         self.stats.solve_s += t.elapsed().as_secs_f64();
         self.stats.solves += 1;
         check_solution(b)

@@ -112,6 +112,13 @@ impl Pattern {
     }
 }
 
+/// The relative round-off of an assembled residual, against the size of the terms it
+/// sums ([`SparseMatrix::residual_floor`]): 16 ε. Measured: Newton with an exact
+/// Jacobian stalls at 2–3·10⁻¹⁷ of `‖|A||x|‖` (solid: cantilever under its weight, hex
+/// and tet, 3 395–31 161 DOFs; a tube of R/h = 10⁵), so the floor sits some 140 times
+/// above the stall.
+pub const RESIDUAL_ROUNDOFF: f64 = 16.0 * f64::EPSILON;
+
 /// A sparse matrix on a shared [`Pattern`].
 #[derive(Clone, Debug)]
 pub struct SparseMatrix {
@@ -182,6 +189,28 @@ impl SparseMatrix {
     }
 
     /// y = A x
+    /// The round-off floor of a residual assembled at the state `x` with this matrix as
+    /// its Jacobian: [`RESIDUAL_ROUNDOFF`] times the norm of `|A| |x|` (entry `i` weighted
+    /// by `weight(i)`, as the residual's norm weighs it). `|A| |x|` is the size of the
+    /// terms each residual entry sums — stiffness times displacement, the pressure's
+    /// `Bᵀ p`, mass times velocity — which cancel to the residual; their round-off is
+    /// the level below which no Newton iteration can push the residual, whatever its
+    /// first value. A convergence test relative to the first residual alone stalls
+    /// there when the load is small against the internal forces (a thin wall, a late
+    /// increment of a load curve, a cantilever's bending stresses under its weight).
+    pub fn residual_floor(&self, x: &[f64], weight: impl Fn(usize) -> f64) -> f64 {
+        let p = &*self.pattern;
+        let mut sum = 0.0;
+        for i in 0..p.n {
+            let mut s = 0.0;
+            for k in p.row_ptr[i]..p.row_ptr[i + 1] {
+                s += (self.values[k] * x[p.col_idx[k]]).abs();
+            }
+            sum += (weight(i) * s).powi(2);
+        }
+        RESIDUAL_ROUNDOFF * sum.sqrt()
+    }
+
     pub fn mul_vec(&self, x: &[f64], y: &mut [f64]) {
         let p = &*self.pattern;
         for (i, yi) in y.iter_mut().enumerate().take(p.n) {

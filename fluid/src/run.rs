@@ -14,7 +14,6 @@ use crate::scene::{Scene, TimeScheme};
 use crate::solver::{Errors, FluidSolver};
 use fem::Error;
 use serde::Serialize;
-use std::io::IsTerminal;
 use std::path::Path;
 use std::time::Instant;
 use wire::serve::Lifecycle;
@@ -68,7 +67,8 @@ pub struct FluidRun {
     /// Newton iterations of the last solve
     last_iterations: usize,
     start: Instant,
-    tty: bool,
+    /// per-step progress on stderr (a terminal or not)
+    progress: wire::cli::Progress,
     /// [`wire::serve::mesh_checksum`] of the reference mesh
     pub reference_checksum: u64,
     /// `boundaries.csv`, `probes.csv`
@@ -104,7 +104,7 @@ impl FluidRun {
             done: 0,
             last_iterations: 0,
             start,
-            tty: std::io::stderr().is_terminal(),
+            progress: wire::cli::Progress::new(),
         })
     }
 
@@ -125,9 +125,7 @@ impl FluidRun {
     /// The summary of the run so far (errors against the exact solution at the current
     /// time); written to `summary.json` when the run has an output directory.
     fn summary(&mut self) -> Result<Summary, Error> {
-        if self.tty {
-            eprintln!();
-        }
+        self.progress.finish();
         self.history.plot()?;
         if let Some(w) = self.history.unfinished_window(self.solver.t) {
             eprintln!("fluid: warning: {w}");
@@ -213,12 +211,10 @@ impl Lifecycle for FluidRun {
         self.solver.commit();
         self.done += 1;
         let k = self.done;
-        if self.tty {
-            eprint!(
-                "\r[fluid] step {k}/{} t = {:.4e} Newton {}   ",
-                self.steps, self.solver.t, self.last_iterations
-            );
-        }
+        let (steps, t, its) = (self.steps, self.solver.t, self.last_iterations);
+        self.progress.step(k, steps, || {
+            format!("[fluid] step {k}/{steps} t = {t:.4e} Newton {its}")
+        });
         let s = &mut self.solver;
         self.history.record(k, s)?;
         let t = s.t;

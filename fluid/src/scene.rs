@@ -256,7 +256,10 @@ impl TryFrom<fem::scene::Newton> for Newton {
         )?;
         Ok(Newton {
             rtol: n.rtol.unwrap_or(1e-8),
-            atol: n.atol.unwrap_or(1e-12),
+            // no absolute tolerance by default: an absolute number depends on the units;
+            // the round-off floor of the residual (fem::sparse::residual_floor) stops
+            // Newton where rtol would ask for more than the arithmetic gives
+            atol: n.atol.unwrap_or(0.0),
             utol: n.utol.unwrap_or(1e-8),
             max_iterations: n.max_iterations.unwrap_or(30),
             viscosity,

@@ -123,6 +123,8 @@ pub struct FluidSolver {
     scheme: TimeScheme,
     rho: f64,
     params_visc: crate::viscosity::CarreauYasuda,
+    /// the continuity rows' weight in the Newton norms, η/h (see `FluidSolver::weight`)
+    continuity_weight: f64,
     viscosity_tangent: ViscosityTangent,
     exact: Option<ExactSolution>,
     body_force: [f64; 3],
@@ -398,6 +400,7 @@ impl FluidSolver {
             scheme: f.time_scheme,
             rho: f.density,
             params_visc: f.viscosity,
+            continuity_weight: f.viscosity.eta0.max(f.viscosity.eta_inf) / mesh.diameter(),
             viscosity_tangent: f.newton.viscosity,
             exact,
             body_force: f.body_force.unwrap_or([0.0; 3]),
@@ -910,14 +913,31 @@ impl FluidSolver {
             !self.use_symmetric && (!self.factored || !self.newton.reuse_factorization);
         let mut prev_norm = f64::INFINITY;
         let mut du = vec![0.0; n];
+        // one unit for the norms: the continuity rows ∫ q div v weighted by η0/h into
+        // the momentum rows' force units, the pressure by h/η0 into velocity units, so
+        // that the tests do not depend on the units of the scene (tested: the same
+        // iterations for density, viscosity and pressure scaled by 1e-9 … 1e9)
+        let (nv, wp) = (self.dm.num_velocity_dofs(), self.continuity_weight);
+        let weight = move |i: usize| if i < nv { 1.0 } else { wp };
+        let constrained = cons.row_mask(&self.dm);
         for it in 0..=self.newton.max_iterations {
             self.residual(t, c0, hist, cons, need_jacobian, &mut r)?;
-            let mut norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let mut norm = weighted_norm(&r, weight);
             history.push(norm);
             if it == 0 {
                 reference = norm;
             }
-            if norm <= self.newton.atol.max(self.newton.rtol * reference) || norm == 0.0 {
+            // the round-off of the assembled residual, from the matrix at hand (the
+            // Jacobian or the symmetric part: the size of the terms that cancel)
+            let floor =
+                self.matrix
+                    .residual_floor(&self.u, |i| if constrained[i] { 0.0 } else { weight(i) });
+            let tolerance = self
+                .newton
+                .atol
+                .max(self.newton.rtol * reference)
+                .max(floor);
+            if norm <= tolerance || norm == 0.0 {
                 self.newton_iterations += it;
                 return Ok(it);
             }
@@ -954,8 +974,8 @@ impl FluidSolver {
                 self.u[i] += du[i];
             }
             // converged on the update: the correction is below utol of the state
-            let dnorm = du.iter().map(|v| v * v).sum::<f64>().sqrt();
-            let unorm = self.u.iter().map(|v| v * v).sum::<f64>().sqrt();
+            let state = |i: usize| 1.0 / weight(i);
+            let (dnorm, unorm) = (weighted_norm(&du, state), weighted_norm(&self.u, state));
             if it > 0 && dnorm <= self.newton.utol * unorm {
                 self.newton_iterations += it + 1;
                 return Ok(it + 1);
@@ -1003,16 +1023,23 @@ impl FluidSolver {
                 *u -= lambda * d;
             }
             self.residual(step.t, step.c0, &step.hist, &step.cons, false, r)?;
-            norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            norm = self.residual_norm(r);
             if norm < prev_norm {
                 break;
             }
             lambda *= 0.5;
         }
         if self.newton.max_backtracks == 0 {
-            norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+            norm = self.residual_norm(r);
         }
         Ok(norm)
+    }
+
+    /// The Newton norm of a residual: momentum rows in force units, the continuity rows
+    /// `∫ q div v` times η/h in the same units.
+    fn residual_norm(&self, r: &[f64]) -> f64 {
+        let (nv, wp) = (self.dm.num_velocity_dofs(), self.continuity_weight);
+        weighted_norm(r, |i| if i < nv { 1.0 } else { wp })
     }
 
     /// Set an external load per DOF (force units, node-blocked velocity DOFs then
@@ -1825,6 +1852,15 @@ impl FluidSolver {
     pub fn num_dofs(&self) -> usize {
         self.dm.num_dofs()
     }
+}
+
+/// `sqrt(Σ (w(i) v_i)²)`.
+fn weighted_norm(v: &[f64], w: impl Fn(usize) -> f64) -> f64 {
+    v.iter()
+        .enumerate()
+        .map(|(i, x)| (w(i) * x).powi(2))
+        .sum::<f64>()
+        .sqrt()
 }
 
 #[cfg(test)]

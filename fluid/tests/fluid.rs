@@ -355,6 +355,64 @@ fn steady_poiseuille_is_exact() {
     }
 }
 
+/// Newton does not depend on the units: steady Poiseuille flow with density, viscosity
+/// and pressure scaled by κ = 10⁻⁹ … 10⁹ (the same velocity, the pressure times κ) takes
+/// the same Newton iterations and is exact alike, with the symmetric and the Jacobian
+/// corrections. Before (measured): the Jacobian corrections stopped after one iteration
+/// at κ = 10⁻⁹ (velocity error 2.4e-2: the absolute `atol = 1e-12`), 4.4e-3 at 10⁻⁷,
+/// 4.7e-8 at 10⁻³ (the unit-free continuity rows ∫ q div v set the reference); the
+/// symmetric ones failed with a zero pivot at κ ≤ 10⁻⁷ (the LDLᵀ's regularization
+/// relative to its largest entry) and gave 1.2e-8 at 10⁻³, 5.4e-10 at 10⁹. Now the
+/// continuity rows are weighted by η/h, the floor is the round-off of the assembled
+/// residual (no absolute default), and the LDLᵀ factors the equilibrated matrix.
+#[test]
+fn newton_convergence_is_independent_of_the_units() {
+    let mut iterations = Vec::new();
+    for (matrix, kappa) in ["symmetric", "jacobian"]
+        .into_iter()
+        .flat_map(|m| [1e-9, 1e-3, 1.0, 1e9].map(|k| (m, k)))
+    {
+        let k = |v: f64| format!("{:e}", v * kappa);
+        let s = scene(
+            POISEUILLE,
+            &[
+                ("fluid.density", &k(1.0)),
+                ("fluid.viscosity.eta0", &k(0.1)),
+                ("fluid.boundary[3].value.pressure", &k(2.0)),
+                ("fluid.newton.matrix", &format!("{matrix:?}")),
+            ],
+        );
+        let mut f = FluidSolver::new(&s).unwrap();
+        let its = f.step(1.0).unwrap();
+        let mut worst: f64 = 0.0;
+        for (n, x) in f.dm.vnode_coords.iter().enumerate() {
+            let ue = 1.0 - (x[1] - 0.5).powi(2) / 0.25;
+            worst = worst.max((f.u[2 * n] - ue).abs()).max(f.u[2 * n + 1].abs());
+        }
+        let c = 0;
+        let xc = (0..f.mesh.shape.num_vertices())
+            .map(|i| f.mesh.nodes[f.mesh.cell_nodes(c)[i]][0])
+            .sum::<f64>()
+            / f.mesh.shape.num_vertices() as f64;
+        let pe = kappa * (2.0 + 0.8 * (1.0 - xc));
+        let perr = (f.u[f.dm.pressure_dof(c, 0)] - pe).abs() / pe;
+        println!("poiseuille, {matrix} corrections, κ = {kappa:e}: {its} Newton iterations, velocity error {worst:.2e}, relative pressure error {perr:.2e}");
+        assert!(
+            worst < 1e-10 && perr < 1e-9,
+            "{matrix}, κ = {kappa:e}: {worst:.2e} {perr:.2e}"
+        );
+        iterations.push((matrix, its));
+    }
+    for m in ["symmetric", "jacobian"] {
+        let its: Vec<usize> = iterations
+            .iter()
+            .filter(|(x, _)| *x == m)
+            .map(|(_, i)| *i)
+            .collect();
+        assert!(its.iter().all(|&i| i == its[0]), "{m}: {its:?}");
+    }
+}
+
 /// `[fluid.history]` on steady Poiseuille flow (exact in the discrete space): flow rates
 /// ∓2/3 through inlet and outlet, mean pressures 2 + 8μ = 2.8 and 2, unit areas and
 /// volume, a probe at the centre (p = 2.4, u = 1), and the consistent forces of the fluid
@@ -1090,5 +1148,21 @@ fn newton_one_iteration_at_a_time_rollback_and_the_response_to_a_load() {
         println!("{shape}: response against the finite difference of the solution {rel:.1e}");
         assert!(rel < 1e-5, "{shape}: {rel:e}");
         assert!(g.set_load(vec![1.0; 3]).unwrap_err().0.contains("DOFs"));
+    }
+}
+
+/// Fuzzing the fluid's scene reader (issue: hardening, item 8): 3000 mutations of
+/// `runs/beltrami.toml` and of `runs/womersley-pipe.toml` are each read or refused with
+/// an error, never a panic (the validation runs too: no mesh is built).
+#[test]
+fn the_fluid_scene_reader_never_panics() {
+    for (k, text) in [BELTRAMI, include_str!("../../runs/womersley-pipe.toml")]
+        .into_iter()
+        .enumerate()
+    {
+        let inputs = fsi_tests::mutations(text.as_bytes(), 3000, 0x77 + k as u64);
+        fsi_tests::assert_never_panics("fluid scene", &inputs, |b| {
+            Scene::parse(&String::from_utf8_lossy(b), "s.toml", &[]).is_ok()
+        });
     }
 }

@@ -162,15 +162,23 @@ struct TubeCheck {
     pressure: f64,
 }
 
+/// The mean deformed radius over the geometry nodes among `nodes` (a face-bubble node of
+/// P2+ tetrahedra carries a bubble amplitude, not a position, and is left out, as in the
+/// VTU's radii).
 fn mean_radius(dm: &DofMap, u: &[f64], nodes: &[usize]) -> f64 {
-    nodes
+    let geometric: Vec<usize> = nodes
+        .iter()
+        .copied()
+        .filter(|&n| n < dm.num_mesh_nodes)
+        .collect();
+    geometric
         .iter()
         .map(|&n| {
             let (x, d) = (dm.vnode_coords[n], dm.dim);
             (x[0] + u[n * d]).hypot(x[1] + u[n * d + 1])
         })
         .sum::<f64>()
-        / nodes.len() as f64
+        / geometric.len() as f64
 }
 
 /// The rotation of Cartesian components onto (r, θ, z) at x: (σ_rr, σ_θθ, σ_zz).
@@ -753,6 +761,8 @@ pub struct SolidRun {
     initial_velocity: Option<[f64; 3]>,
     /// the largest nodal displacement magnitude over the levels committed
     max_displacement: f64,
+    /// per-step progress on stderr (wire::cli::Progress)
+    progress: wire::cli::Progress,
 }
 
 impl SolidRun {
@@ -803,6 +813,7 @@ impl SolidRun {
             energy: (0.0, 0.0),
             initial_velocity: s.initial_velocity,
             max_displacement: 0.0,
+            progress: wire::cli::Progress::new(),
         })
     }
 
@@ -853,6 +864,7 @@ impl SolidRun {
     /// The summary (and, with an output directory, summary.json, profile.csv and the
     /// tube plots).
     fn summary(&mut self) -> Result<Summary, Error> {
+        self.progress.finish();
         self.checks.finish();
         let dynamics = match self.dynamic {
             Some((.., rho_infinity)) => Some(DynamicsSummary {
@@ -1008,11 +1020,10 @@ impl Lifecycle for SolidRun {
         })?;
         self.out
             .write("history.csv", self.checks.history.as_bytes())?;
-        eprintln!(
-            "[solid] step {}/{} t = {t:.4} load factor {s:.4}: max |J-1| {vc:.2e}",
-            index + 1,
-            self.levels.len()
-        );
+        let (k, n) = (index + 1, self.levels.len());
+        self.progress.step(k, n, || {
+            format!("[solid] step {k}/{n} t = {t:.4} load factor {s:.4}: max |J-1| {vc:.2e}")
+        });
         Ok(())
     }
 

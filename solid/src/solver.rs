@@ -548,6 +548,8 @@ impl Problem {
         cons.set_values(&w.dm, u);
         let (mut reference, mut floor) = (0.0, 0.0);
         let mut prev_norm = f64::INFINITY;
+        let mut slow_symmetric = 0;
+        let constrained = cons.row_mask(&w.dm);
         for it in 0..self.max_iterations {
             // modified Newton: the factorization at hand while it contracts fast enough
             let mut fresh = self.reuse_ratio.is_none() || w.factored.is_none();
@@ -612,8 +614,42 @@ impl Problem {
                     floor = 1e-12 * (terms.c_m * size(&mu) + size(&terms.b));
                 }
             }
-            if norm <= self.rtol * reference || norm < 1e-13 || norm <= floor {
+            // the round-off of the assembled residual (fem::sparse::residual_floor),
+            // weighted as the norm is: below it no iteration gets, whatever rtol asks
+            // the stress of a nearly unloaded solid, G (B − I), carries the round-off
+            // ε G whatever u is: the pressure coupling ∫ q div w (the matrix's u–p
+            // block) applied to |p| + G gives its size at every node
+            let nv = w.dm.num_velocity_dofs();
+            let sizes: Vec<f64> = u
+                .iter()
+                .enumerate()
+                .map(|(i, v)| v.abs() + if i < nv { 0.0 } else { w.modulus })
+                .collect();
+            let roundoff =
+                w.a.residual_floor(&sizes, |i| match (constrained[i], i < nv) {
+                    (true, _) => 0.0,
+                    (false, true) => 1.0,
+                    (false, false) => w.modulus,
+                });
+            // at the round-off floor only where Newton has stopped contracting: the
+            // floor bounds the round-off from above (the stall sits 10²–10³ below it),
+            // so a residual still falling fast goes on to rtol
+            let stalled = it > 0 && norm > 0.25 * prev_norm;
+            if norm <= self.rtol * reference || norm <= floor || (stalled && norm <= roundoff) {
                 return Ok(it);
+            }
+            // symmetric corrections that contract slowly are not Newton's (a regularized
+            // LDLᵀ of an ill-conditioned stiffness): the LU takes over now, not after
+            // max_iterations
+            slow_symmetric = match symmetric && norm > 0.5 * prev_norm {
+                true => slow_symmetric + 1,
+                false => 0,
+            };
+            if slow_symmetric == 3 {
+                return Err(format!(
+                    "the symmetric corrections contract slowly (residual {norm:.3e} after {} iterations, first {reference:.3e})",
+                    it + 1
+                ));
             }
             prev_norm = norm;
             match (&mut w.ldlt, symmetric) {

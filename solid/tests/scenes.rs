@@ -239,6 +239,28 @@ fn stiff_and_extreme_cases_converge_or_stop_with_a_clear_error() {
     );
 }
 
+/// Newton's convergence test fits the problem's scale: a tube wall of R/h = 10⁵ (the
+/// hoop stress 10⁵ times the pressure) has its residual at round-off of the wall's
+/// internal forces, 10⁻¹¹, far above `rtol` times its first residual, 4·10⁻¹⁷; it
+/// converged never before (25 iterations, then cut-backs to "no convergence … residual
+/// 1.2e-13, first 5.0e-11") and now stops at the round-off floor of the assembled
+/// residual (fem::sparse::residual_floor); the symmetric corrections that contract
+/// slowly there give way to the LU after 7 iterations, not 25.
+#[test]
+fn convergence_tests_fit_the_problem_scale() {
+    let s = solve(
+        "solid-tube.toml",
+        &[
+            ("solid.layer[0].thickness", "1e-5"),
+            ("solid.load[0].value", "4e-6"),
+            ("scene.steps", "2"),
+        ],
+    );
+    let e = errors(&s);
+    assert!(e.radius_rel.unwrap() < 1e-5, "{e:?}");
+    assert!(s.newton_iterations < 25, "{}", s.newton_iterations);
+}
+
 /// Modified Newton (`solid.newton.reuse_factorization`): the inflated tube (quasi-static,
 /// ten load levels) and the vibrating cantilever (dynamic, generalized-α) reach the
 /// full-Newton solutions to the Newton tolerance with fewer factorizations.
@@ -295,4 +317,22 @@ fn modified_newton_reaches_the_full_newton_solution_with_fewer_factorizations() 
     .unwrap()
     .0;
     assert!(e.contains("solid.newton.reuse_ratio = 1.5"), "{e}");
+}
+
+/// Fuzzing the solid's scene reader (issue: hardening, item 8): 3000 mutations each of
+/// the carotid and the dynamic shear-motion scenes are read or refused with an error,
+/// never a panic.
+#[test]
+fn the_solid_scene_reader_never_panics() {
+    let root = fsi_tests::workspace_root();
+    for (k, name) in ["solid-carotid.toml", "solid-shear-motion-2d.toml"]
+        .into_iter()
+        .enumerate()
+    {
+        let text = std::fs::read(root.join("runs").join(name)).unwrap();
+        let inputs = fsi_tests::mutations(&text, 3000, 0x99 + k as u64);
+        fsi_tests::assert_never_panics(name, &inputs, |b| {
+            Scene::parse(&String::from_utf8_lossy(b), name, &[]).is_ok()
+        });
+    }
 }

@@ -181,3 +181,88 @@ pub fn curved_cell(shape: fem::CellShape) -> (fem::DofMap, fem::fe::CellValues) 
     let mesh = mesher::wavy_box(shape, 2, 0.05).expect("wavy box");
     fem::verify::cell_values(&mesh, 1)
 }
+
+/// Deterministic mutations of a valid input for the decoders' fuzz tests: `count`
+/// variants of `base`, each with a few of: a flipped bit, a byte set to 0x00, 0xff or a
+/// random value, a truncation, a duplicated or deleted span, random bytes inserted, a
+/// digit run replaced by a huge or negative number (a length field). The same seed gives
+/// the same inputs, so a failure reproduces.
+pub fn mutations(base: &[u8], count: usize, seed: u64) -> Vec<Vec<u8>> {
+    let mut x = seed | 1;
+    let mut next = move || {
+        x ^= x << 13;
+        x ^= x >> 7;
+        x ^= x << 17;
+        x
+    };
+    (0..count)
+        .map(|_| {
+            let mut v = base.to_vec();
+            for _ in 0..1 + next() % 4 {
+                let len = v.len().max(1);
+                let at = (next() as usize) % len;
+                match next() % 8 {
+                    0 if !v.is_empty() => v[at] ^= 1 << (next() % 8),
+                    1 if !v.is_empty() => v[at] = [0x00, 0xff, next() as u8][(next() % 3) as usize],
+                    2 => v.truncate(at),
+                    3 if !v.is_empty() => {
+                        let end = (at + 1 + (next() as usize) % 64).min(v.len());
+                        let span = v[at..end].to_vec();
+                        v.splice(at..at, span);
+                    }
+                    4 if !v.is_empty() => {
+                        let end = (at + 1 + (next() as usize) % 64).min(v.len());
+                        v.drain(at..end);
+                    }
+                    5 => {
+                        let junk: Vec<u8> = (0..1 + next() % 16).map(|_| next() as u8).collect();
+                        let at = at.min(v.len());
+                        v.splice(at..at, junk);
+                    }
+                    _ => {
+                        // a run of digits becomes a huge or a negative number
+                        if let Some(start) = (at..v.len()).find(|&i| v[i].is_ascii_digit()) {
+                            let end = (start..v.len())
+                                .find(|&i| !v[i].is_ascii_digit())
+                                .unwrap_or(v.len());
+                            let n: &[u8] = match next() % 3 {
+                                0 => b"18446744073709551615",
+                                1 => b"-1",
+                                _ => b"999999999999",
+                            };
+                            v.splice(start..end, n.iter().copied());
+                        }
+                    }
+                }
+            }
+            v
+        })
+        .collect()
+}
+
+/// Run `decode` on every input inside `catch_unwind`: it must answer (Ok or Err), never
+/// panic. Returns how many inputs were tried and how many decoded without error.
+pub fn assert_never_panics(
+    what: &str,
+    inputs: &[Vec<u8>],
+    decode: impl Fn(&[u8]) -> bool + std::panic::RefUnwindSafe,
+) -> (usize, usize) {
+    let mut ok = 0;
+    for (k, input) in inputs.iter().enumerate() {
+        match std::panic::catch_unwind(|| decode(input)) {
+            Ok(true) => ok += 1,
+            Ok(false) => {}
+            Err(_) => panic!(
+                "{what}: input {k} of {} ({} bytes) panicked: {:?}",
+                inputs.len(),
+                input.len(),
+                String::from_utf8_lossy(&input[..input.len().min(200)])
+            ),
+        }
+    }
+    println!(
+        "{what}: {} inputs, {ok} decoded, the rest refused with an error, no panic",
+        inputs.len()
+    );
+    (inputs.len(), ok)
+}

@@ -114,6 +114,59 @@ impl StudyArgs {
     }
 }
 
+/// Per-step progress on stderr for a long run, whether or not stderr is a terminal: on a
+/// terminal one line rewritten every step; otherwise (a batch job, a process under the
+/// coupler, which echoes its children's lines) a line for the first step, then one at
+/// most every [`Progress::INTERVAL_S`] seconds, and one for the last step.
+pub struct Progress {
+    tty: bool,
+    last: Option<std::time::Instant>,
+    shown: bool,
+}
+
+impl Progress {
+    pub const INTERVAL_S: f64 = 5.0;
+
+    pub fn new() -> Progress {
+        use std::io::IsTerminal as _;
+        Progress {
+            tty: std::io::stderr().is_terminal(),
+            last: None,
+            shown: false,
+        }
+    }
+
+    /// Step `k` of `n` is done; `line` says what it did (`[fluid] step 3/100 …`).
+    pub fn step(&mut self, k: usize, n: usize, line: impl FnOnce() -> String) {
+        if self.tty {
+            eprint!("\r{}   ", line());
+            self.shown = true;
+            return;
+        }
+        let due = self
+            .last
+            .is_none_or(|t| t.elapsed().as_secs_f64() >= Self::INTERVAL_S);
+        if due || k == n {
+            eprintln!("{}", line());
+            self.last = Some(std::time::Instant::now());
+        }
+    }
+
+    /// End a terminal's rewritten line before other output.
+    pub fn finish(&mut self) {
+        if self.tty && self.shown {
+            eprintln!();
+            self.shown = false;
+        }
+    }
+}
+
+impl Default for Progress {
+    fn default() -> Self {
+        Progress::new()
+    }
+}
+
 /// The lock file of an output directory in use: the writing run's process id.
 const LOCK: &str = ".fsi-lock";
 /// The files the last run into a directory wrote, one relative path per line.

@@ -305,12 +305,15 @@ pub fn from_str(text: &str, name: &str) -> Result<Mesh, Error> {
             "$Nodes" => {
                 let h: Vec<u64> = lines.numbers(4)?;
                 let blocks = h[0];
-                nodes.reserve(h[1] as usize);
+                // counts from the file reserve no more than its lines can hold (a
+                // damaged count is an error when the lines run out, not an allocation)
+                let lines_left = text.len() / 2;
+                nodes.reserve((h[1] as usize).min(lines_left));
                 for _ in 0..blocks {
                     let b: Vec<i64> = lines.numbers(4)?;
                     // parametric coordinates, if any, follow x y z on the same line and are ignored
                     let count = b[3] as usize;
-                    let mut tags = Vec::with_capacity(count);
+                    let mut tags = Vec::with_capacity(count.min(lines_left));
                     for _ in 0..count {
                         let t: Vec<u64> = lines.numbers(1)?;
                         tags.push(t[0]);
@@ -367,6 +370,12 @@ pub fn from_str(text: &str, name: &str) -> Result<Mesh, Error> {
         )));
     }
     let (shape, quadratic) = *cell_shapes.iter().next().expect("one shape");
+    if shape.dim() < 2 {
+        return Err(Error::new(format!(
+            "{name}: the highest-dimensional elements are {}s; allowed 2D cells (triangles, quadrilaterals) or 3D cells (tetrahedra, hexahedra)",
+            shape.name()
+        )));
+    }
     if !quadratic {
         return Err(Error::new(format!(
             "{name}: the {} cells are linear; the elements need quadratic geometry (in Gmsh mesh with -order 2, or Mesh.ElementOrder = 2)",

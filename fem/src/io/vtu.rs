@@ -300,11 +300,44 @@ pub fn read(path: &Path) -> Result<Mesh, Error> {
                 .map_err(|_| err(&format!("bad coordinate '{v}'")))
         })
         .collect::<Result<_, _>>()?;
+    if !xyz.len().is_multiple_of(3) || xyz.iter().any(|v| !v.is_finite()) {
+        return Err(err(&format!(
+            "{} point coordinates: allowed finite x y z triples",
+            xyz.len()
+        )));
+    }
     let nodes: Vec<[f64; 3]> = xyz.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
-    let conn = nums("Name=\"connectivity\"")?;
-    let offs = nums("Name=\"offsets\"")?;
+    // every count and index is checked before it is used: a damaged file is an error
+    let index = |key: &str, v: f64, below: usize| -> Result<usize, Error> {
+        if v >= 0.0 && v.fract() == 0.0 && v < below as f64 {
+            Ok(v as usize)
+        } else {
+            Err(err(&format!(
+                "{key} value {v}: allowed whole numbers below {below}"
+            )))
+        }
+    };
+    let conn = nums("Name=\"connectivity\"")?
+        .into_iter()
+        .map(|v| index("connectivity", v, nodes.len()))
+        .collect::<Result<Vec<usize>, Error>>()?;
+    let offs = nums("Name=\"offsets\"")?
+        .into_iter()
+        .map(|v| index("offsets", v, conn.len() + 1))
+        .collect::<Result<Vec<usize>, Error>>()?;
     let types = nums("Name=\"types\"")?;
     let region = nums("Name=\"region\"").ok();
+    if types.len() != offs.len() || region.as_ref().is_some_and(|r| r.len() != offs.len()) {
+        return Err(err(&format!(
+            "{} offsets, {} types and {} region values: one of each per cell",
+            offs.len(),
+            types.len(),
+            region.as_ref().map_or(offs.len(), |r| r.len())
+        )));
+    }
+    if offs.windows(2).any(|w| w[1] < w[0]) {
+        return Err(err("offsets decrease: allowed a non-decreasing list"));
+    }
     let shapes: Vec<Option<CellShape>> = types.iter().map(|&t| vtk_shape(t as u8)).collect();
     let dim = shapes
         .iter()
@@ -317,11 +350,26 @@ pub fn read(path: &Path) -> Result<Mesh, Error> {
     let mut cell_tags = Vec::new();
     let mut facets = Vec::new();
     let mut start = 0usize;
-    for (i, &o) in offs.iter().enumerate() {
-        let end = o as usize;
-        let ids: Vec<usize> = conn[start..end].iter().map(|&v| v as usize).collect();
+    for (i, &end) in offs.iter().enumerate() {
+        let ids: Vec<usize> = conn[start..end].to_vec();
         start = end;
-        let tag = region.as_ref().map_or(1, |r| r[i] as u32);
+        let tag = match region.as_ref() {
+            Some(r) => index("region", r[i], u32::MAX as usize)? as u32,
+            None => 1,
+        };
+        if let Some(s) = shapes[i].filter(|s| s.dim() + 1 >= dim) {
+            let bad = match s.dim() == dim {
+                true => ids.len() != s.num_nodes(),
+                false => ids.len() < s.num_vertices(),
+            };
+            if bad {
+                return Err(err(&format!(
+                    "cell {i}: {} nodes for a {s:?} (allowed {})",
+                    ids.len(),
+                    s.num_nodes()
+                )));
+            }
+        }
         match shapes[i] {
             Some(s) if s.dim() == dim => {
                 if shape.is_some_and(|p| p != s) {
