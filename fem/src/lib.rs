@@ -32,6 +32,7 @@ pub mod mesh;
 pub mod plot;
 pub mod quadrature;
 pub mod scene;
+pub mod size;
 pub mod sparse;
 pub mod stokes;
 pub mod study;

@@ -223,6 +223,11 @@ impl SymmetricLdlt {
         })
     }
 
+    /// The entries of the factor (its fill), known from the symbolic analysis.
+    pub fn factor_entries(&self) -> usize {
+        self.symbolic.len_val()
+    }
+
     /// Factor the symmetric matrix `a` (only its lower triangle, equivalently the upper
     /// triangle of the CSC transpose, is read).
     pub fn factor(&mut self, a: &SparseMatrix, signs: &[i8]) -> Result<(), Error> {

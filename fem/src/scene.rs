@@ -25,6 +25,10 @@ pub struct Header {
     /// for the same setting on any machine; the linear solvers run on one
     #[serde(default)]
     pub threads: Option<usize>,
+    /// the memory a process may use, in GiB (default: what the machine has available;
+    /// a run estimated beyond it is refused before it starts, fem::size)
+    #[serde(default)]
+    pub max_memory_gib: Option<f64>,
 }
 
 impl Header {
@@ -35,6 +39,9 @@ impl Header {
 
     /// Checks of the header that every process makes.
     pub fn validate(&self) -> Result<(), String> {
+        if let Some(g) = self.max_memory_gib.filter(|g| !(*g > 0.0)) {
+            return Err(format!("scene.max_memory_gib = {g}: must be positive"));
+        }
         match self.threads {
             Some(0) => Err("scene.threads = 0: allowed 1..=64 (default 2)".into()),
             Some(n) if n > 64 => Err(format!("scene.threads = {n}: allowed 1..=64 (default 2)")),

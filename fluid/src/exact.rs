@@ -62,8 +62,9 @@ impl C {
             (self.1 * o.0 - self.0 * o.1) / d,
         )
     }
-    fn cosh(self) -> C {
-        C(self.0.cosh() * self.1.cos(), self.0.sinh() * self.1.sin())
+    fn exp(self) -> C {
+        let r = self.0.exp();
+        C(r * self.1.cos(), r * self.1.sin())
     }
 }
 
@@ -71,11 +72,13 @@ impl Womersley {
     pub fn velocity(&self, x: [f64; 3], t: f64) -> [f64; 3] {
         let k = (self.omega / (2.0 * self.nu)).sqrt();
         let lam = C(k, k); // sqrt(iω/ν)
-        let y = x[1] - self.centre;
-        let ratio = lam
-            .mul(C(y, 0.0))
-            .cosh()
-            .div(lam.mul(C(self.half_width, 0.0)).cosh());
+                           // cosh(λy)/cosh(λh) as e^{λ(|y|−h)} (1 + e^{−2λ|y|})/(1 + e^{−2λh}): finite for
+                           // any Womersley number (cosh(λh) itself overflows beyond kh ≈ 710, ν = 1e-6
+                           // on the unit channel)
+        let y = (x[1] - self.centre).abs();
+        let h = self.half_width;
+        let decay = |s: f64| lam.mul(C(-2.0 * s, 0.0)).exp().add(C(1.0, 0.0));
+        let ratio = lam.mul(C(y - h, 0.0)).exp().mul(decay(y)).div(decay(h));
         let pre = C(self.amplitude, 0.0).div(C(0.0, self.omega * self.rho));
         let u = pre
             .mul(C(1.0 - ratio.0, -ratio.1))

@@ -45,6 +45,43 @@ pub struct Summary {
     /// TAWSS and OSI over `fluid.history.wss_average`'s window, once it is over
     #[serde(skip_serializing_if = "Option::is_none")]
     pub wss_average: Option<crate::history::WssSummary>,
+    /// whether the mesh resolves the flow by the checks of [`resolution`]; `concerns`
+    /// says what failed and the remedy
+    pub trustworthy: bool,
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub concerns: Vec<String>,
+    /// the largest velocity magnitude over the run and the mesh Reynolds number
+    /// `ρ U h / η` (h the largest cell; reported, not judged: see [`resolution`])
+    pub max_speed: f64,
+    pub mesh_reynolds: f64,
+}
+
+/// Resolution checks of a run (an unstabilized Galerkin method, paper section 3). For
+/// an oscillating body force of frequency ω: the Stokes layer `δ = sqrt(2η / (ρω))`
+/// thinner than half the mesh's shortest cell edge (no cell resolves the wall layer) is
+/// a concern with its remedy. The mesh Reynolds number `Re_h = ρ U h / η` (U the largest
+/// speed, h the largest cell, η the smallest viscosity) is returned, not judged: in a
+/// parallel flow (the Carreau–Yasuda channel, Re_h = 1.35e3, accurate) convection
+/// vanishes whatever its value, so a threshold on it flagged good runs.
+pub fn resolution(
+    rho: f64,
+    eta: f64,
+    omega: f64,
+    speed: f64,
+    [h, thinnest]: [f64; 2],
+) -> (f64, Vec<String>) {
+    let re_h = rho * speed * h / eta;
+    let mut concerns = Vec::new();
+    if omega > 0.0 {
+        let delta = (2.0 * eta / (rho * omega)).sqrt();
+        if delta < 0.5 * thinnest {
+            concerns.push(format!(
+                "the Stokes layer δ = sqrt(2η/(ρω)) = {delta:.3e} is thinner than half the thinnest cell ({thinnest:.3e} across): the wall layer is not resolved; cells of at most {:.3e} across at the walls",
+                2.0 * delta
+            ));
+        }
+    }
+    (re_h, concerns)
 }
 
 #[derive(Clone, Debug, Serialize)]
@@ -66,6 +103,8 @@ pub struct FluidRun {
     done: usize,
     /// Newton iterations of the last solve
     last_iterations: usize,
+    /// the largest velocity magnitude over the committed steps
+    max_speed: f64,
     start: Instant,
     /// per-step progress on stderr (a terminal or not)
     progress: wire::cli::Progress,
@@ -103,6 +142,7 @@ impl FluidRun {
             dt,
             done: 0,
             last_iterations: 0,
+            max_speed: 0.0,
             start,
             progress: wire::cli::Progress::new(),
         })
@@ -129,6 +169,18 @@ impl FluidRun {
         self.history.plot()?;
         if let Some(w) = self.history.unfinished_window(self.solver.t) {
             eprintln!("fluid: warning: {w}");
+        }
+        let (rho, eta, omega) = self.solver.flow_scales();
+        let mesh = &self.solver.mesh;
+        let (mesh_reynolds, concerns) = resolution(
+            rho,
+            eta,
+            omega,
+            self.max_speed,
+            [mesh.diameter(), smallest_edge(mesh)],
+        );
+        for c in &concerns {
+            eprintln!("fluid: warning: not trustworthy: {c}");
         }
         let s = &mut self.solver;
         let errors = s.errors()?;
@@ -158,6 +210,10 @@ impl FluidRun {
                 .map(|(node, distance)| Probe { node, distance })
                 .collect(),
             wss_average: self.history.wss_summary(),
+            trustworthy: concerns.is_empty(),
+            concerns,
+            max_speed: self.max_speed,
+            mesh_reynolds,
         };
         if let Some(e) = &summary.errors {
             if !(e.eps_v.is_finite() && e.eps_p.is_finite()) {
@@ -210,6 +266,7 @@ impl Lifecycle for FluidRun {
     fn commit(&mut self) -> Result<(), Error> {
         self.solver.commit();
         self.done += 1;
+        self.max_speed = self.max_speed.max(self.solver.max_speed());
         let k = self.done;
         let (steps, t, its) = (self.steps, self.solver.t, self.last_iterations);
         self.progress.step(k, steps, || {
@@ -230,4 +287,23 @@ impl Lifecycle for FluidRun {
 /// Run a fluid scene; writes `summary.json` and VTU/PVD into `out` when given.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
     wire::serve::run_all(FluidRun::new(scene, out)?)
+}
+
+/// The shortest distance between two vertices of a cell, over the mesh: how thin the
+/// thinnest cell is (0.0625 for the Womersley channel's 0.5 × 0.0625 cells).
+fn smallest_edge(mesh: &fem::Mesh) -> f64 {
+    let nv = mesh.shape.num_vertices();
+    let mut h = f64::INFINITY;
+    for c in 0..mesh.num_cells() {
+        let v = &mesh.cell_nodes(c)[..nv];
+        for (i, &a) in v.iter().enumerate() {
+            for &b in &v[i + 1..] {
+                let (x, y) = (mesh.nodes[a], mesh.nodes[b]);
+                let d =
+                    ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt();
+                h = h.min(d);
+            }
+        }
+    }
+    h
 }

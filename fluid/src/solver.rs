@@ -348,6 +348,12 @@ impl FluidSolver {
         let f = &scene.fluid;
         let dim = mesh.dim();
         let dm = DofMap::new(&mesh);
+        // the system's size before it is built (fem::size)
+        fem::size::check(
+            "fluid",
+            &fem::size::system(dm.num_dofs(), dm.num_cells, dm.dofs_per_cell(), dim),
+            scene.scene.max_memory_gib,
+        )?;
         let mut outlets = Vec::new();
         for w in &f.windkessel {
             let facets = mesh
@@ -1847,6 +1853,32 @@ impl FluidSolver {
     /// The time of the step begun, or of the last committed one.
     pub fn step_time(&self) -> f64 {
         self.current.as_ref().map_or(self.t, |s| s.t)
+    }
+
+    /// The flow's scales for a resolution check: density, the smallest viscosity the
+    /// law gives (η∞ where a shear-thinning law has one, else η0), and the body force's
+    /// angular frequency (0: steady).
+    pub fn flow_scales(&self) -> (f64, f64, f64) {
+        let v = &self.params_visc;
+        let eta = if v.is_newtonian() || v.eta_inf <= 0.0 {
+            v.eta0
+        } else {
+            v.eta_inf.min(v.eta0)
+        };
+        (self.rho, eta, self.body_force_omega)
+    }
+
+    /// The largest velocity magnitude at the velocity nodes.
+    pub fn max_speed(&self) -> f64 {
+        let d = self.dim;
+        (0..self.dm.num_vnodes())
+            .map(|n| {
+                (0..d)
+                    .map(|c| self.u[n * d + c].powi(2))
+                    .sum::<f64>()
+                    .sqrt()
+            })
+            .fold(0.0, f64::max)
     }
 
     pub fn num_dofs(&self) -> usize {

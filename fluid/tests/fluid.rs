@@ -1166,3 +1166,61 @@ fn the_fluid_scene_reader_never_panics() {
         });
     }
 }
+
+/// Size guards (issue: hardening, item 4): a run that cannot fit is refused before it
+/// allocates, with its estimate and the limit — the Beltrami cube at 100 cells per edge
+/// (2.8·10⁷ DOFs; it used to grow at 250 MB/s until the allocation failed) against this
+/// machine's memory, and a small one against a `scene.max_memory_gib` set below it.
+#[test]
+fn runs_that_cannot_fit_are_refused_with_their_estimate() {
+    let big = scene(BELTRAMI, &[("fluid.mesh.cells", "100")]);
+    let e = FluidSolver::new(&big).err().expect("refused").0;
+    assert!(
+        e.contains("28361803 DOFs on 1000000 cells") && e.contains("GiB, more than the"),
+        "{e}"
+    );
+    let small = scene(
+        BELTRAMI,
+        &[("fluid.mesh.cells", "4"), ("scene.max_memory_gib", "0.001")],
+    );
+    let e = FluidSolver::new(&small).err().expect("refused").0;
+    assert!(e.contains("0.0 GiB of scene.max_memory_gib"), "{e}");
+    let ok = scene(
+        BELTRAMI,
+        &[("fluid.mesh.cells", "4"), ("scene.max_memory_gib", "1")],
+    );
+    assert!(FluidSolver::new(&ok).is_ok());
+}
+
+/// Unresolved runs are flagged, not reported as results (issue: hardening, item 5): the
+/// Womersley channel at viscosity 1e-5 (Stokes layer 1.8e-3 against cells of 0.06 across
+/// the channel; it exited 0 with eps_v 2.3e5) and 1e-6 (it failed with "residual is
+/// not finite at DOF 0": cosh(λh) of the exact solution overflowed) run and say
+/// `trustworthy: false` with the cause and the remedy; the default scene is trusted.
+#[test]
+fn unresolved_runs_are_flagged_with_the_cause() {
+    let ok = run(&scene(WOMERSLEY, &[]), None).unwrap();
+    assert!(
+        ok.trustworthy && ok.concerns.is_empty(),
+        "{:?}",
+        ok.concerns
+    );
+    for nu in ["1e-5", "1e-6"] {
+        let s = run(&scene(WOMERSLEY, &[("fluid.viscosity.eta0", nu)]), None)
+            .unwrap_or_else(|e| panic!("viscosity {nu}: {e}"));
+        println!(
+            "womersley viscosity {nu}: mesh Reynolds {:.3e}, concerns {:?}",
+            s.mesh_reynolds, s.concerns
+        );
+        assert!(!s.trustworthy, "viscosity {nu}");
+        assert!(
+            s.concerns
+                .iter()
+                .any(|c| c.contains("Stokes layer") && c.contains("cells of at most")),
+            "{:?}",
+            s.concerns
+        );
+        assert!(s.mesh_reynolds > 1e3, "{}", s.mesh_reynolds);
+        assert!(s.errors.unwrap().eps_v.is_finite());
+    }
+}

@@ -66,6 +66,24 @@ pub fn structured(
             )));
         }
     }
+    // the size before anything is allocated (fem::size): a count of 1000 per edge in
+    // 3D is 10⁹ cells
+    let per_block = match shape {
+        CellShape::Tet => 6.0,
+        CellShape::Tri => 2.0,
+        _ => 1.0,
+    };
+    let cells = counts.iter().take(dim).map(|&c| c as f64).product::<f64>() * per_block;
+    let nodes = counts
+        .iter()
+        .take(dim)
+        .map(|&c| (2 * c + 1) as f64)
+        .product::<f64>();
+    fem::size::check(
+        "mesher",
+        &fem::size::mesh(cells, nodes, shape.num_nodes()),
+        None,
+    )?;
     let n = [
         2 * counts[0] + 1,
         2 * counts[1] + 1,

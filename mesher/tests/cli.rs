@@ -269,6 +269,12 @@ fn bad_arguments_give_one_line_and_exit_code_2() {
         ),
         (
             vec![
+                "box", "--dim", "3", "--cells", "1000", "--shape", "hex", "--out", o,
+            ],
+            "a mesh of 1.000e9 cells and 8.012e9 nodes would need about 380.2 GiB",
+        ),
+        (
+            vec![
                 "box", "--dim", "2", "--cells", "2", "--shape", "quad", "--min", "1", "--max",
                 "-1", "--out", o,
             ],

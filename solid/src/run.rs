@@ -773,6 +773,13 @@ impl SolidRun {
         // the solid's frames: every load level unless `output.interval` says otherwise
         let out = fem::io::OutputDir::create(out, "solid", &s.output, 1)?;
         let problem = problem(scene)?;
+        // the system's size before it is built (fem::size)
+        let dm = fem::DofMap::new(&problem.mesh);
+        fem::size::check(
+            "solid",
+            &fem::size::system(dm.num_dofs(), dm.num_cells, dm.dofs_per_cell(), dm.dim),
+            scene.scene.max_memory_gib,
+        )?;
         // load levels: the curve at t_k = k t_end / steps (and t = 0 for the initial
         // equilibrium of residual stresses)
         let (t_end, steps) = (scene.scene.t_end, scene.scene.steps);

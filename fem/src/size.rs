@@ -1,0 +1,116 @@
+//! Size guards: what a mesh or a system will take in memory, estimated before it is
+//! built, against what this machine has. A run that cannot fit is refused with its
+//! estimate and the limit, not aborted by a failed allocation minutes later; a large
+//! one prints its estimate.
+//!
+//! The limit is `scene.max_memory_gib` (a scene key every process reads), else the
+//! environment's `FSI_MAX_MEMORY_GIB`, else the memory available now
+//! (`MemAvailable` of /proc/meminfo). Raising it is the override.
+//!
+//! The estimates are bounds of the structures we build, not measurements of a run: a
+//! mesh holds its nodes (3 f64) and cells (one index per node); a system holds the
+//! matrix entries (an upper bound: every cell's element matrix counted once,
+//! `dofs_per_cell²` entries of 8 bytes for the value and 8 for the index) and a direct
+//! solver's factors. The factors' entries against that bound, measured (the LDLᵀ's
+//! symbolic analysis, `SymmetricLdlt::factor_entries`, Q2P1/P2+P1 on boxes): 1.30
+//! (2 443 DOFs) and 2.95 (16 787) on hexahedra, 1.66 (7 467) and 4.12 (55 827) on
+//! tetrahedra, 1.47 and 1.00 on 32² quadrilaterals and triangles. Taken as
+//! `3 (N / 16 787)^{1/3}` in 3D (nested dissection's `N^{4/3}` fill) and 1.5 in 2D, and
+//! twice that for an LU's two factors.
+
+use crate::Error;
+
+/// A memory estimate in bytes and what it is of.
+#[derive(Clone, Debug)]
+pub struct Estimate {
+    pub what: String,
+    pub bytes: f64,
+}
+
+/// The estimate of a structured mesh with `cells` cells of `nodes_per_cell` nodes and
+/// `nodes` nodes.
+pub fn mesh(cells: f64, nodes: f64, nodes_per_cell: usize) -> Estimate {
+    Estimate {
+        what: format!("a mesh of {cells:.3e} cells and {nodes:.3e} nodes"),
+        bytes: nodes * 24.0 + cells * nodes_per_cell as f64 * 8.0,
+    }
+}
+
+/// The estimate of a finite-element system of `dofs` unknowns on `cells` cells of
+/// `dofs_per_cell` each in `dim` dimensions, with an LU's factors.
+pub fn system(dofs: usize, cells: usize, dofs_per_cell: usize, dim: usize) -> Estimate {
+    let entries = cells as f64 * (dofs_per_cell * dofs_per_cell) as f64;
+    let fill = match dim {
+        3 => 3.0 * (dofs as f64 / 16_787.0).cbrt().max(1.0),
+        _ => 1.5,
+    };
+    let factors = 2.0 * fill * entries;
+    Estimate {
+        what: format!("{dofs} DOFs on {cells} cells (the matrix and its LU)"),
+        bytes: (entries + factors) * 16.0 + dofs as f64 * 8.0 * 10.0,
+    }
+}
+
+/// The memory a run may use, in bytes: `scene.max_memory_gib` if given, else
+/// `FSI_MAX_MEMORY_GIB`, else what /proc/meminfo says is available (None if unknown).
+pub fn limit(scene_gib: Option<f64>) -> Option<(f64, &'static str)> {
+    if let Some(g) = scene_gib {
+        return Some((g * GIB, "scene.max_memory_gib"));
+    }
+    if let Some(g) = std::env::var("FSI_MAX_MEMORY_GIB")
+        .ok()
+        .and_then(|v| v.parse::<f64>().ok())
+    {
+        return Some((g * GIB, "FSI_MAX_MEMORY_GIB"));
+    }
+    let info = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let kib: f64 = info
+        .lines()
+        .find(|l| l.starts_with("MemAvailable:"))?
+        .split_whitespace()
+        .nth(1)?
+        .parse()
+        .ok()?;
+    Some((kib * 1024.0, "the memory available on this machine"))
+}
+
+const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
+
+/// Refuse `e` if it exceeds the limit, naming both and the override; print it (as
+/// `process`) when it is large (over 1 GiB) so a long run says what it will take.
+pub fn check(process: &str, e: &Estimate, scene_gib: Option<f64>) -> Result<(), Error> {
+    if let Some((max, source)) = limit(scene_gib) {
+        if e.bytes > max {
+            return Err(Error::new(format!(
+                "{} would need about {:.1} GiB, more than the {:.1} GiB of {source}: use a coarser mesh, or raise scene.max_memory_gib (or FSI_MAX_MEMORY_GIB) if the estimate is too cautious",
+                e.what,
+                e.bytes / GIB,
+                max / GIB
+            )));
+        }
+    }
+    if e.bytes > GIB {
+        eprintln!("{process}: {} — about {:.1} GiB", e.what, e.bytes / GIB);
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_run_beyond_the_limit_is_refused_with_its_estimate() {
+        // a million Q2P1 hexahedra: 27·3 + 4 DOFs per cell
+        let e = system(28_000_000, 1_000_000, 85, 3);
+        let err = check("fluid", &e, Some(8.0)).unwrap_err().0;
+        assert!(
+            err.contains("28000000 DOFs") && err.contains("8.0 GiB of scene.max_memory_gib"),
+            "{err}"
+        );
+        assert!(check("fluid", &system(4_000, 100, 85, 3), Some(8.0)).is_ok());
+        // what this machine reports is a positive number of bytes
+        let (bytes, _) = limit(None).expect("/proc/meminfo");
+        assert!(bytes > 0.0);
+    }
+}
