@@ -104,6 +104,20 @@ value = 0.3
     scene
 }
 
+/// The log of the cube scene run through the coupler into `dir/run`.
+fn cube_log(dir: &Path) -> PathBuf {
+    let scene = scene_with_mesh_file(dir, "");
+    let out = dir.join("run");
+    let o = coupler(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    out.join("exchange.mcap")
+}
+
 /// A command whose path has a space runs, given as an argv list in the scene and as a
 /// shell-quoted string on the command line; a relative mesh path is the scene folder's
 /// under the coupler (run from another directory) as standalone, with the same numbers.
@@ -255,15 +269,7 @@ fn a_program_that_never_speaks_the_protocol_is_named() {
 #[test]
 fn inspect_and_replay_on_bad_and_truncated_logs() {
     let dir = fsi_tests::scratch("edges-logs");
-    let mut x = 0x2545_f491_4f6c_dd1du64;
-    let noise: Vec<u8> = (0..5000)
-        .map(|_| {
-            x ^= x << 13;
-            x ^= x >> 7;
-            x ^= x << 17;
-            x as u8
-        })
-        .collect();
+    let noise = fsi_tests::noise(5000, 0x2545_f491_4f6c_dd1d);
     for (name, bytes) in [
         ("noise.mcap", noise),
         ("empty.mcap", Vec::new()),
@@ -289,16 +295,7 @@ fn inspect_and_replay_on_bad_and_truncated_logs() {
         }
     }
     // a real log
-    let scene = scene_with_mesh_file(&dir, "");
-    let out = dir.join("run");
-    let o = coupler(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let log = out.join("exchange.mcap");
+    let log = cube_log(&dir);
     let o = coupler(&[
         "replay",
         log.to_str().unwrap(),
@@ -418,16 +415,7 @@ fn one_run_per_directory_and_no_stale_files() {
 #[test]
 fn the_wire_decoder_and_the_log_reader_never_panic() {
     let dir = fsi_tests::scratch("edges-fuzz");
-    let scene = scene_with_mesh_file(&dir, "");
-    let out = dir.join("run");
-    let o = coupler(&[
-        "run",
-        scene.to_str().unwrap(),
-        "--out",
-        out.to_str().unwrap(),
-    ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let log = out.join("exchange.mcap");
+    let log = cube_log(&dir);
     let (msgs, _) = coupler::record::read(&log).unwrap();
     let mut inputs = Vec::new();
     for (k, r) in msgs.iter().enumerate() {

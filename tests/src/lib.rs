@@ -182,6 +182,20 @@ pub fn curved_cell(shape: fem::CellShape) -> (fem::DofMap, fem::fe::CellValues) 
     fem::verify::cell_values(&mesh, 1)
 }
 
+/// `len` deterministic pseudo-random bytes (xorshift from `seed`), most of them not
+/// UTF-8: a file that is no format at all.
+pub fn noise(len: usize, seed: u64) -> Vec<u8> {
+    let mut x = seed | 1;
+    (0..len)
+        .map(|_| {
+            x ^= x << 13;
+            x ^= x >> 7;
+            x ^= x << 17;
+            x as u8
+        })
+        .collect()
+}
+
 /// Deterministic mutations of a valid input for the decoders' fuzz tests: `count`
 /// variants of `base`, each with a few of: a flipped bit, a byte set to 0x00, 0xff or a
 /// random value, a truncation, a duplicated or deleted span, random bytes inserted, a
