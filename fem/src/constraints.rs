@@ -224,6 +224,22 @@ impl Constraints {
         mask
     }
 
+    /// The largest prescribed vector at a node, `sqrt(Σ_j g_j²)` over its constrained
+    /// directions (kept orthonormal): the largest speed the essential data impose.
+    pub fn largest_value(&self) -> f64 {
+        self.nodes
+            .values()
+            .map(|nc| nc.values.iter().map(|g| g * g).sum::<f64>().sqrt())
+            .fold(0.0, f64::max)
+    }
+
+    /// Whether every direction at `node` is prescribed (a wall or an inlet node).
+    pub fn is_fully_constrained(&self, node: usize) -> bool {
+        self.nodes
+            .get(&node)
+            .is_some_and(|nc| nc.dirs.len() >= self.dim)
+    }
+
     /// Constrained global DOFs (Cartesian constraints only).
     pub fn cartesian_dofs(&self, dm: &DofMap) -> Vec<usize> {
         let mut out: Vec<usize> = self.scalars.keys().copied().collect();

@@ -228,20 +228,28 @@ impl Mesh {
     /// The mesh size `h`: the largest cell diameter (the largest distance between two
     /// vertices of a cell). The one definition of `h` in every study.
     pub fn diameter(&self) -> f64 {
-        let corners = self.shape.num_vertices();
-        let mut h: f64 = 0.0;
-        for c in 0..self.num_cells() {
-            let n = self.cell_nodes(c);
-            for a in 0..corners {
-                for b in a + 1..corners {
-                    let (p, q) = (self.nodes[n[a]], self.nodes[n[b]]);
-                    let d = ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2))
-                        .sqrt();
-                    h = h.max(d);
-                }
+        (0..self.num_cells()).fold(0.0, |h, c| h.max(self.edge_range(c)[1]))
+    }
+
+    /// The shortest distance between two vertices of a cell, over the mesh: how thin the
+    /// thinnest cell is (0.0625 for the Womersley channel's 0.5 × 0.0625 cells).
+    pub fn shortest_edge(&self) -> f64 {
+        (0..self.num_cells()).fold(f64::INFINITY, |h, c| h.min(self.edge_range(c)[0]))
+    }
+
+    /// The shortest and the longest distance between two vertices of cell `c`.
+    pub fn edge_range(&self, c: usize) -> [f64; 2] {
+        let v = &self.cell_nodes(c)[..self.shape.num_vertices()];
+        let mut range = [f64::INFINITY, 0.0f64];
+        for (i, &a) in v.iter().enumerate() {
+            for &b in &v[i + 1..] {
+                let (p, q) = (self.nodes[a], self.nodes[b]);
+                let d =
+                    ((p[0] - q[0]).powi(2) + (p[1] - q[1]).powi(2) + (p[2] - q[2]).powi(2)).sqrt();
+                range = [range[0].min(d), range[1].max(d)];
             }
         }
-        h
+        range
     }
 
     /// Bounding box (min, max).

@@ -54,7 +54,17 @@ pub struct Summary {
     /// `ρ U h / η` (h the largest cell; reported, not judged: see [`resolution`])
     pub max_speed: f64,
     pub mesh_reynolds: f64,
+    /// the largest Courant number `|v| Δt / h` of a cell over the steps
+    /// ([`FluidSolver::cell_numbers`]; informative: the scheme is implicit; 0 when steady)
+    pub courant: f64,
+    /// the largest speed the data can drive over the run ([`FluidSolver::data_speed`]):
+    /// `max_speed` beyond [`BLOW_UP_FACTOR`] times it stops the run as blown up
+    pub data_speed: f64,
 }
+
+/// How many times the speed the data can drive ([`FluidSolver::data_speed`]) a step's
+/// velocity may reach before the run is stopped as blown up.
+pub const BLOW_UP_FACTOR: f64 = 100.0;
 
 /// Resolution checks of a run (an unstabilized Galerkin method, paper section 3). For
 /// an oscillating body force of frequency ω: the Stokes layer `δ = sqrt(2η / (ρω))`
@@ -105,6 +115,10 @@ pub struct FluidRun {
     last_iterations: usize,
     /// the largest velocity magnitude over the committed steps
     max_speed: f64,
+    /// the largest speed the data can drive so far (the initial state's among them)
+    data_speed: f64,
+    courant: f64,
+    steady: bool,
     start: Instant,
     /// per-step progress on stderr (a terminal or not)
     progress: wire::cli::Progress,
@@ -131,7 +145,11 @@ impl FluidRun {
         // the fluid's frames: the last step only unless `output.interval` asks for more
         let out = fem::io::OutputDir::create(out, "fluid", &scene.fluid.output, 0)?;
         let history = History::new(&scene.fluid.history, &solver, out.dir())?;
+        let data_speed = solver.max_speed();
         Ok(FluidRun {
+            data_speed,
+            courant: 0.0,
+            steady,
             reference_checksum,
             history,
             solver,
@@ -177,7 +195,7 @@ impl FluidRun {
             eta,
             omega,
             self.max_speed,
-            [mesh.diameter(), smallest_edge(mesh)],
+            [mesh.diameter(), mesh.shortest_edge()],
         );
         for c in &concerns {
             eprintln!("fluid: warning: not trustworthy: {c}");
@@ -214,6 +232,8 @@ impl FluidRun {
             concerns,
             max_speed: self.max_speed,
             mesh_reynolds,
+            courant: self.courant,
+            data_speed: self.data_speed,
         };
         if let Some(e) = &summary.errors {
             if !(e.eps_v.is_finite() && e.eps_p.is_finite()) {
@@ -250,9 +270,20 @@ impl Lifecycle for FluidRun {
         self.solver.begin_step(self.solver.t + self.dt, self.dt)
     }
 
-    /// Solve the step begun; the Newton iterations.
+    /// Solve the step begun; the Newton iterations. A failed solve names its likely
+    /// causes; a velocity [`BLOW_UP_FACTOR`] times beyond what the data can drive stops
+    /// the run as blown up, with them.
     fn solve(&mut self) -> Result<usize, Error> {
-        self.last_iterations = self.solver.solve()?;
+        self.data_speed = self.data_speed.max(self.solver.data_speed());
+        let k = self.done + 1;
+        match self.solver.solve() {
+            Ok(its) => self.last_iterations = its,
+            Err(e) => return Err(self.with_causes(e.0)),
+        }
+        if let Some(e) = blown_up(self.solver.max_speed(), self.data_speed) {
+            let t = self.solver.step_time();
+            return Err(self.with_causes(format!("step {k} (t = {t}): {e}")));
+        }
         Ok(self.last_iterations)
     }
 
@@ -266,11 +297,16 @@ impl Lifecycle for FluidRun {
     fn commit(&mut self) -> Result<(), Error> {
         self.solver.commit();
         self.done += 1;
-        self.max_speed = self.max_speed.max(self.solver.max_speed());
+        let speed = self.solver.max_speed();
+        self.max_speed = self.max_speed.max(speed);
+        if !self.steady {
+            let [courant, _] = self.solver.cell_numbers(&self.solver.u, self.dt);
+            self.courant = self.courant.max(courant);
+        }
         let k = self.done;
         let (steps, t, its) = (self.steps, self.solver.t, self.last_iterations);
         self.progress.step(k, steps, || {
-            format!("[fluid] step {k}/{steps} t = {t:.4e} Newton {its}")
+            format!("[fluid] step {k}/{steps} t = {t:.4e} Newton {its} max|v| {speed:.3e}")
         });
         let s = &mut self.solver;
         self.history.record(k, s)?;
@@ -284,26 +320,53 @@ impl Lifecycle for FluidRun {
     }
 }
 
+/// Whether a step's largest speed `speed` says the run has blown up: beyond
+/// [`BLOW_UP_FACTOR`] times the speed `data` that the data can drive
+/// ([`FluidSolver::data_speed`]), or not finite; the message says by how much.
+pub fn blown_up(speed: f64, data: f64) -> Option<String> {
+    if !speed.is_finite() {
+        return Some(format!("the velocity is not finite ({speed})"));
+    }
+    (data > 0.0 && speed > BLOW_UP_FACTOR * data).then(|| {
+        format!(
+            "the run has blown up: the velocity reached {speed:.3e}, {:.3e} times the {data:.3e} that the data can drive (prescribed velocities, body force, boundary pressures; more than {BLOW_UP_FACTOR} times is growth no data explain)",
+            speed / data
+        )
+    })
+}
+
+impl FluidRun {
+    /// The error `e` of a failed or blown-up step with its likely causes and remedies
+    /// ([`FluidSolver::likely_causes`]).
+    fn with_causes(&mut self, e: String) -> Error {
+        let mut causes = self.solver.likely_causes((!self.steady).then_some(self.dt));
+        let (rho, eta, omega) = self.solver.flow_scales();
+        let mesh = &self.solver.mesh;
+        let speed = self.max_speed.max(self.solver.max_speed());
+        causes.extend(
+            resolution(
+                rho,
+                eta,
+                omega,
+                speed,
+                [mesh.diameter(), mesh.shortest_edge()],
+            )
+            .1,
+        );
+        if causes.is_empty() {
+            return Error::new(format!(
+                "{e}\n  no likely cause found (fluid entering an open boundary, the Courant number, the mesh Reynolds number, the Stokes layer): try more steps or a finer mesh"
+            ));
+        }
+        let list: Vec<String> = causes
+            .iter()
+            .map(|c| format!("  likely cause: {c}"))
+            .collect();
+        Error::new(format!("{e}\n{}", list.join("\n")))
+    }
+}
+
 /// Run a fluid scene; writes `summary.json` and VTU/PVD into `out` when given.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
     wire::serve::run_all(FluidRun::new(scene, out)?)
-}
-
-/// The shortest distance between two vertices of a cell, over the mesh: how thin the
-/// thinnest cell is (0.0625 for the Womersley channel's 0.5 × 0.0625 cells).
-fn smallest_edge(mesh: &fem::Mesh) -> f64 {
-    let nv = mesh.shape.num_vertices();
-    let mut h = f64::INFINITY;
-    for c in 0..mesh.num_cells() {
-        let v = &mesh.cell_nodes(c)[..nv];
-        for (i, &a) in v.iter().enumerate() {
-            for &b in &v[i + 1..] {
-                let (x, y) = (mesh.nodes[a], mesh.nodes[b]);
-                let d =
-                    ((x[0] - y[0]).powi(2) + (x[1] - y[1]).powi(2) + (x[2] - y[2]).powi(2)).sqrt();
-                h = h.min(d);
-            }
-        }
-    }
-    h
 }

@@ -154,8 +154,9 @@ pub struct FluidSolver {
     pub grid: Vec<f64>,
     /// Windkessel outlets (`fluid.windkessel`)
     outlets: Vec<Outlet>,
-    /// backflow stabilization: β ρ and the outlet facets (`fluid.backflow`)
+    /// backflow stabilization: β ρ and the outlet facets (`fluid.backflow`), the regions
     backflow: Option<(f64, Vec<BoundaryFacet>)>,
+    backflow_regions: Vec<String>,
     /// an external load per DOF added to the residual as `−load` (the multiplier term
     /// `C_fᵀ λ` of a fictitious-domain coupling); empty: none
     load: Vec<f64>,
@@ -435,6 +436,10 @@ impl FluidSolver {
             grid: vec![0.0; nvel],
             outlets,
             backflow,
+            backflow_regions: f
+                .backflow
+                .as_ref()
+                .map_or(Vec::new(), |b| b.regions.clone()),
             load: Vec::new(),
             kept: false,
             x_n: mesh.nodes.clone(),
@@ -1866,6 +1871,166 @@ impl FluidSolver {
             v.eta_inf.min(v.eta0)
         };
         (self.rho, eta, self.body_force_omega)
+    }
+
+    /// The speed the data of the step begun can drive, for the blow-up check of a run
+    /// ([`crate::run`]): the largest prescribed velocity, plus for a body force `|f|` and
+    /// a boundary pressure `P` (the tractions, the Windkessel outlets' pressures) the
+    /// larger of their inertial and viscous speeds, `|f| max(t/ρ, ℓ²/η)` and
+    /// `max(sqrt(2P/ρ), P ℓ/η)` (ℓ the mesh's bounding-box diagonal, η the smallest
+    /// viscosity). An order of magnitude, not a bound: a run that exceeds it a hundred
+    /// times has blown up. Infinite under an applied load (a multiplier's force, whose
+    /// scale the solver does not know).
+    pub fn data_speed(&self) -> f64 {
+        if self.load.iter().any(|&l| l != 0.0) {
+            return f64::INFINITY;
+        }
+        let t = self.step_time();
+        let (rho, eta, _) = self.flow_scales();
+        let (lo, hi) = self.mesh.bounding_box();
+        let l = (0..3).map(|c| (hi[c] - lo[c]).powi(2)).sum::<f64>().sqrt();
+        let prescribed = self
+            .current
+            .as_ref()
+            .map_or(0.0, |s| s.cons.largest_value());
+        let f = self.body_force.iter().map(|v| v * v).sum::<f64>().sqrt();
+        let body = f * (t.abs() / rho).max(l * l / eta);
+        let mut p: f64 = 0.0;
+        for b in self.bcs.iter().filter(|b| b.kind == BcType::Traction) {
+            p = p.max(match &b.value {
+                Value::Vector(v) => v.iter().map(|x| x * x).sum::<f64>().sqrt(),
+                Value::Profile(q) => (q.pressure.unwrap_or(0.0) * q.amplitude(t)).abs(),
+                _ => 0.0,
+            });
+        }
+        for o in &self.outlets {
+            p = p.max(o.pc.abs()).max(o.spec.distal_pressure.abs());
+        }
+        let pressure = (2.0 * p / rho).sqrt().max(p * l / eta);
+        prescribed + body + pressure
+    }
+
+    /// Likely causes of an unstable or failed step, each with its remedy, judged on the
+    /// last committed state and the step's length `dt` (none when steady): fluid entering through an open
+    /// boundary without backflow stabilization (its convective energy flux is unbounded,
+    /// the classic backflow divergence; judged against the flux through the whole
+    /// boundary), a cell's Courant number above 1 or mesh Reynolds number above 100
+    /// ([`cell_numbers`](Self::cell_numbers); the Galerkin method has no convection
+    /// stabilization).
+    pub fn likely_causes(&mut self, dt: Option<f64>) -> Vec<String> {
+        let mut causes = Vec::new();
+        let u = self.u_n.clone();
+        if let Ok(cons) = self.constraints(self.step_time()) {
+            let regions: Vec<String> = self
+                .mesh
+                .boundary_regions
+                .iter()
+                .map(|r| r.name.clone())
+                .collect();
+            // (the flux through the whole boundary is the scale of a region's inflow)
+            let mut fluxes = Vec::new();
+            for region in regions {
+                let Ok(facets) = self.mesh.facets_of(&region) else {
+                    continue;
+                };
+                let open: Vec<BoundaryFacet> = facets
+                    .iter()
+                    .filter(|f| {
+                        facet_vnodes(&self.dm, std::slice::from_ref(*f))
+                            .iter()
+                            .any(|&n| !cons.is_fully_constrained(n))
+                    })
+                    .cloned()
+                    .collect();
+                let (all, open) = (self.flux_split(&facets, &u), self.flux_split(&open, &u));
+                if let (Ok((i, o)), Ok((inflow, outflow))) = (all, open) {
+                    fluxes.push((region, i + o, inflow, outflow));
+                }
+            }
+            let total: f64 = fluxes.iter().map(|f| f.1).sum();
+            for (region, _, inflow, outflow) in fluxes {
+                if inflow > 1e-3 * total && !self.backflow_regions.contains(&region) {
+                    causes.push(format!(
+                        "fluid enters through the open boundary '{region}' (inflow {inflow:.3e} against outflow {outflow:.3e}) and its convective energy flux is not bounded there (backflow divergence): add [fluid.backflow] regions = [\"{region}\"]"
+                    ));
+                }
+            }
+        }
+        let [courant, re_h] = self.cell_numbers(&u, dt.unwrap_or(0.0));
+        if let Some(dt) = dt.filter(|_| courant > 1.0) {
+            causes.push(format!(
+                "the Courant number |v| Δt / h of a cell is {courant:.3e} (Δt {dt:.3e}): the step carries the flow across more than a cell, so the extrapolated predictor starts Newton far from the solution: {:.0}× more steps",
+                courant.ceil()
+            ));
+        }
+        if re_h > 100.0 {
+            causes.push(format!(
+                "the mesh Reynolds number ρ |v| h / η of a cell is {re_h:.3e}: convection dominates at the cell scale and the Galerkin method has no convection stabilization: cells {:.0}× smaller where the flow is fast, or a larger viscosity",
+                (re_h / 100.0).ceil()
+            ));
+        }
+        causes
+    }
+
+    /// The largest Courant number `|v| Δt / h` and mesh Reynolds number `ρ |v| h / η`
+    /// of a cell for the state `u`: v the velocity at the cell's fastest velocity node,
+    /// h the cell's extent along v (its vertices projected on v: the streamwise length,
+    /// not a thin cell's short side across the flow), η the smallest viscosity.
+    pub fn cell_numbers(&self, u: &[f64], dt: f64) -> [f64; 2] {
+        let (rho, eta, _) = self.flow_scales();
+        let d = self.dim;
+        let nv = self.mesh.shape.num_vertices();
+        let mut out = [0.0f64; 2];
+        for c in 0..self.mesh.num_cells() {
+            let mut v = [0.0; 3];
+            for &n in self.dm.cell_vnodes(c) {
+                let w: [f64; 3] = std::array::from_fn(|k| if k < d { u[n * d + k] } else { 0.0 });
+                if w.iter().map(|x| x * x).sum::<f64>() > v.iter().map(|x| x * x).sum::<f64>() {
+                    v = w;
+                }
+            }
+            let speed = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            if speed == 0.0 {
+                continue;
+            }
+            let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
+            for &a in &self.mesh.cell_nodes(c)[..nv] {
+                let x = self.mesh.nodes[a];
+                let s = (0..3).map(|k| x[k] * v[k]).sum::<f64>() / speed;
+                (lo, hi) = (lo.min(s), hi.max(s));
+            }
+            let h = hi - lo;
+            out[0] = out[0].max(speed * dt / h);
+            out[1] = out[1].max(rho * speed * h / eta);
+        }
+        out
+    }
+
+    /// Inflow `−∫ min(v·n, 0) dΓ` and outflow `∫ max(v·n, 0) dΓ` of the state `u`
+    /// through `facets` (n outward).
+    fn flux_split(&mut self, facets: &[BoundaryFacet], u: &[f64]) -> Result<(f64, f64), Error> {
+        let d = self.dim;
+        let (mut inflow, mut outflow) = (0.0, 0.0);
+        for f in facets {
+            self.fv.reinit(&self.mesh, f.cell, f.facet)?;
+            let vn = self.dm.cell_vnodes(f.cell);
+            for q in 0..self.fv.nq() {
+                let mut vdotn = 0.0;
+                for (i, &n) in vn.iter().enumerate() {
+                    let phi = self.fv.phi(q, i);
+                    for c in 0..d {
+                        vdotn += phi * u[n * d + c] * self.fv.normals[q][c];
+                    }
+                }
+                let w = self.fv.jxw[q] * vdotn;
+                if w < 0.0 {
+                    inflow -= w;
+                } else {
+                    outflow += w;
+                }
+            }
+        }
+        Ok((inflow, outflow))
     }
 
     /// The largest velocity magnitude at the velocity nodes.

@@ -109,8 +109,9 @@ fn the_backflow_term_is_in_the_newton_jacobian() {
 /// with it: the coronary bend (runs/coronary-bend.toml, rigid), Newtonian blood-like
 /// viscosity 3e-3 Pa s, an inflow curve that reverses from t ≈ 0.22 s, so that fluid
 /// carrying the bend's secondary flow enters through the traction-free outlet. Without
-/// `[fluid.backflow]` Newton fails in the reversal (step 24, t = 0.281 s); with it the
-/// run goes on (30 steps here, 96 — one and a half cycles — measured).
+/// `[fluid.backflow]` Newton fails in the reversal (step 24, t = 0.281 s) and the error
+/// names the inflow through the outlet as its likely cause, with the remedy; with the
+/// stabilization the run goes on (30 steps here, 96 — one and a half cycles — measured).
 #[test]
 fn flow_reversal_at_the_outlet_fails_without_backflow_stabilization_and_runs_with_it() {
     let text = include_str!("../../runs/coronary-bend.toml");
@@ -138,6 +139,16 @@ fn flow_reversal_at_the_outlet_fails_without_backflow_stabilization_and_runs_wit
         e.0.lines().next().unwrap_or("")
     );
     assert!(e.0.contains("Newton did not converge"), "{}", e.0);
+    // the failure names its likely cause and the remedy (issue: hardening, item 5)
+    println!("{}", e.0);
+    assert!(
+        e.0.contains("likely cause: fluid enters through the open boundary 'outlet'")
+            && e.0.contains(r#"add [fluid.backflow] regions = ["outlet"]"#),
+        "{}",
+        e.0
+    );
+    // a symmetry plane (normal velocity prescribed) is not taken for an open boundary
+    assert!(!e.0.contains("'ysym'"), "{}", e.0);
     let mut stabilized = plain.clone();
     stabilized.fluid.backflow = Some(fluid::scene::Backflow {
         regions: vec!["outlet".into()],

@@ -1224,3 +1224,52 @@ fn unresolved_runs_are_flagged_with_the_cause() {
         assert!(s.errors.unwrap().eps_v.is_finite());
     }
 }
+
+/// The blow-up check's scale (issue: hardening, item 5): the speed the data can drive
+/// (`FluidSolver::data_speed`: prescribed velocities, body force, boundary pressures,
+/// each by its inertial and viscous scale) is at or above the largest speed of every
+/// kind of scene — velocity-driven (Poiseuille channel at 1.0 of 1.0; Beltrami 3.38 of
+/// 3.46), pressure-driven (the pipe's parabolic 1.0 of 1.0; Windkessel outlets 1.50 of
+/// 41.5), body-force-driven (Womersley 0.187 of 20, also at viscosity 1e-6, where the
+/// wall layer is unresolved) — so the run stops only for growth that is 100 times
+/// beyond anything the data explain, and a non-finite velocity always stops it.
+#[test]
+fn the_blow_up_check_leaves_every_kind_of_scene_alone() {
+    let cases: Vec<(&str, Scene)> = vec![
+        ("poiseuille", scene(POISEUILLE, &[])),
+        ("womersley", scene(WOMERSLEY, &[])),
+        (
+            "womersley 1e-6",
+            scene(WOMERSLEY, &[("fluid.viscosity.eta0", "1e-6")]),
+        ),
+        (
+            "windkessel",
+            scene(include_str!("../../runs/windkessel-channel.toml"), &[]),
+        ),
+        (
+            "pipe",
+            scene(include_str!("../../runs/pipe-poiseuille.toml"), &[]),
+        ),
+        (
+            "beltrami",
+            scene(
+                BELTRAMI,
+                &[("fluid.mesh.cells", "3"), ("scene.steps", "10")],
+            ),
+        ),
+    ];
+    for (name, sc) in cases {
+        let s = run(&sc, None).unwrap_or_else(|e| panic!("{name}: {e}"));
+        let ratio = s.max_speed / s.data_speed;
+        println!(
+            "{name}: max speed {:.3e}, data speed {:.3e}, ratio {ratio:.3e}, Courant {:.3e}",
+            s.max_speed, s.data_speed, s.courant
+        );
+        assert!(ratio.is_finite() && ratio <= 1.1, "{name}: {ratio}");
+    }
+    assert!(fluid::run::blown_up(1.0, 1.0).is_none());
+    let e = fluid::run::blown_up(101.0, 1.0).expect("blown up");
+    assert!(e.contains("1.010e2 times the 1.000e0"), "{e}");
+    assert!(fluid::run::blown_up(f64::NAN, 1.0).is_some());
+    assert!(fluid::run::blown_up(f64::INFINITY, 0.0).is_some());
+}

@@ -336,3 +336,63 @@ fn the_solid_scene_reader_never_panics() {
         });
     }
 }
+
+/// On tetrahedra the tube's radius check is over the positions ParaView shows (issue:
+/// hardening, item 10): the mean deformed inner radius in `history.csv` — the one behind
+/// `radius_rel` — is the mean of `|x + u|` over the VTU's inner-surface points at every
+/// level (the P2+ face bubbles, amplitudes rather than positions, are not among them),
+/// and `radius_rel` is its largest error against the exact inflation.
+#[test]
+fn tet_tube_radius_check_is_over_the_radii_in_the_vtu() {
+    let out = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join(format!(
+        "../target/test-scratch/tet-tube-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&out);
+    let sc = scene(
+        "solid-tube.toml",
+        &[
+            ("solid.mesh.shape", "\"tet\""),
+            ("solid.mesh.cells", "[2, 2, 1]"),
+            ("solid.load_curve", "\"linear\""),
+            ("scene.steps", "2"),
+            ("solid.output.interval", "1"),
+        ],
+    );
+    let s = run(&sc, Some(&out)).unwrap();
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let mut lines = history.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| header.iter().position(|h| *h == name).unwrap();
+    let (ri, ri_ref) = (col("inner_radius"), col("inner_radius_ref"));
+    let mut worst = 0.0f64;
+    for (level, line) in lines.enumerate() {
+        let row: Vec<f64> = line.split(',').map(|v| v.parse().unwrap()).collect();
+        let vtu = out.join(format!("solid-{:05}.vtu", level + 1));
+        let mesh = fem::io::vtu::read(&vtu).unwrap();
+        let u = &fem::io::vtu::read_point_data(&vtu).unwrap()["displacement"];
+        let radii: Vec<f64> = mesh
+            .nodes
+            .iter()
+            .enumerate()
+            .filter(|(_, x)| (x[0].hypot(x[1]) - 1.0).abs() < 1e-9)
+            .map(|(n, x)| (x[0] + u[3 * n]).hypot(x[1] + u[3 * n + 1]))
+            .collect();
+        let mean = radii.iter().sum::<f64>() / radii.len() as f64;
+        println!(
+            "tet tube level {}: history r_i {:.12}, VTU mean over {} inner points {mean:.12}, exact {:.12}",
+            level + 1,
+            row[ri],
+            radii.len(),
+            row[ri_ref]
+        );
+        assert!((mean - row[ri]).abs() < 1e-12, "{mean} against {}", row[ri]);
+        worst = worst.max((mean - row[ri_ref]).abs() / row[ri_ref]);
+    }
+    let reported = s.errors.unwrap().radius_rel.unwrap();
+    assert!(
+        (reported - worst).abs() < 1e-12 * worst.max(1e-300),
+        "{reported} against {worst}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}

@@ -230,7 +230,7 @@ pub trait Participant: Lifecycle {
     }
 }
 
-/// The data kinds that may precede a Solve./// The data kinds that may precede a Solve.
+/// The data kinds that may precede a Solve.
 pub const DATA: [Kind; 6] = [
     Kind::NodalForce,
     Kind::Traction,
