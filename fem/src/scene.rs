@@ -116,23 +116,117 @@ impl Newton {
     }
 }
 
-/// `output = { interval, vtu }` of every process section: VTU/PVD files for ParaView.
+/// `output = { interval, every, start, end, fields, format, precision, vtu }` of every process
+/// section: VTU/PVD files for ParaView. A frame is due by step (`interval`) or by time
+/// (`every`), inside the window `[start, end]` of the run's time, and the last step is
+/// written when it is inside the window.
 #[derive(Clone, Debug, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct Output {
     /// write the VTU of every `interval`-th step (counted from 1) and of the last; 0:
     /// the last only (default: the process's, see [`Output::due`])
     pub interval: Option<usize>,
+    /// write a frame every `every` time units from `start` instead: at the first step
+    /// that reaches each `start + j every`
+    pub every: Option<f64>,
+    /// no frame before this time (default: the start of the run)
+    pub start: Option<f64>,
+    /// no frame after this time (default: the end of the run)
+    pub end: Option<f64>,
+    /// the fields to write (default: all the process writes); the geometry always
+    pub fields: Option<Vec<String>>,
+    /// `"binary"` (zlib-compressed, the default) or `"ascii"`
+    pub format: Option<crate::io::vtu::VtuFormat>,
+    /// `"double"` (the default: every bit) or `"single"` field values
+    pub precision: Option<crate::io::vtu::Precision>,
     /// write VTU/PVD at all (default true)
     pub vtu: Option<bool>,
 }
 
 impl Output {
-    /// Whether step `k` (1-based) of `steps` gets a VTU, with the process's default
-    /// interval (the fluid: 0, the last only; the solid: 1, every load level).
-    pub fn due(&self, k: usize, steps: usize, default_interval: usize) -> bool {
-        let interval = self.interval.unwrap_or(default_interval);
-        self.vtu.unwrap_or(true) && (k == steps || (interval > 0 && k.is_multiple_of(interval)))
+    /// Check the settings of `section` (`"fluid.output"`) against the fields its process
+    /// writes: one of `interval` and `every`, positive and finite times, `start ≤ end`,
+    /// known field names (each error names the key, the value and what is allowed).
+    pub fn validate(&self, section: &str, fields: &[&str]) -> Result<(), crate::Error> {
+        let err = |m: String| Err(crate::Error::new(format!("{section}.{m}")));
+        if self.interval.is_some() && self.every.is_some() {
+            return err(
+                "interval and every: give one (interval counts steps, every time units)".into(),
+            );
+        }
+        if let Some(e) = self.every {
+            if !(e > 0.0 && e.is_finite()) {
+                return err(format!("every = {e}: allowed a positive time"));
+            }
+        }
+        if let (Some(a), Some(b)) = (self.start, self.end) {
+            if a > b {
+                return err(format!("start = {a} after end = {b}: allowed start <= end"));
+            }
+        }
+        if let Some(names) = &self.fields {
+            for n in names {
+                if !fields.contains(&n.as_str()) {
+                    return err(format!(
+                        "fields: '{n}' is not written (allowed: {})",
+                        fields.join(", ")
+                    ));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// Whether step `k` (1-based) of `steps`, ending at time `t`, gets a VTU, with the
+    /// process's default interval (the fluid: 0, the last only; the solid: 1, every load
+    /// level); `next` is the time of the next frame by `every` (advanced past `t` when
+    /// the frame is due).
+    pub fn due(
+        &self,
+        k: usize,
+        steps: usize,
+        t: f64,
+        next: &mut f64,
+        default_interval: usize,
+    ) -> bool {
+        let inside = self.start.is_none_or(|a| t >= a - 1e-12 * a.abs().max(1.0))
+            && self.end.is_none_or(|b| t <= b + 1e-12 * b.abs().max(1.0));
+        if !self.vtu.unwrap_or(true) || !inside {
+            return false;
+        }
+        let by_rule = match self.every {
+            Some(e) => {
+                let start = self.start.unwrap_or(f64::NEG_INFINITY);
+                if !next.is_finite() {
+                    *next = if start.is_finite() { start } else { t };
+                }
+                let due = t >= *next - 1e-9 * e;
+                while *next <= t + 1e-9 * e {
+                    *next += e;
+                }
+                due
+            }
+            None => {
+                let interval = self.interval.unwrap_or(default_interval);
+                interval > 0 && k.is_multiple_of(interval)
+            }
+        };
+        by_rule || k == steps
+    }
+
+    /// Whether a field goes into the frames.
+    pub fn writes(&self, field: &str) -> bool {
+        self.fields
+            .as_ref()
+            .is_none_or(|f| f.iter().any(|n| n == field))
+    }
+
+    /// The encoding of the frames.
+    pub fn encoding(&self) -> crate::io::vtu::Encoding {
+        crate::io::vtu::Encoding {
+            format: self.format.unwrap_or_default(),
+            precision: self.precision.unwrap_or_default(),
+        }
     }
 }
 

@@ -48,7 +48,6 @@
 use crate::solver::FluidSolver;
 use fem::Error;
 use serde::Deserialize;
-use std::io::Write;
 use std::path::Path;
 
 #[derive(Clone, Debug, Default, Deserialize)]
@@ -160,9 +159,9 @@ pub struct History {
     spec: HistorySpec,
     /// the mesh node of each probe and the cells around it
     probe_nodes: Vec<(usize, Vec<usize>)>,
-    boundaries: Option<std::io::BufWriter<std::fs::File>>,
-    probes: Option<std::io::BufWriter<std::fs::File>>,
-    windkessel: Option<std::io::BufWriter<std::fs::File>>,
+    boundaries: Option<fem::io::CsvLog>,
+    probes: Option<fem::io::CsvLog>,
+    windkessel: Option<fem::io::CsvLog>,
     average: Option<WssAverage>,
     dir: Option<std::path::PathBuf>,
     /// per recorded step: t, then each boundary region's flow and mean pressure (for the
@@ -213,13 +212,8 @@ impl History {
             probe_nodes.push((node, cells));
         }
         let create = |name: &str, header: String| -> Result<_, Error> {
-            let Some(d) = dir else { return Ok(None) };
-            let path = d.join(name);
-            let mut f = std::fs::File::create(&path)
-                .map(std::io::BufWriter::new)
-                .map_err(|e| Error::new(format!("{}: cannot create: {e}", path.display())))?;
-            writeln!(f, "{header}").map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
-            Ok(Some(f))
+            dir.map(|d| fem::io::CsvLog::create(d, name, &header))
+                .transpose()
         };
         let mut bh = String::from("step,t,volume");
         for r in &spec.boundaries {
@@ -391,7 +385,14 @@ impl History {
                     values: &mean,
                 },
             ];
-            write_fields(&d.join("wss-average.vtu"), &solver.mesh, &fields, &[])?;
+            let binary = fem::io::vtu::Encoding::default();
+            write_fields(
+                &d.join("wss-average.vtu"),
+                &solver.mesh,
+                &fields,
+                &[],
+                binary,
+            )?;
         }
         Ok(())
     }
@@ -422,7 +423,7 @@ impl History {
                     row.push_str(&format!(",{}", number(v, r)?));
                 }
             }
-            line(f, &row, "boundaries.csv")?;
+            f.row(&row)?;
         }
         if let Some(f) = &mut self.windkessel {
             let mut row = format!("{step},{t:.10e}");
@@ -431,7 +432,7 @@ impl History {
                     row.push_str(&format!(",{}", number(q, &format!("windkessel {r}"))?));
                 }
             }
-            line(f, &row, "windkessel.csv")?;
+            f.row(&row)?;
         }
         if let Some(f) = &mut self.probes {
             let mut row = format!("{step},{t:.10e}");
@@ -442,7 +443,7 @@ impl History {
                     row.push_str(&format!(",{}", number(q, &format!("probe at node {n}"))?));
                 }
             }
-            line(f, &row, "probes.csv")?;
+            f.row(&row)?;
         }
         Ok(())
     }
@@ -457,12 +458,6 @@ fn number(v: f64, what: &str) -> Result<String, Error> {
             "history: {what}: value {v} is not finite"
         )))
     }
-}
-
-fn line(f: &mut impl Write, row: &str, name: &str) -> Result<(), Error> {
-    writeln!(f, "{row}")
-        .and_then(|_| f.flush())
-        .map_err(|e| Error::new(format!("{name}: {e}")))
 }
 
 fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {

@@ -5,9 +5,10 @@
 //! the same calls when the coupler's messages ask for them, so a single-physics scene
 //! gives the same numbers either way.
 //!
-//! Output directory: `summary.json` ([`Summary`]), `fluid-NNNNN.vtu` + `fluid.pvd`
-//! every `output.interval` steps and at the last, and with `[fluid.history]` the time
-//! series `boundaries.csv` and `probes.csv` ([`crate::history`]).
+//! Output directory: `summary.json` ([`Summary`]), `history.csv` (one row per step:
+//! [`STEP_HEADER`]), `fluid-NNNNN.vtu` + `fluid.pvd` where `fluid.output` makes a frame
+//! due ([`fem::scene::Output`]), and with `[fluid.history]` the time series
+//! `boundaries.csv` and `probes.csv` ([`crate::history`]).
 
 use crate::history::History;
 use crate::scene::{Scene, TimeScheme};
@@ -61,6 +62,19 @@ pub struct Summary {
     /// `max_speed` beyond [`BLOW_UP_FACTOR`] times it stops the run as blown up
     pub data_speed: f64,
 }
+
+/// The fields of the fluid's frames (`fluid.output.fields` chooses among them):
+/// point data `velocity`, `pressure` (node-averaged), `wall_shear_stress` (with
+/// `[fluid.history] wall_shear_stress`); cell data `pressure`, `pressure_gradient`,
+/// `pressure_centre` (the discontinuous P1 pressure exactly), `velocity_bubbles`.
+pub const FIELDS: [&str; 6] = [
+    "velocity",
+    "pressure",
+    "wall_shear_stress",
+    "pressure_gradient",
+    "pressure_centre",
+    "velocity_bubbles",
+];
 
 /// How many times the speed the data can drive ([`FluidSolver::data_speed`]) a step's
 /// velocity may reach before the run is stopped as blown up.
@@ -126,7 +140,17 @@ pub struct FluidRun {
     pub reference_checksum: u64,
     /// `boundaries.csv`, `probes.csv`
     history: History,
+    /// `history.csv`: one row per committed step ([`STEP_HEADER`])
+    steps_csv: Option<fem::io::CsvLog>,
+    /// the factorizations and the wall clock at the last commit
+    last_commit: (usize, Instant),
 }
+
+/// The columns of `history.csv`, one row per committed step: the step, its time and
+/// length, its Newton iterations (each one direct linear solve), the weighted residual
+/// norm before the first and after the last correction, the factorizations of the step,
+/// the largest speed, the largest cell Courant number, the step's wall time.
+pub const STEP_HEADER: &str = "step,t,dt,newton_iterations,residual_first,residual_last,factorizations,max_speed,courant,wall_s";
 
 impl FluidRun {
     /// Set the scene up (mesh, spaces, conditions, initial state); with `out`, create the
@@ -143,10 +167,15 @@ impl FluidRun {
         };
         let reference_checksum = wire::serve::mesh_checksum(&solver.mesh.nodes);
         // the fluid's frames: the last step only unless `output.interval` asks for more
-        let out = fem::io::OutputDir::create(out, "fluid", &scene.fluid.output, 0)?;
+        let out = fem::io::OutputDir::create(out, "fluid", &scene.fluid.output, 0, &FIELDS)?;
         let history = History::new(&scene.fluid.history, &solver, out.dir())?;
         let data_speed = solver.max_speed();
         Ok(FluidRun {
+            steps_csv: out
+                .dir()
+                .map(|d| fem::io::CsvLog::create(d, "history.csv", STEP_HEADER))
+                .transpose()?,
+            last_commit: (0, Instant::now()),
             data_speed,
             courant: 0.0,
             steady,
@@ -299,10 +328,25 @@ impl Lifecycle for FluidRun {
         self.done += 1;
         let speed = self.solver.max_speed();
         self.max_speed = self.max_speed.max(speed);
+        let mut courant = 0.0;
         if !self.steady {
-            let [courant, _] = self.solver.cell_numbers(&self.solver.u, self.dt);
+            [courant, _] = self.solver.cell_numbers(&self.solver.u, self.dt);
             self.courant = self.courant.max(courant);
         }
+        let factorizations = self.solver.lu_stats().factorizations;
+        let [r0, r1] = self.solver.last_residuals;
+        if let Some(csv) = &mut self.steps_csv {
+            csv.row(&format!(
+                "{},{:e},{:e},{},{r0:e},{r1:e},{},{speed:e},{courant:e},{:e}",
+                self.done,
+                self.solver.t,
+                self.dt,
+                self.last_iterations,
+                factorizations - self.last_commit.0,
+                self.last_commit.1.elapsed().as_secs_f64()
+            ))?;
+        }
+        self.last_commit = (factorizations, Instant::now());
         let k = self.done;
         let (steps, t, its) = (self.steps, self.solver.t, self.last_iterations);
         self.progress.step(k, steps, || {
@@ -312,7 +356,7 @@ impl Lifecycle for FluidRun {
         self.history.record(k, s)?;
         let t = s.t;
         self.out
-            .frame((k, self.steps), k, t, |path| s.write_vtu(path))
+            .frame((k, self.steps), k, t, |frame| s.write_vtu(frame))
     }
 
     fn finish(&mut self) -> Result<Summary, Error> {

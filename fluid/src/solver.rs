@@ -26,7 +26,6 @@ use fem::quadrature::Quadrature;
 use fem::sparse::{Pattern, SparseMatrix};
 use fem::{DofMap, Error, Mesh};
 use serde::Serialize;
-use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -194,6 +193,8 @@ pub struct FluidSolver {
     /// the step begun and not yet committed
     current: Option<Step>,
     pub newton_iterations: usize,
+    /// the weighted residual norms of the last Newton solve, first and last
+    pub last_residuals: [f64; 2],
     pub assembly_s: f64,
 }
 
@@ -459,6 +460,7 @@ impl FluidSolver {
             last_hist: Vec::new(),
             current: None,
             newton_iterations: 0,
+            last_residuals: [0.0; 2],
             assembly_s: 0.0,
             mesh,
             dm,
@@ -935,6 +937,7 @@ impl FluidSolver {
             self.residual(t, c0, hist, cons, need_jacobian, &mut r)?;
             let mut norm = weighted_norm(&r, weight);
             history.push(norm);
+            self.last_residuals = [history[0], norm];
             if it == 0 {
                 reference = norm;
             }
@@ -1743,8 +1746,8 @@ impl FluidSolver {
 
     /// Write velocity (point data on the mesh nodes), pressure (cell data at the centroid
     /// and point data averaged over the cells around a node) to a VTU file.
-    pub fn write_vtu(&mut self, path: &Path) -> Result<(), Error> {
-        use fem::io::vtu::{write_fields, Field};
+    pub fn write_vtu(&mut self, frame: &fem::io::Frame) -> Result<(), Error> {
+        use fem::io::vtu::Field;
         let d = self.dim;
         let nn = self.mesh.nodes.len();
         let vel: Vec<f64> = (0..nn)
@@ -1839,7 +1842,7 @@ impl FluidSolver {
                 values: &bubbles,
             });
         }
-        write_fields(path, &self.mesh, &point_fields, &cell_fields)
+        frame.write(&self.mesh, &point_fields, &cell_fields)
     }
 
     /// Solver time of the LU and the LDLᵀ together.

@@ -529,7 +529,7 @@ fn wall_shear_stress_is_poiseuilles() {
             let dir = std::env::temp_dir().join(format!("fluid-wss-{}", std::process::id()));
             std::fs::create_dir_all(&dir).unwrap();
             let path = dir.join("wss.vtu");
-            f.write_vtu(&path).unwrap();
+            f.write_vtu(&fem::io::Frame::new(&path)).unwrap();
             let vtu = std::fs::read_to_string(&path).unwrap();
             assert!(vtu.contains("Name=\"wall_shear_stress\""));
             let _ = std::fs::remove_dir_all(&dir);
@@ -574,7 +574,7 @@ fn the_vtu_keeps_the_discrete_velocity_and_pressure() {
             std::env::temp_dir().join(format!("fluid-vtu-exact-{shape}-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
         let path = dir.join("f.vtu");
-        f.write_vtu(&path).unwrap();
+        f.write_vtu(&fem::io::Frame::new(&path)).unwrap();
         let point = fem::io::vtu::read_point_data(&path).unwrap();
         let cell = fem::io::vtu::read_cell_data(&path).unwrap();
         let (dm, mut cv) = fem::verify::cell_values(&f.mesh, 0);
@@ -1272,4 +1272,131 @@ fn the_blow_up_check_leaves_every_kind_of_scene_alone() {
     assert!(e.contains("1.010e2 times the 1.000e0"), "{e}");
     assert!(fluid::run::blown_up(f64::NAN, 1.0).is_some());
     assert!(fluid::run::blown_up(f64::INFINITY, 0.0).is_some());
+}
+
+/// Output schedules, fields, encodings and the per-step history (issue: long runs,
+/// items 3–5): frames by time (`every = 0.2` from `start = 0.25` to `end = 0.85` over
+/// 20 steps of 0.05 writes the first steps that reach 0.25, 0.45, 0.65, 0.85, and the
+/// last step is not written outside the window), only the chosen `fields`, the PVD
+/// listing exactly the files written; the compressed binary frame read back equals the
+/// solver's state bit for bit, a single-precision one to float rounding; `history.csv`
+/// has one row per step with the Newton iterations the summary counts; bad settings
+/// are named.
+#[test]
+fn output_by_time_with_chosen_fields_and_the_step_history() {
+    let root = fsi_tests::workspace_root();
+    let out = root.join(format!(
+        "target/test-scratch/fluid-schedule-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&out);
+    let sets = [
+        ("scene.steps", "20"),
+        (
+            "fluid.output",
+            r#"{ every = 0.2, start = 0.25, end = 0.85, fields = ["velocity", "pressure_centre"] }"#,
+        ),
+    ];
+    let s = run(&scene(TAYLOR_GREEN, &sets), Some(&out)).unwrap();
+    let pvd = std::fs::read_to_string(out.join("fluid.pvd")).unwrap();
+    let mut written: Vec<String> = std::fs::read_dir(&out)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".vtu"))
+        .collect();
+    written.sort();
+    println!("frames {written:?}\n{pvd}");
+    assert_eq!(
+        written,
+        [
+            "fluid-00005.vtu",
+            "fluid-00009.vtu",
+            "fluid-00013.vtu",
+            "fluid-00017.vtu"
+        ]
+    );
+    assert_eq!(pvd.matches("<DataSet").count(), written.len());
+    for (f, t) in written.iter().zip([0.25, 0.45, 0.65, 0.85]) {
+        let line = pvd.lines().find(|l| l.contains(f.as_str())).unwrap();
+        let at: f64 = line.split('"').nth(1).unwrap().parse().unwrap();
+        assert!((at - t).abs() < 1e-12, "{f} at {at}, not {t}");
+    }
+    let last = out.join("fluid-00017.vtu");
+    let point = fem::io::vtu::read_point_data(&last).unwrap();
+    let cell = fem::io::vtu::read_cell_data(&last).unwrap();
+    let mut names: Vec<&String> = point.keys().chain(cell.keys()).collect();
+    names.sort();
+    assert_eq!(names, ["pressure_centre", "velocity"]);
+    // history.csv: a row per step
+    let history = std::fs::read_to_string(out.join("history.csv")).unwrap();
+    let mut lines = history.lines();
+    assert_eq!(lines.next().unwrap(), fluid::run::STEP_HEADER);
+    let rows: Vec<Vec<f64>> = lines
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 20);
+    let newton: f64 = rows.iter().map(|r| r[3]).sum();
+    assert_eq!(newton as usize, s.newton_iterations);
+    assert!(
+        rows.iter().all(|r| r[5] <= r[4] && r[9] >= 0.0),
+        "{history}"
+    );
+    assert!((rows[19][1] - 1.0).abs() < 1e-12);
+    // the encodings: binary double is exact, single is float rounding
+    let mut solver = FluidSolver::new(&scene(TAYLOR_GREEN, &[])).unwrap();
+    solver.step(0.1).unwrap();
+    for (precision, tolerance) in [("double", 0.0), ("single", 6e-8)] {
+        let sc = scene(
+            TAYLOR_GREEN,
+            &[(
+                "fluid.output",
+                &format!("{{ precision = \"{precision}\" }}"),
+            )],
+        );
+        let dir = out.join(precision);
+        std::fs::create_dir_all(&dir).unwrap();
+        let mut od = fem::io::OutputDir::create(
+            Some(&dir),
+            "fluid",
+            &sc.fluid.output,
+            0,
+            &fluid::run::FIELDS,
+        )
+        .unwrap();
+        od.frame((1, 1), 1, 0.1, |f| solver.write_vtu(f)).unwrap();
+        let v = &fem::io::vtu::read_point_data(&dir.join("fluid-00001.vtu")).unwrap()["velocity"];
+        let d = solver.dim;
+        let mut worst = 0.0f64;
+        for (n, x) in v.chunks(3).enumerate() {
+            for c in 0..d {
+                let u = solver.u[n * d + c];
+                worst = worst.max((x[c] - u).abs() / u.abs().max(1e-300));
+            }
+        }
+        println!("{precision}: largest relative difference {worst:.2e}");
+        assert!(worst <= tolerance, "{precision}: {worst}");
+    }
+    // bad settings are named with what is allowed
+    for (value, expect) in [
+        ("{ every = 0.1, interval = 2 }", "give one"),
+        ("{ every = -1.0 }", "every = -1"),
+        ("{ start = 0.5, end = 0.2 }", "start = 0.5 after end = 0.2"),
+        (
+            "{ fields = [\"vorticity\"] }",
+            "'vorticity' is not written (allowed: velocity",
+        ),
+        (
+            "{ format = \"hdf5\" }",
+            "unknown variant `hdf5`, expected `binary` or `ascii`",
+        ),
+    ] {
+        let sets = [("fluid.output".to_string(), value.to_string())];
+        let e = Scene::parse(TAYLOR_GREEN, "test.toml", &sets)
+            .and_then(|sc| run(&sc, Some(&out.join("bad"))))
+            .err()
+            .unwrap_or_else(|| panic!("{value} accepted"))
+            .0;
+        assert!(e.contains(expect), "{value}: {e}");
+    }
+    let _ = std::fs::remove_dir_all(&out);
 }

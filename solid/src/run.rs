@@ -87,7 +87,7 @@ pub struct Summary {
     pub increments: usize,
     pub newton_iterations: usize,
     pub cutbacks: usize,
-    /// max |J − 1| over the integration points and the levels
+    /// max |J − 1| over the integration points of incompressible laws and the levels
     pub max_volume_change: f64,
     /// largest displacement magnitude at the mesh nodes over the levels
     pub max_displacement: f64,
@@ -434,7 +434,9 @@ impl Checks {
                 "solid.reference = \"bending\": no node at the centre of the loaded end (the neutral axis)",
             ));
         }
-        let mut history = String::from("step,time,load_factor,max_volume_change");
+        let mut history = String::from(
+            "step,time,load_factor,max_volume_change,newton_iterations,factorizations,wall_s",
+        );
         if s.dynamics.is_some() {
             history.push_str(",kinetic_energy,strain_energy");
         }
@@ -506,8 +508,13 @@ impl Checks {
         u: &[f64],
         stresses: &[PointStress],
         energies: Option<(f64, f64)>,
+        (iterations, factorizations, wall_s): (usize, usize, f64),
     ) -> Result<(), Error> {
-        write!(self.history, "{index},{t},{s},{vc:e}").ok();
+        write!(
+            self.history,
+            "{index},{t},{s},{vc:e},{iterations},{factorizations},{wall_s:e}"
+        )
+        .ok();
         match energies {
             Some((k, w)) => write!(self.history, ",{k:e},{w:e}").ok(),
             // the static start of a dynamic run
@@ -763,6 +770,11 @@ pub struct SolidRun {
     max_displacement: f64,
     /// per-step progress on stderr (wire::cli::Progress)
     progress: wire::cli::Progress,
+    /// `history.csv` and the bytes of `checks.history` in it
+    history_csv: Option<fem::io::CsvLog>,
+    history_written: usize,
+    /// Newton iterations and factorizations at the last commit, and its time
+    last_commit: (usize, usize, Instant),
 }
 
 impl SolidRun {
@@ -771,7 +783,7 @@ impl SolidRun {
         let start = Instant::now();
         let s = &scene.solid;
         // the solid's frames: every load level unless `output.interval` says otherwise
-        let out = fem::io::OutputDir::create(out, "solid", &s.output, 1)?;
+        let out = fem::io::OutputDir::create(out, "solid", &s.output, 1, &FIELDS)?;
         let problem = problem(scene)?;
         // the system's size before it is built (fem::size)
         let dm = fem::DofMap::new(&problem.mesh);
@@ -805,7 +817,14 @@ impl SolidRun {
         });
         let checks = Checks::new(scene, &problem.mesh, &levels)?;
         let h = problem.mesh.diameter();
+        let header = checks.history.lines().next().unwrap_or("").to_string();
+        let history_csv = out
+            .dir()
+            .map(|d| fem::io::CsvLog::create(d, "history.csv", &header))
+            .transpose()?;
         Ok(SolidRun {
+            history_csv,
+            history_written: header.len() + 1,
             solver: SolidSolver::new(problem)?,
             interface: None,
             checks,
@@ -821,6 +840,7 @@ impl SolidRun {
             initial_velocity: s.initial_velocity,
             max_displacement: 0.0,
             progress: wire::cli::Progress::new(),
+            last_commit: (0, 0, Instant::now()),
         })
     }
 
@@ -1013,8 +1033,12 @@ impl Lifecycle for SolidRun {
             _ => None,
         };
         let (dm, u) = (self.solver.dofmap(), self.solver.state());
+        let (its, fact) = (self.solver.counts().1, self.solver.timing().factorizations);
+        let (its0, fact0, since) = self.last_commit;
+        let counts = (its - its0, fact - fact0, since.elapsed().as_secs_f64());
+        self.last_commit = (its, fact, Instant::now());
         self.checks
-            .level(index, t, s, vc, dm, u, &stresses, energies)?;
+            .level(index, t, s, vc, dm, u, &stresses, energies, counts)?;
         let mesh = &self.solver.problem.mesh;
         let d = mesh.dim();
         self.max_displacement = (0..mesh.nodes.len())
@@ -1022,11 +1046,17 @@ impl Lifecycle for SolidRun {
             .fold(self.max_displacement, f64::max);
         // numbered from 1 like the progress lines (and the fluid's frames)
         let steps = (index + 1, self.levels.len());
-        self.out.frame(steps, index + 1, t, |path| {
-            write_vtu(path, mesh, u, &stresses)
+        self.out.frame(steps, index + 1, t, |frame| {
+            write_vtu(frame, mesh, u, &stresses)
         })?;
-        self.out
-            .write("history.csv", self.checks.history.as_bytes())?;
+        // the rows of the levels not yet written (appended: a long run writes each once)
+        if let Some(csv) = &mut self.history_csv {
+            let h = &self.checks.history;
+            for row in h[self.history_written..].lines() {
+                csv.row(row)?;
+            }
+            self.history_written = h.len();
+        }
         let (k, n) = (index + 1, self.levels.len());
         self.progress.step(k, n, || {
             format!("[solid] step {k}/{n} t = {t:.4} load factor {s:.4}: max |J-1| {vc:.2e}")
@@ -1149,8 +1179,18 @@ fn tube_profile(tube: &Tube, stresses: &[PointStress], p: f64, ri: f64) -> Strin
 
 /// Displacement at the mesh nodes; per cell the volume-mean Cauchy stress, J and the
 /// von Mises stress.
-fn write_vtu(path: &Path, mesh: &Mesh, u: &[f64], stresses: &[PointStress]) -> Result<(), Error> {
-    use fem::io::vtu::{write_fields, Field};
+/// The fields of the solid's frames (`solid.output.fields` chooses among them): point
+/// data `displacement`; cell data `cauchy_stress`, `von_mises`, `J` (cell means over the
+/// integration points) and `region`.
+pub const FIELDS: [&str; 5] = ["displacement", "cauchy_stress", "von_mises", "J", "region"];
+
+fn write_vtu(
+    frame: &fem::io::Frame,
+    mesh: &Mesh,
+    u: &[f64],
+    stresses: &[PointStress],
+) -> Result<(), Error> {
+    use fem::io::vtu::Field;
     let (nn, d) = (mesh.nodes.len(), mesh.dim());
     let disp: Vec<f64> = (0..nn * 3)
         .map(|k| if k % 3 < d { u[k / 3 * d + k % 3] } else { 0.0 })
@@ -1185,8 +1225,7 @@ fn write_vtu(path: &Path, mesh: &Mesh, u: &[f64], stresses: &[PointStress]) -> R
         mises[c] = (1.5 * dev2).sqrt();
     }
     let region: Vec<f64> = mesh.cell_tags.iter().map(|&t| t as f64).collect();
-    write_fields(
-        path,
+    frame.write(
         mesh,
         &[Field {
             name: "displacement",

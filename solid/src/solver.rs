@@ -1267,7 +1267,16 @@ impl SolidSolver {
             return Err(Error::new("commit: no step begun"));
         }
         let p = &self.problem;
-        let vc = volume_change(&p.mesh, &self.w.dm, &mut self.w.cv, &self.u)?;
+        let incompressible: Vec<bool> = (self.w.frames.materials.iter())
+            .map(|&k| p.material(k).is_incompressible())
+            .collect();
+        let vc = volume_change(
+            &p.mesh,
+            &self.w.dm,
+            &mut self.w.cv,
+            &self.u,
+            &incompressible,
+        )?;
         self.worst_volume = self.worst_volume.max(vc);
         if let (Some(i), Some(t)) = (&mut self.inertia, self.terms.take()) {
             i.commit(&self.u, &self.u_n, &t);
@@ -1426,15 +1435,17 @@ pub fn deformation_gradient(dm: &DofMap, cv: &CellValues, u: &[f64], q: usize) -
     f
 }
 
-/// max |J − 1| over all integration points.
+/// max |J − 1| over the integration points of the cells `c` with `cells[c]` (those of
+/// incompressible laws: a compressible law changes the volume by design).
 pub fn volume_change(
     mesh: &Mesh,
     dm: &DofMap,
     cv: &mut CellValues,
     u: &[f64],
+    cells: &[bool],
 ) -> Result<f64, Error> {
     let mut worst: f64 = 0.0;
-    for c in 0..mesh.num_cells() {
+    for c in (0..mesh.num_cells()).filter(|&c| cells[c]) {
         cv.reinit(mesh, c)?;
         for q in 0..cv.nq() {
             worst =

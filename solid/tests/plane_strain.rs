@@ -92,8 +92,10 @@ fn tip(name: &str) -> f64 {
     let scene = scene(name, &[]);
     run(&scene, Some(&dir)).unwrap();
     let history = std::fs::read_to_string(dir.join("history.csv")).unwrap();
+    let header: Vec<&str> = history.lines().next().unwrap().split(',').collect();
+    let col = header.iter().position(|h| *h == "deflection").unwrap();
     let last = history.lines().last().unwrap();
-    last.split(',').nth(4).unwrap().parse().unwrap()
+    last.split(',').nth(col).unwrap().parse().unwrap()
 }
 
 #[test]

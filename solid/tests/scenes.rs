@@ -396,3 +396,16 @@ fn tet_tube_radius_check_is_over_the_radii_in_the_vtu() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// A compressible law changes volume by design: the free vibration of the compressible
+/// neo-Hookean square (|J − 1| up to 0.17) gives no "incompressibility is poorly
+/// resolved" warning (issue: hardening, item 2: it did), and reports no volume change.
+#[test]
+fn a_compressible_law_gives_no_incompressibility_warning() {
+    let s = solve(
+        "solid-free-vibration.toml",
+        &[("scene.steps", "50"), ("scene.t_end", "2.0")],
+    );
+    assert!(s.warnings.is_empty(), "{:?}", s.warnings);
+    assert_eq!(s.max_volume_change, 0.0);
+}

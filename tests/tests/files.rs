@@ -142,7 +142,7 @@ fn gmsh_bent_tube_is_imported_and_used() {
 /// read back by meshio; a non-finite value is refused and no file is left behind.
 #[test]
 fn result_vtu_and_pvd_series() {
-    use fem::io::vtu::{write_fields, write_pvd, Field};
+    use fem::io::vtu::{write_fields, write_pvd, Encoding, Field, Precision, VtuFormat};
     let dir = scratch("results");
     let mesh = mesher::box_mesh(CellShape::Hex, &[2], [0.0; 3], [1.0; 3]).unwrap();
     let nn = mesh.nodes.len();
@@ -157,6 +157,15 @@ fn result_vtu_and_pvd_series() {
         let p: Vec<f64> = mesh.nodes.iter().map(|x| x[0] + t).collect();
         let tags: Vec<f64> = mesh.cell_tags.iter().map(|&t| t as f64).collect();
         let name = format!("flow-{step:04}.vtu");
+        // the last frame in the compressed binary form, the others as text
+        let format = Encoding {
+            format: if step == 2 {
+                VtuFormat::Binary
+            } else {
+                VtuFormat::Ascii
+            },
+            precision: Precision::Double,
+        };
         write_fields(
             &dir.join(&name),
             &mesh,
@@ -177,8 +186,19 @@ fn result_vtu_and_pvd_series() {
                 ncomp: 1,
                 values: &tags,
             }],
+            format,
         )
         .unwrap();
+        if step == 2 {
+            // our reader gives back every bit of the binary arrays
+            let path = dir.join(&name);
+            let back = fem::io::vtu::read_point_data(&path).unwrap();
+            assert_eq!(back["velocity"], vel);
+            assert_eq!(back["pressure"], p);
+            let m = fem::io::vtu::read(&path).unwrap();
+            assert_eq!(m.nodes, mesh.nodes);
+            assert_eq!(m.cells, mesh.cells);
+        }
         entries.push((t, name));
     }
     write_pvd(&dir.join("flow.pvd"), &entries).unwrap();
@@ -194,13 +214,27 @@ assert v.shape == (125, 3) and p.shape == (125,)
 x = m.points
 assert numpy.allclose(v[:, 0], 0.2 * x[:, 1]) and numpy.allclose(v[:, 1], -x[:, 0])
 assert numpy.allclose(p, x[:, 0] + 0.2)
+meshio.write(sys.argv[2], m)  # meshio's own binary: zlib, UInt32 headers
 print("ok")
 "#;
+    let theirs = dir.join("meshio-binary.vtu");
     let r = std::process::Command::new(fsi_tests::python())
-        .args(["-c", check, dir.join("flow-0002.vtu").to_str().unwrap()])
+        .args([
+            "-c",
+            check,
+            dir.join("flow-0002.vtu").to_str().unwrap(),
+            theirs.to_str().unwrap(),
+        ])
         .output()
         .expect("python with meshio");
     assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let text = std::fs::read_to_string(&theirs).unwrap();
+    assert!(text.contains("vtkZLibDataCompressor") && text.contains("format=\"binary\""));
+    let back = fem::io::vtu::read_point_data(&theirs).unwrap();
+    let x = &mesh.nodes;
+    for (n, v) in back["velocity"].chunks(3).enumerate() {
+        assert_eq!(v, [x[n][1] * 0.2, -x[n][0], x[n][2]]);
+    }
     // NaN: refused with the field named, nothing written
     let mut bad = vec![0.0; nn];
     bad[7] = f64::NAN;
@@ -213,6 +247,7 @@ print("ok")
             values: &bad,
         }],
         &[],
+        Encoding::default(),
     )
     .unwrap_err();
     assert!(

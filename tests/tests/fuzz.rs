@@ -43,6 +43,27 @@ fn the_vtu_reader_never_panics() {
             mesh || fields
         });
     }
+    // a result file in the compressed binary form: headers, base64 and zlib blocks
+    let mesh = small_mesh(CellShape::Quad);
+    let values: Vec<f64> = (0..mesh.nodes.len()).map(|n| n as f64 * 0.25).collect();
+    let path = dir.join("binary.vtu");
+    let field = fem::io::vtu::Field {
+        name: "p",
+        ncomp: 1,
+        values: &values,
+    };
+    let binary = fem::io::vtu::Encoding::default();
+    fem::io::vtu::write_fields(&path, &mesh, &[field], &[], binary).unwrap();
+    assert_eq!(fem::io::vtu::read_point_data(&path).unwrap()["p"], values);
+    let bytes = std::fs::read(&path).unwrap();
+    let inputs = mutations(&bytes, COUNT / 2, 0xb64);
+    let probe = dir.join("probe-binary.vtu");
+    assert_never_panics("binary VTU", &inputs, |b| {
+        std::fs::write(&probe, b).unwrap();
+        let mesh = fem::io::vtu::read(&probe).is_ok();
+        let fields = fem::io::vtu::read_point_data(&probe).is_ok();
+        mesh || fields
+    });
 }
 
 #[test]

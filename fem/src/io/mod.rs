@@ -2,6 +2,7 @@
 //! Gmsh MSH 4.1 ASCII ([`msh`]) and VTK XML unstructured grids with ParaView `.pvd` time
 //! series ([`vtu`]).
 
+pub mod base64;
 pub mod msh;
 pub mod vtu;
 
@@ -67,6 +68,34 @@ pub fn write_atomic(path: &Path, contents: &[u8]) -> Result<(), Error> {
         .map_err(|e| Error::new(format!("{}: cannot rename into place: {e}", path.display())))
 }
 
+/// A CSV time series written a row at a time (flushed after each, so that a run
+/// stopped at any point leaves every committed row readable).
+pub struct CsvLog {
+    file: std::io::BufWriter<std::fs::File>,
+    path: std::path::PathBuf,
+}
+
+impl CsvLog {
+    /// Create `dir/name` with its header line.
+    pub fn create(dir: &Path, name: &str, header: &str) -> Result<CsvLog, Error> {
+        let path = dir.join(name);
+        let file = std::fs::File::create(&path)
+            .map(std::io::BufWriter::new)
+            .map_err(|e| Error::new(format!("{}: cannot create: {e}", path.display())))?;
+        let mut log = CsvLog { file, path };
+        log.row(header)?;
+        Ok(log)
+    }
+
+    /// Append one line.
+    pub fn row(&mut self, row: &str) -> Result<(), Error> {
+        use std::io::Write as _;
+        writeln!(self.file, "{row}")
+            .and_then(|_| self.file.flush())
+            .map_err(|e| Error::new(format!("{}: {e}", self.path.display())))
+    }
+}
+
 /// The output directory of a run (none: no files): `summary.json`, other result files,
 /// and the time series `NAME-NNNNN.vtu` indexed by `NAME.pvd` for ParaView, a frame
 /// where the scene's `output` table ([`crate::scene::Output`]) makes it due.
@@ -75,18 +104,54 @@ pub struct OutputDir {
     name: &'static str,
     settings: crate::scene::Output,
     default_interval: usize,
+    /// the time of the next frame by `output.every`
+    next: f64,
     pvd: Vec<(f64, String)>,
 }
 
+/// A frame due: where to write it and how ([`OutputDir::frame`]).
+pub struct Frame {
+    pub path: std::path::PathBuf,
+    settings: crate::scene::Output,
+}
+
+impl Frame {
+    /// A frame at `path` with the default settings (every field, compressed binary,
+    /// double precision).
+    pub fn new(path: impl Into<std::path::PathBuf>) -> Frame {
+        Frame {
+            path: path.into(),
+            settings: Default::default(),
+        }
+    }
+
+    /// Write the frame: the mesh with the point and cell fields that `output.fields`
+    /// selects, encoded as `output.format` says.
+    pub fn write(
+        &self,
+        mesh: &Mesh,
+        point_data: &[vtu::Field],
+        cell_data: &[vtu::Field],
+    ) -> Result<(), Error> {
+        let writes = |f: &&vtu::Field| self.settings.writes(f.name);
+        let point: Vec<vtu::Field> = point_data.iter().filter(writes).copied().collect();
+        let cell: Vec<vtu::Field> = cell_data.iter().filter(writes).copied().collect();
+        vtu::write_fields(&self.path, mesh, &point, &cell, self.settings.encoding())
+    }
+}
+
 impl OutputDir {
-    /// Create `dir` (when given) for process `name` with its `output` settings and its
-    /// default interval ([`crate::scene::Output::due`]).
+    /// Create `dir` (when given) for process `name` with its `output` settings, checked
+    /// against the `fields` it writes, and its default interval
+    /// ([`crate::scene::Output::due`]).
     pub fn create(
         dir: Option<&Path>,
         name: &'static str,
         settings: &crate::scene::Output,
         default_interval: usize,
+        fields: &[&str],
     ) -> Result<OutputDir, Error> {
+        settings.validate(&format!("{name}.output"), fields)?;
         if let Some(d) = dir {
             std::fs::create_dir_all(d)
                 .map_err(|e| Error::new(format!("{}: cannot create: {e}", d.display())))?;
@@ -96,6 +161,7 @@ impl OutputDir {
             name,
             settings: settings.clone(),
             default_interval,
+            next: f64::NAN,
             pvd: Vec::new(),
         })
     }
@@ -106,22 +172,29 @@ impl OutputDir {
     }
 
     /// After step `k` (1-based) of `steps`, at time `t`: where a frame is due, `write` the
-    /// VTU `NAME-{number:05}.vtu` to the path it is given and add it to `NAME.pvd`.
+    /// VTU `NAME-{number:05}.vtu` (with the [`Frame`] it is given) and add it to
+    /// `NAME.pvd`, which indexes exactly the frames written.
     pub fn frame(
         &mut self,
         (k, steps): (usize, usize),
         number: usize,
         t: f64,
-        write: impl FnOnce(&Path) -> Result<(), Error>,
+        write: impl FnOnce(&Frame) -> Result<(), Error>,
     ) -> Result<(), Error> {
         let Some(dir) = &self.dir else {
             return Ok(());
         };
-        if !self.settings.due(k, steps, self.default_interval) {
+        if !self
+            .settings
+            .due(k, steps, t, &mut self.next, self.default_interval)
+        {
             return Ok(());
         }
         let file = format!("{}-{number:05}.vtu", self.name);
-        write(&dir.join(&file))?;
+        write(&Frame {
+            path: dir.join(&file),
+            settings: self.settings.clone(),
+        })?;
         self.pvd.push((t, file));
         vtu::write_pvd(&dir.join(format!("{}.pvd", self.name)), &self.pvd)
     }

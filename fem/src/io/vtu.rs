@@ -1,10 +1,17 @@
-//! VTK XML unstructured grids (`.vtu`, ASCII, quadratic cell types) and ParaView `.pvd`
-//! time series.
+//! VTK XML unstructured grids (`.vtu`, quadratic cell types) and ParaView `.pvd` time
+//! series.
 //!
 //! Mesh files carry the volume cells and the tagged boundary facets with a cell-data
 //! array `region` (the region tag); the region names are kept in an XML comment that our
 //! reader uses and other readers ignore. Result files carry point data on the mesh
 //! (geometry) nodes and cell data per cell. Non-finite values are refused, never written.
+//!
+//! Arrays are written as text (`format="ascii"`) or, the result files' default
+//! ([`VtuFormat::Binary`]), as VTK's inline binary: little-endian values in blocks of
+//! [`BLOCK`] bytes, each zlib-compressed, a `UInt64` header `[blocks, block size, last
+//! block's size, compressed sizes…]`, header and blocks each base64-encoded
+//! (`compressor="vtkZLibDataCompressor"`), as ParaView writes and meshio reads. The
+//! readers read both, and uncompressed binary arrays.
 
 use crate::element::CellShape;
 use crate::mesh::{Mesh, Region};
@@ -12,7 +19,44 @@ use crate::Error;
 use std::fmt::Write as _;
 use std::path::Path;
 
+/// How the arrays of a result file are encoded (`output.format` in a scene).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum VtuFormat {
+    /// zlib-compressed base64 blocks (about 6 times smaller than the text)
+    #[default]
+    Binary,
+    /// decimal text, every digit of each value
+    Ascii,
+}
+
+/// The precision of the field values in a result file (`output.precision`): the
+/// coordinates and the connectivity are always exact.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Precision {
+    /// Float64: the discrete solution exactly (for initial conditions and analysis)
+    #[default]
+    Double,
+    /// Float32: relative rounding 6e-8, half the size again (for viewing long runs)
+    Single,
+}
+
+/// How a result file is encoded.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct Encoding {
+    pub format: VtuFormat,
+    pub precision: Precision,
+}
+
+/// The zlib level of binary arrays.
+const COMPRESSION: u32 = 9;
+
+/// The uncompressed size of a compressed block of a binary array.
+pub const BLOCK: usize = 1 << 15;
+
 /// A named data array: `ncomp` values per point or cell.
+#[derive(Clone, Copy)]
 pub struct Field<'a> {
     pub name: &'a str,
     pub ncomp: usize,
@@ -29,25 +73,126 @@ fn check_finite(f: &Field, what: &str) -> Result<(), Error> {
     Ok(())
 }
 
-fn data_array(s: &mut String, f: &Field) {
-    // scalars without NumberOfComponents, so that readers give them one dimension
-    let comps = if f.ncomp == 1 {
+/// The values of one array, in the VTK type they are written as.
+enum Raw<'a> {
+    Float64(&'a [f64]),
+    Float32(Vec<f32>),
+    Int32(Vec<i32>),
+    Int64(Vec<i64>),
+    UInt8(Vec<u8>),
+}
+
+impl Raw<'_> {
+    fn type_name(&self) -> &'static str {
+        match self {
+            Raw::Float64(_) => "Float64",
+            Raw::Float32(_) => "Float32",
+            Raw::Int32(_) => "Int32",
+            Raw::Int64(_) => "Int64",
+            Raw::UInt8(_) => "UInt8",
+        }
+    }
+
+    fn len(&self) -> usize {
+        match self {
+            Raw::Float64(v) => v.len(),
+            Raw::Float32(v) => v.len(),
+            Raw::Int32(v) => v.len(),
+            Raw::Int64(v) => v.len(),
+            Raw::UInt8(v) => v.len(),
+        }
+    }
+
+    fn text(&self, k: usize, s: &mut String) {
+        let _ = match self {
+            Raw::Float64(v) => write!(s, "{} ", v[k]),
+            Raw::Float32(v) => write!(s, "{} ", v[k]),
+            Raw::Int32(v) => write!(s, "{} ", v[k]),
+            Raw::Int64(v) => write!(s, "{} ", v[k]),
+            Raw::UInt8(v) => write!(s, "{} ", v[k]),
+        };
+    }
+
+    fn bytes(&self) -> Vec<u8> {
+        match self {
+            Raw::Float64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Raw::Float32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Raw::Int32(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Raw::Int64(v) => v.iter().flat_map(|x| x.to_le_bytes()).collect(),
+            Raw::UInt8(v) => v.clone(),
+        }
+    }
+}
+
+/// One `<DataArray>` with its attributes (`name`: empty for none; `ncomp` values per
+/// tuple, written without `NumberOfComponents` when 1 so that readers give scalars one
+/// dimension).
+fn data_array(s: &mut String, name: &str, ncomp: usize, raw: &Raw, format: VtuFormat) {
+    let comps = if ncomp == 1 {
         String::new()
     } else {
-        format!(" NumberOfComponents=\"{}\"", f.ncomp)
+        format!(" NumberOfComponents=\"{ncomp}\"")
     };
-    let _ = writeln!(
-        s,
-        "<DataArray type=\"Float64\" Name=\"{}\"{comps} format=\"ascii\">",
-        f.name
-    );
-    for chunk in f.values.chunks(f.ncomp.max(1)) {
-        for v in chunk {
-            let _ = write!(s, "{v} ");
+    let name = if name.is_empty() {
+        String::new()
+    } else {
+        format!(" Name=\"{name}\"")
+    };
+    let (ty, f) = (raw.type_name(), format_name(format));
+    let _ = writeln!(s, "<DataArray type=\"{ty}\"{name}{comps} format=\"{f}\">");
+    match format {
+        VtuFormat::Ascii => {
+            for k in 0..raw.len() {
+                raw.text(k, s);
+                if (k + 1) % ncomp.max(1) == 0 {
+                    s.push('\n');
+                }
+            }
         }
-        s.push('\n');
+        VtuFormat::Binary => {
+            s.push_str(&compressed(&raw.bytes()));
+            s.push('\n');
+        }
     }
     s.push_str("</DataArray>\n");
+}
+
+/// A field's values as written: Float64 as they are, or rounded to Float32.
+fn raw<'a>(f: &Field<'a>, single: bool) -> Raw<'a> {
+    if single {
+        Raw::Float32(f.values.iter().map(|&v| v as f32).collect())
+    } else {
+        Raw::Float64(f.values)
+    }
+}
+
+fn format_name(format: VtuFormat) -> &'static str {
+    match format {
+        VtuFormat::Ascii => "ascii",
+        VtuFormat::Binary => "binary",
+    }
+}
+
+/// VTK's zlib-compressed inline binary of `bytes`: the base64 of the `UInt64` header
+/// `[blocks, BLOCK, size of the last block if partial else 0, compressed sizes…]`
+/// followed by the base64 of the compressed blocks.
+fn compressed(bytes: &[u8]) -> String {
+    use std::io::Write as _;
+    let mut header: Vec<u64> = vec![0, BLOCK as u64, (bytes.len() % BLOCK) as u64];
+    let mut data = Vec::new();
+    for block in bytes.chunks(BLOCK) {
+        let mut z =
+            flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::new(COMPRESSION));
+        z.write_all(block).expect("writing to memory");
+        let c = z.finish().expect("writing to memory");
+        header.push(c.len() as u64);
+        data.extend_from_slice(&c);
+    }
+    header[0] = (header.len() - 3) as u64;
+    let header: Vec<u8> = header.iter().flat_map(|x| x.to_le_bytes()).collect();
+    let mut s = super::base64::encode(&header);
+    s.push_str(&super::base64::encode(&data));
+    s
 }
 
 /// Serialise cells `(vtk type, nodes)` with point and cell data.
@@ -57,7 +202,20 @@ fn grid(
     point_data: &[Field],
     cell_data: &[Field],
     comment: &str,
+    encoding: Encoding,
 ) -> Result<String, Error> {
+    let format = encoding.format;
+    let single = encoding.precision == Precision::Single;
+    for f in point_data.iter().chain(cell_data) {
+        if single {
+            if let Some(k) = f.values.iter().position(|v| v.abs() > f64::from(f32::MAX)) {
+                return Err(Error::new(format!(
+                    "field '{}' has {} at entry {k}, beyond single precision: use output.precision = \"double\"",
+                    f.name, f.values[k]
+                )));
+            }
+        }
+    }
     for f in point_data {
         check_finite(f, "point")?;
         if f.values.len() != nodes.len() * f.ncomp {
@@ -87,7 +245,14 @@ fn grid(
     if !comment.is_empty() {
         let _ = writeln!(s, "<!-- {comment} -->");
     }
-    s.push_str("<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\">\n<UnstructuredGrid>\n");
+    let compressor = match format {
+        VtuFormat::Binary => " compressor=\"vtkZLibDataCompressor\"",
+        VtuFormat::Ascii => "",
+    };
+    let _ = writeln!(
+        s,
+        "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\"{compressor}>\n<UnstructuredGrid>"
+    );
     let _ = writeln!(
         s,
         "<Piece NumberOfPoints=\"{}\" NumberOfCells=\"{}\">",
@@ -96,34 +261,42 @@ fn grid(
     );
     s.push_str("<PointData>\n");
     for f in point_data {
-        data_array(&mut s, f);
+        data_array(&mut s, f.name, f.ncomp, &raw(f, single), format);
     }
     s.push_str("</PointData>\n<CellData>\n");
     for f in cell_data {
-        data_array(&mut s, f);
+        data_array(&mut s, f.name, f.ncomp, &raw(f, single), format);
     }
-    s.push_str("</CellData>\n<Points>\n<DataArray type=\"Float64\" NumberOfComponents=\"3\" format=\"ascii\">\n");
-    for p in nodes {
-        let _ = writeln!(s, "{} {} {}", p[0], p[1], p[2]);
-    }
-    s.push_str("</DataArray>\n</Points>\n<Cells>\n<DataArray type=\"Int64\" Name=\"connectivity\" format=\"ascii\">\n");
-    for (_, c) in cells {
-        for n in c {
-            let _ = write!(s, "{n} ");
-        }
-        s.push('\n');
-    }
-    s.push_str("</DataArray>\n<DataArray type=\"Int64\" Name=\"offsets\" format=\"ascii\">\n");
-    let mut off = 0;
-    for (_, c) in cells {
-        off += c.len();
-        let _ = write!(s, "{off} ");
-    }
-    s.push_str("\n</DataArray>\n<DataArray type=\"UInt8\" Name=\"types\" format=\"ascii\">\n");
-    for (t, _) in cells {
-        let _ = write!(s, "{t} ");
-    }
-    s.push_str("\n</DataArray>\n</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n");
+    s.push_str("</CellData>\n<Points>\n");
+    let xyz: Vec<f64> = nodes.iter().flatten().copied().collect();
+    let points = Field {
+        name: "",
+        ncomp: 3,
+        values: &xyz,
+    };
+    data_array(&mut s, "", 3, &raw(&points, single), format);
+    s.push_str("</Points>\n<Cells>\n");
+    let connectivity: Vec<i64> = cells
+        .iter()
+        .flat_map(|(_, c)| c.iter().map(|&n| n as i64))
+        .collect();
+    let offsets: Vec<i64> = cells
+        .iter()
+        .scan(0i64, |off, (_, c)| {
+            *off += c.len() as i64;
+            Some(*off)
+        })
+        .collect();
+    let types: Vec<u8> = cells.iter().map(|(t, _)| *t).collect();
+    // Int32 where the numbers fit (half the bytes), else Int64
+    let index = |v: Vec<i64>| match v.iter().all(|&x| x <= i64::from(i32::MAX)) {
+        true => Raw::Int32(v.into_iter().map(|x| x as i32).collect()),
+        false => Raw::Int64(v),
+    };
+    data_array(&mut s, "connectivity", 1, &index(connectivity), format);
+    data_array(&mut s, "offsets", 1, &index(offsets), format);
+    data_array(&mut s, "types", 1, &Raw::UInt8(types), format);
+    s.push_str("</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n");
     Ok(s)
 }
 
@@ -159,21 +332,27 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), Error> {
             values: &region,
         }],
         &region_comment(mesh),
+        Encoding {
+            format: VtuFormat::Ascii,
+            precision: Precision::Double,
+        },
     )?;
     super::write_atomic(path, text.as_bytes())
 }
 
-/// Write a result: the mesh cells with point data on the mesh nodes and cell data per cell.
+/// Write a result: the mesh cells with point data on the mesh nodes and cell data per
+/// cell, encoded as `encoding` says.
 pub fn write_fields(
     path: &Path,
     mesh: &Mesh,
     point_data: &[Field],
     cell_data: &[Field],
+    encoding: Encoding,
 ) -> Result<(), Error> {
     let cells: Vec<(u8, Vec<usize>)> = (0..mesh.num_cells())
         .map(|c| (mesh.shape.vtk_type(), mesh.cell_nodes(c).to_vec()))
         .collect();
-    let text = grid(&mesh.nodes, &cells, point_data, cell_data, "")?;
+    let text = grid(&mesh.nodes, &cells, point_data, cell_data, "", encoding)?;
     super::write_atomic(path, text.as_bytes())
 }
 
@@ -207,21 +386,192 @@ fn vtk_shape(t: u8) -> Option<CellShape> {
     .find(|s| s.vtk_type() == t)
 }
 
-/// Text between the opening tag that contains `key` and the next `</DataArray>`.
-fn array_text<'a>(text: &'a str, key: &str) -> Option<&'a str> {
+/// The opening tag that contains `key` and the text between it and the next
+/// `</DataArray>`.
+fn array_text<'a>(text: &'a str, key: &str) -> Option<(&'a str, &'a str)> {
     let start = text.find(key)?;
+    let tag_start = text[..start].rfind('<').unwrap_or(start);
     let open_end = start + text[start..].find('>')? + 1;
     let close = open_end + text[open_end..].find("</DataArray>")?;
-    Some(&text[open_end..close])
+    Some((&text[tag_start..open_end], &text[open_end..close]))
 }
 
-/// The point-data arrays of an ASCII `.vtu` (as [`write_fields`] writes them), by name:
+/// The value of attribute `key` in tag `tag`.
+fn attribute<'a>(tag: &'a str, key: &str) -> Option<&'a str> {
+    let k = tag.find(&format!(" {key}=\""))? + key.len() + 3;
+    tag[k..].split('"').next()
+}
+
+/// How a file's binary arrays are laid out: its `<VTKFile>` attributes.
+#[derive(Clone, Copy)]
+struct Layout {
+    /// bytes of a header item (`header_type`: UInt32, the default, or UInt64)
+    header: usize,
+    zlib: bool,
+}
+
+fn layout(text: &str) -> Result<Layout, String> {
+    let tag = text
+        .find("<VTKFile")
+        .and_then(|k| text[k..].find('>').map(|e| &text[k..k + e]))
+        .ok_or("no <VTKFile> element")?;
+    if attribute(tag, "byte_order").is_some_and(|o| o != "LittleEndian") {
+        return Err("byte_order: allowed LittleEndian".into());
+    }
+    let header = match attribute(tag, "header_type") {
+        None | Some("UInt32") => 4,
+        Some("UInt64") => 8,
+        Some(h) => return Err(format!("header_type=\"{h}\": allowed UInt32 or UInt64")),
+    };
+    let zlib = match attribute(tag, "compressor") {
+        None => false,
+        Some("vtkZLibDataCompressor") => true,
+        Some(c) => {
+            return Err(format!(
+                "compressor=\"{c}\": allowed vtkZLibDataCompressor or none"
+            ))
+        }
+    };
+    Ok(Layout { header, zlib })
+}
+
+/// The values of the array with opening tag `tag` and text `body`, as f64: text
+/// (`format="ascii"`) or inline binary (base64, zlib-compressed or not, as `layout`
+/// says). Every size in a binary header is checked against the data it describes, and
+/// a block inflates to at most its stated size, so no length field can make the reader
+/// allocate beyond a bounded multiple of the file's size.
+fn decode(tag: &str, body: &str, layout: Layout) -> Result<Vec<f64>, String> {
+    let ty = attribute(tag, "type").unwrap_or("Float64");
+    match attribute(tag, "format").unwrap_or("ascii") {
+        "ascii" => {
+            return body
+                .split_whitespace()
+                .map(|v| v.parse::<f64>().map_err(|_| format!("bad number '{v}'")))
+                .collect()
+        }
+        "binary" => {}
+        f => {
+            return Err(format!(
+                "format=\"{f}\": allowed ascii or binary (not appended)"
+            ))
+        }
+    }
+    let body = body.trim();
+    let hb = layout.header;
+    let chars = |bytes: usize| bytes.div_ceil(3) * 4;
+    let item = |b: &[u8], k: usize| -> u64 {
+        let mut x = [0u8; 8];
+        x[..hb].copy_from_slice(&b[k * hb..(k + 1) * hb]);
+        u64::from_le_bytes(x)
+    };
+    let b64 = |t: &str| super::base64::decode(t).map_err(|e| e.0);
+    let prefix = |n: usize| body.get(..n.min(body.len())).unwrap_or("");
+    let bytes = if layout.zlib {
+        let first = b64(prefix(chars(hb)))?;
+        if first.len() < hb {
+            return Err("a binary array shorter than its header".into());
+        }
+        let blocks = item(&first, 0) as usize;
+        if blocks > body.len() {
+            return Err(format!(
+                "a header of {blocks} blocks in {} characters",
+                body.len()
+            ));
+        }
+        let hchars = chars(hb * (3 + blocks));
+        let header = b64(prefix(hchars))?;
+        if header.len() < hb * (3 + blocks) || body.len() < hchars {
+            return Err("a binary array shorter than its header".into());
+        }
+        let (size, last) = (item(&header, 1) as usize, item(&header, 2) as usize);
+        let data = b64(&body[hchars..])?;
+        let mut out = Vec::new();
+        let mut at = 0usize;
+        for k in 0..blocks {
+            let c = item(&header, 3 + k) as usize;
+            let block = data
+                .get(at..at.saturating_add(c))
+                .ok_or(format!("block {k} of {c} bytes runs past the data"))?;
+            at += c;
+            let want = if k + 1 == blocks && last > 0 {
+                last
+            } else {
+                size
+            };
+            let mut inflated = Vec::new();
+            use std::io::Read as _;
+            flate2::read::ZlibDecoder::new(block)
+                .take(want as u64)
+                .read_to_end(&mut inflated)
+                .map_err(|e| format!("block {k}: {e}"))?;
+            if inflated.len() != want {
+                return Err(format!(
+                    "block {k} inflates to {} bytes, its header says {want}",
+                    inflated.len()
+                ));
+            }
+            out.extend_from_slice(&inflated);
+        }
+        out
+    } else {
+        // the header and the data as separate base64 streams (VTK) or as one
+        let head = prefix(chars(hb));
+        let (n, data) = if head.contains('=') {
+            let h = b64(head)?;
+            (h.get(..hb).map(|h| item(h, 0)), b64(&body[head.len()..])?)
+        } else {
+            let all = b64(body)?;
+            let n = all.get(..hb).map(|h| item(h, 0));
+            (n, all.get(hb..).unwrap_or(&[]).to_vec())
+        };
+        let n = n.ok_or("a binary array shorter than its header")? as usize;
+        if n > data.len() {
+            return Err(format!(
+                "a header of {n} bytes over {} bytes of data",
+                data.len()
+            ));
+        }
+        data[..n].to_vec()
+    };
+    let size = match ty {
+        "Float64" | "Int64" | "UInt64" => 8,
+        "Float32" | "Int32" | "UInt32" => 4,
+        "Int16" | "UInt16" => 2,
+        "Int8" | "UInt8" => 1,
+        t => {
+            return Err(format!(
+                "type=\"{t}\": allowed Float32/64, (U)Int8/16/32/64"
+            ))
+        }
+    };
+    if !bytes.len().is_multiple_of(size) {
+        return Err(format!("{} bytes of {ty} values", bytes.len()));
+    }
+    Ok(bytes
+        .chunks(size)
+        .map(|b| {
+            let mut x = [0u8; 8];
+            x[..size].copy_from_slice(b);
+            match ty {
+                "Float64" => f64::from_le_bytes(x),
+                "Float32" => f64::from(f32::from_le_bytes([x[0], x[1], x[2], x[3]])),
+                "Int64" => i64::from_le_bytes(x) as f64,
+                "Int32" => f64::from(i32::from_le_bytes([x[0], x[1], x[2], x[3]])),
+                "Int16" => f64::from(i16::from_le_bytes([x[0], x[1]])),
+                "Int8" => f64::from(x[0] as i8),
+                _ => u64::from_le_bytes(x) as f64,
+            }
+        })
+        .collect())
+}
+
+/// The point-data arrays of a `.vtu` (as [`write_fields`] writes them), by name:
 /// `ncomp` values per point, point-major.
 pub fn read_point_data(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
     read_arrays(path, "PointData")
 }
 
-/// The cell-data arrays of an ASCII `.vtu`, by name (`ncomp` values per cell).
+/// The cell-data arrays of a `.vtu`, by name (`ncomp` values per cell).
 pub fn read_cell_data(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
     read_arrays(path, "CellData")
 }
@@ -240,6 +590,7 @@ fn read_arrays(
         + text[start..]
             .find(&format!("</{section}>"))
             .ok_or_else(|| err(&format!("no </{section}>")))?;
+    let layout = layout(&text).map_err(|e| err(&e))?;
     let mut rest = &text[start..end];
     let mut out = std::collections::HashMap::new();
     while let Some(k) = rest.find("<DataArray") {
@@ -254,52 +605,39 @@ fn read_arrays(
             .and_then(|v| v.split('"').next())
             .ok_or_else(|| err("a DataArray without a Name"))?
             .to_string();
-        let body = array_text(rest, "<DataArray").ok_or_else(|| err("an unclosed DataArray"))?;
-        let values = body
-            .split_whitespace()
-            .map(|v| {
-                v.parse::<f64>()
-                    .map_err(|_| err(&format!("bad number '{v}' in {field}")))
-            })
-            .collect::<Result<Vec<f64>, Error>>()?;
+        let (tag, body) =
+            array_text(rest, "<DataArray").ok_or_else(|| err("an unclosed DataArray"))?;
+        let values = decode(tag, body, layout).map_err(|e| err(&format!("{field}: {e}")))?;
         out.insert(field, values);
         rest = &rest[tag_end..];
     }
     Ok(out)
 }
 
-/// Read an ASCII `.vtu` mesh as written by [`write_mesh`] (or by meshio with
-/// `binary=False`): the highest-dimensional quadratic cells become the mesh, facets with a
+/// Read a `.vtu` mesh as written by [`write_mesh`] (or by meshio, ASCII or inline
+/// binary): the highest-dimensional quadratic cells become the mesh, facets with a
 /// `region` value become boundary facets.
 pub fn read(path: &Path) -> Result<Mesh, Error> {
     let name = path.display().to_string();
     let text = super::read_text(path)?;
     let err = |m: &str| Error::new(format!("{name}: {m}"));
     if !text.contains("<VTKFile") {
-        return Err(err("not a VTK XML file (no <VTKFile> element; allowed: an ASCII .vtu as ParaView or meshio write it)"));
+        return Err(err("not a VTK XML file (no <VTKFile> element; allowed: a .vtu as ParaView or meshio write it)"));
     }
-    if text.contains("format=\"binary\"") || text.contains("format=\"appended\"") {
-        return Err(err("binary or appended VTU data is not supported (allowed: format=\"ascii\"; with meshio use binary=False)"));
+    if text.contains("format=\"appended\"") {
+        return Err(err("appended VTU data is not supported (allowed: format=\"ascii\" or \"binary\", inline; with meshio write binary=True or False, not appended)"));
     }
+    let layout = layout(&text).map_err(|e| err(&e))?;
     let nums = |key: &str| -> Result<Vec<f64>, Error> {
-        let t = array_text(&text, key).ok_or_else(|| err(&format!("no DataArray {key}")))?;
-        t.split_whitespace()
-            .map(|v| {
-                v.parse::<f64>()
-                    .map_err(|_| err(&format!("bad number '{v}' in {key}")))
-            })
-            .collect()
+        let (tag, body) =
+            array_text(&text, key).ok_or_else(|| err(&format!("no DataArray {key}")))?;
+        decode(tag, body, layout).map_err(|e| err(&format!("{key}: {e}")))
     };
     let pts_start = text.find("<Points>").ok_or_else(|| err("no <Points>"))?;
-    let pts =
+    let (tag, pts) =
         array_text(&text[pts_start..], "<DataArray").ok_or_else(|| err("no point coordinates"))?;
-    let xyz: Vec<f64> = pts
-        .split_whitespace()
-        .map(|v| {
-            v.parse::<f64>()
-                .map_err(|_| err(&format!("bad coordinate '{v}'")))
-        })
-        .collect::<Result<_, _>>()?;
+    let xyz: Vec<f64> =
+        decode(tag, pts, layout).map_err(|e| err(&format!("point coordinates: {e}")))?;
     if !xyz.len().is_multiple_of(3) || xyz.iter().any(|v| !v.is_finite()) {
         return Err(err(&format!(
             "{} point coordinates: allowed finite x y z triples",
