@@ -337,6 +337,9 @@ pub struct FluidSection {
     /// backflow stabilization on outlets ([`crate::kernel::backflow_facet`])
     #[serde(default)]
     pub backflow: Option<Backflow>,
+    /// the initial state from a frame of an earlier run on the same mesh (a `.vtu` the
+    /// fluid wrote, relative to the scene's folder; [`crate::solver::FluidSolver::new`])
+    pub initial: Option<std::path::PathBuf>,
 }
 
 /// `[fluid.backflow]`: the stabilization `−(β ρ/2) ∫ (v·n)₋ v·w dΓ` on outlet regions

@@ -26,6 +26,7 @@ use fem::quadrature::Quadrature;
 use fem::sparse::{Pattern, SparseMatrix};
 use fem::{DofMap, Error, Mesh};
 use serde::Serialize;
+use std::path::Path;
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -465,8 +466,14 @@ impl FluidSolver {
             mesh,
             dm,
         };
-        // initial condition: the exact solution where there is one
-        if let Some(b) = s.exact {
+        // initial condition: a frame of an earlier run, else the exact solution where
+        // there is one
+        if let Some(file) = &f.initial {
+            let path = scene.base.join(file);
+            s.u = s
+                .state_from_frame(&path)
+                .map_err(|e| e.context("fluid.initial"))?;
+        } else if let Some(b) = s.exact {
             s.u = s.exact_state(&b, 0.0)?;
         }
         s.u_n.clone_from(&s.u);
@@ -478,6 +485,80 @@ impl FluidSolver {
             s.u_nm1 = s.exact_state(&b, -dt)?;
         }
         Ok(s)
+    }
+
+    /// The state written in frame `path` ([`write_vtu`](Self::write_vtu) of a run on the
+    /// same mesh): the velocity at the mesh nodes and, on simplices, at the bubble nodes
+    /// (`velocity_bubbles`), the P1 pressure of each cell from `pressure` (its value at
+    /// the centroid) and `pressure_gradient`. The file's mesh must be this one (nodes
+    /// within 1e-9 of the mesh size, the same cells); each missing field is named.
+    fn state_from_frame(&mut self, path: &Path) -> Result<Vec<f64>, Error> {
+        let name = path.display().to_string();
+        let err = |m: String| Error::new(format!("{name}: {m}"));
+        let mesh = fem::io::vtu::read(path)?;
+        let tol = 1e-9 * self.mesh.diameter();
+        if mesh.nodes.len() != self.mesh.nodes.len() || mesh.shape != self.mesh.shape {
+            return Err(err(format!(
+                "{} {} nodes, the scene's mesh {} {}: a frame of a run on the same mesh is needed",
+                mesh.nodes.len(),
+                mesh.shape.name(),
+                self.mesh.nodes.len(),
+                self.mesh.shape.name()
+            )));
+        }
+        let moved = (0..mesh.nodes.len())
+            .find(|&n| (0..3).any(|k| (mesh.nodes[n][k] - self.mesh.nodes[n][k]).abs() > tol));
+        if let Some(n) = moved {
+            return Err(err(format!(
+                "node {n} is at {:?}, the scene's mesh has it at {:?}: not the same mesh",
+                mesh.nodes[n], self.mesh.nodes[n]
+            )));
+        }
+        if mesh.cells != self.mesh.cells {
+            return Err(err(
+                "the cells differ from the scene's mesh: not the same mesh".into(),
+            ));
+        }
+        let point = fem::io::vtu::read_point_data(path)?;
+        let cell = fem::io::vtu::read_cell_data(path)?;
+        let (d, nc) = (self.dim, self.mesh.num_cells());
+        let ng = self.mesh.shape.num_nodes();
+        let nb = self.dm.nodes_per_cell - ng;
+        let field = |data: &std::collections::HashMap<String, Vec<f64>>, key: &str, len: usize| {
+            match data.get(key) {
+                Some(v) if v.len() == len => Ok(v.clone()),
+                Some(v) => Err(err(format!("'{key}' has {} values, {len} expected", v.len()))),
+                None => Err(err(format!(
+                    "no field '{key}' (the frame needs velocity, pressure and pressure_gradient{}: write it with every field)",
+                    if nb > 0 { ", velocity_bubbles" } else { "" }
+                ))),
+            }
+        };
+        let vel = field(&point, "velocity", 3 * self.mesh.nodes.len())?;
+        let pc = field(&cell, "pressure", nc)?;
+        let grad = field(&cell, "pressure_gradient", 3 * nc)?;
+        let bubbles = if nb > 0 {
+            field(&cell, "velocity_bubbles", 3 * nb * nc)?
+        } else {
+            Vec::new()
+        };
+        let mut u = vec![0.0; self.dm.num_dofs()];
+        for n in 0..self.mesh.nodes.len() {
+            u[n * d..(n + 1) * d].copy_from_slice(&vel[3 * n..3 * n + d]);
+        }
+        for c in 0..nc {
+            for (j, &n) in self.dm.cell_vnodes(c)[ng..].iter().enumerate() {
+                let b = &bubbles[3 * (c * nb + j)..];
+                u[n * d..(n + 1) * d].copy_from_slice(&b[..d]);
+            }
+            // the P1 basis of a cell: 1 and (x − centroid)/h (see write_vtu)
+            self.cv.reinit(&self.mesh, c)?;
+            u[self.dm.pressure_dof(c, 0)] = pc[c];
+            for a in 0..d {
+                u[self.dm.pressure_dof(c, 1 + a)] = grad[3 * c + a] * self.cv.h;
+            }
+        }
+        Ok(u)
     }
 
     /// Exact velocity at the nodes and pressure projected, at time t.

@@ -1400,3 +1400,127 @@ fn output_by_time_with_chosen_fields_and_the_step_history() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+const CAVITY: &str = r#"[{ regions = ["ymax"], type = "velocity", value = [1.0, 0.0] }, { regions = ["xmin", "xmax", "ymin"], type = "velocity", value = "zero" }]"#;
+
+/// Initial conditions from a frame (issue: long runs, item 6): a run started from the
+/// frame an earlier run wrote at step 5 on the same mesh (a driven cavity from rest,
+/// still developing, backward Euler) reaches that run's step 10 to the Newton tolerance
+/// (the restart's
+/// first predictor has no history), on quadrilaterals and on triangles (the bubble
+/// velocities and the P1 pressure come back from the cell data); a frame of another mesh,
+/// one without the fields needed and a missing file are named.
+#[test]
+fn a_run_starts_from_a_frame_of_an_earlier_run() {
+    let root = fsi_tests::workspace_root();
+    let out = root.join(format!(
+        "target/test-scratch/fluid-initial-{}",
+        std::process::id()
+    ));
+    let _ = std::fs::remove_dir_all(&out);
+    for shape in ["quad", "tri"] {
+        let shape_set = format!("\"{shape}\"");
+        // a driven cavity from rest (the lid moves at t = 0): still developing at t = 1
+        let base = [
+            ("fluid.time_scheme", "\"backward_euler\""),
+            ("fluid.mesh.shape", shape_set.as_str()),
+            ("fluid.mesh.cells", "4"),
+            ("fluid.viscosity.eta0", "0.01"),
+            ("fluid.boundary", CAVITY),
+        ];
+        let mut whole = base.to_vec();
+        whole.extend([
+            ("scene.t_end", "1.0"),
+            ("scene.steps", "10"),
+            ("fluid.output.interval", "1"),
+        ]);
+        let a = out.join(format!("{shape}-whole"));
+        run(&scene(POISEUILLE, &whole), Some(&a)).unwrap();
+        let frame5 = a.join("fluid-00005.vtu").display().to_string();
+        let quoted = format!("\"{frame5}\"");
+        let mut rest = base.to_vec();
+        rest.extend([
+            ("scene.t_end", "0.5"),
+            ("scene.steps", "5"),
+            ("fluid.initial", quoted.as_str()),
+        ]);
+        let b = out.join(format!("{shape}-rest"));
+        run(&scene(POISEUILLE, &rest), Some(&b)).unwrap();
+        let mut worst = 0.0f64;
+        for (file, cell) in [
+            ("velocity", false),
+            ("pressure", true),
+            ("velocity_bubbles", true),
+        ] {
+            let read = |dir: &std::path::Path, f: &str| {
+                let path = dir.join(f);
+                let data = if cell {
+                    fem::io::vtu::read_cell_data(&path).unwrap()
+                } else {
+                    fem::io::vtu::read_point_data(&path).unwrap()
+                };
+                data.get(file).cloned()
+            };
+            let (Some(x), Some(y)) = (read(&a, "fluid-00010.vtu"), read(&b, "fluid-00005.vtu"))
+            else {
+                assert!(
+                    shape == "quad" && file == "velocity_bubbles",
+                    "{shape} {file}"
+                );
+                continue;
+            };
+            let scale = x.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            for (p, q) in x.iter().zip(&y) {
+                worst = worst.max((p - q).abs() / scale);
+            }
+        }
+        // (the flow still develops: steps 5 and 10 differ far beyond that)
+        let v = |f: &str| fem::io::vtu::read_point_data(&a.join(f)).unwrap()["velocity"].clone();
+        let (v5, v10) = (v("fluid-00005.vtu"), v("fluid-00010.vtu"));
+        let change = v5
+            .iter()
+            .zip(&v10)
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        println!(
+            "{shape}: restarted at step 5, step 10 differs by {worst:.2e} (relative); the flow changed by {change:.2e} from step 5 to 10"
+        );
+        assert!(worst < 1e-8 && change > 1e-3, "{shape}: {worst} {change}");
+        // a frame of another mesh, a frame without the fields, no file
+        let mut other = base.to_vec();
+        other[2] = ("fluid.mesh.cells", "3");
+        other.extend([("scene.t_end", "0.5"), ("fluid.initial", quoted.as_str())]);
+        let e = FluidSolver::new(&scene(POISEUILLE, &other))
+            .err()
+            .unwrap()
+            .0;
+        assert!(
+            e.contains("fluid.initial") && e.contains("same mesh"),
+            "{e}"
+        );
+    }
+    let mut only_velocity = vec![
+        ("fluid.time_scheme", "\"backward_euler\""),
+        ("fluid.mesh.cells", "4"),
+        ("scene.t_end", "0.1"),
+        ("fluid.output", "{ fields = [\"velocity\"] }"),
+    ];
+    let c = out.join("velocity-only");
+    run(&scene(POISEUILLE, &only_velocity), Some(&c)).unwrap();
+    let quoted = format!("\"{}\"", c.join("fluid-00001.vtu").display());
+    only_velocity[3] = ("fluid.initial", quoted.as_str());
+    let e = FluidSolver::new(&scene(POISEUILLE, &only_velocity))
+        .err()
+        .unwrap()
+        .0;
+    assert!(e.contains("no field 'pressure'"), "{e}");
+    only_velocity[3] = ("fluid.initial", "\"no-such-frame.vtu\"");
+    let e = FluidSolver::new(&scene(POISEUILLE, &only_velocity))
+        .err()
+        .unwrap()
+        .0;
+    assert!(
+        e.contains("no-such-frame.vtu") && e.contains("cannot read"),
+        "{e}"
+    );
+    let _ = std::fs::remove_dir_all(&out);
+}
