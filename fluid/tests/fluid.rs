@@ -1524,3 +1524,66 @@ fn a_run_starts_from_a_frame_of_an_earlier_run() {
     );
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The wall force of a pipe (issue: vascular outputs, item 1): steady Poiseuille flow in
+/// the quarter pipe (radius 1, length 2, μ = 0.1, the O-grid lumen of curved hexahedra),
+/// the consistent force of the fluid on the wall region against the pressure drop times
+/// the cross-section, `F_z = Δp π R²/4 = 8μ π/4 = 0.2π`, and the radial pressure's
+/// resultant `F_x = F_y = R ∫ p dz = 0.8`. The region's force is the residual tested with
+/// a function that is one at the region's nodes, so the rim nodes it shares with the
+/// inflow carry a share of the inflow pressure there, a strip one cell wide: the error is
+/// first order in h (relative 1.42e-1, 7.11e-2, 3.56e-2 in F_z, 8.2e-2, 4.2e-2, 2.1e-2 in F_x
+/// at 1, 2, 4 core cells), and
+/// the forces of the regions add up to the balance of the whole boundary only as h → 0.
+#[test]
+fn the_wall_force_of_a_pipe_is_the_pressure_drop_times_the_section() {
+    let root = fsi_tests::workspace_root();
+    let text = include_str!("../../runs/pipe-poiseuille.toml");
+    let exact = [0.8, 0.8, 0.2 * std::f64::consts::PI];
+    let mut errors = Vec::new();
+    for n in [1, 2, 4] {
+        let out = root.join(format!(
+            "target/test-scratch/pipe-wall-{n}-{}",
+            std::process::id()
+        ));
+        let cells = format!("[{n}, {n}, {n}]");
+        let sets = [
+            ("fluid.mesh.cells", cells.as_str()),
+            ("fluid.history.boundaries", "[\"wall\"]"),
+        ];
+        run(&scene(text, &sets), Some(&out)).unwrap();
+        let csv = std::fs::read_to_string(out.join("boundaries.csv")).unwrap();
+        let mut lines = csv.lines();
+        let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+        let row: Vec<f64> = lines
+            .next()
+            .unwrap()
+            .split(',')
+            .map(|v| v.parse().unwrap())
+            .collect();
+        let f: Vec<f64> = ["wall.fx", "wall.fy", "wall.fz"]
+            .iter()
+            .map(|k| row[header.iter().position(|h| h == k).unwrap()])
+            .collect();
+        let e: Vec<f64> = (0..3).map(|k| (f[k] - exact[k]).abs() / exact[k]).collect();
+        println!(
+            "pipe wall force, {n} core cells: ({:.6}, {:.6}, {:.6}) against ({:.6}, {:.6}, {:.6}); relative errors {:.2e} {:.2e}",
+            f[0], f[1], f[2], exact[0], exact[1], exact[2], e[0], e[2]
+        );
+        assert!((f[0] - f[1]).abs() < 1e-12, "symmetric: {f:?}");
+        errors.push(e);
+        let _ = std::fs::remove_dir_all(&out);
+    }
+    for k in [0, 2] {
+        let orders: Vec<f64> = errors
+            .windows(2)
+            .map(|w| (w[0][k] / w[1][k]).log2())
+            .collect();
+        println!("component {k}: observed orders {orders:?}");
+        assert!(
+            orders.iter().all(|&p| (0.9..1.2).contains(&p)),
+            "{orders:?}"
+        );
+    }
+    assert!(errors[2][0] < 0.025 && errors[2][2] < 0.04, "{errors:?}");
+}
