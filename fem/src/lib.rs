@@ -26,6 +26,7 @@ pub mod element;
 pub mod fe;
 pub mod interface;
 pub mod io;
+pub mod krylov;
 pub mod linsolve;
 pub mod locate;
 pub mod mesh;

@@ -82,6 +82,13 @@ pub struct Newton {
     /// a generalized-Newtonian viscosity: "picard" (successive substitution, eq. 14) or
     /// "newton" (its full tangent)
     pub viscosity: Option<String>,
+    /// the linear solve of a Jacobian correction: "direct" (the LU, refactorized when the
+    /// contraction slows) or "gmres" (GMRES on the current Jacobian preconditioned by the
+    /// last LU, refactorized only when GMRES needs more than `gmres_iterations`)
+    pub linear: Option<String>,
+    /// GMRES's tolerance relative to the Newton residual (inexact Newton)
+    pub gmres_rtol: Option<f64>,
+    pub gmres_iterations: Option<usize>,
 }
 
 impl Newton {
@@ -98,6 +105,9 @@ impl Newton {
             ("reuse_ratio", self.reuse_ratio.is_some()),
             ("matrix", self.matrix.is_some()),
             ("viscosity", self.viscosity.is_some()),
+            ("linear", self.linear.is_some()),
+            ("gmres_rtol", self.gmres_rtol.is_some()),
+            ("gmres_iterations", self.gmres_iterations.is_some()),
         ]
         .into_iter()
         .filter_map(|(k, set)| set.then_some(k))

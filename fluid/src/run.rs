@@ -29,6 +29,8 @@ pub struct Summary {
     pub dofs: usize,
     pub steps: usize,
     pub newton_iterations: usize,
+    /// GMRES iterations (`newton.linear = "gmres"`; 0 with the direct solves)
+    pub gmres_iterations: usize,
     pub factorizations: usize,
     pub wall_s: f64,
     pub assembly_s: f64,
@@ -142,15 +144,16 @@ pub struct FluidRun {
     history: History,
     /// `history.csv`: one row per committed step ([`STEP_HEADER`])
     steps_csv: Option<fem::io::CsvLog>,
-    /// the factorizations and the wall clock at the last commit
-    last_commit: (usize, Instant),
+    /// the factorizations, the wall clock and the GMRES iterations at the last commit
+    last_commit: (usize, Instant, usize),
 }
 
 /// The columns of `history.csv`, one row per committed step: the step, its time and
 /// length, its Newton iterations (each one direct linear solve), the weighted residual
 /// norm before the first and after the last correction, the factorizations of the step,
-/// the largest speed, the largest cell Courant number, the step's wall time.
-pub const STEP_HEADER: &str = "step,t,dt,newton_iterations,residual_first,residual_last,factorizations,max_speed,courant,wall_s";
+/// the largest speed, the largest cell Courant number, the step's wall time, the GMRES
+/// iterations of the step (`newton.linear = "gmres"`).
+pub const STEP_HEADER: &str = "step,t,dt,newton_iterations,residual_first,residual_last,factorizations,max_speed,courant,wall_s,gmres_iterations";
 
 impl FluidRun {
     /// Set the scene up (mesh, spaces, conditions, initial state); with `out`, create the
@@ -175,7 +178,7 @@ impl FluidRun {
                 .dir()
                 .map(|d| fem::io::CsvLog::create(d, "history.csv", STEP_HEADER))
                 .transpose()?,
-            last_commit: (0, Instant::now()),
+            last_commit: (0, Instant::now(), 0),
             data_speed,
             courant: 0.0,
             steady,
@@ -241,6 +244,7 @@ impl FluidRun {
             dofs: s.num_dofs(),
             steps: self.steps,
             newton_iterations: s.newton_iterations,
+            gmres_iterations: s.krylov_iterations,
             factorizations: lu.factorizations,
             wall_s,
             assembly_s: s.assembly_s,
@@ -335,18 +339,20 @@ impl Lifecycle for FluidRun {
         }
         let factorizations = self.solver.lu_stats().factorizations;
         let [r0, r1] = self.solver.last_residuals;
+        let krylov = self.solver.krylov_iterations;
         if let Some(csv) = &mut self.steps_csv {
             csv.row(&format!(
-                "{},{:e},{:e},{},{r0:e},{r1:e},{},{speed:e},{courant:e},{:e}",
+                "{},{:e},{:e},{},{r0:e},{r1:e},{},{speed:e},{courant:e},{:e},{}",
                 self.done,
                 self.solver.t,
                 self.dt,
                 self.last_iterations,
                 factorizations - self.last_commit.0,
-                self.last_commit.1.elapsed().as_secs_f64()
+                self.last_commit.1.elapsed().as_secs_f64(),
+                krylov - self.last_commit.2,
             ))?;
         }
-        self.last_commit = (factorizations, Instant::now());
+        self.last_commit = (factorizations, Instant::now(), krylov);
         let k = self.done;
         let (steps, t, its) = (self.steps, self.solver.t, self.last_iterations);
         self.progress.step(k, steps, || {

@@ -218,6 +218,9 @@ pub struct Newton {
     /// part, factored once, falling back to the Jacobian when it contracts slower than
     /// `reuse_ratio`) or "jacobian" (LU of the Newton Jacobian)
     pub matrix: CorrectionMatrix,
+    /// `linear = "gmres"`: the Jacobian corrections by GMRES preconditioned with the last
+    /// LU, to the relative tolerance, within the iterations (else a refactorization)
+    pub gmres: Option<(f64, usize)>,
 }
 
 impl TryFrom<fem::scene::Newton> for Newton {
@@ -236,8 +239,26 @@ impl TryFrom<fem::scene::Newton> for Newton {
                 "reuse_ratio",
                 "matrix",
                 "viscosity",
+                "linear",
+                "gmres_rtol",
+                "gmres_iterations",
             ],
         )?;
+        let gmres = choice(
+            "linear",
+            n.linear.as_deref(),
+            &[("direct", false), ("gmres", true)],
+        )?;
+        let gmres_rtol = n.gmres_rtol.unwrap_or(1e-4);
+        if !(gmres_rtol > 0.0 && gmres_rtol < 1.0) {
+            return Err(format!(
+                "fluid.newton.gmres_rtol = {gmres_rtol}: allowed between 0 and 1 (exclusive)"
+            ));
+        }
+        let gmres_iterations = n.gmres_iterations.unwrap_or(30);
+        if gmres_iterations == 0 {
+            return Err("fluid.newton.gmres_iterations = 0: allowed 1 or more".into());
+        }
         let viscosity = choice(
             "viscosity",
             n.viscosity.as_deref(),
@@ -267,6 +288,7 @@ impl TryFrom<fem::scene::Newton> for Newton {
             reuse_ratio: n.reuse_ratio.unwrap_or(0.1),
             max_backtracks: n.max_backtracks.unwrap_or(6),
             matrix,
+            gmres: gmres.then_some((gmres_rtol, gmres_iterations)),
         })
     }
 }

@@ -196,6 +196,8 @@ pub struct FluidSolver {
     pub newton_iterations: usize,
     /// the weighted residual norms of the last Newton solve, first and last
     pub last_residuals: [f64; 2],
+    /// GMRES iterations so far (`newton.linear = "gmres"`)
+    pub krylov_iterations: usize,
     pub assembly_s: f64,
 }
 
@@ -462,6 +464,7 @@ impl FluidSolver {
             current: None,
             newton_iterations: 0,
             last_residuals: [0.0; 2],
+            krylov_iterations: 0,
             assembly_s: 0.0,
             mesh,
             dm,
@@ -1014,8 +1017,11 @@ impl FluidSolver {
         let (nv, wp) = (self.dm.num_velocity_dofs(), self.continuity_weight);
         let weight = move |i: usize| if i < nv { 1.0 } else { wp };
         let constrained = cons.row_mask(&self.dm);
+        // GMRES on the current Jacobian needs it assembled every iteration
+        let gmres = self.newton.gmres;
         for it in 0..=self.newton.max_iterations {
-            self.residual(t, c0, hist, cons, need_jacobian, &mut r)?;
+            let krylov = gmres.is_some() && !self.use_symmetric && self.factored;
+            self.residual(t, c0, hist, cons, need_jacobian || krylov, &mut r)?;
             let mut norm = weighted_norm(&r, weight);
             history.push(norm);
             self.last_residuals = [history[0], norm];
@@ -1056,14 +1062,24 @@ impl FluidSolver {
                     .expect("symmetric factorization")
                     .solve_in_place(&mut du)?;
             } else {
-                if need_jacobian {
-                    cons.apply_matrix(&self.dm, &mut self.matrix);
-                    self.lu.factor(&self.matrix)?;
-                    self.factored = true;
-                    self.kept = false;
-                    need_jacobian = false;
+                let krylov = gmres.filter(|_| self.factored && !need_jacobian);
+                let solved = match krylov {
+                    Some((rtol, max)) => self.gmres_correction(cons, &mut du, rtol, max)?,
+                    None => false,
+                };
+                if !solved {
+                    if need_jacobian || krylov.is_some() {
+                        if krylov.is_none() {
+                            cons.apply_matrix(&self.dm, &mut self.matrix);
+                        }
+                        self.lu.factor(&self.matrix)?;
+                        self.factored = true;
+                        self.kept = false;
+                        need_jacobian = false;
+                    }
+                    du.copy_from_slice(&r);
+                    self.lu.solve_in_place(&mut du)?;
                 }
-                self.lu.solve_in_place(&mut du)?;
             }
             for i in 0..n {
                 self.u[i] += du[i];
@@ -1082,6 +1098,33 @@ impl FluidSolver {
             self.newton.max_iterations,
             fmt_history(&history)
         )))
+    }
+
+    /// A Jacobian correction by GMRES ([`fem::krylov::fgmres`]): `du` holds the
+    /// constrained right-hand side and becomes the correction; the matrix just assembled
+    /// (constrained here) is the operator, the last LU the preconditioner. False when
+    /// GMRES did not reach `rtol` in `max` iterations (the caller refactorizes; the
+    /// constrained matrix stays for it).
+    fn gmres_correction(
+        &mut self,
+        cons: &Constraints,
+        du: &mut [f64],
+        rtol: f64,
+        max: usize,
+    ) -> Result<bool, Error> {
+        cons.apply_matrix(&self.dm, &mut self.matrix);
+        let b = du.to_vec();
+        let (matrix, lu) = (&self.matrix, &mut self.lu);
+        let o = fem::krylov::fgmres(
+            |x, y| matrix.mul_vec(x, y),
+            |v| lu.solve_in_place(v),
+            &b,
+            du,
+            rtol,
+            max,
+        )?;
+        self.krylov_iterations += o.iterations;
+        Ok(o.converged)
     }
 
     /// The constrained right-hand side `−R(u)` (and the Jacobian if `jacobian`).

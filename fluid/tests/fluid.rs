@@ -1587,3 +1587,65 @@ fn the_wall_force_of_a_pipe_is_the_pressure_drop_times_the_section() {
     }
     assert!(errors[2][0] < 0.025 && errors[2][2] < 0.04, "{errors:?}");
 }
+
+/// Newton corrections by GMRES preconditioned with the last LU (issue: long runs, item
+/// 1; `newton.linear = "gmres"`): on the channel whose inflow reverses at Re = 1000
+/// (runs/backflow-channel.toml, the Jacobian path) the run reaches the direct solves'
+/// state to the Newton tolerance with fewer factorizations; bad settings are named.
+#[test]
+fn gmres_corrections_reach_the_direct_solution_with_fewer_factorizations() {
+    let text = include_str!("../../runs/backflow-channel.toml");
+    let base = [
+        ("scene.steps", "40"),
+        ("scene.t_end", "0.8"),
+        ("fluid.newton.matrix", "\"jacobian\""),
+    ];
+    let mut solvers = Vec::new();
+    for linear in ["direct", "gmres"] {
+        let quoted = format!("\"{linear}\"");
+        let mut sets = base.to_vec();
+        sets.push(("fluid.newton.linear", quoted.as_str()));
+        let sc = scene(text, &sets);
+        let mut s = FluidSolver::new(&sc).unwrap();
+        for _ in 0..40 {
+            s.step(0.02).unwrap();
+        }
+        let f = s.lu_stats().factorizations;
+        println!(
+            "{linear}: {} Newton iterations, {} GMRES iterations, {f} factorizations",
+            s.newton_iterations, s.krylov_iterations
+        );
+        solvers.push((s, f));
+    }
+    let (d, g) = (&solvers[0], &solvers[1]);
+    let scale = d.0.u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let diff =
+        d.0.u
+            .iter()
+            .zip(&g.0.u)
+            .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+    println!(
+        "largest difference of the states {:.2e} (relative)",
+        diff / scale
+    );
+    assert!(diff / scale < 1e-7, "{}", diff / scale);
+    assert!(
+        g.1 < d.1 && g.0.krylov_iterations > 0,
+        "{} against {}",
+        g.1,
+        d.1
+    );
+    for (key, value, expect) in [
+        (
+            "fluid.newton.linear",
+            "\"cg\"",
+            "allowed \"direct\", \"gmres\"",
+        ),
+        ("fluid.newton.gmres_rtol", "2.0", "gmres_rtol = 2"),
+        ("fluid.newton.gmres_iterations", "0", "gmres_iterations = 0"),
+    ] {
+        let sets = [(key.to_string(), value.to_string())];
+        let e = Scene::parse(text, "test.toml", &sets).err().unwrap().0;
+        assert!(e.contains(expect), "{e}");
+    }
+}
