@@ -427,6 +427,42 @@ fn a_crashing_hanging_or_foreign_grid_stops_the_run_naming_it() {
     }
 }
 
+/// A wall so soft (G = 0.05 against the scene's 50) that it moves beyond what the fluid
+/// mesh can follow: the grid refuses the inverted cell at step 8, naming the cell, its
+/// scaled Jacobian and the remedies; the coupler stops the run naming the grid (exit 1),
+/// leaves no child and a readable log of the steps before.
+#[test]
+fn an_inverted_grid_stops_the_two_way_run_naming_the_cell() {
+    let dir = fsi_tests::scratch("ale-grid-inverted");
+    let out = dir.join("run");
+    let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
+        .args([
+            "run",
+            "runs/fsi-channel-2d.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "solid.material.g=0.05",
+        ])
+        .current_dir(fsi_tests::workspace_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    println!("{}", err.trim().lines().last().unwrap_or(""));
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("coupler: grid: step 8") && err.contains("inverted by the interface motion"),
+        "{err}"
+    );
+    assert!(fsi_tests::children_of(pid).is_empty(), "a child is left");
+    let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+    assert!(o.status.success(), "the log stays readable");
+}
+
 /// The real grid process hanging in the middle of a two-way run (a wrapper stops it
 /// with SIGSTOP a second after it started, while the run has hundreds of steps to go):
 /// the coupler names the grid and the step it waited for, exits with 1, leaves no child
