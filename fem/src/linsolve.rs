@@ -30,6 +30,8 @@ pub struct SparseLu {
     symbolic: SymbolicLu<usize>,
     numeric: NumericLu<usize, f64>,
     factored: bool,
+    /// the factorization's and the solves' threads ([`SparseLu::with_threads`])
+    par: Par,
     factor_scratch: MemBuffer,
     solve_scratch: MemBuffer,
     pub stats: LuStats,
@@ -61,10 +63,32 @@ fn check_solution(b: &[f64]) -> Result<(), Error> {
     }
 }
 
-/// Run faer single-threaded (on two cores its threads cost more than they gain at our
-/// sizes, DEPENDENCIES.md).
+/// faer's global default single-threaded (its dense kernels inside our solvers); the
+/// sparse factorizations take their threads explicitly ([`factor_threads`]).
 pub fn set_sequential() {
     faer::set_global_parallelism(Par::Seq);
+}
+
+/// The threads of the factorizations and solves of a `dim`-dimensional problem given
+/// `threads` (`scene.threads`): all of them in 3D, one in 2D. Measured on this 2-core
+/// machine, one thread against two: 3D LDLᵀ factorizations 1.5× faster (Beltrami, 16 787
+/// DOFs on hexahedra 6.72 s → 4.44 s, 24 087 on tetrahedra 6.75 s → 4.48 s), the 3D LU
+/// 1.2× (9.03 s → 7.40 s); the 2D LU 1.8× slower (a 57 090-DOF channel, 4.15 s → 7.35 s:
+/// its fronts are too small for the threads' overhead).
+pub fn factor_threads(dim: usize, threads: usize) -> usize {
+    if dim == 3 {
+        threads.max(1)
+    } else {
+        1
+    }
+}
+
+fn par_of(threads: usize) -> Par {
+    if threads > 1 {
+        Par::rayon(threads)
+    } else {
+        Par::Seq
+    }
 }
 
 impl SparseLu {
@@ -85,6 +109,7 @@ impl SparseLu {
             symbolic,
             numeric: NumericLu::new(),
             factored: false,
+            par: Par::Seq,
             factor_scratch,
             solve_scratch,
             stats: LuStats {
@@ -92,6 +117,18 @@ impl SparseLu {
                 ..Default::default()
             },
         })
+    }
+
+    /// With `threads` for the factorizations and solves ([`factor_threads`]).
+    pub fn with_threads(mut self, threads: usize) -> SparseLu {
+        self.par = par_of(threads);
+        self.factor_scratch = MemBuffer::new(
+            self.symbolic
+                .factorize_numeric_lu_scratch::<f64>(self.par, Default::default()),
+        );
+        self.solve_scratch =
+            MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(1, self.par));
+        self
     }
 
     /// Numeric factorization of `a` (same pattern); fails on a singular matrix.
@@ -106,7 +143,7 @@ impl SparseLu {
             .factorize_numeric_lu(
                 &mut self.numeric,
                 mat,
-                Par::Seq,
+                self.par,
                 MemStack::new(&mut self.factor_scratch),
                 Default::default(),
             )
@@ -130,7 +167,7 @@ impl SparseLu {
         LuRef::new_unchecked(&self.symbolic, &self.numeric).solve_transpose_in_place_with_conj(
             Conj::No,
             rhs,
-            Par::Seq,
+            self.par,
             MemStack::new(&mut self.solve_scratch),
         );
         self.stats.solve_s += t.elapsed().as_secs_f64();
@@ -153,6 +190,8 @@ pub struct SymmetricLdlt {
     scaling: Vec<f64>,
     scaled: Vec<f64>,
     factored: bool,
+    /// the factorization's and the solves' threads ([`SymmetricLdlt::with_threads`])
+    par: Par,
     factor_scratch: MemBuffer,
     solve_scratch: MemBuffer,
     pub stats: LuStats,
@@ -208,6 +247,7 @@ impl SymmetricLdlt {
         );
         let solve_scratch = MemBuffer::new(symbolic.solve_in_place_scratch::<f64>(1, Par::Seq));
         Ok(SymmetricLdlt {
+            par: Par::Seq,
             values: vec![0.0; symbolic.len_val()],
             scaling: vec![1.0; n],
             scaled: vec![0.0; pattern.nnz()],
@@ -221,6 +261,18 @@ impl SymmetricLdlt {
                 ..Default::default()
             },
         })
+    }
+
+    /// With `threads` for the factorizations and solves ([`factor_threads`]).
+    pub fn with_threads(mut self, threads: usize) -> SymmetricLdlt {
+        self.par = par_of(threads);
+        self.factor_scratch = MemBuffer::new(
+            self.symbolic
+                .factorize_numeric_ldlt_scratch::<f64>(self.par, Default::default()),
+        );
+        self.solve_scratch =
+            MemBuffer::new(self.symbolic.solve_in_place_scratch::<f64>(1, self.par));
+        self
     }
 
     /// The entries of the factor (its fill), known from the symbolic analysis.
@@ -256,7 +308,7 @@ impl SymmetricLdlt {
                     dynamic_regularization_delta: 1e-10 * scale,
                     dynamic_regularization_epsilon: 1e-13 * scale,
                 },
-                Par::Seq,
+                self.par,
                 MemStack::new(&mut self.factor_scratch),
                 Default::default(),
             )
@@ -282,7 +334,7 @@ impl SymmetricLdlt {
         LdltRef::new(&self.symbolic, &self.values).solve_in_place_with_conj(
             Conj::No,
             rhs,
-            Par::Seq,
+            self.par,
             MemStack::new(&mut self.solve_scratch),
         );
         for (bi, si) in b.iter_mut().zip(&self.scaling) {

@@ -390,7 +390,8 @@ impl FluidSolver {
             }
         };
         let pattern = Arc::new(Pattern::with_groups(&dm, &groups));
-        let lu = SparseLu::new(pattern.clone())?;
+        let factor_threads = fem::linsolve::factor_threads(dim, scene.scene.threads());
+        let lu = SparseLu::new(pattern.clone())?.with_threads(factor_threads);
         let matrix = SparseMatrix::zeros(pattern.clone());
         let nvel_dofs = dm.num_velocity_dofs();
         let signs: Vec<i8> = (0..dm.num_dofs())
@@ -419,7 +420,7 @@ impl FluidSolver {
             bcs,
             fix_pressure,
             ldlt: if f.newton.matrix == CorrectionMatrix::Symmetric {
-                Some(SymmetricLdlt::new(pattern.clone())?)
+                Some(SymmetricLdlt::new(pattern.clone())?.with_threads(factor_threads))
             } else {
                 None
             },

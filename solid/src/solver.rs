@@ -282,13 +282,17 @@ impl Problem {
         let signs: Vec<i8> = (0..dm.num_dofs())
             .map(|i| if i < nv { 1 } else { -1 })
             .collect();
+        let threads = fem::linsolve::factor_threads(self.mesh.dim(), self.threads);
         Ok(Work {
-            ldlt: Some((SymmetricLdlt::new(pattern.clone())?, signs)),
+            ldlt: Some((
+                SymmetricLdlt::new(pattern.clone())?.with_threads(threads),
+                signs,
+            )),
             use_ldlt: true,
             checked_symmetry: false,
             factored: None,
             step_reference: (None, false),
-            lu: SparseLu::new(pattern.clone())?,
+            lu: SparseLu::new(pattern.clone())?.with_threads(threads),
             a: SparseMatrix::zeros(pattern),
             cv,
             fv: FacetValues::new(&dm.geometry, &dm.element, default_degree(self.mesh.shape)),
