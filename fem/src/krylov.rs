@@ -80,11 +80,14 @@ pub fn fgmres(
             col[i + 1] = -sn[i] * a + cs[i] * b;
         }
         let r = col[k].hypot(col[k + 1]);
-        let (c, s) = if r == 0.0 {
-            (1.0, 0.0)
-        } else {
-            (col[k] / r, col[k + 1] / r)
-        };
+        if !(r > f64::EPSILON * col.iter().fold(0.0f64, |m, c| m.max(c.abs()))) {
+            // breakdown: the operator maps the new direction into the space already
+            // spanned (a singular preconditioned operator); the solution stays in the
+            // columns so far, unconverged
+            z.pop();
+            break;
+        }
+        let (c, s) = (col[k] / r, col[k + 1] / r);
         cs.push(c);
         sn.push(s);
         let next = col[k + 1];
@@ -182,6 +185,20 @@ mod tests {
             assert!(o.converged && o.iterations <= max_its, "{o:?}");
             assert!(true_residual(&x, 0.1) < 1e-9);
         }
+        // a singular operator (zero): a breakdown, reported unconverged, nothing non-finite
+        let zero = fgmres(
+            |_: &[f64], y: &mut [f64]| y.fill(0.0),
+            |_| Ok(()),
+            &b,
+            &mut x,
+            1e-8,
+            5,
+        )
+        .unwrap();
+        assert!(
+            !zero.converged && x.iter().all(|v| v.is_finite()),
+            "{zero:?}"
+        );
         let short = fgmres(a(0.1), |_| Ok(()), &b, &mut x, 1e-12, 3).unwrap();
         assert!(!short.converged && short.iterations == 3, "{short:?}");
         assert!((true_residual(&x, 0.1) - short.relative_residual).abs() < 1e-9);

@@ -136,8 +136,8 @@ pub struct Output {
     /// write the VTU of every `interval`-th step (counted from 1) and of the last; 0:
     /// the last only (default: the process's, see [`Output::due`])
     pub interval: Option<usize>,
-    /// write a frame every `every` time units from `start` instead: at the first step
-    /// that reaches each `start + j every`
+    /// write a frame every `every` time units instead: at the first step that reaches
+    /// each `start + j every` (j ≥ 0 with a `start`, j ≥ 1 from t = 0 without)
     pub every: Option<f64>,
     /// no frame before this time (default: the start of the run)
     pub start: Option<f64>,
@@ -167,6 +167,11 @@ impl Output {
         if let Some(e) = self.every {
             if !(e > 0.0 && e.is_finite()) {
                 return err(format!("every = {e}: allowed a positive time"));
+            }
+        }
+        for (key, v) in [("start", self.start), ("end", self.end)] {
+            if let Some(v) = v.filter(|v| !v.is_finite()) {
+                return err(format!("{key} = {v}: allowed a finite time"));
             }
         }
         if let (Some(a), Some(b)) = (self.start, self.end) {
@@ -206,13 +211,18 @@ impl Output {
         }
         let by_rule = match self.every {
             Some(e) => {
-                let start = self.start.unwrap_or(f64::NEG_INFINITY);
+                // the schedule start + j·every, from the run's start (t = 0) by default,
+                // in closed form (no drift, no loop however small `every` is)
+                let start = self.start.unwrap_or(0.0);
                 if !next.is_finite() {
-                    *next = if start.is_finite() { start } else { t };
+                    // (the initial state is no frame: without a start the first is at
+                    // one `every`)
+                    *next = self.start.unwrap_or(e);
                 }
                 let due = t >= *next - 1e-9 * e;
-                while *next <= t + 1e-9 * e {
-                    *next += e;
+                if due {
+                    let j = ((t - start) / e + 1e-9).floor() + 1.0;
+                    *next = start + j * e;
                 }
                 due
             }
@@ -492,6 +502,42 @@ pub fn checked<T>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// Frames by time: the first step reaching each `start + j every` (from one `every`
+    /// without a start), closed form whatever `every` is against the time.
+    #[test]
+    fn output_by_time_is_due_at_the_first_step_reaching_each_slot() {
+        let by = |every: f64, start: Option<f64>| Output {
+            every: Some(every),
+            start,
+            ..Default::default()
+        };
+        let due = |o: &Output, times: &[f64]| -> Vec<usize> {
+            let mut next = f64::NAN;
+            (0..times.len())
+                .filter(|&k| o.due(k + 1, times.len() + 1, times[k], &mut next, 0))
+                .map(|k| k + 1)
+                .collect()
+        };
+        let times: Vec<f64> = (1..=10).map(|k| 0.1 * k as f64).collect();
+        assert_eq!(due(&by(0.3, None), &times), [3, 6, 9]);
+        assert_eq!(due(&by(0.3, Some(0.15)), &times), [2, 5, 8]);
+        // every shorter than the step: each step once
+        assert_eq!(due(&by(0.01, None), &times).len(), 10);
+        // a tiny every at a large time does not loop
+        let mut next = f64::NAN;
+        assert!(by(1e-11, None).due(1, 2, 1e6, &mut next, 0));
+        assert!((next - 1e6).abs() < 1e-6, "{next}");
+        let bad = Output {
+            start: Some(f64::NAN),
+            ..Default::default()
+        };
+        assert!(bad
+            .validate("fluid.output", &[])
+            .unwrap_err()
+            .0
+            .contains("start = NaN"));
+    }
 
     #[test]
     fn set_key_overrides_nested_values() {

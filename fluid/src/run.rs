@@ -149,8 +149,10 @@ pub struct FluidRun {
 }
 
 /// The columns of `history.csv`, one row per committed step: the step, its time and
-/// length, its Newton iterations (each one direct linear solve), the weighted residual
-/// norm before the first and after the last correction, the factorizations of the step,
+/// length, its Newton iterations, the weighted residual norm at the first and at the last
+/// evaluation of the step's last solve (the converged one when Newton stopped on the
+/// residual; before the last correction when it stopped on the correction's size), the
+/// factorizations of the step,
 /// the largest speed, the largest cell Courant number, the step's wall time, the GMRES
 /// iterations of the step (`newton.linear = "gmres"`).
 pub const STEP_HEADER: &str = "step,t,dt,newton_iterations,residual_first,residual_last,factorizations,max_speed,courant,wall_s,gmres_iterations";
@@ -294,6 +296,10 @@ impl Lifecycle for FluidRun {
 
     /// Begin the next step, to `t + Δt`.
     fn begin_step(&mut self) -> Result<(), Error> {
+        if self.done == 0 {
+            // the first row's wall time is the step's, not the setup's
+            self.last_commit.1 = Instant::now();
+        }
         if self.done == self.steps {
             return Err(Error::new(format!(
                 "begin_step: all {} steps of the run are done",

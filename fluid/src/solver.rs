@@ -1043,8 +1043,11 @@ impl FluidSolver {
                 self.newton_iterations += it;
                 return Ok(it);
             }
+            let mut backtracked = false;
             if it > 0 && norm >= prev_norm {
                 norm = self.backtrack(step, &du, prev_norm, &mut r)?;
+                self.last_residuals[1] = norm;
+                backtracked = true;
             }
             if it > 0 && norm > self.newton.reuse_ratio * prev_norm {
                 // slow contraction: the symmetric corrections give way to the Jacobian,
@@ -1054,6 +1057,9 @@ impl FluidSolver {
                     need_jacobian = true;
                     self.residual(t, c0, hist, cons, true, &mut r)?;
                 }
+            } else if backtracked && krylov {
+                // GMRES's operator is the Jacobian at the backtracked state
+                self.residual(t, c0, hist, cons, true, &mut r)?;
             }
             prev_norm = norm;
             du.copy_from_slice(&r);
@@ -1064,8 +1070,11 @@ impl FluidSolver {
                     .solve_in_place(&mut du)?;
             } else {
                 let krylov = gmres.filter(|_| self.factored && !need_jacobian);
+                // (a GMRES that fails or breaks down gives way to a refactorization)
                 let solved = match krylov {
-                    Some((rtol, max)) => self.gmres_correction(cons, &mut du, rtol, max)?,
+                    Some((rtol, max)) => self
+                        .gmres_correction(cons, &mut du, rtol, max)
+                        .unwrap_or(false),
                     None => false,
                 };
                 if !solved {
@@ -1114,11 +1123,26 @@ impl FluidSolver {
         max: usize,
     ) -> Result<bool, Error> {
         cons.apply_matrix(&self.dm, &mut self.matrix);
-        let b = du.to_vec();
+        // the system weighted as Newton's norms weigh it (continuity rows by η/h), so
+        // that GMRES's tolerance does not depend on the units: (W A) du = W b, with the
+        // preconditioner A⁻¹ W⁻¹
+        let (nv, wp) = (self.dm.num_velocity_dofs(), self.continuity_weight);
+        let w = |i: usize| if i < nv { 1.0 } else { wp };
+        let b: Vec<f64> = du.iter().enumerate().map(|(i, v)| w(i) * v).collect();
         let (matrix, lu) = (&self.matrix, &mut self.lu);
         let o = fem::krylov::fgmres(
-            |x, y| matrix.mul_vec(x, y),
-            |v| lu.solve_in_place(v),
+            |x, y| {
+                matrix.mul_vec(x, y);
+                for (i, yi) in y.iter_mut().enumerate() {
+                    *yi *= w(i);
+                }
+            },
+            |v| {
+                for (i, vi) in v.iter_mut().enumerate() {
+                    *vi /= w(i);
+                }
+                lu.solve_in_place(v)
+            },
             &b,
             du,
             rtol,

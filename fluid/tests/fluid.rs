@@ -1364,7 +1364,10 @@ fn output_by_time_with_chosen_fields_and_the_step_history() {
         )
         .unwrap();
         od.frame((1, 1), 1, 0.1, |f| solver.write_vtu(f)).unwrap();
-        let v = &fem::io::vtu::read_point_data(&dir.join("fluid-00001.vtu")).unwrap()["velocity"];
+        let file = dir.join("fluid-00001.vtu");
+        // the coordinates exact in either precision
+        assert_eq!(fem::io::vtu::read(&file).unwrap().nodes, solver.mesh.nodes);
+        let v = &fem::io::vtu::read_point_data(&file).unwrap()["velocity"];
         let d = solver.dim;
         let mut worst = 0.0f64;
         for (n, x) in v.chunks(3).enumerate() {

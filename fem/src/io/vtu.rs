@@ -269,12 +269,8 @@ fn grid(
     }
     s.push_str("</CellData>\n<Points>\n");
     let xyz: Vec<f64> = nodes.iter().flatten().copied().collect();
-    let points = Field {
-        name: "",
-        ncomp: 3,
-        values: &xyz,
-    };
-    data_array(&mut s, "", 3, &raw(&points, single), format);
+    // the coordinates always exact (a frame's mesh is checked against the scene's)
+    data_array(&mut s, "", 3, &Raw::Float64(&xyz), format);
     s.push_str("</Points>\n<Cells>\n");
     let connectivity: Vec<i64> = cells
         .iter()
@@ -390,10 +386,13 @@ fn vtk_shape(t: u8) -> Option<CellShape> {
 /// `</DataArray>`.
 fn array_text<'a>(text: &'a str, key: &str) -> Option<(&'a str, &'a str)> {
     let start = text.find(key)?;
-    let tag_start = text[..start].rfind('<').unwrap_or(start);
+    let tag_start = text[..=start].rfind('<').unwrap_or(start);
     let open_end = start + text[start..].find('>')? + 1;
     let close = open_end + text[open_end..].find("</DataArray>")?;
-    Some((&text[tag_start..open_end], &text[open_end..close]))
+    // (ParaView puts <InformationKey> elements after the values, inside the array)
+    let body = &text[open_end..close];
+    let body = body.find('<').map_or(body, |k| &body[..k]);
+    Some((&text[tag_start..open_end], body))
 }
 
 /// The value of attribute `key` in tag `tag`.
