@@ -69,19 +69,24 @@ pub fn set_sequential() {
     faer::set_global_parallelism(Par::Seq);
 }
 
-/// The threads of the factorizations and solves of a `dim`-dimensional problem given
-/// `threads` (`scene.threads`): all of them in 3D, one in 2D. Measured on this 2-core
-/// machine, one thread against two: 3D LDLᵀ factorizations 1.5× faster (Beltrami, 16 787
-/// DOFs on hexahedra 6.72 s → 4.44 s, 24 087 on tetrahedra 6.75 s → 4.48 s), the 3D LU
-/// 1.2× (9.03 s → 7.40 s); the 2D LU 1.8× slower (a 57 090-DOF channel, 4.15 s → 7.35 s:
-/// its fronts are too small for the threads' overhead).
-pub fn factor_threads(dim: usize, threads: usize) -> usize {
-    if dim == 3 {
+/// The threads of the factorizations and solves of a `dim`-dimensional problem of
+/// `dofs` unknowns given `threads` (`scene.threads`): all of them in 3D from
+/// [`PARALLEL_DOFS`] unknowns, else one. Measured on this 2-core machine, one thread
+/// against two: 3D LDLᵀ factorizations 1.5× faster at 16 787 DOFs on hexahedra (Beltrami,
+/// 6.72 s → 4.44 s for two) and 24 087 on tetrahedra (6.75 s → 4.48 s), the 3D LU 1.2×
+/// (9.03 s → 7.40 s); slower below: the coronary bend's 3D LU at 6 693 DOFs 0.21 s →
+/// 0.34 s per factorization, and the 2D LU 1.8× slower even at 57 090 DOFs (4.15 s →
+/// 7.35 s for eight: its fronts are too small for the threads' overhead).
+pub fn factor_threads(dim: usize, dofs: usize, threads: usize) -> usize {
+    if dim == 3 && dofs >= PARALLEL_DOFS {
         threads.max(1)
     } else {
         1
     }
 }
+
+/// The size from which 3D factorizations run on several threads ([`factor_threads`]).
+pub const PARALLEL_DOFS: usize = 12_000;
 
 fn par_of(threads: usize) -> Par {
     if threads > 1 {

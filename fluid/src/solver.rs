@@ -390,7 +390,8 @@ impl FluidSolver {
             }
         };
         let pattern = Arc::new(Pattern::with_groups(&dm, &groups));
-        let factor_threads = fem::linsolve::factor_threads(dim, scene.scene.threads());
+        let factor_threads =
+            fem::linsolve::factor_threads(dim, dm.num_dofs(), scene.scene.threads());
         let lu = SparseLu::new(pattern.clone())?.with_threads(factor_threads);
         let matrix = SparseMatrix::zeros(pattern.clone());
         let nvel_dofs = dm.num_velocity_dofs();

@@ -282,7 +282,7 @@ impl Problem {
         let signs: Vec<i8> = (0..dm.num_dofs())
             .map(|i| if i < nv { 1 } else { -1 })
             .collect();
-        let threads = fem::linsolve::factor_threads(self.mesh.dim(), self.threads);
+        let threads = fem::linsolve::factor_threads(self.mesh.dim(), dm.num_dofs(), self.threads);
         Ok(Work {
             ldlt: Some((
                 SymmetricLdlt::new(pattern.clone())?.with_threads(threads),
