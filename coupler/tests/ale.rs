@@ -341,7 +341,7 @@ fn a_killed_grid_stops_the_run_cleanly() {
     let start = Instant::now();
     let grid = loop {
         let steps =
-            std::fs::read_to_string(out.join("grid/quality.csv")).map_or(0, |s| s.lines().count());
+            std::fs::read_to_string(out.join("grid/history.csv")).map_or(0, |s| s.lines().count());
         let grid = fsi_tests::children_of(child.id()).into_iter().find(|&p| {
             std::fs::read_to_string(format!("/proc/{p}/cmdline"))
                 .is_ok_and(|c| c.contains("mesher"))

@@ -19,7 +19,8 @@
 //! Displacement — the interface displacement from the reference configuration, 3 per
 //! exchange node — and answers with the moved position of every mesh node (Geometry, 3
 //! per node); an inverted cell is an error naming the step and the cell. The mesh
-//! quality of every committed step goes to `quality.csv` and the summary.
+//! quality of every committed step goes to `history.csv` ([`HISTORY_HEADER`]) and the
+//! summary.
 
 use crate::grid::Grid;
 use crate::spec::MeshSpec;
@@ -87,10 +88,18 @@ pub struct GridRun {
     /// the last solve: positions, quality, cell
     last: Option<(Vec<[f64; 3]>, f64, usize)>,
     worst: (f64, usize),
-    quality: String,
+    /// `history.csv`: one row per committed step ([`HISTORY_HEADER`])
+    history: Option<fem::io::CsvLog>,
+    /// the solves and the wall clock at the last commit
+    last_commit: (usize, Instant),
     out: Option<PathBuf>,
     start: Instant,
 }
+
+/// The columns of the grid's `history.csv`: the step, its time, the smallest scaled
+/// Jacobian of the committed mesh and its cell, the step's solves (one per coupling
+/// iteration, on the factorization of the setup) and its wall time.
+pub const HISTORY_HEADER: &str = "step,t,min_scaled_jacobian,worst_cell,solves,wall_s";
 
 impl GridRun {
     /// Set up from the Setup text: the header, `[grid]`, `[serve] interface` (required).
@@ -127,6 +136,10 @@ impl GridRun {
             std::fs::create_dir_all(dir)
                 .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
         }
+        let history = out
+            .as_deref()
+            .map(|d| fem::io::CsvLog::create(d, "history.csv", HISTORY_HEADER))
+            .transpose()?;
         let steps = header.steps.max(1);
         Ok(GridRun {
             grid,
@@ -139,7 +152,8 @@ impl GridRun {
             solves: 0,
             last: None,
             worst: (f64::INFINITY, 0),
-            quality: "step,t,min_scaled_jacobian,worst_cell\n".into(),
+            history,
+            last_commit: (0, Instant::now()),
             out,
             start,
         })
@@ -187,11 +201,18 @@ impl Lifecycle for GridRun {
         };
         self.done += 1;
         self.begun = false;
-        self.quality
-            .push_str(&format!("{},{},{q:.6e},{cell}\n", self.done, self.time()));
-        if let Some(dir) = &self.out {
-            fem::io::write_atomic(&dir.join("quality.csv"), self.quality.as_bytes())?;
+        let (solves, since) = self.last_commit;
+        let row = format!(
+            "{},{},{q:.6e},{cell},{},{:e}",
+            self.done,
+            self.time(),
+            self.solves - solves,
+            since.elapsed().as_secs_f64()
+        );
+        if let Some(h) = &mut self.history {
+            h.row(&row)?;
         }
+        self.last_commit = (self.solves, Instant::now());
         Ok(())
     }
 
