@@ -179,6 +179,10 @@ impl Lifecycle for GridRun {
                 self.steps
             )));
         }
+        if self.done == 0 {
+            // the first row's wall time is the step's, not the setup's
+            self.last_commit.1 = Instant::now();
+        }
         self.begun = true;
         self.last = None;
         Ok(())
