@@ -392,39 +392,46 @@ fn a_crashing_hanging_or_foreign_grid_stops_the_run_naming_it() {
     .into_iter()
     .enumerate()
     {
-        let out = dir.join(format!("case{k}"));
-        let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
-            .args([
-                "run",
-                "runs/fsi-channel-2d.toml",
-                "--out",
-                out.to_str().unwrap(),
-                "--command",
-                &format!("grid={fake} {mode} setup,step,rollback,displacement,geometry"),
-                "--set",
-                "coupling.timeout_s=1.0",
-            ])
-            .current_dir(fsi_tests::workspace_root())
-            .stdout(Stdio::null())
-            .stderr(Stdio::piped())
-            .spawn()
-            .unwrap();
-        let pid = child.id();
-        let o = child.wait_with_output().unwrap();
-        let err = String::from_utf8_lossy(&o.stderr);
-        println!("grid {mode}: {}", err.trim().lines().last().unwrap_or(""));
-        assert_eq!(o.status.code(), Some(1), "{mode}: {err}");
+        let command = format!("grid={fake} {mode} setup,step,rollback,displacement,geometry");
+        let err = failed_channel_run(
+            &dir.join(format!("case{k}")),
+            &["--command", &command, "--set", "coupling.timeout_s=1.0"],
+        );
         assert!(
             err.contains("coupler: grid") && err.contains(expect),
             "{mode}: {err}"
         );
-        assert!(
-            fsi_tests::children_of(pid).is_empty(),
-            "{mode}: a child is left"
-        );
-        let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
-        assert!(o.status.success(), "{mode}: the log stays readable");
     }
+}
+
+/// `coupler run runs/fsi-channel-2d.toml --out OUT EXTRA…` that must fail: exit code 1,
+/// no child left, the log readable; its stderr.
+fn failed_channel_run(out: &Path, extra: &[&str]) -> String {
+    let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
+        .args([
+            "run",
+            "runs/fsi-channel-2d.toml",
+            "--out",
+            out.to_str().unwrap(),
+        ])
+        .args(extra)
+        .current_dir(fsi_tests::workspace_root())
+        .stdout(Stdio::null())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr).to_string();
+    println!("{extra:?}: {}", err.trim().lines().last().unwrap_or(""));
+    assert_eq!(o.status.code(), Some(1), "{extra:?}: {err}");
+    assert!(
+        fsi_tests::children_of(pid).is_empty(),
+        "{extra:?}: a child is left"
+    );
+    let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+    assert!(o.status.success(), "{extra:?}: the log stays readable");
+    err
 }
 
 /// A wall so soft (G = 0.05 against the scene's 50) that it moves beyond what the fluid
@@ -434,33 +441,11 @@ fn a_crashing_hanging_or_foreign_grid_stops_the_run_naming_it() {
 #[test]
 fn an_inverted_grid_stops_the_two_way_run_naming_the_cell() {
     let dir = fsi_tests::scratch("ale-grid-inverted");
-    let out = dir.join("run");
-    let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
-        .args([
-            "run",
-            "runs/fsi-channel-2d.toml",
-            "--out",
-            out.to_str().unwrap(),
-            "--set",
-            "solid.material.g=0.05",
-        ])
-        .current_dir(fsi_tests::workspace_root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let pid = child.id();
-    let o = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    println!("{}", err.trim().lines().last().unwrap_or(""));
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    let err = failed_channel_run(&dir.join("run"), &["--set", "solid.material.g=0.05"]);
     assert!(
         err.contains("coupler: grid: step 8") && err.contains("inverted by the interface motion"),
         "{err}"
     );
-    assert!(fsi_tests::children_of(pid).is_empty(), "a child is left");
-    let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
-    assert!(o.status.success(), "the log stays readable");
 }
 
 /// The real grid process hanging in the middle of a two-way run (a wrapper stops it

@@ -500,7 +500,7 @@ impl FluidSolver {
     fn state_from_frame(&mut self, path: &Path) -> Result<Vec<f64>, Error> {
         let name = path.display().to_string();
         let err = |m: String| Error::new(format!("{name}: {m}"));
-        let mesh = fem::io::vtu::read(path)?;
+        let (mesh, point, cell) = fem::io::vtu::read_frame(path)?;
         let tol = 1e-9 * self.mesh.diameter();
         if mesh.nodes.len() != self.mesh.nodes.len() || mesh.shape != self.mesh.shape {
             return Err(err(format!(
@@ -524,12 +524,10 @@ impl FluidSolver {
                 "the cells differ from the scene's mesh: not the same mesh".into(),
             ));
         }
-        let point = fem::io::vtu::read_point_data(path)?;
-        let cell = fem::io::vtu::read_cell_data(path)?;
         let (d, nc) = (self.dim, self.mesh.num_cells());
         let ng = self.mesh.shape.num_nodes();
         let nb = self.dm.nodes_per_cell - ng;
-        let field = |data: &std::collections::HashMap<String, Vec<f64>>, key: &str, len: usize| {
+        let field = |data: &fem::io::vtu::Arrays, key: &str, len: usize| {
             match data.get(key) {
                 Some(v) if v.len() == len => Ok(v.clone()),
                 Some(v) => Err(err(format!("'{key}' has {} values, {len} expected", v.len()))),
@@ -1016,14 +1014,13 @@ impl FluidSolver {
         // the momentum rows' force units, the pressure by h/η0 into velocity units, so
         // that the tests do not depend on the units of the scene (tested: the same
         // iterations for density, viscosity and pressure scaled by 1e-9 … 1e9)
-        let (nv, wp) = (self.dm.num_velocity_dofs(), self.continuity_weight);
-        let weight = move |i: usize| if i < nv { 1.0 } else { wp };
+        let weight = self.row_weight();
         let constrained = cons.row_mask(&self.dm);
         // GMRES on the current Jacobian needs it assembled every iteration
         let gmres = self.newton.gmres;
         for it in 0..=self.newton.max_iterations {
-            let krylov = gmres.is_some() && !self.use_symmetric && self.factored;
-            self.residual(t, c0, hist, cons, need_jacobian || krylov, &mut r)?;
+            let gmres_operator = gmres.is_some() && !self.use_symmetric && self.factored;
+            self.residual(t, c0, hist, cons, need_jacobian || gmres_operator, &mut r)?;
             let mut norm = weighted_norm(&r, weight);
             history.push(norm);
             self.last_residuals = [history[0], norm];
@@ -1058,7 +1055,7 @@ impl FluidSolver {
                     need_jacobian = true;
                     self.residual(t, c0, hist, cons, true, &mut r)?;
                 }
-            } else if backtracked && krylov {
+            } else if backtracked && gmres_operator {
                 // GMRES's operator is the Jacobian at the backtracked state
                 self.residual(t, c0, hist, cons, true, &mut r)?;
             }
@@ -1070,19 +1067,19 @@ impl FluidSolver {
                     .expect("symmetric factorization")
                     .solve_in_place(&mut du)?;
             } else {
+                // a Jacobian assembled this iteration: for the refactorization, or as
+                // GMRES's operator; a GMRES that fails or breaks down gives way to the
+                // refactorization
                 let krylov = gmres.filter(|_| self.factored && !need_jacobian);
-                // (a GMRES that fails or breaks down gives way to a refactorization)
-                let solved = match krylov {
-                    Some((rtol, max)) => self
-                        .gmres_correction(cons, &mut du, rtol, max)
-                        .unwrap_or(false),
-                    None => false,
-                };
+                let fresh = need_jacobian || krylov.is_some();
+                if fresh {
+                    cons.apply_matrix(&self.dm, &mut self.matrix);
+                }
+                let solved = krylov.is_some_and(|(rtol, max)| {
+                    self.gmres_correction(&mut du, rtol, max).unwrap_or(false)
+                });
                 if !solved {
-                    if need_jacobian || krylov.is_some() {
-                        if krylov.is_none() {
-                            cons.apply_matrix(&self.dm, &mut self.matrix);
-                        }
+                    if fresh {
                         self.lu.factor(&self.matrix)?;
                         self.factored = true;
                         self.kept = false;
@@ -1111,24 +1108,22 @@ impl FluidSolver {
         )))
     }
 
+    /// The weight of row `i` in Newton's norms: 1 for the momentum rows, η/h for the
+    /// continuity rows (force units).
+    fn row_weight(&self) -> impl Fn(usize) -> f64 + Copy + use<> {
+        let (nv, wp) = (self.dm.num_velocity_dofs(), self.continuity_weight);
+        move |i: usize| if i < nv { 1.0 } else { wp }
+    }
+
     /// A Jacobian correction by GMRES ([`fem::krylov::fgmres`]): `du` holds the
-    /// constrained right-hand side and becomes the correction; the matrix just assembled
-    /// (constrained here) is the operator, the last LU the preconditioner. False when
-    /// GMRES did not reach `rtol` in `max` iterations (the caller refactorizes; the
-    /// constrained matrix stays for it).
-    fn gmres_correction(
-        &mut self,
-        cons: &Constraints,
-        du: &mut [f64],
-        rtol: f64,
-        max: usize,
-    ) -> Result<bool, Error> {
-        cons.apply_matrix(&self.dm, &mut self.matrix);
+    /// constrained right-hand side and becomes the correction; the constrained matrix
+    /// just assembled is the operator, the last LU the preconditioner. False when GMRES
+    /// did not reach `rtol` in `max` iterations (the caller refactorizes).
+    fn gmres_correction(&mut self, du: &mut [f64], rtol: f64, max: usize) -> Result<bool, Error> {
         // the system weighted as Newton's norms weigh it (continuity rows by η/h), so
         // that GMRES's tolerance does not depend on the units: (W A) du = W b, with the
         // preconditioner A⁻¹ W⁻¹
-        let (nv, wp) = (self.dm.num_velocity_dofs(), self.continuity_weight);
-        let w = |i: usize| if i < nv { 1.0 } else { wp };
+        let w = self.row_weight();
         let b: Vec<f64> = du.iter().enumerate().map(|(i, v)| w(i) * v).collect();
         let (matrix, lu) = (&self.matrix, &mut self.lu);
         let o = fem::krylov::fgmres(
@@ -1650,15 +1645,8 @@ impl FluidSolver {
         for f in self.mesh.facets_of(region)? {
             self.fv.reinit(&self.mesh, f.cell, f.facet)?;
             self.cv.reinit(&self.mesh, f.cell)?;
-            let vn = self.dm.cell_vnodes(f.cell);
             for q in 0..self.fv.nq() {
-                let mut vdotn = 0.0;
-                for (i, &n) in vn.iter().enumerate() {
-                    let phi = self.fv.phi(q, i);
-                    for c in 0..d {
-                        vdotn += phi * self.u[n * d + c] * self.fv.normals[q][c];
-                    }
-                }
+                let vdotn = self.normal_velocity(&self.u, f.cell, q);
                 let p = self.pressure_at(f.cell, self.fv.x[q], &mut psi);
                 let w = self.fv.jxw[q];
                 flow += w * vdotn;
@@ -2086,19 +2074,22 @@ impl FluidSolver {
                 let Ok(facets) = self.mesh.facets_of(&region) else {
                     continue;
                 };
-                let open: Vec<BoundaryFacet> = facets
-                    .iter()
-                    .filter(|f| {
-                        facet_vnodes(&self.dm, std::slice::from_ref(*f))
-                            .iter()
-                            .any(|&n| !cons.is_fully_constrained(n))
-                    })
-                    .cloned()
-                    .collect();
-                let (all, open) = (self.flux_split(&facets, &u), self.flux_split(&open, &u));
-                if let (Ok((i, o)), Ok((inflow, outflow))) = (all, open) {
-                    fluxes.push((region, i + o, inflow, outflow));
+                // the region's flux, and its inflow and outflow through the facets
+                // where the velocity is not prescribed (open)
+                let (mut all, mut inflow, mut outflow) = (0.0, 0.0, 0.0);
+                for f in &facets {
+                    let Ok((i, o)) = self.flux_split(f, &u) else {
+                        continue;
+                    };
+                    all += i + o;
+                    let open = facet_vnodes(&self.dm, std::slice::from_ref(f))
+                        .iter()
+                        .any(|&n| !cons.is_fully_constrained(n));
+                    if open {
+                        (inflow, outflow) = (inflow + i, outflow + o);
+                    }
                 }
+                fluxes.push((region, all, inflow, outflow));
             }
             let total: f64 = fluxes.iter().map(|f| f.1).sum();
             for (region, _, inflow, outflow) in fluxes {
@@ -2135,14 +2126,15 @@ impl FluidSolver {
         let nv = self.mesh.shape.num_vertices();
         let mut out = [0.0f64; 2];
         for c in 0..self.mesh.num_cells() {
-            let mut v = [0.0; 3];
+            let (mut v, mut v2) = ([0.0; 3], 0.0);
             for &n in self.dm.cell_vnodes(c) {
                 let w: [f64; 3] = std::array::from_fn(|k| if k < d { u[n * d + k] } else { 0.0 });
-                if w.iter().map(|x| x * x).sum::<f64>() > v.iter().map(|x| x * x).sum::<f64>() {
-                    v = w;
+                let w2 = w.iter().map(|x| x * x).sum::<f64>();
+                if w2 > v2 {
+                    (v, v2) = (w, w2);
                 }
             }
-            let speed = v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let speed = v2.sqrt();
             if speed == 0.0 {
                 continue;
             }
@@ -2160,30 +2152,33 @@ impl FluidSolver {
     }
 
     /// Inflow `−∫ min(v·n, 0) dΓ` and outflow `∫ max(v·n, 0) dΓ` of the state `u`
-    /// through `facets` (n outward).
-    fn flux_split(&mut self, facets: &[BoundaryFacet], u: &[f64]) -> Result<(f64, f64), Error> {
-        let d = self.dim;
+    /// through facet `f` (n outward).
+    fn flux_split(&mut self, f: &BoundaryFacet, u: &[f64]) -> Result<(f64, f64), Error> {
         let (mut inflow, mut outflow) = (0.0, 0.0);
-        for f in facets {
-            self.fv.reinit(&self.mesh, f.cell, f.facet)?;
-            let vn = self.dm.cell_vnodes(f.cell);
-            for q in 0..self.fv.nq() {
-                let mut vdotn = 0.0;
-                for (i, &n) in vn.iter().enumerate() {
-                    let phi = self.fv.phi(q, i);
-                    for c in 0..d {
-                        vdotn += phi * u[n * d + c] * self.fv.normals[q][c];
-                    }
-                }
-                let w = self.fv.jxw[q] * vdotn;
-                if w < 0.0 {
-                    inflow -= w;
-                } else {
-                    outflow += w;
-                }
+        self.fv.reinit(&self.mesh, f.cell, f.facet)?;
+        for q in 0..self.fv.nq() {
+            let w = self.fv.jxw[q] * self.normal_velocity(u, f.cell, q);
+            if w < 0.0 {
+                inflow -= w;
+            } else {
+                outflow += w;
             }
         }
         Ok((inflow, outflow))
+    }
+
+    /// `v·n` of the state `u` at facet quadrature point `q` of `cell` (`self.fv` at the
+    /// facet).
+    fn normal_velocity(&self, u: &[f64], cell: usize, q: usize) -> f64 {
+        let d = self.dim;
+        let mut vdotn = 0.0;
+        for (i, &n) in self.dm.cell_vnodes(cell).iter().enumerate() {
+            let phi = self.fv.phi(q, i);
+            for c in 0..d {
+                vdotn += phi * u[n * d + c] * self.fv.normals[q][c];
+            }
+        }
+        vdotn
     }
 
     /// The largest velocity magnitude at the velocity nodes.

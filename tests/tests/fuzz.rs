@@ -30,18 +30,22 @@ fn the_msh_reader_never_panics() {
 #[test]
 fn the_vtu_reader_never_panics() {
     let dir = fsi_tests::scratch("fuzz-vtu");
-    for (k, shape) in [CellShape::Tri, CellShape::Hex].into_iter().enumerate() {
-        let path = dir.join(format!("m{k}.vtu"));
-        fem::io::vtu::write_mesh(&path, &small_mesh(shape)).unwrap();
-        let bytes = std::fs::read(&path).unwrap();
-        let inputs = mutations(&bytes, COUNT / 2, 0xfeed + k as u64);
-        let probe = dir.join(format!("probe{k}.vtu"));
-        assert_never_panics(&format!("VTU ({shape:?})"), &inputs, |b| {
+    // mutations of the file at `path`, each read as a mesh and as point data
+    let fuzz = |label: &str, path: &std::path::Path, seed: u64| {
+        let bytes = std::fs::read(path).unwrap();
+        let inputs = mutations(&bytes, COUNT / 2, seed);
+        let probe = path.with_extension("probe.vtu");
+        assert_never_panics(label, &inputs, |b| {
             std::fs::write(&probe, b).unwrap();
             let mesh = fem::io::vtu::read(&probe).is_ok();
             let fields = fem::io::vtu::read_point_data(&probe).is_ok();
             mesh || fields
         });
+    };
+    for (k, shape) in [CellShape::Tri, CellShape::Hex].into_iter().enumerate() {
+        let path = dir.join(format!("m{k}.vtu"));
+        fem::io::vtu::write_mesh(&path, &small_mesh(shape)).unwrap();
+        fuzz(&format!("VTU ({shape:?})"), &path, 0xfeed + k as u64);
     }
     // a result file in the compressed binary form: headers, base64 and zlib blocks
     let mesh = small_mesh(CellShape::Quad);
@@ -55,15 +59,7 @@ fn the_vtu_reader_never_panics() {
     let binary = fem::io::vtu::Encoding::default();
     fem::io::vtu::write_fields(&path, &mesh, &[field], &[], binary).unwrap();
     assert_eq!(fem::io::vtu::read_point_data(&path).unwrap()["p"], values);
-    let bytes = std::fs::read(&path).unwrap();
-    let inputs = mutations(&bytes, COUNT / 2, 0xb64);
-    let probe = dir.join("probe-binary.vtu");
-    assert_never_panics("binary VTU", &inputs, |b| {
-        std::fs::write(&probe, b).unwrap();
-        let mesh = fem::io::vtu::read(&probe).is_ok();
-        let fields = fem::io::vtu::read_point_data(&probe).is_ok();
-        mesh || fields
-    });
+    fuzz("binary VTU", &path, 0xb64);
 }
 
 #[test]

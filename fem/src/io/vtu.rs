@@ -566,21 +566,40 @@ fn decode(tag: &str, body: &str, layout: Layout) -> Result<Vec<f64>, String> {
 
 /// The point-data arrays of a `.vtu` (as [`write_fields`] writes them), by name:
 /// `ncomp` values per point, point-major.
-pub fn read_point_data(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
+pub fn read_point_data(path: &Path) -> Result<Arrays, Error> {
     read_arrays(path, "PointData")
 }
 
 /// The cell-data arrays of a `.vtu`, by name (`ncomp` values per cell).
-pub fn read_cell_data(path: &Path) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
+pub fn read_cell_data(path: &Path) -> Result<Arrays, Error> {
     read_arrays(path, "CellData")
 }
 
-fn read_arrays(
-    path: &Path,
-    section: &str,
-) -> Result<std::collections::HashMap<String, Vec<f64>>, Error> {
+/// A result file read once: its mesh, point data and cell data ([`read`],
+/// [`read_point_data`], [`read_cell_data`] of one text).
+pub type Frame = (Mesh, Arrays, Arrays);
+
+/// Data arrays by name.
+pub type Arrays = std::collections::HashMap<String, Vec<f64>>;
+
+/// The mesh, point data and cell data of a result file, read and decoded once.
+pub fn read_frame(path: &Path) -> Result<Frame, Error> {
     let name = path.display().to_string();
     let text = super::read_text(path)?;
+    Ok((
+        parse(&text, &name)?,
+        arrays(&text, &name, "PointData")?,
+        arrays(&text, &name, "CellData")?,
+    ))
+}
+
+fn read_arrays(path: &Path, section: &str) -> Result<Arrays, Error> {
+    let text = super::read_text(path)?;
+    arrays(&text, &path.display().to_string(), section)
+}
+
+/// The arrays of `section` (PointData, CellData) of file text `text` named `name`.
+fn arrays(text: &str, name: &str, section: &str) -> Result<Arrays, Error> {
     let err = |m: &str| Error::new(format!("{name}: {m}"));
     let start = text
         .find(&format!("<{section}"))
@@ -589,7 +608,7 @@ fn read_arrays(
         + text[start..]
             .find(&format!("</{section}>"))
             .ok_or_else(|| err(&format!("no </{section}>")))?;
-    let layout = layout(&text).map_err(|e| err(&e))?;
+    let layout = layout(text).map_err(|e| err(&e))?;
     let mut rest = &text[start..end];
     let mut out = std::collections::HashMap::new();
     while let Some(k) = rest.find("<DataArray") {
@@ -617,8 +636,11 @@ fn read_arrays(
 /// binary): the highest-dimensional quadratic cells become the mesh, facets with a
 /// `region` value become boundary facets.
 pub fn read(path: &Path) -> Result<Mesh, Error> {
-    let name = path.display().to_string();
-    let text = super::read_text(path)?;
+    parse(&super::read_text(path)?, &path.display().to_string())
+}
+
+/// The mesh of file text `text` named `name` ([`read`]).
+fn parse(text: &str, name: &str) -> Result<Mesh, Error> {
     let err = |m: &str| Error::new(format!("{name}: {m}"));
     if !text.contains("<VTKFile") {
         return Err(err("not a VTK XML file (no <VTKFile> element; allowed: a .vtu as ParaView or meshio write it)"));
@@ -626,10 +648,10 @@ pub fn read(path: &Path) -> Result<Mesh, Error> {
     if text.contains("format=\"appended\"") {
         return Err(err("appended VTU data is not supported (allowed: format=\"ascii\" or \"binary\", inline; with meshio write binary=True or False, not appended)"));
     }
-    let layout = layout(&text).map_err(|e| err(&e))?;
+    let layout = layout(text).map_err(|e| err(&e))?;
     let nums = |key: &str| -> Result<Vec<f64>, Error> {
         let (tag, body) =
-            array_text(&text, key).ok_or_else(|| err(&format!("no DataArray {key}")))?;
+            array_text(text, key).ok_or_else(|| err(&format!("no DataArray {key}")))?;
         decode(tag, body, layout).map_err(|e| err(&format!("{key}: {e}")))
     };
     let pts_start = text.find("<Points>").ok_or_else(|| err("no <Points>"))?;
@@ -769,8 +791,7 @@ pub fn read(path: &Path) -> Result<Mesh, Error> {
         boundary: Vec::new(),
         boundary_regions,
     };
-    mesh.attach_boundary(&facets)
-        .map_err(|e| e.context(&name))?;
-    mesh.validate().map_err(|e| e.context(&name))?;
+    mesh.attach_boundary(&facets).map_err(|e| e.context(name))?;
+    mesh.validate().map_err(|e| e.context(name))?;
     Ok(mesh)
 }
