@@ -189,6 +189,59 @@ impl Accelerator {
         }
     }
 
+    /// Its state between steps into a checkpoint: the relaxation factor and IQN-ILS's
+    /// columns (this step's and the reused steps', newest first), so that a continued
+    /// run iterates as the uninterrupted one.
+    pub fn save_state(&self, c: &mut wire::checkpoint::Checkpoint) {
+        let groups: Vec<&Columns> = std::iter::once(&self.current).chain(&self.old).collect();
+        let mut counts = vec![self.omega, groups.len() as f64];
+        counts.extend(groups.iter().map(|g| g.v.len() as f64));
+        c.put("acceleration", &counts);
+        let flat = |f: fn(&Columns) -> &Vec<Vec<f64>>| {
+            groups
+                .iter()
+                .flat_map(|g| f(g).iter().flatten().copied())
+                .collect::<Vec<f64>>()
+        };
+        c.put("acceleration_v", &flat(|g| &g.v));
+        c.put("acceleration_w", &flat(|g| &g.w));
+    }
+
+    /// The state [`save_state`](Self::save_state) wrote; columns of `len` values.
+    pub fn restore_state(
+        &mut self,
+        c: &wire::checkpoint::Checkpoint,
+        len: usize,
+    ) -> Result<(), String> {
+        let a = c.get("acceleration", None)?;
+        let bad = || "the coupler checkpoint's acceleration columns do not fit".to_string();
+        let groups = *a.get(1).ok_or_else(bad)? as usize;
+        if a.len() != groups + 2 || groups == 0 {
+            return Err(bad());
+        }
+        let total: usize = a[2..].iter().map(|&k| k as usize).sum();
+        let (v, w) = (
+            c.get("acceleration_v", Some(total * len))?,
+            c.get("acceleration_w", Some(total * len))?,
+        );
+        let mut at = 0;
+        let mut all = Vec::new();
+        for &k in &a[2..] {
+            let mut g = Columns::default();
+            for _ in 0..k as usize {
+                g.v.push(v[at..at + len].to_vec());
+                g.w.push(w[at..at + len].to_vec());
+                at += len;
+            }
+            all.push(g);
+        }
+        self.omega = a[0];
+        self.current = all.remove(0);
+        self.old = all.into();
+        self.previous = None;
+        Ok(())
+    }
+
     /// The relaxation factor of the last update (IQN-ILS: its first, relaxed, iteration).
     pub fn relaxation(&self) -> f64 {
         self.omega

@@ -67,6 +67,7 @@ fn main() -> std::process::ExitCode {
                 out: run.out.clone(),
                 sets: run.sets,
                 commands,
+                restart: run.restart.clone(),
             };
             let s = coupler::run::run(&run.scene, &opts).map_err(|e| Failure::Run(e.0))?;
             Ok(format!(

@@ -196,6 +196,22 @@ impl Recorder {
         self.write(channel, &serde_json::to_vec(value).expect("json"))
     }
 
+    /// A metadata record `name` with the pairs `entries` (the start of a continued run).
+    pub fn metadata(&mut self, name: &str, entries: &[(&str, String)]) -> Result<(), Error> {
+        let Some(w) = self.writer.as_mut() else {
+            return Ok(());
+        };
+        let metadata = entries
+            .iter()
+            .map(|(k, v)| (k.to_string(), v.clone()))
+            .collect();
+        w.write_metadata(&mcap::records::Metadata {
+            name: name.to_string(),
+            metadata,
+        })
+        .map_err(mcap_err)
+    }
+
     /// Close the current chunk and write it out if a second has passed since the last
     /// time (called after each step).
     pub fn flush(&mut self) -> Result<(), Error> {
@@ -290,6 +306,31 @@ struct Raw {
 /// than `limit` ([`check_chunk_sizes`]; a damaged length inside a chunk made the
 /// streaming reader reserve 7·10¹⁸ bytes), and the first error, where reading stopped.
 fn raw_messages(buf: &[u8], limit: usize) -> (Vec<Raw>, Option<String>) {
+    let mut metadata = Vec::new();
+    raw_records(buf, limit, &mut metadata)
+}
+
+/// A metadata record: its name and pairs.
+pub type Metadata = (String, BTreeMap<String, String>);
+
+/// The metadata records of a log, in file order (also an unfinished log's) — a
+/// continued run's [`crate::run::RESTART_METADATA`].
+pub fn metadata(path: &Path) -> Result<Vec<Metadata>, Error> {
+    let buf = std::fs::read(path)
+        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    let limit =
+        check_chunk_sizes(&buf).map_err(|e| Error::new(format!("{}: {e}", path.display())))?;
+    let mut out = Vec::new();
+    raw_records(&buf, limit, &mut out);
+    Ok(out)
+}
+
+/// [`raw_messages`], the metadata records into `metadata`.
+fn raw_records(
+    buf: &[u8],
+    limit: usize,
+    metadata: &mut Vec<Metadata>,
+) -> (Vec<Raw>, Option<String>) {
     use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
     let mut reader = LinearReader::new_with_options(
         LinearReaderOptions::default()
@@ -311,6 +352,9 @@ fn raw_messages(buf: &[u8], limit: usize) -> (Vec<Raw>, Option<String>) {
                 match mcap::parse_record(opcode, data) {
                     Ok(mcap::records::Record::Channel(c)) => {
                         topics.insert(c.id, c.topic);
+                    }
+                    Ok(mcap::records::Record::Metadata(m)) => {
+                        metadata.push((m.name, m.metadata));
                     }
                     Ok(mcap::records::Record::Message { header, data }) => {
                         let Some(topic) = topics.get(&header.channel_id) else {

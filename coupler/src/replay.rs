@@ -46,6 +46,19 @@ pub fn inspect(log: &Path) -> Result<String, Error> {
         }
     )
     .ok();
+    for (name, m) in crate::record::metadata(log)? {
+        if name == crate::run::RESTART_METADATA {
+            let get = |k: &str| m.get(k).map_or("?", String::as_str);
+            writeln!(
+                s,
+                "continued from checkpoint {} after step {} (t = {})",
+                get("checkpoint"),
+                get("step"),
+                get("time")
+            )
+            .ok();
+        }
+    }
     writeln!(
         s,
         "{:<32} {:>8} {:>7} {:>7} {:>10} {:>10} {:>12}",
@@ -168,6 +181,20 @@ pub fn replay(
                             &text,
                             &m.numbers,
                         );
+                    } else if kind == Kind::Checkpoint {
+                        // and its checkpoints there too, not over the recorded run's
+                        let step = Path::new(&m.text).file_name().unwrap_or_default();
+                        let dir = out.join("checkpoints").join(step);
+                        let text = dir.display().to_string();
+                        let h = m.header;
+                        m = wire::Message::new(
+                            Kind::Checkpoint,
+                            run_id,
+                            h.step,
+                            h.time,
+                            &text,
+                            &[],
+                        );
                     }
                     p.send(&mut rec, &m)?;
                 }
@@ -195,7 +222,7 @@ pub fn replay(
                         }
                         if diff > tol {
                             why = Some(format!("largest difference {diff:e} > {tol:e}"));
-                        } else if !matches!(kind, Kind::Hello | Kind::Summary)
+                        } else if !matches!(kind, Kind::Hello | Kind::Summary | Kind::Checkpoint)
                             && got.text != want.text
                         {
                             why = Some("texts differ".into());

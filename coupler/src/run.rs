@@ -310,6 +310,8 @@ pub struct Options {
     pub sets: Vec<(String, String)>,
     /// command overrides (`--solid-command`)
     pub commands: Vec<(String, String)>,
+    /// `--restart`: continue from a checkpoint of the coupled run
+    pub restart: Option<PathBuf>,
 }
 
 /// The scene's processes, its header and its `[coupling]`.
@@ -376,13 +378,34 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
         cli_command(name, line)?;
     }
     let timeout = Duration::from_secs_f64(plan.coupling.timeout_s.unwrap_or(3600.0).max(0.001));
+    let ck = checkpoints(&table, &plan, opts)?;
     // one run per directory; the previous run's files go (wire::cli::OutDir)
     let _claim = wire::cli::OutDir::claim(&opts.out).map_err(Error::new)?;
     let mut rec = Recorder::create(&opts.out.join("exchange.mcap"))?;
     let run_id = wire::new_run_id();
     eprintln!("[coupler] run {run_id:x}: {}", plan.names.join(", "));
+    if let (Some(c), Some(dir)) = (&ck.start, &opts.restart) {
+        // the log says where the run starts
+        rec.metadata(
+            RESTART_METADATA,
+            &[
+                ("checkpoint", dir.display().to_string()),
+                ("step", c.step.to_string()),
+                ("time", format!("{:e}", c.time)),
+                ("time_bits", format!("{:016x}", c.time.to_bits())),
+            ],
+        )?;
+        eprintln!(
+            "[coupler] continuing from {} after step {} (t = {})",
+            dir.display(),
+            c.step,
+            c.time
+        );
+    }
     let mut procs: Vec<Process> = Vec::new();
-    let result = drive(&table, &plan, opts, run_id, timeout, &mut rec, &mut procs);
+    let result = drive(
+        &table, &plan, opts, &ck, run_id, timeout, &mut rec, &mut procs,
+    );
     match result {
         Ok((summaries, interface)) => {
             let mut per = serde_json::Map::new();
@@ -430,13 +453,64 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
     }
 }
 
-/// The Setup text of process `name`: the header, its own section, `[serve]`.
+/// The name of the MCAP metadata record of a continued run: `checkpoint` (the
+/// `--restart` path), `step` (the steps done before it), `time` and `time_bits`.
+pub const RESTART_METADATA: &str = "restart";
+
+/// The run's checkpoints: the scene's schedule and, with `--restart`, the coupler's
+/// checkpoint read and checked against the scene (before the output directory is
+/// claimed: a checkpoint inside it is refused).
+fn checkpoints(
+    table: &toml::Table,
+    plan: &Plan,
+    opts: &Options,
+) -> Result<crate::scheme::Checkpoints, Error> {
+    let mut sections = vec!["scene", "coupling"];
+    sections.extend(plan.names.iter().map(String::as_str));
+    let identity = wire::checkpoint::identity(table, &sections);
+    let h = &plan.header;
+    let dt = h.t_end / h.steps.max(1) as f64;
+    let start = match &opts.restart {
+        None => None,
+        Some(p) => {
+            let bad = |e: String| Error::new(format!("--restart {}: {e}", p.display()));
+            wire::checkpoint::outside(p, &opts.out).map_err(Error::new)?;
+            let file = wire::checkpoint::resolve(p, "coupler", true).map_err(Error::new)?;
+            let c = wire::checkpoint::Checkpoint::read(&file).map_err(Error::new)?;
+            c.check("coupler", &identity, dt, h.steps).map_err(bad)?;
+            let dir = file.parent().unwrap_or(Path::new("."));
+            for name in &plan.names {
+                let f = dir.join(format!("{name}.ckpt"));
+                if !f.is_file() {
+                    return Err(bad(format!(
+                        "no checkpoint of the {name} beside {} ({} expected)",
+                        file.display(),
+                        f.display()
+                    )));
+                }
+            }
+            Some(c)
+        }
+    };
+    Ok(crate::scheme::Checkpoints {
+        out: opts.out.clone(),
+        schedule: h.checkpoint.clone(),
+        scene: h.name.clone(),
+        identity,
+        dt,
+        start,
+    })
+}
+
+/// The Setup text of process `name`: the header, its own section, `[serve]` (with
+/// `restart`, the checkpoint file the process continues from).
 fn setup_text(
     table: &toml::Table,
     name: &str,
     out: &Path,
     base: &Path,
     interface: Option<&str>,
+    restart: Option<&Path>,
 ) -> Result<String, Error> {
     let mut section = toml::Table::new();
     section.insert("scene".into(), table["scene"].clone());
@@ -454,16 +528,25 @@ fn setup_text(
     if let Some(r) = interface {
         serve.insert("interface".into(), toml::Value::String(r.into()));
     }
+    if let Some(f) = restart {
+        let f = std::path::absolute(f).unwrap_or(f.to_path_buf());
+        serve.insert(
+            "restart".into(),
+            toml::Value::String(f.display().to_string()),
+        );
+    }
     section.insert("serve".into(), toml::Value::Table(serve));
     toml::to_string(&section).map_err(|e| Error::new(format!("setup: {e}")))
 }
 
 /// Launch and set up every process, step them through the scheme; their summaries and
 /// the interface report.
+#[allow(clippy::too_many_arguments)]
 fn drive(
     table: &toml::Table,
     plan: &Plan,
     opts: &Options,
+    ck: &crate::scheme::Checkpoints,
     run_id: u64,
     timeout: Duration,
     rec: &mut Recorder,
@@ -511,17 +594,32 @@ fn drive(
                 "velocity",
             ],
         };
+        let mut needs = needs.to_vec();
+        if ck.schedule.is_some() || ck.start.is_some() {
+            needs.push("checkpoint");
+        }
         let mut table = table.clone();
         if p.name == "grid" {
             grid_mesh(&mut table)?;
         }
-        let text = setup_text(&table, &p.name, &opts.out, &plan.base, interface.as_deref())?;
-        p.set_up(rec, run_id, &text, needs)?;
+        let restart = ck.start.as_ref().and(opts.restart.as_ref()).map(|dir| {
+            let file = wire::checkpoint::resolve(dir, "coupler", true).unwrap_or_default();
+            file.with_file_name(format!("{}.ckpt", p.name))
+        });
+        let text = setup_text(
+            &table,
+            &p.name,
+            &opts.out,
+            &plan.base,
+            interface.as_deref(),
+            restart.as_deref(),
+        )?;
+        p.set_up(rec, run_id, &text, &needs)?;
     }
     let t_end = plan.header.t_end;
     let at = |name: &str| plan.names.iter().position(|n| n == name).expect("planned");
     let interface = if !coupled {
-        crate::scheme::single(&mut procs[0], rec, run_id, t_end)?
+        crate::scheme::single(&mut procs[0], rec, run_id, t_end, ck)?
     } else if !implicit {
         let (f, s) = (at("fluid"), at("solid"));
         let [fluid, solid] = procs.get_disjoint_mut([f, s]).expect("two processes");
@@ -530,7 +628,7 @@ fn drive(
             &solid.ready.coordinates,
             ("fluid", "solid"),
         )?;
-        crate::scheme::explicit(fluid, solid, &map, rec, run_id, t_end)?
+        crate::scheme::explicit(fluid, solid, &map, rec, run_id, t_end, ck)?
     } else {
         let (f, s, g) = (at("fluid"), at("solid"), at("grid"));
         let [fluid, solid, grid] = procs.get_disjoint_mut([f, s, g]).expect("three processes");
@@ -571,7 +669,7 @@ fn drive(
                 _ => crate::scheme::Predictor::Linear,
             },
         };
-        crate::scheme::implicit(ale, &settings, rec, run_id, t_end)?
+        crate::scheme::implicit(ale, &settings, rec, run_id, t_end, ck)?
     };
     let summaries = shut_down(rec, procs, run_id)?;
     Ok((summaries, interface))

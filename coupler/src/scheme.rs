@@ -15,6 +15,7 @@ use crate::process::Process;
 use crate::record::Recorder;
 use fem::Error;
 use serde_json::json;
+use wire::checkpoint::Checkpoint;
 use wire::{Kind, Message};
 
 /// One time step as the coupler counts it.
@@ -34,6 +35,90 @@ pub fn steps(t_end: f64, steps: usize) -> impl Iterator<Item = Step> {
         t: t_end * (k + 1) as f64 / n as f64,
         dt: t_end / n as f64,
     })
+}
+
+/// The checkpoints of a coupled run ([`wire::checkpoint`]): when the scene asks for
+/// them (`[scene] checkpoint`), where they go, and the coupler's own checkpoint a
+/// continued run starts from.
+pub struct Checkpoints {
+    /// the run's output directory (they go to `out/checkpoints/step-NNNNNN/`)
+    pub out: std::path::PathBuf,
+    pub schedule: Option<fem::scene::CheckpointSchedule>,
+    pub scene: String,
+    /// the scene's sections a checkpoint must match
+    pub identity: toml::Table,
+    pub dt: f64,
+    /// the coupler's checkpoint of a continued run
+    pub start: Option<Checkpoint>,
+}
+
+impl Checkpoints {
+    /// Steps done before this run (a continued run: its checkpoint's).
+    pub fn first(&self) -> usize {
+        self.start.as_ref().map_or(0, |c| c.step)
+    }
+
+    /// After the commit of `step`, where the scene asks for a checkpoint: every process
+    /// writes its own into the step's directory (Checkpoint and its answer), then the
+    /// coupler its state (`save`) — the last file, the mark that the directory is whole.
+    pub fn after_commit(
+        &self,
+        procs: &mut [&mut Process],
+        rec: &mut Recorder,
+        run_id: u64,
+        step: Step,
+        save: impl FnOnce(&mut Checkpoint) -> Result<(), Error>,
+    ) -> Result<(), Error> {
+        let done = step.index as usize + 1;
+        if !self.schedule.as_ref().is_some_and(|s| s.due(done)) {
+            return Ok(());
+        }
+        let started = std::time::Instant::now();
+        let dir = wire::checkpoint::directory(&self.out, done);
+        std::fs::create_dir_all(&dir)
+            .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
+        let text = dir.display().to_string();
+        for p in procs.iter_mut() {
+            let m = Message::new(Kind::Checkpoint, run_id, step.index, step.t, &text, &[]);
+            p.send(rec, &m)?;
+        }
+        for p in procs.iter_mut() {
+            let answer = p.receive(rec, &[Kind::Checkpoint])?;
+            let expected = dir.join(format!("{}.ckpt", p.name));
+            if std::path::Path::new(&answer.text) != expected || !expected.is_file() {
+                return Err(Error::new(format!(
+                    "{}: checkpoint after step {done}: answered {:?}, {} expected",
+                    p.name,
+                    answer.text,
+                    expected.display()
+                )));
+            }
+        }
+        let mut c = Checkpoint::new(
+            "coupler",
+            &self.scene,
+            self.identity.clone(),
+            done,
+            step.t,
+            self.dt,
+        );
+        save(&mut c)?;
+        c.write(&dir.join("coupler.ckpt")).map_err(Error::new)?;
+        let bytes: u64 = std::fs::read_dir(&dir)
+            .map(|r| {
+                r.filter_map(|e| e.ok()?.metadata().ok())
+                    .map(|m| m.len())
+                    .sum()
+            })
+            .unwrap_or(0);
+        eprintln!(
+            "[coupler] checkpoint after step {done}: {} ({:.2} MB, {:.3} s)",
+            dir.display(),
+            bytes as f64 * 1e-6,
+            started.elapsed().as_secs_f64()
+        );
+        Ok(())
+    }
 }
 
 /// BeginStep, the interface `data`, Solve (iteration `k`); the StepDone and the outputs
@@ -101,10 +186,12 @@ pub fn single(
     rec: &mut Recorder,
     run_id: u64,
     t_end: f64,
+    ck: &Checkpoints,
 ) -> Result<serde_json::Value, Error> {
-    for step in steps(t_end, p.ready.steps) {
+    for step in steps(t_end, p.ready.steps).skip(ck.first()) {
         solve(p, rec, run_id, step, 0, &[])?;
         commit(&mut [p], rec, run_id, step)?;
+        ck.after_commit(&mut [p], rec, run_id, step, |_| Ok(()))?;
     }
     Ok(serde_json::Value::Null)
 }
@@ -189,6 +276,7 @@ pub fn explicit(
     rec: &mut Recorder,
     run_id: u64,
     t_end: f64,
+    ck: &Checkpoints,
 ) -> Result<serde_json::Value, Error> {
     if provider.ready.steps != receiver.ready.steps {
         return Err(Error::new(format!(
@@ -199,7 +287,7 @@ pub fn explicit(
     let mut checks = ForceChecks::new(receiver);
     let mut peak = [0.0f64; 3];
     let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    for step in steps(t_end, provider.ready.steps) {
+    for step in steps(t_end, provider.ready.steps).skip(ck.first()) {
         let (done, outputs) = solve(provider, rec, run_id, step, 0, &[])?;
         let forces = output(provider, &outputs, Kind::NodalForce, 3 * map.to.len())?;
         let total = total_force(forces);
@@ -218,6 +306,7 @@ pub fn explicit(
             peak = total;
         }
         commit(&mut [provider, receiver], rec, run_id, step)?;
+        ck.after_commit(&mut [provider, receiver], rec, run_id, step, |_| Ok(()))?;
     }
     Ok(json!({
         "scheme": "explicit",
@@ -332,6 +421,7 @@ pub fn implicit(
     rec: &mut Recorder,
     run_id: u64,
     t_end: f64,
+    ck: &Checkpoints,
 ) -> Result<serde_json::Value, Error> {
     use crate::acceleration::Accelerator;
     let Ale {
@@ -362,7 +452,28 @@ pub fn implicit(
     let mut worst_residual = 0.0f64;
     let mut per_process = [0.0f64; 3];
     let mut peak = [0.0f64; 3];
-    for step in steps(t_end, steps_n) {
+    let len = 3 * n * (1 + usize::from(settings.solid_velocity));
+    if let Some(c) = &ck.start {
+        // a continued run: the interface state and the accelerator of the checkpoint
+        c.get_into("d_n", &mut d_n).map_err(Error::new)?;
+        c.get_into("v_n", &mut v_n).map_err(Error::new)?;
+        acc.restore_state(c, len).map_err(Error::new)?;
+        iterations = c
+            .get("iterations", None)
+            .map_err(Error::new)?
+            .iter()
+            .map(|&k| k as usize)
+            .collect();
+        unconverged = c
+            .get("unconverged", None)
+            .map_err(Error::new)?
+            .iter()
+            .map(|&k| k as u64)
+            .collect();
+        let s = c.get("extremes", Some(5)).map_err(Error::new)?;
+        (min_quality, worst_residual, peak) = (s[0], s[1], [s[2], s[3], s[4]]);
+    }
+    for step in steps(t_end, steps_n).skip(ck.first()) {
         acc.begin_step();
         let dt = step.dt;
         let mut x: Vec<f64> = match settings.predictor {
@@ -514,6 +625,31 @@ pub fn implicit(
             rec,
             run_id,
             step,
+        )?;
+        let save = |c: &mut Checkpoint| {
+            c.put("d_n", &d_n);
+            c.put("v_n", &v_n);
+            acc.save_state(c);
+            c.put(
+                "iterations",
+                &iterations.iter().map(|&k| k as f64).collect::<Vec<_>>(),
+            );
+            c.put(
+                "unconverged",
+                &unconverged.iter().map(|&k| k as f64).collect::<Vec<_>>(),
+            );
+            c.put(
+                "extremes",
+                &[min_quality, worst_residual, peak[0], peak[1], peak[2]],
+            );
+            Ok(())
+        };
+        ck.after_commit(
+            &mut [&mut *grid, &mut *fluid, &mut *solid],
+            rec,
+            run_id,
+            step,
+            save,
         )?;
     }
     let total: usize = iterations.iter().sum();

@@ -29,6 +29,40 @@ pub struct Header {
     /// a run estimated beyond it is refused before it starts, fem::size)
     #[serde(default)]
     pub max_memory_gib: Option<f64>,
+    /// the steps after which the run writes a checkpoint to continue from
+    /// (`wire::checkpoint`)
+    #[serde(default)]
+    pub checkpoint: Option<CheckpointSchedule>,
+}
+
+/// `[scene] checkpoint = { every = N, at = [k, ...] }`: a checkpoint after every `N`-th
+/// step and after the steps `at` (counted from the run's start, 1 the first).
+#[derive(Clone, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CheckpointSchedule {
+    #[serde(default)]
+    pub every: Option<usize>,
+    #[serde(default)]
+    pub at: Vec<usize>,
+}
+
+impl CheckpointSchedule {
+    /// Whether a checkpoint is due after `step` steps.
+    pub fn due(&self, step: usize) -> bool {
+        self.every.is_some_and(|n| n > 0 && step.is_multiple_of(n)) || self.at.contains(&step)
+    }
+
+    pub fn validate(&self) -> Result<(), String> {
+        if self.every == Some(0) {
+            return Err("scene.checkpoint.every = 0: at least 1 (leave it out for none)".into());
+        }
+        if let Some(k) = self.at.iter().find(|&&k| k == 0) {
+            return Err(format!(
+                "scene.checkpoint.at: step {k}: steps count from 1 (a checkpoint is written after a step)"
+            ));
+        }
+        Ok(())
+    }
 }
 
 impl Header {
@@ -41,6 +75,9 @@ impl Header {
     pub fn validate(&self) -> Result<(), String> {
         if let Some(g) = self.max_memory_gib.filter(|g| !(*g > 0.0)) {
             return Err(format!("scene.max_memory_gib = {g}: must be positive"));
+        }
+        if let Some(c) = &self.checkpoint {
+            c.validate()?;
         }
         match self.threads {
             Some(0) => Err("scene.threads = 0: allowed 1..=64 (default 2)".into()),

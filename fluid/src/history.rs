@@ -408,6 +408,31 @@ impl History {
 
     /// Append the rows of committed step `step` (and add it to the wall shear stress's
     /// time average).
+    /// The time average's sums into a checkpoint (the files are the run's output).
+    pub fn save_state(&self, c: &mut wire::checkpoint::Checkpoint) {
+        if let Some(a) = &self.average {
+            c.put(
+                "wss_integral",
+                &a.integral.iter().flatten().copied().collect::<Vec<_>>(),
+            );
+            c.put("wss_magnitude", &a.magnitude);
+            c.put("wss_sums", &[a.duration, a.steps as f64, a.last_t]);
+        }
+    }
+
+    /// The time average's sums from a checkpoint.
+    pub fn restore_state(&mut self, c: &wire::checkpoint::Checkpoint) -> Result<(), Error> {
+        if let Some(a) = &mut self.average {
+            let n = a.magnitude.len();
+            let v = c.get("wss_integral", Some(3 * n))?;
+            a.integral = v.chunks(3).map(|x| [x[0], x[1], x[2]]).collect();
+            c.get_into("wss_magnitude", &mut a.magnitude)?;
+            let s = c.get("wss_sums", Some(3))?;
+            (a.duration, a.steps, a.last_t) = (s[0], s[1] as usize, s[2]);
+        }
+        Ok(())
+    }
+
     pub fn record(&mut self, step: usize, solver: &mut FluidSolver) -> Result<(), Error> {
         self.average(solver)?;
         let t = solver.t;

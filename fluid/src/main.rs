@@ -47,6 +47,11 @@ fn main() -> std::process::ExitCode {
             })?;
             Ok(a.written(rows.len()))
         }
-        ProcessCommand::Run(a) => a.run(fluid::scene::Scene::read, fluid::run::run, describe),
+        ProcessCommand::Run(a) => a.run(
+            "fluid",
+            fluid::scene::Scene::read,
+            fluid::run::FluidRun::new,
+            describe,
+        ),
     })
 }

@@ -17,6 +17,7 @@ use fem::Error;
 use serde::Serialize;
 use std::path::Path;
 use std::time::Instant;
+use wire::checkpoint::Checkpoint;
 use wire::serve::Lifecycle;
 
 #[derive(Clone, Debug, Serialize, Default)]
@@ -119,8 +120,11 @@ pub struct Probe {
 /// A fluid scene being run: the solver, the step length, the output files so far.
 pub struct FluidRun {
     pub solver: FluidSolver,
-    /// the interface of a coupled run (`[serve] interface`)
+    /// the interface of a coupled run (`[serve] interface`) and its exchange nodes'
+    /// reference coordinates (x y z per node: the Ready's, also of a continued run whose
+    /// mesh has moved)
     pub interface: Option<fem::interface::Interface>,
+    pub interface_coordinates: Vec<f64>,
     name: String,
     out: fem::io::OutputDir,
     steps: usize,
@@ -146,6 +150,9 @@ pub struct FluidRun {
     steps_csv: Option<fem::io::CsvLog>,
     /// the factorizations, the wall clock and the GMRES iterations at the last commit
     last_commit: (usize, Instant, usize),
+    /// what a checkpoint must match, and when the scene asks for one
+    identity: toml::Table,
+    schedule: Option<fem::scene::CheckpointSchedule>,
 }
 
 /// The columns of `history.csv`, one row per committed step: the step, its time and
@@ -181,6 +188,8 @@ impl FluidRun {
                 .map(|d| fem::io::CsvLog::create(d, "history.csv", STEP_HEADER))
                 .transpose()?,
             last_commit: (0, Instant::now(), 0),
+            identity: scene.identity.clone(),
+            schedule: scene.scene.checkpoint.clone(),
             data_speed,
             courant: 0.0,
             steady,
@@ -188,6 +197,7 @@ impl FluidRun {
             history,
             solver,
             interface: None,
+            interface_coordinates: Vec::new(),
             name: scene.scene.name.clone(),
             out,
             steps,
@@ -209,7 +219,9 @@ impl FluidRun {
     pub fn with_interface(mut self, region: Option<&str>) -> Result<FluidRun, Error> {
         if let Some(r) = region {
             let s = &self.solver;
-            self.interface = Some(fem::interface::Interface::new(&s.mesh, &s.dm, r)?);
+            let iface = fem::interface::Interface::new(&s.mesh, &s.dm, r)?;
+            self.interface_coordinates = iface.coordinates(&s.mesh);
+            self.interface = Some(iface);
         }
         Ok(self)
     }
@@ -374,6 +386,42 @@ impl Lifecycle for FluidRun {
     fn finish(&mut self) -> Result<Summary, Error> {
         self.summary()
     }
+
+    fn done(&self) -> usize {
+        self.done
+    }
+
+    fn checkpoint_due(&self, step: usize) -> bool {
+        self.schedule.as_ref().is_some_and(|s| s.due(step))
+    }
+
+    /// The solver's state, the time average of the wall shear stress and the run's
+    /// extremes.
+    fn checkpoint(&self) -> Result<Checkpoint, String> {
+        let mut c = Checkpoint::new(
+            "fluid",
+            &self.name,
+            self.identity.clone(),
+            self.done,
+            self.solver.t,
+            self.dt,
+        );
+        self.solver.save_state(&mut c).map_err(|e| e.0)?;
+        self.history.save_state(&mut c);
+        c.put("run", &[self.max_speed, self.data_speed, self.courant]);
+        Ok(c)
+    }
+
+    fn restore(&mut self, c: &Checkpoint) -> Result<(), String> {
+        c.check("fluid", &self.identity, self.dt, self.steps)?;
+        self.solver.restore_state(c).map_err(|e| e.0)?;
+        self.history.restore_state(c).map_err(|e| e.0)?;
+        let r = c.get("run", Some(3))?;
+        (self.max_speed, self.data_speed, self.courant) = (r[0], r[1], r[2]);
+        self.done = c.step;
+        self.last_commit.0 = self.solver.lu_stats().factorizations;
+        Ok(())
+    }
 }
 
 /// Whether a step's largest speed `speed` says the run has blown up: beyond
@@ -424,5 +472,5 @@ impl FluidRun {
 
 /// Run a fluid scene; writes `summary.json` and VTU/PVD into `out` when given.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
-    wire::serve::run_all(FluidRun::new(scene, out)?)
+    wire::serve::run_all(FluidRun::new(scene, out)?, "fluid", out)
 }

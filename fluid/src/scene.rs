@@ -389,6 +389,8 @@ pub struct Scene {
     pub fluid: FluidSection,
     /// directory of the scene file (mesh files are relative to it)
     pub base: std::path::PathBuf,
+    /// what a checkpoint of this scene must match (`wire::checkpoint::identity`)
+    pub identity: toml::Table,
 }
 
 impl Scene {
@@ -411,6 +413,7 @@ impl Scene {
             scene,
             fluid,
             base: fem::scene::base_dir(&table, name),
+            identity: wire::checkpoint::identity(&table, &["scene", "fluid"]),
         };
         fem::scene::checked(s, name, Scene::validate)
     }

@@ -31,7 +31,7 @@ use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str =
-    "fluid protocol=2 capabilities=setup,step,rollback,summary,nodal_force,geometry,velocity";
+    "fluid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,geometry,velocity";
 
 /// The Setup: the scene, the output directory, the interface.
 fn setup(text: &str, out: Option<PathBuf>) -> Result<FluidRun, String> {
@@ -51,7 +51,7 @@ impl Participant for FluidRun {
             report: vec!["newton_iterations".into()],
             outputs: iface.map_or(Vec::new(), |_| vec![Kind::NodalForce]),
             interface: iface.map_or(String::new(), |i| i.region.clone()),
-            coordinates: iface.map_or(Vec::new(), |i| i.coordinates(&self.solver.mesh)),
+            coordinates: iface.map_or(Vec::new(), |_| self.interface_coordinates.clone()),
             mesh_nodes: iface.map_or(0, |_| self.solver.mesh.nodes.len()),
             mesh_checksum: iface.map_or(0, |_| self.reference_checksum),
         }

@@ -139,6 +139,11 @@ pub struct FluidSolver {
     ldlt: Option<SymmetricLdlt>,
     ldlt_c0: f64,
     signs: Vec<i8>,
+    /// the pivot signs the LDLᵀ was factored with (the Cartesian constraints' rows +)
+    ldlt_signs: Vec<i8>,
+    /// with GMRES (`newton.linear = "gmres"`), whose operator is the Jacobian assembled
+    /// last: the matrix the LU was factored from (for a checkpoint)
+    lu_values: Vec<f64>,
     use_symmetric: bool,
     cv: CellValues,
     /// cell values of the (fixed) mesh, computed once
@@ -427,6 +432,8 @@ impl FluidSolver {
             },
             ldlt_c0: f64::NAN,
             signs,
+            ldlt_signs: Vec::new(),
+            lu_values: Vec::new(),
             use_symmetric: f.newton.matrix == CorrectionMatrix::Symmetric,
             matrix,
             lu,
@@ -1081,6 +1088,9 @@ impl FluidSolver {
                 if !solved {
                     if fresh {
                         self.lu.factor(&self.matrix)?;
+                        if gmres.is_some() {
+                            self.lu_values.clone_from(&self.matrix.values);
+                        }
                         self.factored = true;
                         self.kept = false;
                         need_jacobian = false;
@@ -1268,6 +1278,169 @@ impl FluidSolver {
         Ok(x)
     }
 
+    /// The committed state into a checkpoint (`wire::checkpoint`): the solutions of the
+    /// time scheme's history, the mesh positions and cell measures of the moving mesh,
+    /// the outlets' capacitor pressures, the wall velocities set, and the matrix the
+    /// kept factorization was computed from with the flags that say which it is — so
+    /// that [`restore_state`](Self::restore_state) continues with the same iterates to
+    /// the last bit (modified Newton goes on using that factorization). With
+    /// `newton.linear = "gmres"` the Jacobian held is GMRES's operator, not the one
+    /// factored: the continued run refactors it and agrees to the GMRES tolerance.
+    pub fn save_state(&self, c: &mut wire::checkpoint::Checkpoint) -> Result<(), Error> {
+        if self.current.is_some() {
+            return Err(Error::new("checkpoint: a step is begun and not committed"));
+        }
+        let flat = |x: &[[f64; 3]]| x.iter().flatten().copied().collect::<Vec<f64>>();
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        for (name, v) in [
+            ("u", &self.u),
+            ("u_n", &self.u_n),
+            ("u_nm1", &self.u_nm1),
+            ("u_nm2", &self.u_nm2),
+            ("grid", &self.grid),
+            ("jxw_n", &self.jxw_n),
+            ("jxw_prev", &self.jxw_prev),
+            ("matrix", &self.matrix.values),
+            ("lu_matrix", &self.lu_values),
+        ] {
+            c.put(name, v);
+        }
+        c.put("x_n", &flat(&self.x_n));
+        c.put("x_prev", &flat(&self.x_prev));
+        c.put(
+            "outlets",
+            &self
+                .outlets
+                .iter()
+                .flat_map(|o| [o.pc, o.pc_prev])
+                .collect::<Vec<_>>(),
+        );
+        c.put(
+            "wall",
+            &self
+                .wall
+                .iter()
+                .flat_map(|(n, v)| [*n as f64, v[0], v[1], v[2]])
+                .collect::<Vec<_>>(),
+        );
+        c.put(
+            "ldlt_signs",
+            &self
+                .ldlt_signs
+                .iter()
+                .map(|&s| s as f64)
+                .collect::<Vec<_>>(),
+        );
+        c.put(
+            "scalars",
+            &[
+                self.t,
+                self.steps_done as f64,
+                flag(self.moving),
+                flag(self.use_symmetric),
+                flag(self.factored),
+                self.ldlt_c0,
+                self.newton_iterations as f64,
+                self.krylov_iterations as f64,
+            ],
+        );
+        Ok(())
+    }
+
+    /// Continue from the state [`save_state`](Self::save_state) wrote (before the first
+    /// step begun): the mesh placed, the kept factorization computed again from its
+    /// matrix.
+    pub fn restore_state(&mut self, c: &wire::checkpoint::Checkpoint) -> Result<(), Error> {
+        let n = self.u.len();
+        for (name, v) in [
+            ("u", &mut self.u),
+            ("u_n", &mut self.u_n),
+            ("u_nm1", &mut self.u_nm1),
+            ("u_nm2", &mut self.u_nm2),
+            ("grid", &mut self.grid),
+            ("matrix", &mut self.matrix.values),
+        ] {
+            c.get_into(name, v)?;
+        }
+        debug_assert_eq!(n, self.u.len());
+        let nodes = |name: &str| -> Result<Vec<[f64; 3]>, Error> {
+            let v = c.get(name, Some(3 * self.mesh.nodes.len()))?;
+            Ok(v.chunks(3).map(|x| [x[0], x[1], x[2]]).collect())
+        };
+        let (x_n, x_prev) = (nodes("x_n")?, nodes("x_prev")?);
+        let s = c.get("scalars", Some(8))?;
+        let (t, steps_done, moving, symmetric, factored, ldlt_c0) = (
+            s[0],
+            s[1] as usize,
+            s[2] != 0.0,
+            s[3] != 0.0,
+            s[4] != 0.0,
+            s[5],
+        );
+        let outlets = c.get("outlets", Some(2 * self.outlets.len()))?;
+        for (o, p) in self.outlets.iter_mut().zip(outlets.chunks(2)) {
+            (o.pc, o.pc_prev) = (p[0], p[1]);
+        }
+        let wall = c.get("wall", None)?;
+        let nv = self.dm.num_velocity_dofs() / self.dim;
+        if wall.len() % 4 != 0 || wall.chunks(4).any(|w| w[0] as usize >= nv) {
+            return Err(Error::new(
+                "the checkpoint's wall velocities do not fit this mesh's velocity nodes",
+            ));
+        }
+        self.wall = wall
+            .chunks(4)
+            .map(|w| (w[0] as usize, [w[1], w[2], w[3]]))
+            .collect();
+        let cells: usize = self.cache.cells.iter().map(|cv| cv.jxw.len()).sum();
+        for (name, v) in [("jxw_n", &mut self.jxw_n), ("jxw_prev", &mut self.jxw_prev)] {
+            let w = c.get(name, None)?;
+            if !w.is_empty() && w.len() != cells {
+                return Err(Error::new(format!(
+                    "the checkpoint's '{name}' has {} values, this mesh {cells} quadrature points",
+                    w.len()
+                )));
+            }
+            *v = w.to_vec();
+        }
+        self.place_nodes(&x_n)?;
+        self.x_n = x_n;
+        self.x_prev = x_prev;
+        self.t = t;
+        self.steps_done = steps_done;
+        self.moving = moving;
+        self.moved_this_step = false;
+        self.newton_iterations = s[6] as usize;
+        self.krylov_iterations = s[7] as usize;
+        self.use_symmetric = symmetric;
+        self.ldlt_signs = c
+            .get("ldlt_signs", None)?
+            .iter()
+            .map(|&v| v as i8)
+            .collect();
+        // the factorization modified Newton goes on using, from its matrix
+        self.factored = false;
+        self.ldlt_c0 = f64::NAN;
+        let lu_values = c.get("lu_matrix", None)?;
+        if factored && lu_values.len() == self.matrix.values.len() {
+            let current = std::mem::replace(&mut self.matrix.values, lu_values.to_vec());
+            let done = self.lu.factor(&self.matrix);
+            self.lu_values = std::mem::replace(&mut self.matrix.values, current);
+            done?;
+            self.factored = true;
+        } else if factored {
+            self.lu.factor(&self.matrix)?;
+            self.factored = true;
+        } else if symmetric && ldlt_c0.is_finite() && self.ldlt_signs.len() == n {
+            if let Some(l) = self.ldlt.as_mut() {
+                l.factor(&self.matrix, &self.ldlt_signs)?;
+                self.ldlt_c0 = ldlt_c0;
+            }
+        }
+        self.kept = false;
+        Ok(())
+    }
+
     /// Accept the step's solution: it becomes the state at `t`.
     pub fn commit(&mut self) {
         if let Some(step) = self.current.take() {
@@ -1329,6 +1502,7 @@ impl FluidSolver {
             .as_mut()
             .expect("symmetric factorization")
             .factor(&self.matrix, &signs)?;
+        self.ldlt_signs = signs;
         self.ldlt_c0 = c0;
         // the Jacobian LU, if any, no longer matches self.matrix
         self.factored = false;

@@ -34,7 +34,7 @@ use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str =
-    "grid protocol=2 capabilities=setup,step,rollback,summary,displacement,geometry";
+    "grid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,displacement,geometry";
 
 fn one() -> f64 {
     1.0
@@ -94,6 +94,8 @@ pub struct GridRun {
     last_commit: (usize, Instant),
     out: Option<PathBuf>,
     start: Instant,
+    /// what a checkpoint must match (`wire::checkpoint::identity`)
+    identity: toml::Table,
 }
 
 /// The columns of the grid's `history.csv`: the step, its time, the smallest scaled
@@ -156,6 +158,7 @@ impl GridRun {
             last_commit: (0, Instant::now()),
             out,
             start,
+            identity: wire::checkpoint::identity(&table, &["scene", "grid"]),
         })
     }
 }
@@ -217,6 +220,43 @@ impl Lifecycle for GridRun {
             h.row(&row)?;
         }
         self.last_commit = (self.solves, Instant::now());
+        Ok(())
+    }
+
+    fn done(&self) -> usize {
+        self.done
+    }
+
+    /// The grid is served only: the coupler says when.
+    fn checkpoint_due(&self, _: usize) -> bool {
+        false
+    }
+
+    /// The steps done and the worst quality so far (the deformation of a step depends
+    /// on its interface displacement alone).
+    fn checkpoint(&self) -> Result<wire::checkpoint::Checkpoint, String> {
+        let mut c = wire::checkpoint::Checkpoint::new(
+            "grid",
+            &self.name,
+            self.identity.clone(),
+            self.done,
+            self.done as f64 * self.dt,
+            self.dt,
+        );
+        c.put(
+            "run",
+            &[self.worst.0, self.worst.1 as f64, self.solves as f64],
+        );
+        Ok(c)
+    }
+
+    fn restore(&mut self, c: &wire::checkpoint::Checkpoint) -> Result<(), String> {
+        c.check("grid", &self.identity, self.dt, self.steps)?;
+        let r = c.get("run", Some(3))?;
+        self.worst = (r[0], r[1] as usize);
+        self.solves = r[2] as usize;
+        self.last_commit.0 = self.solves;
+        self.done = c.step;
         Ok(())
     }
 

@@ -27,6 +27,11 @@ fn main() -> std::process::ExitCode {
             let rows = solid::study::study(&a).map_err(Failure::run)?;
             Ok(a.written(rows.len()))
         }
-        ProcessCommand::Run(a) => a.run(solid::scene::Scene::read, solid::run::run, describe),
+        ProcessCommand::Run(a) => a.run(
+            "solid",
+            solid::scene::Scene::read,
+            solid::run::SolidRun::new,
+            describe,
+        ),
     })
 }

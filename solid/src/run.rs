@@ -775,6 +775,10 @@ pub struct SolidRun {
     history_written: usize,
     /// Newton iterations and factorizations at the last commit, and its time
     last_commit: (usize, usize, Instant),
+    /// what a checkpoint must match, the time step, and when the scene asks for one
+    identity: toml::Table,
+    dt: f64,
+    schedule: Option<fem::scene::CheckpointSchedule>,
 }
 
 impl SolidRun {
@@ -841,6 +845,9 @@ impl SolidRun {
             max_displacement: 0.0,
             progress: wire::cli::Progress::new(),
             last_commit: (0, 0, Instant::now()),
+            identity: scene.identity.clone(),
+            dt: t_end / steps.max(1) as f64,
+            schedule: scene.scene.checkpoint.clone(),
         })
     }
 
@@ -1083,11 +1090,49 @@ impl Lifecycle for SolidRun {
     fn finish(&mut self) -> Result<Summary, Error> {
         self.summary()
     }
+
+    fn done(&self) -> usize {
+        self.done
+    }
+
+    fn checkpoint_due(&self, step: usize) -> bool {
+        self.schedule.as_ref().is_some_and(|s| s.due(step))
+    }
+
+    /// The solver's state and the run's energy and extremes.
+    fn checkpoint(&self) -> Result<wire::checkpoint::Checkpoint, String> {
+        let t = self.done.checked_sub(1).map_or(0.0, |k| self.times[k]);
+        let mut c = wire::checkpoint::Checkpoint::new(
+            "solid",
+            &self.name,
+            self.identity.clone(),
+            self.done,
+            t,
+            self.dt,
+        );
+        self.solver.save_state(&mut c).map_err(|e| e.0)?;
+        c.put(
+            "run",
+            &[self.energy.0, self.energy.1, self.max_displacement],
+        );
+        Ok(c)
+    }
+
+    fn restore(&mut self, c: &wire::checkpoint::Checkpoint) -> Result<(), String> {
+        c.check("solid", &self.identity, self.dt, self.levels.len())?;
+        self.solver.restore_state(c).map_err(|e| e.0)?;
+        let r = c.get("run", Some(3))?;
+        (self.energy, self.max_displacement) = ((r[0], r[1]), r[2]);
+        self.done = c.step;
+        let (its, fact) = (self.solver.counts().1, self.solver.timing().factorizations);
+        self.last_commit = (its, fact, Instant::now());
+        Ok(())
+    }
 }
 
 /// Run `scene`; with `out`, write the result files there.
 pub fn run(scene: &Scene, out: Option<&Path>) -> Result<Summary, Error> {
-    wire::serve::run_all(SolidRun::new(scene, out)?)
+    wire::serve::run_all(SolidRun::new(scene, out)?, "solid", out)
 }
 
 /// Figures 18–20: radii against pressure, radial stress against radius at the peak,

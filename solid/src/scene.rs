@@ -406,6 +406,8 @@ pub struct Scene {
     pub solid: SolidSection,
     /// directory of the scene file (mesh files are relative to it)
     pub base: PathBuf,
+    /// what a checkpoint of this scene must match (`wire::checkpoint::identity`)
+    pub identity: toml::Table,
 }
 
 impl Scene {
@@ -425,6 +427,7 @@ impl Scene {
             scene: fem::scene::section(table, "scene", name)?,
             solid: fem::scene::section(table, "solid", name)?,
             base: fem::scene::base_dir(table, name),
+            identity: wire::checkpoint::identity(table, &["scene", "solid"]),
         };
         fem::scene::checked(s, name, Scene::validate)
     }

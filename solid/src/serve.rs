@@ -26,7 +26,7 @@ use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str =
-    "solid protocol=2 capabilities=setup,step,rollback,summary,nodal_force,displacement,velocity";
+    "solid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,displacement,velocity";
 
 /// The Setup: the scene, the output directory, the interface.
 fn setup(text: &str, out: Option<PathBuf>) -> Result<SolidRun, String> {

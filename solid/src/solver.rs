@@ -209,6 +209,10 @@ struct Work {
     /// a factorization of an earlier Jacobian is at hand: whether it is the LDLᵀ (true)
     /// or the LU (false); None: none
     factored: Option<bool>,
+    /// with modified Newton (`newton.reuse_factorization`): the matrix and the pivot
+    /// signs that factorization was computed from (for a checkpoint to compute it again)
+    factored_from: Vec<f64>,
+    factored_signs: Vec<i8>,
     /// the first residual of the step's first (cold) solve, and whether a warm-started
     /// repeat measures its convergence against it (the warm start's own first residual
     /// is only the change of the loads, which vanishes as the coupling converges)
@@ -291,6 +295,8 @@ impl Problem {
             use_ldlt: true,
             checked_symmetry: false,
             factored: None,
+            factored_from: Vec::new(),
+            factored_signs: Vec::new(),
             step_reference: (None, false),
             lu: SparseLu::new(pattern.clone())?.with_threads(threads),
             a: SparseMatrix::zeros(pattern),
@@ -664,12 +670,19 @@ impl Problem {
                             sg[d] = 1;
                         }
                         ldlt.factor(&w.a, &sg).map_err(|e| e.to_string())?;
+                        if self.reuse_ratio.is_some() {
+                            w.factored_from.clone_from(&w.a.values);
+                            w.factored_signs = sg;
+                        }
                     }
                     ldlt.solve_in_place(r).map_err(|e| e.to_string())?
                 }
                 _ => {
                     if fresh {
                         w.lu.factor(&w.a).map_err(|e| e.to_string())?;
+                        if self.reuse_ratio.is_some() {
+                            w.factored_from.clone_from(&w.a.values);
+                        }
                     }
                     w.lu.solve_in_place(r).map_err(|e| e.to_string())?
                 }
@@ -1263,6 +1276,133 @@ impl SolidSolver {
             self.u.clone_from(last);
             self.w.step_reference.1 = true;
         }
+    }
+
+    /// The committed state into a checkpoint (`wire::checkpoint`): displacements,
+    /// pressures and load factor, the interface forces, the generalized-α history, the
+    /// choices of factorization made so far and, with modified Newton, the matrix of the
+    /// factorization at hand — so that [`restore_state`](Self::restore_state) continues
+    /// with the same iterates to the last bit.
+    pub fn save_state(&self, c: &mut wire::checkpoint::Checkpoint) -> Result<(), Error> {
+        if self.target.is_some() {
+            return Err(Error::new("checkpoint: a step is begun and not committed"));
+        }
+        let flag = |b: bool| if b { 1.0 } else { 0.0 };
+        c.put("u", &self.u_n);
+        c.put(
+            "forces",
+            &(self.forces_n.iter())
+                .flat_map(|(n, f)| [*n as f64, f[0], f[1], f[2]])
+                .collect::<Vec<_>>(),
+        );
+        if let Some(i) = &self.inertia {
+            c.put("v_n", &i.v_n);
+            c.put("a_n", &i.a_n);
+            c.put("r_n", &i.r_n);
+        }
+        let w = &self.w;
+        c.put("factored_from", &w.factored_from);
+        c.put(
+            "factored_signs",
+            &w.factored_signs
+                .iter()
+                .map(|&v| v as f64)
+                .collect::<Vec<_>>(),
+        );
+        c.put(
+            "scalars",
+            &[
+                self.s_n,
+                self.steps_done as f64,
+                flag(self.inertia.as_ref().is_some_and(|i| i.started)),
+                flag(w.use_ldlt),
+                flag(w.checked_symmetry),
+                flag(w.ldlt.is_some()),
+                match w.factored {
+                    None => -1.0,
+                    Some(symmetric) => flag(symmetric),
+                },
+                self.increments as f64,
+                self.newton_iterations as f64,
+                self.cutbacks as f64,
+                self.worst_volume,
+            ],
+        );
+        Ok(())
+    }
+
+    /// Continue from the state [`save_state`](Self::save_state) wrote, before the first
+    /// step begun.
+    pub fn restore_state(&mut self, c: &wire::checkpoint::Checkpoint) -> Result<(), Error> {
+        c.get_into("u", &mut self.u_n)?;
+        self.u.clone_from(&self.u_n);
+        let forces = c.get("forces", None)?;
+        let nn = self.w.dm.num_velocity_dofs() / self.w.dm.dim;
+        if forces.len() % 4 != 0 || forces.chunks(4).any(|f| f[0] as usize >= nn) {
+            return Err(Error::new(
+                "the checkpoint's interface forces do not fit this mesh's nodes",
+            ));
+        }
+        self.forces_n = forces
+            .chunks(4)
+            .map(|f| (f[0] as usize, [f[1], f[2], f[3]]))
+            .collect();
+        let s = c.get("scalars", Some(11))?;
+        match &mut self.inertia {
+            Some(i) => {
+                c.get_into("v_n", &mut i.v_n)?;
+                c.get_into("a_n", &mut i.a_n)?;
+                c.get_into("r_n", &mut i.r_n)?;
+                i.started = s[2] != 0.0;
+            }
+            None if s[2] != 0.0 => {
+                return Err(Error::new(
+                    "the checkpoint is of a moving solid; this one has no inertia",
+                ))
+            }
+            None => {}
+        }
+        self.s_n = s[0];
+        self.s = s[0];
+        self.steps_done = s[1] as usize;
+        (self.increments, self.newton_iterations, self.cutbacks) =
+            (s[7] as usize, s[8] as usize, s[9] as usize);
+        self.worst_volume = s[10];
+        let w = &mut self.w;
+        w.use_ldlt = s[3] != 0.0;
+        w.checked_symmetry = s[4] != 0.0;
+        if s[5] == 0.0 {
+            w.ldlt = None;
+        }
+        w.factored = None;
+        let from = c.get("factored_from", None)?;
+        if s[6] >= 0.0 && from.len() == w.a.values.len() {
+            // the factorization modified Newton goes on using, from its matrix
+            let current = std::mem::replace(&mut w.a.values, from.to_vec());
+            let symmetric = s[6] != 0.0;
+            let signs: Vec<i8> = c
+                .get("factored_signs", None)?
+                .iter()
+                .map(|&v| v as i8)
+                .collect();
+            let done = match (&mut w.ldlt, symmetric) {
+                (Some((ldlt, _)), true) => ldlt.factor(&w.a, &signs),
+                (_, true) => Err(Error::new(
+                    "the checkpoint's factorization is symmetric, this solid has none",
+                )),
+                (_, false) => w.lu.factor(&w.a),
+            };
+            w.a.values = current;
+            done?;
+            w.factored_from = from.to_vec();
+            w.factored_signs = signs;
+            w.factored = Some(symmetric);
+        }
+        self.target = None;
+        self.terms = None;
+        self.last = None;
+        self.kept = false;
+        Ok(())
     }
 
     /// Accept the step solved; returns its max |J − 1|.

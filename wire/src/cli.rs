@@ -42,6 +42,9 @@ pub struct RunArgs {
     /// Override a scene key by its full path, e.g. --set fluid.mesh.cells=8 (value in TOML syntax); repeatable
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
     pub sets: Vec<(String, String)>,
+    /// Continue from a checkpoint: a checkpoint directory (OUT/checkpoints/step-NNNNNN), a run's output directory (its newest checkpoint) or a .ckpt file. The scene must be the checkpoint's (the number of steps, the end time in proportion, the output and the threads may change); the continued run writes to --out, which must be another directory. Checkpoints are written where [scene] checkpoint = { every = N, at = [k, ...] } says
+    #[arg(long, value_name = "PATH")]
+    pub restart: Option<PathBuf>,
 }
 
 /// `PROGRAM study SCENE --cells .. [--shapes ..] --out DIR [--set ..]`, shared by the
@@ -88,17 +91,44 @@ impl StudyArgs {
 }
 
 impl RunArgs {
-    /// Read the scene with `read` (its errors are usage errors), run it into `--out` with
-    /// `run` (its errors are run failures); what `describe` says of the summary.
-    pub fn run<S, R, E: std::fmt::Display>(
+    /// Read the scene with `read` and, with `--restart`, the checkpoint of `process`
+    /// (their errors, and a checkpoint that does not match the scene, are usage
+    /// errors); build the run into `--out` with `build`, restore it, run it to its last
+    /// step with the checkpoints its scene asks for ([`crate::serve::run_all`]; its
+    /// errors are run failures); what `describe` says of the summary.
+    pub fn run<S, L: crate::serve::Lifecycle>(
         &self,
-        read: impl FnOnce(&std::path::Path, &[(String, String)]) -> Result<S, E>,
-        run: impl FnOnce(&S, Option<&std::path::Path>) -> Result<R, E>,
-        describe: impl FnOnce(&R) -> String,
-    ) -> Result<String, Failure> {
+        process: &str,
+        read: impl FnOnce(&std::path::Path, &[(String, String)]) -> Result<S, L::Error>,
+        build: impl FnOnce(&S, Option<&std::path::Path>) -> Result<L, L::Error>,
+        describe: impl FnOnce(&L::Summary) -> String,
+    ) -> Result<String, Failure>
+    where
+        L::Error: From<String>,
+    {
+        use crate::checkpoint::{self, Checkpoint};
         let scene = read(&self.scene, &self.sets).map_err(Failure::usage)?;
+        let restart = match &self.restart {
+            None => None,
+            Some(p) => {
+                checkpoint::outside(p, &self.out).map_err(Failure::Usage)?;
+                let file = checkpoint::resolve(p, process, false).map_err(Failure::Usage)?;
+                Some((Checkpoint::read(&file).map_err(Failure::Usage)?, file))
+            }
+        };
         let _claim = OutDir::claim(&self.out).map_err(Failure::Usage)?;
-        let summary = run(&scene, Some(&self.out)).map_err(Failure::run)?;
+        let mut run = build(&scene, Some(&self.out)).map_err(Failure::run)?;
+        if let Some((c, file)) = restart {
+            run.restore(&c)
+                .map_err(|e| Failure::Usage(format!("--restart {}: {e}", file.display())))?;
+            eprintln!(
+                "{process}: continuing from {} after step {} (t = {})",
+                file.display(),
+                c.step,
+                c.time
+            );
+        }
+        let summary = crate::serve::run_all(run, process, Some(&self.out)).map_err(Failure::run)?;
         Ok(describe(&summary))
     }
 }

@@ -28,6 +28,10 @@
 //!     process -> outputs   the kinds named in Ready (e.g. NodalForce on the exchange nodes)
 //!     coupler -> Rollback  (before iteration k + 1 when the step is solved again)
 //!   coupler -> Commit      the step is accepted: the process commits and writes its output
+//!   coupler -> Checkpoint  (where the scene's checkpoints are due; capability
+//!                          `checkpoint`) text: a directory; the process writes
+//!                          `DIR/NAME.ckpt` ([`checkpoint`]) and answers Checkpoint,
+//!                          text: the file
 //! coupler  -> Shutdown
 //! process  -> Summary      text: the process's summary.json
 //! coupler  -> Shutdown     (the process may exit)
@@ -45,6 +49,7 @@
 use iceoryx2::prelude::*;
 use std::time::Duration;
 
+pub mod checkpoint;
 pub mod cli;
 pub mod lifetime;
 pub mod serve;
@@ -83,10 +88,13 @@ pub enum Kind {
     Solve = 30,
     /// return to the start of the step begun
     Rollback = 31,
+    /// coupler: write a checkpoint of the committed state into the directory the text
+    /// names; process: done, the text the file written ([`checkpoint`])
+    Checkpoint = 32,
 }
 
 impl Kind {
-    pub const ALL: [Kind; 20] = [
+    pub const ALL: [Kind; 21] = [
         Kind::Hello,
         Kind::Setup,
         Kind::Ready,
@@ -107,6 +115,7 @@ impl Kind {
         Kind::NodalForce,
         Kind::Solve,
         Kind::Rollback,
+        Kind::Checkpoint,
     ];
 
     pub fn from_u16(v: u16) -> Option<Kind> {
@@ -136,6 +145,7 @@ impl Kind {
             Kind::NodalForce => "nodal_force",
             Kind::Solve => "solve",
             Kind::Rollback => "rollback",
+            Kind::Checkpoint => "checkpoint",
         }
     }
 }

@@ -7,8 +7,9 @@
 //! coupling iteration the interface data and Solve → StepDone and the outputs (Rollback
 //! before a repeated Solve), then Commit → … → Shutdown → Summary.
 
+use crate::checkpoint::Checkpoint;
 use crate::{Kind, Link, Message, Side};
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The `serve` subcommand of every process binary.
@@ -203,14 +204,47 @@ pub trait Lifecycle {
     fn commit(&mut self) -> Result<(), Self::Error>;
     /// The summary of the run so far (also written to the output directory).
     fn finish(&mut self) -> Result<Self::Summary, Self::Error>;
+    /// Steps committed (a continued run: from its checkpoint's).
+    fn done(&self) -> usize;
+    /// Whether the scene asks for a checkpoint after `step` steps (a standalone run; the
+    /// coupler decides for a coupled one).
+    fn checkpoint_due(&self, step: usize) -> bool;
+    /// The committed state, to continue from ([`crate::checkpoint`]).
+    fn checkpoint(&self) -> Result<Checkpoint, String>;
+    /// Continue from a checkpoint, before the first step begun; a checkpoint of another
+    /// process, scene or step length is refused, naming what differs.
+    fn restore(&mut self, checkpoint: &Checkpoint) -> Result<(), String>;
 }
 
-/// Every step begun, solved once and committed: a standalone run; its summary.
-pub fn run_all<L: Lifecycle>(mut run: L) -> Result<L::Summary, L::Error> {
-    for _ in 0..run.steps() {
+/// Every step begun, solved once and committed: a standalone run; its summary. With an
+/// output directory `out`, a checkpoint of the process `name` is written after each
+/// step where the scene asks for one ([`Lifecycle::checkpoint_due`]) (`out/checkpoints/step-NNNNNN/NAME.ckpt`); a run
+/// restored from one goes on from its step.
+pub fn run_all<L: Lifecycle>(
+    mut run: L,
+    name: &str,
+    out: Option<&Path>,
+) -> Result<L::Summary, L::Error>
+where
+    L::Error: From<String>,
+{
+    while run.done() < run.steps() {
         run.begin_step()?;
         run.solve()?;
         run.commit()?;
+        if let Some(dir) = out.filter(|_| run.checkpoint_due(run.done())) {
+            let started = std::time::Instant::now();
+            let file = crate::checkpoint::directory(dir, run.done()).join(format!("{name}.ckpt"));
+            let c = run.checkpoint()?;
+            c.write(&file)?;
+            let mb = c.arrays.values().map(Vec::len).sum::<usize>() as f64 * 8e-6;
+            eprintln!(
+                "[{name}] checkpoint after step {}: {} ({mb:.2} MB, {:.3} s)",
+                c.step,
+                file.display(),
+                started.elapsed().as_secs_f64()
+            );
+        }
     }
     run.finish()
 }
@@ -277,6 +311,7 @@ fn expect(link: &Link, kinds: &[Kind], timeout: Duration) -> Result<Message, Str
 fn steps<P: Participant>(
     link: &Link,
     run_id: u64,
+    name: &str,
     p: &mut P,
     timeout: Duration,
 ) -> Result<(), String> {
@@ -286,6 +321,7 @@ fn steps<P: Participant>(
         Kind::Solve,
         Kind::Rollback,
         Kind::Commit,
+        Kind::Checkpoint,
         Kind::Shutdown,
     ]);
     let text = |e: P::Error| e.to_string();
@@ -296,7 +332,9 @@ fn steps<P: Participant>(
         let m = expect(link, &kinds, timeout)?;
         let kind = m.kind().expect("validated");
         let h = m.header;
-        if !matches!(kind, Kind::Shutdown | Kind::BeginStep) && step != Some(h.step) {
+        if !matches!(kind, Kind::Shutdown | Kind::BeginStep | Kind::Checkpoint)
+            && step != Some(h.step)
+        {
             return Err(format!(
                 "{} for step {} while step {} is begun",
                 kind.name(),
@@ -337,6 +375,25 @@ fn steps<P: Participant>(
                 step = None;
                 solved = false;
             }
+            Kind::Checkpoint => {
+                if step.is_some() {
+                    return Err(format!(
+                        "Checkpoint while step {} is begun (a checkpoint follows a Commit)",
+                        h.step
+                    ));
+                }
+                let file = Path::new(&m.text).join(format!("{name}.ckpt"));
+                p.checkpoint()?.write(&file)?;
+                let done = Message::new(
+                    Kind::Checkpoint,
+                    run_id,
+                    h.step,
+                    p.time(),
+                    &file.display().to_string(),
+                    &[],
+                );
+                link.send(&done)?;
+            }
             _ => data.push(m),
         }
     }
@@ -365,8 +422,15 @@ pub fn serve<P: Participant>(
         e
     };
     let mut p = setup(&m.text, out).map_err(failed)?;
+    // a continued run: the state of the checkpoint `[serve] restart` names
+    if let Some(file) = serve_key(&m.text, "restart") {
+        let restored = Checkpoint::read(Path::new(&file))
+            .and_then(|c| p.restore(&c))
+            .map_err(|e| format!("restart from {file}: {e}"));
+        restored.map_err(failed)?;
+    }
     link.send(&p.ready().message(run_id))?;
-    match steps(&link, run_id, &mut p, timeout) {
+    match steps(&link, run_id, name, &mut p, timeout) {
         Ok(()) => {}
         Err(e) if e == SHUT_DOWN => {}
         Err(e) => return Err(failed(e)),
@@ -385,7 +449,7 @@ fn toml_out(text: &str) -> Option<PathBuf> {
     serve_key(text, "out").map(PathBuf::from)
 }
 
-/// A string key of the Setup's `[serve]` table (`out`, `interface`).
+/// A string key of the Setup's `[serve]` table (`out`, `interface`, `restart`).
 pub fn serve_key(text: &str, key: &str) -> Option<String> {
     let t: toml::Table = toml::from_str(text).ok()?;
     t.get("serve")?.get(key)?.as_str().map(str::to_string)

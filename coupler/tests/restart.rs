@@ -1,0 +1,441 @@
+//! Restart: a run stopped after a checkpointed step and continued from it gives the
+//! uninterrupted run's numbers to the last bit — the standalone fluid (BDF2, a
+//! Windkessel outlet, the time-averaged wall shear stress), the moving solid with
+//! modified Newton (its kept factorization carried over), and the two-way coupled ALE
+//! run (every message of every process after the checkpoint compared, the accelerator's
+//! columns carried over); the continued log says where it started; a checkpoint of
+//! another scene, step length, process, or a damaged one is refused with one message
+//! that names why.
+//!
+//! Needs the `fluid`, `solid` and `mesher` binaries beside the coupler (`cargo nextest
+//! run --workspace` builds them).
+
+use coupler::record::Direction;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+fn program(name: &str, args: &[&str]) -> Output {
+    Command::new(fsi_tests::binary(name))
+        .args(args)
+        .current_dir(fsi_tests::workspace_root())
+        .output()
+        .expect("run")
+}
+
+fn ok(o: &Output, what: &str) {
+    assert!(
+        o.status.success(),
+        "{what}: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+}
+
+fn refused(o: &Output, code: i32, says: &str) {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(code), "{err}");
+    assert!(err.contains(says), "expected {says:?} in: {err}");
+    assert_eq!(err.trim().lines().count(), 1, "one message: {err}");
+}
+
+fn read(p: &Path) -> Vec<u8> {
+    std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
+}
+
+fn json(p: &Path) -> serde_json::Value {
+    serde_json::from_slice(&read(p)).unwrap()
+}
+
+/// The lines of a CSV after its header whose first column (the step) exceeds `after`.
+fn rows_after(p: &Path, after: usize) -> Vec<String> {
+    String::from_utf8(read(p))
+        .unwrap()
+        .lines()
+        .skip(1)
+        .filter(|l| l.split(',').next().unwrap().parse::<usize>().unwrap() > after)
+        .map(str::to_string)
+        .collect()
+}
+
+fn with_sets<'a>(args: &[&'a str], sets: &'a [String]) -> Vec<&'a str> {
+    let mut v = args.to_vec();
+    for s in sets {
+        v.extend(["--set", s.as_str()]);
+    }
+    v
+}
+
+/// `PROGRAM run SCENE` into `dir/a` with `sets` and the checkpoints `schedule`, then
+/// continued into `dir/b` from `start(dir/a)` with `sets` alone; the two output
+/// directories and the continued run's stderr.
+fn stop_and_continue(
+    name: &str,
+    scene: &str,
+    dir: &Path,
+    sets: &[String],
+    schedule: &str,
+    start: impl Fn(&Path) -> PathBuf,
+) -> (PathBuf, PathBuf, String) {
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    let mut first = sets.to_vec();
+    first.push(format!("scene.checkpoint={schedule}"));
+    let args = ["run", scene, "--out", a.to_str().unwrap()];
+    ok(&program(name, &with_sets(&args, &first)), "uninterrupted");
+    let from = start(&a);
+    let args = [
+        "run",
+        scene,
+        "--out",
+        b.to_str().unwrap(),
+        "--restart",
+        from.to_str().unwrap(),
+    ];
+    let o = program(name, &with_sets(&args, sets));
+    ok(&o, "continued");
+    (a, b, String::from_utf8_lossy(&o.stderr).to_string())
+}
+
+/// The same bytes in the file `f` of both runs.
+fn same_file(a: &Path, b: &Path, f: &str) {
+    assert!(read(&a.join(f)) == read(&b.join(f)), "{f} differs");
+}
+
+const WINDKESSEL: &str = "runs/windkessel-channel.toml";
+
+fn windkessel_sets() -> Vec<String> {
+    [
+        "scene.steps=20",
+        "scene.t_end=0.2",
+        "fluid.time_scheme=\"bdf2\"",
+        "fluid.output.interval=5",
+        "fluid.history.wall_shear_stress=[\"ymin\"]",
+        "fluid.history.wss_average=[0.05, 0.2]",
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+#[test]
+fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for_bit() {
+    // the direct solver's modified Newton and GMRES on it: the LU at hand carried over
+    for linear in ["direct", "gmres"] {
+        let dir = fsi_tests::scratch(&format!("restart-fluid-{linear}"));
+        let mut sets = windkessel_sets();
+        sets.push(format!("fluid.newton.linear=\"{linear}\""));
+        // continued from the checkpoint after step 7 (not the newest)
+        let (a, b, err) = stop_and_continue(
+            "fluid",
+            WINDKESSEL,
+            &dir,
+            &sets,
+            "{ at = [7], every = 10 }",
+            |a| a.join("checkpoints/step-000007"),
+        );
+        for k in [7, 10, 20] {
+            let f = a.join(format!("checkpoints/step-{k:06}/fluid.ckpt"));
+            assert!(f.is_file(), "{}", f.display());
+        }
+        assert!(err.contains("after step 7 (t = 0.07"), "{err}");
+        // the frames after the checkpoint, the time average over the window that spans
+        // it, the Windkessel and boundary rows: the same bytes
+        for f in ["fluid-00010.vtu", "fluid-00020.vtu", "wss-average.vtu"] {
+            same_file(&a, &b, f);
+        }
+        assert!(!b.join("fluid-00005.vtu").exists());
+        for csv in ["windkessel.csv", "boundaries.csv"] {
+            let (x, y) = (rows_after(&a.join(csv), 7), rows_after(&b.join(csv), 0));
+            assert_eq!(x.len(), 13, "{csv}");
+            assert_eq!(x, y, "{linear}: {csv}");
+        }
+        let (sa, sb) = (json(&a.join("summary.json")), json(&b.join("summary.json")));
+        for k in [
+            "newton_iterations",
+            "gmres_iterations",
+            "t_end",
+            "max_speed",
+        ] {
+            assert_eq!(sa[k], sb[k], "{linear}: {k}");
+        }
+        assert_eq!(sa["wss_average"], sb["wss_average"]);
+    }
+}
+
+#[test]
+fn a_moving_solid_with_modified_newton_continues_bit_for_bit() {
+    let dir = fsi_tests::scratch("restart-solid");
+    // modified Newton: the factorization at hand at the checkpoint goes on being used
+    let sets: Vec<String> = [
+        "solid.newton.reuse_factorization=true",
+        "solid.output.interval=30",
+    ]
+    .map(String::from)
+    .to_vec();
+    let (a, b, _) = stop_and_continue(
+        "solid",
+        "runs/solid-cantilever-vibration.toml",
+        &dir,
+        &sets,
+        "{ every = 45 }",
+        |a| a.join("checkpoints/step-000090"),
+    );
+    let frames: Vec<_> = std::fs::read_dir(&b)
+        .unwrap()
+        .map(|e| e.unwrap().file_name().into_string().unwrap())
+        .filter(|n| n.ends_with(".vtu"))
+        .collect();
+    assert!(frames.len() >= 3, "{frames:?}");
+    for f in &frames {
+        same_file(&a, &b, f);
+    }
+    let (sa, sb) = (json(&a.join("summary.json")), json(&b.join("summary.json")));
+    assert_eq!(sa["newton_iterations"], sb["newton_iterations"]);
+}
+
+fn channel_sets() -> Vec<String> {
+    [
+        "scene.t_end=0.05",
+        "scene.steps=10",
+        "solid.material.g=200.0",
+        "solid.density=1.0",
+        "fluid.output={ vtu = true, interval = 5 }",
+    ]
+    .map(String::from)
+    .to_vec()
+}
+
+/// Every message a process sent in steps `from..` of a log, by process, kind, step and
+/// iteration (their numbers' bits, their texts).
+type Replies = BTreeMap<(String, String, u64, u32, usize), (Vec<u64>, String)>;
+
+fn replies(log: &Path, from: u64) -> Replies {
+    let (msgs, finished) = coupler::record::read(log).unwrap();
+    assert!(finished);
+    let mut out = Replies::new();
+    for r in msgs {
+        let h = r.message.header;
+        let kind = r.message.kind().unwrap();
+        if r.direction != Direction::Up
+            || h.step < from
+            || matches!(
+                kind,
+                wire::Kind::Hello
+                    | wire::Kind::Ready
+                    | wire::Kind::Summary
+                    | wire::Kind::Checkpoint
+            )
+        {
+            continue;
+        }
+        let mut key = (
+            r.process.clone(),
+            kind.name().to_string(),
+            h.step,
+            h.iteration,
+            0,
+        );
+        while out.contains_key(&key) {
+            key.4 += 1;
+        }
+        let bits = r.message.numbers.iter().map(|v| v.to_bits()).collect();
+        out.insert(key, (bits, r.message.text.clone()));
+    }
+    out
+}
+
+#[test]
+fn a_two_way_coupled_run_continued_from_a_checkpoint_repeats_every_exchange_bit_for_bit() {
+    let dir = fsi_tests::scratch("restart-coupled");
+    let start = |a: &Path| a.join("checkpoints/step-000004");
+    let (a, b, _) = stop_and_continue(
+        "coupler",
+        "runs/fsi-channel-2d.toml",
+        &dir,
+        &channel_sets(),
+        "{ every = 4 }",
+        start,
+    );
+    for k in [4, 8] {
+        for p in ["fluid", "solid", "grid", "coupler"] {
+            let f = a.join(format!("checkpoints/step-{k:06}/{p}.ckpt"));
+            assert!(f.is_file(), "{}", f.display());
+        }
+    }
+    // every StepDone, force, displacement, velocity and geometry of steps 5..10 (step
+    // index 4 on) of every process: the same bits, iteration by iteration
+    let (x, y) = (
+        replies(&a.join("exchange.mcap"), 4),
+        replies(&b.join("exchange.mcap"), 0),
+    );
+    assert!(x.len() > 60, "{} replies", x.len());
+    assert_eq!(x.len(), y.len());
+    for (k, v) in &x {
+        assert_eq!(Some(v), y.get(k), "{k:?}");
+    }
+    // the continued log has no step before the checkpoint and says where it started
+    let (msgs, _) = coupler::record::read(&b.join("exchange.mcap")).unwrap();
+    assert!(msgs
+        .iter()
+        .filter(|r| r.message.kind() == Some(wire::Kind::BeginStep))
+        .all(|r| r.message.header.step >= 4));
+    let meta = coupler::record::metadata(&b.join("exchange.mcap")).unwrap();
+    let (name, m) = &meta[0];
+    assert_eq!(name, coupler::run::RESTART_METADATA);
+    assert_eq!(m["step"], "4");
+    assert_eq!(m["checkpoint"], start(&a).display().to_string());
+    let o = program(
+        "coupler",
+        &["inspect", b.join("exchange.mcap").to_str().unwrap()],
+    );
+    ok(&o, "inspect");
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(text.contains("continued from checkpoint") && text.contains("after step 4"));
+    same_file(&a, &b, "fluid/fluid-00010.vtu");
+    let csv = "fluid/boundaries.csv";
+    assert_eq!(rows_after(&a.join(csv), 4), rows_after(&b.join(csv), 0));
+    let (sa, sb) = (json(&a.join("summary.json")), json(&b.join("summary.json")));
+    assert_eq!(sa["interface"]["iterations"], sb["interface"]["iterations"]);
+    assert_eq!(
+        sa["interface"]["peak_wall_force"],
+        sb["interface"]["peak_wall_force"]
+    );
+}
+
+#[test]
+fn a_one_way_coupled_run_continues_bit_for_bit() {
+    // the 3D tube: the fluid's forces load the solid, whose LDLᵀ gives way to the LU
+    // before the checkpoint (that choice carried over)
+    let dir = fsi_tests::scratch("restart-one-way");
+    let sets: Vec<String> = ["scene.steps=4", "solid.output.interval=1"]
+        .map(String::from)
+        .to_vec();
+    let (a, b, _) = stop_and_continue(
+        "coupler",
+        "runs/fsi-tube.toml",
+        &dir,
+        &sets,
+        "{ at = [2] }",
+        |a| a.to_path_buf(),
+    );
+    let (x, y) = (
+        replies(&a.join("exchange.mcap"), 2),
+        replies(&b.join("exchange.mcap"), 0),
+    );
+    assert!(
+        x.len() >= 8 && x == y,
+        "{} against {} replies",
+        x.len(),
+        y.len()
+    );
+    for f in [
+        "fluid/fluid-00004.vtu",
+        "solid/solid-00003.vtu",
+        "solid/solid-00004.vtu",
+    ] {
+        same_file(&a, &b, f);
+    }
+}
+
+#[test]
+fn checkpoints_that_do_not_match_are_refused_naming_why() {
+    let dir = fsi_tests::scratch("restart-refused");
+    let a = dir.join("a");
+    let mut sets = windkessel_sets();
+    sets.push("scene.checkpoint={ at = [5] }".into());
+    let args = ["run", WINDKESSEL, "--out", a.to_str().unwrap()];
+    ok(&program("fluid", &with_sets(&args, &sets)), "checkpointed");
+    let c = dir.join("c");
+    let (cs, as_) = (c.to_str().unwrap(), a.to_str().unwrap());
+    let fluid = |restart: &str, extra: &[&str]| {
+        let mut s = windkessel_sets();
+        s.extend(extra.iter().map(|v| v.to_string()));
+        let args = ["run", WINDKESSEL, "--out", cs, "--restart", restart];
+        program("fluid", &with_sets(&args, &s))
+    };
+    // another scene: the key that differs, with both values
+    refused(
+        &fluid(as_, &["fluid.viscosity={ eta0 = 0.2 }"]),
+        2,
+        "another scene (scene 'windkessel-channel'): fluid.viscosity.eta0: 0.1 in the checkpoint, 0.2 in the scene",
+    );
+    // another step length; more steps at the same length continue
+    refused(
+        &fluid(as_, &["scene.steps=40"]),
+        2,
+        "time step is 1e-2, this scene's 5e-3",
+    );
+    ok(
+        &fluid(as_, &["scene.steps=30", "scene.t_end=0.3"]),
+        "longer at the same step",
+    );
+    assert!(json(&c.join("summary.json"))["t_end"].as_f64().unwrap() > 0.299);
+    // inside the output directory it would empty
+    let args = ["run", WINDKESSEL, "--out", as_, "--restart", as_];
+    refused(
+        &program("fluid", &with_sets(&args, &windkessel_sets())),
+        2,
+        "which the continued run empties",
+    );
+    // the solid's checkpoint, none at all, a damaged one
+    let ck = a.join("checkpoints/step-000005/fluid.ckpt");
+    let other = dir.join("solid.ckpt");
+    let mut bytes = read(&ck);
+    let at = bytes.windows(7).position(|w| w == b"\"fluid\"").unwrap();
+    bytes[at + 1..at + 6].copy_from_slice(b"solid");
+    std::fs::write(&other, &bytes).unwrap();
+    refused(
+        &fluid(other.to_str().unwrap(), &[]),
+        2,
+        "the checkpoint is the solid's, not the fluid's",
+    );
+    refused(
+        &fluid(dir.to_str().unwrap(), &[]),
+        2,
+        "no checkpoint of the fluid there",
+    );
+    let damaged = dir.join("damaged.ckpt");
+    let mut bytes = read(&ck);
+    let n = bytes.len();
+    bytes[n - 5] ^= 0x40;
+    std::fs::write(&damaged, &bytes).unwrap();
+    refused(
+        &fluid(damaged.to_str().unwrap(), &[]),
+        2,
+        "do not match its checksum (the file is damaged)",
+    );
+    std::fs::write(&damaged, &read(&ck)[..n / 2]).unwrap();
+    refused(&fluid(damaged.to_str().unwrap(), &[]), 2, "truncated");
+    // the coupled run's: another [solid], and a checkpoint without the coupler's mark
+    let b = dir.join("b");
+    let mut sets = channel_sets();
+    sets.push("scene.checkpoint={ at = [2] }".into());
+    let args = [
+        "run",
+        "runs/fsi-channel-2d.toml",
+        "--out",
+        b.to_str().unwrap(),
+    ];
+    ok(&program("coupler", &with_sets(&args, &sets)), "coupled");
+    let coupled = |restart: &Path, extra: &[&str]| {
+        let mut s = channel_sets();
+        s.extend(extra.iter().map(|v| v.to_string()));
+        let args = [
+            "run",
+            "runs/fsi-channel-2d.toml",
+            "--out",
+            cs,
+            "--restart",
+            restart.to_str().unwrap(),
+        ];
+        program("coupler", &with_sets(&args, &s))
+    };
+    refused(
+        &coupled(&b, &["solid.material.g=300.0"]),
+        1,
+        "solid.material.g: 200.0 in the checkpoint, 300.0 in the scene",
+    );
+    let step = b.join("checkpoints/step-000002");
+    std::fs::remove_file(step.join("grid.ckpt")).unwrap();
+    refused(&coupled(&step, &[]), 1, "no checkpoint of the grid beside");
+    std::fs::remove_file(step.join("coupler.ckpt")).unwrap();
+    refused(&coupled(&b, &[]), 1, "no checkpoint of the coupler there");
+}
