@@ -1,5 +1,5 @@
-//! Restart: a run stopped after a checkpointed step and continued from it gives the
-//! uninterrupted run's numbers to the last bit — the standalone fluid (BDF2, a
+//! Restart: a run stopped after a checkpointed step (the coupled run: by SIGTERM) and
+//! continued from it gives the uninterrupted run's numbers to the last bit — the standalone fluid (BDF2, a
 //! Windkessel outlet, the time-averaged wall shear stress), the moving solid with
 //! modified Newton (its kept factorization carried over), and the two-way coupled ALE
 //! run (every message of every process after the checkpoint compared, the accelerator's
@@ -243,30 +243,68 @@ fn replies(log: &Path, from: u64) -> Replies {
 }
 
 #[test]
-fn a_two_way_coupled_run_continued_from_a_checkpoint_repeats_every_exchange_bit_for_bit() {
+fn a_two_way_coupled_run_stopped_and_continued_repeats_every_exchange_bit_for_bit() {
     let dir = fsi_tests::scratch("restart-coupled");
-    let start = |a: &Path| a.join("checkpoints/step-000004");
-    let (a, b, _) = stop_and_continue(
-        "coupler",
-        "runs/fsi-channel-2d.toml",
-        &dir,
-        &channel_sets(),
-        "{ every = 4 }",
-        start,
+    let scene = "runs/fsi-channel-2d.toml";
+    let mut sets = channel_sets();
+    sets.extend(["scene.steps=20".to_string(), "scene.t_end=0.1".into()]);
+    // the uninterrupted run, without checkpoints
+    let (a, s, b) = (dir.join("a"), dir.join("s"), dir.join("b"));
+    let args = ["run", scene, "--out", a.to_str().unwrap()];
+    ok(
+        &program("coupler", &with_sets(&args, &sets)),
+        "uninterrupted",
     );
-    for k in [4, 8] {
-        for p in ["fluid", "solid", "grid", "coupler"] {
-            let f = a.join(format!("checkpoints/step-{k:06}/{p}.ckpt"));
-            assert!(f.is_file(), "{}", f.display());
-        }
+    // the same run checkpointing every 4 steps, stopped by SIGTERM once the checkpoint
+    // after step 4 is whole (the coupler's file is its last)
+    let mut first = sets.clone();
+    first.push("scene.checkpoint={ every = 4 }".into());
+    let args = ["run", scene, "--out", s.to_str().unwrap()];
+    let mut child = Command::new(fsi_tests::binary("coupler"))
+        .args(with_sets(&args, &first))
+        .current_dir(fsi_tests::workspace_root())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let start = s.join("checkpoints/step-000004");
+    let t0 = std::time::Instant::now();
+    while !start.join("coupler.ckpt").is_file() {
+        assert!(t0.elapsed().as_secs() < 120, "no checkpoint after step 4");
+        std::thread::sleep(std::time::Duration::from_millis(2));
     }
-    // every StepDone, force, displacement, velocity and geometry of steps 5..10 (step
+    let pid = child.id().to_string();
+    assert!(Command::new("kill")
+        .args(["-TERM", &pid])
+        .status()
+        .unwrap()
+        .success());
+    let status = child.wait().unwrap();
+    assert_eq!(
+        status.code(),
+        Some(143),
+        "stopped by SIGTERM before its end"
+    );
+    assert!(!s.join("checkpoints/step-000020").exists());
+    for p in ["fluid", "solid", "grid", "coupler"] {
+        let f = start.join(format!("{p}.ckpt"));
+        assert!(f.is_file(), "{}", f.display());
+    }
+    let args = [
+        "run",
+        scene,
+        "--out",
+        b.to_str().unwrap(),
+        "--restart",
+        start.to_str().unwrap(),
+    ];
+    ok(&program("coupler", &with_sets(&args, &sets)), "continued");
+    // every StepDone, force, displacement, velocity and geometry of steps 5..20 (step
     // index 4 on) of every process: the same bits, iteration by iteration
     let (x, y) = (
         replies(&a.join("exchange.mcap"), 4),
         replies(&b.join("exchange.mcap"), 0),
     );
-    assert!(x.len() > 60, "{} replies", x.len());
+    assert!(x.len() > 150, "{} replies", x.len());
     assert_eq!(x.len(), y.len());
     for (k, v) in &x {
         assert_eq!(Some(v), y.get(k), "{k:?}");
@@ -281,7 +319,7 @@ fn a_two_way_coupled_run_continued_from_a_checkpoint_repeats_every_exchange_bit_
     let (name, m) = &meta[0];
     assert_eq!(name, coupler::run::RESTART_METADATA);
     assert_eq!(m["step"], "4");
-    assert_eq!(m["checkpoint"], start(&a).display().to_string());
+    assert_eq!(m["checkpoint"], start.display().to_string());
     let o = program(
         "coupler",
         &["inspect", b.join("exchange.mcap").to_str().unwrap()],
@@ -290,6 +328,7 @@ fn a_two_way_coupled_run_continued_from_a_checkpoint_repeats_every_exchange_bit_
     let text = String::from_utf8_lossy(&o.stdout);
     assert!(text.contains("continued from checkpoint") && text.contains("after step 4"));
     same_file(&a, &b, "fluid/fluid-00010.vtu");
+    same_file(&a, &b, "fluid/fluid-00020.vtu");
     let csv = "fluid/boundaries.csv";
     assert_eq!(rows_after(&a.join(csv), 4), rows_after(&b.join(csv), 0));
     let (sa, sb) = (json(&a.join("summary.json")), json(&b.join("summary.json")));
