@@ -214,7 +214,12 @@ impl Accelerator {
         len: usize,
     ) -> Result<(), String> {
         let a = c.get("acceleration", None)?;
-        let bad = || "the coupler checkpoint's acceleration columns do not fit".to_string();
+        let bad = || {
+            format!(
+                "the coupler checkpoint's acceleration record has {} values (relaxation, groups, columns per group expected)",
+                a.len()
+            )
+        };
         let groups = *a.get(1).ok_or_else(bad)? as usize;
         if a.len() != groups + 2 || groups == 0 {
             return Err(bad());

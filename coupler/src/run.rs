@@ -467,7 +467,13 @@ fn checkpoints(
 ) -> Result<crate::scheme::Checkpoints, Error> {
     let mut sections = vec!["scene", "coupling"];
     sections.extend(plan.names.iter().map(String::as_str));
-    let identity = wire::checkpoint::identity(table, &sections);
+    let mut identity = wire::checkpoint::identity(table, &sections);
+    // how the processes are run and waited for is not their state
+    if let Some(toml::Value::Table(c)) = identity.get_mut("coupling") {
+        c.retain(|k, _| {
+            !(k == "timeout_s" || k == "handshake_timeout_s" || k.ends_with("_command"))
+        });
+    }
     let h = &plan.header;
     let dt = h.t_end / h.steps.max(1) as f64;
     let start = match &opts.restart {
@@ -477,7 +483,9 @@ fn checkpoints(
             wire::checkpoint::outside(p, &opts.out).map_err(Error::new)?;
             let file = wire::checkpoint::resolve(p, "coupler", true).map_err(Error::new)?;
             let c = wire::checkpoint::Checkpoint::read(&file).map_err(Error::new)?;
-            c.check("coupler", &identity, dt, h.steps).map_err(bad)?;
+            // (the steps left are each process's to check: a solid's initial
+            // equilibrium is a step of its own)
+            c.check("coupler", &identity, dt, usize::MAX).map_err(bad)?;
             let dir = file.parent().unwrap_or(Path::new("."));
             for name in &plan.names {
                 let f = dir.join(format!("{name}.ckpt"));
@@ -486,6 +494,16 @@ fn checkpoints(
                         "no checkpoint of the {name} beside {} ({} expected)",
                         file.display(),
                         f.display()
+                    )));
+                }
+                let p = wire::checkpoint::Checkpoint::read(&f).map_err(Error::new)?;
+                if p.step != c.step {
+                    return Err(bad(format!(
+                        "{} is after step {}, {} after step {}: the files of one checkpoint are of one step",
+                        f.display(),
+                        p.step,
+                        file.display(),
+                        c.step
                     )));
                 }
             }

@@ -74,7 +74,8 @@ impl Checkpoints {
             return Ok(());
         }
         let started = std::time::Instant::now();
-        let dir = wire::checkpoint::directory(&self.out, done);
+        let out = std::path::absolute(&self.out).unwrap_or(self.out.clone());
+        let dir = wire::checkpoint::directory(&out, done);
         std::fs::create_dir_all(&dir)
             .map_err(|e| Error::new(format!("{}: cannot create: {e}", dir.display())))?;
         let text = dir.display().to_string();
@@ -232,6 +233,29 @@ impl ForceChecks {
         }
     }
 
+    /// Its extremes so far, and the peak wall force, into a checkpoint.
+    fn save(&self, c: &mut Checkpoint, peak: [f64; 3]) {
+        let none = f64::NAN;
+        c.put(
+            "force_checks",
+            &[
+                self.mismatch.unwrap_or(none),
+                self.imbalance.unwrap_or(none),
+                peak[0],
+                peak[1],
+                peak[2],
+            ],
+        );
+    }
+
+    /// The extremes of a continued run's start; the peak wall force.
+    fn restore(&mut self, c: &Checkpoint) -> Result<[f64; 3], Error> {
+        let v = c.get("force_checks", Some(5)).map_err(Error::new)?;
+        let some = |x: f64| (!x.is_nan()).then_some(x);
+        (self.mismatch, self.imbalance) = (some(v[0]), some(v[1]));
+        Ok([v[2], v[3], v[4]])
+    }
+
     /// The receiver's StepDone `done` against the provider's total force `total`.
     fn transfer(&mut self, done: &Message, total: [f64; 3]) {
         let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
@@ -286,6 +310,9 @@ pub fn explicit(
     }
     let mut checks = ForceChecks::new(receiver);
     let mut peak = [0.0f64; 3];
+    if let Some(c) = &ck.start {
+        peak = checks.restore(c)?;
+    }
     let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
     for step in steps(t_end, provider.ready.steps).skip(ck.first()) {
         let (done, outputs) = solve(provider, rec, run_id, step, 0, &[])?;
@@ -306,7 +333,10 @@ pub fn explicit(
             peak = total;
         }
         commit(&mut [provider, receiver], rec, run_id, step)?;
-        ck.after_commit(&mut [provider, receiver], rec, run_id, step, |_| Ok(()))?;
+        ck.after_commit(&mut [provider, receiver], rec, run_id, step, |c| {
+            checks.save(c, peak);
+            Ok(())
+        })?;
     }
     Ok(json!({
         "scheme": "explicit",
@@ -470,8 +500,9 @@ pub fn implicit(
             .iter()
             .map(|&k| k as u64)
             .collect();
-        let s = c.get("extremes", Some(5)).map_err(Error::new)?;
-        (min_quality, worst_residual, peak) = (s[0], s[1], [s[2], s[3], s[4]]);
+        let s = c.get("extremes", Some(2)).map_err(Error::new)?;
+        (min_quality, worst_residual) = (s[0], s[1]);
+        peak = checks.restore(c)?;
     }
     for step in steps(t_end, steps_n).skip(ck.first()) {
         acc.begin_step();
@@ -638,10 +669,8 @@ pub fn implicit(
                 "unconverged",
                 &unconverged.iter().map(|&k| k as f64).collect::<Vec<_>>(),
             );
-            c.put(
-                "extremes",
-                &[min_quality, worst_residual, peak[0], peak[1], peak[2]],
-            );
+            c.put("extremes", &[min_quality, worst_residual]);
+            checks.save(c, peak);
             Ok(())
         };
         ck.after_commit(

@@ -784,3 +784,58 @@ fn the_moving_mesh_keeps_the_mass_and_its_volume_follows_the_wall_flow() {
     println!("channel, continuity on the end configuration: the volume defect falls by {ratio:.2} as dt halves");
     assert!(ratio > 1.4, "{balance:?}");
 }
+
+/// A closed box (runs/fsi-closed-box-2d.toml): fluid at rest in [0, 2] x [0, 1] under a
+/// body force along -x, its lid an elastic layer clamped at both ends, no inflow. With
+/// `solid.volume_constraint` the cavity's volume stays at 2 through the coupled moving
+/// mesh to the coupling tolerance (every step), the pressure is hydrostatic
+/// (`p(0.5) − p(1.5) = ρ g`) and its total on the lid has zero mean to small-deflection
+/// order (`p_fluid(1) + p₀ ≈ 0`: a uniform part would change the volume), and the lid
+/// bulges out near x = 0 and in near x = 2 by the same amount. Without the constraint
+/// the coupling still converges — and the fluid loses volume through its
+/// fixed-pressure cell every step (the incompressibility dilemma).
+#[test]
+fn a_closed_box_keeps_its_volume_only_with_the_cavity_constraint() {
+    let dir = fsi_tests::scratch("ale-closed-box");
+    let scene = "runs/fsi-closed-box-2d.toml";
+    let out = dir.join("held");
+    let s = run(scene, &out, &[]).unwrap_or_else(|e| panic!("{e}"));
+    assert_converged(&s, "closed box");
+    let b = csv_columns(&out.join("fluid/boundaries.csv"));
+    let worst = b["volume"]
+        .iter()
+        .map(|v| (v - 2.0).abs())
+        .fold(0.0, f64::max);
+    let p = csv_columns(&out.join("fluid/probes.csv"));
+    let last = |k: &str| *p[k].last().unwrap();
+    let solid = json(&out.join("solid/summary.json"));
+    let p0 = f(&solid["cavity"]["pressure"]);
+    let (up, down) = (last("0.y") - 1.0, 1.0 - last("2.y"));
+    println!(
+        "closed box: max |V - 2| = {worst:.2e}; p0 = {p0:.5}, p(0.5) = {:.5}, p(1) = {:.5}, p(1.5) = {:.5}; lid +{up:.3e} at x = 0.5, -{down:.3e} at x = 1.5; iterations {}",
+        last("0.p"),
+        last("1.p"),
+        last("2.p"),
+        s["interface"]["iterations"]
+    );
+    assert!(worst < 1e-9, "the box's volume changed by {worst:e}");
+    assert!(f(&solid["cavity"]["max_volume_change"]) < 1e-12);
+    assert!((last("0.p") - last("2.p") - 1.0).abs() < 1e-2);
+    assert!((last("1.p") + p0).abs() < 1e-2, "mean pressure on the lid");
+    assert!(up > 1e-3 && (up - down).abs() < 0.05 * up, "{up} {down}");
+    // without the constraint
+    let text = std::fs::read_to_string(fsi_tests::workspace_root().join(scene)).unwrap();
+    let free_scene = dir.join("free.toml");
+    std::fs::write(
+        &free_scene,
+        text.replace("volume_constraint = { region = \"ymin\" }\n", ""),
+    )
+    .unwrap();
+    let out = dir.join("free");
+    let s = run(free_scene.to_str().unwrap(), &out, &[]).unwrap_or_else(|e| panic!("{e}"));
+    assert_converged(&s, "closed box without the constraint");
+    let b = csv_columns(&out.join("fluid/boundaries.csv"));
+    let lost = 2.0 - b["volume"].last().unwrap();
+    println!("closed box without the constraint: volume lost {lost:.3e}");
+    assert!(lost > 1e-4, "{lost}");
+}

@@ -107,7 +107,7 @@ fn windkessel_sets() -> Vec<String> {
         "scene.steps=20",
         "scene.t_end=0.2",
         "fluid.time_scheme=\"bdf2\"",
-        "fluid.output.interval=5",
+        "fluid.output.every=0.05",
         "fluid.history.wall_shear_stress=[\"ymin\"]",
         "fluid.history.wss_average=[0.05, 0.2]",
     ]
@@ -117,11 +117,13 @@ fn windkessel_sets() -> Vec<String> {
 
 #[test]
 fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for_bit() {
-    // the direct solver's modified Newton and GMRES on it: the LU at hand carried over
-    for linear in ["direct", "gmres"] {
+    // the direct solver's modified Newton and GMRES on it (the LU at hand carried
+    // over); the wall shear stress's window open at the checkpoint, and closed before it
+    for (linear, window) in [("direct", "[0.05, 0.2]"), ("gmres", "[0.02, 0.06]")] {
         let dir = fsi_tests::scratch(&format!("restart-fluid-{linear}"));
         let mut sets = windkessel_sets();
         sets.push(format!("fluid.newton.linear=\"{linear}\""));
+        sets.push(format!("fluid.history.wss_average={window}"));
         // continued from the checkpoint after step 7 (not the newest)
         let (a, b, err) = stop_and_continue(
             "fluid",
@@ -136,12 +138,26 @@ fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for
             assert!(f.is_file(), "{}", f.display());
         }
         assert!(err.contains("after step 7 (t = 0.07"), "{err}");
-        // the frames after the checkpoint, the time average over the window that spans
-        // it, the Windkessel and boundary rows: the same bytes
-        for f in ["fluid-00010.vtu", "fluid-00020.vtu", "wss-average.vtu"] {
-            same_file(&a, &b, f);
+        assert!(!err.contains("warning"), "{err}");
+        // the frames after the checkpoint (every 0.05: t = 0.1, 0.15, 0.2, no other),
+        // the Windkessel and boundary rows: the same bytes
+        let frames = |d: &Path| -> Vec<String> {
+            let mut v: Vec<String> = std::fs::read_dir(d)
+                .unwrap()
+                .map(|e| e.unwrap().file_name().into_string().unwrap())
+                .filter(|n| n.starts_with("fluid-") && n.ends_with(".vtu"))
+                .collect();
+            v.sort();
+            v
+        };
+        assert_eq!(
+            frames(&b),
+            ["fluid-00010.vtu", "fluid-00015.vtu", "fluid-00020.vtu"],
+            "{linear}"
+        );
+        for f in frames(&b) {
+            same_file(&a, &b, &f);
         }
-        assert!(!b.join("fluid-00005.vtu").exists());
         for csv in ["windkessel.csv", "boundaries.csv"] {
             let (x, y) = (rows_after(&a.join(csv), 7), rows_after(&b.join(csv), 0));
             assert_eq!(x.len(), 13, "{csv}");
@@ -156,7 +172,14 @@ fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for
         ] {
             assert_eq!(sa[k], sb[k], "{linear}: {k}");
         }
-        assert_eq!(sa["wss_average"], sb["wss_average"]);
+        // the time average: over a window that spans the checkpoint the same bytes;
+        // one closed before it keeps its summary (its file is the first run's)
+        assert!(sa["wss_average"].is_object());
+        assert_eq!(sa["wss_average"], sb["wss_average"], "{linear}");
+        assert_eq!(b.join("wss-average.vtu").exists(), window == "[0.05, 0.2]");
+        if b.join("wss-average.vtu").exists() {
+            same_file(&a, &b, "wss-average.vtu");
+        }
     }
 }
 
@@ -414,13 +437,12 @@ fn checkpoints_that_do_not_match_are_refused_naming_why() {
         2,
         "which the continued run empties",
     );
-    // the solid's checkpoint, none at all, a damaged one
+    // the solid's checkpoint, none at all, a damaged one (its data, its header)
     let ck = a.join("checkpoints/step-000005/fluid.ckpt");
     let other = dir.join("solid.ckpt");
-    let mut bytes = read(&ck);
-    let at = bytes.windows(7).position(|w| w == b"\"fluid\"").unwrap();
-    bytes[at + 1..at + 6].copy_from_slice(b"solid");
-    std::fs::write(&other, &bytes).unwrap();
+    let mut c = wire::checkpoint::Checkpoint::read(&ck).unwrap();
+    c.process = "solid".into();
+    c.write(&other).unwrap();
     refused(
         &fluid(other.to_str().unwrap(), &[]),
         2,
@@ -432,21 +454,49 @@ fn checkpoints_that_do_not_match_are_refused_naming_why() {
         "no checkpoint of the fluid there",
     );
     let damaged = dir.join("damaged.ckpt");
-    let mut bytes = read(&ck);
-    let n = bytes.len();
-    bytes[n - 5] ^= 0x40;
-    std::fs::write(&damaged, &bytes).unwrap();
-    refused(
-        &fluid(damaged.to_str().unwrap(), &[]),
-        2,
-        "do not match its checksum (the file is damaged)",
-    );
-    std::fs::write(&damaged, &read(&ck)[..n / 2]).unwrap();
+    let original = read(&ck);
+    let n = original.len();
+    for at in [n - 5, 40] {
+        let mut bytes = original.clone();
+        bytes[at] ^= 0x01;
+        std::fs::write(&damaged, &bytes).unwrap();
+        refused(
+            &fluid(damaged.to_str().unwrap(), &[]),
+            2,
+            "does not match its checksum (the file is damaged or truncated)",
+        );
+    }
+    std::fs::write(&damaged, &original[..n / 2]).unwrap();
     refused(&fluid(damaged.to_str().unwrap(), &[]), 2, "truncated");
-    // the coupled run's: another [solid], and a checkpoint without the coupler's mark
+    // the solid's load curve is relative to t_end: a longer run is another load
+    let t = dir.join("tube");
+    let args = [
+        "run",
+        "runs/solid-tube-2d.toml",
+        "--out",
+        t.to_str().unwrap(),
+    ];
+    let once = ["scene.checkpoint={ at = [5] }".to_string()];
+    ok(&program("solid", &with_sets(&args, &once)), "tube");
+    let longer = ["scene.steps=20".to_string(), "scene.t_end=2.0".into()];
+    let args = [
+        "run",
+        "runs/solid-tube-2d.toml",
+        "--out",
+        cs,
+        "--restart",
+        t.to_str().unwrap(),
+    ];
+    refused(
+        &program("solid", &with_sets(&args, &longer)),
+        2,
+        "the solid's load curve is relative to t_end",
+    );
+    // the coupled run's: another [solid], files of two steps, a checkpoint without the
+    // coupler's mark, its fluid in a standalone run
     let b = dir.join("b");
     let mut sets = channel_sets();
-    sets.push("scene.checkpoint={ at = [2] }".into());
+    sets.push("scene.checkpoint={ at = [2, 4] }".into());
     let args = [
         "run",
         "runs/fsi-channel-2d.toml",
@@ -472,9 +522,39 @@ fn checkpoints_that_do_not_match_are_refused_naming_why() {
         1,
         "solid.material.g: 200.0 in the checkpoint, 300.0 in the scene",
     );
-    let step = b.join("checkpoints/step-000002");
-    std::fs::remove_file(step.join("grid.ckpt")).unwrap();
-    refused(&coupled(&step, &[]), 1, "no checkpoint of the grid beside");
-    std::fs::remove_file(step.join("coupler.ckpt")).unwrap();
+    let (two, four) = (
+        b.join("checkpoints/step-000002"),
+        b.join("checkpoints/step-000004"),
+    );
+    std::fs::copy(four.join("solid.ckpt"), two.join("solid.ckpt")).unwrap();
+    refused(&coupled(&two, &[]), 1, "is after step 4");
+    std::fs::remove_file(two.join("grid.ckpt")).unwrap();
+    refused(&coupled(&two, &[]), 1, "no checkpoint of the grid beside");
+    // the fluid alone: the channel's [scene] and [fluid]
+    let mut table: toml::Table = toml::from_str(
+        &String::from_utf8(read(
+            &fsi_tests::workspace_root().join("runs/fsi-channel-2d.toml"),
+        ))
+        .unwrap(),
+    )
+    .unwrap();
+    table.retain(|k, _| k == "scene" || k == "fluid");
+    let alone = dir.join("fluid-alone.toml");
+    std::fs::write(&alone, toml::to_string(&table).unwrap()).unwrap();
+    let args = [
+        "run",
+        alone.to_str().unwrap(),
+        "--out",
+        cs,
+        "--restart",
+        four.to_str().unwrap(),
+    ];
+    refused(
+        &program("fluid", &with_sets(&args, &channel_sets())),
+        2,
+        "the checkpoint is of the fluid of a coupled run",
+    );
+    std::fs::remove_file(four.join("coupler.ckpt")).unwrap();
+    std::fs::remove_file(two.join("coupler.ckpt")).unwrap();
     refused(&coupled(&b, &[]), 1, "no checkpoint of the coupler there");
 }

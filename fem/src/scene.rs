@@ -52,13 +52,19 @@ impl CheckpointSchedule {
         self.every.is_some_and(|n| n > 0 && step.is_multiple_of(n)) || self.at.contains(&step)
     }
 
-    pub fn validate(&self) -> Result<(), String> {
+    /// Checks against a run of `steps` steps.
+    pub fn validate(&self, steps: usize) -> Result<(), String> {
         if self.every == Some(0) {
             return Err("scene.checkpoint.every = 0: at least 1 (leave it out for none)".into());
         }
         if let Some(k) = self.at.iter().find(|&&k| k == 0) {
             return Err(format!(
                 "scene.checkpoint.at: step {k}: steps count from 1 (a checkpoint is written after a step)"
+            ));
+        }
+        if let Some(k) = self.at.iter().find(|&&k| k > steps + 1) {
+            return Err(format!(
+                "scene.checkpoint.at: step {k} is beyond the run's {steps} steps (scene.steps)"
             ));
         }
         Ok(())
@@ -77,7 +83,7 @@ impl Header {
             return Err(format!("scene.max_memory_gib = {g}: must be positive"));
         }
         if let Some(c) = &self.checkpoint {
-            c.validate()?;
+            c.validate(self.steps)?;
         }
         match self.threads {
             Some(0) => Err("scene.threads = 0: allowed 1..=64 (default 2)".into()),
@@ -269,6 +275,22 @@ impl Output {
             }
         };
         by_rule || k == steps
+    }
+
+    /// The time of the first frame by `every` after time `t` (NaN without `every`: the
+    /// schedule starts with the first frame).
+    pub fn next_after(&self, t: f64) -> f64 {
+        let Some(e) = self.every else {
+            return f64::NAN;
+        };
+        match self.start {
+            Some(a) if t < a => a,
+            None if t < e => e,
+            _ => {
+                let start = self.start.unwrap_or(0.0);
+                start + (((t - start) / e + 1e-9).floor() + 1.0) * e
+            }
+        }
     }
 
     /// Whether a field goes into the frames.

@@ -406,9 +406,8 @@ impl History {
             .collect()
     }
 
-    /// Append the rows of committed step `step` (and add it to the wall shear stress's
-    /// time average).
-    /// The time average's sums into a checkpoint (the files are the run's output).
+    /// The time average's sums into a checkpoint (the files are the run's output), and
+    /// its summary where the window has closed (`wss-average.vtu` is the earlier run's).
     pub fn save_state(&self, c: &mut wire::checkpoint::Checkpoint) {
         if let Some(a) = &self.average {
             c.put(
@@ -417,6 +416,22 @@ impl History {
             );
             c.put("wss_magnitude", &a.magnitude);
             c.put("wss_sums", &[a.duration, a.steps as f64, a.last_t]);
+            if let Some(s) = &a.summary {
+                c.put(
+                    "wss_summary",
+                    &[
+                        s.t0,
+                        s.t1,
+                        s.duration,
+                        s.steps as f64,
+                        s.wall_nodes as f64,
+                        s.tawss_mean,
+                        s.tawss_max,
+                        s.osi_mean,
+                        s.osi_max,
+                    ],
+                );
+            }
         }
     }
 
@@ -429,10 +444,25 @@ impl History {
             c.get_into("wss_magnitude", &mut a.magnitude)?;
             let s = c.get("wss_sums", Some(3))?;
             (a.duration, a.steps, a.last_t) = (s[0], s[1] as usize, s[2]);
+            if let Ok(s) = c.get("wss_summary", Some(9)) {
+                a.summary = Some(WssSummary {
+                    t0: s[0],
+                    t1: s[1],
+                    duration: s[2],
+                    steps: s[3] as usize,
+                    wall_nodes: s[4] as usize,
+                    tawss_mean: s[5],
+                    tawss_max: s[6],
+                    osi_mean: s[7],
+                    osi_max: s[8],
+                });
+            }
         }
         Ok(())
     }
 
+    /// Append the rows of committed step `step` (and add it to the wall shear stress's
+    /// time average).
     pub fn record(&mut self, step: usize, solver: &mut FluidSolver) -> Result<(), Error> {
         self.average(solver)?;
         let t = solver.t;

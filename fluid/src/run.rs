@@ -150,6 +150,8 @@ pub struct FluidRun {
     steps_csv: Option<fem::io::CsvLog>,
     /// the factorizations, the wall clock and the GMRES iterations at the last commit
     last_commit: (usize, Instant, usize),
+    /// the steps done before this run (a continued run's checkpoint's)
+    first: usize,
     /// what a checkpoint must match, and when the scene asks for one
     identity: toml::Table,
     schedule: Option<fem::scene::CheckpointSchedule>,
@@ -188,6 +190,7 @@ impl FluidRun {
                 .map(|d| fem::io::CsvLog::create(d, "history.csv", STEP_HEADER))
                 .transpose()?,
             last_commit: (0, Instant::now(), 0),
+            first: 0,
             identity: scene.identity.clone(),
             schedule: scene.scene.checkpoint.clone(),
             data_speed,
@@ -308,7 +311,7 @@ impl Lifecycle for FluidRun {
 
     /// Begin the next step, to `t + Δt`.
     fn begin_step(&mut self) -> Result<(), Error> {
-        if self.done == 0 {
+        if self.done == self.first {
             // the first row's wall time is the step's, not the setup's
             self.last_commit.1 = Instant::now();
         }
@@ -409,17 +412,21 @@ impl Lifecycle for FluidRun {
         self.solver.save_state(&mut c).map_err(|e| e.0)?;
         self.history.save_state(&mut c);
         c.put("run", &[self.max_speed, self.data_speed, self.courant]);
+        c.put_number("coupled", f64::from(u8::from(self.interface.is_some())));
         Ok(c)
     }
 
     fn restore(&mut self, c: &Checkpoint) -> Result<(), String> {
         c.check("fluid", &self.identity, self.dt, self.steps)?;
+        c.same_coupling(self.interface.is_some())?;
         self.solver.restore_state(c).map_err(|e| e.0)?;
         self.history.restore_state(c).map_err(|e| e.0)?;
         let r = c.get("run", Some(3))?;
         (self.max_speed, self.data_speed, self.courant) = (r[0], r[1], r[2]);
         self.done = c.step;
+        self.first = c.step;
         self.last_commit.0 = self.solver.lu_stats().factorizations;
+        self.out.resume(self.solver.t);
         Ok(())
     }
 }

@@ -1283,9 +1283,8 @@ impl FluidSolver {
     /// the outlets' capacitor pressures, the wall velocities set, and the matrix the
     /// kept factorization was computed from with the flags that say which it is — so
     /// that [`restore_state`](Self::restore_state) continues with the same iterates to
-    /// the last bit (modified Newton goes on using that factorization). With
-    /// `newton.linear = "gmres"` the Jacobian held is GMRES's operator, not the one
-    /// factored: the continued run refactors it and agrees to the GMRES tolerance.
+    /// the last bit (modified Newton goes on using that factorization; with GMRES, whose
+    /// operator is the Jacobian assembled last, the LU's own matrix is kept beside it).
     pub fn save_state(&self, c: &mut wire::checkpoint::Checkpoint) -> Result<(), Error> {
         if self.current.is_some() {
             return Err(Error::new("checkpoint: a step is begun and not committed"));

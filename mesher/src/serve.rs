@@ -96,6 +96,8 @@ pub struct GridRun {
     start: Instant,
     /// what a checkpoint must match (`wire::checkpoint::identity`)
     identity: toml::Table,
+    /// the steps done before this run (a continued run's checkpoint's)
+    first: usize,
 }
 
 /// The columns of the grid's `history.csv`: the step, its time, the smallest scaled
@@ -159,6 +161,7 @@ impl GridRun {
             out,
             start,
             identity: wire::checkpoint::identity(&table, &["scene", "grid"]),
+            first: 0,
         })
     }
 }
@@ -182,7 +185,7 @@ impl Lifecycle for GridRun {
                 self.steps
             )));
         }
-        if self.done == 0 {
+        if self.done == self.first {
             // the first row's wall time is the step's, not the setup's
             self.last_commit.1 = Instant::now();
         }
@@ -257,6 +260,7 @@ impl Lifecycle for GridRun {
         self.solves = r[2] as usize;
         self.last_commit.0 = self.solves;
         self.done = c.step;
+        self.first = c.step;
         Ok(())
     }
 

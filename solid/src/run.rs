@@ -111,6 +111,19 @@ pub struct Summary {
     /// a dynamic run's energies
     #[serde(skip_serializing_if = "Option::is_none")]
     pub dynamics: Option<DynamicsSummary>,
+    /// `solid.volume_constraint`: the cavity's pressure at the end, its range over the
+    /// committed steps and the largest |volume change| of a committed step
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cavity: Option<CavitySummary>,
+}
+
+#[derive(Clone, Debug, Serialize)]
+pub struct CavitySummary {
+    pub region: String,
+    pub pressure: f64,
+    pub pressure_min: f64,
+    pub pressure_max: f64,
+    pub max_volume_change: f64,
 }
 
 /// The energies of a dynamic run: kinetic `½ vᵀ M v` and strain `∫ W dΩ₀`.
@@ -238,6 +251,15 @@ pub fn problem(scene: &Scene) -> Result<Problem, Error> {
         reuse_ratio: s.newton.reuse_factorization.then_some(s.newton.reuse_ratio),
         min_increment: s.newton.min_increment,
         threads: scene.scene.threads(),
+        volume: match &s.volume_constraint {
+            Some(v) => Some(crate::solver::VolumeConstraint {
+                facets: mesh
+                    .facets_of(&v.region)
+                    .map_err(|e| e.context("solid.volume_constraint.region"))?,
+                region: v.region.clone(),
+            }),
+            None => None,
+        },
         ..Problem::new(mesh, s.material.clone(), constraints)
     })
 }
@@ -779,6 +801,13 @@ pub struct SolidRun {
     identity: toml::Table,
     dt: f64,
     schedule: Option<fem::scene::CheckpointSchedule>,
+    /// the cavity's pressure (last, least, largest) and the largest |volume change|
+    /// over the committed steps (`solid.volume_constraint`)
+    cavity: Option<(f64, f64, f64, f64)>,
+    /// the scene's end time, and whether the load curve is in absolute time (points,
+    /// an exact motion) rather than relative to it
+    t_end: f64,
+    absolute_curve: bool,
 }
 
 impl SolidRun {
@@ -848,6 +877,10 @@ impl SolidRun {
             identity: scene.identity.clone(),
             dt: t_end / steps.max(1) as f64,
             schedule: scene.scene.checkpoint.clone(),
+            cavity: None,
+            t_end,
+            absolute_curve: s.exact.is_some()
+                || matches!(s.load_curve, Some(crate::scene::LoadCurve::Points { .. })),
         })
     }
 
@@ -951,6 +984,17 @@ impl SolidRun {
                 .then(|| self.checks.errors.clone()),
             warnings,
             dynamics,
+            cavity: self.cavity.as_ref().map(|c| CavitySummary {
+                region: solver
+                    .problem
+                    .volume
+                    .as_ref()
+                    .map_or(String::new(), |v| v.region.clone()),
+                pressure: c.0,
+                pressure_min: c.1,
+                pressure_max: c.2,
+                max_volume_change: c.3,
+            }),
         };
         if let Some(dir) = self.out.dir() {
             let c = &mut self.checks;
@@ -1010,6 +1054,10 @@ impl Lifecycle for SolidRun {
     /// files.
     fn commit(&mut self) -> Result<(), Error> {
         let vc = self.solver.commit()?;
+        if let Some((p0, dv)) = self.solver.cavity()? {
+            let c = self.cavity.get_or_insert((p0, p0, p0, 0.0));
+            *c = (p0, c.1.min(p0), c.2.max(p0), c.3.max(dv.abs()));
+        }
         let index = self.done;
         self.done += 1;
         let t = self.times[index];
@@ -1115,15 +1163,33 @@ impl Lifecycle for SolidRun {
             "run",
             &[self.energy.0, self.energy.1, self.max_displacement],
         );
+        if let Some(k) = self.cavity {
+            c.put("cavity", &[k.0, k.1, k.2, k.3]);
+        }
+        c.put_number("coupled", f64::from(u8::from(self.interface.is_some())));
+        c.put_number("t_end", self.t_end);
         Ok(c)
     }
 
     fn restore(&mut self, c: &wire::checkpoint::Checkpoint) -> Result<(), String> {
         c.check("solid", &self.identity, self.dt, self.levels.len())?;
+        c.same_coupling(self.interface.is_some())?;
+        // the named load curves are relative to t_end: another t_end is another load
+        let t_end = c.number("t_end")?;
+        if t_end != self.t_end && !self.absolute_curve {
+            return Err(format!(
+                "the checkpoint's scene.t_end is {t_end}, this scene's {}: the solid's load curve is relative to t_end, so the remaining loads would change (keep t_end, or give the curve by points in absolute time)",
+                self.t_end
+            ));
+        }
+        if let Ok(k) = c.get("cavity", Some(4)) {
+            self.cavity = Some((k[0], k[1], k[2], k[3]));
+        }
         self.solver.restore_state(c).map_err(|e| e.0)?;
         let r = c.get("run", Some(3))?;
         (self.energy, self.max_displacement) = ((r[0], r[1]), r[2]);
         self.done = c.step;
+        self.out.resume(c.time);
         let (its, fact) = (self.solver.counts().1, self.solver.timing().factorizations);
         self.last_commit = (its, fact, Instant::now());
         Ok(())

@@ -387,6 +387,16 @@ pub struct SolidSection {
     pub initial_velocity: Option<[f64; 3]>,
     /// a motion known in closed form (dynamics)
     pub exact: Option<Exact>,
+    /// `{ region = "..." }`: the cavity the region closes with walls that do not move
+    /// keeps its volume, by a uniform pressure on the region that Newton solves for
+    /// (an enclosed incompressible fluid; `solid::solver::VolumeConstraint`)
+    pub volume_constraint: Option<VolumeConstraintSpec>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VolumeConstraintSpec {
+    pub region: String,
 }
 
 impl SolidSection {

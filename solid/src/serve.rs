@@ -80,6 +80,9 @@ impl Participant for SolidRun {
             report.extend(["x", "y", "z"].map(|a| format!("interface_force_{a}")));
             report.push("interface_imbalance".into());
         }
+        if self.solver.problem.volume.is_some() {
+            report.extend(["cavity_pressure".into(), "cavity_volume_change".into()]);
+        }
         let mesh = &self.solver.problem.mesh;
         Ready {
             steps: self.steps(),
@@ -112,6 +115,9 @@ impl Participant for SolidRun {
             numbers.extend(total(&self.solver.interface_load(iface)));
             let imbalance = self.solver.interface_imbalance(iface).map_err(|e| e.0)?;
             numbers.push(imbalance);
+        }
+        if let Some((p0, dv)) = self.solver.cavity().map_err(|e| e.0)? {
+            numbers.extend([p0, dv]);
         }
         Ok(numbers)
     }

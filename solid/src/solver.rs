@@ -36,20 +36,8 @@ pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
     let (nv, d) = (fv.tab().nv, fv.dim);
     let n = l.re.len();
     for q in 0..fv.nq() {
+        let (finv, nda) = current_area(fv, l.state, q);
         let g0 = &fv.grads[q * nv..(q + 1) * nv];
-        let mut f = [[0.0; 3]; 3];
-        for a in 0..3 {
-            f[a][a] = 1.0;
-        }
-        for i in 0..nv {
-            for a in 0..d {
-                for b in 0..d {
-                    f[a][b] += l.state[i * d + a] * g0[i][b];
-                }
-            }
-        }
-        let (finv, j) = fem::fe::inverse(3, &f);
-        let nda = fem::fe::push_forward(&finv, 3, fv.normals[q]).map(|v| v * j * fv.jxw[q]);
         let g: Vec<[f64; 3]> = (0..nv)
             .map(|i| fem::fe::push_forward(&finv, 3, g0[i]))
             .collect();
@@ -67,6 +55,49 @@ pub fn follower_pressure(pressure: f64, fv: &FacetValues, l: &mut Local) {
             }
         }
     }
+}
+
+/// At quadrature point `q` of a facet (`fv` on the reference mesh, `state` the facet's
+/// cell displacements): `F⁻¹` and the current area vector `n dΓ = J F^{-T} N dΓ₀`.
+fn current_area(fv: &FacetValues, state: &[f64], q: usize) -> ([[f64; 3]; 3], [f64; 3]) {
+    let (nv, d) = (fv.tab().nv, fv.dim);
+    let g0 = &fv.grads[q * nv..(q + 1) * nv];
+    let mut f = [[0.0; 3]; 3];
+    for a in 0..3 {
+        f[a][a] = 1.0;
+    }
+    for i in 0..nv {
+        for a in 0..d {
+            for b in 0..d {
+                f[a][b] += state[i * d + a] * g0[i][b];
+            }
+        }
+    }
+    let (finv, j) = fem::fe::inverse(3, &f);
+    let nda = fem::fe::push_forward(&finv, 3, fv.normals[q]).map(|v| v * j * fv.jxw[q]);
+    (finv, nda)
+}
+
+/// `solid.volume_constraint`: the cavity a boundary region closes with walls that do not
+/// move (an enclosed fluid's: incompressible, with no inflow) keeps its volume. Without
+/// it a partitioned solid deforms the cavity freely under the fluid's forces, whose
+/// pressure level the fluid cannot know (its velocity is given on its whole boundary),
+/// and no wall motion the fluid could follow results (the incompressibility dilemma of
+/// Dirichlet–Neumann coupling, Küttler, Förster & Wall 2006). With it a uniform
+/// pressure `p₀` on the region is one more unknown of Newton's, with the constraint
+///
+/// `V(u) − V(0) = −(S(u) − S(0))/d = 0`, `S(u) = ∫_Γ x·n dΓ` on the current region
+///
+/// (`n` the solid's outward normal: the cavity lies on its other side; the divergence
+/// theorem over the cavity, whose other walls do not move). Its gradient
+/// `G = ∂V/∂u = −∫_Γ φ n dΓ` is minus the residual of a unit follower pressure, so the
+/// bordered system `[K −G; −Gᵀ 0] [δu; δp₀] = −[R; ΔV]` is symmetric; it is solved with
+/// the factorization of `K` at hand: `δu = a + b δp₀`, `K a = −R`, `K b = G`,
+/// `δp₀ = −(ΔV + Gᵀa)/(Gᵀb)` (in a dynamic step, whose residual weights the loads by
+/// the generalized-α `c_k`, `K b = c_k G`).
+pub struct VolumeConstraint {
+    pub region: String,
+    pub facets: Vec<BoundaryFacet>,
 }
 
 /// A body force per unit reference volume as a function of the reference position.
@@ -129,6 +160,8 @@ pub struct Problem {
     pub density: Vec<f64>,
     /// the time integrator of a dynamic problem ([`crate::dynamics`]); None: quasi-static
     pub dynamics: Option<GeneralizedAlpha>,
+    /// a cavity whose volume is held ([`VolumeConstraint`])
+    pub volume: Option<VolumeConstraint>,
 }
 
 /// Where the time went, in seconds.
@@ -213,6 +246,10 @@ struct Work {
     /// signs that factorization was computed from (for a checkpoint to compute it again)
     factored_from: Vec<f64>,
     factored_signs: Vec<i8>,
+    /// the cavity's pressure `p₀` at the current iterate and `S(0)`
+    /// ([`VolumeConstraint`])
+    p0: f64,
+    s0: f64,
     /// the first residual of the step's first (cold) solve, and whether a warm-started
     /// repeat measures its convergence against it (the warm start's own first residual
     /// is only the change of the loads, which vanishes as the coupling converges)
@@ -255,6 +292,7 @@ impl Problem {
             threads: 2,
             density: Vec::new(),
             dynamics: None,
+            volume: None,
         }
     }
 
@@ -297,6 +335,8 @@ impl Problem {
             factored: None,
             factored_from: Vec::new(),
             factored_signs: Vec::new(),
+            p0: 0.0,
+            s0: 0.0,
             step_reference: (None, false),
             lu: SparseLu::new(pattern.clone())?.with_threads(threads),
             a: SparseMatrix::zeros(pattern),
@@ -468,6 +508,20 @@ impl Problem {
                 |fv, l| follower_pressure(p * s, fv, l),
             )?;
         }
+        // the cavity's pressure (not scaled by the load factor)
+        if let (Some(vc), true) = (&self.volume, w.p0 != 0.0) {
+            let p0 = w.p0;
+            assemble_facets(
+                &self.mesh,
+                &w.dm,
+                &mut w.fv,
+                &vc.facets,
+                u,
+                if jacobian { Some(&mut w.a) } else { None },
+                r,
+                |fv, l| follower_pressure(p0, fv, l),
+            )?;
+        }
         // dead tractions: −∫_Γ₀ s t₀·w dΓ₀
         for (facets, t) in &self.tractions {
             assemble_facets(&self.mesh, &w.dm, &mut w.fv, facets, u, None, r, |fv, l| {
@@ -489,6 +543,57 @@ impl Problem {
             )));
         }
         Ok(())
+    }
+
+    /// `S(u) = ∫_Γ x·n dΓ` over the cavity's region on the current configuration, and the
+    /// residual of a unit follower pressure there, `∫_Γ φ n dΓ` ([`VolumeConstraint`]).
+    fn cavity_integrals(&self, w: &mut Work, u: &[f64]) -> Result<(f64, Vec<f64>), Error> {
+        let Some(vc) = &self.volume else {
+            return Ok((0.0, Vec::new()));
+        };
+        let mut unit = vec![0.0; u.len()];
+        assemble_facets(
+            &self.mesh,
+            &w.dm,
+            &mut w.fv,
+            &vc.facets,
+            u,
+            None,
+            &mut unit,
+            |fv, l| follower_pressure(1.0, fv, l),
+        )?;
+        let mut integral = 0.0;
+        let mut none = vec![0.0; u.len()];
+        assemble_facets(
+            &self.mesh,
+            &w.dm,
+            &mut w.fv,
+            &vc.facets,
+            u,
+            None,
+            &mut none,
+            |fv, l| {
+                let (nv, d) = (fv.tab().nv, fv.dim);
+                for q in 0..fv.nq() {
+                    let (_, nda) = current_area(fv, l.state, q);
+                    let mut x = fv.x[q];
+                    for i in 0..nv {
+                        for a in 0..d {
+                            x[a] += fv.phi(q, i) * l.state[i * d + a];
+                        }
+                    }
+                    integral += (0..d).map(|a| x[a] * nda[a]).sum::<f64>();
+                }
+            },
+        )?;
+        Ok((integral, unit))
+    }
+
+    /// The cavity's volume change `ΔV` and its gradient `G` at `u` ([`VolumeConstraint`]).
+    fn cavity(&self, w: &mut Work, u: &[f64]) -> Result<(f64, Vec<f64>), Error> {
+        let (integral, mut g) = self.cavity_integrals(w, u)?;
+        g.iter_mut().for_each(|v| *v = -*v);
+        Ok((-(integral - w.s0) / w.dm.dim as f64, g))
     }
 
     /// Solve at load factors `i/increments`, `i = 1..=increments`.
@@ -560,6 +665,8 @@ impl Problem {
         let mut prev_norm = f64::INFINITY;
         let mut slow_symmetric = 0;
         let constrained = cons.row_mask(&w.dm);
+        // the cavity's volume change and gradient at the iterate ([`VolumeConstraint`])
+        let mut cavity: Option<(f64, Vec<f64>)> = None;
         for it in 0..self.max_iterations {
             // modified Newton: the factorization at hand while it contracts fast enough
             let mut fresh = self.reuse_ratio.is_none() || w.factored.is_none();
@@ -572,6 +679,9 @@ impl Problem {
                 timing.assembly_s += t.elapsed().as_secs_f64();
                 assembled.map_err(|e| e.to_string())?;
                 r.iter_mut().for_each(|v| *v = -*v);
+                if self.volume.is_some() {
+                    cavity = Some(self.cavity(w, u).map_err(|e| e.to_string())?);
+                }
                 if fresh && !w.checked_symmetry && (s != 0.0 || self.pressures.is_empty()) {
                     w.checked_symmetry = true;
                     if !(cons.is_cartesian() && self.symmetric_load_stiffness(w, u, s, &cons)?) {
@@ -645,7 +755,14 @@ impl Problem {
             // floor bounds the round-off from above (the stall sits 10²–10³ below it),
             // so a residual still falling fast goes on to rtol
             let stalled = it > 0 && norm > 0.25 * prev_norm;
-            if norm <= self.rtol * reference || norm <= floor || (stalled && norm <= roundoff) {
+            // the cavity's volume held to round-off of its measure (the region's area
+            // times the solid's size)
+            let volume_held = cavity.as_ref().is_none_or(|(dv, g)| {
+                dv.abs() <= 1e-12 * g.iter().map(|v| v.abs()).sum::<f64>() * w.size
+            });
+            if volume_held
+                && (norm <= self.rtol * reference || norm <= floor || (stalled && norm <= roundoff))
+            {
                 return Ok(it);
             }
             // symmetric corrections that contract slowly are not Newton's (a regularized
@@ -689,6 +806,36 @@ impl Problem {
             }
             if fresh {
                 w.factored = Some(symmetric);
+            }
+            if let Some((dv, g)) = &cavity {
+                // the bordered system by the factorization at hand: δu = a + b δp₀, b's
+                // right-hand side G constrained as the residual was (the held rows'
+                // increments zero: the iterate meets the essential conditions)
+                // (a dynamic step's residual carries the loads weighted by c_k)
+                let weight = inertia.map_or(1.0, |(_, t)| t.c_k);
+                let mut b: Vec<f64> = g.iter().map(|v| weight * v).collect();
+                if symmetric {
+                    cons.apply_rhs_symmetric(&w.dm, &mut b, u);
+                } else {
+                    cons.apply_rhs(&w.dm, &mut b, u);
+                }
+                match (&mut w.ldlt, symmetric) {
+                    (Some((ldlt, _)), true) => ldlt.solve_in_place(&mut b),
+                    _ => w.lu.solve_in_place(&mut b),
+                }
+                .map_err(|e| e.to_string())?;
+                let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+                let (gb, ga) = (dot(g, &b), dot(g, r));
+                if !(gb > 0.0) {
+                    return Err(format!(
+                        "solid.volume_constraint: the cavity's compliance Gᵀ K⁻¹ G = {gb:e} is not positive (the region must close a cavity with walls that do not move, and the solid must be able to change its volume)"
+                    ));
+                }
+                let dp0 = -(dv + ga) / gb;
+                for (ri, bi) in r.iter_mut().zip(&b) {
+                    *ri += bi * dp0;
+                }
+                w.p0 += dp0;
             }
             let mut step: f64 = 0.0;
             for i in 0..n {
@@ -774,6 +921,11 @@ pub struct SolidSolver {
     /// the committed state and load factor (the start of the step)
     u_n: Vec<f64>,
     s_n: f64,
+    /// the cavity's pressure ([`VolumeConstraint`]): current iterate, last commit, the
+    /// step's last converged solve
+    p0: f64,
+    p0_n: f64,
+    last_p0: f64,
     /// the step's load factor, once begun
     target: Option<f64>,
     /// interface forces at the step's end and at the committed step
@@ -804,6 +956,7 @@ impl SolidSolver {
     pub fn new(problem: Problem) -> Result<SolidSolver, Error> {
         let mut w = problem.work()?;
         let n = w.dm.num_dofs();
+        w.s0 = problem.cavity_integrals(&mut w, &vec![0.0; n])?.0;
         let inertia = match problem.dynamics {
             Some(scheme) => Some(problem.inertia(&mut w, scheme)?),
             None => None,
@@ -815,6 +968,9 @@ impl SolidSolver {
             s: 0.0,
             u_n: vec![0.0; n],
             s_n: 0.0,
+            p0: 0.0,
+            p0_n: 0.0,
+            last_p0: 0.0,
             target: None,
             forces: Vec::new(),
             forces_n: Vec::new(),
@@ -835,6 +991,16 @@ impl SolidSolver {
 
     pub fn dofmap(&self) -> &DofMap {
         &self.w.dm
+    }
+
+    /// The cavity's pressure `p₀` and volume change at the current iterate
+    /// ([`VolumeConstraint`]); None without one.
+    pub fn cavity(&mut self) -> Result<Option<(f64, f64)>, Error> {
+        if self.problem.volume.is_none() {
+            return Ok(None);
+        }
+        let (dv, _) = self.problem.cavity(&mut self.w, &self.u)?;
+        Ok(Some((self.p0, dv)))
     }
 
     /// The current state: displacements (node-major, 3 per velocity node), then pressures.
@@ -1076,6 +1242,7 @@ impl SolidSolver {
                 self.s + ds
             };
             let saved = self.u.clone();
+            self.w.p0 = self.p0;
             let nodal = self.nodal_forces(target, level);
             let p = &self.problem;
             let inertia = match (&self.inertia, &self.terms) {
@@ -1094,6 +1261,7 @@ impl SolidSolver {
                 Ok(k) => {
                     its += k;
                     self.s = target;
+                    self.p0 = self.w.p0;
                     self.increments += 1;
                 }
                 Err(failure) if self.w.use_ldlt && self.w.ldlt.is_some() => {
@@ -1138,6 +1306,7 @@ impl SolidSolver {
         }
         self.newton_iterations += its;
         self.last = Some(self.u.clone());
+        self.last_p0 = self.p0;
         Ok(its)
     }
 
@@ -1262,6 +1431,7 @@ impl SolidSolver {
     pub fn rollback(&mut self) {
         self.u.clone_from(&self.u_n);
         self.s = self.s_n;
+        self.p0 = self.p0_n;
         self.kept = false;
     }
 
@@ -1274,6 +1444,7 @@ impl SolidSolver {
         self.rollback();
         if let Some(last) = &self.last {
             self.u.clone_from(last);
+            self.p0 = self.last_p0;
             self.w.step_reference.1 = true;
         }
     }
@@ -1326,6 +1497,7 @@ impl SolidSolver {
                 self.newton_iterations as f64,
                 self.cutbacks as f64,
                 self.worst_volume,
+                self.p0_n,
             ],
         );
         Ok(())
@@ -1347,7 +1519,7 @@ impl SolidSolver {
             .chunks(4)
             .map(|f| (f[0] as usize, [f[1], f[2], f[3]]))
             .collect();
-        let s = c.get("scalars", Some(11))?;
+        let s = c.get("scalars", Some(12))?;
         match &mut self.inertia {
             Some(i) => {
                 c.get_into("v_n", &mut i.v_n)?;
@@ -1368,6 +1540,8 @@ impl SolidSolver {
         (self.increments, self.newton_iterations, self.cutbacks) =
             (s[7] as usize, s[8] as usize, s[9] as usize);
         self.worst_volume = s[10];
+        (self.p0, self.p0_n) = (s[11], s[11]);
+        self.w.p0 = s[11];
         let w = &mut self.w;
         w.use_ldlt = s[3] != 0.0;
         w.checked_symmetry = s[4] != 0.0;
@@ -1378,7 +1552,8 @@ impl SolidSolver {
         let from = c.get("factored_from", None)?;
         if s[6] >= 0.0 && from.len() == w.a.values.len() {
             // the factorization modified Newton goes on using, from its matrix
-            let current = std::mem::replace(&mut w.a.values, from.to_vec());
+            // w.a as at the commit: the factored matrix (the round-off floor reads it)
+            w.a.values.copy_from_slice(from);
             let symmetric = s[6] != 0.0;
             let signs: Vec<i8> = c
                 .get("factored_signs", None)?
@@ -1392,7 +1567,6 @@ impl SolidSolver {
                 )),
                 (_, false) => w.lu.factor(&w.a),
             };
-            w.a.values = current;
             done?;
             w.factored_from = from.to_vec();
             w.factored_signs = signs;
@@ -1427,6 +1601,7 @@ impl SolidSolver {
         }
         self.u_n.clone_from(&self.u);
         self.s_n = self.s;
+        self.p0_n = self.p0;
         self.forces_n = std::mem::take(&mut self.forces);
         self.steps_done += 1;
         Ok(vc)
@@ -1643,6 +1818,88 @@ mod tests {
                 (ke, re)
             });
             assert!(worst < 1e-7, "{shape:?}: relative mismatch {worst:.2e}");
+        }
+    }
+
+    /// The cavity's volume change is exact for a homogeneous dilation of the quarter
+    /// tube (the symmetry planes through the axis add nothing to `∮ x·n`), and its
+    /// gradient `G` matches central differences of it.
+    #[test]
+    fn the_cavity_volume_and_its_gradient_are_exact() {
+        for shape in [
+            CellShape::Quad,
+            CellShape::Tri,
+            CellShape::Hex,
+            CellShape::Tet,
+        ] {
+            let wall = [mesher::Layer {
+                name: "wall".into(),
+                thickness: 0.5,
+            }];
+            let mesh = mesher::quarter_tube(shape, 1.0, 0.5, [2, 3, 1], &wall).unwrap();
+            let d = mesh.dim();
+            let facets = mesh.facets_of("inner").unwrap();
+            let mut p = Problem::new(mesh, Material::NeoHookean { g: 1.0 }, |_, _| {
+                Constraints::new(0)
+            });
+            p.volume = Some(VolumeConstraint {
+                region: "inner".into(),
+                facets,
+            });
+            let mut w = p.work().unwrap();
+            let n = w.dm.num_dofs();
+            w.s0 = p.cavity_integrals(&mut w, &vec![0.0; n]).unwrap().0;
+            // the region's share of the cavity's −∮ x·n / d: a quarter disc (2D); a quarter
+            // cylinder of length 0.5 less its end cap's z = 0.5 share, 0.5 (π/4) / 3 (3D)
+            let v0 = -w.s0 / d as f64;
+            let pi = std::f64::consts::PI;
+            let exact = if d == 2 {
+                pi / 4.0
+            } else {
+                pi / 8.0 - 0.5 * pi / 12.0
+            };
+            assert!(
+                (v0 - exact).abs() < 2e-2 * exact,
+                "{shape:?}: {v0} against {exact}"
+            );
+            // x = (1 + c) X in the cross-section: the area scales by (1 + c)² (2D: the
+            // ends of the arc slide on the symmetry lines; in 3D the end cap at z = 0.5
+            // would grow, a wall that moves)
+            let c = if d == 2 { 0.03 } else { 0.0 };
+            let mut u = vec![0.0; n];
+            for (k, x) in w.dm.vnode_coords.iter().enumerate() {
+                for a in 0..2 {
+                    u[k * d + a] = c * x[a];
+                }
+            }
+            let (dv, g) = p.cavity(&mut w, &u).unwrap();
+            let expected = ((1.0 + c) * (1.0 + c) - 1.0) * v0;
+            assert!(
+                (dv - expected).abs() < 1e-14,
+                "{shape:?}: {dv} against {expected}"
+            );
+            // G against central differences along a direction that keeps the region's
+            // edges on the walls it meets (the symmetry planes; the end z = 0.5 held)
+            let mut dir = fem::verify::sample(n, 3, -0.01, 0.01);
+            for (k, x) in w.dm.vnode_coords.iter().enumerate() {
+                for a in 0..d {
+                    let on_plane = x[a].abs() < 1e-12;
+                    if on_plane || (d == 3 && (x[2] - 0.5).abs() < 1e-12) {
+                        dir[k * d + a] = 0.0;
+                    }
+                }
+            }
+            let h = 1e-6;
+            let at = |t: f64, w: &mut Work| {
+                let v: Vec<f64> = u.iter().zip(&dir).map(|(a, b)| a + t * b).collect();
+                p.cavity(w, &v).unwrap().0
+            };
+            let fd = (at(h, &mut w) - at(-h, &mut w)) / (2.0 * h);
+            let an: f64 = g.iter().zip(&dir).map(|(a, b)| a * b).sum();
+            assert!(
+                (fd - an).abs() < 1e-7 * an.abs().max(1e-3),
+                "{shape:?}: {fd} against {an}"
+            );
         }
     }
 }

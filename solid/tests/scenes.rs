@@ -409,3 +409,53 @@ fn a_compressible_law_gives_no_incompressibility_warning() {
     assert!(s.warnings.is_empty(), "{:?}", s.warnings);
     assert_eq!(s.max_volume_change, 0.0);
 }
+
+/// `solid.volume_constraint` on the inflated quarter tube (plane strain): the cavity the
+/// inner surface closes with the symmetry lines keeps its volume, so the uniform pressure
+/// Newton solves for cancels the applied one, `p₀ = −p`, and the wall does not move;
+/// without the constraint the same load inflates it. Triangles and quadrilaterals, and a
+/// bad region named.
+#[test]
+fn a_held_cavity_cancels_a_uniform_pressure_with_its_own() {
+    for shape in ["quad", "tri"] {
+        let shape_set = format!("\"{shape}\"");
+        let held = solve(
+            "solid-tube-2d.toml",
+            &[
+                ("solid.mesh.shape", &shape_set),
+                ("solid.volume_constraint", "{ region = \"inner\" }"),
+            ],
+        );
+        let c = held.cavity.as_ref().expect("a cavity summary");
+        println!("{shape}: cavity {c:?}");
+        // the peak of the half-sine load: p = 0.4
+        assert!((c.pressure_min + 0.4).abs() < 1e-14, "{shape}: {c:?}");
+        assert!(c.max_volume_change < 1e-14, "{shape}: {c:?}");
+        assert!(
+            held.max_displacement < 1e-14,
+            "{shape}: {}",
+            held.max_displacement
+        );
+        // Newton on the bordered system: one correction and the check per step
+        assert!(
+            held.newton_iterations <= 2 * 10,
+            "{}",
+            held.newton_iterations
+        );
+        let free = solve("solid-tube-2d.toml", &[("solid.mesh.shape", &shape_set)]);
+        assert!(free.cavity.is_none());
+        assert!(free.max_displacement > 0.1, "{}", free.max_displacement);
+    }
+    let bad = solid::run::run(
+        &scene(
+            "solid-tube-2d.toml",
+            &[("solid.volume_constraint", "{ region = \"lumen\" }")],
+        ),
+        None,
+    );
+    let e = bad.expect_err("refused").0;
+    assert!(
+        e.contains("solid.volume_constraint.region") && e.contains("lumen"),
+        "{e}"
+    );
+}

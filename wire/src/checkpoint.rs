@@ -8,13 +8,14 @@
 //! run's output directory (its newest complete checkpoint) or from one file.
 //!
 //! The file: the line `fsi-checkpoint 1`, the length of a TOML header (8 bytes, little
-//! endian), the header, then the arrays the header lists, `f64` little endian, one after
-//! the other. The header names the process, the protocol version ([`crate::VERSION`]),
+//! endian), the header, a checksum, then the arrays the header lists, `f64` little
+//! endian, one after the other. The header names the process, the protocol version ([`crate::VERSION`]),
 //! the scene, the steps committed, the time and the step length (their bits, so that
 //! the continued run steps from the same numbers), the *identity* — the scene's
 //! sections the state depends on, without the keys a continued run may change (the
 //! number of steps and the end time, the threads, the memory cap, the checkpoints, the
-//! output and history files) — and an FNV-1a checksum of the data. Reading checks all of
+//! output and history files); after the header an FNV-1a checksum (8 bytes) of the
+//! header and the data. Reading checks all of
 //! it; a checkpoint of another process, protocol version or scene (a key that differs
 //! is named, with both values), of another step length, or a damaged file is refused
 //! with a message that says which.
@@ -100,6 +101,11 @@ pub fn first_difference(a: &toml::Value, b: &toml::Value, key: &str) -> Option<S
                 }
             })
         }
+        (toml::Value::Array(x), toml::Value::Array(y)) if x.len() == y.len() => x
+            .iter()
+            .zip(y)
+            .enumerate()
+            .find_map(|(i, (p, q))| first_difference(p, q, &format!("{key}[{i}]"))),
         _ if a == b => None,
         // an integer and the same float are the same value
         _ if a.as_float().or(a.as_integer().map(|i| i as f64))
@@ -194,7 +200,7 @@ impl Checkpoint {
     ) -> Result<(), String> {
         if self.process != process {
             return Err(format!(
-                "the checkpoint is the {}'s, not the {process}'s",
+                "the checkpoint is the {}'s, not the {process}'s (give the checkpoint directory, or its {process}.ckpt)",
                 self.process
             ));
         }
@@ -211,7 +217,7 @@ impl Checkpoint {
         );
         if let Some(d) = first_difference(&a, &b, "") {
             return Err(format!(
-                "the checkpoint is of another scene (scene '{}'): {d}",
+                "the checkpoint is of another scene (scene '{}'): {d} (a continued run may change scene.steps and scene.t_end in proportion, threads, max_memory_gib, checkpoint, the output, the history's boundaries and probes)",
                 self.scene
             ));
         }
@@ -222,6 +228,12 @@ impl Checkpoint {
                 self.dt
             ));
         }
+        if self.dt.to_bits() != dt.to_bits() {
+            eprintln!(
+                "{process}: warning: the time step {dt:e} differs from the checkpoint's {:e} by round-off (another t_end and steps in the same ratio): the continued run is not the uninterrupted one bit for bit",
+                self.dt
+            );
+        }
         if self.step >= steps {
             return Err(format!(
                 "the checkpoint is after step {} and the scene has {steps} steps: nothing to continue (raise scene.steps and scene.t_end together)",
@@ -229,6 +241,23 @@ impl Checkpoint {
             ));
         }
         Ok(())
+    }
+
+    /// A checkpoint of a coupled run's process (its number `coupled` not 0) continues a
+    /// coupled run only, a standalone one's a standalone run: the interface's data —
+    /// the wall motion the fluid was given, the forces the solid carries — are state.
+    pub fn same_coupling(&self, coupled: bool) -> Result<(), String> {
+        match (self.number("coupled")? != 0.0, coupled) {
+            (true, false) => Err(format!(
+                "the checkpoint is of the {} of a coupled run: continue it with `coupler run --restart` (the checkpoint directory, with coupler.ckpt)",
+                self.process
+            )),
+            (false, true) => Err(format!(
+                "the checkpoint is of a standalone {} run: a coupled run continues from a coupled run's checkpoint",
+                self.process
+            )),
+            _ => Ok(()),
+        }
     }
 
     /// The bytes of the file.
@@ -259,13 +288,14 @@ impl Checkpoint {
             s(format!("{:016x}", self.time.to_bits())),
         );
         h.insert("dt_bits".into(), s(format!("{:016x}", self.dt.to_bits())));
-        h.insert("checksum".into(), s(format!("{:016x}", fnv(&data))));
         h.insert("arrays".into(), toml::Value::Array(list));
         h.insert("identity".into(), toml::Value::Table(self.identity.clone()));
         let header = toml::to_string(&h).expect("a table serializes");
         let mut out = format!("{MAGIC} {FORMAT}\n").into_bytes();
         out.extend_from_slice(&(header.len() as u64).to_le_bytes());
         out.extend_from_slice(header.as_bytes());
+        let sum = fnv(&[header.as_bytes(), &data].concat());
+        out.extend_from_slice(&sum.to_le_bytes());
         out.extend_from_slice(&data);
         out
     }
@@ -292,13 +322,21 @@ impl Checkpoint {
         let truncated = || format!("{name}: the checkpoint is truncated");
         let len = u64::from_le_bytes(rest.get(..8).ok_or_else(truncated)?.try_into().expect("8"))
             as usize;
+        let end = 16usize.saturating_add(len);
         let header = rest
             .get(8..8usize.saturating_add(len))
             .ok_or_else(truncated)?;
+        let sum = rest.get(end - 8..end).ok_or_else(truncated)?;
+        let sum = u64::from_le_bytes(sum.try_into().expect("8"));
+        let data = &rest[end..];
+        if sum != fnv(&[header, data].concat()) {
+            return Err(format!(
+                "{name}: the checkpoint does not match its checksum (the file is damaged or truncated)"
+            ));
+        }
         let header = std::str::from_utf8(header).map_err(|_| bad("header not UTF-8".into()))?;
         let h: toml::Table =
             toml::from_str(header).map_err(|e| bad(format!("header: {}", e.message())))?;
-        let data = &rest[8 + len..];
         let string = |k: &str| {
             h.get(k)
                 .and_then(|v| v.as_str())
@@ -346,11 +384,6 @@ impl Checkpoint {
                 "{} bytes beyond the arrays it lists",
                 data.len() - at
             )));
-        }
-        if bits("checksum")? != fnv(data) {
-            return Err(format!(
-                "{name}: the checkpoint's data do not match its checksum (the file is damaged)"
-            ));
         }
         Ok(Checkpoint {
             process: string("process")?.to_string(),
@@ -416,18 +449,19 @@ pub fn resolve(path: &Path, process: &str, complete: bool) -> Result<PathBuf, St
     let mut steps: Vec<PathBuf> = std::fs::read_dir(&root)
         .map(|r| r.filter_map(|e| e.ok()).map(|e| e.path()).collect())
         .unwrap_or_default();
-    steps.retain(|d| {
-        d.file_name()
-            .and_then(|n| n.to_str())
-            .is_some_and(|n| n.starts_with("step-"))
-            && usable(d)
-    });
-    steps.sort();
+    let number = |d: &Path| {
+        let n = d.file_name()?.to_str()?.strip_prefix("step-")?;
+        n.bytes()
+            .all(|b| b.is_ascii_digit())
+            .then(|| n.parse::<u64>().ok())?
+    };
+    steps.retain(|d| number(d).is_some() && usable(d));
+    steps.sort_by_key(|d| number(d));
     steps.pop().map(|d| d.join(&file)).ok_or_else(|| {
         format!(
-            "--restart {}: no checkpoint of the {process} there (looked for {file}{} in it and in checkpoints/step-*/)",
+            "--restart {}: no checkpoint of the {process} there (looked for {file}{} in it and in checkpoints/step-NNNNNN/)",
             path.display(),
-            if complete { " beside coupler.ckpt" } else { "" }
+            if complete && process != "coupler" { " beside coupler.ckpt" } else { "" }
         )
     })
 }
@@ -484,6 +518,12 @@ mod tests {
         let b = sample().to_bytes();
         let e = Checkpoint::from_bytes(&b[..b.len() - 3], "x").unwrap_err();
         assert!(e.contains("truncated"), "{e}");
+        // a header that still reads, another step: refused too
+        let mut h = b.clone();
+        let at = h.windows(8).position(|w| w == b"step = 2").unwrap();
+        h[at + 7] = b'3';
+        let e = Checkpoint::from_bytes(&h, "x").unwrap_err();
+        assert!(e.contains("checksum"), "{e}");
         let mut d = b.clone();
         let n = d.len();
         d[n - 1] ^= 1;

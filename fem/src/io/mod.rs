@@ -166,6 +166,12 @@ impl OutputDir {
         })
     }
 
+    /// A run continued after time `t` (a restart): the frames by `output.every` go on
+    /// at the schedule's next time after `t`, as in the uninterrupted run.
+    pub fn resume(&mut self, t: f64) {
+        self.next = self.settings.next_after(t);
+    }
+
     /// The directory, if the run writes files.
     pub fn dir(&self) -> Option<&Path> {
         self.dir.as_deref()
