@@ -446,178 +446,299 @@ fn output<'m>(
 /// (`interface_imbalance` ≤ [`MAX_IMBALANCE`]) and every process at the coupler's time,
 /// as in [`explicit`].
 pub fn implicit(
-    ale: Ale,
+    mut ale: Ale,
     settings: &Implicit,
     rec: &mut Recorder,
     run_id: u64,
     t_end: f64,
     ck: &Checkpoints,
 ) -> Result<serde_json::Value, Error> {
-    use crate::acceleration::Accelerator;
-    let Ale {
-        fluid,
-        solid,
-        grid,
-        solid_to_fluid,
-        solid_to_grid,
-        fluid_to_solid,
-    } = ale;
-    let steps_n = fluid.ready.steps;
-    for p in [&*solid, &*grid] {
+    let steps_n = ale.fluid.ready.steps;
+    for p in [&*ale.solid, &*ale.grid] {
         if p.ready.steps != steps_n {
             return Err(Error::new(format!(
                 "{} takes {} steps, {} takes {}: a coupled run needs the same steps",
-                fluid.name, steps_n, p.name, p.ready.steps
+                ale.fluid.name, steps_n, p.name, p.ready.steps
             )));
         }
     }
-    let n = solid_to_fluid.to.len();
-    let mut checks = ForceChecks::new(solid);
-    let quality_at = grid.report_index("min_scaled_jacobian");
-    let mut acc = Accelerator::new(settings.acceleration.clone());
-    let (mut d_n, mut v_n) = (vec![0.0; 3 * n], vec![0.0; 3 * n]);
-    let mut iterations: Vec<usize> = Vec::new();
-    let mut unconverged = Vec::new();
-    let mut min_quality = f64::INFINITY;
-    let mut worst_residual = 0.0f64;
-    let mut per_process = [0.0f64; 3];
-    let mut peak = [0.0f64; 3];
-    let len = 3 * n * (1 + usize::from(settings.solid_velocity));
+    let mut run = ImplicitRun::new(&ale, settings);
     if let Some(c) = &ck.start {
-        // a continued run: the interface state and the accelerator of the checkpoint
-        c.get_into("d_n", &mut d_n).map_err(Error::new)?;
-        c.get_into("v_n", &mut v_n).map_err(Error::new)?;
-        acc.restore_state(c, len).map_err(Error::new)?;
-        iterations = c
-            .get("iterations", None)
-            .map_err(Error::new)?
-            .iter()
-            .map(|&k| k as usize)
-            .collect();
-        unconverged = c
-            .get("unconverged", None)
-            .map_err(Error::new)?
-            .iter()
-            .map(|&k| k as u64)
-            .collect();
-        let s = c.get("extremes", Some(2)).map_err(Error::new)?;
-        (min_quality, worst_residual) = (s[0], s[1]);
-        peak = checks.restore(c)?;
+        run.restore(c)?;
     }
     for step in steps(t_end, steps_n).skip(ck.first()) {
-        acc.begin_step();
+        run.step(&mut ale, settings, rec, run_id, step, t_end)?;
+        let procs = &mut [&mut *ale.grid, &mut *ale.fluid, &mut *ale.solid];
+        commit(procs, rec, run_id, step)?;
+        ck.after_commit(procs, rec, run_id, step, |c| run.save(c))?;
+    }
+    Ok(run.summary(&ale, settings))
+}
+
+/// One Dirichlet–Neumann pass `x̃ = H(x)` of [`implicit`]: the solid's new interface
+/// displacement and velocity, the fluid's forces, and what the checks need.
+struct Pass {
+    d_tilde: Vec<f64>,
+    v_tilde: Vec<f64>,
+    /// `x̃`: `d̃` (and `Δt ṽ` with the solid's wall velocity)
+    x_tilde: Vec<f64>,
+    forces: Vec<f64>,
+    /// the interface displacement residual `‖d̃ − d‖` and its relative size
+    r_norm: f64,
+    residual: f64,
+    /// the solid's and the grid's StepDone
+    solid_done: Message,
+    grid_done: Message,
+    /// the seconds each process (fluid, solid, grid) took
+    spent: [f64; 3],
+}
+
+/// The state of an [`implicit`] run between steps (what a checkpoint holds) and its
+/// tallies for the summary.
+struct ImplicitRun {
+    acc: crate::acceleration::Accelerator,
+    /// the interface displacement and velocity of the last step (the predictor's)
+    d_n: Vec<f64>,
+    v_n: Vec<f64>,
+    checks: ForceChecks,
+    quality_at: Option<usize>,
+    iterations: Vec<usize>,
+    unconverged: Vec<u64>,
+    min_quality: f64,
+    worst_residual: f64,
+    per_process: [f64; 3],
+    peak: [f64; 3],
+    /// exchange nodes, and the length of an iterate
+    n: usize,
+    len: usize,
+}
+
+impl ImplicitRun {
+    fn new(ale: &Ale, settings: &Implicit) -> ImplicitRun {
+        let n = ale.solid_to_fluid.to.len();
+        ImplicitRun {
+            acc: crate::acceleration::Accelerator::new(settings.acceleration.clone()),
+            d_n: vec![0.0; 3 * n],
+            v_n: vec![0.0; 3 * n],
+            checks: ForceChecks::new(ale.solid),
+            quality_at: ale.grid.report_index("min_scaled_jacobian"),
+            iterations: Vec::new(),
+            unconverged: Vec::new(),
+            min_quality: f64::INFINITY,
+            worst_residual: 0.0,
+            per_process: [0.0; 3],
+            peak: [0.0; 3],
+            n,
+            len: 3 * n * (1 + usize::from(settings.solid_velocity)),
+        }
+    }
+
+    /// A continued run: the interface state, the accelerator and the tallies of the
+    /// checkpoint.
+    fn restore(&mut self, c: &Checkpoint) -> Result<(), Error> {
+        let e = Error::new;
+        c.get_into("d_n", &mut self.d_n).map_err(e)?;
+        c.get_into("v_n", &mut self.v_n).map_err(e)?;
+        self.acc.restore_state(c, self.len).map_err(e)?;
+        let numbers = |name: &str| c.get(name, None).map_err(Error::new);
+        self.iterations = numbers("iterations")?.iter().map(|&k| k as usize).collect();
+        self.unconverged = numbers("unconverged")?.iter().map(|&k| k as u64).collect();
+        let s = c.get("extremes", Some(2)).map_err(e)?;
+        (self.min_quality, self.worst_residual) = (s[0], s[1]);
+        self.peak = self.checks.restore(c)?;
+        Ok(())
+    }
+
+    /// The state [`restore`](Self::restore) reads.
+    fn save(&self, c: &mut Checkpoint) -> Result<(), Error> {
+        let floats = |v: &[usize]| v.iter().map(|&k| k as f64).collect::<Vec<_>>();
+        c.put("d_n", &self.d_n);
+        c.put("v_n", &self.v_n);
+        self.acc.save_state(c);
+        c.put("iterations", &floats(&self.iterations));
+        c.put(
+            "unconverged",
+            &self
+                .unconverged
+                .iter()
+                .map(|&k| k as f64)
+                .collect::<Vec<_>>(),
+        );
+        c.put("extremes", &[self.min_quality, self.worst_residual]);
+        self.checks.save(c, self.peak);
+        Ok(())
+    }
+
+    /// Pass `k` of `step` from the iterate `x`: the grid moves the fluid mesh to the
+    /// interface displacement `d`, the fluid solves on it (with the solid's wall
+    /// velocity where it is iterated) and hands its interface forces to the solid, which
+    /// solves under them.
+    #[allow(clippy::too_many_arguments)]
+    fn pass(
+        &mut self,
+        ale: &mut Ale,
+        settings: &Implicit,
+        rec: &mut Recorder,
+        run_id: u64,
+        step: Step,
+        k: u32,
+        x: &[f64],
+    ) -> Result<Pass, Error> {
+        let (n, dt) = (self.n, step.dt);
+        let Ale {
+            fluid, solid, grid, ..
+        } = ale;
+        let waited = [fluid.wait_s, solid.wait_s, grid.wait_s];
+        let d = &x[..3 * n];
+        let data = [(Kind::Displacement, ale.solid_to_grid.forward(d, 3))];
+        let (grid_done, gout) = solve(grid, rec, run_id, step, k, &data)?;
+        if let Some(q) = self.quality_at {
+            self.min_quality = self.min_quality.min(grid_done.numbers[q]);
+        }
+        let nodes = output(grid, &gout, Kind::Geometry, 3 * grid.ready.mesh_nodes)?;
+        let mut data = vec![(Kind::Geometry, nodes.to_vec())];
+        if settings.solid_velocity {
+            let v: Vec<f64> = x[3 * n..].iter().map(|w| w / dt).collect();
+            data.push((Kind::Velocity, ale.solid_to_fluid.forward(&v, 3)));
+        }
+        let (_, fout) = solve(fluid, rec, run_id, step, k, &data)?;
+        let forces = output(fluid, &fout, Kind::NodalForce, 3 * n)?.to_vec();
+        let data = [(Kind::NodalForce, ale.fluid_to_solid.forward(&forces, 3))];
+        let (solid_done, sout) = solve(solid, rec, run_id, step, k, &data)?;
+        self.checks.transfer(&solid_done, total_force(&forces));
+        let d_tilde = output(solid, &sout, Kind::Displacement, 3 * n)?.to_vec();
+        let v_tilde = output(solid, &sout, Kind::Velocity, 3 * n)?.to_vec();
+        let mut x_tilde = d_tilde.clone();
+        if settings.solid_velocity {
+            x_tilde.extend(v_tilde.iter().map(|v| dt * v));
+        }
+        let r: Vec<f64> = d_tilde.iter().zip(d).map(|(a, b)| a - b).collect();
+        let r_norm = norm(&r);
+        let residual = if r_norm == 0.0 {
+            0.0
+        } else {
+            r_norm / norm(&d_tilde).max(1e-300)
+        };
+        if !residual.is_finite() {
+            return Err(Error::new(format!(
+                "step {} iteration {k}: the interface residual is {residual} (the solid's displacement overflowed)",
+                step.index + 1
+            )));
+        }
+        let spent = [
+            fluid.wait_s - waited[0],
+            solid.wait_s - waited[1],
+            grid.wait_s - waited[2],
+        ];
+        for (a, b) in self.per_process.iter_mut().zip(spent) {
+            *a += b;
+        }
+        Ok(Pass {
+            d_tilde,
+            v_tilde,
+            x_tilde,
+            forces,
+            r_norm,
+            residual,
+            solid_done,
+            grid_done,
+            spent,
+        })
+    }
+
+    /// One time step: coupling iterations from the predictor until the interface
+    /// residual (and the force change, where asked) meets the tolerance or the
+    /// iterations run out; the accepted iterate checked (the solid's equilibrium, every
+    /// process's time) and, unconverged, stopped or counted as the scene says.
+    fn step(
+        &mut self,
+        ale: &mut Ale,
+        settings: &Implicit,
+        rec: &mut Recorder,
+        run_id: u64,
+        step: Step,
+        t_end: f64,
+    ) -> Result<(), Error> {
+        self.acc.begin_step();
         let dt = step.dt;
         let mut x: Vec<f64> = match settings.predictor {
-            Predictor::Constant => d_n.clone(),
-            Predictor::Linear => d_n.iter().zip(&v_n).map(|(d, v)| d + dt * v).collect(),
+            Predictor::Constant => self.d_n.clone(),
+            Predictor::Linear => (self.d_n.iter().zip(&self.v_n))
+                .map(|(d, v)| d + dt * v)
+                .collect(),
         };
         if settings.solid_velocity {
-            x.extend(v_n.iter().map(|v| dt * v));
+            x.extend(self.v_n.iter().map(|v| dt * v));
         }
         let mut history = Vec::new();
         let mut last_forces: Option<Vec<f64>> = None;
-        let mut accepted = None;
-        for k in 0..settings.max_iterations as u32 {
+        let mut k = 0u32;
+        let (converged, pass) = loop {
             if k > 0 {
-                for p in [&mut *grid, &mut *fluid, &mut *solid] {
-                    p.send(
-                        rec,
-                        &Message::new(Kind::Rollback, run_id, step.index, step.t, "", &[])
-                            .iteration(k),
-                    )?;
+                for p in [&mut *ale.grid, &mut *ale.fluid, &mut *ale.solid] {
+                    let m = Message::new(Kind::Rollback, run_id, step.index, step.t, "", &[]);
+                    p.send(rec, &m.iteration(k))?;
                 }
             }
-            let waited = [fluid.wait_s, solid.wait_s, grid.wait_s];
-            let d = x[..3 * n].to_vec();
-            let data = [(Kind::Displacement, solid_to_grid.forward(&d, 3))];
-            let (gd, gout) = solve(grid, rec, run_id, step, k, &data)?;
-            if let Some(q) = quality_at {
-                min_quality = min_quality.min(gd.numbers[q]);
-            }
-            let nodes = output(grid, &gout, Kind::Geometry, 3 * grid.ready.mesh_nodes)?;
-            let mut data = vec![(Kind::Geometry, nodes.to_vec())];
-            if settings.solid_velocity {
-                let v: Vec<f64> = x[3 * n..].iter().map(|w| w / dt).collect();
-                data.push((Kind::Velocity, solid_to_fluid.forward(&v, 3)));
-            }
-            let (_, fout) = solve(fluid, rec, run_id, step, k, &data)?;
-            let forces = output(fluid, &fout, Kind::NodalForce, 3 * n)?.to_vec();
-            let total = total_force(&forces);
-            let data = [(Kind::NodalForce, fluid_to_solid.forward(&forces, 3))];
-            let (sd, sout) = solve(solid, rec, run_id, step, k, &data)?;
-            checks.transfer(&sd, total);
-            let d_tilde = output(solid, &sout, Kind::Displacement, 3 * n)?.to_vec();
-            let v_tilde = output(solid, &sout, Kind::Velocity, 3 * n)?.to_vec();
-            let mut x_tilde = d_tilde.clone();
-            if settings.solid_velocity {
-                x_tilde.extend(v_tilde.iter().map(|v| dt * v));
-            }
-            let r: Vec<f64> = d_tilde.iter().zip(&d).map(|(a, b)| a - b).collect();
-            let residual = norm(&r) / norm(&d_tilde).max(1e-300);
-            let residual = if norm(&r) == 0.0 { 0.0 } else { residual };
-            if !residual.is_finite() {
-                return Err(Error::new(format!(
-                    "step {} iteration {k}: the interface residual is {residual} (the solid's displacement overflowed)",
-                    step.index + 1
-                )));
-            }
-            let force_change = last_forces.as_ref().map(|f: &Vec<f64>| {
+            let pass = self.pass(ale, settings, rec, run_id, step, k, &x)?;
+            let forces = &pass.forces;
+            let force_change = last_forces.as_ref().map(|f| {
                 let df: Vec<f64> = forces.iter().zip(f).map(|(a, b)| a - b).collect();
-                norm(&df) / norm(&forces).max(1e-300)
+                norm(&df) / norm(forces).max(1e-300)
             });
-            history.push(residual);
-            let converged = (residual <= settings.tolerance
-                || norm(&r) <= settings.absolute_tolerance)
+            history.push(pass.residual);
+            let converged = (pass.residual <= settings.tolerance
+                || pass.r_norm <= settings.absolute_tolerance)
                 && settings
                     .force_tolerance
                     .is_none_or(|ft| force_change.is_some_and(|c| c <= ft));
-            let spent = [
-                fluid.wait_s - waited[0],
-                solid.wait_s - waited[1],
-                grid.wait_s - waited[2],
-            ];
-            for (a, b) in per_process.iter_mut().zip(spent) {
-                *a += b;
-            }
             let last = k as usize + 1 == settings.max_iterations;
             if !converged && !last {
-                x = acc.update(&x, &x_tilde)?;
+                x = self.acc.update(&x, &pass.x_tilde)?;
             }
+            let (f, s, g) = (&ale.fluid.name, &ale.solid.name, &ale.grid.name);
             rec.diagnostics(&json!({
                 "step": step.index,
                 "iteration": k,
                 "t": step.t,
-                "residual": residual,
+                "residual": pass.residual,
                 "force_change": force_change,
-                "relaxation": acc.relaxation(),
-                "columns": acc.columns,
-                "filtered": acc.filtered,
+                "relaxation": self.acc.relaxation(),
+                "columns": self.acc.columns,
+                "filtered": self.acc.filtered,
                 "converged": converged,
-                "solve_s": {fluid.name.clone(): spent[0], solid.name.clone(): spent[1], grid.name.clone(): spent[2]},
+                "solve_s": {f.clone(): pass.spent[0], s.clone(): pass.spent[1], g.clone(): pass.spent[2]},
             }))?;
-            last_forces = Some(forces);
             if converged || last {
-                if norm(&total) > norm(&peak) {
-                    peak = total;
-                }
-                checks.equilibrium(&sd, &solid.name, step.index + 1)?;
-                let scale = t_end.abs().max(1.0);
-                // (a steady fluid's time is nominal)
-                for (p, time) in [(&*grid, gd.header.time), (&*solid, sd.header.time)] {
-                    if (time - step.t).abs() > 1e-9 * scale {
-                        return Err(Error::new(format!(
-                            "step {}: {} is at t = {time}, the coupler at t = {}",
-                            step.index + 1,
-                            p.name,
-                            step.t
-                        )));
-                    }
-                }
-                accepted = Some((converged, k as usize + 1, d_tilde, v_tilde));
-                break;
+                break (converged, pass);
+            }
+            last_forces = Some(pass.forces);
+            k += 1;
+        };
+        let total = total_force(&pass.forces);
+        if norm(&total) > norm(&self.peak) {
+            self.peak = total;
+        }
+        self.checks
+            .equilibrium(&pass.solid_done, &ale.solid.name, step.index + 1)?;
+        let scale = t_end.abs().max(1.0);
+        // (a steady fluid's time is nominal)
+        for (p, done) in [
+            (&*ale.grid, &pass.grid_done),
+            (&*ale.solid, &pass.solid_done),
+        ] {
+            let time = done.header.time;
+            if (time - step.t).abs() > 1e-9 * scale {
+                return Err(Error::new(format!(
+                    "step {}: {} is at t = {time}, the coupler at t = {}",
+                    step.index + 1,
+                    p.name,
+                    step.t
+                )));
             }
         }
-        let (converged, its, d_tilde, v_tilde) = accepted.expect("at least one iteration");
+        let its = k as usize + 1;
+        let residual = *history.last().expect("one");
         if !converged {
             let h: Vec<String> = history.iter().map(|r| format!("{r:.3e}")).collect();
             match settings.on_nonconvergence {
@@ -632,71 +753,48 @@ pub fn implicit(
                 }
                 OnNonConvergence::Continue => {
                     eprintln!(
-                        "[coupler] warning: step {} (t = {}) not converged in {its} iterations: residual {}",
+                        "[coupler] warning: step {} (t = {}) not converged in {its} iterations: residual {residual:.3e}",
                         step.index + 1,
                         step.t,
-                        h.last().expect("one")
                     );
-                    unconverged.push(step.index + 1);
+                    self.unconverged.push(step.index + 1);
                 }
             }
         }
-        worst_residual = worst_residual.max(*history.last().expect("one"));
-        iterations.push(its);
+        self.worst_residual = self.worst_residual.max(residual);
+        self.iterations.push(its);
         eprintln!(
-            "[coupler] step {}/{steps_n} t = {:.4e}: {its} coupling iterations, residual {:.2e}",
+            "[coupler] step {}/{} t = {:.4e}: {its} coupling iterations, residual {residual:.2e}",
             step.index + 1,
+            ale.fluid.ready.steps,
             step.t,
-            history.last().expect("one")
         );
-        d_n = d_tilde;
-        v_n = v_tilde;
-        commit(
-            &mut [&mut *grid, &mut *fluid, &mut *solid],
-            rec,
-            run_id,
-            step,
-        )?;
-        let save = |c: &mut Checkpoint| {
-            c.put("d_n", &d_n);
-            c.put("v_n", &v_n);
-            acc.save_state(c);
-            c.put(
-                "iterations",
-                &iterations.iter().map(|&k| k as f64).collect::<Vec<_>>(),
-            );
-            c.put(
-                "unconverged",
-                &unconverged.iter().map(|&k| k as f64).collect::<Vec<_>>(),
-            );
-            c.put("extremes", &[min_quality, worst_residual]);
-            checks.save(c, peak);
-            Ok(())
-        };
-        ck.after_commit(
-            &mut [&mut *grid, &mut *fluid, &mut *solid],
-            rec,
-            run_id,
-            step,
-            save,
-        )?;
+        self.d_n = pass.d_tilde;
+        self.v_n = pass.v_tilde;
+        Ok(())
     }
-    let total: usize = iterations.iter().sum();
-    Ok(json!({
-        "scheme": "implicit",
-        "acceleration": settings.acceleration.name(),
-        "nodes": n,
-        "tolerance": settings.tolerance,
-        "iterations": iterations,
-        "coupling_iterations": total,
-        "iterations_mean": total as f64 / iterations.len().max(1) as f64,
-        "iterations_max": iterations.iter().copied().max().unwrap_or(0),
-        "unconverged_steps": unconverged,
-        "max_final_residual": worst_residual,
-        "force_mismatch": checks.mismatch,
-        "interface_imbalance": checks.imbalance,
-        "min_scaled_jacobian": quality_at.is_some().then_some(min_quality),
-        "peak_wall_force": peak,
-        "solve_s": {fluid.name.clone(): per_process[0], solid.name.clone(): per_process[1], grid.name.clone(): per_process[2]},
-    }))
+
+    /// The interface part of the coupler's summary.
+    fn summary(&self, ale: &Ale, settings: &Implicit) -> serde_json::Value {
+        let total: usize = self.iterations.iter().sum();
+        let (f, s, g) = (&ale.fluid.name, &ale.solid.name, &ale.grid.name);
+        let spent = self.per_process;
+        json!({
+            "scheme": "implicit",
+            "acceleration": settings.acceleration.name(),
+            "nodes": self.n,
+            "tolerance": settings.tolerance,
+            "iterations": self.iterations,
+            "coupling_iterations": total,
+            "iterations_mean": total as f64 / self.iterations.len().max(1) as f64,
+            "iterations_max": self.iterations.iter().copied().max().unwrap_or(0),
+            "unconverged_steps": self.unconverged,
+            "max_final_residual": self.worst_residual,
+            "force_mismatch": self.checks.mismatch,
+            "interface_imbalance": self.checks.imbalance,
+            "min_scaled_jacobian": self.quality_at.is_some().then_some(self.min_quality),
+            "peak_wall_force": self.peak,
+            "solve_s": {f.clone(): spent[0], s.clone(): spent[1], g.clone(): spent[2]},
+        })
+    }
 }

@@ -785,45 +785,55 @@ fn the_moving_mesh_keeps_the_mass_and_its_volume_follows_the_wall_flow() {
     assert!(ratio > 1.4, "{balance:?}");
 }
 
-/// A closed box (runs/fsi-closed-box-2d.toml): fluid at rest in [0, 2] x [0, 1] under a
-/// body force along -x, its lid an elastic layer clamped at both ends, no inflow. With
-/// `solid.volume_constraint` the cavity's volume stays at 2 through the coupled moving
-/// mesh to the coupling tolerance (every step), the pressure is hydrostatic
-/// (`p(0.5) − p(1.5) = ρ g`) and its total on the lid has zero mean to small-deflection
-/// order (`p_fluid(1) + p₀ ≈ 0`: a uniform part would change the volume), and the lid
-/// bulges out near x = 0 and in near x = 2 by the same amount. Without the constraint
-/// the coupling still converges — and the fluid loses volume through its
-/// fixed-pressure cell every step (the incompressibility dilemma).
+/// A closed box (runs/fsi-closed-box-2d.toml, and in 3D runs/fsi-closed-box-3d.toml):
+/// fluid at rest in [0, 2] x [0, 1] (x [0, 1]) under a body force along -x, its lid an
+/// elastic layer clamped on its edges, no inflow. With `solid.volume_constraint` the
+/// cavity's volume stays at 2 through the coupled moving mesh to the coupling tolerance
+/// (every step), the pressure is hydrostatic (`p(0.5) − p(1.5) = ρ g`) and its total on
+/// the lid has zero mean to small-deflection order (`p_fluid(1) + p₀ ≈ 0`: a uniform
+/// part would change the volume), and the lid bulges out near x = 0 and in near x = 2
+/// by the same amount. Without the constraint (2D) the coupling still converges — and
+/// the fluid loses volume through its fixed-pressure cell every step (the
+/// incompressibility dilemma).
 #[test]
 fn a_closed_box_keeps_its_volume_only_with_the_cavity_constraint() {
     let dir = fsi_tests::scratch("ale-closed-box");
-    let scene = "runs/fsi-closed-box-2d.toml";
-    let out = dir.join("held");
-    let s = run(scene, &out, &[]).unwrap_or_else(|e| panic!("{e}"));
-    assert_converged(&s, "closed box");
-    let b = csv_columns(&out.join("fluid/boundaries.csv"));
-    let worst = b["volume"]
-        .iter()
-        .map(|v| (v - 2.0).abs())
-        .fold(0.0, f64::max);
-    let p = csv_columns(&out.join("fluid/probes.csv"));
-    let last = |k: &str| *p[k].last().unwrap();
-    let solid = json(&out.join("solid/summary.json"));
-    let p0 = f(&solid["cavity"]["pressure"]);
-    let (up, down) = (last("0.y") - 1.0, 1.0 - last("2.y"));
-    println!(
-        "closed box: max |V - 2| = {worst:.2e}; p0 = {p0:.5}, p(0.5) = {:.5}, p(1) = {:.5}, p(1.5) = {:.5}; lid +{up:.3e} at x = 0.5, -{down:.3e} at x = 1.5; iterations {}",
-        last("0.p"),
-        last("1.p"),
-        last("2.p"),
-        s["interface"]["iterations"]
-    );
-    assert!(worst < 1e-9, "the box's volume changed by {worst:e}");
-    assert!(f(&solid["cavity"]["max_volume_change"]) < 1e-12);
-    assert!((last("0.p") - last("2.p") - 1.0).abs() < 1e-2);
-    assert!((last("1.p") + p0).abs() < 1e-2, "mean pressure on the lid");
-    assert!(up > 1e-3 && (up - down).abs() < 0.05 * up, "{up} {down}");
+    for d in [2, 3] {
+        let scene = format!("runs/fsi-closed-box-{d}d.toml");
+        let out = dir.join(format!("held-{d}d"));
+        let s = run(&scene, &out, &[]).unwrap_or_else(|e| panic!("{e}"));
+        assert_converged(&s, "closed box");
+        let b = csv_columns(&out.join("fluid/boundaries.csv"));
+        let worst = b["volume"]
+            .iter()
+            .map(|v| (v - 2.0).abs())
+            .fold(0.0, f64::max);
+        let p = csv_columns(&out.join("fluid/probes.csv"));
+        let last = |k: &str| *p[k].last().unwrap();
+        let solid = json(&out.join("solid/summary.json"));
+        let p0 = f(&solid["cavity"]["pressure"]);
+        let (up, down) = (last("0.y") - 1.0, 1.0 - last("2.y"));
+        println!(
+            "closed box {d}D: max |V - 2| = {worst:.2e}; p0 = {p0:.5}, p(0.5) = {:.5}, p(1) = {:.5}, p(1.5) = {:.5}; lid +{up:.3e} at x = 0.5, -{down:.3e} at x = 1.5; iterations {}",
+            last("0.p"),
+            last("1.p"),
+            last("2.p"),
+            s["interface"]["iterations"]
+        );
+        assert!(worst < 1e-9, "{d}D: the box's volume changed by {worst:e}");
+        assert!(f(&solid["cavity"]["max_volume_change"]) < 1e-12);
+        assert!((last("0.p") - last("2.p") - 1.0).abs() < 1e-2);
+        assert!(
+            (last("1.p") + p0).abs() < 1e-2,
+            "{d}D: mean pressure on the lid"
+        );
+        assert!(
+            up > 1e-3 && (up - down).abs() < 0.05 * up,
+            "{d}D: {up} {down}"
+        );
+    }
     // without the constraint
+    let scene = "runs/fsi-closed-box-2d.toml";
     let text = std::fs::read_to_string(fsi_tests::workspace_root().join(scene)).unwrap();
     let free_scene = dir.join("free.toml");
     std::fs::write(
@@ -838,4 +848,215 @@ fn a_closed_box_keeps_its_volume_only_with_the_cavity_constraint() {
     let lost = 2.0 - b["volume"].last().unwrap();
     println!("closed box without the constraint: volume lost {lost:.3e}");
     assert!(lost > 1e-4, "{lost}");
+}
+
+/// The half width `h(p)` of runs/fsi-channel-steady-2d.toml's channel under pressure `p`:
+/// its wall layer (thickness 1, compressible neo-Hookean μ, λ, upper face held) in
+/// uniaxial strain `s`, `(μ/s)(s² − 1) + λ ln(s)/s = −p` (bisection), `h = 1 + (1 − s)`.
+fn channel_half_width(mu: f64, lambda: f64, p: f64) -> f64 {
+    let f = |s: f64| mu / s * (s * s - 1.0) + lambda * s.ln() / s + p;
+    let (mut lo, mut hi) = (1e-3, 10.0);
+    for _ in 0..200 {
+        let m = 0.5 * (lo + hi);
+        if f(m) > 0.0 {
+            hi = m;
+        } else {
+            lo = m;
+        }
+    }
+    1.0 + (1.0 - 0.5 * (lo + hi))
+}
+
+/// Steady flow through a compliant 2D channel (runs/fsi-channel-steady-2d.toml): the
+/// wall's displacement along the channel follows the lubrication ODE
+/// `dp/dx = −3μq/h(p)³`, `p(L) = 0`, with `h(p)` the wall layer's exact uniaxial-strain
+/// law — and not the displacement the rigid channel's linear pressure would give.
+#[test]
+fn a_compliant_2d_channel_in_steady_flow_follows_the_lubrication_ode() {
+    let dir = fsi_tests::scratch("ale-channel-steady");
+    let out = dir.join("run");
+    let s = run("runs/fsi-channel-steady-2d.toml", &out, &[]).unwrap();
+    assert_converged(&s, "channel");
+    let (mu_s, lambda_s, mu, length) = (40.0, 80.0, 1.0, 16.0);
+    let (log, _) = coupler::record::read(&out.join("exchange.mcap")).unwrap();
+    let up = |kind: wire::Kind| {
+        log.iter()
+            .rev()
+            .find(|r| r.process == "solid" && r.message.kind() == Some(kind))
+            .map(|r| r.message.numbers.clone())
+            .unwrap()
+    };
+    let (x, u) = (up(wire::Kind::Ready), up(wire::Kind::Displacement));
+    // the wall's normal displacement at each exchange node, by x
+    let mut wall: Vec<(f64, f64)> = x
+        .chunks(3)
+        .zip(u.chunks(3))
+        .map(|(c, d)| (c[0], d[1]))
+        .collect();
+    wall.sort_by(|a, b| a.0.total_cmp(&b.0));
+    // the half flow through the widened inlet: ∫ (1 − y²) dy over [0, h_in]
+    let h_in = 1.0 + wall[0].1;
+    let q = h_in - h_in.powi(3) / 3.0;
+    let h = |p: f64| channel_half_width(mu_s, lambda_s, p);
+    let n = 800;
+    let dx = -length / n as f64;
+    let slope = |p: f64| -3.0 * mu * q / h(p).powi(3);
+    let (mut p, mut ode) = (0.0, vec![0.0]);
+    for _ in 0..n {
+        let k1 = slope(p);
+        let k2 = slope(p + 0.5 * dx * k1);
+        let k3 = slope(p + 0.5 * dx * k2);
+        let k4 = slope(p + dx * k3);
+        p += dx / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4);
+        ode.push(p);
+    }
+    let p_at = |z: f64| ode[(((length - z) / -dx).round() as usize).min(n)];
+    let scale = h(p_at(0.0)) - 1.0;
+    let (mut worst, mut rigid_worst) = (0.0f64, 0.0f64);
+    // away from the entrance and the exit, whose flow and wall lubrication theory does
+    // not describe (there the deviation grows to 4.8 % and −2.9 % at x = 1 and 15)
+    for &(z, uy) in wall.iter().filter(|(z, _)| *z >= 2.0 && *z <= length - 2.0) {
+        worst = worst.max((uy - (h(p_at(z)) - 1.0)).abs() / scale);
+        // the rigid channel's pressure 3μq(L − x)
+        let rigid = h(3.0 * mu * q * (length - z)) - 1.0;
+        rigid_worst = rigid_worst.max((uy - rigid).abs() / scale);
+    }
+    println!(
+        "compliant 2D channel, steady: inlet widened by {:.4} (ODE {scale:.4}, inlet pressure {:.3}); largest deviation of the wall displacement from the ODE's {worst:.3e}, from the rigid pressure's {rigid_worst:.3e} (of the inlet's); coupling iterations {}",
+        wall[0].1,
+        p_at(0.0),
+        s["interface"]["iterations"]
+    );
+    assert!(worst < 0.04, "{worst}");
+    assert!(rigid_worst > 0.1, "{rigid_worst}");
+}
+
+/// The times at which the half-sine pulse `a sin(πt/T)` (0 ≤ t ≤ T) entering at x = 0
+/// passes `level` at each of `xs`, by linear inviscid theory of the channel of half width
+/// `h` whose wall is a spring `K` with mass `m` per unit length: each frequency travels
+/// with its wavenumber `k(ω)`, `ω² = k tanh(kh) (K − m ω²)/ρ` (potential flow across the
+/// channel, the wall's equation of motion), by a discrete Fourier series over a long
+/// window (no reflection: the end is far in time).
+fn dispersive_fronts(
+    (a, period, level): (f64, f64, f64),
+    (h, rho, stiffness, mass): (f64, f64, f64, f64),
+    xs: &[f64],
+) -> Vec<f64> {
+    use std::f64::consts::PI;
+    let (n, dt) = (4000usize, 0.02);
+    let t: Vec<f64> = (0..n).map(|j| j as f64 * dt).collect();
+    let p0: Vec<f64> = t
+        .iter()
+        .map(|&s| {
+            if s < period {
+                a * (PI * s / period).sin()
+            } else {
+                0.0
+            }
+        })
+        .collect();
+    let c0 = (stiffness * h / rho).sqrt();
+    // the propagating frequencies (below the wall's own, √(K/m)), their k and P(ω)
+    let modes: Vec<(f64, f64, f64, f64)> = (1..n / 2)
+        .map(|q| 2.0 * PI * q as f64 / (n as f64 * dt))
+        .take_while(|&w| mass * w * w < 0.8 * stiffness)
+        .map(|w| {
+            let mut k = w / c0;
+            for _ in 0..50 {
+                let e = stiffness - mass * w * w;
+                let f = k * (k * h).tanh() * e / rho - w * w;
+                let df = ((k * h).tanh() + k * h / (k * h).cosh().powi(2)) * e / rho;
+                k -= f / df;
+            }
+            let (re, im) = t.iter().zip(&p0).fold((0.0, 0.0), |(re, im), (&s, &p)| {
+                (re + p * (w * s).cos(), im - p * (w * s).sin())
+            });
+            (w, k, re, im)
+        })
+        .collect();
+    let mean = p0.iter().sum::<f64>() / n as f64;
+    xs.iter()
+        .map(|&x| {
+            let p: Vec<f64> = t
+                .iter()
+                .map(|&s| {
+                    mean + 2.0 / n as f64
+                        * modes
+                            .iter()
+                            .map(|&(w, k, re, im)| {
+                                let phase = w * s - k * x;
+                                re * phase.cos() - im * phase.sin()
+                            })
+                            .sum::<f64>()
+                })
+                .collect();
+            let j = (1..n)
+                .find(|&j| p[j] >= level && p[j - 1] < level)
+                .expect("the front arrives");
+            t[j - 1] + (level - p[j - 1]) / (p[j] - p[j - 1]) * dt
+        })
+        .collect()
+}
+
+/// A pressure pulse along a compliant 2D channel (runs/fsi-channel-pulse-2d.toml: the
+/// half channel [0, 30] x [0, 1], its wall a compressible layer of thickness 0.2 held on
+/// its upper face, a half-sine pulse of duration 3, the end x = 30 closed): the front
+/// (where the pressure passes half the inlet's peak) travels at the speed linear
+/// inviscid theory gives it — slower than the long-wave c0² = h (λ + 2μ)/(ρ t) by the
+/// channel's dispersion (`tanh(kh)/(kh)`) and the wall's mass, 2.8 % here
+/// ([`dispersive_fronts`]) — the pulse keeps its height and doubles at the closed end,
+/// and the moving mesh's volume gain (BDF2's rate) is the inflow to round-off.
+#[test]
+fn a_pressure_pulse_travels_along_a_compliant_2d_channel_as_linear_theory_says() {
+    let dir = fsi_tests::scratch("ale-channel-pulse");
+    let out = dir.join("run");
+    let s = run("runs/fsi-channel-pulse-2d.toml", &out, &[]).unwrap();
+    assert_converged(&s, "pulse 2D");
+    let pr = csv_columns(&out.join("fluid/probes.csv"));
+    let t = &pr["t"];
+    let (mu, lambda, h, thickness) = (1.0f64, 2.0f64, 1.0f64, 0.2f64);
+    let c0 = (h * (lambda + 2.0 * mu) / thickness).sqrt();
+    let p = |i: usize| &pr[&format!("{i}.p")];
+    let peak = |i: usize| p(i).iter().cloned().fold(f64::MIN, f64::max);
+    let xs = [7.5, 15.0, 22.5];
+    let fronts: Vec<f64> = (1..4).map(|i| rise_time(t, p(i), 0.5 * peak(0))).collect();
+    let c_front = slope(&fronts, &xs);
+    // linear theory: the wall's mass per unit length ρ_s t
+    let theory = dispersive_fronts(
+        (peak(0), 3.0, 0.5 * peak(0)),
+        (h, 1.0, (lambda + 2.0 * mu) / thickness, 1.0 * thickness),
+        &xs,
+    );
+    let c_theory = slope(&theory, &xs);
+    let incident = (1..4).map(peak).sum::<f64>() / 3.0;
+    let doubling = peak(4) / incident;
+    let bd = csv_columns(&out.join("fluid/boundaries.csv"));
+    let (inflow, end) = (&bd["inlet.flow"], &bd["outlet.flow"]);
+    let scale = inflow.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+    let (v, dt) = (&bd["volume"], bd["t"][1] - bd["t"][0]);
+    let rate = |k: usize| (3.0 * v[k] - 4.0 * v[k - 1] + v[k - 2]) / (2.0 * dt);
+    let missed = (2..v.len())
+        .map(|k| (rate(k) + inflow[k] + end[k]).abs())
+        .fold(0.0, f64::max)
+        / scale;
+    println!(
+        "pressure pulse, 2D channel: front arrivals {fronts:.4?} at x = {xs:?}: c = {c_front:.4} (long-wave {c0:.4}, {:+.2} %; linear dispersive theory {theory:.4?}: {c_theory:.4}, {:+.2} %); peaks {:.4e} (inlet) {incident:.4e} (incident) {:.4e} (closed end, {doubling:.3} times); |dV/dt + inflow| <= {missed:.2e} of the largest inflow; coupling iterations mean {}, max {}",
+        100.0 * (c_front / c0 - 1.0),
+        100.0 * (c_theory / c0 - 1.0),
+        peak(0),
+        peak(4),
+        s["interface"]["iterations_mean"],
+        s["interface"]["iterations_max"]
+    );
+    assert!(
+        (c_front / c_theory - 1.0).abs() < 0.025,
+        "{c_front} against {c_theory}"
+    );
+    assert!(
+        (c_theory / c0 - 1.0).abs() < 0.05,
+        "{c_theory} against {c0}"
+    );
+    assert!((incident / peak(0) - 1.0).abs() < 0.05, "{incident}");
+    assert!(doubling > 1.7 && doubling < 2.1, "{doubling}");
+    assert!(missed < 1e-9, "{missed:e}");
 }
