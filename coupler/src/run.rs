@@ -381,6 +381,7 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
     let ck = checkpoints(&table, &plan, opts)?;
     // one run per directory; the previous run's files go (wire::cli::OutDir)
     let _claim = wire::cli::OutDir::claim(&opts.out).map_err(Error::new)?;
+    wire::checkpoint::clear_stale(&opts.out);
     let mut rec = Recorder::create(&opts.out.join("exchange.mcap"))?;
     let run_id = wire::new_run_id();
     eprintln!("[coupler] run {run_id:x}: {}", plan.names.join(", "));

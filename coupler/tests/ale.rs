@@ -136,6 +136,51 @@ fn the_added_mass_cases_converge_and_iqn_ils_needs_at_most_half_of_aitkens_itera
     assert!(unconverged > 0, "{}", s["interface"]);
     assert!(f(&s["interface"]["max_final_residual"]) > 1e-6);
     assert_eq!(s["interface"]["iterations_max"], 3);
+    // a force tolerance besides the displacement's: more iterations, and converged
+    let base = channel(&dir.join("base"), 1.0, iqn, &[]).unwrap();
+    let forced = channel(
+        &dir.join("forced"),
+        1.0,
+        iqn,
+        &["coupling.force_tolerance=1e-9"],
+    )
+    .unwrap();
+    assert_converged(&forced, "force tolerance");
+    let (b, fo) = (
+        f(&base["interface"]["iterations_mean"]),
+        f(&forced["interface"]["iterations_mean"]),
+    );
+    println!("force_tolerance = 1e-9: {fo:.1} coupling iterations per step, {b:.1} without");
+    assert!(fo > b, "{fo} against {b}");
+}
+
+/// The added-mass cases in 3D (runs/fsi-tube-ale.toml: the tube's first four steps of
+/// its inflow pulse): IQN-ILS converges at the wall's density ratios 10 and 1 in at most
+/// half of Aitken's iterations (the study, runs/results/added-mass: 0.42 at 10, 0.28 at 1
+/// over ten steps).
+#[test]
+fn in_3d_iqn_ils_needs_at_most_half_of_aitkens_iterations() {
+    let dir = fsi_tests::scratch("ale-added-mass-3d");
+    for density in [10.0, 1.0] {
+        let mut means = Vec::new();
+        for acc in [r#"{ type = "aitken" }"#, r#"{ type = "iqn_ils" }"#] {
+            let sets = [
+                "scene.steps=4".to_string(),
+                "scene.t_end=0.2".into(),
+                format!("solid.density={density}"),
+                format!("coupling.acceleration={acc}"),
+            ];
+            let out = dir.join(format!("{density}-{}", means.len()));
+            let s = run("runs/fsi-tube-ale.toml", &out, &sets).unwrap_or_else(|e| panic!("{e}"));
+            assert_converged(&s, acc);
+            means.push(f(&s["interface"]["iterations_mean"]));
+        }
+        println!(
+            "3D tube, rho_s/rho_f = {density}: Aitken {:.2}, IQN-ILS {:.2} coupling iterations per step",
+            means[0], means[1]
+        );
+        assert!(means[1] <= 0.5 * means[0], "{density}: {means:?}");
+    }
 }
 
 /// A stiff wall barely moves: the two-way run gives the wall force of the one-way run on
@@ -292,6 +337,13 @@ fn bad_coupled_scenes_are_refused_by_name() {
             "grid.mesh={ generator = \"channel\", shape = \"quad\", cells = [20, 5], size = [5.0, 1.0, 1.0] }",
             "the grid's mesh is not the fluid's",
         ),
+        // the same node count, other coordinates: the checksum tells
+        (
+            "grid.mesh={ generator = \"channel\", shape = \"quad\", cells = [20, 4], size = [5.0, 1.1, 1.0] }",
+            "the grid's mesh is not the fluid's",
+        ),
+        ("coupling.tolerance=-1e-6", "coupling.tolerance = -0.000001: must be positive"),
+        ("coupling.force_tolerance=0.0", "coupling.force_tolerance = 0.0: must be positive"),
         ("grid.stiffening=-1.0", "grid.stiffening"),
         ("grid.sliding=[\"nowhere\"]", "nowhere"),
     ] {
@@ -434,6 +486,35 @@ fn failed_channel_run(out: &Path, extra: &[&str]) -> String {
     err
 }
 
+/// The solid inverted in a two-way run: the plain fixed point (ω = 1) on a wall of
+/// three times the fluid's density (runs/results/added-mass: it diverges there) drives
+/// the solid's iterate through itself in the first step; the solid stops naming the step
+/// and the non-finite residual of its inverted element, the coupler names the solid
+/// (exit 1), no child is left and the log of what came before stays readable.
+#[test]
+fn an_inverted_solid_stops_the_two_way_run_naming_it() {
+    let dir = fsi_tests::scratch("ale-solid-inverted");
+    let err = failed_channel_run(
+        &dir.join("run"),
+        &[
+            "--set",
+            "scene.t_end=0.05",
+            "--set",
+            "scene.steps=10",
+            "--set",
+            "solid.material.g=200.0",
+            "--set",
+            "solid.density=3.0",
+            "--set",
+            "coupling.acceleration={ type = \"constant\", omega = 1.0 }",
+        ],
+    );
+    assert!(
+        err.contains("coupler: solid: time step 1") && err.contains("non-finite residual"),
+        "{err}"
+    );
+}
+
 /// A wall so soft (G = 0.05 against the scene's 50) that it moves beyond what the fluid
 /// mesh can follow: the grid refuses the inverted cell at step 8, naming the cell, its
 /// scaled Jacobian and the remedies; the coupler stops the run naming the grid (exit 1),
@@ -448,84 +529,96 @@ fn an_inverted_grid_stops_the_two_way_run_naming_the_cell() {
     );
 }
 
-/// The real grid process hanging in the middle of a two-way run (a wrapper stops it
-/// with SIGSTOP a second after it started, while the run has hundreds of steps to go):
-/// the coupler names the grid and the step it waited for, exits with 1, leaves no child
-/// (the stopped grid is killed) and a readable log of the steps before.
+/// Each of the three real processes hanging or dying in the middle of a two-way run (a
+/// wrapper stops it with SIGSTOP, or kills it with SIGKILL, a second after it started,
+/// while the run has hundreds of steps to go): the coupler names the process — the step
+/// it waited for, or the signal — exits with 1, leaves no child (a stopped process is
+/// killed), no shared memory of the run and a readable log of the steps before.
 #[test]
-fn a_grid_that_hangs_mid_run_stops_the_run_naming_it() {
-    let dir = fsi_tests::scratch("ale-grid-hang");
-    let mesher = Path::new(env!("CARGO_BIN_EXE_coupler"))
-        .parent()
-        .unwrap()
-        .join("mesher");
-    let wrapper = dir.join("hanging-grid.sh");
-    std::fs::write(
-        &wrapper,
-        format!(
-            "#!/bin/sh\n(sleep 1; kill -STOP $$) &\nexec {} \"$@\"\n",
-            mesher.display()
-        ),
-    )
-    .unwrap();
-    std::fs::set_permissions(
-        &wrapper,
-        std::os::unix::fs::PermissionsExt::from_mode(0o755),
-    )
-    .unwrap();
-    let out = dir.join("run");
-    let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
-        .args([
-            "run",
-            "runs/fsi-channel-2d.toml",
-            "--out",
-            out.to_str().unwrap(),
-            "--command",
-            &format!("grid={}", wrapper.display()),
-            "--set",
-            "coupling.timeout_s=2.0",
-            "--set",
-            "scene.steps=2000",
-            "--set",
-            "scene.t_end=100.0",
-        ])
-        .current_dir(fsi_tests::workspace_root())
-        .stdout(Stdio::null())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let pid = child.id();
-    let o = child.wait_with_output().unwrap();
-    let err = String::from_utf8_lossy(&o.stderr);
-    let last = err
-        .trim()
-        .lines()
-        .find(|l| l.starts_with("coupler:"))
-        .unwrap_or("");
-    println!("grid stopped mid-run: {last}");
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(
-        last.contains("coupler: grid")
-            && last.contains("no reply within the timeout")
-            && last.contains("of step "),
-        "{err}"
-    );
-    // mid-run: steps were done before
-    let step: u64 = last
-        .split("of step ")
-        .nth(1)
-        .unwrap()
-        .split(' ')
-        .next()
-        .unwrap()
-        .parse()
-        .unwrap();
-    assert!(step > 1, "{last}");
-    assert!(fsi_tests::children_of(pid).is_empty(), "a child is left");
-    let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
-    assert!(o.status.success(), "the log stays readable");
-    let listing = String::from_utf8_lossy(&o.stdout);
-    println!("{}", listing.lines().take(3).collect::<Vec<_>>().join("\n"));
+fn a_process_that_hangs_or_dies_mid_run_stops_the_two_way_run_naming_it() {
+    let dir = fsi_tests::scratch("ale-mid-run-faults");
+    let bin = Path::new(env!("CARGO_BIN_EXE_coupler")).parent().unwrap();
+    for (name, program) in [("grid", "mesher"), ("fluid", "fluid"), ("solid", "solid")] {
+        for (fault, signal) in [("hangs", "STOP"), ("dies", "KILL")] {
+            let wrapper = dir.join(format!("{name}-{fault}.sh"));
+            std::fs::write(
+                &wrapper,
+                format!(
+                    "#!/bin/sh\n(sleep 1; kill -{signal} $$) &\nexec {} \"$@\"\n",
+                    bin.join(program).display()
+                ),
+            )
+            .unwrap();
+            std::fs::set_permissions(
+                &wrapper,
+                std::os::unix::fs::PermissionsExt::from_mode(0o755),
+            )
+            .unwrap();
+            let out = dir.join(format!("{name}-{fault}"));
+            let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
+                .args([
+                    "run",
+                    "runs/fsi-channel-2d.toml",
+                    "--out",
+                    out.to_str().unwrap(),
+                    "--command",
+                    &format!("{name}={}", wrapper.display()),
+                    "--set",
+                    "coupling.timeout_s=2.0",
+                    "--set",
+                    "scene.steps=2000",
+                    "--set",
+                    "scene.t_end=100.0",
+                ])
+                .current_dir(fsi_tests::workspace_root())
+                .stdout(Stdio::null())
+                .stderr(Stdio::piped())
+                .spawn()
+                .unwrap();
+            let pid = child.id();
+            let o = child.wait_with_output().unwrap();
+            let err = String::from_utf8_lossy(&o.stderr);
+            let last = err
+                .trim()
+                .lines()
+                .find(|l| l.starts_with("coupler:"))
+                .unwrap_or("");
+            println!("{name} {fault} mid-run: {last}");
+            assert_eq!(o.status.code(), Some(1), "{name} {fault}: {err}");
+            assert!(
+                last.contains(&format!("coupler: {name}")),
+                "{name} {fault}: {err}"
+            );
+            match fault {
+                "hangs" => assert!(
+                    last.contains("no reply within the timeout") && last.contains("of step "),
+                    "{name} {fault}: {err}"
+                ),
+                _ => assert!(last.contains("signal: 9"), "{name} {fault}: {err}"),
+            }
+            // mid-run: steps were done before
+            let steps = std::fs::read_to_string(out.join("grid/history.csv"))
+                .map_or(0, |h| h.lines().count().saturating_sub(1));
+            assert!(steps >= 1, "{name} {fault}: {steps} steps before");
+            assert!(
+                fsi_tests::children_of(pid).is_empty(),
+                "{name} {fault}: a child is left"
+            );
+            let run_id = err
+                .split("[coupler] run ")
+                .nth(1)
+                .and_then(|r| r.split(':').next())
+                .and_then(|h| u64::from_str_radix(h, 16).ok())
+                .expect("the run id on stderr");
+            let left = wire::services_of_run(run_id);
+            assert!(
+                left.is_empty(),
+                "{name} {fault}: shared memory left: {left:?}"
+            );
+            let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
+            assert!(o.status.success(), "{name} {fault}: the log stays readable");
+        }
+    }
 }
 
 /// The radial displacement `r(p) − R` of the tube of `runs/fsi-tube-steady.toml` (inner

@@ -425,10 +425,20 @@ fn checkpoints_that_do_not_match_are_refused_naming_why() {
         2,
         "time step is 1e-2, this scene's 5e-3",
     );
+    // (a killed run's checkpoints, which it could not list as its files, do not
+    // survive the next run into its directory)
+    let stale = c.join("checkpoints/step-000099");
+    std::fs::create_dir_all(&stale).unwrap();
+    std::fs::copy(
+        a.join("checkpoints/step-000005/fluid.ckpt"),
+        stale.join("fluid.ckpt"),
+    )
+    .unwrap();
     ok(
         &fluid(as_, &["scene.steps=30", "scene.t_end=0.3"]),
         "longer at the same step",
     );
+    assert!(!stale.exists(), "a stale checkpoint survived");
     assert!(json(&c.join("summary.json"))["t_end"].as_f64().unwrap() > 0.299);
     // inside the output directory it would empty
     let args = ["run", WINDKESSEL, "--out", as_, "--restart", as_];

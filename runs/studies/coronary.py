@@ -19,6 +19,9 @@ end-diastole (step 128, t = 1.5 s):
     of the bend (y = 0) at peak systole, rigid and compliant (from the consistent wall
     forces: the tangential nodal force over the node's share of the wall area, in the
     fluid's VTU as `wall_shear_stress`);
+  - wss-difference.vtu: the wall shear stress at peak systole of both runs on the rigid
+    mesh, their difference (vector and magnitude) and the relative difference of the
+    magnitudes (ParaView: colour the wall by it);
   - tawss.png: the time-averaged wall shear stress and the oscillatory shear index over
     the second cycle along the same lines (fluid.history.wss_average, wss-average.vtu);
   - curves.png: inflow, outflow, outlet pressure and the wall's radial displacement at
@@ -213,6 +216,7 @@ def main():
                "wall_s": round(s["wall_s"], 1)}
         if k == "compliant":
             i = s["interface"]
+            row["solid_dofs"] = s["processes"]["solid"]["summary"]["dofs"]
             row.update({"iterations_mean": round(i["iterations_mean"], 2), "iterations_max": i["iterations_max"],
                         "fluid_s": round(i["solve_s"]["fluid"], 1), "solid_s": round(i["solve_s"]["solid"], 1),
                         "grid_s": round(i["solve_s"]["grid"], 1), "exchange_share": round(s["exchange_share"], 4),
@@ -237,6 +241,20 @@ def main():
         c = np.linalg.norm(frame("compliant", dirs["compliant"], SYSTOLE).point_data["wall_shear_stress"], axis=1)
         on = r > 0
         rows[1]["wss_rel_difference"] = round(float(np.linalg.norm(c[on] - r[on]) / np.linalg.norm(r[on])), 4)
+        # the difference on the wall as a field (ParaView: colour the wall by it)
+        mr, mc = frame("rigid", dirs["rigid"], SYSTOLE), frame("compliant", dirs["compliant"], SYSTOLE)
+        vr, vc = mr.point_data["wall_shear_stress"], mc.point_data["wall_shear_stress"]
+        meshio.write(
+            os.path.join(a.out, "wss-difference.vtu"),
+            meshio.Mesh(mr.points, mr.cells, point_data={
+                "wss_rigid": vr, "wss_compliant": vc,
+                "wss_compliant_minus_rigid": vc - vr,
+                "wss_magnitude_difference": c - r,
+                "wss_magnitude_relative_difference": np.where(on, (c - r) / np.where(on, r, 1.0), 0.0),
+            }),
+            binary=True,
+            compression="zlib",
+        )
         fig, ax = plt.subplots(figsize=(7, 4))
         for k, style in (("rigid", "-"), ("compliant", "--")):
             for side, colour in (("outer", "C0"), ("inner", "C3")):

@@ -8,7 +8,9 @@ peak-systole quantities from the finest's against wall time.
 
 Quantities (coronary.csv of each level): the mean and peak wall shear stress (rigid and
 compliant), the rigid-compliant WSS difference, the wall's largest radial motion at
-mid-bend (outer side, top). Writes refinement.csv and refinement.svg.
+mid-bend (outer side, top); the DOFs of fluid and solid, the coupling iterations, the
+wall time of each run and the compliant run's time per process (fluid, solid, grid) and
+exchange share. Writes refinement.csv and refinement.svg.
 """
 import argparse
 import csv
@@ -50,7 +52,12 @@ def main():
         row = {"level": name, "fluid_cells": str(fluid), "solid_cells": str(solid),
                "fluid_dofs": rows["compliant"]["fluid_dofs"],
                "rigid_wall_s": rows["rigid"]["wall_s"], "compliant_wall_s": rows["compliant"]["wall_s"],
-               "iterations_mean": rows["compliant"].get("iterations_mean")}
+               "iterations_mean": rows["compliant"].get("iterations_mean"),
+               "solid_dofs": rows["compliant"].get("solid_dofs"),
+               "compliant_fluid_s": rows["compliant"].get("fluid_s"),
+               "compliant_solid_s": rows["compliant"].get("solid_s"),
+               "compliant_grid_s": rows["compliant"].get("grid_s"),
+               "compliant_exchange_share": rows["compliant"].get("exchange_share")}
         for run in ("rigid", "compliant"):
             for k in KEYS:
                 v = rows[run].get(k)

@@ -466,6 +466,35 @@ pub fn resolve(path: &Path, process: &str, complete: bool) -> Result<PathBuf, St
     })
 }
 
+/// Remove the checkpoints a run into `out` before this one left there (a run killed
+/// before it could list its files, `wire::cli::OutDir`): directories
+/// `checkpoints/step-NNNNNN` that hold checkpoint files only, so that `--restart OUT`
+/// never continues from an earlier run's. Anything else is kept.
+pub fn clear_stale(out: &Path) {
+    let root = out.join("checkpoints");
+    let Ok(dirs) = std::fs::read_dir(&root) else {
+        return;
+    };
+    for d in dirs.filter_map(|e| e.ok()).map(|e| e.path()) {
+        let ours = d
+            .file_name()
+            .and_then(|n| n.to_str())
+            .and_then(|n| n.strip_prefix("step-"))
+            .is_some_and(|n| !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()));
+        let only_checkpoints = std::fs::read_dir(&d).is_ok_and(|files| {
+            files.filter_map(|e| e.ok()).all(|e| {
+                let n = e.file_name();
+                let n = n.to_string_lossy();
+                n.ends_with(".ckpt") || n.ends_with(".ckpt.tmp")
+            })
+        });
+        if ours && only_checkpoints {
+            let _ = std::fs::remove_dir_all(&d);
+        }
+    }
+    let _ = std::fs::remove_dir(&root);
+}
+
 /// `--restart` may not lie inside `--out`: a run empties its output directory of the
 /// last run's files, its checkpoints among them.
 pub fn outside(restart: &Path, out: &Path) -> Result<(), String> {

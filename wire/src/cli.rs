@@ -117,6 +117,7 @@ impl RunArgs {
             }
         };
         let _claim = OutDir::claim(&self.out).map_err(Failure::Usage)?;
+        checkpoint::clear_stale(&self.out);
         let mut run = build(&scene, Some(&self.out)).map_err(Failure::run)?;
         if let Some((c, file)) = restart {
             run.restore(&c)
