@@ -21,8 +21,12 @@
 //! boundary, to round-off. As `δₜJ → J ∇·v_g` it tends to eq. 9's `∇·v = 0`; the extra
 //! terms do not depend on `(v, p)`, so the Jacobian is unchanged.
 //!
+//! With `fluid.convection = "extrapolated"` the convective velocity is `c = v* − v_g`
+//! with `v*` extrapolated from the last steps (given at the nodes): the momentum
+//! equation is linear in `v` (a semi-implicit, Oseen step).
+//!
 //! Jacobian (eq. 11–14): the Newton linearization of the convective term,
-//! `ρ[(c·∇)δv + (δv·∇)v]`, the viscous term with the viscosity of the current iterate
+//! `ρ[(c·∇)δv + (δv·∇)v]` (`ρ(c·∇)δv` with the extrapolated `c`), the viscous term with the viscosity of the current iterate
 //! (successive substitution, eq. 14) and, when `full_newton_viscosity` is set, the
 //! tangent of the viscosity `4 (η'/γ̇) (D∇φ_j)(D∇φ_i)` for strongly shear-thinning flow.
 
@@ -46,13 +50,15 @@ pub struct Params<'a> {
 
 /// Element residual (and Jacobian). `hist` and `grid` are the history term `h` and the
 /// grid velocity at the element's velocity nodes (`i * dim + c`); `volume_rate`, on a
-/// moving mesh with the conservative continuity, `δₜJ/J` at the quadrature points.
+/// moving mesh with the conservative continuity, `δₜJ/J` at the quadrature points;
+/// `extrapolated`, with the semi-implicit convection, `v*` at the velocity nodes.
 pub fn element(
     p: &Params,
     cv: &CellValues,
     hist: &[f64],
     grid: &[f64],
     volume_rate: Option<&[f64]>,
+    extrapolated: Option<&[f64]>,
     l: &mut Local,
 ) {
     let (d, nv, np) = (cv.dim, cv.nv(), cv.np());
@@ -66,6 +72,7 @@ pub fn element(
         let g = &cv.grads[q * nv..(q + 1) * nv];
         let psi = &cv.psi[q * np..(q + 1) * np];
         let (mut u, mut h, mut ug, mut gu) = ([0.0; 3], [0.0; 3], [0.0; 3], [[0.0; 3]; 3]);
+        let mut ue = [0.0; 3];
         for i in 0..nv {
             let phi = cv.phi(q, i);
             for a in 0..d {
@@ -73,6 +80,9 @@ pub fn element(
                 u[a] += phi * ui;
                 h[a] += phi * hist[i * d + a];
                 ug[a] += phi * grid[i * d + a];
+                if let Some(e) = extrapolated {
+                    ue[a] += phi * e[i * d + a];
+                }
                 for b in 0..d {
                     gu[a][b] += ui * g[i][b];
                 }
@@ -89,7 +99,8 @@ pub fn element(
         }
         let gamma = (2.0 * dd).sqrt();
         let (eta, deta) = p.viscosity.eval(gamma);
-        let c = [u[0] - ug[0], u[1] - ug[1], u[2] - ug[2]];
+        let uc = if extrapolated.is_some() { ue } else { u };
+        let c = [uc[0] - ug[0], uc[1] - ug[1], uc[2] - ug[2]];
         let f = (p.body_force)(cv.x[q]);
         let div = gu[0][0] + gu[1][1] + gu[2][2];
         // pointwise momentum "strong part" multiplying φ_i
@@ -126,6 +137,8 @@ pub fn element(
         }
         let newton_visc = p.full_newton_viscosity && deta != 0.0 && !p.symmetric_only;
         let rho_conv = if p.symmetric_only { 0.0 } else { p.rho };
+        // (δv·∇)v: none where c does not depend on v
+        let rho_dconv = if extrapolated.is_some() { 0.0 } else { rho_conv };
         for i in 0..nv {
             cgrad[i] = (0..d).map(|b| c[b] * g[i][b]).sum();
             if newton_visc {
@@ -141,7 +154,7 @@ pub fn element(
                 let phi_j = cv.phi(q, j);
                 let gij = g[i][0] * g[j][0] + g[i][1] * g[j][1] + g[i][2] * g[j][2];
                 let s = w * ((p.rho * p.c0 * phi_j + rho_conv * cgrad[j]) * phi_i + eta * gij);
-                let rr = w * rho_conv * phi_i * phi_j;
+                let rr = w * rho_dconv * phi_i * phi_j;
                 for a in 0..d {
                     let row = (i * d + a) * n + j * d;
                     ke[row + a] += s;
@@ -260,13 +273,18 @@ mod tests {
                     symmetric_only: false,
                     body_force: &f,
                 };
-                let worst = fem::verify::element_mismatch(&state, &dir, 1e-6, |l| {
-                    element(&p, &cv, &hist, &grid, Some(&rate), l)
-                });
-                assert!(
-                    worst < 1e-7,
-                    "{shape:?} full={full}: relative mismatch {worst:.2e}"
-                );
+                // the convective velocity the iterate's, and an extrapolated one
+                let ext: Vec<f64> = (0..nvd).map(|i| 0.7 * (i as f64 * 0.23).sin()).collect();
+                for e in [None, Some(ext.as_slice())] {
+                    let worst = fem::verify::element_mismatch(&state, &dir, 1e-6, |l| {
+                        element(&p, &cv, &hist, &grid, Some(&rate), e, l)
+                    });
+                    assert!(
+                        worst < 1e-7,
+                        "{shape:?} full={full} extrapolated={}: relative mismatch {worst:.2e}",
+                        e.is_some()
+                    );
+                }
             }
         }
     }

@@ -175,6 +175,20 @@ pub struct Windkessel {
     pub initial_pressure: Option<f64>,
 }
 
+/// The convective velocity `c` of the momentum equation's `ρ (c·∇)v`.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Convection {
+    /// `c = v − v_g` at the step's end: the nonlinear equations, solved by Newton
+    #[default]
+    Implicit,
+    /// `c = v* − v_g` with `v*` extrapolated from the last steps (`2vⁿ − vⁿ⁻¹` with BDF2,
+    /// `vⁿ` with backward Euler): the momentum equation is linear in the step's
+    /// unknowns (a semi-implicit, Oseen step; with a Newtonian fluid one linear solve),
+    /// at the cost of a time error of the scheme's order
+    Extrapolated,
+}
+
 /// The continuity equation on a moving mesh (ALE).
 #[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
@@ -353,6 +367,10 @@ pub struct FluidSection {
     /// the continuity equation when the mesh moves: "conservative" (default) or "current"
     #[serde(default)]
     pub ale_continuity: AleContinuity,
+    /// the convective velocity: "implicit" (default, Newton) or "extrapolated"
+    /// (semi-implicit)
+    #[serde(default)]
+    pub convection: Convection,
     /// lumped outlet models (RCR Windkessel, resistance), one per region
     #[serde(default)]
     pub windkessel: Vec<Windkessel>,
@@ -431,6 +449,11 @@ impl Scene {
         s.validate()?;
         if s.dim != 2 && s.dim != 3 {
             return Err(format!("scene.dim = {}: allowed 2 or 3", s.dim));
+        }
+        if f.convection == Convection::Extrapolated && f.time_scheme == TimeScheme::Steady {
+            return Err(
+                "fluid.convection = \"extrapolated\": needs a time-dependent scheme (fluid.time_scheme = \"backward_euler\" or \"bdf2\"); a steady flow has no earlier step to extrapolate from".into(),
+            );
         }
         if f.time_scheme != TimeScheme::Steady {
             if !(s.t_end > 0.0) {

@@ -13,8 +13,8 @@ use crate::exact::ExactSolution;
 use crate::history::BoundaryQuantities;
 use crate::kernel::{element, Params};
 use crate::scene::{
-    AleContinuity, BcType, CorrectionMatrix, Exact, Profile, Scene, TimeScheme, Value,
-    ViscosityTangent,
+    AleContinuity, BcType, Convection, CorrectionMatrix, Exact, Profile, Scene, TimeScheme,
+    Value, ViscosityTangent,
 };
 use fem::assembly::{assemble_cached, assemble_facets, facet_vnodes, nodal_normals, CellCache};
 use fem::constraints::Constraints;
@@ -173,6 +173,10 @@ pub struct FluidSolver {
     x_prev: Vec<[f64; 3]>,
     /// the continuity equation on a moving mesh (`fluid.ale_continuity`)
     ale_continuity: AleContinuity,
+    /// the convective velocity (`fluid.convection`) and, semi-implicit, the step's
+    /// extrapolated `v*` (velocity DOFs)
+    convection: Convection,
+    extrapolated: Vec<f64>,
     /// the mesh has moved (the conservative continuity's volume rate applies from then on)
     moving: bool,
     /// `|J| w` at the quadrature points of each cell (cell-major) at the last commit and
@@ -458,6 +462,8 @@ impl FluidSolver {
             x_n: mesh.nodes.clone(),
             x_prev: mesh.nodes.clone(),
             ale_continuity: f.ale_continuity,
+            convection: f.convection,
+            extrapolated: Vec::new(),
             moving: false,
             jxw_n: Vec::new(),
             jxw_prev: Vec::new(),
@@ -685,19 +691,23 @@ impl FluidSolver {
         let volume_rate = volume_rate.as_deref();
         let dm = &self.dm;
         let grid = &self.grid;
+        let ext = (!self.extrapolated.is_empty()).then_some(self.extrapolated.as_slice());
         // each thread gets its own gather buffers
         let make_kernel = || {
-            let (mut lh, mut lg) = (vec![0.0; nvd], vec![0.0; nvd]);
+            let (mut lh, mut lg, mut le) = (vec![0.0; nvd], vec![0.0; nvd], vec![0.0; nvd]);
             let params = &params;
             move |cv: &CellValues, l: &mut fem::assembly::Local| {
                 for (i, &n) in dm.cell_vnodes(cv.cell).iter().enumerate() {
                     for c in 0..d {
                         lh[i * d + c] = hist[n * d + c];
                         lg[i * d + c] = grid[n * d + c];
+                        if let Some(e) = ext {
+                            le[i * d + c] = e[n * d + c];
+                        }
                     }
                 }
                 let rate = volume_rate.map(|r| &r[cv.cell * nq..(cv.cell + 1) * nq]);
-                element(params, cv, &lh, &lg, rate, l)
+                element(params, cv, &lh, &lg, rate, ext.map(|_| le.as_slice()), l)
             }
         };
         if jacobian {
@@ -963,6 +973,17 @@ impl FluidSolver {
                     self.u[i] = 2.0 * self.u_n[i] - self.u_nm1[i];
                 }
             }
+        }
+        if self.convection == Convection::Extrapolated {
+            // v* = 2vⁿ − vⁿ⁻¹ (BDF2 after its first step), vⁿ (backward Euler)
+            let linear = self.scheme == TimeScheme::Bdf2 && self.steps_done >= 1;
+            let nv = self.dm.num_velocity_dofs();
+            self.extrapolated = (0..nv)
+                .map(|i| match linear {
+                    true => 2.0 * self.u_n[i] - self.u_nm1[i],
+                    false => self.u_n[i],
+                })
+                .collect();
         }
         let cons = self.constraints(t)?;
         cons.set_values(&self.dm, &mut self.u);

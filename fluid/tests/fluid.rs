@@ -49,26 +49,38 @@ fn beltrami_converges_with_third_order_velocity() {
 
 const TAYLOR_GREEN: &str = include_str!("../../runs/taylor-green.toml");
 
+/// The time orders of backward Euler and BDF2 on Taylor–Green, with the convection
+/// implicit (Newton) and extrapolated (the semi-implicit step, `fluid.convection =
+/// "extrapolated"`: the same orders, one linear solve a step).
 #[test]
 fn taylor_green_time_orders_of_backward_euler_and_bdf2() {
-    for (scheme, expect) in [("\"backward_euler\"", 1.0), ("\"bdf2\"", 2.0)] {
-        let mut e = Vec::new();
-        for steps in ["10", "20"] {
-            let s = scene(
-                TAYLOR_GREEN,
-                &[("fluid.time_scheme", scheme), ("scene.steps", steps)],
+    for convection in ["\"implicit\"", "\"extrapolated\""] {
+        for (scheme, expect) in [("\"backward_euler\"", 1.0), ("\"bdf2\"", 2.0)] {
+            let mut e = Vec::new();
+            let mut newton = Vec::new();
+            for steps in ["10", "20"] {
+                let s = scene(
+                    TAYLOR_GREEN,
+                    &[
+                        ("fluid.time_scheme", scheme),
+                        ("scene.steps", steps),
+                        ("fluid.convection", convection),
+                    ],
+                );
+                let sum = run(&s, None).unwrap();
+                e.push(sum.errors.unwrap().eps_v);
+                newton.push(sum.newton_iterations);
+            }
+            let o = order(e[0], e[1], 2.0);
+            println!(
+                "taylor-green {scheme} convection {convection}: eps_v {:.3e} {:.3e} order {o:.2}; Newton iterations {newton:?}",
+                e[0], e[1]
             );
-            e.push(run(&s, None).unwrap().errors.unwrap().eps_v);
+            assert!(
+                (o - expect).abs() < 0.25,
+                "{scheme} {convection}: time order {o:.2}, expected {expect}"
+            );
         }
-        let o = order(e[0], e[1], 2.0);
-        println!(
-            "taylor-green {scheme}: eps_v {:.3e} {:.3e} order {o:.2}",
-            e[0], e[1]
-        );
-        assert!(
-            (o - expect).abs() < 0.25,
-            "{scheme}: time order {o:.2}, expected {expect}"
-        );
     }
 }
 
