@@ -138,7 +138,11 @@ pub fn element(
         let newton_visc = p.full_newton_viscosity && deta != 0.0 && !p.symmetric_only;
         let rho_conv = if p.symmetric_only { 0.0 } else { p.rho };
         // (δv·∇)v: none where c does not depend on v
-        let rho_dconv = if extrapolated.is_some() { 0.0 } else { rho_conv };
+        let rho_dconv = if extrapolated.is_some() {
+            0.0
+        } else {
+            rho_conv
+        };
         for i in 0..nv {
             cgrad[i] = (0..d).map(|b| c[b] * g[i][b]).sum();
             if newton_visc {

@@ -13,8 +13,8 @@ use crate::exact::ExactSolution;
 use crate::history::BoundaryQuantities;
 use crate::kernel::{element, Params};
 use crate::scene::{
-    AleContinuity, BcType, Convection, CorrectionMatrix, Exact, Profile, Scene, TimeScheme,
-    Value, ViscosityTangent,
+    AleContinuity, BcType, Convection, CorrectionMatrix, Exact, Profile, Scene, TimeScheme, Value,
+    ViscosityTangent,
 };
 use fem::assembly::{assemble_cached, assemble_facets, facet_vnodes, nodal_normals, CellCache};
 use fem::constraints::Constraints;
