@@ -9,7 +9,7 @@ use wire::cli::{Failure, RunArgs};
     name = "coupler",
     version,
     about = "Co-simulation coupler: launches the processes a scene needs, drives them over iceoryx2 shared memory and records every exchange to MCAP",
-    long_about = "Co-simulation coupler: launches the processes a scene needs (a [solid] section: the solid process; [fluid]: the fluid process), drives the time stepping over the wire protocol on iceoryx2 shared memory, and records every message to DIR/exchange.mcap (one channel per process, direction and message kind; zstd chunks). DIR/summary.json holds the process summaries, per-process wait and exchange time and the message counts. `inspect` lists a log's channels; `replay` feeds a process the recorded requests and compares its replies.\n\nExit codes: 0 done, 2 a bad argument or scene, 1 the run failed (a process crashed, hung or answered wrongly; a replay that differs)."
+    long_about = "Co-simulation coupler: launches the processes a scene needs (a [solid] section: the solid process; [fluid]: the fluid process), drives the time stepping over the wire protocol on iceoryx2 shared memory, and records every message to DIR/exchange.mcap (one channel per process, direction and message kind; zstd chunks). DIR/summary.json holds the process summaries, per-process wait and exchange time and the message counts. `inspect` lists a log's channels; `replay` feeds a process the recorded requests and compares its replies.\n\nExit codes: 0 done, 2 a bad argument, scene or checkpoint (found before any process starts), 1 the run failed (a process crashed, hung, answered wrongly or refused its section; interfaces that do not conform; a replay that differs)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -69,7 +69,10 @@ fn main() -> std::process::ExitCode {
                 commands,
                 restart: run.restart.clone(),
             };
-            let s = coupler::run::run(&run.scene, &opts).map_err(|e| Failure::Run(e.0))?;
+            let s = coupler::run::run(&run.scene, &opts).map_err(|e| match e {
+                coupler::run::Failed::Scene(e) => Failure::Usage(e.0),
+                coupler::run::Failed::Run(e) => Failure::Run(e.0),
+            })?;
             Ok(format!(
                 "{}: {} messages, wall {:.2} s, exchange {:.4} s{}; {} and {} written",
                 s["scene"].as_str().unwrap_or(""),

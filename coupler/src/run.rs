@@ -367,20 +367,41 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
     })
 }
 
+/// Why a coupled run did not end well: its scene, arguments or checkpoint, found before
+/// any process is launched (exit code 2), or the run itself (exit code 1).
+#[derive(Debug)]
+pub enum Failed {
+    Scene(Error),
+    Run(Error),
+}
+
 /// Run a scene through the processes; returns the summary written to `out`.
-pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error> {
+pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Failed> {
     let start = Instant::now();
     let file = scene_path.display().to_string();
+    let scene = |e: Error| Failed::Scene(e);
     let named: Vec<String> = opts.commands.iter().map(|(n, _)| n.clone()).collect();
-    let table = fem::scene::read_table_with(scene_path, &opts.sets, &named)?;
-    let plan = plan(&table, &file)?;
+    let table = fem::scene::read_table_with(scene_path, &opts.sets, &named).map_err(scene)?;
+    let plan = plan(&table, &file).map_err(scene)?;
     for (name, line) in &opts.commands {
-        cli_command(name, line)?;
+        cli_command(name, line).map_err(scene)?;
     }
     let timeout = Duration::from_secs_f64(plan.coupling.timeout_s.unwrap_or(3600.0).max(0.001));
-    let ck = checkpoints(&table, &plan, opts)?;
+    let ck = checkpoints(&table, &plan, opts).map_err(scene)?;
     // one run per directory; the previous run's files go (wire::cli::OutDir)
-    let _claim = wire::cli::OutDir::claim(&opts.out).map_err(Error::new)?;
+    let _claim = wire::cli::OutDir::claim(&opts.out).map_err(|e| scene(Error::new(e)))?;
+    run_claimed(&table, &plan, opts, &ck, timeout, start).map_err(Failed::Run)
+}
+
+/// [`run`] once the scene is read and the output directory claimed.
+fn run_claimed(
+    table: &toml::Table,
+    plan: &Plan,
+    opts: &Options,
+    ck: &crate::scheme::Checkpoints,
+    timeout: Duration,
+    start: Instant,
+) -> Result<serde_json::Value, Error> {
     wire::checkpoint::clear_stale(&opts.out);
     let mut rec = Recorder::create(&opts.out.join("exchange.mcap"))?;
     let run_id = wire::new_run_id();
@@ -404,9 +425,7 @@ pub fn run(scene_path: &Path, opts: &Options) -> Result<serde_json::Value, Error
         );
     }
     let mut procs: Vec<Process> = Vec::new();
-    let result = drive(
-        &table, &plan, opts, &ck, run_id, timeout, &mut rec, &mut procs,
-    );
+    let result = drive(table, plan, opts, ck, run_id, timeout, &mut rec, &mut procs);
     match result {
         Ok((summaries, interface)) => {
             let mut per = serde_json::Map::new();

@@ -692,7 +692,7 @@ impl ImplicitRun {
                 && settings
                     .force_tolerance
                     .is_none_or(|ft| force_change.is_some_and(|c| c <= ft));
-            let last = k as usize + 1 == settings.max_iterations;
+            let last = k as usize + 1 >= settings.max_iterations;
             if !converged && !last {
                 x = self.acc.update(&x, &pass.x_tilde)?;
             }

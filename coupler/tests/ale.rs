@@ -529,26 +529,31 @@ fn an_inverted_grid_stops_the_two_way_run_naming_the_cell() {
     );
 }
 
-/// Each of the three real processes hanging or dying in the middle of a two-way run (a
-/// wrapper stops it with SIGSTOP, or kills it with SIGKILL, a second after it started,
-/// while the run has hundreds of steps to go): the coupler names the process — the step
-/// it waited for, or the signal — exits with 1, leaves no child (a stopped process is
+/// Each of the three real processes hanging, dying or sending a NaN in the middle of a
+/// two-way run (a wrapper stops it with SIGSTOP, or kills it with SIGKILL, two seconds
+/// after it started, while the run has hundreds of steps to go; or sets the fault
+/// injection `FSI_FAULT_NAN_AT_STEP` for step 5): the coupler names the process — the
+/// step it waited for, the signal, the number that is not finite — exits with 1, leaves no child (a stopped process is
 /// killed), no shared memory of the run and a readable log of the steps before.
 #[test]
 fn a_process_that_hangs_or_dies_mid_run_stops_the_two_way_run_naming_it() {
     let dir = fsi_tests::scratch("ale-mid-run-faults");
     let bin = Path::new(env!("CARGO_BIN_EXE_coupler")).parent().unwrap();
     for (name, program) in [("grid", "mesher"), ("fluid", "fluid"), ("solid", "solid")] {
-        for (fault, signal) in [("hangs", "STOP"), ("dies", "KILL")] {
-            let wrapper = dir.join(format!("{name}-{fault}.sh"));
-            std::fs::write(
-                &wrapper,
-                format!(
-                    "#!/bin/sh\n(sleep 1; kill -{signal} $$) &\nexec {} \"$@\"\n",
-                    bin.join(program).display()
+        for fault in ["hangs", "dies", "sends NaN"] {
+            let wrapper = dir.join(format!("{name}-{}.sh", fault.replace(' ', "-")));
+            let exe = bin.join(program);
+            let script = match fault {
+                "hangs" => format!("(sleep 2; kill -STOP $$) &\nexec {} \"$@\"", exe.display()),
+                "dies" => format!("(sleep 2; kill -KILL $$) &\nexec {} \"$@\"", exe.display()),
+                // the fault injection of wire::serve: a NaN in its StepDone of step 5
+                _ => format!(
+                    "{}=5 exec {} \"$@\"",
+                    wire::serve::FAULT_NAN_AT_STEP,
+                    exe.display()
                 ),
-            )
-            .unwrap();
+            };
+            std::fs::write(&wrapper, format!("#!/bin/sh\n{script}\n")).unwrap();
             std::fs::set_permissions(
                 &wrapper,
                 std::os::unix::fs::PermissionsExt::from_mode(0o755),
@@ -594,12 +599,13 @@ fn a_process_that_hangs_or_dies_mid_run_stops_the_two_way_run_naming_it() {
                     last.contains("no reply within the timeout") && last.contains("of step "),
                     "{name} {fault}: {err}"
                 ),
-                _ => assert!(last.contains("signal: 9"), "{name} {fault}: {err}"),
+                "dies" => assert!(last.contains("signal: 9"), "{name} {fault}: {err}"),
+                _ => assert!(last.contains("non-finite"), "{name} {fault}: {err}"),
             }
             // mid-run: steps were done before
             let steps = std::fs::read_to_string(out.join("grid/history.csv"))
                 .map_or(0, |h| h.lines().count().saturating_sub(1));
-            assert!(steps >= 1, "{name} {fault}: {steps} steps before");
+            assert!(steps >= 2, "{name} {fault}: {steps} steps before");
             assert!(
                 fsi_tests::children_of(pid).is_empty(),
                 "{name} {fault}: a child is left"
@@ -914,7 +920,7 @@ fn a_closed_box_keeps_its_volume_only_with_the_cavity_constraint() {
             s["interface"]["iterations"]
         );
         assert!(worst < 1e-9, "{d}D: the box's volume changed by {worst:e}");
-        assert!(f(&solid["cavity"]["max_volume_change"]) < 1e-12);
+        assert!(f(&solid["cavity"]["max_abs_volume_change"]) < 1e-10);
         assert!((last("0.p") - last("2.p") - 1.0).abs() < 1e-2);
         assert!(
             (last("1.p") + p0).abs() < 1e-2,

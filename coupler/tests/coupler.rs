@@ -405,9 +405,11 @@ fn one_way_fsi_transfers_the_wall_force_conservatively() {
         code == Some(0) && text.contains("equal within 0e0"),
         "the solid side replays exactly: {text}"
     );
-    for (set, expect) in [
-        ("solid.mesh.cells=[2, 3, 4]", "does not conform"),
-        ("coupling.scheme=\"two_way\"", "allowed \"one_way\""),
+    // a scene error found before any process starts: exit 2; the interfaces' mismatch,
+    // found once the processes have answered: 1 (the run failed)
+    for (set, expect, code) in [
+        ("solid.mesh.cells=[2, 3, 4]", "does not conform", 1),
+        ("coupling.scheme=\"two_way\"", "allowed \"one_way\"", 2),
     ] {
         let o = coupler(&[
             "run",
@@ -418,7 +420,7 @@ fn one_way_fsi_transfers_the_wall_force_conservatively() {
             set,
         ]);
         let err = String::from_utf8_lossy(&o.stderr);
-        assert_eq!(o.status.code(), Some(1), "{set}: {err}");
+        assert_eq!(o.status.code(), Some(code), "{set}: {err}");
         assert!(err.contains(expect), "{set}: {err}");
     }
 }

@@ -183,7 +183,8 @@ fn commands_with_spaces_and_relative_mesh_paths() {
         "--solid-command",
         "'/my dir/solid",
     ]);
-    assert_eq!(o.status.code(), Some(1), "{}", stderr(&o));
+    // a bad argument, found before any process starts
+    assert_eq!(o.status.code(), Some(2), "{}", stderr(&o));
     assert!(stderr(&o).contains("an unclosed ' quote"), "{}", stderr(&o));
 }
 
@@ -390,7 +391,8 @@ fn one_run_per_directory_and_no_stale_files() {
         out.to_str().unwrap(),
     ]);
     let err = stderr(&o);
-    assert_eq!(o.status.code(), Some(1), "{err}");
+    // refused before any process starts, as `fluid run` and `solid run` refuse it
+    assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
         err.contains("in use by another run") && err.contains(&format!("process {}", first.id())),
         "{err}"

@@ -395,6 +395,11 @@ fn a_one_way_coupled_run_continues_bit_for_bit() {
     ] {
         same_file(&a, &b, f);
     }
+    // the force checks and the peak wall force over the whole run
+    let (sa, sb) = (json(&a.join("summary.json")), json(&b.join("summary.json")));
+    for k in ["force_mismatch", "interface_imbalance", "peak_wall_force"] {
+        assert_eq!(sa["interface"][k], sb["interface"][k], "{k}");
+    }
 }
 
 #[test]
@@ -529,7 +534,7 @@ fn checkpoints_that_do_not_match_are_refused_naming_why() {
     };
     refused(
         &coupled(&b, &["solid.material.g=300.0"]),
-        1,
+        2,
         "solid.material.g: 200.0 in the checkpoint, 300.0 in the scene",
     );
     let (two, four) = (
@@ -537,9 +542,9 @@ fn checkpoints_that_do_not_match_are_refused_naming_why() {
         b.join("checkpoints/step-000004"),
     );
     std::fs::copy(four.join("solid.ckpt"), two.join("solid.ckpt")).unwrap();
-    refused(&coupled(&two, &[]), 1, "is after step 4");
+    refused(&coupled(&two, &[]), 2, "is after step 4");
     std::fs::remove_file(two.join("grid.ckpt")).unwrap();
-    refused(&coupled(&two, &[]), 1, "no checkpoint of the grid beside");
+    refused(&coupled(&two, &[]), 2, "no checkpoint of the grid beside");
     // the fluid alone: the channel's [scene] and [fluid]
     let mut table: toml::Table = toml::from_str(
         &String::from_utf8(read(
@@ -566,5 +571,5 @@ fn checkpoints_that_do_not_match_are_refused_naming_why() {
     );
     std::fs::remove_file(four.join("coupler.ckpt")).unwrap();
     std::fs::remove_file(two.join("coupler.ckpt")).unwrap();
-    refused(&coupled(&b, &[]), 1, "no checkpoint of the coupler there");
+    refused(&coupled(&b, &[]), 2, "no checkpoint of the coupler there");
 }

@@ -184,8 +184,9 @@ pub enum Convection {
     Implicit,
     /// `c = v* − v_g` with `v*` extrapolated from the last steps (`2vⁿ − vⁿ⁻¹` with BDF2,
     /// `vⁿ` with backward Euler): the momentum equation is linear in the step's
-    /// unknowns (a semi-implicit, Oseen step; with a Newtonian fluid one linear solve),
-    /// at the cost of a time error of the scheme's order
+    /// unknowns (a semi-implicit, Oseen step: a Newtonian fluid without backflow
+    /// stabilization takes one linear solve with the Jacobian's corrections), at the cost
+    /// of a time error of the scheme's order
     Extrapolated,
 }
 

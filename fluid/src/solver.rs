@@ -975,8 +975,10 @@ impl FluidSolver {
             }
         }
         if self.convection == Convection::Extrapolated {
-            // v* = 2vⁿ − vⁿ⁻¹ (BDF2 after its first step), vⁿ (backward Euler)
-            let linear = self.scheme == TimeScheme::Bdf2 && self.steps_done >= 1;
+            // v* = 2vⁿ − vⁿ⁻¹ (BDF2 where its history is, as in `time_terms`), vⁿ
+            // (backward Euler)
+            let linear =
+                self.scheme == TimeScheme::Bdf2 && (self.steps_done >= 1 || self.exact.is_some());
             let nv = self.dm.num_velocity_dofs();
             self.extrapolated = (0..nv)
                 .map(|i| match linear {

@@ -1664,3 +1664,71 @@ fn gmres_corrections_reach_the_direct_solution_with_fewer_factorizations() {
         assert!(e.contains(expect), "{e}");
     }
 }
+
+const BACKFLOW_CHANNEL: &str = include_str!("../../runs/backflow-channel.toml");
+
+/// The semi-implicit step (`fluid.convection = "extrapolated"`) where convection matters:
+/// the pulsatile channel at Re 1000 (runs/backflow-channel.toml, 20 × 4 cells, backward
+/// Euler to t = 2, the flow reversing). Against a run of 400 implicit steps the velocity
+/// at t = 2 converges with either convection (orders 0.72 and 0.81 from 25 to 50 steps:
+/// the reversal and the backflow term), the extrapolated step's error within a factor
+/// 1.5 of the implicit one's at the same step; and on a Newtonian
+/// flow without backflow (Taylor–Green) with the Jacobian's corrections and no reused
+/// factorization the extrapolated step is one linear solve: one correction a step.
+#[test]
+fn the_extrapolated_convection_keeps_the_time_error_of_the_implicit_step() {
+    let velocity = |steps: usize, convection: &str| -> Vec<f64> {
+        let s = scene(
+            BACKFLOW_CHANNEL,
+            &[
+                ("scene.steps", &steps.to_string()),
+                ("fluid.convection", convection),
+                ("fluid.newton.matrix", "\"jacobian\""),
+            ],
+        );
+        let mut solver = FluidSolver::new(&s).unwrap();
+        let dt = s.scene.t_end / steps as f64;
+        for _ in 0..steps {
+            solver.step(dt).unwrap();
+        }
+        solver.u[..solver.dm.num_velocity_dofs()].to_vec()
+    };
+    let reference = velocity(400, "\"implicit\"");
+    let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let error = |u: &[f64]| {
+        let d: Vec<f64> = u.iter().zip(&reference).map(|(a, b)| a - b).collect();
+        norm(&d) / norm(&reference)
+    };
+    let mut errors = Vec::new();
+    for convection in ["\"implicit\"", "\"extrapolated\""] {
+        let e: Vec<f64> = [25, 50]
+            .iter()
+            .map(|&n| error(&velocity(n, convection)))
+            .collect();
+        let o = order(e[0], e[1], 2.0);
+        println!(
+            "backflow channel, convection {convection}: velocity error {:.3e} (25 steps) {:.3e} (50) order {o:.2}",
+            e[0], e[1]
+        );
+        // (the reversal and the backflow term keep the order below one at these steps)
+        assert!(e[1] < 0.75 * e[0], "{convection}: {e:?}");
+        errors.push(e);
+    }
+    for k in 0..2 {
+        assert!(errors[1][k] < 1.5 * errors[0][k], "{errors:?}");
+    }
+    // one linear solve a step
+    let s = scene(
+        TAYLOR_GREEN,
+        &[
+            ("fluid.convection", "\"extrapolated\""),
+            ("fluid.newton.matrix", "\"jacobian\""),
+            ("fluid.newton.reuse_factorization", "false"),
+        ],
+    );
+    let sum = run(&s, None).unwrap();
+    assert_eq!(
+        sum.newton_iterations, s.scene.steps,
+        "one correction a step"
+    );
+}

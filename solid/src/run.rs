@@ -123,7 +123,8 @@ pub struct CavitySummary {
     pub pressure: f64,
     pub pressure_min: f64,
     pub pressure_max: f64,
-    pub max_volume_change: f64,
+    /// the largest |ΔV| of a committed step, in volume units
+    pub max_abs_volume_change: f64,
 }
 
 /// The energies of a dynamic run: kinetic `½ vᵀ M v` and strain `∫ W dΩ₀`.
@@ -804,8 +805,9 @@ pub struct SolidRun {
     /// the cavity's pressure (last, least, largest) and the largest |volume change|
     /// over the committed steps (`solid.volume_constraint`)
     cavity: Option<(f64, f64, f64, f64)>,
-    /// the scene's end time, and whether the load curve is in absolute time (points,
-    /// an exact motion) rather than relative to it
+    /// the scene's end time, and whether the loads are independent of it (a curve in
+    /// absolute time: points, an exact motion; or no load of the solid's own that the
+    /// curve scales — a coupled wall loaded by the fluid alone)
     t_end: f64,
     absolute_curve: bool,
 }
@@ -879,8 +881,17 @@ impl SolidRun {
             schedule: scene.scene.checkpoint.clone(),
             cavity: None,
             t_end,
+            // the curve's shape depends on t_end only through the loads it scales: the
+            // scene's pressures, tractions, body force and prescribed displacements
             absolute_curve: s.exact.is_some()
-                || matches!(s.load_curve, Some(crate::scene::LoadCurve::Points { .. })),
+                || matches!(s.load_curve, Some(crate::scene::LoadCurve::Points { .. }))
+                || (s.load.is_empty()
+                    && s.body_force == [0.0; 3]
+                    && s.boundary.iter().all(|b| match &b.value {
+                        crate::scene::BcValue::Number(v) => *v == 0.0,
+                        crate::scene::BcValue::Vector(v) => v.iter().all(|x| *x == 0.0),
+                        crate::scene::BcValue::Named(_) => false,
+                    })),
         })
     }
 
@@ -993,7 +1004,7 @@ impl SolidRun {
                 pressure: c.0,
                 pressure_min: c.1,
                 pressure_max: c.2,
-                max_volume_change: c.3,
+                max_abs_volume_change: c.3,
             }),
         };
         if let Some(dir) = self.out.dir() {

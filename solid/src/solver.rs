@@ -89,9 +89,12 @@ fn current_area(fv: &FacetValues, state: &[f64], q: usize) -> ([[f64; 3]; 3], [f
 /// `V(u) − V(0) = −(S(u) − S(0))/d = 0`, `S(u) = ∫_Γ x·n dΓ` on the current region
 ///
 /// (`n` the solid's outward normal: the cavity lies on its other side; the divergence
-/// theorem over the cavity, whose other walls do not move). Its gradient
+/// theorem over the cavity). This is the cavity's volume change when every other wall
+/// of the cavity is fixed, edges included, or is a plane through the coordinate origin
+/// that the region's edges slide on (`x·n = 0` there); an edge sliding on a wall away
+/// from the origin changes that wall's `∫ x·n` too, which the measure misses. Its gradient
 /// `G = ∂V/∂u = −∫_Γ φ n dΓ` is minus the residual of a unit follower pressure, so the
-/// bordered system `[K −G; −Gᵀ 0] [δu; δp₀] = −[R; ΔV]` is symmetric; it is solved with
+/// bordered system `[K −G; −Gᵀ 0] [δu; δp₀] = [−R; ΔV]` is symmetric; it is solved with
 /// the factorization of `K` at hand: `δu = a + b δp₀`, `K a = −R`, `K b = G`,
 /// `δp₀ = −(ΔV + Gᵀa)/(Gᵀb)` (in a dynamic step, whose residual weights the loads by
 /// the generalized-α `c_k`, `K b = c_k G`).
@@ -665,8 +668,15 @@ impl Problem {
         let mut prev_norm = f64::INFINITY;
         let mut slow_symmetric = 0;
         let constrained = cons.row_mask(&w.dm);
-        // the cavity's volume change and gradient at the iterate ([`VolumeConstraint`])
+        // the cavity's volume change and gradient at the iterate ([`VolumeConstraint`]),
+        // and how far the mesh lies from the origin (the round-off of its measure)
         let mut cavity: Option<(f64, Vec<f64>)> = None;
+        let reach = match self.volume {
+            Some(_) => (self.mesh.nodes.iter())
+                .map(|x| (x[0] * x[0] + x[1] * x[1] + x[2] * x[2]).sqrt())
+                .fold(0.0, f64::max),
+            None => 0.0,
+        };
         for it in 0..self.max_iterations {
             // modified Newton: the factorization at hand while it contracts fast enough
             let mut fresh = self.reuse_ratio.is_none() || w.factored.is_none();
@@ -756,9 +766,9 @@ impl Problem {
             // so a residual still falling fast goes on to rtol
             let stalled = it > 0 && norm > 0.25 * prev_norm;
             // the cavity's volume held to round-off of its measure (the region's area
-            // times the solid's size)
+            // times its distance from the origin and the solid's size: S sums x·n)
             let volume_held = cavity.as_ref().is_none_or(|(dv, g)| {
-                dv.abs() <= 1e-12 * g.iter().map(|v| v.abs()).sum::<f64>() * w.size
+                dv.abs() <= 1e-12 * g.iter().map(|v| v.abs()).sum::<f64>() * (w.size + reach)
             });
             if volume_held
                 && (norm <= self.rtol * reference || norm <= floor || (stalled && norm <= roundoff))
@@ -1279,6 +1289,7 @@ impl SolidSolver {
                     // committed state
                     from_committed = true;
                     self.u.clone_from(&self.u_n);
+                    self.p0 = self.p0_n;
                     first = true;
                 }
                 Err(failure) if self.terms.is_some() => {

@@ -430,7 +430,7 @@ fn a_held_cavity_cancels_a_uniform_pressure_with_its_own() {
         println!("{shape}: cavity {c:?}");
         // the peak of the half-sine load: p = 0.4
         assert!((c.pressure_min + 0.4).abs() < 1e-14, "{shape}: {c:?}");
-        assert!(c.max_volume_change < 1e-14, "{shape}: {c:?}");
+        assert!(c.max_abs_volume_change < 1e-14, "{shape}: {c:?}");
         assert!(
             held.max_displacement < 1e-14,
             "{shape}: {}",

@@ -7,7 +7,7 @@
 //! the directory is complete). `--restart PATH` continues from such a directory, from a
 //! run's output directory (its newest complete checkpoint) or from one file.
 //!
-//! The file: the line `fsi-checkpoint 1`, the length of a TOML header (8 bytes, little
+//! The file: the line `fsi-checkpoint 2`, the length of a TOML header (8 bytes, little
 //! endian), the header, a checksum, then the arrays the header lists, `f64` little
 //! endian, one after the other. The header names the process, the protocol version ([`crate::VERSION`]),
 //! the scene, the steps committed, the time and the step length (their bits, so that
@@ -24,7 +24,7 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The file format's version (the first line).
-pub const FORMAT: u32 = 1;
+pub const FORMAT: u32 = 2;
 const MAGIC: &str = "fsi-checkpoint";
 /// Keys of `[scene]` a continued run may change.
 const FREE_HEADER_KEYS: [&str; 5] = ["steps", "t_end", "threads", "max_memory_gib", "checkpoint"];

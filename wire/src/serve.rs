@@ -352,7 +352,13 @@ fn steps<P: Participant>(
             }
             Kind::Solve => {
                 let n = h.step;
-                let numbers = p.solve_with(&data)?;
+                let mut numbers = p.solve_with(&data)?;
+                if fault_step() == Some(n) {
+                    // (fault injection: the receiver must refuse it)
+                    if let Some(x) = numbers.first_mut() {
+                        *x = f64::NAN;
+                    }
+                }
                 solved = true;
                 data.clear();
                 let time = p.time();
@@ -442,6 +448,15 @@ pub fn serve<P: Participant>(
     // exit can be lost): it answers with a last Shutdown
     let _ = expect(&link, &[Kind::Shutdown], Duration::from_secs(5));
     Ok(())
+}
+
+/// The variable that makes a served process send a NaN in its StepDone of step `N`
+/// (0-based, the protocol's): fault injection for the coupler's tests, which must stop
+/// the run naming the process. Unset in normal use.
+pub const FAULT_NAN_AT_STEP: &str = "FSI_FAULT_NAN_AT_STEP";
+
+fn fault_step() -> Option<u64> {
+    std::env::var(FAULT_NAN_AT_STEP).ok()?.parse().ok()
 }
 
 /// `[serve] out` of a Setup text, if any.
