@@ -24,7 +24,6 @@ import csv
 import json
 import math
 import os
-import struct
 import subprocess
 import sys
 import tempfile
@@ -34,6 +33,7 @@ import numpy as np
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
 from added_mass import ROOT, COUPLER  # noqa: E402
 from refine_ale import loglog  # noqa: E402
+from tube_ode import solid_interface  # noqa: E402
 
 MU_S, LAMBDA_S, MU, L_STEADY = 40.0, 80.0, 1.0, 16.0
 
@@ -50,16 +50,7 @@ def half_width(p):
 
 def wall(log):
     """The solid's exchange nodes (x) and their converged y-displacement."""
-    from mcap.reader import make_reader
-    coords = disp = None
-    with open(log, "rb") as f:
-        for _, ch, m in make_reader(f).iter_messages():
-            words = (len(m.data) - 56) // 8
-            if ch.topic == "/solid/up/ready":
-                text = (struct.unpack_from("<Q", m.data, 48)[0] + 7) // 8
-                coords = struct.unpack_from(f"<{words - text}d", m.data, 56 + 8 * text)
-            elif ch.topic == "/solid/up/displacement":
-                disp = struct.unpack_from(f"<{words}d", m.data, 56)
+    coords, disp = solid_interface(log)
     return sorted((coords[3 * i], disp[3 * i + 1]) for i in range(len(coords) // 3))
 
 

@@ -50,7 +50,9 @@ def radius(p):
     return (lo + hi) / 2
 
 
-def interface(log):
+def solid_interface(log):
+    """The solid's exchange-node coordinates (its Ready) and its last interface
+    displacement, x y z per node, from a coupled run's log (the official mcap reader)."""
     from mcap.reader import make_reader
     coords = disp = None
     with open(log, "rb") as f:
@@ -61,6 +63,11 @@ def interface(log):
                 coords = struct.unpack_from(f"<{words - text}d", m.data, 56 + 8 * text)
             elif ch.topic == "/solid/up/displacement":
                 disp = struct.unpack_from(f"<{words}d", m.data, 56)
+    return coords, disp
+
+
+def interface(log):
+    coords, disp = solid_interface(log)
     rings = {}
     for i in range(len(coords) // 3):
         x, y, z = coords[3 * i:3 * i + 3]
