@@ -363,7 +363,7 @@ pub struct FluidSection {
     /// time series per step: boundary quantities and probes ([`crate::history`])
     #[serde(default)]
     pub history: crate::history::HistorySpec,
-    /// quadrature degree (default: the element's default)
+    /// quadrature degree (default: the element's, 5 on tetrahedra: `fluid::solver::fluid_degree`)
     pub quadrature: Option<usize>,
     /// the continuity equation when the mesh moves: "conservative" (default) or "current"
     #[serde(default)]

@@ -210,6 +210,17 @@ pub struct FluidSolver {
     pub assembly_s: f64,
 }
 
+/// The fluid's default quadrature degree: the element's ([`default_degree`]), but 5 on
+/// tetrahedra — the collapsed rule of 27 points instead of 64: on Beltrami (11 cells,
+/// 142 497 DOFs) ε_v 2.286e-4 and ε_p 3.671e-3 against 2.287e-4 and 3.669e-3 with
+/// degree 6, the assembly 12.5 s instead of 22.1 s. `fluid.quadrature` overrides it.
+pub fn fluid_degree(shape: fem::CellShape) -> usize {
+    match shape {
+        fem::CellShape::Tet => 5,
+        s => default_degree(s),
+    }
+}
+
 fn fmt_history(h: &[f64]) -> String {
     h.iter()
         .map(|v| format!("{v:.3e}"))
@@ -407,7 +418,7 @@ impl FluidSolver {
         let signs: Vec<i8> = (0..dm.num_dofs())
             .map(|i| if i < nvel_dofs { 1 } else { -1 })
             .collect();
-        let degree = f.quadrature.unwrap_or(default_degree(mesh.shape));
+        let degree = f.quadrature.unwrap_or(fluid_degree(mesh.shape));
         let quad = Quadrature::for_shape(mesh.shape, degree);
         let cv = CellValues::new(&dm.geometry, &dm.element, &quad);
         let fv = FacetValues::new(&dm.geometry, &dm.element, degree);
