@@ -4,6 +4,9 @@ rigid against compliant (Figures 21-22).
 
     .venv/bin/python runs/studies/coronary.py [--out runs/results/coronary] [--runs DIR]
 
+(needs numpy, meshio and matplotlib in the .venv: `.venv/bin/pip install matplotlib`;
+the tests' .venv of .ci/run has the first two)
+
 Runs the rigid wall (`fluid run`, the fluid section alone) and the compliant wall
 (`coupler run`: fluid, solid and grid, two-way ALE) for two cardiac cycles (T = 0.75 s,
 64 steps per cycle), or reads them from --runs DIR (DIR/rigid, DIR/compliant). Draws
