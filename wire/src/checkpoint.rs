@@ -118,9 +118,10 @@ pub fn first_difference(a: &toml::Value, b: &toml::Value, key: &str) -> Option<S
     }
 }
 
-fn fnv(data: &[u8]) -> u64 {
+/// FNV-1a over the parts one after the other (the header and the data, hashed in place).
+fn fnv(parts: &[&[u8]]) -> u64 {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
-    for b in data {
+    for b in parts.iter().flat_map(|p| p.iter()) {
         h ^= *b as u64;
         h = h.wrapping_mul(0x0000_0100_0000_01b3);
     }
@@ -294,7 +295,7 @@ impl Checkpoint {
         let mut out = format!("{MAGIC} {FORMAT}\n").into_bytes();
         out.extend_from_slice(&(header.len() as u64).to_le_bytes());
         out.extend_from_slice(header.as_bytes());
-        let sum = fnv(&[header.as_bytes(), &data].concat());
+        let sum = fnv(&[header.as_bytes(), &data]);
         out.extend_from_slice(&sum.to_le_bytes());
         out.extend_from_slice(&data);
         out
@@ -329,7 +330,7 @@ impl Checkpoint {
         let sum = rest.get(end - 8..end).ok_or_else(truncated)?;
         let sum = u64::from_le_bytes(sum.try_into().expect("8"));
         let data = &rest[end..];
-        if sum != fnv(&[header, data].concat()) {
+        if sum != fnv(&[header, data]) {
             return Err(format!(
                 "{name}: the checkpoint does not match its checksum (the file is damaged or truncated)"
             ));
