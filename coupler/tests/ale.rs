@@ -560,12 +560,10 @@ fn a_process_that_hangs_or_dies_mid_run_stops_the_two_way_run_naming_it() {
             )
             .unwrap();
             let out = dir.join(format!("{name}-{fault}"));
-            let child = Command::new(env!("CARGO_BIN_EXE_coupler"))
-                .args([
-                    "run",
-                    "runs/fsi-channel-2d.toml",
-                    "--out",
-                    out.to_str().unwrap(),
+            // exit 1, no child left, the log readable
+            let err = failed_channel_run(
+                &out,
+                &[
                     "--command",
                     &format!("{name}={}", wrapper.display()),
                     "--set",
@@ -574,22 +572,14 @@ fn a_process_that_hangs_or_dies_mid_run_stops_the_two_way_run_naming_it() {
                     "scene.steps=2000",
                     "--set",
                     "scene.t_end=100.0",
-                ])
-                .current_dir(fsi_tests::workspace_root())
-                .stdout(Stdio::null())
-                .stderr(Stdio::piped())
-                .spawn()
-                .unwrap();
-            let pid = child.id();
-            let o = child.wait_with_output().unwrap();
-            let err = String::from_utf8_lossy(&o.stderr);
+                ],
+            );
             let last = err
                 .trim()
                 .lines()
                 .find(|l| l.starts_with("coupler:"))
                 .unwrap_or("");
             println!("{name} {fault} mid-run: {last}");
-            assert_eq!(o.status.code(), Some(1), "{name} {fault}: {err}");
             assert!(
                 last.contains(&format!("coupler: {name}")),
                 "{name} {fault}: {err}"
@@ -606,10 +596,6 @@ fn a_process_that_hangs_or_dies_mid_run_stops_the_two_way_run_naming_it() {
             let steps = std::fs::read_to_string(out.join("grid/history.csv"))
                 .map_or(0, |h| h.lines().count().saturating_sub(1));
             assert!(steps >= 2, "{name} {fault}: {steps} steps before");
-            assert!(
-                fsi_tests::children_of(pid).is_empty(),
-                "{name} {fault}: a child is left"
-            );
             let run_id = err
                 .split("[coupler] run ")
                 .nth(1)
@@ -621,8 +607,6 @@ fn a_process_that_hangs_or_dies_mid_run_stops_the_two_way_run_naming_it() {
                 left.is_empty(),
                 "{name} {fault}: shared memory left: {left:?}"
             );
-            let o = coupler(&["inspect", out.join("exchange.mcap").to_str().unwrap()]);
-            assert!(o.status.success(), "{name} {fault}: the log stays readable");
         }
     }
 }

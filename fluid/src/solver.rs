@@ -986,13 +986,11 @@ impl FluidSolver {
             }
         }
         if self.convection == Convection::Extrapolated {
-            // v* = 2vⁿ − vⁿ⁻¹ (BDF2 where its history is, as in `time_terms`), vⁿ
+            // v* = 2vⁿ − vⁿ⁻¹ where BDF2 has its history (the outlets' `bdf2`), vⁿ
             // (backward Euler)
-            let linear =
-                self.scheme == TimeScheme::Bdf2 && (self.steps_done >= 1 || self.exact.is_some());
             let nv = self.dm.num_velocity_dofs();
             self.extrapolated = (0..nv)
-                .map(|i| match linear {
+                .map(|i| match bdf2 {
                     true => 2.0 * self.u_n[i] - self.u_nm1[i],
                     false => self.u_n[i],
                 })
