@@ -103,6 +103,44 @@ pub struct VolumeConstraint {
     pub facets: Vec<BoundaryFacet>,
 }
 
+/// The cavity pressure's part of a Newton correction ([`VolumeConstraint`]): with `r`
+/// holding `a = K⁻¹(−R)` (solved by the factorization at hand, LDLᵀ when `symmetric`),
+/// `b = K⁻¹(c_k G)` — its right-hand side constrained as the residual was (the held
+/// rows' increments zero: the iterate meets the essential conditions) — and
+/// `δp₀ = −(ΔV + Gᵀa)/(Gᵀb)`; `r` becomes `δu = a + b δp₀`. Returns `δp₀`.
+fn bordered_correction(
+    w: &mut Work,
+    cons: &Constraints,
+    symmetric: bool,
+    u: &[f64],
+    (dv, g, weight): (f64, &[f64], f64),
+    r: &mut [f64],
+) -> Result<f64, String> {
+    let mut b: Vec<f64> = g.iter().map(|v| weight * v).collect();
+    if symmetric {
+        cons.apply_rhs_symmetric(&w.dm, &mut b, u);
+    } else {
+        cons.apply_rhs(&w.dm, &mut b, u);
+    }
+    match (&mut w.ldlt, symmetric) {
+        (Some((ldlt, _)), true) => ldlt.solve_in_place(&mut b),
+        _ => w.lu.solve_in_place(&mut b),
+    }
+    .map_err(|e| e.to_string())?;
+    let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
+    let (gb, ga) = (dot(g, &b), dot(g, r));
+    if !(gb > 0.0) {
+        return Err(format!(
+            "solid.volume_constraint: the cavity's compliance Gᵀ K⁻¹ G = {gb:e} is not positive (the region must close a cavity with walls that do not move, and the solid must be able to change its volume)"
+        ));
+    }
+    let dp0 = -(dv + ga) / gb;
+    for (ri, bi) in r.iter_mut().zip(&b) {
+        *ri += bi * dp0;
+    }
+    Ok(dp0)
+}
+
 /// A body force per unit reference volume as a function of the reference position.
 pub type BodyForceFn = dyn Fn([f64; 3]) -> [f64; 3] + Send + Sync;
 
@@ -818,34 +856,9 @@ impl Problem {
                 w.factored = Some(symmetric);
             }
             if let Some((dv, g)) = &cavity {
-                // the bordered system by the factorization at hand: δu = a + b δp₀, b's
-                // right-hand side G constrained as the residual was (the held rows'
-                // increments zero: the iterate meets the essential conditions)
                 // (a dynamic step's residual carries the loads weighted by c_k)
                 let weight = inertia.map_or(1.0, |(_, t)| t.c_k);
-                let mut b: Vec<f64> = g.iter().map(|v| weight * v).collect();
-                if symmetric {
-                    cons.apply_rhs_symmetric(&w.dm, &mut b, u);
-                } else {
-                    cons.apply_rhs(&w.dm, &mut b, u);
-                }
-                match (&mut w.ldlt, symmetric) {
-                    (Some((ldlt, _)), true) => ldlt.solve_in_place(&mut b),
-                    _ => w.lu.solve_in_place(&mut b),
-                }
-                .map_err(|e| e.to_string())?;
-                let dot = |x: &[f64], y: &[f64]| x.iter().zip(y).map(|(p, q)| p * q).sum::<f64>();
-                let (gb, ga) = (dot(g, &b), dot(g, r));
-                if !(gb > 0.0) {
-                    return Err(format!(
-                        "solid.volume_constraint: the cavity's compliance Gᵀ K⁻¹ G = {gb:e} is not positive (the region must close a cavity with walls that do not move, and the solid must be able to change its volume)"
-                    ));
-                }
-                let dp0 = -(dv + ga) / gb;
-                for (ri, bi) in r.iter_mut().zip(&b) {
-                    *ri += bi * dp0;
-                }
-                w.p0 += dp0;
+                w.p0 += bordered_correction(w, &cons, symmetric, u, (*dv, g, weight), r)?;
             }
             let mut step: f64 = 0.0;
             for i in 0..n {
