@@ -13,16 +13,19 @@
 //! * [`acceleration`]: the next iterate of an implicit coupling step (constant
 //!   relaxation, Aitken, IQN-ILS with reuse and filtering);
 //! * [`scheme`]: coupling schemes — the order of BeginStep, data, Solve, StepDone and
-//!   Commit across the participants (single process; explicit one-way staggered);
+//!   Commit across the participants (single process; explicit one-way staggered;
+//!   implicit two-way ALE with sub-iterations and [`acceleration`]);
+//! * [`fictitious`]: the fictitious-domain scheme — a body immersed in the fluid, the
+//!   multiplier solve of the interface system per Newton iteration;
 //! * [`run`]: `coupler run` — the scene's processes, launch, set-up, scheme, summary;
 //! * [`record`]: the MCAP log (one channel per process, direction and kind);
 //! * [`replay`]: `coupler inspect` and `coupler replay`.
 //!
-//! Not yet: the implicit scheme with sub-iterations driving [`acceleration`], the grid
-//! process (its solver is `mesher::grid`), the fictitious-domain multiplier solve; their message kinds
-//! (Rollback, Displacement, Velocity, Response, Compliance) are in the protocol.
+//! Not yet: the fictitious domain for a flexible body (the solid process's `C_s`) and a
+//! Krylov multiplier solve for interfaces too large for dense compliances.
 
 pub mod acceleration;
+pub mod fictitious;
 pub mod mapping;
 pub mod process;
 pub mod record;

@@ -42,7 +42,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The keys of `[coupling]` besides `NAME_command` and `NAME_interface`.
-const KEYS: [&str; 11] = [
+const KEYS: [&str; 12] = [
+    "gauss_points",
     "wall_velocity",
     "predictor",
     "scheme",
@@ -70,6 +71,8 @@ pub struct Coupling {
     pub on_nonconvergence: Option<String>,
     pub wall_velocity: Option<String>,
     pub predictor: Option<String>,
+    /// fictitious domain: Gauss points per interface segment in the fluid
+    pub gauss_points: Option<usize>,
     /// `NAME_command`: the program and its arguments (an array of words, or one string
     /// split as a shell splits it)
     pub commands: Vec<(String, Vec<String>)>,
@@ -167,6 +170,14 @@ impl Coupling {
                         ],
                     )?)
                 }
+                "gauss_points" => {
+                    let g = v.as_integer().filter(|&g| (1..=10).contains(&g));
+                    c.gauss_points = Some(g.ok_or_else(|| {
+                        Error::new(format!(
+                            "{file}: coupling.gauss_points = {v}: allowed an integer 1..=10 (Gauss points per interface segment)"
+                        ))
+                    })? as usize);
+                }
                 "max_iterations" => {
                     let m = v.as_integer().filter(|&m| (1..=10_000).contains(&m));
                     c.max_iterations = Some(m.ok_or_else(|| {
@@ -220,13 +231,34 @@ impl Coupling {
             ("predictor", c.predictor.is_some()),
         ];
         // (another scheme's name is refused with the schemes allowed, by the plan)
+        let scheme = c.scheme.as_deref().unwrap_or("(missing)");
         if matches!(c.scheme.as_deref(), None | Some("one_way")) {
             if let Some((k, _)) = implicit_keys.iter().find(|(_, set)| *set) {
                 return Err(Error::new(format!(
-                    "{file}: coupling.{k}: only the \"implicit\" scheme iterates (coupling.scheme = {:?})",
-                    c.scheme.as_deref().unwrap_or("(missing)")
+                    "{file}: coupling.{k}: only the \"implicit\" and \"fictitious_domain\" schemes iterate (coupling.scheme = {scheme:?})"
                 )));
             }
+        }
+        // the fictitious domain's Newton has no fixed point to accelerate and no wall
+        if c.scheme.as_deref() == Some("fictitious_domain") {
+            let ale_only = [
+                "acceleration",
+                "force_tolerance",
+                "wall_velocity",
+                "predictor",
+            ];
+            if let Some((k, _)) = implicit_keys
+                .iter()
+                .find(|(k, set)| *set && ale_only.contains(k))
+            {
+                return Err(Error::new(format!(
+                    "{file}: coupling.{k}: a key of the \"implicit\" ALE scheme (coupling.scheme = \"fictitious_domain\" takes tolerance, absolute_tolerance, max_iterations, on_nonconvergence, gauss_points)"
+                )));
+            }
+        } else if c.gauss_points.is_some() {
+            return Err(Error::new(format!(
+                "{file}: coupling.gauss_points: only the \"fictitious_domain\" scheme has an immersed interface (coupling.scheme = {scheme:?})"
+            )));
         }
         Ok(c)
     }
@@ -337,12 +369,25 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
     }
     let coupling = Coupling::parse(table.get("coupling"), &names, file)?;
     if names.len() > 1 {
+        let body: Vec<&str> = names
+            .iter()
+            .map(String::as_str)
+            .filter(|n| *n != "fluid")
+            .collect();
+        let fd: Vec<&str> = ["fluid"].into_iter().chain(body.first().copied()).collect();
         let (scheme, needs): (&str, &[&str]) = match coupling.scheme.as_deref() {
             Some("one_way") => ("one_way", &["fluid", "solid"]),
             Some("implicit") => ("implicit", &["fluid", "grid", "solid"]),
+            Some("fictitious_domain") if body.len() == 1 => ("fictitious_domain", &fd),
+            Some("fictitious_domain") => {
+                return Err(Error::new(format!(
+                    "{file}: the fictitious_domain scheme couples [fluid] and one immersed body (a [valve]); the scene has [{}]",
+                    names.join("], [")
+                )));
+            }
             other => {
                 return Err(Error::new(format!(
-                    "{file}: [{}]: coupling.scheme = {:?}: allowed \"one_way\" (the fluid's wall forces load the solid, the fluid mesh fixed) or \"implicit\" (two-way ALE: [fluid], [solid] and [grid], sub-iterations per step; fictitious-domain coupling is not implemented yet)",
+                    "{file}: [{}]: coupling.scheme = {:?}: allowed \"one_way\" (the fluid's wall forces load the solid, the fluid mesh fixed), \"implicit\" (two-way ALE: [fluid], [solid] and [grid], sub-iterations per step) or \"fictitious_domain\" ([fluid] and an immersed [valve], the multiplier solve per Newton iteration)",
                     names.join("], ["),
                     other.unwrap_or("(missing)")
                 )));
@@ -350,6 +395,8 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
         };
         let mut sorted = names.clone();
         sorted.sort();
+        let mut needs = needs.to_vec();
+        needs.sort();
         if sorted != needs {
             return Err(Error::new(format!(
                 "{file}: the {scheme} scheme couples [{}]; the scene has [{}]",
@@ -549,11 +596,11 @@ fn setup_text(
     base: &Path,
     interface: Option<&str>,
     restart: Option<&Path>,
+    mut serve: toml::Table,
 ) -> Result<String, Error> {
     let mut section = toml::Table::new();
     section.insert("scene".into(), table["scene"].clone());
     section.insert(name.into(), table[name].clone());
-    let mut serve = toml::Table::new();
     serve.insert(
         "out".into(),
         toml::Value::String(out.join(name).display().to_string()),
@@ -606,9 +653,10 @@ fn drive(
         procs.push(p);
     }
     let implicit = c.scheme.as_deref() == Some("implicit");
+    let fictitious = c.scheme.as_deref() == Some("fictitious_domain");
     let fluid_interface = Coupling::get(&c.interfaces, "fluid").map_or("wall", String::as_str);
     for p in procs.iter_mut() {
-        let interface = coupled.then(|| {
+        let interface = (coupled && !fictitious).then(|| {
             Coupling::get(&c.interfaces, &p.name)
                 .map(String::as_str)
                 .unwrap_or(match p.name.as_str() {
@@ -621,6 +669,7 @@ fn drive(
         });
         let needs: &[&str] = match (coupled, implicit, p.name.as_str()) {
             (false, ..) => &["step"],
+            _ if fictitious => &["step", "multiplier"],
             (true, false, _) => &["step", "nodal_force"],
             (true, true, "fluid") => &["step", "rollback", "nodal_force", "geometry", "velocity"],
             (true, true, "grid") => &["step", "rollback", "displacement", "geometry"],
@@ -644,6 +693,12 @@ fn drive(
             let file = wire::checkpoint::resolve(dir, "coupler", true).unwrap_or_default();
             file.with_file_name(format!("{}.ckpt", p.name))
         });
+        let mut serve = toml::Table::new();
+        if fictitious && p.name == "fluid" {
+            serve.insert("immersed".into(), "polyline".into());
+            let gauss = c.gauss_points.unwrap_or(3) as i64;
+            serve.insert("gauss".into(), toml::Value::Integer(gauss));
+        }
         let text = setup_text(
             &table,
             &p.name,
@@ -651,6 +706,7 @@ fn drive(
             &plan.base,
             interface.as_deref(),
             restart.as_deref(),
+            serve,
         )?;
         p.set_up(rec, run_id, &text, &needs)?;
     }
@@ -658,6 +714,20 @@ fn drive(
     let at = |name: &str| plan.names.iter().position(|n| n == name).expect("planned");
     let interface = if !coupled {
         crate::scheme::single(&mut procs[0], rec, run_id, t_end, ck)?
+    } else if fictitious {
+        let f = at("fluid");
+        let b = (0..procs.len()).find(|&i| i != f).expect("a body");
+        let [fluid, body] = procs.get_disjoint_mut([f, b]).expect("two processes");
+        let settings = crate::fictitious::Settings {
+            tolerance: c.tolerance.unwrap_or(1e-8),
+            absolute_tolerance: c.absolute_tolerance.unwrap_or(0.0),
+            max_iterations: c.max_iterations.unwrap_or(25),
+            on_nonconvergence: match c.on_nonconvergence.as_deref() {
+                Some("continue") => crate::scheme::OnNonConvergence::Continue,
+                _ => crate::scheme::OnNonConvergence::Stop,
+            },
+        };
+        crate::fictitious::fictitious_domain(fluid, body, &settings, rec, run_id, t_end, ck)?
     } else if !implicit {
         let (f, s) = (at("fluid"), at("solid"));
         let [fluid, solid] = procs.get_disjoint_mut([f, s]).expect("two processes");

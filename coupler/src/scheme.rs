@@ -403,7 +403,7 @@ fn norm(v: &[f64]) -> f64 {
 }
 
 /// The output of kind `kind` among `outputs`, with `per` values per node of `nodes`.
-fn output<'m>(
+pub(crate) fn output<'m>(
     p: &Process,
     outputs: &'m [Message],
     kind: Kind,

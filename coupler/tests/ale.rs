@@ -330,7 +330,7 @@ fn bad_coupled_scenes_are_refused_by_name() {
         ("coupling.max_iterations=0", "coupling.max_iterations = 0"),
         ("coupling.on_nonconvergence=\"ignore\"", "allowed \"stop\""),
         ("coupling.wall_velocity=\"fluid\"", "allowed \"mesh\""),
-        ("coupling.scheme=\"one_way\"", "only the \"implicit\" scheme iterates"),
+        ("coupling.scheme=\"one_way\"", "only the \"implicit\" and \"fictitious_domain\" schemes iterate"),
         ("coupling.scheme=\"monolithic\"", "allowed \"one_way\""),
         ("solid.mesh.cells=[10, 2]", "does not conform"),
         (

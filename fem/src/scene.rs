@@ -467,7 +467,7 @@ pub fn check_finite(table: &toml::Table, name: &str) -> Result<(), Error> {
 }
 
 /// The top-level sections a scene may have: `[scene]`, `[coupling]`, the processes
-/// `[fluid]`, `[solid]`, `[grid]`, and any process the scene names a command for
+/// `[fluid]`, `[solid]`, `[grid]`, `[valve]`, and any process the scene names a command for
 /// (`coupling.NAME_command`). Anything else — a misspelled section, a `--set` path that
 /// matches no section — is an error naming it and what is allowed (within a section,
 /// each process refuses the keys it does not know). `extra`: more process names (the
@@ -477,7 +477,7 @@ pub fn check_sections(table: &toml::Table, name: &str, extra: &[String]) -> Resu
     if table.contains_key("serve") {
         return Ok(());
     }
-    let mut allowed: Vec<String> = ["scene", "coupling", "fluid", "solid", "grid"]
+    let mut allowed: Vec<String> = ["scene", "coupling", "fluid", "solid", "grid", "valve"]
         .iter()
         .map(|s| s.to_string())
         .chain(extra.iter().cloned())

@@ -241,3 +241,147 @@ pub fn solve_prescribed(
         "immersed interface: Newton did not converge in {max_iterations} iterations (last residuals {last:?}, tolerance {tol:e})"
     )))
 }
+
+/// The most multiplier unknowns for which the fluid computes the dense interface
+/// compliance (one solve with its factorization per unknown).
+pub const MAX_DENSE: usize = 4000;
+
+/// The fluid's side of the coupler's fictitious-domain scheme (serve mode, `[serve]
+/// immersed`): per Newton iteration of a step, the interface of the step (a Geometry at
+/// its first iteration: the vertices of the body's polyline where the body is at the
+/// start of the step), the correction `δλ` of the last multiplier solve applied as the
+/// response `δv = K⁻¹ C_fᵀ δλ`, the load `C_fᵀ λ` of the multipliers, one Newton
+/// iteration; then `C_f v*` and the compliance `C_f K⁻¹ C_fᵀ` for the coupler, which adds
+/// the body's and solves for the next correction. Over the processes this is the
+/// monolithic Newton of fluid, body and constraint (the elimination of `δv` and of the
+/// body's unknowns is exact).
+pub struct Coupled {
+    /// Gauss points per segment
+    pub gauss: usize,
+    locator: Locator,
+    pub iface: Option<ImmersedInterface>,
+    /// the weighted residual of the step's first iteration (Newton's relative tolerance)
+    reference: f64,
+    /// iterations of the step begun
+    pub iterations: usize,
+}
+
+impl Coupled {
+    pub fn new(mesh: &Mesh, gauss: usize) -> Coupled {
+        Coupled {
+            gauss,
+            locator: Locator::new(mesh),
+            iface: None,
+            reference: 0.0,
+            iterations: 0,
+        }
+    }
+
+    pub fn begin_step(&mut self) {
+        self.iterations = 0;
+        self.reference = 0.0;
+    }
+
+    /// One Newton iteration: `geometry` (x y z per vertex, the first iteration of a
+    /// step), `correction` (δλ, from the second), the multipliers `lambda` (`dim` per
+    /// segment). Returns the weighted residual before the update, whether it meets the
+    /// Newton tolerances, the largest fluid speed after it, and whether it updated (a
+    /// converged residual after the first iteration is not updated: the test costs no
+    /// factorization, and the compliance is the last iteration's).
+    pub fn iterate(
+        &mut self,
+        f: &mut FluidSolver,
+        geometry: Option<&[f64]>,
+        correction: Option<&[f64]>,
+        lambda: &[f64],
+    ) -> Result<[f64; 4], Error> {
+        if let Some(g) = geometry {
+            if self.iterations > 0 {
+                return Err(Error::new(format!(
+                    "immersed interface: a geometry in iteration {} of the step (the interface of a step is given at its first iteration)",
+                    self.iterations
+                )));
+            }
+            if g.len() % 3 != 0 || g.len() < 6 {
+                return Err(Error::new(format!(
+                    "immersed interface: a geometry of {} values (x y z per vertex, at least 2 vertices)",
+                    g.len()
+                )));
+            }
+            let vertices: Vec<[f64; 3]> = g.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+            let iface =
+                ImmersedInterface::polyline(&f.mesh, &f.dm, &self.locator, &vertices, self.gauss)?;
+            if iface.len() > MAX_DENSE {
+                return Err(Error::new(format!(
+                    "immersed interface: {} multiplier unknowns ({} segments); the fluid gives a dense compliance for at most {MAX_DENSE} (fewer segments)",
+                    iface.len(),
+                    iface.segments
+                )));
+            }
+            self.iface = Some(iface);
+        } else if self.iterations == 0 {
+            return Err(Error::new(
+                "immersed interface: the first iteration of a step needs the geometry of the interface",
+            ));
+        }
+        let iface = self.iface.as_ref().expect("set above");
+        let m = iface.len();
+        for (what, v) in [("multipliers", Some(lambda)), ("correction", correction)] {
+            match v {
+                Some(v) if v.len() != m => {
+                    return Err(Error::new(format!(
+                    "immersed interface: {} {what} for {} segments ({m} expected: {} per segment)",
+                    v.len(),
+                    iface.segments,
+                    iface.dim
+                )))
+                }
+                _ => {}
+            }
+        }
+        let ndofs = f.u.len();
+        match correction {
+            Some(dl) if self.iterations == 0 => {
+                return Err(Error::new(format!(
+                "immersed interface: a correction of {} values before the step's first iteration",
+                dl.len()
+            )))
+            }
+            Some(dl) => {
+                let du = f.response(&iface.transpose(dl, ndofs))?;
+                for (u, d) in f.u.iter_mut().zip(&du) {
+                    *u += d;
+                }
+            }
+            None if self.iterations > 0 => return Err(Error::new(
+                "immersed interface: iteration after the first without the multipliers' correction",
+            )),
+            None => {}
+        }
+        f.set_load(iface.transpose(lambda, ndofs))?;
+        // the first iteration always updates (no Jacobian of the step is factored: its
+        // compliance is needed); a later one whose residual meets the tolerances is the
+        // step's convergence test and keeps the last factorization
+        let (_, updated) = f.newton_iteration_unless_converged(self.reference)?;
+        if self.iterations == 0 {
+            self.reference = f.newton_converged(0.0).1;
+        }
+        self.iterations += 1;
+        let (converged, norm) = f.newton_converged(self.reference);
+        Ok([
+            norm,
+            f64::from(u8::from(converged)),
+            f.max_speed(),
+            f64::from(u8::from(updated)),
+        ])
+    }
+
+    /// After an iteration: `C_f v*` and the dense compliance `C_f K⁻¹ C_fᵀ` (row-major).
+    pub fn outputs(&self, f: &mut FluidSolver) -> Result<(Vec<f64>, Vec<f64>), Error> {
+        let iface = self
+            .iface
+            .as_ref()
+            .ok_or_else(|| Error::new("immersed interface: outputs before an iteration"))?;
+        Ok((iface.apply(&f.u), iface.compliance(f)?))
+    }
+}

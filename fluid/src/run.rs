@@ -125,6 +125,8 @@ pub struct FluidRun {
     /// mesh has moved)
     pub interface: Option<fem::interface::Interface>,
     pub interface_coordinates: Vec<f64>,
+    /// the immersed interface of the fictitious-domain scheme (`[serve] immersed`)
+    pub immersed: Option<crate::immersed::Coupled>,
     name: String,
     out: fem::io::OutputDir,
     steps: usize,
@@ -132,7 +134,7 @@ pub struct FluidRun {
     /// steps committed
     done: usize,
     /// Newton iterations of the last solve
-    last_iterations: usize,
+    pub(crate) last_iterations: usize,
     /// the largest velocity magnitude over the committed steps
     max_speed: f64,
     /// the largest speed the data can drive so far (the initial state's among them)
@@ -201,6 +203,7 @@ impl FluidRun {
             solver,
             interface: None,
             interface_coordinates: Vec::new(),
+            immersed: None,
             name: scene.scene.name.clone(),
             out,
             steps,
@@ -320,6 +323,10 @@ impl Lifecycle for FluidRun {
                 "begin_step: all {} steps of the run are done",
                 self.steps
             )));
+        }
+        if let Some(i) = &mut self.immersed {
+            i.begin_step();
+            self.last_iterations = 0;
         }
         self.solver.begin_step(self.solver.t + self.dt, self.dt)
     }

@@ -31,20 +31,62 @@ use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str =
-    "fluid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,geometry,velocity";
+    "fluid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,geometry,velocity,multiplier";
 
 /// The Setup: the scene, the output directory, the interface.
 fn setup(text: &str, out: Option<PathBuf>) -> Result<FluidRun, String> {
     let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
     let region = wire::serve::serve_key(text, "interface");
-    FluidRun::new(&scene, out.as_deref())
+    let mut run = FluidRun::new(&scene, out.as_deref())
         .map_err(|e| e.0)?
         .with_interface(region.as_deref())
-        .map_err(|e| format!("[serve] {e}"))
+        .map_err(|e| format!("[serve] {e}"))?;
+    if let Some(kind) = wire::serve::serve_key(text, "immersed") {
+        if kind != "polyline" {
+            return Err(format!(
+                "[serve] immersed = {kind:?}: allowed \"polyline\" (a 2D fluid's immersed interface)"
+            ));
+        }
+        let t: toml::Table = toml::from_str(text).map_err(|e| e.to_string())?;
+        let gauss = t["serve"]
+            .get("gauss")
+            .and_then(|g| g.as_integer())
+            .unwrap_or(3);
+        if !(1..=10).contains(&gauss) {
+            return Err(format!(
+                "[serve] gauss = {gauss}: allowed 1..=10 Gauss points per segment"
+            ));
+        }
+        if run.solver.mesh.dim() != 2 {
+            return Err(
+                "[serve] immersed: a polyline is the interface of a 2D fluid (scene.dim = 2)"
+                    .into(),
+            );
+        }
+        run.immersed = Some(crate::immersed::Coupled::new(
+            &run.solver.mesh,
+            gauss as usize,
+        ));
+    }
+    Ok(run)
 }
 
 impl Participant for FluidRun {
     fn ready(&self) -> Ready {
+        if self.immersed.is_some() {
+            return Ready {
+                steps: self.steps(),
+                report: vec![
+                    "residual".into(),
+                    "converged".into(),
+                    "speed".into(),
+                    "updated".into(),
+                ],
+                outputs: vec![Kind::Velocity, Kind::Compliance],
+                interface: "immersed".into(),
+                ..Ready::default()
+            };
+        }
         let iface = self.interface.as_ref();
         Ready {
             steps: self.steps(),
@@ -58,12 +100,19 @@ impl Participant for FluidRun {
     }
 
     fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
+        if self.immersed.is_some() {
+            return immersed_iteration(self, data);
+        }
         take_motion(self, data)?;
         let its = Lifecycle::solve(self).map_err(|e| e.0)?;
         Ok(vec![its as f64])
     }
 
     fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
+        if let Some(i) = &self.immersed {
+            let (v, s) = i.outputs(&mut self.solver).map_err(|e| e.0)?;
+            return Ok(vec![(Kind::Velocity, v), (Kind::Compliance, s)]);
+        }
         let Some(iface) = &self.interface else {
             return Ok(Vec::new());
         };
@@ -126,6 +175,33 @@ fn take_motion(run: &mut FluidRun, data: &[Message]) -> Result<(), String> {
     run.solver
         .set_interface_motion(&nodes, wall, dt)
         .map_err(|e| e.0)
+}
+
+/// One Newton iteration of the fictitious-domain scheme ([`crate::immersed::Coupled`]):
+/// the Geometry (first iteration of a step), the Response δλ (the others) and the
+/// Traction λ.
+fn immersed_iteration(run: &mut FluidRun, data: &[Message]) -> Result<Vec<f64>, String> {
+    let (mut geometry, mut correction, mut lambda) = (None, None, None);
+    for m in data {
+        match m.kind().expect("validated") {
+            Kind::Geometry => geometry = Some(&m.numbers[..]),
+            Kind::Response => correction = Some(&m.numbers[..]),
+            Kind::Traction => lambda = Some(&m.numbers[..]),
+            k => {
+                return Err(format!(
+                    "{}: the fluid of a fictitious-domain run takes the interface's geometry, the multipliers (traction) and their correction (response) only",
+                    k.name()
+                ))
+            }
+        }
+    }
+    let lambda = lambda.ok_or("Solve without the multipliers (a traction, 2 per segment)")?;
+    let i = run.immersed.as_mut().expect("immersed");
+    let numbers = i
+        .iterate(&mut run.solver, geometry, correction, lambda)
+        .map_err(|e| e.0)?;
+    run.last_iterations = i.iterations;
+    Ok(numbers.to_vec())
 }
 
 /// Serve run `run_id` as process `name`.

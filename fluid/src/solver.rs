@@ -203,6 +203,9 @@ pub struct FluidSolver {
     /// the step begun and not yet committed
     current: Option<Step>,
     pub newton_iterations: usize,
+    /// the weighted residual norm before the last `newton_iteration` and its round-off
+    /// floor ([`FluidSolver::newton_converged`])
+    iteration_norms: [f64; 2],
     /// the weighted residual norms of the last Newton solve, first and last
     pub last_residuals: [f64; 2],
     /// GMRES iterations so far (`newton.linear = "gmres"`)
@@ -489,6 +492,7 @@ impl FluidSolver {
             last_hist: Vec::new(),
             current: None,
             newton_iterations: 0,
+            iteration_norms: [0.0; 2],
             last_residuals: [0.0; 2],
             krylov_iterations: 0,
             assembly_s: 0.0,
@@ -1278,22 +1282,112 @@ impl FluidSolver {
         result
     }
 
-    fn full_newton_iteration(&mut self, step: &Step) -> Result<f64, Error> {
+    /// The constrained Jacobian (in `self.matrix`) and right-hand side `−R` at the
+    /// current iterate, with Newton's norms of the residual; the plain norm.
+    fn linearize(&mut self, step: &Step) -> Result<(Vec<f64>, f64), Error> {
         let mut r = vec![0.0; self.u.len()];
         self.assemble(step.t, step.c0, &step.hist, true, &mut r)?;
         r.iter_mut().for_each(|v| *v = -*v);
         step.cons.apply_rhs(&self.dm, &mut r, &self.u);
         let norm = r.iter().map(|v| v * v).sum::<f64>().sqrt();
+        // Newton's own measures (see `newton`): the weighted norm and its round-off floor
+        let weight = self.row_weight();
+        let constrained = step.cons.row_mask(&self.dm);
+        let floor =
+            self.matrix
+                .residual_floor(&self.u, |i| if constrained[i] { 0.0 } else { weight(i) });
+        self.iteration_norms = [weighted_norm(&r, weight), floor];
         step.cons.apply_matrix(&self.dm, &mut self.matrix);
+        Ok((r, norm))
+    }
+
+    /// A Newton iteration that stops short of the update where the residual already
+    /// meets the tolerances ([`newton_converged`](Self::newton_converged) with
+    /// `reference`) and a Jacobian of this step is factored: the coupled step's
+    /// convergence test costs no factorization. The plain norm and whether it updated.
+    pub fn newton_iteration_unless_converged(
+        &mut self,
+        reference: f64,
+    ) -> Result<(f64, bool), Error> {
+        let Some(step) = self.current.take() else {
+            return Err(Error::new(
+                "newton_iteration: no step begun (begin_step first)",
+            ));
+        };
+        let result = self.linearize(&step).and_then(|(mut r, norm)| {
+            if self.kept && self.newton_converged(reference).0 {
+                return Ok((norm, false));
+            }
+            self.solve_update(&mut r)?;
+            Ok((norm, true))
+        });
+        self.current = Some(step);
+        result
+    }
+
+    /// Factor the Jacobian just linearized, solve for the correction `r` and update.
+    fn solve_update(&mut self, r: &mut [f64]) -> Result<(), Error> {
         self.lu.factor(&self.matrix)?;
         self.factored = true;
         self.kept = true;
-        self.lu.solve_in_place(&mut r)?;
-        for (u, d) in self.u.iter_mut().zip(&r) {
+        self.lu.solve_in_place(r)?;
+        for (u, d) in self.u.iter_mut().zip(r.iter()) {
             *u += d;
         }
         self.newton_iterations += 1;
+        Ok(())
+    }
+
+    fn full_newton_iteration(&mut self, step: &Step) -> Result<f64, Error> {
+        let (mut r, norm) = self.linearize(step)?;
+        self.solve_update(&mut r)?;
         Ok(norm)
+    }
+
+    /// The linear system of a Newton iteration at the current iterate without solving
+    /// it: the constrained Jacobian and right-hand side `−R` (constrained rows: the
+    /// conditions' residuals), as [`newton_iteration`](Self::newton_iteration) factors
+    /// and solves them — for a monolithic assembly of the fluid with other unknowns (the
+    /// fictitious-domain tests). [`newton_converged`](Self::newton_converged) then
+    /// judges this residual.
+    pub fn linearization(&mut self) -> Result<(&fem::sparse::SparseMatrix, Vec<f64>), Error> {
+        let Some(step) = self.current.take() else {
+            return Err(Error::new(
+                "linearization: no step begun (begin_step first)",
+            ));
+        };
+        let result = self.linearize(&step);
+        self.current = Some(step);
+        Ok((&self.matrix, result?.0))
+    }
+
+    /// A load `b` per DOF as the constrained system takes it (rows of the conditions
+    /// zero, rotated rows projected): the column of a coupling term `C_fᵀ` in the
+    /// monolithic system of [`linearization`](Self::linearization).
+    pub fn constrained_load(&self, b: &[f64]) -> Result<Vec<f64>, Error> {
+        let step = self
+            .current
+            .as_ref()
+            .ok_or_else(|| Error::new("constrained_load: no step begun"))?;
+        let x = step.cons.response_rhs(&self.dm, b, &self.u)?;
+        let zero = step
+            .cons
+            .response_rhs(&self.dm, &vec![0.0; b.len()], &self.u)?;
+        Ok(x.iter().zip(&zero).map(|(a, z)| a - z).collect())
+    }
+
+    /// Whether the residual before the last [`newton_iteration`](Self::newton_iteration)
+    /// meets the scene's Newton tolerances as [`solve`](Self::solve) measures them (the
+    /// weighted norm against `atol`, `rtol` times `reference` — the step's first such
+    /// norm — and the round-off floor of the assembled terms); that norm.
+    pub fn newton_converged(&self, reference: f64) -> (bool, f64) {
+        let [norm, floor] = self.iteration_norms;
+        let tolerance = self
+            .newton
+            .atol
+            .max(self.newton.rtol * reference)
+            .max(floor);
+        (norm <= tolerance || norm == 0.0, norm)
     }
 
     /// The response of the state to a load `b` per DOF (a multiplier direction

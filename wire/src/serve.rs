@@ -265,8 +265,9 @@ pub trait Participant: Lifecycle {
 }
 
 /// The data kinds that may precede a Solve.
-pub const DATA: [Kind; 6] = [
+pub const DATA: [Kind; 7] = [
     Kind::NodalForce,
+    Kind::Response,
     Kind::Traction,
     Kind::Velocity,
     Kind::Displacement,

@@ -138,6 +138,28 @@ impl Frame {
         let cell: Vec<vtu::Field> = cell_data.iter().filter(writes).copied().collect();
         vtu::write_fields(&self.path, mesh, &point, &cell, self.settings.encoding())
     }
+
+    /// [`write`](Self::write) for cells given as (VTK cell type, node indices) over
+    /// `nodes`: a polyline of segments (type 3), an interface that is not a [`Mesh`].
+    pub fn write_cells(
+        &self,
+        nodes: &[[f64; 3]],
+        cells: &[(u8, Vec<usize>)],
+        point_data: &[vtu::Field],
+        cell_data: &[vtu::Field],
+    ) -> Result<(), Error> {
+        let writes = |f: &&vtu::Field| self.settings.writes(f.name);
+        let point: Vec<vtu::Field> = point_data.iter().filter(writes).copied().collect();
+        let cell: Vec<vtu::Field> = cell_data.iter().filter(writes).copied().collect();
+        vtu::write_cells(
+            &self.path,
+            nodes,
+            cells,
+            &point,
+            &cell,
+            self.settings.encoding(),
+        )
+    }
 }
 
 impl OutputDir {

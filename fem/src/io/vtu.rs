@@ -352,6 +352,20 @@ pub fn write_fields(
     super::write_atomic(path, text.as_bytes())
 }
 
+/// Write a VTU of the cells given as (VTK cell type, node indices) over `nodes`, with
+/// `point_data` and `cell_data`.
+pub fn write_cells(
+    path: &Path,
+    nodes: &[[f64; 3]],
+    cells: &[(u8, Vec<usize>)],
+    point_data: &[Field],
+    cell_data: &[Field],
+    encoding: Encoding,
+) -> Result<(), Error> {
+    let text = grid(nodes, cells, point_data, cell_data, "", encoding)?;
+    super::write_atomic(path, text.as_bytes())
+}
+
 /// Write a ParaView collection of `(time, file)` entries (file names relative to the pvd).
 pub fn write_pvd(path: &Path, entries: &[(f64, String)]) -> Result<(), Error> {
     let mut s = String::from(

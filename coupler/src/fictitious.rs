@@ -1,0 +1,340 @@
+//! The fictitious-domain scheme (paper sections 2.4–2.5, eq. 44–53 and 65): a body
+//! immersed in the fluid — the valve process's rigid body — coupled through the
+//! multiplier λ, the traction on the interface Γ_fd, constant per segment. No grid
+//! process: the fluid mesh stays where it is.
+//!
+//! Per Newton iteration `k` of a step, with `K_f`, `K_s` the processes' Jacobians and
+//! `C_f`, `C_s` their coupling operators (DESIGN.md, Coupling):
+//!
+//! `K_f δv − C_fᵀ δλ = −r_f`,  `K_s δx_s + C_sᵀ δλ = −r_s`,  `C_f δv − C_s δx_s = −(C_f v − C_s x_s)`.
+//!
+//! Each process does its own Newton update at the multipliers λ_k (`v*`, `x_s*`) and
+//! returns its interface velocity (`C_f v*`; the body's `g = C_s x_s*`) and, with its own
+//! factorization, its dense interface compliance (`C_f K_f⁻¹ C_fᵀ`, `C_s K_s⁻¹ C_sᵀ`).
+//! Eliminating `δv` and `δx_s` exactly leaves the interface system — the multiplier solve:
+//!
+//! `(C_f K_f⁻¹ C_fᵀ + C_s K_s⁻¹ C_sᵀ) δλ = −(C_f v* − g)`,
+//!
+//! solved here by a dense LU; `λ_{k+1} = λ_k + δλ` and δλ go back with the next
+//! iteration's Traction and Response, and each process adds its response to δλ
+//! (`K_f⁻¹ C_fᵀ δλ`, `−K_s⁻¹ C_sᵀ δλ`) before its next Newton update. Over the processes
+//! this is the monolithic Newton of fluid, body and constraint: the same iterates to
+//! round-off, quadratic convergence (tested against a monolithic assembly in one
+//! process).
+//!
+//! A step has converged when the fluid's residual meets its Newton tolerances, the
+//! body's is the round-off of its terms, and either the velocity mismatch
+//! `‖C_f v* − g‖` is at most `coupling.tolerance` times the interface's velocity scale
+//! (the largest speed of fluid and body times the interface's length) or
+//! `coupling.absolute_tolerance`, or the multiplier solve's correction is at most
+//! `coupling.tolerance` times the multipliers (a flow at rest behind a closed valve has
+//! no velocity scale); the last correction is then not applied. The first iterate of a
+//! step's multipliers is the last step's.
+//!
+//! Every message is in the log: per iteration the Traction (λ) and Response (δλ) sent,
+//! the StepDone residuals, the interface velocities and the compliances received, and a
+//! diagnostics record (residuals, mismatch, multiplier-solve time).
+
+use crate::process::Process;
+use crate::record::Recorder;
+use crate::scheme::{commit, output, solve, steps, Checkpoints, OnNonConvergence, Step};
+use fem::Error;
+use serde_json::json;
+use std::time::Instant;
+use wire::Kind;
+
+/// The scheme's settings (`[coupling]`).
+#[derive(Clone, Debug)]
+pub struct Settings {
+    pub tolerance: f64,
+    pub absolute_tolerance: f64,
+    pub max_iterations: usize,
+    pub on_nonconvergence: OnNonConvergence,
+}
+
+/// What a process reports per iteration: the positions of `residual`, `converged`,
+/// `speed` in its StepDone, and of `updated` where it reports it (the fluid: whether the
+/// iteration updated its state, or only tested a converged residual).
+struct Reports([usize; 3], Option<usize>);
+
+impl Reports {
+    fn of(p: &Process) -> Result<Reports, Error> {
+        let at = |name: &str| {
+            p.report_index(name).ok_or_else(|| {
+                Error::new(format!(
+                    "{}: its Ready reports {:?}; the fictitious-domain scheme needs \"residual\", \"converged\" and \"speed\" (is it a fluid with an immersed interface or a valve?)",
+                    p.name, p.ready.report
+                ))
+            })
+        };
+        Ok(Reports(
+            [at("residual")?, at("converged")?, at("speed")?],
+            p.report_index("updated"),
+        ))
+    }
+}
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+/// The run's statistics.
+#[derive(Default)]
+struct Stats {
+    /// Newton iterations per step
+    iterations: Vec<usize>,
+    multiplier_s: f64,
+    /// per process: seconds waited for its replies
+    solve_s: [f64; 2],
+    worst_mismatch: f64,
+    unconverged: Vec<u64>,
+}
+
+/// Run the steps of `fluid` and the immersed `body`.
+pub fn fictitious_domain(
+    fluid: &mut Process,
+    body: &mut Process,
+    settings: &Settings,
+    rec: &mut Recorder,
+    run_id: u64,
+    t_end: f64,
+    ck: &Checkpoints,
+) -> Result<serde_json::Value, Error> {
+    if fluid.ready.steps != body.ready.steps {
+        return Err(Error::new(format!(
+            "{} takes {} steps, {} takes {}: a coupled run needs the same steps",
+            fluid.name, fluid.ready.steps, body.name, body.ready.steps
+        )));
+    }
+    let (fr, br) = (Reports::of(fluid)?, Reports::of(body)?);
+    let vertices = body.ready.coordinates.len() / 3;
+    if vertices < 2 {
+        return Err(Error::new(format!(
+            "{}: its Ready gives {vertices} interface vertices (a polyline needs at least 2)",
+            body.name
+        )));
+    }
+    // 2 multiplier unknowns per segment (2D)
+    let m = 2 * (vertices - 1);
+    let mut lambda = vec![0.0; m];
+    let mut stats = Stats::default();
+    if let Some(c) = &ck.start {
+        lambda = c.get("lambda", Some(m)).map_err(Error::new)?.to_vec();
+        let s = c.get("stats", Some(4)).map_err(Error::new)?;
+        stats.multiplier_s = s[0];
+        stats.solve_s = [s[1], s[2]];
+        stats.worst_mismatch = s[3];
+        stats.iterations = c
+            .get("iterations", None)
+            .map_err(Error::new)?
+            .iter()
+            .map(|&k| k as usize)
+            .collect();
+        stats.unconverged = c
+            .get("unconverged", None)
+            .map_err(Error::new)?
+            .iter()
+            .map(|&k| k as u64)
+            .collect();
+    }
+    let mut progress = wire::cli::Progress::new();
+    for step in steps(t_end, fluid.ready.steps).skip(ck.first()) {
+        let its = one_step(
+            fluid,
+            body,
+            &fr,
+            &br,
+            settings,
+            rec,
+            run_id,
+            step,
+            &mut lambda,
+            &mut stats,
+        )?;
+        commit(&mut [fluid, body], rec, run_id, step)?;
+        stats.iterations.push(its);
+        let n = fluid.ready.steps;
+        progress.step(step.index as usize + 1, n, || {
+            format!(
+                "[coupler] step {}/{n} t = {:.4e}: {its} Newton iterations",
+                step.index + 1,
+                step.t
+            )
+        });
+        ck.after_commit(&mut [fluid, body], rec, run_id, step, |c| {
+            c.put("lambda", &lambda);
+            c.put(
+                "stats",
+                &[
+                    stats.multiplier_s,
+                    stats.solve_s[0],
+                    stats.solve_s[1],
+                    stats.worst_mismatch,
+                ],
+            );
+            let f = |v: &[usize]| v.iter().map(|&k| k as f64).collect::<Vec<_>>();
+            c.put("iterations", &f(&stats.iterations));
+            let u: Vec<f64> = stats.unconverged.iter().map(|&k| k as f64).collect();
+            c.put("unconverged", &u);
+            Ok(())
+        })?;
+    }
+    progress.finish();
+    let total: usize = stats.iterations.iter().sum();
+    Ok(json!({
+        "scheme": "fictitious_domain",
+        "multipliers": m,
+        "segments": m / 2,
+        "tolerance": settings.tolerance,
+        "absolute_tolerance": settings.absolute_tolerance,
+        "newton_iterations": stats.iterations,
+        "coupling_iterations": total,
+        "iterations_mean": total as f64 / stats.iterations.len().max(1) as f64,
+        "iterations_max": stats.iterations.iter().copied().max().unwrap_or(0),
+        "unconverged_steps": stats.unconverged,
+        "max_final_mismatch": stats.worst_mismatch,
+        "multiplier_solve_s": stats.multiplier_s,
+        "solve_s": {fluid.name.clone(): stats.solve_s[0], body.name.clone(): stats.solve_s[1]},
+    }))
+}
+
+/// The Newton iterations of one step; λ updated. Returns the iterations: the fluid's
+/// updates (an iteration that only tests its converged residual is not one).
+#[allow(clippy::too_many_arguments)]
+fn one_step(
+    fluid: &mut Process,
+    body: &mut Process,
+    fr: &Reports,
+    br: &Reports,
+    settings: &Settings,
+    rec: &mut Recorder,
+    run_id: u64,
+    step: Step,
+    lambda: &mut [f64],
+    stats: &mut Stats,
+) -> Result<usize, Error> {
+    let m = lambda.len();
+    let label = step.index + 1;
+    let mut correction: Option<Vec<f64>> = None;
+    let mut history = Vec::new();
+    let mut updates = 0;
+    for k in 0..settings.max_iterations as u32 {
+        let waited = [fluid.wait_s, body.wait_s];
+        let mut data = vec![(Kind::Traction, lambda.to_vec())];
+        if let Some(dl) = &correction {
+            data.push((Kind::Response, dl.clone()));
+        }
+        let (bdone, bout) = solve(body, rec, run_id, step, k, &data)?;
+        let geometry = output(body, &bout, Kind::Geometry, 3 * (m / 2 + 1))?.to_vec();
+        let g = output(body, &bout, Kind::Velocity, m)?.to_vec();
+        let s_body = output(body, &bout, Kind::Compliance, m * m)?.to_vec();
+        if k == 0 {
+            data.insert(0, (Kind::Geometry, geometry.clone()));
+        }
+        let (fdone, fout) = solve(fluid, rec, run_id, step, k, &data)?;
+        let v = output(fluid, &fout, Kind::Velocity, m)?;
+        let s_fluid = output(fluid, &fout, Kind::Compliance, m * m)?;
+        stats.solve_s[0] += fluid.wait_s - waited[0];
+        stats.solve_s[1] += body.wait_s - waited[1];
+        let gap: Vec<f64> = v.iter().zip(&g).map(|(a, b)| a - b).collect();
+        let length: f64 = geometry
+            .chunks(3)
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|w| norm(&[w[1][0] - w[0][0], w[1][1] - w[0][1], w[1][2] - w[0][2]]))
+            .sum();
+        let (f, b) = (&fdone.numbers, &bdone.numbers);
+        updates += fr.1.map_or(1, |i| usize::from(f[i] != 0.0));
+        let speed = f[fr.0[2]].max(b[br.0[2]]);
+        let mismatch = norm(&gap);
+        let allowed = settings
+            .absolute_tolerance
+            .max(settings.tolerance * speed * length);
+        let processes = f[fr.0[1]] != 0.0 && b[br.0[1]] != 0.0;
+        let mut converged = processes && mismatch <= allowed;
+        history.push((f[fr.0[0]], b[br.0[0]], mismatch));
+        let mut solve_s = 0.0;
+        let mut change = None;
+        if !converged {
+            let started = Instant::now();
+            let s: Vec<f64> = s_fluid.iter().zip(&s_body).map(|(a, b)| a + b).collect();
+            let dl = multiplier_solve(&s, &gap, m)
+                .map_err(|e| Error::new(format!("step {label} iteration {k}: {e}")))?;
+            solve_s = started.elapsed().as_secs_f64();
+            stats.multiplier_s += solve_s;
+            // a flow at rest has no velocity scale: then the multipliers' Newton
+            // correction against the multipliers says it
+            let relative = norm(&dl) / norm(lambda).max(1e-300);
+            change = Some(relative);
+            converged = processes && (relative <= settings.tolerance || norm(&dl) == 0.0);
+            if !converged {
+                for (l, d) in lambda.iter_mut().zip(&dl) {
+                    *l += d;
+                }
+                correction = Some(dl);
+            }
+        }
+        rec.diagnostics(&json!({
+            "step": step.index,
+            "iteration": k,
+            "t": step.t,
+            "residual": mismatch / (speed * length).max(1e-300),
+            "fluid_residual": f[fr.0[0]],
+            "body_residual": b[br.0[0]],
+            "mismatch": mismatch,
+            "allowed": allowed,
+            "multiplier_change": change,
+            "multiplier_solve_s": solve_s,
+            "converged": converged,
+        }))?;
+        if converged {
+            stats.worst_mismatch = stats
+                .worst_mismatch
+                .max(mismatch / (speed * length).max(1e-300));
+            return Ok(updates);
+        }
+    }
+    let h: Vec<String> = history
+        .iter()
+        .map(|(f, b, g)| format!("({f:.2e}, {b:.2e}, {g:.2e})"))
+        .collect();
+    let what = format!(
+        "step {label} (t = {}): the fictitious-domain Newton did not converge in {} iterations; (fluid residual, {} residual, velocity mismatch) per iteration: {} (coupling.max_iterations, coupling.tolerance, or coupling.on_nonconvergence = \"continue\")",
+        step.t,
+        settings.max_iterations,
+        body.name,
+        h.join(" ")
+    );
+    match settings.on_nonconvergence {
+        OnNonConvergence::Stop => Err(Error::new(what)),
+        OnNonConvergence::Continue => {
+            eprintln!("[coupler] warning: {what}");
+            stats.unconverged.push(label);
+            Ok(updates)
+        }
+    }
+}
+
+/// The multiplier solve `S δλ = −gap` (dense LU with partial pivoting), `S` row-major
+/// `m × m`; a singular `S` is named.
+pub fn multiplier_solve(s: &[f64], gap: &[f64], m: usize) -> Result<Vec<f64>, String> {
+    let a = nalgebra::DMatrix::from_row_slice(m, m, s);
+    let rhs = nalgebra::DVector::from_iterator(m, gap.iter().map(|g| -g));
+    let scale = s.iter().fold(0.0f64, |a, x| a.max(x.abs()));
+    let lu = a.lu();
+    // a pivot at round-off of the largest entry: a multiplier the velocity space
+    // cannot resolve
+    let u = lu.u();
+    let smallest = (0..m)
+        .map(|i| u[(i, i)].abs())
+        .fold(f64::INFINITY, f64::min);
+    if !(smallest > 1e-13 * scale) {
+        return Err(format!(
+            "the interface compliance (C_f K_f⁻¹ C_fᵀ + C_s K_s⁻¹ C_sᵀ, {m} × {m}) is singular: smallest pivot {smallest:.2e} against its largest entry {scale:.2e} — more multipliers than the fluid mesh resolves (fewer segments, or a finer fluid mesh near the interface)"
+        ));
+    }
+    let x = lu
+        .solve(&rhs)
+        .ok_or("the interface compliance is singular")?;
+    Ok(x.iter().copied().collect())
+}
