@@ -70,6 +70,28 @@ fn the_multiplier_solve_across_processes_is_the_monolithic_newton() {
     let dir = fsi_tests::scratch("fd-monolithic");
     let summary = run_scene(HINGED, &dir, &SMALL);
     let coupled = multipliers(&dir.join("exchange.mcap"));
+    // the log replays: the valve's and the fluid's replies, every multiplier iteration's
+    // residuals, interface velocities and compliances, are reproduced exactly
+    for process in ["valve", "fluid"] {
+        let log = dir.join("exchange.mcap");
+        let out = dir.join(format!("replay-{process}"));
+        let o = coupler(&[
+            "replay",
+            log.to_str().unwrap(),
+            "--process",
+            process,
+            "--out",
+            out.to_str().unwrap(),
+        ]);
+        let report = String::from_utf8_lossy(&o.stdout);
+        assert!(
+            o.status.success(),
+            "{report}{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        assert!(report.contains("equal within 0e0"), "{report}");
+        assert!(report.contains("compliance"), "{report}");
+    }
     let its: Vec<u64> = summary["interface"]["newton_iterations"]
         .as_array()
         .unwrap()
@@ -238,5 +260,165 @@ fn the_multiplier_solve_across_processes_is_the_monolithic_newton() {
     assert!(
         order > 1.8,
         "not quadratic: order {order:.2}, residuals {r:?}"
+    );
+}
+
+/// The last row of a CSV as numbers by column name.
+fn last_row(path: &Path) -> BTreeMap<String, f64> {
+    let text = std::fs::read_to_string(path).unwrap();
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let last = lines.last().unwrap();
+    header
+        .iter()
+        .zip(last.split(','))
+        .map(|(h, v)| (h.to_string(), v.parse().unwrap()))
+        .collect()
+}
+
+const CLOSED: &str = "runs/fd-closed-valve-2d.toml";
+
+/// A closed valve across the channel on the element faces (section 5.3): the
+/// discontinuous pressure carries the jump, nothing flows through — the outlet's flow
+/// (an independent measure: the fluid's boundary integral, not the constraint) is
+/// round-off against the open channel's Poiseuille flow `Δp H³ / (12 μ L)` = 2.08, and
+/// the fluid's force on the valve is the pressure difference times its length. A
+/// slanted valve across the cells leaks: reported, not hidden.
+#[test]
+fn a_closed_valve_on_element_faces_holds_the_pressure_difference_without_leaking() {
+    let open_flow = 1.0 / (12.0 * 0.01 * 4.0);
+    let dir = fsi_tests::scratch("fd-closed-valve");
+    let s = run_scene(CLOSED, &dir, &[]);
+    let flow = last_row(&dir.join("fluid/boundaries.csv"))["outlet.flow"];
+    let valve = last_row(&dir.join("valve/history.csv"));
+    println!(
+        "closed valve on the faces: outlet flow {flow:.2e} ({:.1e} of the open channel's), force on the valve {:.15} (1 exact), Newton iterations per step {}",
+        flow.abs() / open_flow,
+        valve["force_x"],
+        s["interface"]["newton_iterations"]
+    );
+    assert!(flow.abs() < 1e-13 * open_flow, "{flow:e}");
+    assert!((valve["force_x"] - 1.0).abs() < 1e-12, "{valve:?}");
+    assert!(valve["force_y"].abs() < 1e-12, "{valve:?}");
+    // the hinge moment of a uniform pressure difference on an upright leaflet of
+    // length 1: −1/2 (clockwise)
+    assert!((valve["moment"] + 0.5).abs() < 1e-12, "{valve:?}");
+
+    // slanted at 80°, across the cells to the upper wall: it leaks
+    let dir = fsi_tests::scratch("fd-slanted-valve");
+    run_scene(
+        CLOSED,
+        &dir,
+        &[
+            "valve.shape.angle_deg=80.0",
+            "valve.shape.length=1.0154266118857451",
+        ],
+    );
+    let leak = last_row(&dir.join("fluid/boundaries.csv"))["outlet.flow"];
+    println!(
+        "slanted valve across the cells: outlet flow {leak:.3e} at t = 0.2 ({:.2} % of the open channel's)",
+        100.0 * leak / open_flow
+    );
+    assert!(leak > 1e-4 * open_flow, "{leak:e}");
+}
+
+/// A hinged valve pushed onto its closing stop by the full pressure difference stays
+/// there to the bit, step after step (the stop carries the moment), and holds the
+/// pressure as the fixed valve does.
+#[test]
+fn a_hinged_valve_on_its_closing_stop_is_held_closed_by_the_pressure() {
+    let dir = fsi_tests::scratch("fd-held-valve");
+    run_scene(
+        CLOSED,
+        &dir,
+        &[
+            "valve.motion=\"hinged\"",
+            "valve.inertia=0.001",
+            "valve.stiffness=0.1",
+            "valve.stops_deg=[0.0, 60.0]",
+        ],
+    );
+    let text = std::fs::read_to_string(dir.join("valve/history.csv")).unwrap();
+    let rows: Vec<Vec<f64>> = text
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').map(|v| v.parse().unwrap()).collect())
+        .collect();
+    assert_eq!(rows.len(), 4);
+    for r in &rows {
+        // angle 0 exactly, on the stop
+        assert_eq!(r[2], 0.0, "{r:?}");
+        assert_eq!(r[7], 1.0, "{r:?}");
+    }
+    let flow = last_row(&dir.join("fluid/boundaries.csv"))["outlet.flow"];
+    assert!(flow.abs() < 1e-13, "{flow:e}");
+}
+
+/// Bad scenes and interfaces get one message naming what is wrong.
+#[test]
+fn bad_fictitious_domain_scenes_are_refused_by_name() {
+    let dir = fsi_tests::scratch("fd-bad");
+    let cases: [(&[&str], &str); 7] = [
+        (
+            &["valve.shape.hinge=[5.0, 0.0]"],
+            "outside the fluid mesh",
+        ),
+        (
+            &["valve.shape={ type = \"polyline\", points = [[2.0, 0.1], [2.0, 0.5], [2.0, 0.5]] }"],
+            "segment 1 from [2.0, 0.5] to [2.0, 0.5] has zero length",
+        ),
+        (
+            &["valve.motion=\"hinged\"", "valve.inertia=1.0", "valve.stops_deg=[30.0, -30.0]"],
+            "valve.stops_deg = [30, -30]: the closing stop first",
+        ),
+        (&["coupling.acceleration={ type = \"aitken\" }"], "coupling.acceleration: a key of the \"implicit\" ALE scheme"),
+        (&["coupling.gauss_points=0"], "coupling.gauss_points = 0: allowed an integer 1..=10"),
+        (&["scene.dim=3"], "scene.dim = 3"),
+        (
+            &["valve.shape.segments=64"],
+            "singular",
+        ),
+    ];
+    for (sets, expected) in cases {
+        let mut args = vec!["run", CLOSED, "--out", dir.to_str().unwrap()];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let o = coupler(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{sets:?} ran");
+        assert!(err.contains(expected), "{sets:?}: {err}");
+        let line = err.lines().last().unwrap();
+        println!("{sets:?}: {line}");
+    }
+    // a third process, and the immersed-interface key in the ALE scheme
+    let o = coupler(&[
+        "run",
+        "runs/fsi-channel-2d.toml",
+        "--out",
+        dir.to_str().unwrap(),
+        "--set",
+        "coupling.gauss_points=3",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("coupling.gauss_points: only the \"fictitious_domain\" scheme"),
+        "{err}"
+    );
+    let three = dir.join("three.toml");
+    let text = std::fs::read_to_string(fsi_tests::workspace_root().join(CLOSED)).unwrap();
+    std::fs::write(&three, format!("{text}\n[solid]\ndensity = 1.0\n")).unwrap();
+    let o = coupler(&[
+        "run",
+        three.to_str().unwrap(),
+        "--out",
+        dir.join("out").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("couples [fluid] and one immersed body"),
+        "{err}"
     );
 }
