@@ -10,7 +10,11 @@
 //! whose command speaks the protocol). `[coupling]` holds the coupler's own keys:
 //! `scheme` (`"one_way"`: the fluid's interface forces load the solid every step, on a
 //! fixed fluid mesh; `"implicit"`: two-way ALE coupling of `[fluid]`, `[solid]` and
-//! `[grid]` with sub-iterations, [`crate::scheme::implicit`]), and for `"implicit"`
+//! `[grid]` with sub-iterations, [`crate::scheme::implicit`]; `"fictitious_domain"`:
+//! `[fluid]` and one immersed body, the `[valve]` process, coupled by the multiplier
+//! solve per Newton iteration, [`crate::fictitious`], with `tolerance` (default 1e-8),
+//! `absolute_tolerance`, `max_iterations` (default 25), `on_nonconvergence` and
+//! `gauss_points` (per interface segment in the fluid, default 3)), and for `"implicit"`
 //! `acceleration` (a table, [`crate::acceleration::Acceleration`]; default IQN-ILS),
 //! `tolerance` (relative interface displacement residual, default 1e-6),
 //! `absolute_tolerance` (on `‖d̃ − d‖` itself, for a wall near its reference position;
@@ -28,7 +32,7 @@
 //! (for a launched program's Hello, default 30: a program that does not speak the
 //! protocol is named after it), `NAME_command` (the program and its arguments, as an
 //! array of words or one string split as a shell splits it; default: the workspace
-//! binary next to the coupler for `fluid`, `solid`; `mesher` for `grid`) and
+//! binary next to the coupler for `fluid`, `solid`, `valve`; `mesher` for `grid`) and
 //! `NAME_interface` (the process's interface region; defaults `wall` for the fluid,
 //! `inner` for the solid). Each process gets only the `[scene]` header, its own section
 //! and `[serve]`, validates them and answers an invalid key with an error that names it.

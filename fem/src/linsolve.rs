@@ -179,6 +179,38 @@ impl SparseLu {
         self.stats.solves += 1;
         check_solution(b)
     }
+
+    /// Solve `A X = B` in place for `columns` right-hand sides at once (`b` column-major,
+    /// `n × columns`) with the last factorization: one pass through the factors for all
+    /// of them, the supernodes' dense blocks applied to every column together (an
+    /// interface compliance's columns).
+    pub fn solve_columns_in_place(&mut self, b: &mut [f64], columns: usize) -> Result<(), Error> {
+        if !self.factored {
+            return Err(Error::new("solve before a successful factorization"));
+        }
+        let n = self.pattern.n;
+        if b.len() != n * columns {
+            return Err(Error::new(format!(
+                "solve: {} values for {columns} columns of {n}",
+                b.len()
+            )));
+        }
+        let t = Instant::now();
+        let mut scratch = MemBuffer::new(
+            self.symbolic
+                .solve_in_place_scratch::<f64>(columns, self.par),
+        );
+        let rhs = MatMut::from_column_major_slice_mut(b, n, columns);
+        LuRef::new_unchecked(&self.symbolic, &self.numeric).solve_transpose_in_place_with_conj(
+            Conj::No,
+            rhs,
+            self.par,
+            MemStack::new(&mut scratch),
+        );
+        self.stats.solve_s += t.elapsed().as_secs_f64();
+        self.stats.solves += columns;
+        check_solution(b)
+    }
 }
 
 /// Supernodal LDLᵀ of a symmetric (quasi-definite) matrix on a [`Pattern`], with AMD

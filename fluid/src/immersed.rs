@@ -167,13 +167,22 @@ impl ImmersedInterface {
         let m = self.len();
         let ndofs = f.u.len();
         let mut s = vec![0.0; m * m];
-        let mut e = vec![0.0; m];
-        for col in 0..m {
-            e.fill(0.0);
-            e[col] = 1.0;
-            let x = f.response(&self.transpose(&e, ndofs))?;
-            for (row, v) in self.apply(&x).into_iter().enumerate() {
-                s[row * m + col] = v;
+        // the columns in blocks, each block one pass through the factors
+        const BLOCK: usize = 32;
+        for start in (0..m).step_by(BLOCK) {
+            let cols: Vec<usize> = (start..m.min(start + BLOCK)).collect();
+            let loads: Vec<Vec<f64>> = cols
+                .iter()
+                .map(|&c| {
+                    let mut e = vec![0.0; m];
+                    e[c] = 1.0;
+                    self.transpose(&e, ndofs)
+                })
+                .collect();
+            for (&col, x) in cols.iter().zip(f.responses(&loads)?) {
+                for (row, v) in self.apply(&x).into_iter().enumerate() {
+                    s[row * m + col] = v;
+                }
             }
         }
         Ok(s)

@@ -1404,6 +1404,23 @@ impl FluidSolver {
         Ok(x)
     }
 
+    /// [`response`](Self::response) to several loads at once: one pass through the
+    /// factors for all of them ([`fem::linsolve::SparseLu::solve_columns_in_place`]).
+    pub fn responses(&mut self, loads: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, Error> {
+        let (Some(step), true) = (&self.current, self.kept) else {
+            return Err(Error::new(
+                "response: no Jacobian factored in this step (newton_iteration first)",
+            ));
+        };
+        let n = self.u.len();
+        let mut x = Vec::with_capacity(n * loads.len());
+        for b in loads {
+            x.extend(step.cons.response_rhs(&self.dm, b, &self.u)?);
+        }
+        self.lu.solve_columns_in_place(&mut x, loads.len())?;
+        Ok(x.chunks(n).map(<[f64]>::to_vec).collect())
+    }
+
     /// The committed state into a checkpoint (`wire::checkpoint`): the solutions of the
     /// time scheme's history, the mesh positions and cell measures of the moving mesh,
     /// the outlets' capacitor pressures, the wall velocities set, and the matrix the

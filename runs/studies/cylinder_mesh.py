@@ -1,0 +1,66 @@
+"""Body-fitted meshes of the Schäfer-Turek cylinder benchmark (channel 2.2 x 0.41, cylinder
+of diameter 0.1 at (0.2, 0.2)) as Gmsh MSH 4.1, quadratic triangles (triangle6: the nodes on
+the cylinder lie on the circle), regions inlet, outlet, ymin, ymax (walls), cylinder.
+
+    .venv/bin/python runs/studies/cylinder_mesh.py OUT.msh SIZE [CYLINDER_SIZE]
+
+SIZE is the element size away from the cylinder, CYLINDER_SIZE on it (default SIZE / 4).
+"""
+import sys
+
+import gmsh
+
+
+def mesh(path, size, near):
+    gmsh.initialize()
+    gmsh.option.setNumber("General.Terminal", 0)
+    gmsh.model.add("cylinder")
+    occ = gmsh.model.occ
+    rect = occ.addRectangle(0.0, 0.0, 0.0, 2.2, 0.41)
+    disk = occ.addDisk(0.2, 0.2, 0.0, 0.05, 0.05)
+    out, _ = occ.cut([(2, rect)], [(2, disk)])
+    occ.synchronize()
+    surface = out[0][1]
+    groups = {"inlet": [], "outlet": [], "ymin": [], "ymax": [], "cylinder": []}
+    for dim, tag in gmsh.model.getBoundary(out, oriented=False):
+        x, y, _ = gmsh.model.occ.getCenterOfMass(dim, tag)
+        if abs(x) < 1e-6:
+            groups["inlet"].append(tag)
+        elif abs(x - 2.2) < 1e-6:
+            groups["outlet"].append(tag)
+        elif abs(y) < 1e-6:
+            groups["ymin"].append(tag)
+        elif abs(y - 0.41) < 1e-6:
+            groups["ymax"].append(tag)
+        else:
+            groups["cylinder"].append(tag)
+    for name, tags in groups.items():
+        assert tags, name
+        gmsh.model.setPhysicalName(1, gmsh.model.addPhysicalGroup(1, tags), name)
+    gmsh.model.setPhysicalName(2, gmsh.model.addPhysicalGroup(2, [surface]), "fluid")
+    # finer towards the cylinder
+    field = gmsh.model.mesh.field
+    d = field.add("Distance")
+    field.setNumbers(d, "CurvesList", groups["cylinder"])
+    th = field.add("Threshold")
+    field.setNumber(th, "InField", d)
+    field.setNumber(th, "SizeMin", near)
+    field.setNumber(th, "SizeMax", size)
+    field.setNumber(th, "DistMin", 0.02)
+    field.setNumber(th, "DistMax", 0.3)
+    field.setAsBackgroundMesh(th)
+    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
+    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+    gmsh.model.mesh.generate(2)
+    gmsh.model.mesh.setOrder(2)
+    gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
+    gmsh.option.setNumber("Mesh.Binary", 0)
+    gmsh.write(path)
+    gmsh.finalize()
+
+
+if __name__ == "__main__":
+    size = float(sys.argv[2])
+    near = float(sys.argv[3]) if len(sys.argv) > 3 else size / 4
+    mesh(sys.argv[1], size, near)
