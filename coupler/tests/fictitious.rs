@@ -422,3 +422,60 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         "{err}"
     );
 }
+
+/// Stiff and extreme cases run, or stop with one message: a leaflet 10⁸ times lighter and
+/// 10⁸ times heavier than the default, a spring 10⁷ times stiffer, none, the flow at
+/// Re 2400; a step that cannot converge in the iterations allowed is named.
+#[test]
+fn extreme_valves_run_or_stop_with_a_clear_message() {
+    let base = [
+        "scene.steps=4",
+        "scene.t_end=0.2",
+        "fluid.mesh.cells=[12, 4]",
+        "valve.shape.segments=4",
+    ];
+    let angle = |dir: &Path| last_row(&dir.join("valve/history.csv"))["angle_deg"];
+    let dir = fsi_tests::scratch("fd-extreme");
+    let mut angles = Vec::new();
+    for case in [
+        "valve.inertia=0.01",
+        "valve.inertia=1e-10",
+        "valve.inertia=1e6",
+        "valve.stiffness=2e6",
+        "valve.stiffness=0.0",
+        "fluid.viscosity={ eta0 = 4.1666666666666665e-4 }",
+    ] {
+        let out = dir.join(case.replace(['=', ' ', '{', '}'], "_"));
+        let mut sets = base.to_vec();
+        sets.push(case);
+        let s = run_scene(HINGED, &out, &sets);
+        let a = angle(&out);
+        assert!(
+            a.is_finite() && (-80.0..=0.0).contains(&a),
+            "{case}: angle {a}"
+        );
+        println!(
+            "{case}: angle {a:.4e} deg after 4 steps, Newton updates {}",
+            s["interface"]["newton_iterations"]
+        );
+        angles.push(a);
+    }
+    // the heavy and the stiff leaflet hardly move; the light one and the free one more
+    // than the default
+    assert!(angles[2].abs() < 1e-4 * angles[0].abs(), "{angles:?}");
+    assert!(angles[3].abs() < 1e-4 * angles[0].abs(), "{angles:?}");
+    assert!(angles[1] < angles[0] && angles[4] < angles[0], "{angles:?}");
+    let mut args = vec!["run", HINGED, "--out", dir.to_str().unwrap()];
+    for s in base.iter().chain(&["coupling.max_iterations=1"]) {
+        args.extend(["--set", s]);
+    }
+    let o = coupler(&args);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains(
+            "step 1 (t = 0.05): the fictitious-domain Newton did not converge in 1 iterations"
+        ),
+        "{err}"
+    );
+}
