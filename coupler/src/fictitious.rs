@@ -84,46 +84,77 @@ struct Stats {
     /// Newton iterations per step
     iterations: Vec<usize>,
     multiplier_s: f64,
-    /// per process: seconds waited for its replies
-    solve_s: [f64; 2],
+    /// per process (the fluid, then the bodies): seconds waited for its replies
+    solve_s: Vec<f64>,
     worst_mismatch: f64,
     unconverged: Vec<u64>,
 }
 
-/// Run the steps of `fluid` and the immersed `body`.
+/// The immersed bodies: their multiplier blocks in λ (2 per segment each, in order).
+struct Blocks {
+    /// (first multiplier, count) per body
+    ranges: Vec<(usize, usize)>,
+    len: usize,
+}
+
+impl Blocks {
+    fn of(bodies: &[&mut Process]) -> Result<Blocks, Error> {
+        let mut ranges = Vec::new();
+        let mut len = 0;
+        for b in bodies {
+            let vertices = b.ready.coordinates.len() / 3;
+            if vertices < 2 {
+                return Err(Error::new(format!(
+                    "{}: its Ready gives {vertices} interface vertices (a polyline needs at least 2)",
+                    b.name
+                )));
+            }
+            // 2 multiplier unknowns per segment (2D)
+            let m = 2 * (vertices - 1);
+            ranges.push((len, m));
+            len += m;
+        }
+        Ok(Blocks { ranges, len })
+    }
+}
+
+/// Run the steps of `fluid` and the immersed `bodies` (their multipliers one block
+/// after the other).
 pub fn fictitious_domain(
     fluid: &mut Process,
-    body: &mut Process,
+    bodies: &mut [&mut Process],
     settings: &Settings,
     rec: &mut Recorder,
     run_id: u64,
     t_end: f64,
     ck: &Checkpoints,
 ) -> Result<serde_json::Value, Error> {
-    if fluid.ready.steps != body.ready.steps {
-        return Err(Error::new(format!(
-            "{} takes {} steps, {} takes {}: a coupled run needs the same steps",
-            fluid.name, fluid.ready.steps, body.name, body.ready.steps
-        )));
+    for b in bodies.iter() {
+        if fluid.ready.steps != b.ready.steps {
+            return Err(Error::new(format!(
+                "{} takes {} steps, {} takes {}: a coupled run needs the same steps",
+                fluid.name, fluid.ready.steps, b.name, b.ready.steps
+            )));
+        }
     }
-    let (fr, br) = (Reports::of(fluid)?, Reports::of(body)?);
-    let vertices = body.ready.coordinates.len() / 3;
-    if vertices < 2 {
-        return Err(Error::new(format!(
-            "{}: its Ready gives {vertices} interface vertices (a polyline needs at least 2)",
-            body.name
-        )));
-    }
-    // 2 multiplier unknowns per segment (2D)
-    let m = 2 * (vertices - 1);
+    let fr = Reports::of(fluid)?;
+    let br = bodies
+        .iter()
+        .map(|b| Reports::of(b))
+        .collect::<Result<Vec<_>, _>>()?;
+    let blocks = Blocks::of(bodies)?;
+    let m = blocks.len;
     let mut lambda = vec![0.0; m];
-    let mut stats = Stats::default();
+    let mut stats = Stats {
+        solve_s: vec![0.0; 1 + bodies.len()],
+        ..Default::default()
+    };
     if let Some(c) = &ck.start {
         lambda = c.get("lambda", Some(m)).map_err(Error::new)?.to_vec();
-        let s = c.get("stats", Some(4)).map_err(Error::new)?;
+        let s = c.get("stats", Some(3 + bodies.len())).map_err(Error::new)?;
         stats.multiplier_s = s[0];
-        stats.solve_s = [s[1], s[2]];
-        stats.worst_mismatch = s[3];
+        stats.worst_mismatch = s[1];
+        stats.solve_s = s[2..].to_vec();
         stats.iterations = c
             .get("iterations", None)
             .map_err(Error::new)?
@@ -141,9 +172,10 @@ pub fn fictitious_domain(
     for step in steps(t_end, fluid.ready.steps).skip(ck.first()) {
         let its = one_step(
             fluid,
-            body,
+            bodies,
             &fr,
             &br,
+            &blocks,
             settings,
             rec,
             run_id,
@@ -151,9 +183,11 @@ pub fn fictitious_domain(
             &mut lambda,
             &mut stats,
         )?;
-        commit(&mut [fluid, body], rec, run_id, step)?;
+        let mut all: Vec<&mut Process> = vec![&mut *fluid];
+        all.extend(bodies.iter_mut().map(|b| &mut **b));
+        commit(&mut all, rec, run_id, step)?;
         stats.iterations.push(its);
-        let n = fluid.ready.steps;
+        let n = all[0].ready.steps;
         progress.step(step.index as usize + 1, n, || {
             format!(
                 "[coupler] step {}/{n} t = {:.4e}: {its} Newton iterations",
@@ -161,17 +195,11 @@ pub fn fictitious_domain(
                 step.t
             )
         });
-        ck.after_commit(&mut [fluid, body], rec, run_id, step, |c| {
+        ck.after_commit(&mut all, rec, run_id, step, |c| {
             c.put("lambda", &lambda);
-            c.put(
-                "stats",
-                &[
-                    stats.multiplier_s,
-                    stats.solve_s[0],
-                    stats.solve_s[1],
-                    stats.worst_mismatch,
-                ],
-            );
+            let mut s = vec![stats.multiplier_s, stats.worst_mismatch];
+            s.extend(&stats.solve_s);
+            c.put("stats", &s);
             let f = |v: &[usize]| v.iter().map(|&k| k as f64).collect::<Vec<_>>();
             c.put("iterations", &f(&stats.iterations));
             let u: Vec<f64> = stats.unconverged.iter().map(|&k| k as f64).collect();
@@ -181,10 +209,20 @@ pub fn fictitious_domain(
     }
     progress.finish();
     let total: usize = stats.iterations.iter().sum();
+    let mut solve_s = serde_json::Map::new();
+    solve_s.insert(fluid.name.clone(), json!(stats.solve_s[0]));
+    for (b, s) in bodies.iter().zip(&stats.solve_s[1..]) {
+        solve_s.insert(b.name.clone(), json!(s));
+    }
+    let segments: serde_json::Map<String, serde_json::Value> = bodies
+        .iter()
+        .zip(&blocks.ranges)
+        .map(|(b, (_, n))| (b.name.clone(), json!(n / 2)))
+        .collect();
     Ok(json!({
         "scheme": "fictitious_domain",
         "multipliers": m,
-        "segments": m / 2,
+        "segments": segments,
         "tolerance": settings.tolerance,
         "absolute_tolerance": settings.absolute_tolerance,
         "newton_iterations": stats.iterations,
@@ -194,7 +232,7 @@ pub fn fictitious_domain(
         "unconverged_steps": stats.unconverged,
         "max_final_mismatch": stats.worst_mismatch,
         "multiplier_solve_s": stats.multiplier_s,
-        "solve_s": {fluid.name.clone(): stats.solve_s[0], body.name.clone(): stats.solve_s[1]},
+        "solve_s": solve_s,
     }))
 }
 
@@ -203,9 +241,10 @@ pub fn fictitious_domain(
 #[allow(clippy::too_many_arguments)]
 fn one_step(
     fluid: &mut Process,
-    body: &mut Process,
+    bodies: &mut [&mut Process],
     fr: &Reports,
-    br: &Reports,
+    br: &[Reports],
+    blocks: &Blocks,
     settings: &Settings,
     rec: &mut Recorder,
     run_id: u64,
@@ -219,45 +258,72 @@ fn one_step(
     let mut history = Vec::new();
     let mut updates = 0;
     for k in 0..settings.max_iterations as u32 {
-        let waited = [fluid.wait_s, body.wait_s];
-        let mut data = vec![(Kind::Traction, lambda.to_vec())];
+        // the bodies first: the interface of the step, their velocity and compliance
+        let mut geometries = Vec::new();
+        let mut g = vec![0.0; m];
+        let mut s = vec![0.0; m * m];
+        let (mut speed, mut length, mut bodies_converged) = (0.0f64, 0.0, true);
+        let mut body_residuals = Vec::new();
+        for (i, ((b, r), &(first, n))) in bodies.iter_mut().zip(br).zip(&blocks.ranges).enumerate()
+        {
+            let waited = b.wait_s;
+            let mut data = vec![(Kind::Traction, lambda[first..first + n].to_vec())];
+            if let Some(dl) = &correction {
+                data.push((Kind::Response, dl[first..first + n].to_vec()));
+            }
+            let (done, out) = solve(b, rec, run_id, step, k, &data)?;
+            let geometry = output(b, &out, Kind::Geometry, 3 * (n / 2 + 1))?.to_vec();
+            g[first..first + n].copy_from_slice(output(b, &out, Kind::Velocity, n)?);
+            let sb = output(b, &out, Kind::Compliance, n * n)?;
+            for i in 0..n {
+                for j in 0..n {
+                    s[(first + i) * m + first + j] = sb[i * n + j];
+                }
+            }
+            length += geometry
+                .chunks(3)
+                .collect::<Vec<_>>()
+                .windows(2)
+                .map(|w| norm(&[w[1][0] - w[0][0], w[1][1] - w[0][1], w[1][2] - w[0][2]]))
+                .sum::<f64>();
+            speed = speed.max(done.numbers[r.0[2]]);
+            bodies_converged &= done.numbers[r.0[1]] != 0.0;
+            body_residuals.push(done.numbers[r.0[0]]);
+            geometries.push(geometry);
+            stats.solve_s[1 + i] += b.wait_s - waited;
+        }
+        let waited = fluid.wait_s;
+        let mut data: Vec<(Kind, Vec<f64>)> = Vec::new();
+        if k == 0 {
+            data.extend(geometries.into_iter().map(|x| (Kind::Geometry, x)));
+        }
+        data.push((Kind::Traction, lambda.to_vec()));
         if let Some(dl) = &correction {
             data.push((Kind::Response, dl.clone()));
-        }
-        let (bdone, bout) = solve(body, rec, run_id, step, k, &data)?;
-        let geometry = output(body, &bout, Kind::Geometry, 3 * (m / 2 + 1))?.to_vec();
-        let g = output(body, &bout, Kind::Velocity, m)?.to_vec();
-        let s_body = output(body, &bout, Kind::Compliance, m * m)?.to_vec();
-        if k == 0 {
-            data.insert(0, (Kind::Geometry, geometry.clone()));
         }
         let (fdone, fout) = solve(fluid, rec, run_id, step, k, &data)?;
         let v = output(fluid, &fout, Kind::Velocity, m)?;
         let s_fluid = output(fluid, &fout, Kind::Compliance, m * m)?;
-        stats.solve_s[0] += fluid.wait_s - waited[0];
-        stats.solve_s[1] += body.wait_s - waited[1];
+        stats.solve_s[0] += fluid.wait_s - waited;
         let gap: Vec<f64> = v.iter().zip(&g).map(|(a, b)| a - b).collect();
-        let length: f64 = geometry
-            .chunks(3)
-            .collect::<Vec<_>>()
-            .windows(2)
-            .map(|w| norm(&[w[1][0] - w[0][0], w[1][1] - w[0][1], w[1][2] - w[0][2]]))
-            .sum();
-        let (f, b) = (&fdone.numbers, &bdone.numbers);
+        let f = &fdone.numbers;
         updates += fr.1.map_or(1, |i| usize::from(f[i] != 0.0));
-        let speed = f[fr.0[2]].max(b[br.0[2]]);
+        let speed = f[fr.0[2]].max(speed);
         let mismatch = norm(&gap);
         let allowed = settings
             .absolute_tolerance
             .max(settings.tolerance * speed * length);
-        let processes = f[fr.0[1]] != 0.0 && b[br.0[1]] != 0.0;
+        let processes = f[fr.0[1]] != 0.0 && bodies_converged;
         let mut converged = processes && mismatch <= allowed;
-        history.push((f[fr.0[0]], b[br.0[0]], mismatch));
+        let body_residual = body_residuals.iter().fold(0.0f64, |a, b| a.max(*b));
+        history.push((f[fr.0[0]], body_residual, mismatch));
         let mut solve_s = 0.0;
         let mut change = None;
         if !converged {
             let started = Instant::now();
-            let s: Vec<f64> = s_fluid.iter().zip(&s_body).map(|(a, b)| a + b).collect();
+            for (a, b) in s.iter_mut().zip(s_fluid) {
+                *a += b;
+            }
             let dl = multiplier_solve(&s, &gap, m)
                 .map_err(|e| Error::new(format!("step {label} iteration {k}: {e}")))?;
             solve_s = started.elapsed().as_secs_f64();
@@ -280,7 +346,7 @@ fn one_step(
             "t": step.t,
             "residual": mismatch / (speed * length).max(1e-300),
             "fluid_residual": f[fr.0[0]],
-            "body_residual": b[br.0[0]],
+            "body_residuals": body_residuals,
             "mismatch": mismatch,
             "allowed": allowed,
             "multiplier_change": change,
@@ -298,11 +364,12 @@ fn one_step(
         .iter()
         .map(|(f, b, g)| format!("({f:.2e}, {b:.2e}, {g:.2e})"))
         .collect();
+    let names: Vec<&str> = bodies.iter().map(|b| b.name.as_str()).collect();
     let what = format!(
         "step {label} (t = {}): the fictitious-domain Newton did not converge in {} iterations; (fluid residual, {} residual, velocity mismatch) per iteration: {} (coupling.max_iterations, coupling.tolerance, or coupling.on_nonconvergence = \"continue\")",
         step.t,
         settings.max_iterations,
-        body.name,
+        names.join("/"),
         h.join(" ")
     );
     match settings.on_nonconvergence {

@@ -11,7 +11,7 @@
 //! `scheme` (`"one_way"`: the fluid's interface forces load the solid every step, on a
 //! fixed fluid mesh; `"implicit"`: two-way ALE coupling of `[fluid]`, `[solid]` and
 //! `[grid]` with sub-iterations, [`crate::scheme::implicit`]; `"fictitious_domain"`:
-//! `[fluid]` and one immersed body, the `[valve]` process, coupled by the multiplier
+//! `[fluid]` and the immersed bodies, `[valve]` processes (also `[valve_NAME]`, …), coupled by the multiplier
 //! solve per Newton iteration, [`crate::fictitious`], with `tolerance` (default 1e-8),
 //! `absolute_tolerance`, `max_iterations` (default 25), `on_nonconvergence` and
 //! `gauss_points` (per interface segment in the fluid, default 3)), and for `"implicit"`
@@ -299,9 +299,15 @@ pub fn cli_command(name: &str, line: &str) -> Result<Vec<String>, Error> {
     )
 }
 
-/// The command of a process: the binary of that name next to ours (`grid`: `mesher`).
+/// The command of a process: the binary of that name next to ours (`grid`: `mesher`;
+/// `valve_NAME`: `valve`).
 pub fn default_command(name: &str) -> String {
-    let program = if name == "grid" { "mesher" } else { name };
+    let program = match name {
+        "grid" => "mesher",
+        // the valves of a fictitious-domain scene: [valve], [valve_in], …
+        _ if name.starts_with("valve_") => "valve",
+        _ => name,
+    };
     std::env::current_exe()
         .ok()
         .and_then(|p| p.parent().map(|d| d.join(program)))
@@ -378,14 +384,17 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
             .map(String::as_str)
             .filter(|n| *n != "fluid")
             .collect();
-        let fd: Vec<&str> = ["fluid"].into_iter().chain(body.first().copied()).collect();
+        let has_fluid = names.iter().any(|n| n == "fluid");
+        let fd: Vec<&str> = ["fluid"].into_iter().chain(body.iter().copied()).collect();
         let (scheme, needs): (&str, &[&str]) = match coupling.scheme.as_deref() {
             Some("one_way") => ("one_way", &["fluid", "solid"]),
             Some("implicit") => ("implicit", &["fluid", "grid", "solid"]),
-            Some("fictitious_domain") if body.len() == 1 => ("fictitious_domain", &fd),
+            Some("fictitious_domain") if !body.is_empty() && has_fluid => {
+                ("fictitious_domain", &fd)
+            }
             Some("fictitious_domain") => {
                 return Err(Error::new(format!(
-                    "{file}: the fictitious_domain scheme couples [fluid] and one immersed body (a [valve]); the scene has [{}]",
+                    "{file}: the fictitious_domain scheme couples [fluid] and the immersed bodies ([valve], [valve_NAME], …); the scene has [{}]",
                     names.join("], [")
                 )));
             }
@@ -719,9 +728,9 @@ fn drive(
     let interface = if !coupled {
         crate::scheme::single(&mut procs[0], rec, run_id, t_end, ck)?
     } else if fictitious {
-        let f = at("fluid");
-        let b = (0..procs.len()).find(|&i| i != f).expect("a body");
-        let [fluid, body] = procs.get_disjoint_mut([f, b]).expect("two processes");
+        let (mut fluid, mut bodies): (Vec<&mut Process>, Vec<&mut Process>) =
+            procs.iter_mut().partition(|p| p.name == "fluid");
+        let fluid = fluid.pop().expect("planned");
         let settings = crate::fictitious::Settings {
             tolerance: c.tolerance.unwrap_or(1e-8),
             absolute_tolerance: c.absolute_tolerance.unwrap_or(0.0),
@@ -731,7 +740,7 @@ fn drive(
                 _ => crate::scheme::OnNonConvergence::Stop,
             },
         };
-        crate::fictitious::fictitious_domain(fluid, body, &settings, rec, run_id, t_end, ck)?
+        crate::fictitious::fictitious_domain(fluid, &mut bodies, &settings, rec, run_id, t_end, ck)?
     } else if !implicit {
         let (f, s) = (at("fluid"), at("solid"));
         let [fluid, solid] = procs.get_disjoint_mut([f, s]).expect("two processes");

@@ -63,16 +63,34 @@ const SMALL: [&str; 4] = [
 /// The interface Newton across processes reproduces the monolithic Newton: the
 /// multipliers of every iteration of every step, as the coupler sent them, against a
 /// Newton on the whole system `[K_f −Ĉ_fᵀ 0; C_f 0 −B; 0 Bᵀ K_s]` of fluid, constraint
-/// and hinge law (dense, in this process, from the same fluid and valve libraries) — the
-/// same iterates to round-off, the same number of iterations, quadratic convergence.
-#[test]
-fn the_multiplier_solve_across_processes_is_the_monolithic_newton() {
-    let dir = fsi_tests::scratch("fd-monolithic");
-    let summary = run_scene(HINGED, &dir, &SMALL);
+/// and hinge laws (dense, in this process, from the same fluid and valve libraries; one
+/// block of multipliers and one angular velocity per valve) — the same iterates to
+/// round-off, the same number of Newton updates, quadratic convergence. Returns the
+/// largest relative difference of the multipliers, the Newton updates per step and the
+/// fluid residuals of the first step.
+fn against_monolithic(
+    name: &str,
+    scene: &str,
+    sets: &[&str],
+    valves: &[&str],
+) -> (f64, Vec<u64>, Vec<f64>) {
+    let dir = fsi_tests::scratch(name);
+    let summary = run_scene(scene, &dir, sets);
     let coupled = multipliers(&dir.join("exchange.mcap"));
-    // the log replays: the valve's and the fluid's replies, every multiplier iteration's
-    // residuals, interface velocities and compliances, are reproduced exactly
-    for process in ["valve", "fluid"] {
+    let its: Vec<u64> = summary["interface"]["newton_iterations"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    let steps = its.len() as u64;
+    // the coupler's iterations of each step: its updates and the last, the test
+    let sent: Vec<u64> = (0..steps)
+        .map(|s| coupled.keys().filter(|(step, _)| *step == s).count() as u64)
+        .collect();
+    // the log replays: the valves' and the fluid's replies, every multiplier
+    // iteration's residuals, interface velocities and compliances, exactly
+    for process in valves.iter().chain(&["fluid"]) {
         let log = dir.join("exchange.mcap");
         let out = dir.join(format!("replay-{process}"));
         let o = coupler(&[
@@ -92,87 +110,110 @@ fn the_multiplier_solve_across_processes_is_the_monolithic_newton() {
         assert!(report.contains("equal within 0e0"), "{report}");
         assert!(report.contains("compliance"), "{report}");
     }
-    let its: Vec<u64> = summary["interface"]["newton_iterations"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_u64().unwrap())
-        .collect();
-    assert_eq!(its.len(), 3);
-    // the coupler's iterations of each step: its updates and the last, the test
-    let sent: Vec<u64> = (0..3)
-        .map(|s| coupled.keys().filter(|(step, _)| *step == s).count() as u64)
-        .collect();
 
     // the monolithic Newton on the same scene
-    let path = fsi_tests::workspace_root().join(HINGED);
-    let sets: Vec<(String, String)> = SMALL
+    let path = fsi_tests::workspace_root().join(scene);
+    let set: Vec<(String, String)> = sets
         .iter()
         .map(|s| wire::cli::parse_set(s).unwrap())
         .collect();
-    let fs = fluid::scene::Scene::read(&path, &sets).unwrap();
-    let vs = valve::Scene::read(&path, &sets).unwrap();
+    let text = std::fs::read_to_string(&path).unwrap();
+    let fs = fluid::scene::Scene::read(&path, &set).unwrap();
     let mut f = fluid::solver::FluidSolver::new(&fs).unwrap();
-    let mut body = valve::Body::new(&vs.valve);
+    let mut bodies: Vec<valve::Body> = valves
+        .iter()
+        .map(|v| {
+            let vs = valve::Scene::parse_section(&text, scene, &set, v).unwrap();
+            valve::Body::new(&vs.valve)
+        })
+        .collect();
+    let dt = fs.scene.t_end / fs.scene.steps as f64;
     let locator = fem::locate::Locator::new(&f.mesh);
-    let dt = vs.scene.t_end / vs.scene.steps as f64;
-    let m = body.len();
+    let ranges: Vec<(usize, usize)> = bodies
+        .iter()
+        .scan(0, |first, b| {
+            let r = (*first, b.len());
+            *first += b.len();
+            Some(r)
+        })
+        .collect();
+    let m: usize = bodies.iter().map(valve::Body::len).sum();
+    let nb = bodies.len();
     let n = f.u.len();
     let mut lambda = vec![0.0; m];
     let mut worst: f64 = 0.0;
     let mut step1 = Vec::new();
-    let mut monolithic_its = Vec::new();
     for (step, &k_coupled) in sent.iter().enumerate() {
         f.begin_step((step + 1) as f64 * dt, dt).unwrap();
-        body.begin_step(dt);
-        let vertices: Vec<[f64; 3]> = body
-            .step_vertices()
-            .iter()
-            .map(|x| [x[0], x[1], 0.0])
-            .collect();
-        let iface = ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &vertices, 3).unwrap();
-        let mut omega = body.omega;
+        let mut parts = Vec::new();
+        let mut length = 0.0;
+        for b in &mut bodies {
+            b.begin_step(dt);
+            let vertices: Vec<[f64; 3]> = b
+                .step_vertices()
+                .iter()
+                .map(|x| [x[0], x[1], 0.0])
+                .collect();
+            length += vertices
+                .windows(2)
+                .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
+                .sum::<f64>();
+            parts
+                .push(ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &vertices, 3).unwrap());
+        }
+        let iface = ImmersedInterface::concat(parts);
+        let mut omega: Vec<f64> = bodies.iter().map(|b| b.omega).collect();
         let mut reference = None;
-        let mut k = 0u32;
         let mut stop = None;
+        let mut k = 0u32;
         loop {
             let sent = &coupled[&(step as u64, k)];
             let diff: Vec<f64> = sent.iter().zip(&lambda).map(|(a, b)| a - b).collect();
-            let rel = norm(&diff) / norm(sent).max(1e-300);
-            worst = worst.max(rel);
+            worst = worst.max(norm(&diff) / norm(sent).max(1e-300));
             f.set_load(iface.transpose(&lambda, n)).unwrap();
             let (kf, r) = f.linearization().unwrap();
             let kf = kf.clone();
             let (converged, weighted) =
                 f.newton_converged(*reference.get_or_insert_with(|| f.newton_converged(0.0).1));
-            let (rs, ks, b) = body.linearization(omega, &lambda).unwrap();
-            let gap: Vec<f64> = iface
-                .apply(&f.u)
-                .iter()
-                .zip(&b)
-                .map(|(cv, bj)| cv - bj * omega)
-                .collect();
-            // the monolithic residuals at the iterate: fluid (Newton's weighted norm),
-            // hinge law, constraint
-            if step == 0 {
-                step1.push((weighted, rs.abs(), norm(&gap)));
+            let cv = iface.apply(&f.u);
+            // per valve: its hinge law's residual, K_s and B; the constraint's residual
+            let mut gap = vec![0.0; m];
+            let mut laws = Vec::new();
+            let mut hinges = true;
+            let mut speed = f.max_speed();
+            for (b, (body, &(first, len))) in bodies.iter().zip(&ranges).enumerate() {
+                let block = &lambda[first..first + len];
+                let (rs, ks, bv) = body.linearization(omega[b], block).unwrap();
+                for j in 0..len {
+                    gap[first + j] = cv[first + j] - bv[j] * omega[b];
+                }
+                let bl: f64 = bv.iter().zip(block).map(|(x, y)| x * y).sum();
+                hinges &= rs.abs() <= 1e-10 * (ks * omega[b].abs() + bl.abs()).max(1e-300);
+                speed = speed.max(omega[b].abs() * length);
+                laws.push((rs, ks, bv));
             }
-            // where the monolithic Newton would stop: every residual at the iterate
-            // converged (the fluid's by its Newton tolerances, the hinge law's to the
-            // round-off of its terms, the constraint's to the scene's tolerance)
-            let bl: f64 = b.iter().zip(&lambda).map(|(x, y)| x * y).sum();
-            let hinge = rs.abs() <= 1e-10 * (ks * omega.abs() + bl.abs()).max(1e-300);
-            let length: f64 = vertices
-                .windows(2)
-                .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
-                .sum();
-            let speed = f.max_speed().max(omega.abs() * length);
-            if converged && hinge && norm(&gap) <= 1e-10 * speed * length {
+            if step == 0 {
+                step1.push(weighted);
+            }
+            // where the monolithic Newton stops: every residual at the iterate converged
+            if converged && hinges && norm(&gap) <= 1e-10 * speed * length {
                 stop.get_or_insert(k);
             }
-            let last = k as u64 + 1 == k_coupled;
-            // the unknowns [δv, δλ, δω]
-            let size = n + m + 1;
+            if k as u64 + 1 == k_coupled {
+                // the coupler stopped here: the fluid tested its converged residual
+                // without an update, the valves updated at these multipliers
+                assert!(
+                    converged,
+                    "step {}: stopped at an unconverged iterate",
+                    step + 1
+                );
+                for (b, (rs, ks, _)) in laws.iter().enumerate() {
+                    omega[b] -= rs / ks;
+                }
+                break;
+            }
+            // the unknowns [δv, δλ, δω per valve]
+            let size = n + m + nb;
             let mut a = nalgebra::DMatrix::<f64>::zeros(size, size);
             let mut rhs = nalgebra::DVector::<f64>::zeros(size);
             for i in 0..n {
@@ -198,23 +239,16 @@ fn the_multiplier_solve_across_processes_is_the_monolithic_newton() {
                     a[(n + j, i)] = c;
                 }
             }
-            for j in 0..m {
-                a[(n + j, n + m)] = -b[j];
-                a[(n + m, n + j)] = b[j];
-                rhs[n + j] = -gap[j];
+            for (b, ((rs, ks, bv), &(first, len))) in laws.iter().zip(&ranges).enumerate() {
+                for j in 0..len {
+                    a[(n + first + j, n + m + b)] = -bv[j];
+                    a[(n + m + b, n + first + j)] = bv[j];
+                }
+                a[(n + m + b, n + m + b)] = *ks;
+                rhs[n + m + b] = -rs;
             }
-            a[(n + m, n + m)] = ks;
-            rhs[n + m] = -rs;
-            if last {
-                // the coupler stopped here: the fluid tested its converged residual
-                // without an update, the valve updated at these multipliers
-                assert!(
-                    converged,
-                    "step {}: the coupler stopped at an unconverged iterate",
-                    step + 1
-                );
-                omega -= rs / ks;
-                break;
+            for j in 0..m {
+                rhs[n + j] = -gap[j];
             }
             let x = a
                 .lu()
@@ -226,13 +260,14 @@ fn the_multiplier_solve_across_processes_is_the_monolithic_newton() {
             for (l, d) in lambda.iter_mut().zip(x.rows(n, m).iter()) {
                 *l += d;
             }
-            omega += x[n + m];
+            for b in 0..nb {
+                omega[b] += x[n + m + b];
+            }
             k += 1;
         }
         // the monolithic Newton stops at the first converged iterate, after as many
         // updates as the coupled one
         let monolithic = stop.expect("the monolithic Newton converged") as u64;
-        monolithic_its.push(monolithic);
         assert_eq!(
             its[step],
             monolithic,
@@ -240,28 +275,60 @@ fn the_multiplier_solve_across_processes_is_the_monolithic_newton() {
             step + 1
         );
         assert_eq!(k_coupled, monolithic + 1);
-        body.set_iterate(omega, &lambda);
-        body.commit().unwrap();
+        for ((body, &(first, len)), w) in bodies.iter_mut().zip(&ranges).zip(&omega) {
+            body.set_iterate(*w, &lambda[first..first + len]);
+            body.commit().unwrap();
+        }
         f.commit();
     }
-    println!("step 1, monolithic residuals (fluid, hinge, constraint) per iteration: {step1:?}");
     println!(
-        "largest relative difference of the multipliers, coupled against monolithic: {worst:.2e}; Newton iterations per step {its:?} coupled, {monolithic_its:?} monolithic"
+        "{name}: largest relative difference of the multipliers, coupled against monolithic: {worst:.2e}; Newton updates per step {its:?}; first step's fluid residuals {step1:?}"
     );
     assert!(worst < 1e-9, "multipliers differ by {worst:.2e}");
-    // quadratic convergence of the fluid residual in the first (impulsive) step: the
-    // observed order over the three iterates from the largest, above round-off
-    let r: Vec<f64> = step1.iter().map(|t| t.0).collect();
+    (worst, its, step1)
+}
+
+/// Quadratic convergence: the observed order over the three residuals from the largest.
+fn observed_order(r: &[f64]) -> f64 {
     let peak = (0..r.len()).max_by(|&a, &b| r[a].total_cmp(&r[b])).unwrap();
     let e = &r[peak..peak + 3];
     assert!(e[2] > 1e-12 * e[0], "{r:?}");
-    let order = (e[2] / e[1]).ln() / (e[1] / e[0]).ln();
-    println!("observed order of the monolithic Newton: {order:.2} ({e:?})");
+    (e[2] / e[1]).ln() / (e[1] / e[0]).ln()
+}
+
+#[test]
+fn the_multiplier_solve_across_processes_is_the_monolithic_newton() {
+    let (_, its, r) = against_monolithic("fd-monolithic", HINGED, &SMALL, &["valve"]);
+    assert_eq!(its.len(), 3);
+    let order = observed_order(&r);
+    println!("observed order of the monolithic Newton: {order:.2}");
     assert!(
         order > 1.8,
         "not quadratic: order {order:.2}, residuals {r:?}"
     );
 }
+
+/// Two valves, each its own process and multiplier block: still the monolithic Newton.
+#[test]
+fn two_valves_are_the_monolithic_newton_too() {
+    let sets = [
+        "scene.steps=3",
+        "scene.t_end=0.15",
+        "fluid.mesh.cells=[12, 4]",
+        "valve.shape.segments=4",
+        "valve_top.shape.segments=4",
+    ];
+    let (_, its, r) = against_monolithic("fd-two-valves", TWO, &sets, &["valve", "valve_top"]);
+    assert_eq!(its.len(), 3);
+    let order = observed_order(&r);
+    println!("observed order, two valves: {order:.2}");
+    assert!(
+        order > 1.8,
+        "not quadratic: order {order:.2}, residuals {r:?}"
+    );
+}
+
+const TWO: &str = "runs/fd-two-valves-2d.toml";
 
 /// The last row of a CSV as numbers by column name.
 fn last_row(path: &Path) -> BTreeMap<String, f64> {
@@ -406,6 +473,7 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         err.contains("coupling.gauss_points: only the \"fictitious_domain\" scheme"),
         "{err}"
     );
+    // the solid as an immersed body: it has no interface compliance (yet)
     let three = dir.join("three.toml");
     let text = std::fs::read_to_string(fsi_tests::workspace_root().join(CLOSED)).unwrap();
     std::fs::write(&three, format!("{text}\n[solid]\ndensity = 1.0\n")).unwrap();
@@ -416,9 +484,26 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         dir.join("out").to_str().unwrap(),
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{err}");
+    assert!(
+        err.contains("solid: the coupling scheme needs capability 'multiplier'"),
+        "{err}"
+    );
+    // no fluid
+    let alone = dir.join("alone.toml");
+    let valve_only: String = text.split("\n[fluid]").next().unwrap().to_string()
+        + &text[text.find("[valve]").unwrap()..];
+    std::fs::write(&alone, format!("{valve_only}\n[valve_b]\nshape = {{ type = \"circle\", center = [1.0, 0.5], radius = 0.1, segments = 4 }}\n")).unwrap();
+    let o = coupler(&[
+        "run",
+        alone.to_str().unwrap(),
+        "--out",
+        dir.join("out").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
-        err.contains("couples [fluid] and one immersed body"),
+        err.contains("couples [fluid] and the immersed bodies"),
         "{err}"
     );
 }

@@ -467,7 +467,7 @@ pub fn check_finite(table: &toml::Table, name: &str) -> Result<(), Error> {
 }
 
 /// The top-level sections a scene may have: `[scene]`, `[coupling]`, the processes
-/// `[fluid]`, `[solid]`, `[grid]`, `[valve]`, and any process the scene names a command for
+/// `[fluid]`, `[solid]`, `[grid]`, `[valve]` (and `[valve_NAME]`), and any process the scene names a command for
 /// (`coupling.NAME_command`). Anything else — a misspelled section, a `--set` path that
 /// matches no section — is an error naming it and what is allowed (within a section,
 /// each process refuses the keys it does not know). `extra`: more process names (the
@@ -490,7 +490,8 @@ pub fn check_sections(table: &toml::Table, name: &str, extra: &[String]) -> Resu
         );
     }
     for k in table.keys() {
-        if !allowed.contains(k) {
+        // valves of the fictitious domain: [valve], [valve_in], [valve_out], …
+        if !allowed.contains(k) && !k.starts_with("valve_") {
             let list: Vec<String> = allowed.iter().map(|a| format!("[{a}]")).collect();
             return Err(Error::new(format!(
                 "{name}: unknown section [{k}] (or a --set path under it): allowed {}, or a process named by coupling.NAME_command",

@@ -108,6 +108,26 @@ impl ImmersedInterface {
         })
     }
 
+    /// Several polylines as one interface: their segments one after the other (the
+    /// multipliers of several immersed bodies, in order).
+    pub fn concat(parts: Vec<ImmersedInterface>) -> ImmersedInterface {
+        let dim = parts.first().map_or(2, |p| p.dim);
+        let mut segments = 0;
+        let mut points = Vec::new();
+        for part in parts {
+            points.extend(part.points.into_iter().map(|mut q| {
+                q.segment += segments;
+                q
+            }));
+            segments += part.segments;
+        }
+        ImmersedInterface {
+            dim,
+            segments,
+            points,
+        }
+    }
+
     /// Multiplier unknowns: `dim` per segment (`j * dim + a`).
     pub fn len(&self) -> usize {
         self.segments * self.dim
@@ -291,8 +311,8 @@ impl Coupled {
         self.reference = 0.0;
     }
 
-    /// One Newton iteration: `geometry` (x y z per vertex, the first iteration of a
-    /// step), `correction` (δλ, from the second), the multipliers `lambda` (`dim` per
+    /// One Newton iteration: `geometry` (one polyline per immersed body, x y z per
+    /// vertex, the first iteration of a step), `correction` (δλ, from the second), the multipliers `lambda` (`dim` per
     /// segment). Returns the weighted residual before the update, whether it meets the
     /// Newton tolerances, the largest fluid speed after it, and whether it updated (a
     /// converged residual after the first iteration is not updated: the test costs no
@@ -300,26 +320,40 @@ impl Coupled {
     pub fn iterate(
         &mut self,
         f: &mut FluidSolver,
-        geometry: Option<&[f64]>,
+        geometry: &[&[f64]],
         correction: Option<&[f64]>,
         lambda: &[f64],
     ) -> Result<[f64; 4], Error> {
-        if let Some(g) = geometry {
+        if !geometry.is_empty() {
             if self.iterations > 0 {
                 return Err(Error::new(format!(
                     "immersed interface: a geometry in iteration {} of the step (the interface of a step is given at its first iteration)",
                     self.iterations
                 )));
             }
-            if g.len() % 3 != 0 || g.len() < 6 {
-                return Err(Error::new(format!(
-                    "immersed interface: a geometry of {} values (x y z per vertex, at least 2 vertices)",
-                    g.len()
-                )));
+            let mut parts = Vec::new();
+            for (b, g) in geometry.iter().enumerate() {
+                if g.len() % 3 != 0 || g.len() < 6 {
+                    return Err(Error::new(format!(
+                        "immersed interface: geometry {b}: {} values (x y z per vertex, at least 2 vertices)",
+                        g.len()
+                    )));
+                }
+                let vertices: Vec<[f64; 3]> = g.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
+                let part = ImmersedInterface::polyline(
+                    &f.mesh,
+                    &f.dm,
+                    &self.locator,
+                    &vertices,
+                    self.gauss,
+                )
+                .map_err(|e| match geometry.len() {
+                    1 => e,
+                    _ => Error::new(format!("body {b}: {}", e.0)),
+                })?;
+                parts.push(part);
             }
-            let vertices: Vec<[f64; 3]> = g.chunks(3).map(|c| [c[0], c[1], c[2]]).collect();
-            let iface =
-                ImmersedInterface::polyline(&f.mesh, &f.dm, &self.locator, &vertices, self.gauss)?;
+            let iface = ImmersedInterface::concat(parts);
             if iface.len() > MAX_DENSE {
                 return Err(Error::new(format!(
                     "immersed interface: {} multiplier unknowns ({} segments); the fluid gives a dense compliance for at most {MAX_DENSE} (fewer segments)",

@@ -178,13 +178,14 @@ fn take_motion(run: &mut FluidRun, data: &[Message]) -> Result<(), String> {
 }
 
 /// One Newton iteration of the fictitious-domain scheme ([`crate::immersed::Coupled`]):
-/// the Geometry (first iteration of a step), the Response δλ (the others) and the
+/// the Geometries (one per immersed body, at the first iteration of a step), the Response δλ (the others) and the
 /// Traction λ.
 fn immersed_iteration(run: &mut FluidRun, data: &[Message]) -> Result<Vec<f64>, String> {
-    let (mut geometry, mut correction, mut lambda) = (None, None, None);
+    let (mut geometry, mut correction, mut lambda) = (Vec::new(), None, None);
     for m in data {
         match m.kind().expect("validated") {
-            Kind::Geometry => geometry = Some(&m.numbers[..]),
+            // one per immersed body, in order
+            Kind::Geometry => geometry.push(&m.numbers[..]),
             Kind::Response => correction = Some(&m.numbers[..]),
             Kind::Traction => lambda = Some(&m.numbers[..]),
             k => {
@@ -198,7 +199,7 @@ fn immersed_iteration(run: &mut FluidRun, data: &[Message]) -> Result<Vec<f64>, 
     let lambda = lambda.ok_or("Solve without the multipliers (a traction, 2 per segment)")?;
     let i = run.immersed.as_mut().expect("immersed");
     let numbers = i
-        .iterate(&mut run.solver, geometry, correction, lambda)
+        .iterate(&mut run.solver, &geometry, correction, lambda)
         .map_err(|e| e.0)?;
     run.last_iterations = i.iterations;
     Ok(numbers.to_vec())

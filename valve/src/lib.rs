@@ -118,21 +118,38 @@ impl Scene {
     /// Read a scene file with `--set` overrides.
     pub fn read(path: &std::path::Path, sets: &[(String, String)]) -> Result<Scene, Error> {
         let table = fem::scene::read_table(path, sets)?;
-        Scene::from_table(&table, &path.display().to_string())
+        Scene::from_table(&table, &path.display().to_string(), "valve")
     }
 
     /// A scene from its text (`name` for messages).
     pub fn parse(text: &str, name: &str, sets: &[(String, String)]) -> Result<Scene, Error> {
-        Scene::from_table(&fem::scene::table(text, name, sets)?, name)
+        Scene::parse_section(text, name, sets, "valve")
     }
 
-    fn from_table(table: &toml::Table, name: &str) -> Result<Scene, Error> {
+    /// A scene whose valve is the section `[section]` (a scene of several valves:
+    /// `[valve]`, `[valve_out]`, …; the coupler passes each its own).
+    pub fn parse_section(
+        text: &str,
+        name: &str,
+        sets: &[(String, String)],
+        section: &str,
+    ) -> Result<Scene, Error> {
+        Scene::from_table(&fem::scene::table(text, name, sets)?, name, section)
+    }
+
+    fn from_table(table: &toml::Table, name: &str, section: &str) -> Result<Scene, Error> {
         let s = Scene {
             scene: fem::scene::section(table, "scene", name)?,
-            valve: fem::scene::section(table, "valve", name)?,
-            identity: wire::checkpoint::identity(table, &["scene", "valve"]),
+            valve: fem::scene::section(table, section, name)?,
+            identity: wire::checkpoint::identity(table, &["scene", section]),
         };
-        fem::scene::checked(s, name, Scene::validate)
+        fem::scene::checked(s, name, |s| {
+            s.validate().map_err(|e| match section {
+                "valve" => e,
+                // the keys named as the scene has them
+                _ => e.replace("valve.", &format!("{section}.")),
+            })
+        })
     }
 
     /// Every key checked; the error names it and what is allowed.

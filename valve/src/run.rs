@@ -371,7 +371,8 @@ pub const CAPABILITIES: &str =
 /// Serve run `run_id` as process `name`.
 pub fn serve(run_id: u64, name: &str, timeout: std::time::Duration) -> Result<(), Error> {
     wire::serve::serve(run_id, name, CAPABILITIES, timeout, |text, out| {
-        let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
+        let scene =
+            Scene::parse_section(text, "setup from the coupler", &[], name).map_err(|e| e.0)?;
         let mut run = ValveRun::new(&scene, out.as_deref()).map_err(|e| e.0)?;
         run.coupled = true;
         Ok(run)
