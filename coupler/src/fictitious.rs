@@ -31,6 +31,16 @@
 //! no velocity scale); the last correction is then not applied. The first iterate of a
 //! step's multipliers is the last step's.
 //!
+//! A body that gives no compliance (a black box: `valve.compliance = false`, or an
+//! alternative solid that cannot) is solved for by interface quasi-Newton on the velocity
+//! mismatch: its block of the interface system is a multi-secant model `B ≈ C_s K_s⁻¹
+//! C_sᵀ = −∂g/∂λ` ([`Secant`]) — the least change of the last step's model that maps
+//! every multiplier change `Δλ` of the step to the body's velocity change `−Δg` (zero
+//! at the run's first step: the first iterate then holds the body's velocity fixed) —
+//! and it gets no Response (it solves at the multipliers it is sent). The fluid's
+//! compliance stays exact, so the iteration is Newton's but for the body's model; its
+//! iterations are reported beside the interface Newton's.
+//!
 //! Every message is in the log: per iteration the Traction (λ) and Response (δλ) sent,
 //! the StepDone residuals, the interface velocities and the compliances received, and a
 //! diagnostics record (residuals, mismatch, multiplier-solve time).
@@ -144,6 +154,18 @@ pub fn fictitious_domain(
         .collect::<Result<Vec<_>, _>>()?;
     let blocks = Blocks::of(bodies)?;
     let m = blocks.len;
+    if !fluid.ready.outputs.contains(&Kind::Compliance) {
+        return Err(Error::new(format!(
+            "{}: its Ready offers {:?} and no compliance; the fictitious-domain scheme needs the fluid's interface compliance (interface quasi-Newton is for black-box bodies)",
+            fluid.name, fluid.ready.outputs
+        )));
+    }
+    // the black boxes' multi-secant models
+    let mut secants: Vec<Option<Secant>> = bodies
+        .iter()
+        .zip(&blocks.ranges)
+        .map(|(b, &(_, n))| (!b.ready.outputs.contains(&Kind::Compliance)).then(|| Secant::new(n)))
+        .collect();
     let mut lambda = vec![0.0; m];
     let mut stats = Stats {
         solve_s: vec![0.0; 1 + bodies.len()],
@@ -167,6 +189,15 @@ pub fn fictitious_domain(
             .iter()
             .map(|&k| k as u64)
             .collect();
+        for (i, q) in secants.iter_mut().enumerate() {
+            if let Some(q) = q {
+                let n = q.n;
+                q.model = c
+                    .get(&format!("secant_{i}"), Some(n * n))
+                    .map_err(Error::new)?
+                    .to_vec();
+            }
+        }
     }
     let mut progress = wire::cli::Progress::new();
     for step in steps(t_end, fluid.ready.steps).skip(ck.first()) {
@@ -182,6 +213,7 @@ pub fn fictitious_domain(
             step,
             &mut lambda,
             &mut stats,
+            &mut secants,
         )?;
         let mut all: Vec<&mut Process> = vec![&mut *fluid];
         all.extend(bodies.iter_mut().map(|b| &mut **b));
@@ -204,6 +236,11 @@ pub fn fictitious_domain(
             c.put("iterations", &f(&stats.iterations));
             let u: Vec<f64> = stats.unconverged.iter().map(|&k| k as f64).collect();
             c.put("unconverged", &u);
+            for (i, q) in secants.iter().enumerate() {
+                if let Some(q) = q {
+                    c.put(&format!("secant_{i}"), &q.model);
+                }
+            }
             Ok(())
         })?;
     }
@@ -223,6 +260,12 @@ pub fn fictitious_domain(
         "scheme": "fictitious_domain",
         "multipliers": m,
         "segments": segments,
+        "quasi_newton": bodies
+            .iter()
+            .zip(&secants)
+            .filter(|(_, q)| q.is_some())
+            .map(|(b, _)| b.name.clone())
+            .collect::<Vec<_>>(),
         "tolerance": settings.tolerance,
         "absolute_tolerance": settings.absolute_tolerance,
         "newton_iterations": stats.iterations,
@@ -251,8 +294,12 @@ fn one_step(
     step: Step,
     lambda: &mut [f64],
     stats: &mut Stats,
+    secants: &mut [Option<Secant>],
 ) -> Result<usize, Error> {
     let m = lambda.len();
+    for q in secants.iter_mut().flatten() {
+        q.begin_step();
+    }
     let label = step.index + 1;
     let mut correction: Option<Vec<f64>> = None;
     let mut history = Vec::new();
@@ -267,14 +314,19 @@ fn one_step(
         for (i, ((b, r), &(first, n))) in bodies.iter_mut().zip(br).zip(&blocks.ranges).enumerate()
         {
             let waited = b.wait_s;
-            let mut data = vec![(Kind::Traction, lambda[first..first + n].to_vec())];
-            if let Some(dl) = &correction {
+            let lambda_b = &lambda[first..first + n];
+            let mut data = vec![(Kind::Traction, lambda_b.to_vec())];
+            if let (Some(dl), None) = (&correction, &secants[i]) {
                 data.push((Kind::Response, dl[first..first + n].to_vec()));
             }
             let (done, out) = solve(b, rec, run_id, step, k, &data)?;
             let geometry = output(b, &out, Kind::Geometry, 3 * (n / 2 + 1))?.to_vec();
-            g[first..first + n].copy_from_slice(output(b, &out, Kind::Velocity, n)?);
-            let sb = output(b, &out, Kind::Compliance, n * n)?;
+            let g_b = output(b, &out, Kind::Velocity, n)?;
+            g[first..first + n].copy_from_slice(g_b);
+            let sb = match &mut secants[i] {
+                Some(q) => q.update(lambda_b, g_b),
+                None => output(b, &out, Kind::Compliance, n * n)?,
+            };
             for i in 0..n {
                 for j in 0..n {
                     s[(first + i) * m + first + j] = sb[i * n + j];
@@ -404,4 +456,73 @@ pub fn multiplier_solve(s: &[f64], gap: &[f64], m: usize) -> Result<Vec<f64>, St
         .solve(&rhs)
         .ok_or("the interface compliance is singular")?;
     Ok(x.iter().copied().collect())
+}
+
+/// The multi-secant model `B` of a black-box body's interface compliance `−∂g/∂λ` (its
+/// block, `n × n`, row-major): per step the pairs `(Δλ_i, Δg_i)` of its successive
+/// iterates, and `B = B₀ + (−ΔG − B₀ ΔΛ) ΔΛ⁺` — the least change (Frobenius) of the
+/// step's prior `B₀` (the last step's model) with `B Δλ_i = −Δg_i` for every pair
+/// (generalized Broyden; ΔΛ⁺ the pseudo-inverse, singular values below 1e-10 of the
+/// largest dropped, at most `n` newest pairs). For a body linear in λ (the rigid valve
+/// within a step) it is exact on the span of the multiplier changes seen.
+struct Secant {
+    n: usize,
+    prior: Vec<f64>,
+    model: Vec<f64>,
+    pairs: std::collections::VecDeque<(Vec<f64>, Vec<f64>)>,
+    last: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+impl Secant {
+    fn new(n: usize) -> Secant {
+        Secant {
+            n,
+            prior: vec![0.0; n * n],
+            model: vec![0.0; n * n],
+            pairs: Default::default(),
+            last: None,
+        }
+    }
+
+    fn begin_step(&mut self) {
+        self.prior = self.model.clone();
+        self.pairs.clear();
+        self.last = None;
+    }
+
+    /// The model after the iterate `(λ, g)`.
+    fn update(&mut self, lambda: &[f64], g: &[f64]) -> &[f64] {
+        let n = self.n;
+        if let Some((l0, g0)) = self.last.take() {
+            let dl: Vec<f64> = lambda.iter().zip(&l0).map(|(a, b)| a - b).collect();
+            if norm(&dl) > 0.0 {
+                let dg = g.iter().zip(&g0).map(|(a, b)| a - b).collect();
+                self.pairs.push_back((dl, dg));
+                if self.pairs.len() > n {
+                    self.pairs.pop_front();
+                }
+            }
+        }
+        self.last = Some((lambda.to_vec(), g.to_vec()));
+        let p = self.pairs.len();
+        if p == 0 {
+            self.model = self.prior.clone();
+            return &self.model;
+        }
+        let dl = nalgebra::DMatrix::from_fn(n, p, |i, j| self.pairs[j].0[i]);
+        let dg = nalgebra::DMatrix::from_fn(n, p, |i, j| self.pairs[j].1[i]);
+        let b0 = nalgebra::DMatrix::from_row_slice(n, n, &self.prior);
+        let svd = dl.clone().svd(true, true);
+        let largest = svd.singular_values.max();
+        let pinv = svd
+            .pseudo_inverse(1e-10 * largest)
+            .expect("the SVD has both factors");
+        let b = &b0 - (dg + &b0 * &dl) * pinv;
+        for r in 0..n {
+            for c in 0..n {
+                self.model[r * n + c] = b[(r, c)];
+            }
+        }
+        &self.model
+    }
 }

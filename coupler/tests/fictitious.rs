@@ -564,3 +564,69 @@ fn extreme_valves_run_or_stop_with_a_clear_message() {
         "{err}"
     );
 }
+
+/// The last multipliers of each step (the converged ones: the last correction is not
+/// applied), in step order.
+fn converged_multipliers(log: &Path) -> Vec<Vec<f64>> {
+    let mut last: BTreeMap<u64, Vec<f64>> = BTreeMap::new();
+    for ((step, _), l) in multipliers(log) {
+        last.insert(step, l);
+    }
+    last.into_values().collect()
+}
+
+/// A black-box valve (`valve.compliance = false`: its Ready offers no compliance) is
+/// solved by the coupler's interface quasi-Newton on the velocity mismatch: the same
+/// multipliers as the interface Newton to the tolerance, every step, in more iterations
+/// (both counts reported), and the same valve angle.
+#[test]
+fn a_black_box_valve_is_solved_by_interface_quasi_newton() {
+    let sets = [
+        "scene.steps=10",
+        "scene.t_end=0.5",
+        "fluid.mesh.cells=[12, 4]",
+        "valve.shape.segments=4",
+        "valve.output.interval=0",
+    ];
+    let newton_dir = fsi_tests::scratch("fd-qn-newton");
+    let newton = run_scene(HINGED, &newton_dir, &sets);
+    let qn_dir = fsi_tests::scratch("fd-qn-black-box");
+    let mut qn_sets = sets.to_vec();
+    qn_sets.push("valve.compliance=false");
+    let qn = run_scene(HINGED, &qn_dir, &qn_sets);
+    assert_eq!(
+        qn["interface"]["quasi_newton"],
+        serde_json::json!(["valve"])
+    );
+    assert_eq!(newton["interface"]["quasi_newton"], serde_json::json!([]));
+    let a = converged_multipliers(&newton_dir.join("exchange.mcap"));
+    let b = converged_multipliers(&qn_dir.join("exchange.mcap"));
+    assert_eq!(a.len(), 10);
+    assert_eq!(b.len(), 10);
+    let worst = a
+        .iter()
+        .zip(&b)
+        .map(|(x, y)| {
+            let d: Vec<f64> = x.iter().zip(y).map(|(p, q)| p - q).collect();
+            norm(&d) / norm(x)
+        })
+        .fold(0.0f64, f64::max);
+    let count = |s: &serde_json::Value| s["interface"]["coupling_iterations"].as_u64().unwrap();
+    let (an, bn) = (count(&newton), count(&qn));
+    let angle = |d: &Path| last_row(&d.join("valve/history.csv"))["angle_deg"];
+    let (ta, tb) = (angle(&newton_dir), angle(&qn_dir));
+    println!(
+        "black-box valve: multipliers against the interface Newton's within {worst:.2e} (relative, worst step); iterations {bn} (quasi-Newton) against {an} (Newton), per step {} against {}; angle {tb:.9} against {ta:.9} degrees",
+        qn["interface"]["newton_iterations"], newton["interface"]["newton_iterations"]
+    );
+    assert!(
+        worst < 1e-6,
+        "quasi-Newton multipliers differ by {worst:.2e}"
+    );
+    assert!(
+        (ta - tb).abs() < 1e-6 * ta.abs().max(1.0),
+        "{ta} against {tb}"
+    );
+    assert!(bn >= an, "quasi-Newton {bn} iterations, Newton {an}");
+    assert!(ta.abs() > 0.1, "the valve should move: {ta} degrees");
+}

@@ -101,6 +101,11 @@ pub struct Section {
     pub velocity: Option<[f64; 2]>,
     /// prescribed: angular velocity about the centre (rad per unit time)
     pub angular_velocity: Option<f64>,
+    /// whether the process gives the coupler its interface compliance `B K_s⁻¹ Bᵀ`
+    /// (default true); `false` makes it a black box, as an alternative solid that cannot
+    /// give one is: the coupler then solves the multipliers by interface quasi-Newton on
+    /// the velocity mismatch (a multi-secant model of the missing compliance)
+    pub compliance: Option<bool>,
     #[serde(default)]
     pub output: fem::scene::Output,
 }

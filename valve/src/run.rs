@@ -10,7 +10,8 @@
 //! a Response — the correction δλ of the last multiplier solve; the valve answers with
 //! the Geometry of the step's interface (x y z per vertex), the Velocity `g_j = ∫ v_s dΓ`
 //! (2 per segment) after its update, and the Compliance `B K_s⁻¹ Bᵀ` (row-major, one
-//! row per multiplier unknown).
+//! row per multiplier unknown) — unless `valve.compliance = false` makes it a black box
+//! (Ready's outputs without "compliance"; the coupler's interface quasi-Newton).
 //!
 //! Output directory: `summary.json` ([`Summary`]), `history.csv` (one row per step:
 //! [`HEADER`]), `valve-NNNNN.vtu` + `valve.pvd` (the polyline with its velocity and the
@@ -68,6 +69,8 @@ pub struct ValveRun {
     schedule: Option<fem::scene::CheckpointSchedule>,
     /// the last iteration's outputs
     last: Option<crate::Iteration>,
+    /// whether the Ready offers the compliance (`valve.compliance`)
+    gives_compliance: bool,
 }
 
 impl ValveRun {
@@ -109,6 +112,7 @@ impl ValveRun {
             identity: scene.identity.clone(),
             schedule: h.checkpoint.clone(),
             last: None,
+            gives_compliance: scene.valve.compliance.unwrap_or(true),
         })
     }
 
@@ -308,7 +312,11 @@ impl Participant for ValveRun {
         Ready {
             steps: self.steps,
             report: vec!["residual".into(), "converged".into(), "speed".into()],
-            outputs: vec![Kind::Geometry, Kind::Velocity, Kind::Compliance],
+            outputs: if self.gives_compliance {
+                vec![Kind::Geometry, Kind::Velocity, Kind::Compliance]
+            } else {
+                vec![Kind::Geometry, Kind::Velocity]
+            },
             interface: "polyline".into(),
             coordinates: xyz(&self.body.vertices()),
             mesh_nodes: 0,
@@ -352,11 +360,14 @@ impl Participant for ValveRun {
 
     fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
         let it = self.last.as_ref().ok_or("outputs before a solve")?;
-        Ok(vec![
+        let mut out = vec![
             (Kind::Geometry, xyz(&self.body.step_vertices())),
             (Kind::Velocity, it.velocity.clone()),
-            (Kind::Compliance, it.compliance.clone()),
-        ])
+        ];
+        if self.gives_compliance {
+            out.push((Kind::Compliance, it.compliance.clone()));
+        }
+        Ok(out)
     }
 }
 
