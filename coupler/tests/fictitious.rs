@@ -425,7 +425,7 @@ fn a_hinged_valve_on_its_closing_stop_is_held_closed_by_the_pressure() {
 #[test]
 fn bad_fictitious_domain_scenes_are_refused_by_name() {
     let dir = fsi_tests::scratch("fd-bad");
-    let cases: [(&[&str], &str); 7] = [
+    let cases: [(&[&str], &str); 8] = [
         (
             &["valve.shape.hinge=[5.0, 0.0]"],
             "outside the fluid mesh",
@@ -444,6 +444,11 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         (
             &["valve.shape.segments=64"],
             "singular",
+        ),
+        // more multipliers than the fluid gives a dense compliance for
+        (
+            &["valve.shape.segments=2001"],
+            "4002 multiplier unknowns (2001 segments); the fluid gives a dense compliance for at most 4000",
         ),
     ];
     for (sets, expected) in cases {
@@ -629,4 +634,48 @@ fn a_black_box_valve_is_solved_by_interface_quasi_newton() {
     );
     assert!(bn >= an, "quasi-Newton {bn} iterations, Newton {an}");
     assert!(ta.abs() > 0.1, "the valve should move: {ta} degrees");
+}
+
+/// The two-valve cavity of section 5.3 (`runs/fd-ventricle-2d.toml`), its first steps:
+/// the plug flow pushed in at the bottom leaves through the outflow channel only — the
+/// outflow valve opens, the inflow valve is held on its closing stop by the cavity's
+/// pressure and, closed on lines of the mesh, lets nothing through (flow at round-off);
+/// in and out balance to round-off every step (rigid walls, incompressible fluid).
+#[test]
+fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
+    let dir = fsi_tests::scratch("fd-ventricle");
+    let summary = run_scene(
+        "runs/fd-ventricle-2d.toml",
+        &dir,
+        &["scene.steps=4", "scene.t_end=0.47619047619047616"],
+    );
+    assert_eq!(summary["interface"]["multipliers"], 40);
+    let text = std::fs::read_to_string(dir.join("fluid/boundaries.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (b, o, i) = (col("bottom.flow"), col("outflow.flow"), col("inflow.flow"));
+    let mut rows = 0;
+    for line in lines {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let (q_in, q_out, q_mitral) = (-v[b], v[o], v[i]);
+        println!("pushed in {q_in:.6e}, out of the outflow channel {q_out:.6e}, through the closed inflow valve {q_mitral:.3e}");
+        assert!(q_in > 1e-3, "the plug pushes in: {q_in:e}");
+        assert!(
+            q_mitral.abs() < 1e-12 * q_in.max(1.0),
+            "the closed inflow valve leaks {q_mitral:e}"
+        );
+        assert!((q_out - q_in).abs() < 1e-11, "in {q_in:e}, out {q_out:e}");
+        rows += 1;
+    }
+    assert_eq!(rows, 4);
+    let out = last_row(&dir.join("valve/history.csv"));
+    let inflow = last_row(&dir.join("valve_in/history.csv"));
+    println!(
+        "after 4 steps: outflow valve {:.3} deg, inflow valve {} deg (on its stop: {})",
+        out["angle_deg"], inflow["angle_deg"], inflow["on_stop"]
+    );
+    assert!(out["angle_deg"] > 1.0, "{out:?}");
+    assert_eq!(inflow["angle_deg"], 0.0);
+    assert_eq!(inflow["on_stop"], 1.0);
 }
