@@ -1,5 +1,6 @@
 //! The fictitious-domain scheme (paper sections 2.4–2.5, eq. 44–53 and 65): a body
-//! immersed in the fluid — the valve process's rigid body — coupled through the
+//! immersed in the fluid — the valve process's rigid body, or one side of the solid
+//! process's flexible leaflet (`solid::immersed`) — coupled through the
 //! multiplier λ, the traction on the interface Γ_fd, constant per segment. No grid
 //! process: the fluid mesh stays where it is.
 //!

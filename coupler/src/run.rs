@@ -394,7 +394,7 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
             }
             Some("fictitious_domain") => {
                 return Err(Error::new(format!(
-                    "{file}: the fictitious_domain scheme couples [fluid] and the immersed bodies ([valve], [valve_NAME], …); the scene has [{}]",
+                    "{file}: the fictitious_domain scheme couples [fluid] and the immersed bodies ([valve], [valve_NAME], …, [solid]); the scene has [{}]",
                     names.join("], [")
                 )));
             }
@@ -711,6 +711,16 @@ fn drive(
             serve.insert("immersed".into(), "polyline".into());
             let gauss = c.gauss_points.unwrap_or(3) as i64;
             serve.insert("gauss".into(), toml::Value::Integer(gauss));
+        }
+        if fictitious && p.name == "solid" {
+            // the solid's side coupled to the fluid: a boundary region (one side of a
+            // leaflet, section 5.3's one-sided coupling)
+            let region = Coupling::get(&c.interfaces, "solid").ok_or_else(|| {
+                Error::new(
+                    "coupling.solid_interface: an immersed [solid] needs the boundary region coupled to the fluid (one side of a leaflet, e.g. \"outlet\" of a channel-generated strip)",
+                )
+            })?;
+            serve.insert("immersed".into(), region.clone().into());
         }
         let text = setup_text(
             &table,

@@ -478,7 +478,7 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         err.contains("coupling.gauss_points: only the \"fictitious_domain\" scheme"),
         "{err}"
     );
-    // the solid as an immersed body: it has no interface compliance (yet)
+    // the solid as an immersed body needs its side coupled to the fluid named
     let three = dir.join("three.toml");
     let text = std::fs::read_to_string(fsi_tests::workspace_root().join(CLOSED)).unwrap();
     std::fs::write(&three, format!("{text}\n[solid]\ndensity = 1.0\n")).unwrap();
@@ -489,11 +489,8 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         dir.join("out").to_str().unwrap(),
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(1), "{err}");
-    assert!(
-        err.contains("solid: the coupling scheme needs capability 'multiplier'"),
-        "{err}"
-    );
+    assert!(!o.status.success(), "{err}");
+    assert!(err.contains("coupling.solid_interface: an immersed [solid] needs the boundary region coupled to the fluid"), "{err}");
     // no fluid
     let alone = dir.join("alone.toml");
     let valve_only: String = text.split("\n[fluid]").next().unwrap().to_string()
@@ -678,4 +675,110 @@ fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
     assert!(out["angle_deg"] > 1.0, "{out:?}");
     assert_eq!(inflow["angle_deg"], 0.0);
     assert_eq!(inflow["on_stop"], 1.0);
+}
+
+const FLEXIBLE: &str = "runs/fd-flexible-leaflet-2d.toml";
+
+/// The force `Σ L_j λ_j` and the moment about the root `Σ L_j (x_j − x_0) × λ_j` of
+/// the multipliers of the leaflet's 8 segments of length 0.0625 (root to tip).
+fn force(lambda: &[f64]) -> [f64; 3] {
+    let l = 0.0625;
+    let mut f = [0.0; 3];
+    for (j, c) in lambda.chunks(2).enumerate() {
+        let y = l * (j as f64 + 0.5);
+        f[0] += l * c[0];
+        f[1] += l * c[1];
+        f[2] -= l * y * c[0];
+    }
+    f
+}
+
+/// The flexible leaflet of the solid process (`runs/fd-flexible-leaflet-2d.toml`, one
+/// side coupled) made stiff tends to the fixed rigid plate of the same polyline (the
+/// valve process): the force and moment of the multipliers of every step converge to
+/// the plate's as the shear modulus grows (first order in 1/G), and the coupled Newton
+/// converges in as few iterations. A leaflet much softer than the flow's pressure scale
+/// runs too.
+#[test]
+fn a_stiff_flexible_leaflet_tends_to_the_rigid_plate() {
+    let sets = [
+        "scene.steps=3",
+        "scene.t_end=0.6",
+        "solid.output.vtu=false",
+        "solid.dynamics.rho_infinity=0.0",
+    ];
+    let dir = fsi_tests::scratch("fd-flexible");
+    // the rigid plate on the leaflet's downstream side: 8 segments, root to tip
+    let text = std::fs::read_to_string(fsi_tests::workspace_root().join(FLEXIBLE)).unwrap();
+    let fluid_part = text.split("\n[solid]").next().unwrap();
+    let points: Vec<String> = (0..=8)
+        .map(|k| format!("[1.025, {}]", 0.0625 * k as f64))
+        .collect();
+    let plate = dir.join("plate.toml");
+    std::fs::write(
+        &plate,
+        format!(
+            "{}\n[valve]\nshape = {{ type = \"polyline\", points = [{}] }}\nmotion = \"fixed\"\n",
+            fluid_part.replace("solid_interface = \"outlet\"", ""),
+            points.join(", ")
+        ),
+    )
+    .unwrap();
+    let rigid_dir = dir.join("plate");
+    let rigid = run_scene(plate.to_str().unwrap(), &rigid_dir, &sets[..2]);
+    let reference = converged_multipliers(&rigid_dir.join("exchange.mcap"));
+    let mut differences = Vec::new();
+    for g in ["2e4", "2e5", "2e6", "2e7"] {
+        let d = dir.join(format!("g{g}"));
+        let mut s = sets.to_vec();
+        let key = format!("solid.material.g={g}");
+        s.push(&key);
+        let summary = run_scene(FLEXIBLE, &d, &s);
+        let lambda = converged_multipliers(&d.join("exchange.mcap"));
+        let worst = lambda
+            .iter()
+            .zip(&reference)
+            .map(|(a, b)| {
+                let (fa, fb) = (force(a), force(b));
+                norm(&[fa[0] - fb[0], fa[1] - fb[1], fa[2] - fb[2]]) / norm(&fb)
+            })
+            .fold(0.0f64, f64::max);
+        println!(
+            "G = {g}: force and moment on the leaflet against the rigid plate's within {worst:.3e}; Newton per step {} (plate {})",
+            summary["interface"]["newton_iterations"], rigid["interface"]["newton_iterations"]
+        );
+        differences.push(worst);
+    }
+    // first order in 1/G once the leaflet's deflection is small (the first ratio is of
+    // a leaflet bent by 10 % of its length)
+    assert!(differences[3] < 1e-3, "{differences:?}");
+    for w in differences.windows(2).skip(1) {
+        let rate = w[0] / w[1];
+        assert!(rate > 8.0, "not first order in 1/G: {differences:?}");
+    }
+    // stiffer still, the solid's stress G (B − I) at round-off of the fluid's load: the
+    // solid's Newton is converged where its residual stalls below 1e-8 of the step's
+    let o = coupler(&[
+        "run",
+        FLEXIBLE,
+        "--out",
+        dir.join("g2e10").to_str().unwrap(),
+        "--set",
+        "solid.material.g=2e10",
+        "--set",
+        "scene.steps=2",
+        "--set",
+        "scene.t_end=0.4",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "{err}");
+    // much softer than the pressure scale: it runs
+    let soft = dir.join("soft");
+    let mut s = sets.to_vec();
+    s.push("solid.material.g=20");
+    let summary = run_scene(FLEXIBLE, &soft, &s);
+    println!(
+        "G = 20: Newton per step {}",
+        summary["interface"]["newton_iterations"]
+    );
 }

@@ -17,6 +17,7 @@
 //! * [`serve`]: the solid as a process of a coupled run (the `wire` protocol).
 
 pub mod dynamics;
+pub mod immersed;
 pub mod kernel;
 pub mod material;
 pub mod reference;

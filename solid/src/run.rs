@@ -771,6 +771,8 @@ pub struct SolidRun {
     pub solver: SolidSolver,
     /// the interface of a coupled run (`[serve] interface`)
     pub interface: Option<fem::interface::Interface>,
+    /// the immersed interface of a fictitious-domain run (`[serve] immersed`)
+    pub immersed: Option<crate::immersed::Immersed>,
     checks: Checks,
     name: String,
     /// the times of the levels (and t = 0 for the initial equilibrium of residual
@@ -862,6 +864,7 @@ impl SolidRun {
             history_written: header.len() + 1,
             solver: SolidSolver::new(problem)?,
             interface: None,
+            immersed: None,
             checks,
             name: scene.scene.name.clone(),
             times,

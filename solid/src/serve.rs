@@ -14,6 +14,13 @@
 //! (3 per node): what the grid and the fluid take in a two-way coupled run (eq. 47).
 //! Each coupling iteration brings the fluid's forces on the current configuration
 //! (follower loads, recomputed every iteration).
+//!
+//! With `[serve] immersed = REGION` (the fictitious-domain scheme) the solid is an
+//! immersed body ([`crate::immersed`]): Ready `report = ["residual", "converged",
+//! "speed"]`, `outputs = ["geometry", "velocity", "compliance"]`, `interface =
+//! "polyline"` and the region's vertices; each Solve brings the multipliers (a Traction,
+//! 2 per segment) and, from the second iteration of a step, their correction (a
+//! Response), and the solid does one Newton iteration.
 
 use crate::run::SolidRun;
 use crate::scene::Scene;
@@ -26,19 +33,51 @@ use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str =
-    "solid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,displacement,velocity";
+    "solid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,displacement,velocity,multiplier";
 
 /// The Setup: the scene, the output directory, the interface.
 fn setup(text: &str, out: Option<PathBuf>) -> Result<SolidRun, String> {
     let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
     let region = wire::serve::serve_key(text, "interface");
+    let immersed = wire::serve::serve_key(text, "immersed");
     if region.is_some() && scene.solid.residual_stress.is_some() {
         return Err("solid.residual_stress: not in a coupled run (its initial equilibrium is a step of its own)".into());
     }
-    SolidRun::new(&scene, out.as_deref())
+    let mut run = SolidRun::new(&scene, out.as_deref())
         .map_err(|e| e.0)?
         .with_interface(region.as_deref())
-        .map_err(|e| format!("[serve] {e}"))
+        .map_err(|e| format!("[serve] {e}"))?;
+    if let Some(r) = immersed {
+        let im = crate::immersed::Immersed::new(&run.solver.problem.mesh, &r)
+            .map_err(|e| format!("[serve] {e}"))?;
+        run.immersed = Some(im);
+    }
+    Ok(run)
+}
+
+/// One iteration of the immersed solid on the coupler's multipliers.
+fn immersed_iteration(run: &mut SolidRun, data: &[Message]) -> Result<Vec<f64>, String> {
+    let mut lambda = None;
+    let mut correction = None;
+    for m in data {
+        match m.kind() {
+            Some(Kind::Traction) => lambda = Some(&m.numbers[..]),
+            Some(Kind::Response) => correction = Some(&m.numbers[..]),
+            Some(k) => {
+                return Err(format!(
+                    "{}: the immersed solid takes the multipliers (traction) and their correction (response) only",
+                    k.name()
+                ))
+            }
+            None => unreachable!("validated"),
+        }
+    }
+    let lambda = lambda.ok_or("Solve without the multipliers (a traction, 2 per segment)")?;
+    let (step, dt) = (Lifecycle::done(run), run.step_length());
+    let mut im = run.immersed.take().expect("immersed");
+    let out = im.iterate(&mut run.solver, step, dt, lambda, correction);
+    run.immersed = Some(im);
+    out.map_err(|e| e.0)
 }
 
 /// The step's NodalForce as the solver's interface forces.
@@ -74,6 +113,16 @@ fn take_forces(run: &mut SolidRun, data: &[Message]) -> Result<(), String> {
 
 impl Participant for SolidRun {
     fn ready(&self) -> Ready {
+        if let Some(im) = &self.immersed {
+            return Ready {
+                steps: self.steps(),
+                report: vec!["residual".into(), "converged".into(), "speed".into()],
+                outputs: vec![Kind::Geometry, Kind::Velocity, Kind::Compliance],
+                interface: "polyline".into(),
+                coordinates: im.geometry(&self.solver),
+                ..Ready::default()
+            };
+        }
         let iface = self.interface.as_ref();
         let mut report = vec!["newton_iterations".to_string(), "load_factor".into()];
         if iface.is_some() {
@@ -95,6 +144,14 @@ impl Participant for SolidRun {
     }
 
     fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
+        if let Some(im) = &self.immersed {
+            let (g, s) = im.last.clone().ok_or("outputs before a solve")?;
+            return Ok(vec![
+                (Kind::Geometry, im.geometry(&self.solver)),
+                (Kind::Velocity, g),
+                (Kind::Compliance, s),
+            ]);
+        }
         let Some(iface) = &self.interface else {
             return Ok(Vec::new());
         };
@@ -108,6 +165,9 @@ impl Participant for SolidRun {
     }
 
     fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
+        if self.immersed.is_some() {
+            return immersed_iteration(self, data);
+        }
         take_forces(self, data)?;
         let its = Lifecycle::solve(self).map_err(|e| e.0)?;
         let mut numbers = vec![its as f64, self.solver.load_factor()];

@@ -1417,6 +1417,88 @@ impl SolidSolver {
         Ok(iface.nodes.iter().map(|&n| self.nodal(&x, n)).collect())
     }
 
+    /// Add to the iterate its response to a load `b` per DOF
+    /// ([`response`](Self::response)): the monolithic Newton's correction for a change
+    /// of the multipliers (`b = −C_sᵀ δλ`, the fictitious domain).
+    pub fn add_response(&mut self, b: &[f64]) -> Result<(), Error> {
+        let x = self.response(b)?;
+        for (u, d) in self.u.iter_mut().zip(&x) {
+            *u += d;
+        }
+        Ok(())
+    }
+
+    /// The round-off floor of the residual norm at the iterate, with the Jacobian of the
+    /// last [`newton_iteration`](Self::newton_iteration) (`fem::sparse` residual floor,
+    /// the incompressibility rows weighted by the modulus, as Newton's stall test has
+    /// it): a stiff solid's residual stalls there.
+    pub fn roundoff(&self) -> f64 {
+        let level = self.target.unwrap_or(self.s);
+        let w = &self.w;
+        let cons = (self.problem.constraints)(&w.dm, level);
+        let constrained = cons.row_mask(&w.dm);
+        let nv = w.dm.num_velocity_dofs();
+        let sizes: Vec<f64> = (self.u.iter().enumerate())
+            .map(|(i, v)| v.abs() + if i < nv { 0.0 } else { w.modulus })
+            .collect();
+        w.a.residual_floor(&sizes, |i| match (constrained[i], i < nv) {
+            (true, _) => 0.0,
+            (false, true) => 1.0,
+            (false, false) => w.modulus,
+        })
+    }
+
+    /// The size of a dynamic step's inertia terms at the iterate, `c_m ‖M u‖ + ‖b‖`
+    /// (their round-off bounds the residual; 0 in a quasi-static step).
+    pub fn inertia_scale(&self) -> f64 {
+        let (Some(i), Some(t)) = (&self.inertia, &self.terms) else {
+            return 0.0;
+        };
+        let mut mu = vec![0.0; self.u.len()];
+        i.mass.mul_vec(&self.u, &mut mu);
+        let size = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        t.c_m * size(&mu) + size(&t.b)
+    }
+
+    /// `∂v_{n+1}/∂u_{n+1}` in the step begun of length `dt`: `γ/(βΔt)` in a dynamic step
+    /// (the Newmark relations), `1/Δt` in a quasi-static one (backward Euler).
+    pub fn velocity_factor(&self, dt: f64) -> f64 {
+        match (&self.inertia, &self.terms) {
+            (Some(i), Some(t)) => i.scheme.gamma / (i.scheme.beta * t.dt),
+            _ => 1.0 / dt,
+        }
+    }
+
+    /// The velocity at velocity nodes `nodes` over a step of length `dt`: `(u − uⁿ)/Δt`
+    /// (the quasi-static solid's, backward Euler in time); in a dynamic step, the
+    /// integrator's velocity `v_{n+1}` of the current iterate.
+    pub fn node_velocities(&self, nodes: &[usize], dt: f64) -> Vec<[f64; 3]> {
+        if let (Some(i), Some(t)) = (&self.inertia, &self.terms) {
+            let (_, v) = i.rates(&self.u, &self.u_n, t.dt);
+            return nodes.iter().map(|&n| self.nodal(&v, n)).collect();
+        }
+        nodes
+            .iter()
+            .map(|&n| {
+                let (u, u_n) = (self.nodal(&self.u, n), self.nodal(&self.u_n, n));
+                [0, 1, 2].map(|a| (u[a] - u_n[a]) / dt)
+            })
+            .collect()
+    }
+
+    /// The positions of mesh nodes `nodes` in the committed configuration (the
+    /// reference mesh moved by `uⁿ`).
+    pub fn committed_positions(&self, nodes: &[usize]) -> Vec<[f64; 3]> {
+        let x = &self.problem.mesh.nodes;
+        nodes
+            .iter()
+            .map(|&n| {
+                let u = self.nodal(&self.u_n, n);
+                [0, 1, 2].map(|a| x[n][a] + u[a])
+            })
+            .collect()
+    }
+
     /// The displacement of velocity node `n` in `u` (3 components, the third 0 in 2D).
     fn nodal(&self, u: &[f64], n: usize) -> [f64; 3] {
         let d = self.w.dm.dim;
@@ -1436,18 +1518,7 @@ impl SolidSolver {
     /// `(u − uⁿ)/Δt` (the quasi-static solid's, backward Euler in time); in a dynamic
     /// step, the integrator's velocity `v_{n+1}` of the current iterate.
     pub fn interface_velocity(&self, iface: &Interface, dt: f64) -> Vec<[f64; 3]> {
-        if let (Some(i), Some(t)) = (&self.inertia, &self.terms) {
-            let (_, v) = i.rates(&self.u, &self.u_n, t.dt);
-            return iface.nodes.iter().map(|&n| self.nodal(&v, n)).collect();
-        }
-        iface
-            .nodes
-            .iter()
-            .map(|&n| {
-                let (u, u_n) = (self.nodal(&self.u, n), self.nodal(&self.u_n, n));
-                [0, 1, 2].map(|a| (u[a] - u_n[a]) / dt)
-            })
-            .collect()
+        self.node_velocities(&iface.nodes, dt)
     }
 
     /// Back to the start of the step begun (a factorization kept for

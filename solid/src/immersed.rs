@@ -1,0 +1,258 @@
+//! The solid as an immersed body of the fictitious domain (paper eq. 49 and 52; a
+//! flexible leaflet, beyond the paper's rigid valves): one boundary region of the solid
+//! — one side of a thin leaflet, the side the paper couples (section 5.3) — is the
+//! interface Γ_fd, a polyline through the region's mesh nodes in order (for quadratic
+//! cells the mid-edge nodes too: two straight segments per edge). With the multiplier
+//! λ_j constant on segment j (eq. 65) and the nodal velocities interpolated linearly
+//! along the polyline:
+//!
+//! * the coupling operator, `g_j = (C_s v_s)_j = ∫_{Γ_j} v_s dΓ = L_j (v_a + v_b)/2` for
+//!   the segment from vertex `a` to `b`, of length `L_j` at the step's start (the
+//!   geometry is explicit per step, as the fluid's and the valve's);
+//! * the fluid's load on the solid, the dead nodal forces `F_a = −Σ_j (L_j/2) λ_j` over
+//!   the segments at vertex `a` (the work `−∫ w · λ dΓ`, `C_sᵀ λ` with the fluid's
+//!   traction on the body `−λ`, as for the valve);
+//! * the compliance `C_s K_s⁻¹ C_sᵀ`: with `N` the nodal loads of unit multipliers and
+//!   `κ = ∂v_{n+1}/∂u_{n+1}` (`γ/(βΔt)` in a dynamic step, `1/Δt` quasi-static), column
+//!   `c` is `κ Nᵀ K⁻¹ c_k N e_c` ([`crate::solver::SolidSolver::response`], one solve
+//!   per multiplier unknown with the factorization of the iteration).
+//!
+//! Per coupler iteration (the fictitious-domain scheme, `coupler::fictitious`) the solid
+//! adds its response to the last correction δλ (`u += K⁻¹ c_k (−N δλ)`), takes the
+//! multipliers as its interface forces and does one Newton iteration
+//! ([`crate::solver::SolidSolver::newton_iteration`]); it reports the residual norm
+//! before the update, whether it is at `solid.newton.rtol` of the step's largest (or at
+//! round-off: of the inertia terms, or stalled at the assembled residual's or below
+//! 1e-8 of the step's largest), and the largest interface speed.
+
+use crate::solver::SolidSolver;
+use fem::mesh::Mesh;
+use fem::Error;
+
+/// The interface polyline of a boundary region and the state of the step's iterations.
+#[derive(Clone, Debug)]
+pub struct Immersed {
+    pub region: String,
+    /// the polyline's vertices: mesh (and velocity) nodes along the region, in order
+    pub chain: Vec<usize>,
+    /// the step whose geometry `positions`, `lengths` are (steps done when it began)
+    step: Option<usize>,
+    positions: Vec<[f64; 3]>,
+    lengths: Vec<f64>,
+    /// the largest residual norm of the step's iterations
+    reference: f64,
+    /// the last iteration's residual norm
+    previous: f64,
+    /// the last iteration's `(g, compliance)`
+    pub last: Option<(Vec<f64>, Vec<f64>)>,
+}
+
+/// 2D: two multiplier unknowns per segment.
+const D: usize = 2;
+
+impl Immersed {
+    /// The polyline of boundary region `region` of a 2D mesh: its facets (edges) must
+    /// form one open chain, walked from its end of the lower node number (for a strip
+    /// from the `channel` generator, the `ymin` end).
+    pub fn new(mesh: &Mesh, region: &str) -> Result<Immersed, Error> {
+        if mesh.dim() != 2 {
+            return Err(Error::new(format!(
+                "immersed interface \"{region}\": a {}D solid; the immersed interface is a polyline (2D)",
+                mesh.dim()
+            )));
+        }
+        let facets = mesh
+            .facets_of(region)
+            .map_err(|e| e.context(format!("immersed interface \"{region}\"")))?;
+        // each edge: its corners and the nodes between them in order
+        let mut edges: Vec<Vec<usize>> = Vec::new();
+        for f in &facets {
+            let n = mesh.facet_node_ids(f);
+            let e = match n.len() {
+                2 => n,
+                3 => vec![n[0], n[2], n[1]],
+                k => {
+                    return Err(Error::new(format!(
+                        "immersed interface \"{region}\": an edge of {k} nodes (allowed 2 or 3)"
+                    )))
+                }
+            };
+            edges.push(e);
+        }
+        let mut count = std::collections::BTreeMap::<usize, usize>::new();
+        for e in &edges {
+            *count.entry(e[0]).or_default() += 1;
+            *count.entry(*e.last().unwrap()).or_default() += 1;
+        }
+        let ends: Vec<usize> = count
+            .iter()
+            .filter(|(_, &c)| c == 1)
+            .map(|(&n, _)| n)
+            .collect();
+        if ends.len() != 2 || count.values().any(|&c| c > 2) {
+            return Err(Error::new(format!(
+                "immersed interface \"{region}\": its {} edges do not form one open chain ({} ends; a leaflet's side is one chain from root to tip)",
+                edges.len(),
+                ends.len()
+            )));
+        }
+        let mut chain = vec![ends[0]];
+        let mut used = vec![false; edges.len()];
+        for _ in 0..edges.len() {
+            let at = *chain.last().unwrap();
+            let Some(k) = (0..edges.len())
+                .find(|&k| !used[k] && (edges[k][0] == at || *edges[k].last().unwrap() == at))
+            else {
+                break;
+            };
+            used[k] = true;
+            let mut e = edges[k].clone();
+            if e[0] != at {
+                e.reverse();
+            }
+            chain.extend(&e[1..]);
+        }
+        if used.iter().any(|u| !u) {
+            return Err(Error::new(format!(
+                "immersed interface \"{region}\": its edges do not form one connected chain"
+            )));
+        }
+        Ok(Immersed {
+            region: region.into(),
+            chain,
+            step: None,
+            positions: Vec::new(),
+            lengths: Vec::new(),
+            reference: 0.0,
+            previous: f64::INFINITY,
+            last: None,
+        })
+    }
+
+    /// Multiplier unknowns: 2 per segment.
+    pub fn len(&self) -> usize {
+        D * (self.chain.len() - 1)
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.chain.len() < 2
+    }
+
+    /// The vertices at the step's start (x y z each).
+    pub fn geometry(&self, solver: &SolidSolver) -> Vec<f64> {
+        let p = match self.step {
+            Some(_) => self.positions.clone(),
+            None => solver.committed_positions(&self.chain),
+        };
+        p.concat()
+    }
+
+    /// The loads per DOF `N l` of multipliers `l` (`L_j/2` of segment j's at each end).
+    fn load(&self, l: &[f64], dofs: usize) -> Vec<f64> {
+        let mut b = vec![0.0; dofs];
+        for (j, w) in self.chain.windows(2).enumerate() {
+            let h = 0.5 * self.lengths[j];
+            for &n in w {
+                for a in 0..D {
+                    b[n * D + a] += h * l[D * j + a];
+                }
+            }
+        }
+        b
+    }
+
+    /// `Nᵀ x`: the segment integrals of a field given at the chain's vertices.
+    fn integrals(&self, x: &[[f64; 3]]) -> Vec<f64> {
+        (0..self.chain.len() - 1)
+            .flat_map(|j| {
+                let h = 0.5 * self.lengths[j];
+                [0, 1].map(|a| h * (x[j][a] + x[j + 1][a]))
+            })
+            .collect()
+    }
+
+    /// One iteration at the multipliers `lambda` after the correction `correction`
+    /// (step `step`, of length `dt`): `[residual, converged, speed]`; the interface
+    /// velocity and compliance kept for the outputs.
+    pub fn iterate(
+        &mut self,
+        solver: &mut SolidSolver,
+        step: usize,
+        dt: f64,
+        lambda: &[f64],
+        correction: Option<&[f64]>,
+    ) -> Result<Vec<f64>, Error> {
+        let m = self.len();
+        for (what, v) in [("multipliers", Some(lambda)), ("correction", correction)] {
+            let Some(v) = v else { continue };
+            if v.len() != m {
+                return Err(Error::new(format!(
+                    "solid: {} {what} for {} segments ({m} expected: {D} per segment)",
+                    v.len(),
+                    m / D
+                )));
+            }
+            if let Some(k) = v.iter().position(|x| !x.is_finite()) {
+                return Err(Error::new(format!(
+                    "solid: {what}: value {} at {k} (segment {})",
+                    v[k],
+                    k / D
+                )));
+            }
+        }
+        if self.step != Some(step) {
+            self.step = Some(step);
+            self.positions = solver.committed_positions(&self.chain);
+            self.lengths = self
+                .positions
+                .windows(2)
+                .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
+                .collect();
+            self.reference = 0.0;
+            self.previous = f64::INFINITY;
+        }
+        let dofs = solver.state().len();
+        if let Some(dl) = correction {
+            let minus: Vec<f64> = dl.iter().map(|x| -x).collect();
+            solver.add_response(&self.load(&minus, dofs))?;
+        }
+        let f = self.load(lambda, dofs);
+        let forces = (self.chain.iter())
+            .map(|&n| (n, [-f[n * D], -f[n * D + 1], 0.0]))
+            .collect();
+        solver.set_interface_forces(forces)?;
+        let norm = solver.newton_iteration()?;
+        self.reference = self.reference.max(norm);
+        // as the solid's Newton: at rtol of the step's largest residual, at round-off
+        // of the inertia terms, or stalled (falling less than 4× in an iteration) at
+        // the round-off of the assembled residual or below 1e-8 of the step's largest:
+        // the round-off of a stiff solid's stress G (B − I) lies above the assembled
+        // estimate (seen at G = 2e6–2e8 against fluid tractions of order 1)
+        let floor = 1e-12 * solver.inertia_scale();
+        let stalled =
+            norm > 0.25 * self.previous && norm <= solver.roundoff().max(1e-8 * self.reference);
+        self.previous = norm;
+        let converged = norm <= solver.problem.rtol * self.reference || norm <= floor || stalled;
+        let v = solver.node_velocities(&self.chain, dt);
+        let g = self.integrals(&v);
+        let speed = (v.iter())
+            .map(|x| (x[0].powi(2) + x[1].powi(2)).sqrt())
+            .fold(0.0, f64::max);
+        let kappa = solver.velocity_factor(dt);
+        let mut compliance = vec![0.0; m * m];
+        let mut unit = vec![0.0; m];
+        for c in 0..m {
+            unit[c] = 1.0;
+            let x = solver.response(&self.load(&unit, dofs))?;
+            unit[c] = 0.0;
+            let at: Vec<[f64; 3]> = (self.chain.iter())
+                .map(|&n| [x[n * D], x[n * D + 1], 0.0])
+                .collect();
+            for (r, s) in self.integrals(&at).iter().enumerate() {
+                compliance[r * m + c] = kappa * s;
+            }
+        }
+        self.last = Some((g, compliance));
+        Ok(vec![norm, f64::from(u8::from(converged)), speed])
+    }
+}
