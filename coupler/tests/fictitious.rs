@@ -735,6 +735,27 @@ fn a_stiff_flexible_leaflet_tends_to_the_rigid_plate() {
         s.push(&key);
         let summary = run_scene(FLEXIBLE, &d, &s);
         let lambda = converged_multipliers(&d.join("exchange.mcap"));
+        if g == "2e6" {
+            // the log replays the solid's replies (residuals, interface velocities,
+            // compliances) exactly
+            let log = d.join("exchange.mcap");
+            let o = coupler(&[
+                "replay",
+                log.to_str().unwrap(),
+                "--process",
+                "solid",
+                "--out",
+                d.join("replay").to_str().unwrap(),
+            ]);
+            let report = String::from_utf8_lossy(&o.stdout);
+            assert!(
+                o.status.success(),
+                "{report}{}",
+                String::from_utf8_lossy(&o.stderr)
+            );
+            assert!(report.contains("equal within 0e0"), "{report}");
+            assert!(report.contains("compliance"), "{report}");
+        }
         let worst = lambda
             .iter()
             .zip(&reference)
