@@ -47,6 +47,27 @@ fn multipliers(log: &Path) -> BTreeMap<(u64, u32), Vec<f64>> {
         .collect()
 }
 
+/// `coupler replay` of `process` from `log` reproduces its replies exactly, the
+/// compliances among them.
+fn replays_exactly(log: &Path, process: &str, out: &Path) {
+    let o = coupler(&[
+        "replay",
+        log.to_str().unwrap(),
+        "--process",
+        process,
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    let report = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{report}{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(report.contains("equal within 0e0"), "{report}");
+    assert!(report.contains("compliance"), "{report}");
+}
+
 fn norm(v: &[f64]) -> f64 {
     v.iter().map(|x| x * x).sum::<f64>().sqrt()
 }
@@ -92,23 +113,7 @@ fn against_monolithic(
     // iteration's residuals, interface velocities and compliances, exactly
     for process in valves.iter().chain(&["fluid"]) {
         let log = dir.join("exchange.mcap");
-        let out = dir.join(format!("replay-{process}"));
-        let o = coupler(&[
-            "replay",
-            log.to_str().unwrap(),
-            "--process",
-            process,
-            "--out",
-            out.to_str().unwrap(),
-        ]);
-        let report = String::from_utf8_lossy(&o.stdout);
-        assert!(
-            o.status.success(),
-            "{report}{}",
-            String::from_utf8_lossy(&o.stderr)
-        );
-        assert!(report.contains("equal within 0e0"), "{report}");
-        assert!(report.contains("compliance"), "{report}");
+        replays_exactly(&log, process, &dir.join(format!("replay-{process}")));
     }
 
     // the monolithic Newton on the same scene
@@ -738,23 +743,7 @@ fn a_stiff_flexible_leaflet_tends_to_the_rigid_plate() {
         if g == "2e6" {
             // the log replays the solid's replies (residuals, interface velocities,
             // compliances) exactly
-            let log = d.join("exchange.mcap");
-            let o = coupler(&[
-                "replay",
-                log.to_str().unwrap(),
-                "--process",
-                "solid",
-                "--out",
-                d.join("replay").to_str().unwrap(),
-            ]);
-            let report = String::from_utf8_lossy(&o.stdout);
-            assert!(
-                o.status.success(),
-                "{report}{}",
-                String::from_utf8_lossy(&o.stderr)
-            );
-            assert!(report.contains("equal within 0e0"), "{report}");
-            assert!(report.contains("compliance"), "{report}");
+            replays_exactly(&d.join("exchange.mcap"), "solid", &d.join("replay"));
         }
         let worst = lambda
             .iter()

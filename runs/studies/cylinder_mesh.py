@@ -2,22 +2,23 @@
 of diameter 0.1 at (0.2, 0.2)) as Gmsh MSH 4.1, quadratic triangles (triangle6: the nodes on
 the cylinder lie on the circle), regions inlet, outlet, ymin, ymax (walls), cylinder.
 
-    .venv/bin/python runs/studies/cylinder_mesh.py OUT.msh SIZE [CYLINDER_SIZE]
+    .venv/bin/python runs/studies/cylinder_mesh.py OUT.msh SIZE [CYLINDER_SIZE [CX CY]]
 
-SIZE is the element size away from the cylinder, CYLINDER_SIZE on it (default SIZE / 4).
+SIZE is the element size away from the cylinder, CYLINDER_SIZE on it (default SIZE / 4);
+CX CY the cylinder's centre (default 0.2 0.2).
 """
 import sys
 
 import gmsh
 
 
-def mesh(path, size, near):
+def mesh(path, size, near, centre=(0.2, 0.2)):
     gmsh.initialize()
     gmsh.option.setNumber("General.Terminal", 0)
     gmsh.model.add("cylinder")
     occ = gmsh.model.occ
     rect = occ.addRectangle(0.0, 0.0, 0.0, 2.2, 0.41)
-    disk = occ.addDisk(0.2, 0.2, 0.0, 0.05, 0.05)
+    disk = occ.addDisk(centre[0], centre[1], 0.0, 0.05, 0.05)
     out, _ = occ.cut([(2, rect)], [(2, disk)])
     occ.synchronize()
     surface = out[0][1]
@@ -63,4 +64,5 @@ def mesh(path, size, near):
 if __name__ == "__main__":
     size = float(sys.argv[2])
     near = float(sys.argv[3]) if len(sys.argv) > 3 else size / 4
-    mesh(sys.argv[1], size, near)
+    centre = (float(sys.argv[4]), float(sys.argv[5])) if len(sys.argv) > 5 else (0.2, 0.2)
+    mesh(sys.argv[1], size, near, centre)

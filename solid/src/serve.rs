@@ -57,22 +57,7 @@ fn setup(text: &str, out: Option<PathBuf>) -> Result<SolidRun, String> {
 
 /// One iteration of the immersed solid on the coupler's multipliers.
 fn immersed_iteration(run: &mut SolidRun, data: &[Message]) -> Result<Vec<f64>, String> {
-    let mut lambda = None;
-    let mut correction = None;
-    for m in data {
-        match m.kind() {
-            Some(Kind::Traction) => lambda = Some(&m.numbers[..]),
-            Some(Kind::Response) => correction = Some(&m.numbers[..]),
-            Some(k) => {
-                return Err(format!(
-                    "{}: the immersed solid takes the multipliers (traction) and their correction (response) only",
-                    k.name()
-                ))
-            }
-            None => unreachable!("validated"),
-        }
-    }
-    let lambda = lambda.ok_or("Solve without the multipliers (a traction, 2 per segment)")?;
+    let (lambda, correction) = wire::serve::multipliers(data, "the immersed solid")?;
     let (step, dt) = (Lifecycle::done(run), run.step_length());
     let mut im = run.immersed.take().expect("immersed");
     let out = im.iterate(&mut run.solver, step, dt, lambda, correction);

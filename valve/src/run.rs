@@ -325,22 +325,7 @@ impl Participant for ValveRun {
     }
 
     fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
-        let mut lambda = None;
-        let mut correction = None;
-        for m in data {
-            match m.kind() {
-                Some(Kind::Traction) => lambda = Some(&m.numbers[..]),
-                Some(Kind::Response) => correction = Some(&m.numbers[..]),
-                Some(k) => {
-                    return Err(format!(
-                        "{}: the valve takes the multipliers (traction) and their correction (response) only",
-                        k.name()
-                    ))
-                }
-                None => unreachable!("validated"),
-            }
-        }
-        let lambda = lambda.ok_or("Solve without the multipliers (a traction, 2 per segment)")?;
+        let (lambda, correction) = wire::serve::multipliers(data, "the valve")?;
         let it = self.body.iterate(lambda, correction).map_err(|e| e.0)?;
         self.iterations += 1;
         self.step_iterations += 1;

@@ -466,6 +466,30 @@ fn toml_out(text: &str) -> Option<PathBuf> {
 }
 
 /// A string key of the Setup's `[serve]` table (`out`, `interface`, `restart`).
+/// The multipliers (a Traction) and their correction (a Response, optional) of an
+/// immersed body's Solve (the fictitious-domain scheme); any other kind is named with
+/// `who` (the body) in the error.
+pub fn multipliers<'m>(
+    data: &'m [Message],
+    who: &str,
+) -> Result<(&'m [f64], Option<&'m [f64]>), String> {
+    let mut lambda = None;
+    let mut correction = None;
+    for m in data {
+        match m.kind() {
+            Some(Kind::Traction) => lambda = Some(&m.numbers[..]),
+            Some(Kind::Response) => correction = Some(&m.numbers[..]),
+            Some(k) => return Err(format!(
+                "{}: {who} takes the multipliers (traction) and their correction (response) only",
+                k.name()
+            )),
+            None => return Err("a message of unknown kind".into()),
+        }
+    }
+    let lambda = lambda.ok_or("Solve without the multipliers (a traction, 2 per segment)")?;
+    Ok((lambda, correction))
+}
+
 pub fn serve_key(text: &str, key: &str) -> Option<String> {
     let t: toml::Table = toml::from_str(text).ok()?;
     t.get("serve")?.get(key)?.as_str().map(str::to_string)
