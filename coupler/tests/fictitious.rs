@@ -792,3 +792,72 @@ fn a_stiff_flexible_leaflet_tends_to_the_rigid_plate() {
         summary["interface"]["newton_iterations"]
     );
 }
+
+/// A rigid cylinder translating through fluid at rest (`runs/fd-moving-cylinder-2d.toml`,
+/// the valve with prescribed motion crossing the fixed fluid mesh), against the
+/// body-fitted steady flow in its frame (`runs/moving-cylinder-frame-2d.toml`, walls and
+/// ends at −U; Galilean invariance): the immersed drag is steady once the start has
+/// decayed and within the coarse mesh's error of the body-fitted drag (5.9 % at h =
+/// 0.04 with 6 segments; 1.4 % at h = 0.02 in runs/studies/fd_moving_cylinder.py), and
+/// the lift is zero by symmetry.
+#[test]
+fn a_translating_cylinder_feels_the_drag_of_the_flow_past_it_at_rest() {
+    let dir = fsi_tests::scratch("fd-moving-cylinder");
+    let mesh = dir.join("frame.msh");
+    let r = Command::new(fsi_tests::python())
+        .arg(fsi_tests::workspace_root().join("runs/studies/cylinder_mesh.py"))
+        .args([mesh.to_str().unwrap(), "0.04", "0.01", "1.1", "0.205"])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let o = Command::new(env!("CARGO_BIN_EXE_coupler"))
+        .current_dir(fsi_tests::workspace_root())
+        .args([
+            "run",
+            "runs/moving-cylinder-frame-2d.toml",
+            "--out",
+            dir.join("frame").to_str().unwrap(),
+            "--set",
+            &format!("fluid.mesh.file={:?}", mesh.to_str().unwrap()),
+        ])
+        .output()
+        .unwrap();
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let frame = last_row(&dir.join("frame/fluid/boundaries.csv"))["cylinder.fx"];
+    // the cylinder from x = 0.7 to 1.1 in 20 steps; the force over t = 1.5..2
+    run_scene(
+        "runs/fd-moving-cylinder-2d.toml",
+        &dir.join("immersed"),
+        &["scene.steps=20", "scene.t_end=2.0"],
+    );
+    let text = std::fs::read_to_string(dir.join("immersed/valve/history.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
+    let (t, fx, fy) = (col("t"), col("force_x"), col("force_y"));
+    let window: Vec<(f64, f64)> = lines
+        .map(|l| {
+            l.split(',')
+                .map(|x| x.parse().unwrap())
+                .collect::<Vec<f64>>()
+        })
+        .filter(|v| v[t] >= 1.5 - 1e-9)
+        .map(|v| (v[fx], v[fy]))
+        .collect();
+    assert_eq!(window.len(), 6);
+    let mean = window.iter().map(|w| w.0).sum::<f64>() / window.len() as f64;
+    let spread = window
+        .iter()
+        .map(|w| (w.0 - mean).abs())
+        .fold(0.0, f64::max);
+    let lift = window.iter().map(|w| w.1.abs()).fold(0.0, f64::max);
+    let error = (mean - frame).abs() / frame.abs();
+    println!(
+        "translating cylinder: immersed drag {mean:.6e} (spread {spread:.1e}), body-fitted in its frame {frame:.6e}: {:.2} %; lift {lift:.1e}",
+        100.0 * error
+    );
+    assert!(frame < -0.4 && frame > -0.45, "{frame}");
+    assert!(error < 0.08, "{mean} against {frame}");
+    assert!(spread < 0.01 * frame.abs(), "not steady: {window:?}");
+    assert!(lift < 1e-10 * frame.abs(), "lift {lift:e}");
+}

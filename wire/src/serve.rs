@@ -479,10 +479,12 @@ pub fn multipliers<'m>(
         match m.kind() {
             Some(Kind::Traction) => lambda = Some(&m.numbers[..]),
             Some(Kind::Response) => correction = Some(&m.numbers[..]),
-            Some(k) => return Err(format!(
+            Some(k) => {
+                return Err(format!(
                 "{}: {who} takes the multipliers (traction) and their correction (response) only",
                 k.name()
-            )),
+            ))
+            }
             None => return Err("a message of unknown kind".into()),
         }
     }
