@@ -15,7 +15,9 @@
 //! behind each facet), `R.area` = ∫_R dΓ, and `R.fx, R.fy, R.fz`: the consistent force
 //! the fluid exerts on the region (minus the residual of the volume terms at the
 //! region's velocity nodes, applied tractions taken back out: the residual tested with
-//! the region's velocity basis, not a surface integral of reconstructed gradients).
+//! the region's velocity basis, not a surface integral of reconstructed gradients), and
+//! `R.mx, R.my, R.mz`: the moment of those nodal forces about the origin, `Σ x_i × F_i`
+//! (about a point c: `M − c × F`).
 //! Nodes a region shares with another (a rim of an inflow, a symmetry plane) count in
 //! both and carry both regions' reactions, so the forces of adjacent regions do not add
 //! up to their union's.
@@ -152,6 +154,8 @@ pub struct BoundaryQuantities {
     pub area: f64,
     /// the consistent force of the fluid on the region
     pub force: [f64; 3],
+    /// the moment of those nodal forces about the origin, `Σ x_i × F_i`
+    pub moment: [f64; 3],
 }
 
 /// The open history files of a run.
@@ -217,7 +221,9 @@ impl History {
         };
         let mut bh = String::from("step,t,volume");
         for r in &spec.boundaries {
-            for q in ["flow", "pressure", "area", "fx", "fy", "fz"] {
+            for q in [
+                "flow", "pressure", "area", "fx", "fy", "fz", "mx", "my", "mz",
+            ] {
                 bh.push_str(&format!(",{r}.{q}"));
             }
         }
@@ -473,7 +479,15 @@ impl History {
                 .push((t, quantities.iter().map(|b| (b.flow, b.pressure)).collect()));
             for (r, b) in self.spec.boundaries.iter().zip(quantities) {
                 for v in [
-                    b.flow, b.pressure, b.area, b.force[0], b.force[1], b.force[2],
+                    b.flow,
+                    b.pressure,
+                    b.area,
+                    b.force[0],
+                    b.force[1],
+                    b.force[2],
+                    b.moment[0],
+                    b.moment[1],
+                    b.moment[2],
                 ] {
                     row.push_str(&format!(",{}", number(v, r)?));
                 }

@@ -1970,17 +1970,24 @@ impl FluidSolver {
                 area += w;
             }
         }
-        let mut force = [0.0; 3];
+        let (mut force, mut moment) = ([0.0; 3], [0.0; 3]);
         for n in facet_vnodes(&self.dm, &self.mesh.facets_of(region)?) {
+            let mut f = [0.0; 3];
             for c in 0..d {
-                force[c] -= r[n * d + c];
+                f[c] = -r[n * d + c];
+                force[c] += f[c];
             }
+            let x = self.dm.vnode_coords[n];
+            moment[0] += x[1] * f[2] - x[2] * f[1];
+            moment[1] += x[2] * f[0] - x[0] * f[2];
+            moment[2] += x[0] * f[1] - x[1] * f[0];
         }
         Ok(BoundaryQuantities {
             flow,
             pressure: pint / area,
             area,
             force,
+            moment,
         })
     }
 

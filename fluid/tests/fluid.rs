@@ -428,7 +428,7 @@ fn newton_convergence_is_independent_of_the_units() {
 /// `[fluid.history]` on steady Poiseuille flow (exact in the discrete space): flow rates
 /// ∓2/3 through inlet and outlet, mean pressures 2 + 8μ = 2.8 and 2, unit areas and
 /// volume, a probe at the centre (p = 2.4, u = 1), and the consistent forces of the fluid
-/// on the bottom wall and the outlet. With 3 quadratic cells along a side a boundary's
+/// on the bottom wall and the outlet, and the wall's moment about the origin. With 3 quadratic cells along a side a boundary's
 /// corner node has the 1D Simpson weight h/6 = 1/18 of each of its two facets, so the
 /// wall carries a share of the inflow and outflow pressures (2.8 − 2)/18 against its
 /// shear μ u'(0) = 0.4, the outlet a share of both walls' shear; the wall's normal force
@@ -475,6 +475,14 @@ fn history_gives_poiseuille_flow_pressure_area_and_forces() {
         ("ymin.fy", b("ymin.fy"), -2.4),
         ("xmax.fx", b("xmax.fx"), 2.0 + 2.0 * 4.0 * mu * w),
         ("xmax.fy", b("xmax.fy"), 0.0),
+        // the moment about the origin: the wall's −∫ x p dx and, at its corner (1, 0),
+        // the outlet's shear share −μ u'(0) w
+        (
+            "ymin.mz",
+            b("ymin.mz"),
+            -(1.0 + 8.0 * mu / 6.0) - 4.0 * mu * w,
+        ),
+        ("ymin.mx", b("ymin.mx"), 0.0),
         ("0.p", p("0.p"), 2.4),
         ("0.vx", p("0.vx"), 1.0),
         ("0.x", p("0.x"), 0.5),
