@@ -861,3 +861,114 @@ fn a_translating_cylinder_feels_the_drag_of_the_flow_past_it_at_rest() {
     assert!(spread < 0.01 * frame.abs(), "not steady: {window:?}");
     assert!(lift < 1e-10 * frame.abs(), "lift {lift:e}");
 }
+
+/// The body-fitted moment about the hinge (1, 0) on the plate of length 0.5 at
+/// `rotation_deg` from upright in the channel of `runs/fd-hinged-valve-2d.toml` (the
+/// plate a crack of a gmsh mesh: `runs/studies/plate_mesh.py`; steady).
+fn plate_moment(dir: &Path, rotation_deg: f64) -> f64 {
+    let mesh = dir.join(format!("plate{rotation_deg:.4}.msh"));
+    let r = Command::new(fsi_tests::python())
+        .arg(fsi_tests::workspace_root().join("runs/studies/plate_mesh.py"))
+        .arg(&mesh)
+        .args([
+            format!("{}", 90.0 + rotation_deg),
+            "0.1".into(),
+            "0.025".into(),
+        ])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let hinged = std::fs::read_to_string(fsi_tests::workspace_root().join(HINGED)).unwrap();
+    // the hinged scene's fluid, steady, on the body-fitted mesh
+    let fluid = &hinged[hinged.find("[fluid]").unwrap()..hinged.find("[valve]").unwrap()];
+    let fluid = fluid
+        .replace(
+            "time_scheme = \"backward_euler\"",
+            "time_scheme = \"steady\"",
+        )
+        .replace(
+            "boundaries = [\"inlet\", \"outlet\"]",
+            "boundaries = [\"plate\"]",
+        )
+        .replace(
+            "regions = [\"ymin\", \"ymax\"]",
+            "regions = [\"ymin\", \"ymax\", \"plate\"]",
+        );
+    let fluid = fluid
+        .lines()
+        .map(|l| {
+            if l.starts_with("mesh = ") {
+                format!("mesh = {{ file = {:?} }}", mesh.to_str().unwrap())
+            } else {
+                l.to_string()
+            }
+        })
+        .collect::<Vec<_>>()
+        .join("\n");
+    let scene = dir.join(format!("plate{rotation_deg:.4}.toml"));
+    std::fs::write(
+        &scene,
+        format!("[scene]\nname = \"plate\"\ndim = 2\n\n{fluid}"),
+    )
+    .unwrap();
+    let out = dir.join(format!("plate{rotation_deg:.4}"));
+    let o = coupler(&[
+        "run",
+        scene.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let b = last_row(&out.join("fluid/boundaries.csv"));
+    b["plate.mz"] - b["plate.fy"]
+}
+
+/// The hinged leaflet with a torsional spring in steady channel flow
+/// (`runs/fd-hinged-valve-2d.toml`, k = 0.2, Re 100), run until at rest, against the
+/// body-fitted equilibrium: the angle where the steady moment on the plate fixed in a
+/// body-fitted mesh balances the spring (the secant through two body-fitted solves).
+/// On this coarse immersed mesh (24 × 8 cells, 6 segments) the angle is 8 % short of
+/// the body-fitted one; runs/studies/fd_hinged_equilibrium.py refines both.
+#[test]
+fn a_hinged_leaflet_settles_near_the_body_fitted_equilibrium() {
+    let dir = fsi_tests::scratch("fd-hinged-equilibrium");
+    run_scene(
+        HINGED,
+        &dir.join("immersed"),
+        &[
+            "scene.steps=100",
+            "scene.t_end=10.0",
+            "fluid.output={ vtu = false }",
+            "valve.output.interval=0",
+        ],
+    );
+    let v = last_row(&dir.join("immersed/valve/history.csv"));
+    let theta = v["angle_deg"];
+    assert!(v["angular_velocity"].abs() < 1e-3, "not at rest: {v:?}");
+    // the spring balances the fluid's moment: k θ = M
+    let k = 0.2;
+    assert!(
+        (k * theta.to_radians() - v["moment"]).abs() < 1e-4 * v["moment"].abs(),
+        "{v:?}"
+    );
+    let f = |deg: f64| plate_moment(&dir, deg) - k * deg.to_radians();
+    let (a, b) = (theta, theta - 3.0);
+    let (fa, fb) = (f(a), f(b));
+    let body_fitted = b - fb * (b - a) / (fb - fa);
+    let check = f(body_fitted);
+    println!(
+        "hinged leaflet: immersed {theta:.4} deg, body-fitted equilibrium {body_fitted:.4} deg (moment balance off by {check:.1e} there)"
+    );
+    assert!(
+        check.abs() < 2e-3,
+        "the secant step is not converged: {check:e}"
+    );
+    assert!(
+        (theta - body_fitted).abs() < 0.1 * body_fitted.abs(),
+        "{theta} against {body_fitted}"
+    );
+    assert!(
+        theta < -20.0 && body_fitted < -20.0,
+        "{theta}, {body_fitted}"
+    );
+}
