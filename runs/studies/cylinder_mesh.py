@@ -10,6 +10,7 @@ CX CY the cylinder's centre (default 0.2 0.2).
 import sys
 
 import gmsh
+from gmsh_tools import refine_towards, write_msh41
 
 
 def mesh(path, size, near, centre=(0.2, 0.2)):
@@ -40,25 +41,10 @@ def mesh(path, size, near, centre=(0.2, 0.2)):
         gmsh.model.setPhysicalName(1, gmsh.model.addPhysicalGroup(1, tags), name)
     gmsh.model.setPhysicalName(2, gmsh.model.addPhysicalGroup(2, [surface]), "fluid")
     # finer towards the cylinder
-    field = gmsh.model.mesh.field
-    d = field.add("Distance")
-    field.setNumbers(d, "CurvesList", groups["cylinder"])
-    th = field.add("Threshold")
-    field.setNumber(th, "InField", d)
-    field.setNumber(th, "SizeMin", near)
-    field.setNumber(th, "SizeMax", size)
-    field.setNumber(th, "DistMin", 0.02)
-    field.setNumber(th, "DistMax", 0.3)
-    field.setAsBackgroundMesh(th)
-    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
-    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+    refine_towards(groups["cylinder"], near, size, 0.02, 0.3)
     gmsh.model.mesh.generate(2)
     gmsh.model.mesh.setOrder(2)
-    gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
-    gmsh.option.setNumber("Mesh.Binary", 0)
-    gmsh.write(path)
-    gmsh.finalize()
+    write_msh41(path)
 
 
 if __name__ == "__main__":

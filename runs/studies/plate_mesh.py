@@ -11,6 +11,7 @@ import math
 import sys
 
 import gmsh
+from gmsh_tools import refine_towards, write_msh41
 
 
 def mesh(path, angle_deg, size, near):
@@ -47,19 +48,7 @@ def mesh(path, angle_deg, size, near):
     tip_point = [t for _, t in gmsh.model.getEntities(0)
                  if math.dist(gmsh.model.getValue(0, t, [])[:2], tip) < 1e-9]
     open_end = gmsh.model.addPhysicalGroup(0, tip_point)
-    field = gmsh.model.mesh.field
-    d = field.add("Distance")
-    field.setNumbers(d, "CurvesList", groups["plate"])
-    th = field.add("Threshold")
-    field.setNumber(th, "InField", d)
-    field.setNumber(th, "SizeMin", near)
-    field.setNumber(th, "SizeMax", size)
-    field.setNumber(th, "DistMin", 0.05)
-    field.setNumber(th, "DistMax", 0.5)
-    field.setAsBackgroundMesh(th)
-    gmsh.option.setNumber("Mesh.MeshSizeExtendFromBoundary", 0)
-    gmsh.option.setNumber("Mesh.MeshSizeFromPoints", 0)
-    gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 0)
+    refine_towards(groups["plate"], near, size, 0.05, 0.5)
     gmsh.model.mesh.generate(2)
     gmsh.model.mesh.setOrder(2)
     gmsh.plugin.setNumber("Crack", "Dimension", 1)
@@ -67,10 +56,7 @@ def mesh(path, angle_deg, size, near):
     gmsh.plugin.setNumber("Crack", "OpenBoundaryPhysicalGroup", open_end)
     gmsh.plugin.run("Crack")
     gmsh.model.removePhysicalGroups([(0, open_end)])
-    gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
-    gmsh.option.setNumber("Mesh.Binary", 0)
-    gmsh.write(path)
-    gmsh.finalize()
+    write_msh41(path)
 
 
 if __name__ == "__main__":

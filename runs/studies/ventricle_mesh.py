@@ -16,6 +16,7 @@ SIZE: the element size (default 0.1 H), VALVE_SEGMENTS: edges along each closed 
 import sys
 
 import gmsh
+from gmsh_tools import write_msh41
 
 H = 1.0
 CAVITY = (2.4 * H, 2.6 * H)
@@ -68,10 +69,7 @@ def mesh(path, size, segments):
     gmsh.option.setNumber("Mesh.MeshSizeFromCurvature", 12)
     gmsh.model.mesh.generate(2)
     gmsh.model.mesh.setOrder(2)
-    gmsh.option.setNumber("Mesh.MshFileVersion", 4.1)
-    gmsh.option.setNumber("Mesh.Binary", 0)
-    gmsh.write(path)
-    gmsh.finalize()
+    write_msh41(path)
 
 
 if __name__ == "__main__":

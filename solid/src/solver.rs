@@ -776,29 +776,10 @@ impl Problem {
                 // c_m M u and b, large for short steps: round-off of their size is
                 // convergence
                 if let Some((m, terms)) = inertia {
-                    let mut mu = vec![0.0; n];
-                    m.mul_vec(u, &mut mu);
-                    let size = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-                    floor = 1e-12 * (terms.c_m * size(&mu) + size(&terms.b));
+                    floor = 1e-12 * inertia_size(m, terms, u);
                 }
             }
-            // the round-off of the assembled residual (fem::sparse::residual_floor),
-            // weighted as the norm is: below it no iteration gets, whatever rtol asks
-            // the stress of a nearly unloaded solid, G (B − I), carries the round-off
-            // ε G whatever u is: the pressure coupling ∫ q div w (the matrix's u–p
-            // block) applied to |p| + G gives its size at every node
-            let nv = w.dm.num_velocity_dofs();
-            let sizes: Vec<f64> = u
-                .iter()
-                .enumerate()
-                .map(|(i, v)| v.abs() + if i < nv { 0.0 } else { w.modulus })
-                .collect();
-            let roundoff =
-                w.a.residual_floor(&sizes, |i| match (constrained[i], i < nv) {
-                    (true, _) => 0.0,
-                    (false, true) => 1.0,
-                    (false, false) => w.modulus,
-                });
+            let roundoff = residual_roundoff(w, u, &constrained);
             // at the round-off floor only where Newton has stopped contracting: the
             // floor bounds the round-off from above (the stall sits 10²–10³ below it),
             // so a residual still falling fast goes on to rtol
@@ -1434,30 +1415,17 @@ impl SolidSolver {
     /// it): a stiff solid's residual stalls there.
     pub fn roundoff(&self) -> f64 {
         let level = self.target.unwrap_or(self.s);
-        let w = &self.w;
-        let cons = (self.problem.constraints)(&w.dm, level);
-        let constrained = cons.row_mask(&w.dm);
-        let nv = w.dm.num_velocity_dofs();
-        let sizes: Vec<f64> = (self.u.iter().enumerate())
-            .map(|(i, v)| v.abs() + if i < nv { 0.0 } else { w.modulus })
-            .collect();
-        w.a.residual_floor(&sizes, |i| match (constrained[i], i < nv) {
-            (true, _) => 0.0,
-            (false, true) => 1.0,
-            (false, false) => w.modulus,
-        })
+        let cons = (self.problem.constraints)(&self.w.dm, level);
+        residual_roundoff(&self.w, &self.u, &cons.row_mask(&self.w.dm))
     }
 
     /// The size of a dynamic step's inertia terms at the iterate, `c_m ‖M u‖ + ‖b‖`
     /// (their round-off bounds the residual; 0 in a quasi-static step).
     pub fn inertia_scale(&self) -> f64 {
-        let (Some(i), Some(t)) = (&self.inertia, &self.terms) else {
-            return 0.0;
-        };
-        let mut mu = vec![0.0; self.u.len()];
-        i.mass.mul_vec(&self.u, &mut mu);
-        let size = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        t.c_m * size(&mu) + size(&t.b)
+        match (&self.inertia, &self.terms) {
+            (Some(i), Some(t)) => inertia_size(&i.mass, t, &self.u),
+            _ => 0.0,
+        }
     }
 
     /// `∂v_{n+1}/∂u_{n+1}` in the step begun of length `dt`: `γ/(βΔt)` in a dynamic step
@@ -1828,6 +1796,32 @@ fn add_nodal_forces(dim: usize, nodal: &[(usize, [f64; 3])], r: &mut [f64]) {
             r[node * dim + a] -= force[a];
         }
     }
+}
+
+/// The round-off of the assembled residual at `u` (`fem::sparse` residual floor), weighted
+/// as Newton's norm is: below it no iteration gets, whatever rtol asks. The stress of a
+/// nearly unloaded solid, G (B − I), carries the round-off ε G whatever u is: the
+/// pressure coupling ∫ q div w (the matrix's u–p block) applied to |p| + G gives its
+/// size at every node.
+fn residual_roundoff(w: &Work, u: &[f64], constrained: &[bool]) -> f64 {
+    let nv = w.dm.num_velocity_dofs();
+    let sizes: Vec<f64> = (u.iter().enumerate())
+        .map(|(i, v)| v.abs() + if i < nv { 0.0 } else { w.modulus })
+        .collect();
+    w.a.residual_floor(&sizes, |i| match (constrained[i], i < nv) {
+        (true, _) => 0.0,
+        (false, true) => 1.0,
+        (false, false) => w.modulus,
+    })
+}
+
+/// The size `c_m ‖M u‖ + ‖b‖` of a dynamic step's inertia terms at `u`: a dynamic
+/// residual is their difference, large for short steps.
+fn inertia_size(mass: &SparseMatrix, terms: &StepTerms, u: &[f64]) -> f64 {
+    let mut mu = vec![0.0; u.len()];
+    mass.mul_vec(u, &mut mu);
+    let size = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    terms.c_m * size(&mu) + size(&terms.b)
 }
 
 /// Deformation gradient `F = I + Σ u_i ⊗ ∇_X φ_i` at quadrature point `q` of the current
