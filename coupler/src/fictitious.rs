@@ -42,13 +42,21 @@
 //! compliance stays exact, so the iteration is Newton's but for the body's model; its
 //! iterations are reported beside the interface Newton's.
 //!
+//! The Geometry each body's interface goes to the fluid with at a step's first
+//! iteration carries the body's name, and ` closed` when the body reports (`closed` in
+//! its Ready's report: the valve) that it begins the step held on its closing stop: the
+//! fluid's artificial viscosities that wait for it (`fluid.artificial_viscosity`,
+//! `while_closed`) are on in that step (paper section 5.3).
+//!
 //! Every message is in the log: per iteration the Traction (λ) and Response (δλ) sent,
 //! the StepDone residuals, the interface velocities and the compliances received, and a
 //! diagnostics record (residuals, mismatch, multiplier-solve time).
 
 use crate::process::Process;
 use crate::record::Recorder;
-use crate::scheme::{commit, output, solve, steps, Checkpoints, OnNonConvergence, Step};
+use crate::scheme::{
+    commit, output, solve, solve_texts, steps, Checkpoints, OnNonConvergence, Step,
+};
 use fem::Error;
 use serde_json::json;
 use std::time::Instant;
@@ -61,6 +69,9 @@ pub struct Settings {
     pub absolute_tolerance: f64,
     pub max_iterations: usize,
     pub on_nonconvergence: OnNonConvergence,
+    /// `coupling.multiplier_solve = "krylov"`: GMRES to this residual relative to the
+    /// velocity mismatch (none: the dense LU)
+    pub krylov: Option<f64>,
 }
 
 /// What a process reports per iteration: the positions of `residual`, `converged`,
@@ -99,6 +110,8 @@ struct Stats {
     solve_s: Vec<f64>,
     worst_mismatch: f64,
     unconverged: Vec<u64>,
+    /// the Krylov multiplier solve: GMRES iterations per step
+    krylov_iterations: Vec<usize>,
 }
 
 /// The immersed bodies: their multiplier blocks in λ (2 per segment each, in order).
@@ -155,7 +168,7 @@ pub fn fictitious_domain(
         .collect::<Result<Vec<_>, _>>()?;
     let blocks = Blocks::of(bodies)?;
     let m = blocks.len;
-    if !fluid.ready.outputs.contains(&Kind::Compliance) {
+    if settings.krylov.is_none() && !fluid.ready.outputs.contains(&Kind::Compliance) {
         return Err(Error::new(format!(
             "{}: its Ready offers {:?} and no compliance; the fictitious-domain scheme needs the fluid's interface compliance (interface quasi-Newton is for black-box bodies)",
             fluid.name, fluid.ready.outputs
@@ -165,7 +178,10 @@ pub fn fictitious_domain(
     let mut secants: Vec<Option<Secant>> = bodies
         .iter()
         .zip(&blocks.ranges)
-        .map(|(b, &(_, n))| (!b.ready.outputs.contains(&Kind::Compliance)).then(|| Secant::new(n)))
+        .map(|(b, &(_, n))| {
+            (settings.krylov.is_none() && !b.ready.outputs.contains(&Kind::Compliance))
+                .then(|| Secant::new(n))
+        })
         .collect();
     let mut lambda = vec![0.0; m];
     let mut stats = Stats {
@@ -180,6 +196,12 @@ pub fn fictitious_domain(
         stats.solve_s = s[2..].to_vec();
         stats.iterations = c
             .get("iterations", None)
+            .map_err(Error::new)?
+            .iter()
+            .map(|&k| k as usize)
+            .collect();
+        stats.krylov_iterations = c
+            .get("krylov_iterations", None)
             .map_err(Error::new)?
             .iter()
             .map(|&k| k as usize)
@@ -200,6 +222,7 @@ pub fn fictitious_domain(
             }
         }
     }
+    let mut recycled = Recycled::new(m);
     let mut progress = wire::cli::Progress::new();
     for step in steps(t_end, fluid.ready.steps).skip(ck.first()) {
         let its = one_step(
@@ -215,6 +238,7 @@ pub fn fictitious_domain(
             &mut lambda,
             &mut stats,
             &mut secants,
+            &mut recycled,
         )?;
         let mut all: Vec<&mut Process> = vec![&mut *fluid];
         all.extend(bodies.iter_mut().map(|b| &mut **b));
@@ -235,6 +259,7 @@ pub fn fictitious_domain(
             c.put("stats", &s);
             let f = |v: &[usize]| v.iter().map(|&k| k as f64).collect::<Vec<_>>();
             c.put("iterations", &f(&stats.iterations));
+            c.put("krylov_iterations", &f(&stats.krylov_iterations));
             let u: Vec<f64> = stats.unconverged.iter().map(|&k| k as f64).collect();
             c.put("unconverged", &u);
             for (i, q) in secants.iter().enumerate() {
@@ -276,8 +301,173 @@ pub fn fictitious_domain(
         "unconverged_steps": stats.unconverged,
         "max_final_mismatch": stats.worst_mismatch,
         "multiplier_solve_s": stats.multiplier_s,
+        "multiplier_solve": if settings.krylov.is_some() { "krylov" } else { "dense" },
+        "krylov_iterations": stats.krylov_iterations,
         "solve_s": solve_s,
     }))
+}
+
+/// The Krylov multiplier solve `(Σ_p C_p K_p⁻¹ C_pᵀ) δλ = −gap` by GMRES
+/// ([`fem::krylov::fgmres`], no preconditioner) to `rtol` of `‖gap‖`: the operator is
+/// the processes' compliances applied to each direction — a Compliance request with the
+/// direction (the body's block of it to a body) answered by the compliance applied to
+/// it, one solve with the process's factors. No dense compliance is formed: the cost
+/// is a solve per process per GMRES iteration, for interfaces past the dense limit.
+#[allow(clippy::too_many_arguments)]
+fn krylov_solve(
+    fluid: &mut Process,
+    bodies: &mut [&mut Process],
+    blocks: &Blocks,
+    rec: &mut Recorder,
+    run_id: u64,
+    step: Step,
+    k: u32,
+    gap: &[f64],
+    rtol: f64,
+    recycled: &mut Recycled,
+) -> Result<(Vec<f64>, fem::krylov::Outcome), Error> {
+    let m = gap.len();
+    let mut pairs = Vec::new();
+    let mut apply = |d: &[f64], y: &mut [f64]| -> Result<(), Error> {
+        let mut ask = |p: &mut Process, d: &[f64]| -> Result<Vec<f64>, Error> {
+            let msg = wire::Message::new(Kind::Compliance, run_id, step.index, step.t, "", d)
+                .iteration(k);
+            p.send(rec, &msg)?;
+            let reply = p.receive(rec, &[Kind::Compliance])?;
+            if reply.numbers.len() != d.len() {
+                return Err(Error::new(format!(
+                    "{}: a compliance applied to {} values has {}",
+                    p.name,
+                    d.len(),
+                    reply.numbers.len()
+                )));
+            }
+            Ok(reply.numbers)
+        };
+        y.copy_from_slice(&ask(fluid, d)?);
+        for (b, &(first, n)) in bodies.iter_mut().zip(&blocks.ranges) {
+            for (yi, x) in y[first..first + n]
+                .iter_mut()
+                .zip(ask(b, &d[first..first + n])?)
+            {
+                *yi += x;
+            }
+        }
+        pairs.push((d.to_vec(), y.to_vec()));
+        Ok(())
+    };
+    let rhs: Vec<f64> = gap.iter().map(|g| -g).collect();
+    let mut dl = vec![0.0; m];
+    let o = fem::krylov::fgmres(
+        &mut apply,
+        |v| {
+            recycled.precondition(v);
+            Ok(())
+        },
+        &rhs,
+        &mut dl,
+        rtol,
+        m.min(1000),
+    )?;
+    recycled.renew(pairs, o.iterations);
+    Ok((dl, o))
+}
+
+/// The Krylov multiplier solve's preconditioner: the interface system's earlier
+/// directions `z_i` and their images `w_i = S z_i` (made orthonormal, `z_i` combined
+/// alike), `P v = Z Wᵀ v + (v − W Wᵀ v)` — the inverse of `S` as it was, on the span of
+/// the images kept, and the identity off it. Kept across the Newton iterations and the
+/// steps (the interface system changes little from one to the next), at most `cap`
+/// pairs, the newest first: each solve's directions (of the system as it is now)
+/// replace what they span of the older ones.
+pub struct Recycled {
+    z: Vec<Vec<f64>>,
+    w: Vec<Vec<f64>>,
+    cap: usize,
+    /// the iterations of the solve without a preconditioner that began the pairs kept
+    fresh: usize,
+}
+
+impl Recycled {
+    pub fn new(m: usize) -> Recycled {
+        Recycled {
+            z: Vec::new(),
+            w: Vec::new(),
+            cap: m.min(400),
+            fresh: 0,
+        }
+    }
+
+    /// After a solve of `iterations`: its directions `(z, S z)` first, then the older
+    /// pairs where they add to their span, to at most `cap` — unless the older pairs
+    /// made the solve take more iterations than the one without them that began them
+    /// (the system has changed too much: a body moved, the flow turned): then they are
+    /// dropped.
+    pub fn renew(&mut self, fresh: Vec<(Vec<f64>, Vec<f64>)>, iterations: usize) {
+        if fresh.is_empty() {
+            return;
+        }
+        if self.w.is_empty() || iterations > self.fresh {
+            self.z.clear();
+            self.w.clear();
+            self.fresh = iterations;
+        }
+        let old: Vec<_> = self.z.drain(..).zip(self.w.drain(..)).collect();
+        for (z, w) in fresh.into_iter().chain(old) {
+            self.keep(z, w);
+        }
+    }
+
+    /// `v ← P v`.
+    pub fn precondition(&self, v: &mut [f64]) {
+        if self.w.is_empty() {
+            return;
+        }
+        let c: Vec<f64> = self.w.iter().map(|w| dot(w, v)).collect();
+        for (ci, w) in c.iter().zip(&self.w) {
+            for (vi, wi) in v.iter_mut().zip(w) {
+                *vi -= ci * wi;
+            }
+        }
+        for (ci, z) in c.iter().zip(&self.z) {
+            for (vi, zi) in v.iter_mut().zip(z) {
+                *vi += ci * zi;
+            }
+        }
+    }
+
+    /// Keep the pair `(z, w = S z)`: `w` orthogonalized against the images kept (twice,
+    /// modified Gram–Schmidt) and normalized, `z` combined alike; a `w` (nearly) in
+    /// their span adds nothing and is not kept.
+    pub fn keep(&mut self, mut z: Vec<f64>, mut w: Vec<f64>) {
+        if self.w.len() >= self.cap {
+            return;
+        }
+        let size = dot(&w, &w).sqrt();
+        for _ in 0..2 {
+            for (wk, zk) in self.w.iter().zip(&self.z) {
+                let c = dot(wk, &w);
+                for (a, b) in w.iter_mut().zip(wk) {
+                    *a -= c * b;
+                }
+                for (a, b) in z.iter_mut().zip(zk) {
+                    *a -= c * b;
+                }
+            }
+        }
+        let left = dot(&w, &w).sqrt();
+        if !(left > 1e-10 * size) {
+            return;
+        }
+        w.iter_mut().for_each(|x| *x /= left);
+        z.iter_mut().for_each(|x| *x /= left);
+        self.w.push(w);
+        self.z.push(z);
+    }
+}
+
+fn dot(a: &[f64], b: &[f64]) -> f64 {
+    a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
 /// The Newton iterations of one step; λ updated. Returns the iterations: the fluid's
@@ -296,20 +486,23 @@ fn one_step(
     lambda: &mut [f64],
     stats: &mut Stats,
     secants: &mut [Option<Secant>],
+    recycled: &mut Recycled,
 ) -> Result<usize, Error> {
     let m = lambda.len();
     for q in secants.iter_mut().flatten() {
         q.begin_step();
     }
+    let step_at = stats.krylov_iterations.len();
+    stats.krylov_iterations.push(0);
     let label = step.index + 1;
     let mut correction: Option<Vec<f64>> = None;
     let mut history = Vec::new();
     let mut updates = 0;
     for k in 0..settings.max_iterations as u32 {
         // the bodies first: the interface of the step, their velocity and compliance
-        let mut geometries = Vec::new();
+        let (mut geometries, mut names) = (Vec::new(), Vec::new());
         let mut g = vec![0.0; m];
-        let mut s = vec![0.0; m * m];
+        let mut s = vec![0.0; if settings.krylov.is_some() { 0 } else { m * m }];
         let (mut speed, mut length, mut bodies_converged) = (0.0f64, 0.0, true);
         let mut body_residuals = Vec::new();
         for (i, ((b, r), &(first, n))) in bodies.iter_mut().zip(br).zip(&blocks.ranges).enumerate()
@@ -321,17 +514,26 @@ fn one_step(
                 data.push((Kind::Response, dl[first..first + n].to_vec()));
             }
             let (done, out) = solve(b, rec, run_id, step, k, &data)?;
+            // a valve begun held on its closing stop: the fluid's artificial viscosities
+            // that wait for it are on
+            let closed = b
+                .report_index("closed")
+                .is_some_and(|i| done.numbers[i] != 0.0);
+            names.push(if closed {
+                format!("{} closed", b.name)
+            } else {
+                b.name.clone()
+            });
             let geometry = output(b, &out, Kind::Geometry, 3 * (n / 2 + 1))?.to_vec();
             let g_b = output(b, &out, Kind::Velocity, n)?;
             g[first..first + n].copy_from_slice(g_b);
             let sb = match &mut secants[i] {
-                Some(q) => q.update(lambda_b, g_b),
-                None => output(b, &out, Kind::Compliance, n * n)?,
+                Some(q) => Some(q.update(lambda_b, g_b)),
+                None if settings.krylov.is_some() => None,
+                None => Some(output(b, &out, Kind::Compliance, n * n)?),
             };
-            for i in 0..n {
-                for j in 0..n {
-                    s[(first + i) * m + first + j] = sb[i * n + j];
-                }
+            for (i, row) in sb.iter().flat_map(|sb| sb.chunks(n)).enumerate() {
+                s[(first + i) * m + first..(first + i) * m + first + n].copy_from_slice(row);
             }
             length += geometry
                 .chunks(3)
@@ -346,17 +548,25 @@ fn one_step(
             stats.solve_s[1 + i] += b.wait_s - waited;
         }
         let waited = fluid.wait_s;
-        let mut data: Vec<(Kind, Vec<f64>)> = Vec::new();
+        let mut data: Vec<(Kind, &str, &[f64])> = Vec::new();
         if k == 0 {
-            data.extend(geometries.into_iter().map(|x| (Kind::Geometry, x)));
+            data.extend(
+                geometries
+                    .iter()
+                    .zip(&names)
+                    .map(|(x, name)| (Kind::Geometry, name.as_str(), &x[..])),
+            );
         }
-        data.push((Kind::Traction, lambda.to_vec()));
+        data.push((Kind::Traction, "", &lambda[..]));
         if let Some(dl) = &correction {
-            data.push((Kind::Response, dl.clone()));
+            data.push((Kind::Response, "", &dl[..]));
         }
-        let (fdone, fout) = solve(fluid, rec, run_id, step, k, &data)?;
+        let (fdone, fout) = solve_texts(fluid, rec, run_id, step, k, &data)?;
         let v = output(fluid, &fout, Kind::Velocity, m)?;
-        let s_fluid = output(fluid, &fout, Kind::Compliance, m * m)?;
+        let s_fluid = match settings.krylov {
+            Some(_) => &[][..],
+            None => output(fluid, &fout, Kind::Compliance, m * m)?,
+        };
         stats.solve_s[0] += fluid.wait_s - waited;
         let gap: Vec<f64> = v.iter().zip(&g).map(|(a, b)| a - b).collect();
         let f = &fdone.numbers;
@@ -372,13 +582,30 @@ fn one_step(
         history.push((f[fr.0[0]], body_residual, mismatch));
         let mut solve_s = 0.0;
         let mut change = None;
+        let mut krylov = None;
         if !converged {
             let started = Instant::now();
-            for (a, b) in s.iter_mut().zip(s_fluid) {
-                *a += b;
-            }
-            let dl = multiplier_solve(&s, &gap, m)
-                .map_err(|e| Error::new(format!("step {label} iteration {k}: {e}")))?;
+            let dl = match settings.krylov {
+                Some(floor) => {
+                    // inexact Newton: the linear residual a tenth of what the step may
+                    // end with, at most 1e-3 of the mismatch (quadratic convergence
+                    // kept), at least coupling.krylov_tolerance
+                    let rtol = (0.1 * allowed / mismatch.max(1e-300)).clamp(floor, 1e-3);
+                    let (dl, o) = krylov_solve(
+                        fluid, bodies, blocks, rec, run_id, step, k, &gap, rtol, recycled,
+                    )?;
+                    stats.krylov_iterations[step_at] += o.iterations;
+                    krylov = Some(o);
+                    dl
+                }
+                None => {
+                    for (a, b) in s.iter_mut().zip(s_fluid) {
+                        *a += b;
+                    }
+                    multiplier_solve(&s, &gap, m)
+                        .map_err(|e| Error::new(format!("step {label} iteration {k}: {e}")))?
+                }
+            };
             solve_s = started.elapsed().as_secs_f64();
             stats.multiplier_s += solve_s;
             // a flow at rest has no velocity scale: then the multipliers' Newton
@@ -404,6 +631,8 @@ fn one_step(
             "allowed": allowed,
             "multiplier_change": change,
             "multiplier_solve_s": solve_s,
+            "krylov_iterations": krylov.map(|o: fem::krylov::Outcome| o.iterations),
+            "krylov_residual": krylov.map(|o| o.relative_residual),
             "converged": converged,
         }))?;
         if converged {
@@ -525,5 +754,57 @@ impl Secant {
             }
         }
         &self.model
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The recycled directions of a solve precondition the next solve with the same
+    /// operator to one iteration, and with an operator 1 % off to a few.
+    #[test]
+    fn recycled_directions_precondition_the_next_solve() {
+        let m = 30;
+        // an ill-conditioned nonsymmetric operator: eigenvalues from 1 down to 1e-3
+        let op = |scale: f64| {
+            move |x: &[f64], y: &mut [f64]| {
+                for i in 0..m {
+                    let left = if i > 0 { x[i - 1] } else { 0.0 };
+                    y[i] = (1.0 + scale * (i as f64 * 0.7).sin())
+                        * 10f64.powf(-3.0 * i as f64 / m as f64)
+                        * x[i]
+                        + 0.01 * left;
+                }
+            }
+        };
+        let b: Vec<f64> = (0..m).map(|i| ((i * 7) % 5) as f64 - 2.0).collect();
+        let mut r = Recycled::new(m);
+        let mut its = Vec::new();
+        for scale in [0.0, 0.0, 0.01] {
+            let mut pairs = Vec::new();
+            let mut x = vec![0.0; m];
+            let o = fem::krylov::fgmres(
+                |d, y| {
+                    op(scale)(d, y);
+                    pairs.push((d.to_vec(), y.to_vec()));
+                    Ok(())
+                },
+                |v| {
+                    r.precondition(v);
+                    Ok(())
+                },
+                &b,
+                &mut x,
+                1e-10,
+                m,
+            )
+            .unwrap();
+            assert!(o.converged, "{o:?}");
+            r.renew(pairs, o.iterations);
+            its.push(o.iterations);
+        }
+        println!("iterations: {its:?}");
+        assert!(its[0] >= 20 && its[1] <= 2 && its[2] <= 8, "{its:?}");
     }
 }

@@ -13,8 +13,12 @@
 //! `[grid]` with sub-iterations, [`crate::scheme::implicit`]; `"fictitious_domain"`:
 //! `[fluid]` and the immersed bodies, `[valve]` processes (also `[valve_NAME]`, …), coupled by the multiplier
 //! solve per Newton iteration, [`crate::fictitious`], with `tolerance` (default 1e-8),
-//! `absolute_tolerance`, `max_iterations` (default 25), `on_nonconvergence` and
-//! `gauss_points` (per interface segment in the fluid, default 3)), and for `"implicit"`
+//! `absolute_tolerance`, `max_iterations` (default 25), `on_nonconvergence`,
+//! `gauss_points` (per interface segment in the fluid, default 3), `multiplier_solve`
+//! (`"dense"`, the default: the processes' dense compliances and one LU; `"krylov"`:
+//! GMRES with the compliances applied to its directions, for interfaces past the dense
+//! limit) and `krylov_tolerance` (GMRES's residual relative to the velocity mismatch,
+//! default 1e-10)), and for `"implicit"`
 //! `acceleration` (a table, [`crate::acceleration::Acceleration`]; default IQN-ILS),
 //! `tolerance` (relative interface displacement residual, default 1e-6),
 //! `absolute_tolerance` (on `‖d̃ − d‖` itself, for a wall near its reference position;
@@ -46,8 +50,10 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The keys of `[coupling]` besides `NAME_command` and `NAME_interface`.
-const KEYS: [&str; 12] = [
+const KEYS: [&str; 14] = [
     "gauss_points",
+    "multiplier_solve",
+    "krylov_tolerance",
     "wall_velocity",
     "predictor",
     "scheme",
@@ -77,6 +83,9 @@ pub struct Coupling {
     pub predictor: Option<String>,
     /// fictitious domain: Gauss points per interface segment in the fluid
     pub gauss_points: Option<usize>,
+    /// fictitious domain: "dense" or "krylov", and the Krylov solve's relative tolerance
+    pub multiplier_solve: Option<String>,
+    pub krylov_tolerance: Option<f64>,
     /// `NAME_command`: the program and its arguments (an array of words, or one string
     /// split as a shell splits it)
     pub commands: Vec<(String, Vec<String>)>,
@@ -174,6 +183,25 @@ impl Coupling {
                         ],
                     )?)
                 }
+                "multiplier_solve" => {
+                    c.multiplier_solve = Some(choice(
+                        k,
+                        v,
+                        &[
+                            ("dense", "the processes' dense compliances, one LU: the default"),
+                            ("krylov", "GMRES with the processes' compliances applied to its directions: for large interfaces"),
+                        ],
+                    )?)
+                }
+                "krylov_tolerance" => {
+                    let x = number(k, v)?;
+                    if x >= 1.0 {
+                        return Err(Error::new(format!(
+                            "{file}: coupling.krylov_tolerance = {v}: allowed in (0, 1) (the GMRES residual relative to the velocity mismatch)"
+                        )));
+                    }
+                    c.krylov_tolerance = Some(x);
+                }
                 "gauss_points" => {
                     let g = v.as_integer().filter(|&g| (1..=10).contains(&g));
                     c.gauss_points = Some(g.ok_or_else(|| {
@@ -256,12 +284,25 @@ impl Coupling {
                 .find(|(k, set)| *set && ale_only.contains(k))
             {
                 return Err(Error::new(format!(
-                    "{file}: coupling.{k}: a key of the \"implicit\" ALE scheme (coupling.scheme = \"fictitious_domain\" takes tolerance, absolute_tolerance, max_iterations, on_nonconvergence, gauss_points)"
+                    "{file}: coupling.{k}: a key of the \"implicit\" ALE scheme (coupling.scheme = \"fictitious_domain\" takes tolerance, absolute_tolerance, max_iterations, on_nonconvergence, gauss_points, multiplier_solve, krylov_tolerance)"
                 )));
             }
-        } else if c.gauss_points.is_some() {
+            if c.krylov_tolerance.is_some() && c.multiplier_solve.as_deref() != Some("krylov") {
+                return Err(Error::new(format!(
+                    "{file}: coupling.krylov_tolerance: for coupling.multiplier_solve = \"krylov\" (the multiplier solve is {:?})",
+                    c.multiplier_solve.as_deref().unwrap_or("dense")
+                )));
+            }
+        } else if let Some(k) = [
+            ("gauss_points", c.gauss_points.is_some()),
+            ("multiplier_solve", c.multiplier_solve.is_some()),
+            ("krylov_tolerance", c.krylov_tolerance.is_some()),
+        ]
+        .iter()
+        .find_map(|(k, set)| set.then_some(k))
+        {
             return Err(Error::new(format!(
-                "{file}: coupling.gauss_points: only the \"fictitious_domain\" scheme has an immersed interface (coupling.scheme = {scheme:?})"
+                "{file}: coupling.{k}: only the \"fictitious_domain\" scheme has an immersed interface (coupling.scheme = {scheme:?})"
             )));
         }
         Ok(c)
@@ -667,6 +708,7 @@ fn drive(
     }
     let implicit = c.scheme.as_deref() == Some("implicit");
     let fictitious = c.scheme.as_deref() == Some("fictitious_domain");
+    let krylov = c.multiplier_solve.as_deref() == Some("krylov");
     let fluid_interface = Coupling::get(&c.interfaces, "fluid").map_or("wall", String::as_str);
     for p in procs.iter_mut() {
         let interface = (coupled && !fictitious).then(|| {
@@ -682,6 +724,7 @@ fn drive(
         });
         let needs: &[&str] = match (coupled, implicit, p.name.as_str()) {
             (false, ..) => &["step"],
+            _ if fictitious && krylov => &["step", "multiplier", "compliance_operator"],
             _ if fictitious => &["step", "multiplier"],
             (true, false, _) => &["step", "nodal_force"],
             (true, true, "fluid") => &["step", "rollback", "nodal_force", "geometry", "velocity"],
@@ -707,6 +750,9 @@ fn drive(
             file.with_file_name(format!("{}.ckpt", p.name))
         });
         let mut serve = toml::Table::new();
+        if fictitious && krylov {
+            serve.insert("compliance".into(), "operator".into());
+        }
         if fictitious && p.name == "fluid" {
             serve.insert("immersed".into(), "polyline".into());
             let gauss = c.gauss_points.unwrap_or(3) as i64;
@@ -749,6 +795,7 @@ fn drive(
                 Some("continue") => crate::scheme::OnNonConvergence::Continue,
                 _ => crate::scheme::OnNonConvergence::Stop,
             },
+            krylov: krylov.then(|| c.krylov_tolerance.unwrap_or(1e-10)),
         };
         crate::fictitious::fictitious_domain(fluid, &mut bodies, &settings, rec, run_id, t_end, ck)?
     } else if !implicit {

@@ -132,16 +132,30 @@ pub fn solve(
     k: u32,
     data: &[(Kind, Vec<f64>)],
 ) -> Result<(Message, Vec<Message>), Error> {
-    let msg = |kind: Kind, numbers: &[f64]| {
-        Message::new(kind, run_id, step.index, step.t, "", numbers).iteration(k)
+    let data: Vec<(Kind, &str, &[f64])> = data.iter().map(|(k, v)| (*k, "", &v[..])).collect();
+    solve_texts(p, rec, run_id, step, k, &data)
+}
+
+/// [`solve`] with a text on each data message (a Geometry's body name for the fluid of
+/// the fictitious domain).
+pub fn solve_texts(
+    p: &mut Process,
+    rec: &mut Recorder,
+    run_id: u64,
+    step: Step,
+    k: u32,
+    data: &[(Kind, &str, &[f64])],
+) -> Result<(Message, Vec<Message>), Error> {
+    let msg = |kind: Kind, text: &str, numbers: &[f64]| {
+        Message::new(kind, run_id, step.index, step.t, text, numbers).iteration(k)
     };
     if k == 0 {
-        p.send(rec, &msg(Kind::BeginStep, &[step.dt]))?;
+        p.send(rec, &msg(Kind::BeginStep, "", &[step.dt]))?;
     }
-    for (kind, values) in data {
-        p.send(rec, &msg(*kind, values))?;
+    for (kind, text, values) in data {
+        p.send(rec, &msg(*kind, text, values))?;
     }
-    p.send(rec, &msg(Kind::Solve, &[]))?;
+    p.send(rec, &msg(Kind::Solve, "", &[]))?;
     let done = p.receive(rec, &[Kind::StepDone])?;
     if done.header.step != step.index || done.header.iteration != k {
         return Err(Error::new(format!(

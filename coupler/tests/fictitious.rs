@@ -396,13 +396,24 @@ fn a_closed_valve_on_element_faces_holds_the_pressure_difference_without_leaking
 
 /// A hinged valve pushed onto its closing stop by the full pressure difference stays
 /// there to the bit, step after step (the stop carries the moment), and holds the
-/// pressure as the fixed valve does.
+/// pressure as the fixed valve does. The fluid's artificial viscosity behind it
+/// (`while_closed = "valve"`, section 5.3) is on in the steps the valve begins held: the
+/// 3 after the first (in which it lands), as the Geometry's text says ("valve closed").
 #[test]
 fn a_hinged_valve_on_its_closing_stop_is_held_closed_by_the_pressure() {
     let dir = fsi_tests::scratch("fd-held-valve");
+    let scene = dir.join("held.toml");
+    let text = std::fs::read_to_string(fsi_tests::workspace_root().join(CLOSED)).unwrap();
+    let with = text.replace(
+        "[valve]",
+        "[[fluid.artificial_viscosity]]\neta = 0.5\nbox = [2.0, 4.0, 0.0, 1.0]\nwhile_closed = \"valve\"\n\n[valve]",
+    );
+    assert!(with.contains("while_closed"));
+    std::fs::write(&scene, with).unwrap();
+    let out = dir.join("out");
     run_scene(
-        CLOSED,
-        &dir,
+        scene.to_str().unwrap(),
+        &out,
         &[
             "valve.motion=\"hinged\"",
             "valve.inertia=0.001",
@@ -410,6 +421,27 @@ fn a_hinged_valve_on_its_closing_stop_is_held_closed_by_the_pressure() {
             "valve.stops_deg=[0.0, 60.0]",
         ],
     );
+    let fluid: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("fluid/summary.json")).unwrap())
+            .unwrap();
+    assert_eq!(fluid["artificial_viscosity_steps"], 3, "{fluid}");
+    let (msgs, _) = coupler::record::read(&out.join("exchange.mcap")).unwrap();
+    let texts: Vec<(u64, String)> = msgs
+        .into_iter()
+        .filter(|r| r.process == "fluid" && r.message.kind() == Some(Kind::Geometry))
+        .map(|r| (r.message.header.step, r.message.text))
+        .collect();
+    assert_eq!(
+        texts,
+        [
+            (0, "valve"),
+            (1, "valve closed"),
+            (2, "valve closed"),
+            (3, "valve closed")
+        ]
+        .map(|(k, t)| (k, t.to_string()))
+    );
+    let dir = out;
     let text = std::fs::read_to_string(dir.join("valve/history.csv")).unwrap();
     let rows: Vec<Vec<f64>> = text
         .lines()
@@ -511,6 +543,29 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
     assert_eq!(o.status.code(), Some(2), "{err}");
     assert!(
         err.contains("couples [fluid] and the immersed bodies"),
+        "{err}"
+    ); // an artificial viscosity waiting for a body the scene does not have
+    let misnamed = dir.join("misnamed.toml");
+    std::fs::write(
+        &misnamed,
+        text.replace(
+            "[valve]",
+            "[[fluid.artificial_viscosity]]\neta = 0.1\nbox = [2.0, 4.0, 0.0, 1.0]\nwhile_closed = \"valv\"\n\n[valve]",
+        ),
+    )
+    .unwrap();
+    let o = coupler(&[
+        "run",
+        misnamed.to_str().unwrap(),
+        "--out",
+        dir.join("out").to_str().unwrap(),
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success(), "{err}");
+    assert!(
+        err.contains(
+            "while_closed = \"valv\": no immersed body of that name (the bodies: [\"valve\"])"
+        ),
         "{err}"
     );
 }
@@ -636,6 +691,122 @@ fn a_black_box_valve_is_solved_by_interface_quasi_newton() {
     );
     assert!(bn >= an, "quasi-Newton {bn} iterations, Newton {an}");
     assert!(ta.abs() > 0.1, "the valve should move: {ta} degrees");
+}
+
+/// The Krylov multiplier solve (`coupling.multiplier_solve = "krylov"`: GMRES with the
+/// processes' compliances applied to its directions, no dense compliance formed) reaches
+/// the dense solve's multipliers to the tolerance, every step, in the same Newton
+/// iterations, on a hinged valve (its compliance of rank one) and on a fixed plate of 60
+/// segments along a channel (120 multipliers); the log replays the fluid's and the
+/// valve's answers to the Compliance requests exactly. A black box cannot give the
+/// operator, and the Krylov keys belong to the fictitious domain: both are named.
+#[test]
+fn the_krylov_multiplier_solve_reaches_the_dense_multipliers() {
+    let plate: String = (0..=60)
+        .map(|i| format!("[{}, 0.55]", 0.5 + 3.0 * i as f64 / 60.0))
+        .collect::<Vec<_>>()
+        .join(", ");
+    let plate = format!("valve.shape={{ type = \"polyline\", points = [{plate}] }}");
+    let cases: [(&str, &str, Vec<&str>); 2] = [
+        (
+            "hinged",
+            HINGED,
+            vec![
+                "scene.steps=6",
+                "scene.t_end=0.3",
+                "valve.output.interval=0",
+            ],
+        ),
+        (
+            "plate",
+            CLOSED,
+            vec![
+                "scene.steps=3",
+                "scene.t_end=0.15",
+                "fluid.mesh.cells=[80, 10]",
+                &plate,
+            ],
+        ),
+    ];
+    for (label, scene, sets) in cases {
+        let dense_dir = fsi_tests::scratch(&format!("fd-krylov-dense-{label}"));
+        let dense = run_scene(scene, &dense_dir, &sets);
+        let krylov_dir = fsi_tests::scratch(&format!("fd-krylov-{label}"));
+        let mut k_sets = sets.clone();
+        k_sets.extend([
+            "coupling.multiplier_solve=\"krylov\"",
+            "coupling.krylov_tolerance=1e-12",
+        ]);
+        let krylov = run_scene(scene, &krylov_dir, &k_sets);
+        assert_eq!(krylov["interface"]["multiplier_solve"], "krylov");
+        let a = converged_multipliers(&dense_dir.join("exchange.mcap"));
+        let b = converged_multipliers(&krylov_dir.join("exchange.mcap"));
+        assert_eq!(a.len(), b.len());
+        let worst = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| {
+                let d: Vec<f64> = x.iter().zip(y).map(|(p, q)| p - q).collect();
+                norm(&d) / norm(x)
+            })
+            .fold(0.0f64, f64::max);
+        let gmres = &krylov["interface"]["krylov_iterations"];
+        println!(
+            "krylov {label}: {} multipliers; against the dense solve within {worst:.2e} (relative, worst step); Newton per step {} (dense {}); GMRES per step {gmres}",
+            dense["interface"]["multipliers"],
+            krylov["interface"]["newton_iterations"],
+            dense["interface"]["newton_iterations"]
+        );
+        assert!(worst < 1e-7, "{label}: {worst:.2e}");
+        assert_eq!(
+            krylov["interface"]["newton_iterations"],
+            dense["interface"]["newton_iterations"]
+        );
+        assert!(gmres
+            .as_array()
+            .unwrap()
+            .iter()
+            .all(|k| k.as_u64().unwrap() > 0));
+        if label == "hinged" {
+            replays_exactly(
+                &krylov_dir.join("exchange.mcap"),
+                "fluid",
+                &krylov_dir.join("replay-fluid"),
+            );
+            replays_exactly(
+                &krylov_dir.join("exchange.mcap"),
+                "valve",
+                &krylov_dir.join("replay-valve"),
+            );
+        }
+    }
+    let dir = fsi_tests::scratch("fd-krylov-bad");
+    for (sets, expected) in [
+        (
+            &[
+                "coupling.multiplier_solve=\"krylov\"",
+                "valve.compliance=false",
+            ][..],
+            "the Krylov multiplier solve needs every body's compliance operator",
+        ),
+        (
+            &["coupling.krylov_tolerance=1e-8"][..],
+            "coupling.krylov_tolerance: for coupling.multiplier_solve = \"krylov\"",
+        ),
+        (
+            &["coupling.multiplier_solve=\"lu\""][..],
+            "coupling.multiplier_solve = \"lu\": allowed \"dense\"",
+        ),
+    ] {
+        let mut args = vec!["run", HINGED, "--out", dir.to_str().unwrap()];
+        for s in sets {
+            args.extend(["--set", s]);
+        }
+        let o = coupler(&args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(!o.status.success(), "{sets:?} ran");
+        assert!(err.contains(expected), "{sets:?}: {err}");
+    }
 }
 
 /// The two-valve cavity of section 5.3 (`runs/fd-ventricle-2d.toml`), its first steps:

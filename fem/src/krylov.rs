@@ -24,11 +24,12 @@ fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 
-/// Solve `A x = b` from `x = 0`: `apply(v, w)` sets `w = A v`, `precondition(v)`
+/// Solve `A x = b` from `x = 0`: `apply(v, w)` sets `w = A v` (or fails: the solve
+/// stops with its error), `precondition(v)`
 /// replaces `v` by `M⁻¹ v`. `x` is the iterate after the last iteration (the best in
 /// the Krylov space), converged or not.
 pub fn fgmres(
-    mut apply: impl FnMut(&[f64], &mut [f64]),
+    mut apply: impl FnMut(&[f64], &mut [f64]) -> Result<(), Error>,
     mut precondition: impl FnMut(&mut [f64]) -> Result<(), Error>,
     b: &[f64],
     x: &mut [f64],
@@ -58,7 +59,7 @@ pub fn fgmres(
     while k < m {
         let mut zk = v[k].clone();
         precondition(&mut zk)?;
-        apply(&zk, &mut w);
+        apply(&zk, &mut w)?;
         z.push(zk);
         let mut col = vec![0.0; k + 2];
         for (i, vi) in v.iter().enumerate() {
@@ -157,6 +158,12 @@ mod tests {
             }
             nalgebra::DMatrix::from_fn(n, n, |i, j| m[i][j]).lu()
         };
+        let op = |eps: f64| {
+            move |x: &[f64], y: &mut [f64]| {
+                a(eps)(x, y);
+                Ok(())
+            }
+        };
         let b: Vec<f64> = (0..n).map(|i| ((i * 7) % 5) as f64 - 2.0).collect();
         let true_residual = |x: &[f64], eps: f64| {
             let mut ax = vec![0.0; n];
@@ -170,7 +177,7 @@ mod tests {
             r / dot(&b, &b).sqrt()
         };
         let mut x = vec![0.0; n];
-        let plain = fgmres(a(0.1), |_| Ok(()), &b, &mut x, 1e-10, n).unwrap();
+        let plain = fgmres(op(0.1), |_| Ok(()), &b, &mut x, 1e-10, n).unwrap();
         assert!(plain.converged && plain.iterations <= n, "{plain:?}");
         assert!(true_residual(&x, 0.1) < 1e-9, "{}", true_residual(&x, 0.1));
         for (eps_m, max_its) in [(0.1, 1), (0.12, 8)] {
@@ -180,14 +187,17 @@ mod tests {
                 v.copy_from_slice(s.as_slice());
                 Ok(())
             };
-            let o = fgmres(a(0.1), precondition, &b, &mut x, 1e-10, n).unwrap();
+            let o = fgmres(op(0.1), precondition, &b, &mut x, 1e-10, n).unwrap();
             println!("preconditioner of eps {eps_m}: {o:?}");
             assert!(o.converged && o.iterations <= max_its, "{o:?}");
             assert!(true_residual(&x, 0.1) < 1e-9);
         }
         // a singular operator (zero): a breakdown, reported unconverged, nothing non-finite
         let zero = fgmres(
-            |_: &[f64], y: &mut [f64]| y.fill(0.0),
+            |_: &[f64], y: &mut [f64]| {
+                y.fill(0.0);
+                Ok(())
+            },
             |_| Ok(()),
             &b,
             &mut x,
@@ -199,7 +209,7 @@ mod tests {
             !zero.converged && x.iter().all(|v| v.is_finite()),
             "{zero:?}"
         );
-        let short = fgmres(a(0.1), |_| Ok(()), &b, &mut x, 1e-12, 3).unwrap();
+        let short = fgmres(op(0.1), |_| Ok(()), &b, &mut x, 1e-12, 3).unwrap();
         assert!(!short.converged && short.iterations == 3, "{short:?}");
         assert!((true_residual(&x, 0.1) - short.relative_residual).abs() < 1e-9);
     }

@@ -291,6 +291,9 @@ pub struct Coupled {
     pub iface: Option<ImmersedInterface>,
     /// the weighted residual of the step's first iteration (Newton's relative tolerance)
     reference: f64,
+    /// the compliance as an operator (`[serve] compliance = "operator"`: the coupler's
+    /// Krylov multiplier solve applies it to directions) instead of dense
+    pub operator: bool,
     /// iterations of the step begun
     pub iterations: usize,
 }
@@ -302,6 +305,7 @@ impl Coupled {
             locator: Locator::new(mesh),
             iface: None,
             reference: 0.0,
+            operator: false,
             iterations: 0,
         }
     }
@@ -354,9 +358,9 @@ impl Coupled {
                 parts.push(part);
             }
             let iface = ImmersedInterface::concat(parts);
-            if iface.len() > MAX_DENSE {
+            if iface.len() > MAX_DENSE && !self.operator {
                 return Err(Error::new(format!(
-                    "immersed interface: {} multiplier unknowns ({} segments); the fluid gives a dense compliance for at most {MAX_DENSE} (fewer segments)",
+                    "immersed interface: {} multiplier unknowns ({} segments); the fluid gives a dense compliance for at most {MAX_DENSE} (fewer segments, or coupling.multiplier_solve = \"krylov\")",
                     iface.len(),
                     iface.segments
                 )));
@@ -419,12 +423,40 @@ impl Coupled {
         ])
     }
 
-    /// After an iteration: `C_f v*` and the dense compliance `C_f K⁻¹ C_fᵀ` (row-major).
-    pub fn outputs(&self, f: &mut FluidSolver) -> Result<(Vec<f64>, Vec<f64>), Error> {
+    /// After an iteration: `C_f v*` and the dense compliance `C_f K⁻¹ C_fᵀ` (row-major;
+    /// none with the compliance as an operator).
+    pub fn outputs(&self, f: &mut FluidSolver) -> Result<(Vec<f64>, Option<Vec<f64>>), Error> {
         let iface = self
             .iface
             .as_ref()
             .ok_or_else(|| Error::new("immersed interface: outputs before an iteration"))?;
-        Ok((iface.apply(&f.u), iface.compliance(f)?))
+        let s = match self.operator {
+            true => None,
+            false => Some(iface.compliance(f)?),
+        };
+        Ok((iface.apply(&f.u), s))
+    }
+
+    /// After an iteration: its compliance applied to the direction `d`,
+    /// `C_f K⁻¹ C_fᵀ d` (one solve with the factors).
+    pub fn apply_compliance(&self, f: &mut FluidSolver, d: &[f64]) -> Result<Vec<f64>, Error> {
+        let iface = self.iface.as_ref().ok_or_else(|| {
+            Error::new("immersed interface: a compliance request before an iteration")
+        })?;
+        if d.len() != iface.len() {
+            return Err(Error::new(format!(
+                "immersed interface: a compliance request of {} values for {} multiplier unknowns",
+                d.len(),
+                iface.len()
+            )));
+        }
+        if let Some(k) = d.iter().position(|x| !x.is_finite()) {
+            return Err(Error::new(format!(
+                "immersed interface: a compliance request with value {} at {k}",
+                d[k]
+            )));
+        }
+        let x = f.response(&iface.transpose(d, f.u.len()))?;
+        Ok(iface.apply(&x))
     }
 }

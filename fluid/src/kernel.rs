@@ -9,7 +9,9 @@
 //! where `c = v − v_g` is the convective velocity relative to the grid velocity `v_g`
 //! (zero on a fixed mesh), `c₀ v + h` the time derivative (backward Euler
 //! `c₀ = 1/Δt, h = −vⁿ/Δt`; BDF2 `c₀ = 3/(2Δt), h = −(4vⁿ − vⁿ⁻¹)/(2Δt)`; steady
-//! `c₀ = 0, h = 0`) and `η(γ̇)` the Carreau–Yasuda viscosity (eq. 7–8). The continuity
+//! `c₀ = 0, h = 0`) and `η(γ̇)` the Carreau–Yasuda viscosity (eq. 7–8) — plus, in the
+//! cells of a `[[fluid.artificial_viscosity]]` while it is on, a constant `η_a` (paper
+//! section 5.3: an artificial viscosity in a closed valve's channel). The continuity
 //! equation carries a minus sign so that the Stokes part of the Jacobian is symmetric.
 //!
 //! On a moving mesh the continuity equation is by default the conservative ALE mass
@@ -51,7 +53,9 @@ pub struct Params<'a> {
 /// Element residual (and Jacobian). `hist` and `grid` are the history term `h` and the
 /// grid velocity at the element's velocity nodes (`i * dim + c`); `volume_rate`, on a
 /// moving mesh with the conservative continuity, `δₜJ/J` at the quadrature points;
-/// `extrapolated`, with the semi-implicit convection, `v*` at the velocity nodes.
+/// `extrapolated`, with the semi-implicit convection, `v*` at the velocity nodes;
+/// `added_eta` the cell's artificial viscosity `η_a` (0 outside one).
+#[allow(clippy::too_many_arguments)]
 pub fn element(
     p: &Params,
     cv: &CellValues,
@@ -59,6 +63,7 @@ pub fn element(
     grid: &[f64],
     volume_rate: Option<&[f64]>,
     extrapolated: Option<&[f64]>,
+    added_eta: f64,
     l: &mut Local,
 ) {
     let (d, nv, np) = (cv.dim, cv.nv(), cv.np());
@@ -99,6 +104,7 @@ pub fn element(
         }
         let gamma = (2.0 * dd).sqrt();
         let (eta, deta) = p.viscosity.eval(gamma);
+        let eta = eta + added_eta;
         let uc = if extrapolated.is_some() { ue } else { u };
         let c = [uc[0] - ug[0], uc[1] - ug[1], uc[2] - ug[2]];
         let f = (p.body_force)(cv.x[q]);
@@ -279,13 +285,14 @@ mod tests {
                 };
                 // the convective velocity the iterate's, and an extrapolated one
                 let ext: Vec<f64> = (0..nvd).map(|i| 0.7 * (i as f64 * 0.23).sin()).collect();
-                for e in [None, Some(ext.as_slice())] {
+                // with an artificial viscosity too
+                for (e, added) in [(None, 0.0), (Some(ext.as_slice()), 0.0), (None, 0.37)] {
                     let worst = fem::verify::element_mismatch(&state, &dir, 1e-6, |l| {
-                        element(&p, &cv, &hist, &grid, Some(&rate), e, l)
+                        element(&p, &cv, &hist, &grid, Some(&rate), e, added, l)
                     });
                     assert!(
                         worst < 1e-7,
-                        "{shape:?} full={full} extrapolated={}: relative mismatch {worst:.2e}",
+                        "{shape:?} full={full} extrapolated={} added eta {added}: relative mismatch {worst:.2e}",
                         e.is_some()
                     );
                 }

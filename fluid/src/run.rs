@@ -64,6 +64,10 @@ pub struct Summary {
     /// the largest speed the data can drive over the run ([`FluidSolver::data_speed`]):
     /// `max_speed` beyond [`BLOW_UP_FACTOR`] times it stops the run as blown up
     pub data_speed: f64,
+    /// the steps with an artificial viscosity on (`fluid.artificial_viscosity`; absent
+    /// without one)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub artificial_viscosity_steps: Option<usize>,
 }
 
 /// The fields of the fluid's frames (`fluid.output.fields` chooses among them):
@@ -127,6 +131,9 @@ pub struct FluidRun {
     pub interface_coordinates: Vec<f64>,
     /// the immersed interface of the fictitious-domain scheme (`[serve] immersed`)
     pub immersed: Option<crate::immersed::Coupled>,
+    /// cells with an artificial viscosity in the step begun, and the steps with any
+    pub(crate) artificial_cells: usize,
+    pub(crate) artificial_steps: usize,
     name: String,
     out: fem::io::OutputDir,
     steps: usize,
@@ -204,6 +211,8 @@ impl FluidRun {
             interface: None,
             interface_coordinates: Vec::new(),
             immersed: None,
+            artificial_cells: 0,
+            artificial_steps: 0,
             name: scene.scene.name.clone(),
             out,
             steps,
@@ -287,6 +296,13 @@ impl FluidRun {
             mesh_reynolds,
             courant: self.courant,
             data_speed: self.data_speed,
+            artificial_viscosity_steps: (!s.artificial.is_empty()).then_some(
+                if self.immersed.is_some() {
+                    self.artificial_steps
+                } else {
+                    self.done
+                },
+            ),
         };
         if let Some(e) = &summary.errors {
             if !(e.eps_v.is_finite() && e.eps_p.is_finite()) {
@@ -335,6 +351,11 @@ impl Lifecycle for FluidRun {
     /// causes; a velocity [`BLOW_UP_FACTOR`] times beyond what the data can drive stops
     /// the run as blown up, with them.
     fn solve(&mut self) -> Result<usize, Error> {
+        if let Some(b) = self.solver.artificial_viscosity_bodies().first() {
+            return Err(Error::new(format!(
+                "fluid.artificial_viscosity: while_closed = \"{b}\" waits for an immersed body: a fictitious-domain run of the coupler (leave while_closed out for a viscosity in every step)"
+            )));
+        }
         self.data_speed = self.data_speed.max(self.solver.data_speed());
         let k = self.done + 1;
         match self.solver.solve() {

@@ -381,6 +381,27 @@ pub struct FluidSection {
     /// the initial state from a frame of an earlier run on the same mesh (a `.vtu` the
     /// fluid wrote, relative to the scene's folder; [`crate::solver::FluidSolver::new`])
     pub initial: Option<std::path::PathBuf>,
+    /// artificial viscosity in boxes of cells, always or while an immersed valve is
+    /// closed (paper section 5.3)
+    #[serde(default)]
+    pub artificial_viscosity: Vec<ArtificialViscosity>,
+}
+
+/// `[[fluid.artificial_viscosity]]`: a constant viscosity `eta` added to the fluid's in
+/// the cells whose centroid lies in `box` (`[x_min, x_max, y_min, y_max]`, in 3D also
+/// `z_min, z_max`) — in every step, or with `while_closed = "BODY"` (a fictitious-domain
+/// run) in the steps that the immersed body of that name (its process: `valve`,
+/// `valve_in`, …) begins held on its closing stop. Paper section 5.3: the vorticity the
+/// moving valves shed into the channels meets the channels' open ends and makes the
+/// flow unstable; an artificial viscosity in a channel while its valve is closed damps
+/// it. It changes the equations there: a modelling choice, reported in the summary.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ArtificialViscosity {
+    pub eta: f64,
+    #[serde(rename = "box")]
+    pub region: Vec<f64>,
+    pub while_closed: Option<String>,
 }
 
 /// `[fluid.backflow]`: the stabilization `−(β ρ/2) ∫ (v·n)₋ v·w dΓ` on outlet regions
@@ -479,6 +500,25 @@ impl Scene {
         }
         self.validate_boundaries()?;
         self.validate_outlets()?;
+        for (i, a) in f.artificial_viscosity.iter().enumerate() {
+            let key = format!("fluid.artificial_viscosity[{i}]");
+            if !(a.eta > 0.0 && a.eta.is_finite()) {
+                return Err(format!("{key}.eta = {}: allowed finite and > 0", a.eta));
+            }
+            let d = s.dim;
+            if a.region.len() != 2 * d || a.region.chunks(2).any(|r| !(r[0] < r[1])) {
+                return Err(format!(
+                    "{key}.box = {:?}: allowed [min, max] per axis ({} numbers for dim {d}), each min < max",
+                    a.region,
+                    2 * d
+                ));
+            }
+            if a.while_closed.as_deref() == Some("") {
+                return Err(format!(
+                    "{key}.while_closed = \"\": name the immersed body (its process, e.g. \"valve\")"
+                ));
+            }
+        }
         match f.exact {
             Some(Exact::Beltrami { .. }) if s.dim != 3 => {
                 return Err(format!(

@@ -31,7 +31,7 @@ use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str =
-    "fluid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,geometry,velocity,multiplier";
+    "fluid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,geometry,velocity,multiplier,compliance_operator";
 
 /// The Setup: the scene, the output directory, the interface.
 fn setup(text: &str, out: Option<PathBuf>) -> Result<FluidRun, String> {
@@ -63,17 +63,16 @@ fn setup(text: &str, out: Option<PathBuf>) -> Result<FluidRun, String> {
                     .into(),
             );
         }
-        run.immersed = Some(crate::immersed::Coupled::new(
-            &run.solver.mesh,
-            gauss as usize,
-        ));
+        let mut coupled = crate::immersed::Coupled::new(&run.solver.mesh, gauss as usize);
+        coupled.operator = wire::serve::compliance_operator(text)?;
+        run.immersed = Some(coupled);
     }
     Ok(run)
 }
 
 impl Participant for FluidRun {
     fn ready(&self) -> Ready {
-        if self.immersed.is_some() {
+        if let Some(i) = &self.immersed {
             return Ready {
                 steps: self.steps(),
                 report: vec![
@@ -82,7 +81,10 @@ impl Participant for FluidRun {
                     "speed".into(),
                     "updated".into(),
                 ],
-                outputs: vec![Kind::Velocity, Kind::Compliance],
+                outputs: match i.operator {
+                    true => vec![Kind::Velocity],
+                    false => vec![Kind::Velocity, Kind::Compliance],
+                },
                 interface: "immersed".into(),
                 ..Ready::default()
             };
@@ -99,6 +101,16 @@ impl Participant for FluidRun {
         }
     }
 
+    fn apply_compliance(&mut self, d: &[f64]) -> Result<Vec<f64>, String> {
+        match &self.immersed {
+            Some(i) if i.operator => i.apply_compliance(&mut self.solver, d).map_err(|e| e.0),
+            _ => Err(format!(
+                "a Compliance request ({} values): the fluid gives its compliance as an operator only with [serve] compliance = \"operator\" in a fictitious-domain run",
+                d.len()
+            )),
+        }
+    }
+
     fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {
         if self.immersed.is_some() {
             return immersed_iteration(self, data);
@@ -111,7 +123,9 @@ impl Participant for FluidRun {
     fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
         if let Some(i) = &self.immersed {
             let (v, s) = i.outputs(&mut self.solver).map_err(|e| e.0)?;
-            return Ok(vec![(Kind::Velocity, v), (Kind::Compliance, s)]);
+            let mut out = vec![(Kind::Velocity, v)];
+            out.extend(s.map(|s| (Kind::Compliance, s)));
+            return Ok(out);
         }
         let Some(iface) = &self.interface else {
             return Ok(Vec::new());
@@ -180,12 +194,32 @@ fn take_motion(run: &mut FluidRun, data: &[Message]) -> Result<(), String> {
 /// One Newton iteration of the fictitious-domain scheme ([`crate::immersed::Coupled`]):
 /// the Geometries (one per immersed body, at the first iteration of a step), the Response δλ (the others) and the
 /// Traction λ.
+///
+/// A Geometry's text names its body (its process) and, followed by ` closed`, that the
+/// body begins the step held on its closing stop: the artificial viscosities that wait
+/// for it (`while_closed`) are on in that step.
 fn immersed_iteration(run: &mut FluidRun, data: &[Message]) -> Result<Vec<f64>, String> {
     let (mut geometry, mut correction, mut lambda) = (Vec::new(), None, None);
+    let (mut bodies, mut closed) = (Vec::new(), Vec::new());
     for m in data {
         match m.kind().expect("validated") {
             // one per immersed body, in order
-            Kind::Geometry => geometry.push(&m.numbers[..]),
+            Kind::Geometry => {
+                geometry.push(&m.numbers[..]);
+                let mut words = m.text.split_whitespace();
+                let body = words.next().unwrap_or("");
+                bodies.push(body);
+                match words.next() {
+                    None => {}
+                    Some("closed") => closed.push(body),
+                    Some(w) => {
+                        return Err(format!(
+                            "Geometry {:?}: \"{w}\" after the body's name (allowed: \"closed\" or nothing)",
+                            m.text
+                        ))
+                    }
+                }
+            }
             Kind::Response => correction = Some(&m.numbers[..]),
             Kind::Traction => lambda = Some(&m.numbers[..]),
             k => {
@@ -197,6 +231,24 @@ fn immersed_iteration(run: &mut FluidRun, data: &[Message]) -> Result<Vec<f64>, 
         }
     }
     let lambda = lambda.ok_or("Solve without the multipliers (a traction, 2 per segment)")?;
+    if !geometry.is_empty() {
+        for b in run.solver.artificial_viscosity_bodies() {
+            if !bodies.contains(&b) {
+                return Err(format!(
+                    "fluid.artificial_viscosity: while_closed = \"{b}\": no immersed body of that name (the bodies: {bodies:?})"
+                ));
+            }
+        }
+        let before = run.artificial_cells;
+        run.artificial_cells = run.solver.set_closed_bodies(&closed);
+        if run.artificial_cells != before {
+            eprintln!(
+                "[fluid] t = {:.4e}: artificial viscosity in {} cells (closed: {closed:?})",
+                run.solver.t, run.artificial_cells
+            );
+        }
+        run.artificial_steps += usize::from(run.artificial_cells > 0);
+    }
     let i = run.immersed.as_mut().expect("immersed");
     let numbers = i
         .iterate(&mut run.solver, &geometry, correction, lambda)

@@ -162,6 +162,11 @@ pub struct FluidSolver {
     /// backflow stabilization: β ρ and the outlet facets (`fluid.backflow`), the regions
     backflow: Option<(f64, Vec<BoundaryFacet>)>,
     backflow_regions: Vec<String>,
+    /// the artificial viscosities (`fluid.artificial_viscosity`): η_a, the cells of its
+    /// box, the immersed body whose closing switches it on (none: always on)
+    pub(crate) artificial: Vec<(f64, Vec<usize>, Option<String>)>,
+    /// η_a per cell in the step begun (empty: none anywhere)
+    added_eta: Vec<f64>,
     /// an external load per DOF added to the residual as `−load` (the multiplier term
     /// `C_fᵀ λ` of a fictitious-domain coupling); empty: none
     load: Vec<f64>,
@@ -412,6 +417,25 @@ impl FluidSolver {
                 Some((b.beta * f.density, facets))
             }
         };
+        let mut artificial = Vec::new();
+        for (i, a) in f.artificial_viscosity.iter().enumerate() {
+            let inside = |c: usize| {
+                let nodes = mesh.cell_nodes(c);
+                (0..dim).all(|k| {
+                    let x =
+                        nodes.iter().map(|&n| mesh.nodes[n][k]).sum::<f64>() / nodes.len() as f64;
+                    a.region[2 * k] <= x && x <= a.region[2 * k + 1]
+                })
+            };
+            let cells: Vec<usize> = (0..mesh.num_cells()).filter(|&c| inside(c)).collect();
+            if cells.is_empty() {
+                return Err(Error::new(format!(
+                    "fluid.artificial_viscosity[{i}].box = {:?}: no cell's centroid lies in it",
+                    a.region
+                )));
+            }
+            artificial.push((a.eta, cells, a.while_closed.clone()));
+        }
         let pattern = Arc::new(Pattern::with_groups(&dm, &groups));
         let factor_threads =
             fem::linsolve::factor_threads(dim, dm.num_dofs(), scene.scene.threads());
@@ -471,6 +495,8 @@ impl FluidSolver {
                 .backflow
                 .as_ref()
                 .map_or(Vec::new(), |b| b.regions.clone()),
+            artificial,
+            added_eta: Vec::new(),
             load: Vec::new(),
             kept: false,
             x_n: mesh.nodes.clone(),
@@ -511,6 +537,7 @@ impl FluidSolver {
         }
         s.u_n.clone_from(&s.u);
         s.u_nm1.clone_from(&s.u);
+        s.set_closed_bodies(&[]);
         s.jxw_n = s.cell_measures();
         s.jxw_prev.clone_from(&s.jxw_n);
         if let (Some(b), TimeScheme::Bdf2) = (s.exact, s.scheme) {
@@ -518,6 +545,36 @@ impl FluidSolver {
             s.u_nm1 = s.exact_state(&b, -dt)?;
         }
         Ok(s)
+    }
+
+    /// The immersed bodies that artificial viscosities wait for (`while_closed`), in the
+    /// scene's order.
+    pub fn artificial_viscosity_bodies(&self) -> Vec<&str> {
+        self.artificial
+            .iter()
+            .filter_map(|(_, _, b)| b.as_deref())
+            .collect()
+    }
+
+    /// Switch the artificial viscosities for the step begun: those without a body on,
+    /// those of a body on while it is in `closed` (the immersed bodies that begin this
+    /// step held on their closing stops). Returns the cells with an artificial viscosity.
+    pub fn set_closed_bodies(&mut self, closed: &[&str]) -> usize {
+        self.added_eta.clear();
+        let mut on = 0;
+        for (eta, cells, body) in &self.artificial {
+            if body.as_deref().is_some_and(|b| !closed.contains(&b)) {
+                continue;
+            }
+            if self.added_eta.is_empty() {
+                self.added_eta = vec![0.0; self.mesh.num_cells()];
+            }
+            for &c in cells {
+                on += usize::from(self.added_eta[c] == 0.0);
+                self.added_eta[c] += eta;
+            }
+        }
+        on
     }
 
     /// The state written in frame `path` ([`write_vtu`](Self::write_vtu) of a run on the
@@ -707,6 +764,7 @@ impl FluidSolver {
         let dm = &self.dm;
         let grid = &self.grid;
         let ext = (!self.extrapolated.is_empty()).then_some(self.extrapolated.as_slice());
+        let added = &self.added_eta;
         // each thread gets its own gather buffers
         let make_kernel = || {
             let (mut lh, mut lg, mut le) = (vec![0.0; nvd], vec![0.0; nvd], vec![0.0; nvd]);
@@ -722,7 +780,17 @@ impl FluidSolver {
                     }
                 }
                 let rate = volume_rate.map(|r| &r[cv.cell * nq..(cv.cell + 1) * nq]);
-                element(params, cv, &lh, &lg, rate, ext.map(|_| le.as_slice()), l)
+                let eta_a = added.get(cv.cell).copied().unwrap_or(0.0);
+                element(
+                    params,
+                    cv,
+                    &lh,
+                    &lg,
+                    rate,
+                    ext.map(|_| le.as_slice()),
+                    eta_a,
+                    l,
+                )
             }
         };
         if jacobian {
@@ -1178,6 +1246,7 @@ impl FluidSolver {
                 for (i, yi) in y.iter_mut().enumerate() {
                     *yi *= w(i);
                 }
+                Ok(())
             },
             |v| {
                 for (i, vi) in v.iter_mut().enumerate() {

@@ -367,6 +367,109 @@ fn steady_poiseuille_is_exact() {
     }
 }
 
+/// An artificial viscosity (`[[fluid.artificial_viscosity]]`, paper section 5.3) in the
+/// lower half of the channel: pressure-driven two-layer flow, `(η(y) u')' = dp/dx` with
+/// `η = η₀ + η_a` below `y = 1/2` and `η₀` above — shear stress `η u' = G y + c` linear
+/// and continuous, `u` piecewise quadratic with its kink on the mesh line `y = 1/2`: exact
+/// in the discrete spaces, so the errors are round-off (quadrilaterals and triangles).
+/// A box without a cell, a bad box or viscosity, and a `while_closed` without an
+/// immersed body are named.
+#[test]
+fn artificial_viscosity_gives_two_layer_poiseuille_flow_exactly() {
+    let ends = "[[fluid.boundary]]\nregions = [\"xmin\"]\ntype = \"tangential_velocity\"\nvalue = \"zero\"\n\n[[fluid.boundary]]\nregions = [\"xmin\"]\ntype = \"traction\"\nvalue = { pressure = 2.8 }\n";
+    let base = POISEUILLE.replace(
+        "[[fluid.boundary]]\nregions = [\"xmin\"]\ntype = \"velocity\"\nvalue = { parabolic = 1.0, direction = [1.0, 0.0, 0.0], centre = [0.0, 0.5, 0.5], radius = 0.5 }\n",
+        ends,
+    );
+    assert!(base.contains("pressure = 2.8"));
+    let text = format!(
+        "{base}\n[[fluid.artificial_viscosity]]\neta = 0.3\nbox = [-1.0, 2.0, -1.0, 0.5]\n"
+    );
+    let (eta0, eta1, h, g) = (0.1, 0.4, 0.5, -0.8);
+    // u(1) = 0 fixes c
+    let c = -(g * h * h / (2.0 * eta1) + g * (1.0 - h * h) / (2.0 * eta0))
+        / (h / eta1 + (1.0 - h) / eta0);
+    let exact = |y: f64| {
+        if y <= h {
+            (g * y * y / 2.0 + c * y) / eta1
+        } else {
+            (g * h * h / 2.0 + c * h) / eta1 + (g * (y * y - h * h) / 2.0 + c * (y - h)) / eta0
+        }
+    };
+    for shape in ["quad", "tri"] {
+        let s = scene(
+            &text,
+            &[
+                ("fluid.mesh.shape", &format!("\"{shape}\"")),
+                ("fluid.mesh.cells", "4"),
+                ("fluid.newton.rtol", "1e-14"),
+            ],
+        );
+        let mut f = FluidSolver::new(&s).unwrap();
+        f.step(1.0).unwrap();
+        let (mut worst, mut peak) = (0.0f64, 0.0f64);
+        for (n, x) in f.dm.vnode_coords.iter().enumerate() {
+            worst = worst
+                .max((f.u[2 * n] - exact(x[1])).abs())
+                .max(f.u[2 * n + 1].abs());
+            peak = peak.max(exact(x[1]).abs());
+        }
+        // without it: the one-layer profile, farther off than the layers' difference
+        let plain = FluidSolver::new(&scene(
+            &base,
+            &[
+                ("fluid.mesh.shape", &format!("\"{shape}\"")),
+                ("fluid.mesh.cells", "4"),
+            ],
+        ))
+        .and_then(|mut f| {
+            f.step(1.0)?;
+            Ok(f)
+        })
+        .unwrap();
+        let off = plain
+            .dm
+            .vnode_coords
+            .iter()
+            .enumerate()
+            .fold(0.0f64, |a, (n, x)| {
+                a.max((plain.u[2 * n] - exact(x[1])).abs())
+            });
+        println!(
+            "two-layer poiseuille {shape}: largest velocity error {worst:.2e} of peak {peak:.4}; one layer off by {off:.3}"
+        );
+        assert!(worst < 1e-10 * peak, "{shape}: {worst:.2e}");
+        assert!(off > 0.1 * peak, "{shape}: {off}");
+    }
+    let bad = |box_: &str, eta: &str| {
+        let t = format!("{base}\n[[fluid.artificial_viscosity]]\neta = {eta}\nbox = {box_}\n");
+        Scene::parse(&t, "test.toml", &[])
+            .and_then(|s| FluidSolver::new(&s).map(|_| ()))
+            .unwrap_err()
+            .0
+    };
+    let e = bad("[2.0, 3.0, 0.0, 1.0]", "0.1");
+    assert!(
+        e.contains("fluid.artificial_viscosity[0].box") && e.contains("no cell"),
+        "{e}"
+    );
+    let e = bad("[0.0, 1.0, 0.0]", "0.1");
+    assert!(e.contains("box") && e.contains("4 numbers"), "{e}");
+    let e = bad("[1.0, 0.0, 0.0, 1.0]", "0.1");
+    assert!(e.contains("min < max"), "{e}");
+    let e = bad("[0.0, 1.0, 0.0, 1.0]", "-1.0");
+    assert!(e.contains("eta = -1") && e.contains("> 0"), "{e}");
+    // waiting for a valve in a run without one
+    let t = format!(
+        "{base}\n[[fluid.artificial_viscosity]]\neta = 0.1\nbox = [0.0, 1.0, 0.0, 1.0]\nwhile_closed = \"valve\"\n"
+    );
+    let e = run(&scene(&t, &[]), None).unwrap_err().0;
+    assert!(
+        e.contains("while_closed = \"valve\"") && e.contains("fictitious-domain"),
+        "{e}"
+    );
+}
+
 /// Newton does not depend on the units: steady Poiseuille flow with density, viscosity
 /// and pressure scaled by κ = 10⁻⁹ … 10⁹ (the same velocity, the pressure times κ) takes
 /// the same Newton iterations and is exact alike, with the symmetric and the Jacobian

@@ -43,8 +43,13 @@ pub struct Immersed {
     reference: f64,
     /// the last iteration's residual norm
     previous: f64,
-    /// the last iteration's `(g, compliance)`
+    /// the last iteration's `(g, compliance)` (the compliance empty as an operator)
     pub last: Option<(Vec<f64>, Vec<f64>)>,
+    /// the compliance as an operator (`[serve] compliance = "operator"`: the coupler's
+    /// Krylov multiplier solve applies it to directions) instead of dense
+    pub operator: bool,
+    /// the step's `κ = γ/(βΔt)` of the last iteration
+    kappa: f64,
 }
 
 /// 2D: two multiplier unknowns per segment.
@@ -126,6 +131,8 @@ impl Immersed {
             reference: 0.0,
             previous: f64::INFINITY,
             last: None,
+            operator: false,
+            kappa: 0.0,
         })
     }
 
@@ -239,9 +246,10 @@ impl Immersed {
             .map(|x| (x[0].powi(2) + x[1].powi(2)).sqrt())
             .fold(0.0, f64::max);
         let kappa = solver.velocity_factor(dt);
-        let mut compliance = vec![0.0; m * m];
+        self.kappa = kappa;
+        let mut compliance = vec![0.0; if self.operator { 0 } else { m * m }];
         let mut unit = vec![0.0; m];
-        for c in 0..m {
+        for c in (0..m).filter(|_| !self.operator) {
             unit[c] = 1.0;
             let x = solver.response(&self.load(&unit, dofs))?;
             unit[c] = 0.0;
@@ -254,5 +262,33 @@ impl Immersed {
         }
         self.last = Some((g, compliance));
         Ok(vec![norm, f64::from(u8::from(converged)), speed])
+    }
+
+    /// After an iteration: its compliance applied to the direction `d`,
+    /// `κ Nᵀ K⁻¹ N d` (one solve with the factors).
+    pub fn apply_compliance(&self, solver: &mut SolidSolver, d: &[f64]) -> Result<Vec<f64>, Error> {
+        let m = self.len();
+        if self.last.is_none() || d.len() != m {
+            return Err(Error::new(format!(
+                "solid: a compliance request of {} values for {m} multiplier unknowns{}",
+                d.len(),
+                if self.last.is_none() {
+                    " before an iteration"
+                } else {
+                    ""
+                }
+            )));
+        }
+        if let Some(k) = d.iter().position(|x| !x.is_finite()) {
+            return Err(Error::new(format!(
+                "solid: a compliance request with value {} at {k}",
+                d[k]
+            )));
+        }
+        let x = solver.response(&self.load(d, solver.state().len()))?;
+        let at: Vec<[f64; 3]> = (self.chain.iter())
+            .map(|&n| [x[n * D], x[n * D + 1], 0.0])
+            .collect();
+        Ok(self.integrals(&at).iter().map(|s| self.kappa * s).collect())
     }
 }

@@ -33,7 +33,7 @@ use wire::{Kind, Message};
 
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str =
-    "solid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,displacement,velocity,multiplier";
+    "solid protocol=2 capabilities=setup,step,rollback,checkpoint,summary,nodal_force,displacement,velocity,multiplier,compliance_operator";
 
 /// The Setup: the scene, the output directory, the interface.
 fn setup(text: &str, out: Option<PathBuf>) -> Result<SolidRun, String> {
@@ -48,8 +48,9 @@ fn setup(text: &str, out: Option<PathBuf>) -> Result<SolidRun, String> {
         .with_interface(region.as_deref())
         .map_err(|e| format!("[serve] {e}"))?;
     if let Some(r) = immersed {
-        let im = crate::immersed::Immersed::new(&run.solver.problem.mesh, &r)
+        let mut im = crate::immersed::Immersed::new(&run.solver.problem.mesh, &r)
             .map_err(|e| format!("[serve] {e}"))?;
+        im.operator = wire::serve::compliance_operator(text)?;
         run.immersed = Some(im);
     }
     Ok(run)
@@ -102,7 +103,10 @@ impl Participant for SolidRun {
             return Ready {
                 steps: self.steps(),
                 report: vec!["residual".into(), "converged".into(), "speed".into()],
-                outputs: vec![Kind::Geometry, Kind::Velocity, Kind::Compliance],
+                outputs: match im.operator {
+                    true => vec![Kind::Geometry, Kind::Velocity],
+                    false => vec![Kind::Geometry, Kind::Velocity, Kind::Compliance],
+                },
                 interface: "polyline".into(),
                 coordinates: im.geometry(&self.solver),
                 ..Ready::default()
@@ -131,11 +135,14 @@ impl Participant for SolidRun {
     fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
         if let Some(im) = &self.immersed {
             let (g, s) = im.last.clone().ok_or("outputs before a solve")?;
-            return Ok(vec![
+            let mut out = vec![
                 (Kind::Geometry, im.geometry(&self.solver)),
                 (Kind::Velocity, g),
-                (Kind::Compliance, s),
-            ]);
+            ];
+            if !im.operator {
+                out.push((Kind::Compliance, s));
+            }
+            return Ok(out);
         }
         let Some(iface) = &self.interface else {
             return Ok(Vec::new());
@@ -147,6 +154,18 @@ impl Participant for SolidRun {
             (Kind::Displacement, u.concat()),
             (Kind::Velocity, v.concat()),
         ])
+    }
+
+    fn apply_compliance(&mut self, d: &[f64]) -> Result<Vec<f64>, String> {
+        match &self.immersed {
+            Some(im) if im.operator => {
+                im.apply_compliance(&mut self.solver, d).map_err(|e| e.0)
+            }
+            _ => Err(format!(
+                "a Compliance request ({} values): the solid gives its compliance as an operator only as an immersed body with [serve] compliance = \"operator\"",
+                d.len()
+            )),
+        }
     }
 
     fn solve_with(&mut self, data: &[Message]) -> Result<Vec<f64>, String> {

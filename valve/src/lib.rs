@@ -318,23 +318,60 @@ struct BodyStep {
     omega: f64,
     /// held on this stop angle for the rest of the step
     held: Option<f64>,
+    /// begun held on the closing stop (the first of `stops_deg`)
+    closed: bool,
     lambda: Vec<f64>,
 }
 
 /// One iteration of the body: its residual before the update and its scale, and after
-/// the update the interface velocity `g` and the compliance `B K_s⁻¹ Bᵀ` (row-major).
+/// the update the interface velocity `g` and the compliance `B K_s⁻¹ Bᵀ` (of rank one:
+/// `B` and `K_s`; zero for a body that does not rotate freely).
 #[derive(Clone, Debug)]
 pub struct Iteration {
     pub residual: f64,
     pub scale: f64,
     pub velocity: Vec<f64>,
-    pub compliance: Vec<f64>,
+    /// `B` and `K_s` of a freely rotating body
+    rank_one: Option<(Vec<f64>, f64)>,
+    len: usize,
 }
 
 impl Iteration {
     /// The residual is the round-off of its terms.
     pub fn converged(&self) -> bool {
         self.residual <= 1e-10 * self.scale
+    }
+
+    /// The compliance `B K_s⁻¹ Bᵀ`, dense (row-major).
+    pub fn compliance(&self) -> Vec<f64> {
+        let m = self.len;
+        let mut s = vec![0.0; m * m];
+        if let Some((b, ks)) = &self.rank_one {
+            for r in 0..m {
+                for c in 0..m {
+                    s[r * m + c] = b[r] * b[c] / ks;
+                }
+            }
+        }
+        s
+    }
+
+    /// The compliance applied to `d`: `B (Bᵀ d) / K_s`.
+    pub fn apply_compliance(&self, d: &[f64]) -> Result<Vec<f64>, Error> {
+        if d.len() != self.len {
+            return Err(Error::new(format!(
+                "valve: a compliance request of {} values for {} multiplier unknowns",
+                d.len(),
+                self.len
+            )));
+        }
+        Ok(match &self.rank_one {
+            Some((b, ks)) => {
+                let bd: f64 = b.iter().zip(d).map(|(b, d)| b * d).sum();
+                b.iter().map(|b| b * bd / ks).collect()
+            }
+            None => vec![0.0; self.len],
+        })
     }
 }
 
@@ -509,8 +546,15 @@ impl Body {
             b,
             omega,
             held,
+            closed: held.is_some() && held == self.stops.map(|s| s[0]),
             lambda: self.lambda.clone(),
         });
+    }
+
+    /// Whether the step begun began with the valve held on its closing stop (section
+    /// 5.3: closed while the pressure force does not open it).
+    pub fn closed(&self) -> bool {
+        self.step.as_ref().is_some_and(|s| s.closed)
     }
 
     /// One Newton iteration of the step begun: with `correction` (the multiplier
@@ -584,19 +628,12 @@ impl Body {
                 [l * v_t[0] + b[0] * s.omega, l * v_t[1] + b[1] * s.omega]
             })
             .collect();
-        let mut compliance = vec![0.0; m * m];
-        if free {
-            for r in 0..m {
-                for c in 0..m {
-                    compliance[r * m + c] = s.b[r] * s.b[c] / ks;
-                }
-            }
-        }
         Ok(Iteration {
             residual,
             scale,
             velocity,
-            compliance,
+            rank_one: free.then(|| (s.b.clone(), ks)),
+            len: m,
         })
     }
 
@@ -723,7 +760,7 @@ mod tests {
         let bv = b.step.as_ref().unwrap().b.clone();
         for r in 0..b.len() {
             for c in 0..b.len() {
-                assert!((it.compliance[r * b.len() + c] - bv[r] * bv[c] / ks).abs() < 1e-15);
+                assert!((it.compliance()[r * b.len() + c] - bv[r] * bv[c] / ks).abs() < 1e-15);
             }
         }
     }
@@ -767,7 +804,7 @@ mod tests {
         assert!(b.on_stop);
         b.begin_step(0.1);
         let it = b.iterate(&push, None).unwrap();
-        assert!(it.compliance.iter().all(|c| *c == 0.0));
+        assert!(it.compliance().iter().all(|c| *c == 0.0));
         b.commit().unwrap();
         assert_eq!(b.theta, (-10.0f64).to_radians());
         // the other way: held through the step whose multipliers first pull (the

@@ -2,9 +2,10 @@
 //! `commit`) over the scene's steps, standalone (no fluid: the multipliers zero, a free
 //! torsional oscillator) or as a process of the coupler's fictitious-domain scheme.
 //!
-//! Serve mode. Ready: `report = ["residual", "converged", "speed"]` (the body's residual
-//! before the update, 1 when it is the round-off of its terms, the largest interface
-//! speed), `outputs = ["geometry", "velocity", "compliance"]`, `interface = "polyline"`
+//! Serve mode. Ready: `report = ["residual", "converged", "speed", "closed"]` (the
+//! body's residual before the update, 1 when it is the round-off of its terms, the
+//! largest interface speed, 1 when the step began with the valve held on its closing
+//! stop), `outputs = ["geometry", "velocity", "compliance"]`, `interface = "polyline"`
 //! and the coordinates of the vertices (x y z per vertex). Per Solve the coupler sends a
 //! Traction — the multipliers λ, 2 per segment — and from the second iteration of a step
 //! a Response — the correction δλ of the last multiplier solve; the valve answers with
@@ -71,6 +72,9 @@ pub struct ValveRun {
     last: Option<crate::Iteration>,
     /// whether the Ready offers the compliance (`valve.compliance`)
     gives_compliance: bool,
+    /// the compliance as an operator (`[serve] compliance = "operator"`: the coupler's
+    /// Krylov multiplier solve)
+    operator: bool,
 }
 
 impl ValveRun {
@@ -113,6 +117,7 @@ impl ValveRun {
             schedule: h.checkpoint.clone(),
             last: None,
             gives_compliance: scene.valve.compliance.unwrap_or(true),
+            operator: false,
         })
     }
 
@@ -311,8 +316,13 @@ impl Participant for ValveRun {
     fn ready(&self) -> Ready {
         Ready {
             steps: self.steps,
-            report: vec!["residual".into(), "converged".into(), "speed".into()],
-            outputs: if self.gives_compliance {
+            report: vec![
+                "residual".into(),
+                "converged".into(),
+                "speed".into(),
+                "closed".into(),
+            ],
+            outputs: if self.gives_compliance && !self.operator {
                 vec![Kind::Geometry, Kind::Velocity, Kind::Compliance]
             } else {
                 vec![Kind::Geometry, Kind::Velocity]
@@ -338,9 +348,28 @@ impl Participant for ValveRun {
                 (g[0] * g[0] + g[1] * g[1]).sqrt() / l
             })
             .fold(0.0, f64::max);
-        let numbers = vec![it.residual, f64::from(u8::from(it.converged())), speed];
+        let numbers = vec![
+            it.residual,
+            f64::from(u8::from(it.converged())),
+            speed,
+            f64::from(u8::from(self.body.closed())),
+        ];
         self.last = Some(it);
         Ok(numbers)
+    }
+
+    fn apply_compliance(&mut self, d: &[f64]) -> Result<Vec<f64>, String> {
+        if !self.operator {
+            return Err(format!(
+                "a Compliance request ({} values): the valve gives its compliance as an operator only with [serve] compliance = \"operator\"",
+                d.len()
+            ));
+        }
+        let it = self
+            .last
+            .as_ref()
+            .ok_or("a compliance request before a solve")?;
+        it.apply_compliance(d).map_err(|e| e.0)
     }
 
     fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
@@ -349,8 +378,8 @@ impl Participant for ValveRun {
             (Kind::Geometry, xyz(&self.body.step_vertices())),
             (Kind::Velocity, it.velocity.clone()),
         ];
-        if self.gives_compliance {
-            out.push((Kind::Compliance, it.compliance.clone()));
+        if self.gives_compliance && !self.operator {
+            out.push((Kind::Compliance, it.compliance()));
         }
         Ok(out)
     }
@@ -362,7 +391,7 @@ fn xyz(v: &[[f64; 2]]) -> Vec<f64> {
 
 /// What this process can do (sent in Hello).
 pub const CAPABILITIES: &str =
-    "valve protocol=2 capabilities=setup,step,rollback,checkpoint,summary,multiplier";
+    "valve protocol=2 capabilities=setup,step,rollback,checkpoint,summary,multiplier,compliance_operator";
 
 /// Serve run `run_id` as process `name`.
 pub fn serve(run_id: u64, name: &str, timeout: std::time::Duration) -> Result<(), Error> {
@@ -371,6 +400,12 @@ pub fn serve(run_id: u64, name: &str, timeout: std::time::Duration) -> Result<()
             Scene::parse_section(text, "setup from the coupler", &[], name).map_err(|e| e.0)?;
         let mut run = ValveRun::new(&scene, out.as_deref()).map_err(|e| e.0)?;
         run.coupled = true;
+        run.operator = wire::serve::compliance_operator(text)?;
+        if run.operator && !run.gives_compliance {
+            return Err(format!(
+                "{name}: valve.compliance = false (a black box) and coupling.multiplier_solve = \"krylov\": the Krylov multiplier solve needs every body's compliance operator"
+            ));
+        }
         Ok(run)
     })
     .map_err(Error::new)

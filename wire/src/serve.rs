@@ -5,7 +5,9 @@
 //!
 //! Hello → Setup → Ready (or Error naming the bad key) → per step: BeginStep, then per
 //! coupling iteration the interface data and Solve → StepDone and the outputs (Rollback
-//! before a repeated Solve), then Commit → … → Shutdown → Summary.
+//! before a repeated Solve; in a Krylov multiplier solve, Compliance requests — a
+//! direction each — answered by the compliance applied to it), then Commit → … →
+//! Shutdown → Summary.
 
 use crate::checkpoint::Checkpoint;
 use crate::{Kind, Link, Message, Side};
@@ -262,6 +264,28 @@ pub trait Participant: Lifecycle {
     fn outputs(&mut self) -> Result<Vec<(Kind, Vec<f64>)>, String> {
         Ok(Vec::new())
     }
+    /// The interface compliance of the iteration solved applied to the direction `d`
+    /// (`C K⁻¹ Cᵀ d`, one value per multiplier unknown): the operator of the coupler's
+    /// Krylov multiplier solve (`[serve] compliance = "operator"`).
+    fn apply_compliance(&mut self, d: &[f64]) -> Result<Vec<f64>, String> {
+        Err(format!(
+            "a Compliance request ({} values): this process gives no compliance operator",
+            d.len()
+        ))
+    }
+}
+
+/// `[serve] compliance`: "dense" (the default: the Compliance output, one column per
+/// multiplier unknown) or "operator" (applied to the directions of the coupler's Krylov
+/// multiplier solve).
+pub fn compliance_operator(text: &str) -> Result<bool, String> {
+    match serve_key(text, "compliance").as_deref() {
+        None | Some("dense") => Ok(false),
+        Some("operator") => Ok(true),
+        Some(v) => Err(format!(
+            "[serve] compliance = {v:?}: allowed \"dense\" or \"operator\""
+        )),
+    }
 }
 
 /// The data kinds that may precede a Solve.
@@ -319,6 +343,7 @@ fn steps<P: Participant>(
     let mut kinds = DATA.to_vec();
     kinds.extend([
         Kind::BeginStep,
+        Kind::Compliance,
         Kind::Solve,
         Kind::Rollback,
         Kind::Commit,
@@ -369,6 +394,19 @@ fn steps<P: Participant>(
                     let out = Message::new(k, run_id, n, time, "", &values);
                     link.send(&out.iteration(h.iteration))?;
                 }
+            }
+            Kind::Compliance => {
+                // the coupler's Krylov multiplier solve: the compliance of the iteration
+                // solved applied to a direction
+                if !solved || !data.is_empty() {
+                    return Err(format!(
+                        "Compliance request in step {} before its Solve (a direction for the compliance of the iteration solved)",
+                        h.step
+                    ));
+                }
+                let values = p.apply_compliance(&m.numbers)?;
+                let reply = Message::new(Kind::Compliance, run_id, h.step, p.time(), "", &values);
+                link.send(&reply.iteration(h.iteration))?;
             }
             Kind::Rollback => {
                 p.rollback();
