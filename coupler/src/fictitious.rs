@@ -69,8 +69,8 @@ pub struct Settings {
     pub absolute_tolerance: f64,
     pub max_iterations: usize,
     pub on_nonconvergence: OnNonConvergence,
-    /// `coupling.multiplier_solve = "krylov"`: GMRES to this residual relative to the
-    /// velocity mismatch (none: the dense LU)
+    /// `coupling.multiplier_solve = "krylov"`: the least GMRES residual relative to the
+    /// velocity mismatch an inexact Newton correction is solved to (none: the dense LU)
     pub krylov: Option<f64>,
 }
 
@@ -200,9 +200,10 @@ pub fn fictitious_domain(
             .iter()
             .map(|&k| k as usize)
             .collect();
+        // (none in a checkpoint from before the Krylov solve)
         stats.krylov_iterations = c
             .get("krylov_iterations", None)
-            .map_err(Error::new)?
+            .unwrap_or(&[])
             .iter()
             .map(|&k| k as usize)
             .collect();
@@ -307,12 +308,18 @@ pub fn fictitious_domain(
     }))
 }
 
-/// The Krylov multiplier solve `(Σ_p C_p K_p⁻¹ C_pᵀ) δλ = −gap` by GMRES
-/// ([`fem::krylov::fgmres`], no preconditioner) to `rtol` of `‖gap‖`: the operator is
+/// The Krylov multiplier solve `(Σ_p C_p K_p⁻¹ C_pᵀ) δλ = −gap` by flexible GMRES
+/// ([`fem::krylov::fgmres`], preconditioned by the [`Recycled`] directions) to `rtol`
+/// of `‖gap‖`: the operator is
 /// the processes' compliances applied to each direction — a Compliance request with the
 /// direction (the body's block of it to a body) answered by the compliance applied to
 /// it, one solve with the process's factors. No dense compliance is formed: the cost
 /// is a solve per process per GMRES iteration, for interfaces past the dense limit.
+/// A solve that does not reach `rtol` in [`MAX_GMRES`] iterations (or breaks down) is
+/// repeated without the recycled directions; one that ends above 1e-2 of `‖gap‖`
+/// stops the run, named (a singular or too ill-conditioned interface system: more
+/// multipliers than the fluid mesh resolves); between, it is an inexact Newton
+/// correction, in the diagnostics.
 #[allow(clippy::too_many_arguments)]
 fn krylov_solve(
     fluid: &mut Process,
@@ -358,7 +365,7 @@ fn krylov_solve(
     };
     let rhs: Vec<f64> = gap.iter().map(|g| -g).collect();
     let mut dl = vec![0.0; m];
-    let o = fem::krylov::fgmres(
+    let mut o = fem::krylov::fgmres(
         &mut apply,
         |v| {
             recycled.precondition(v);
@@ -367,11 +374,36 @@ fn krylov_solve(
         &rhs,
         &mut dl,
         rtol,
-        m.min(1000),
+        m.min(MAX_GMRES),
     )?;
-    recycled.renew(pairs, o.iterations);
+    if !o.converged && !recycled.w.is_empty() {
+        // the recycled directions misled it: again without them
+        recycled.clear();
+        o = fem::krylov::fgmres(
+            &mut apply,
+            |_| Ok(()),
+            &rhs,
+            &mut dl,
+            rtol,
+            m.min(MAX_GMRES),
+        )?;
+    }
+    drop(apply);
+    if !o.converged && !(o.relative_residual <= 1e-2) {
+        return Err(Error::new(format!(
+            "step {} iteration {k}: the Krylov multiplier solve did not converge: residual {:.2e} of the mismatch after {} GMRES iterations ({m} multipliers; a singular or too ill-conditioned interface system: more multipliers than the fluid mesh resolves?)",
+            step.index + 1,
+            o.relative_residual,
+            o.iterations
+        )));
+    }
+    recycled.renew(pairs, o.iterations, rtol);
     Ok((dl, o))
 }
+
+/// The most GMRES iterations of one Krylov multiplier solve (its directions are kept:
+/// memory `2 × MAX_GMRES × m`).
+const MAX_GMRES: usize = 2000;
 
 /// The Krylov multiplier solve's preconditioner: the interface system's earlier
 /// directions `z_i` and their images `w_i = S z_i` (made orthonormal, `z_i` combined
@@ -384,8 +416,9 @@ pub struct Recycled {
     z: Vec<Vec<f64>>,
     w: Vec<Vec<f64>>,
     cap: usize,
-    /// the iterations of the solve without a preconditioner that began the pairs kept
-    fresh: usize,
+    /// GMRES iterations per digit of residual reduction of the solve that began the
+    /// pairs kept (the first after they were dropped)
+    fresh: f64,
 }
 
 impl Recycled {
@@ -394,23 +427,28 @@ impl Recycled {
             z: Vec::new(),
             w: Vec::new(),
             cap: m.min(400),
-            fresh: 0,
+            fresh: 0.0,
         }
     }
 
-    /// After a solve of `iterations`: its directions `(z, S z)` first, then the older
-    /// pairs where they add to their span, to at most `cap` — unless the older pairs
-    /// made the solve take more iterations than the one without them that began them
-    /// (the system has changed too much: a body moved, the flow turned): then they are
-    /// dropped.
-    pub fn renew(&mut self, fresh: Vec<(Vec<f64>, Vec<f64>)>, iterations: usize) {
+    fn clear(&mut self) {
+        self.z.clear();
+        self.w.clear();
+    }
+
+    /// After a solve of `iterations` to `rtol`: its directions `(z, S z)` first, then
+    /// the older pairs where they add to their span, to at most `cap` — unless the older
+    /// pairs made the solve take more iterations per digit of `rtol` than the solve that
+    /// began them (the system has changed too much: a body moved, the flow turned):
+    /// then they are dropped, and this solve begins the pairs kept.
+    pub fn renew(&mut self, fresh: Vec<(Vec<f64>, Vec<f64>)>, iterations: usize, rtol: f64) {
         if fresh.is_empty() {
             return;
         }
-        if self.w.is_empty() || iterations > self.fresh {
-            self.z.clear();
-            self.w.clear();
-            self.fresh = iterations;
+        let rate = iterations as f64 / (1.0 / rtol).log10().max(1.0);
+        if self.w.is_empty() || rate > self.fresh {
+            self.clear();
+            self.fresh = rate;
         }
         let old: Vec<_> = self.z.drain(..).zip(self.w.drain(..)).collect();
         for (z, w) in fresh.into_iter().chain(old) {
@@ -590,7 +628,7 @@ fn one_step(
                     // inexact Newton: the linear residual a tenth of what the step may
                     // end with, at most 1e-3 of the mismatch (quadratic convergence
                     // kept), at least coupling.krylov_tolerance
-                    let rtol = (0.1 * allowed / mismatch.max(1e-300)).clamp(floor, 1e-3);
+                    let rtol = (0.1 * allowed / mismatch.max(1e-300)).min(1e-3).max(floor);
                     let (dl, o) = krylov_solve(
                         fluid, bodies, blocks, rec, run_id, step, k, &gap, rtol, recycled,
                     )?;
@@ -801,7 +839,7 @@ mod tests {
             )
             .unwrap();
             assert!(o.converged, "{o:?}");
-            r.renew(pairs, o.iterations);
+            r.renew(pairs, o.iterations, 1e-10);
             its.push(o.iterations);
         }
         println!("iterations: {its:?}");

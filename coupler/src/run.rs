@@ -17,8 +17,8 @@
 //! `gauss_points` (per interface segment in the fluid, default 3), `multiplier_solve`
 //! (`"dense"`, the default: the processes' dense compliances and one LU; `"krylov"`:
 //! GMRES with the compliances applied to its directions, for interfaces past the dense
-//! limit) and `krylov_tolerance` (GMRES's residual relative to the velocity mismatch,
-//! default 1e-10)), and for `"implicit"`
+//! limit) and `krylov_tolerance` (the floor of GMRES's residual relative to the velocity
+//! mismatch, default 1e-10: the inexact Newton asks 1e-3 at most)), and for `"implicit"`
 //! `acceleration` (a table, [`crate::acceleration::Acceleration`]; default IQN-ILS),
 //! `tolerance` (relative interface displacement residual, default 1e-6),
 //! `absolute_tolerance` (on `‖d̃ − d‖` itself, for a wall near its reference position;

@@ -439,7 +439,15 @@ impl Lifecycle for FluidRun {
         );
         self.solver.save_state(&mut c).map_err(|e| e.0)?;
         self.history.save_state(&mut c);
-        c.put("run", &[self.max_speed, self.data_speed, self.courant]);
+        c.put(
+            "run",
+            &[
+                self.max_speed,
+                self.data_speed,
+                self.courant,
+                self.artificial_steps as f64,
+            ],
+        );
         c.put_number("coupled", f64::from(u8::from(self.interface.is_some())));
         Ok(c)
     }
@@ -449,8 +457,16 @@ impl Lifecycle for FluidRun {
         c.same_coupling(self.interface.is_some())?;
         self.solver.restore_state(c).map_err(|e| e.0)?;
         self.history.restore_state(c).map_err(|e| e.0)?;
-        let r = c.get("run", Some(3))?;
+        // (a checkpoint before the artificial viscosity has 3 numbers)
+        let r = c.get("run", None)?;
+        if !(3..=4).contains(&r.len()) {
+            return Err(format!(
+                "the fluid checkpoint's 'run' has {} numbers (3 or 4 expected)",
+                r.len()
+            ));
+        }
         (self.max_speed, self.data_speed, self.courant) = (r[0], r[1], r[2]);
+        self.artificial_steps = r.get(3).map_or(0, |&k| k as usize);
         self.done = c.step;
         self.first = c.step;
         self.last_commit.0 = self.solver.lu_stats().factorizations;

@@ -10,7 +10,7 @@ solve time, the multiplier-solve time (Krylov: with the processes' answers to it
 requests), the wall time and the largest difference of the converged outflow between
 the two.
 
-    .venv/bin/python runs/studies/fd_krylov.py [--out runs/results/fd-krylov] [--segments 60 240 1000 1999 2001]
+    .venv/bin/python runs/studies/fd_krylov.py [--out runs/results/fd-krylov] [--segments 60 240 1999 2001]
 """
 import argparse
 import csv
@@ -56,7 +56,7 @@ def run(n, solve, out):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "fd-krylov"))
-    ap.add_argument("--segments", type=int, nargs="+", default=[60, 240, 1000, 1999, 2001])
+    ap.add_argument("--segments", type=int, nargs="+", default=[60, 240, 1999, 2001])
     ap.add_argument("--work", help="where the runs go (default: a temporary folder)")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)

@@ -12,7 +12,9 @@
 //! the Geometry of the step's interface (x y z per vertex), the Velocity `g_j = ∫ v_s dΓ`
 //! (2 per segment) after its update, and the Compliance `B K_s⁻¹ Bᵀ` (row-major, one
 //! row per multiplier unknown) — unless `valve.compliance = false` makes it a black box
-//! (Ready's outputs without "compliance"; the coupler's interface quasi-Newton).
+//! (Ready's outputs without "compliance"; the coupler's interface quasi-Newton) — or
+//! `[serve] compliance = "operator"` (the coupler's Krylov multiplier solve) has it
+//! answer Compliance requests, a direction each, with `B K_s⁻¹ Bᵀ d` instead.
 //!
 //! Output directory: `summary.json` ([`Summary`]), `history.csv` (one row per step:
 //! [`HEADER`]), `valve-NNNNN.vtu` + `valve.pvd` (the polyline with its velocity and the
