@@ -388,7 +388,6 @@ fn krylov_solve(
             m.min(MAX_GMRES),
         )?;
     }
-    drop(apply);
     if !o.converged && !(o.relative_residual <= 1e-2) {
         return Err(Error::new(format!(
             "step {} iteration {k}: the Krylov multiplier solve did not converge: residual {:.2e} of the mismatch after {} GMRES iterations ({m} multipliers; a singular or too ill-conditioned interface system: more multipliers than the fluid mesh resolves?)",
