@@ -57,6 +57,7 @@ use crate::record::Recorder;
 use crate::scheme::{
     commit, output, solve, solve_texts, steps, Checkpoints, OnNonConvergence, Step,
 };
+use fem::krylov::dot;
 use fem::Error;
 use serde_json::json;
 use std::time::Instant;
@@ -440,8 +441,8 @@ impl Recycled {
     /// pairs made the solve take more iterations per digit of `rtol` than the solve that
     /// began them (the system has changed too much: a body moved, the flow turned):
     /// then they are dropped, and this solve begins the pairs kept.
-    pub fn renew(&mut self, fresh: Vec<(Vec<f64>, Vec<f64>)>, iterations: usize, rtol: f64) {
-        if fresh.is_empty() {
+    pub fn renew(&mut self, pairs: Vec<(Vec<f64>, Vec<f64>)>, iterations: usize, rtol: f64) {
+        if pairs.is_empty() {
             return;
         }
         let rate = iterations as f64 / (1.0 / rtol).log10().max(1.0);
@@ -450,7 +451,7 @@ impl Recycled {
             self.fresh = rate;
         }
         let old: Vec<_> = self.z.drain(..).zip(self.w.drain(..)).collect();
-        for (z, w) in fresh.into_iter().chain(old) {
+        for (z, w) in pairs.into_iter().chain(old) {
             self.keep(z, w);
         }
     }
@@ -503,10 +504,6 @@ impl Recycled {
     }
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
-    a.iter().zip(b).map(|(x, y)| x * y).sum()
-}
-
 /// The Newton iterations of one step; λ updated. Returns the iterations: the fluid's
 /// updates (an iteration that only tests its converged residual is not one).
 #[allow(clippy::too_many_arguments)]
@@ -553,14 +550,16 @@ fn one_step(
             let (done, out) = solve(b, rec, run_id, step, k, &data)?;
             // a valve begun held on its closing stop: the fluid's artificial viscosities
             // that wait for it are on
-            let closed = b
-                .report_index("closed")
-                .is_some_and(|i| done.numbers[i] != 0.0);
-            names.push(if closed {
-                format!("{} closed", b.name)
-            } else {
-                b.name.clone()
-            });
+            if k == 0 {
+                let closed = b
+                    .report_index("closed")
+                    .is_some_and(|i| done.numbers[i] != 0.0);
+                names.push(if closed {
+                    format!("{} closed", b.name)
+                } else {
+                    b.name.clone()
+                });
+            }
             let geometry = output(b, &out, Kind::Geometry, 3 * (n / 2 + 1))?.to_vec();
             let g_b = output(b, &out, Kind::Velocity, n)?;
             g[first..first + n].copy_from_slice(g_b);

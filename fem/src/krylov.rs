@@ -20,7 +20,8 @@ pub struct Outcome {
     pub relative_residual: f64,
 }
 
-fn dot(a: &[f64], b: &[f64]) -> f64 {
+/// `aᵀ b`.
+pub fn dot(a: &[f64], b: &[f64]) -> f64 {
     a.iter().zip(b).map(|(x, y)| x * y).sum()
 }
 

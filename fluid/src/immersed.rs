@@ -450,12 +450,6 @@ impl Coupled {
                 iface.len()
             )));
         }
-        if let Some(k) = d.iter().position(|x| !x.is_finite()) {
-            return Err(Error::new(format!(
-                "immersed interface: a compliance request with value {} at {k}",
-                d[k]
-            )));
-        }
         let x = f.response(&iface.transpose(d, f.u.len()))?;
         Ok(iface.apply(&x))
     }

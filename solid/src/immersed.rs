@@ -245,20 +245,19 @@ impl Immersed {
         let speed = (v.iter())
             .map(|x| (x[0].powi(2) + x[1].powi(2)).sqrt())
             .fold(0.0, f64::max);
-        let kappa = solver.velocity_factor(dt);
-        self.kappa = kappa;
+        self.kappa = solver.velocity_factor(dt);
         let mut compliance = vec![0.0; if self.operator { 0 } else { m * m }];
         let mut unit = vec![0.0; m];
         for c in (0..m).filter(|_| !self.operator) {
             unit[c] = 1.0;
-            let x = solver.response(&self.load(&unit, dofs))?;
-            unit[c] = 0.0;
-            let at: Vec<[f64; 3]> = (self.chain.iter())
-                .map(|&n| [x[n * D], x[n * D + 1], 0.0])
-                .collect();
-            for (r, s) in self.integrals(&at).iter().enumerate() {
-                compliance[r * m + c] = kappa * s;
+            for (r, s) in self
+                .compliance_times(solver, &unit)?
+                .into_iter()
+                .enumerate()
+            {
+                compliance[r * m + c] = s;
             }
+            unit[c] = 0.0;
         }
         self.last = Some((g, compliance));
         Ok(vec![norm, f64::from(u8::from(converged)), speed])
@@ -279,12 +278,12 @@ impl Immersed {
                 }
             )));
         }
-        if let Some(k) = d.iter().position(|x| !x.is_finite()) {
-            return Err(Error::new(format!(
-                "solid: a compliance request with value {} at {k}",
-                d[k]
-            )));
-        }
+        self.compliance_times(solver, d)
+    }
+
+    /// `κ Nᵀ K⁻¹ N d` with the iteration's factors: a dense column (`d` a unit vector)
+    /// or a Krylov request.
+    fn compliance_times(&self, solver: &mut SolidSolver, d: &[f64]) -> Result<Vec<f64>, Error> {
         let x = solver.response(&self.load(d, solver.state().len()))?;
         let at: Vec<[f64; 3]> = (self.chain.iter())
             .map(|&n| [x[n * D], x[n * D + 1], 0.0])

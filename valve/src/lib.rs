@@ -333,7 +333,6 @@ pub struct Iteration {
     pub velocity: Vec<f64>,
     /// `B` and `K_s` of a freely rotating body
     rank_one: Option<(Vec<f64>, f64)>,
-    len: usize,
 }
 
 impl Iteration {
@@ -344,7 +343,7 @@ impl Iteration {
 
     /// The compliance `B K_s⁻¹ Bᵀ`, dense (row-major).
     pub fn compliance(&self) -> Vec<f64> {
-        let m = self.len;
+        let m = self.velocity.len();
         let mut s = vec![0.0; m * m];
         if let Some((b, ks)) = &self.rank_one {
             for r in 0..m {
@@ -358,11 +357,11 @@ impl Iteration {
 
     /// The compliance applied to `d`: `B (Bᵀ d) / K_s`.
     pub fn apply_compliance(&self, d: &[f64]) -> Result<Vec<f64>, Error> {
-        if d.len() != self.len {
+        let m = self.velocity.len();
+        if d.len() != m {
             return Err(Error::new(format!(
-                "valve: a compliance request of {} values for {} multiplier unknowns",
-                d.len(),
-                self.len
+                "valve: a compliance request of {} values for {m} multiplier unknowns",
+                d.len()
             )));
         }
         Ok(match &self.rank_one {
@@ -370,7 +369,7 @@ impl Iteration {
                 let bd: f64 = b.iter().zip(d).map(|(b, d)| b * d).sum();
                 b.iter().map(|b| b * bd / ks).collect()
             }
-            None => vec![0.0; self.len],
+            None => vec![0.0; m],
         })
     }
 }
@@ -633,7 +632,6 @@ impl Body {
             scale,
             velocity,
             rank_one: free.then(|| (s.b.clone(), ks)),
-            len: m,
         })
     }
 
