@@ -9,6 +9,7 @@
 use crate::sparse::{Pattern, SparseMatrix};
 use crate::Error;
 use faer::dyn_stack::{MemBuffer, MemStack};
+use faer::prelude::{Reborrow, ReborrowMut};
 use faer::sparse::linalg::lu::{factorize_symbolic_lu, LuRef, NumericLu, SymbolicLu};
 use faer::sparse::{SparseColMatRef, SymbolicSparseColMatRef};
 use faer::{Conj, MatMut, Par};
@@ -380,5 +381,979 @@ impl SymmetricLdlt {
         self.stats.solve_s += t.elapsed().as_secs_f64();
         self.stats.solves += 1;
         check_solution(b)
+    }
+}
+
+/// Supernodal LU of a matrix on a structurally symmetric [`Pattern`] with the fill of
+/// its symmetric part: the AMD ordering with each pressure moved behind its velocities
+/// ([`Supernodes::of`]), the supernodes of the Cholesky factor of that pattern (faer's
+/// symbolic analysis), `L` on that pattern and `U` on its transpose, row pivoting only
+/// inside each supernode's diagonal block (restricted pivoting, as in PARDISO). A pivot
+/// still below `1e-13 ·` its column's largest entry is perturbed to `±1e-10 ·` that
+/// entry (the sign of the DOF's expected pivot: −1 on a saddle point's pressures, as in
+/// the [`SymmetricLdlt`]; static pivoting, as in SuperLU_DIST), its supernode merged into
+/// its parent and the matrix factored again ([`SymmetricPatternLu::factor`]); what is
+/// still perturbed after that is refined in each solve (at most [`REFINEMENTS`] steps,
+/// while the residual falls). All on the equilibrated matrix `R A C` ([`ruiz`]).
+///
+/// Its fill is that of `A + Aᵀ`, where [`SparseLu`]'s partial pivoting is bounded by that
+/// of `AᵀA`. Measured on the Q2P1 channel of 57 090 DOFs (160 × 32 quadrilaterals, the
+/// Jacobian at Re 1000, dev profile, this machine): one factorization 0.61 s against
+/// 2.46 s, one solve 44 ms against 77 ms, the solutions equal to 9e-14 (relative);
+/// 15.9 million entries in `L` and `U`.
+pub struct SymmetricPatternLu {
+    pattern: Arc<Pattern>,
+    /// `perm[new] = old`, `inv[old] = new` (AMD)
+    perm: Vec<usize>,
+    inv: Vec<usize>,
+    /// supernode `s` holds the columns `begin[s]..begin[s + 1]` (new numbering)
+    begin: Vec<usize>,
+    /// each supernode's rows below its diagonal block (new numbering, ascending)
+    rows: Vec<Vec<usize>>,
+    /// the supernode of each column
+    sup_of: Vec<usize>,
+    /// offset of supernode `s`'s `[D; L21]` block, `(ns + r) × ns` column-major (the
+    /// diagonal block packs `L11` (unit lower) and `U11`)
+    l_off: Vec<usize>,
+    /// offset of supernode `s`'s `U12ᵀ` block, `r × ns` column-major
+    u_off: Vec<usize>,
+    l: Vec<f64>,
+    u: Vec<f64>,
+    /// the row swaps of each supernode's diagonal block, local indices (LAPACK's ipiv)
+    piv: Vec<usize>,
+    /// where each CSR entry goes: `< l.len()` into `l`, else into `u`
+    target: Vec<usize>,
+    /// the equilibration `R A C` that is factored ([`ruiz`]): `R`, `C`
+    row_scaling: Vec<f64>,
+    scaling: Vec<f64>,
+    /// the equilibrated matrix, for the refinement of solves after perturbed pivots
+    scaled: Vec<f64>,
+    /// the perturbed pivots of the last factorization
+    pub perturbed: usize,
+    /// the supernodes with a perturbed pivot in the last factorization
+    perturbed_in: Vec<usize>,
+    /// each supernode's topmost member among faer's ([`Supernodes::merged`])
+    roots: Vec<usize>,
+    supernodes: Supernodes,
+    /// faer's supernodes merged into their parents after perturbed pivots
+    merge: Vec<bool>,
+    factored: bool,
+    work: Vec<f64>,
+    pub stats: LuStats,
+}
+
+/// Ruiz's equilibration: diagonal `R`, `C` such that every row and every column of
+/// `R A C` has its largest entry near 1 (five sweeps of `1/√` of the rows' and the
+/// columns' largest entries); `scaled` gets the values of `R A C`. Unlike the symmetric
+/// [`equilibrate`], it does not assume the diagonal to be the row's size: a constrained
+/// row's unit diagonal beside stiffnesses of 10¹⁵, a penalty row.
+fn ruiz(a: &SparseMatrix, scaled: &mut Vec<f64>) -> (Vec<f64>, Vec<f64>) {
+    let p = &*a.pattern;
+    let (mut r, mut c) = (vec![1.0; p.n], vec![1.0; p.n]);
+    scaled.clear();
+    scaled.extend_from_slice(&a.values);
+    let (mut rmax, mut cmax) = (vec![0.0f64; p.n], vec![0.0f64; p.n]);
+    for _ in 0..5 {
+        rmax.fill(0.0);
+        cmax.fill(0.0);
+        for i in 0..p.n {
+            for k in p.row_ptr[i]..p.row_ptr[i + 1] {
+                let v = scaled[k].abs();
+                rmax[i] = rmax[i].max(v);
+                cmax[p.col_idx[k]] = cmax[p.col_idx[k]].max(v);
+            }
+        }
+        let factor = |m: f64| if m > 0.0 { 1.0 / m.sqrt() } else { 1.0 };
+        for i in 0..p.n {
+            let (fr, fc) = (factor(rmax[i]), factor(cmax[i]));
+            r[i] *= fr;
+            rmax[i] = fr;
+            c[i] *= fc;
+            cmax[i] = fc;
+        }
+        for i in 0..p.n {
+            for k in p.row_ptr[i]..p.row_ptr[i + 1] {
+                scaled[k] *= rmax[i] * cmax[p.col_idx[k]];
+            }
+        }
+    }
+    (r, c)
+}
+
+/// The most re-analyses of a [`SymmetricPatternLu`] factorization with perturbed pivots.
+pub const MERGE_PASSES: usize = 2;
+
+/// The most refinement steps of a [`SymmetricPatternLu`] solve after perturbed pivots.
+pub const REFINEMENTS: usize = 4;
+
+/// Columns factored at a time in a supernode's diagonal block.
+const PANEL: usize = 32;
+
+/// Dense LU with partial pivoting of the `ns × ns` block `d` (column-major, leading
+/// dimension `ld`); a pivot of column `k` below `1e-13 · size(k)` becomes
+/// `± 1e-10 · size(k)` (the sign of `sign(row)`). Returns the perturbed pivots; `piv[k]`
+/// is the row swapped with row `k`.
+fn dense_lu(
+    d: &mut [f64],
+    ns: usize,
+    ld: usize,
+    piv: &mut [usize],
+    size: impl Fn(usize) -> f64,
+    sign: impl Fn(usize) -> f64,
+    order: &mut [usize],
+) -> usize {
+    use faer::linalg::matmul::matmul;
+    use faer::linalg::triangular_solve::solve_unit_lower_triangular_in_place;
+    use faer::{Accum, MatRef};
+    let mut perturbed = 0;
+    for (k, o) in order.iter_mut().enumerate() {
+        *o = k;
+    }
+    let mut k0 = 0;
+    while k0 < ns {
+        let kb = PANEL.min(ns - k0);
+        for k in k0..k0 + kb {
+            let (mut p, mut m) = (k, d[k + k * ld].abs());
+            for i in k + 1..ns {
+                let v = d[i + k * ld].abs();
+                if v > m {
+                    (p, m) = (i, v);
+                }
+            }
+            piv[k] = p;
+            if p != k {
+                for j in 0..ns {
+                    d.swap(k + j * ld, p + j * ld);
+                }
+                order.swap(k, p);
+            }
+            if m < 1e-13 * size(k) {
+                d[k + k * ld] = sign(order[k]) * 1e-10 * size(k);
+                perturbed += 1;
+            }
+            let pivot = d[k + k * ld];
+            for i in k + 1..ns {
+                d[i + k * ld] /= pivot;
+            }
+            for j in k + 1..k0 + kb {
+                let ukj = d[k + j * ld];
+                if ukj != 0.0 {
+                    for i in k + 1..ns {
+                        d[i + j * ld] -= d[i + k * ld] * ukj;
+                    }
+                }
+            }
+        }
+        let k1 = k0 + kb;
+        if k1 < ns {
+            let (left, right) = d.split_at_mut(k1 * ld);
+            let panel = MatRef::from_column_major_slice_with_stride(&left[k0 * ld..], ld, kb, ld);
+            let mut rest = MatMut::from_column_major_slice_with_stride_mut(right, ld, ns - k1, ld);
+            solve_unit_lower_triangular_in_place(
+                panel.subrows(k0, kb),
+                rest.rb_mut().subrows_mut(k0, kb),
+                Par::Seq,
+            );
+            let (top, mut trailing) = rest.subrows_mut(k0, ns - k0).split_at_row_mut(kb);
+            matmul(
+                trailing.rb_mut().subrows_mut(0, ns - k1),
+                Accum::Add,
+                panel.subrows(k1, ns - k1),
+                top.rb(),
+                -1.0,
+                Par::Seq,
+            );
+        }
+        k0 = k1;
+    }
+    perturbed
+}
+
+/// faer's supernodes of the AMD-ordered pattern: the order (`perm[q]` the DOF at place
+/// `q`), the supernodes' first places (and `n`), their rows below the diagonal block.
+struct Supernodes {
+    perm: Vec<usize>,
+    begin: Vec<usize>,
+    rows: Vec<Vec<usize>>,
+}
+
+impl Supernodes {
+    /// With `signs`, each pressure (−1) is placed right after the last of its
+    /// velocities (+1) in the AMD order, so that it is eliminated after all of them: its
+    /// pivot is then that of the Schur complement `−B K⁻¹ Bᵀ`, not the zero of the
+    /// pressure block (AMD, by degree, would take a Q2P1 cell's pressures first).
+    fn of(pattern: &Pattern, signs: Option<&[i8]>) -> Result<Supernodes, Error> {
+        use faer::perm::PermRef;
+        use faer::sparse::linalg::cholesky::{
+            factorize_symbolic_cholesky, CholeskySymbolicParams, SymbolicCholeskyRaw,
+            SymmetricOrdering,
+        };
+        use faer::sparse::linalg::SupernodalThreshold;
+        let n = pattern.n;
+        let params = || CholeskySymbolicParams {
+            supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
+            ..Default::default()
+        };
+        let failed = |e: faer::sparse::FaerError| {
+            Error::new(format!("symbolic LU of a {n}x{n} pattern failed: {e:?}"))
+        };
+        let amd = factorize_symbolic_cholesky(
+            structure(pattern),
+            faer::Side::Upper,
+            SymmetricOrdering::Amd,
+            params(),
+        )
+        .map_err(failed)?;
+        let symbolic = match (signs, amd.perm()) {
+            (Some(sg), Some(p)) if sg.iter().any(|&v| v < 0) => {
+                let (fwd, inv) = p.arrays();
+                // a pressure's place: after its last velocity (its own without any)
+                let key = |i: usize| -> (usize, usize) {
+                    if sg[i] >= 0 {
+                        return (inv[i], 0);
+                    }
+                    let last = pattern
+                        .row(i)
+                        .iter()
+                        .filter(|&&j| sg[j] >= 0)
+                        .map(|&j| inv[j])
+                        .max();
+                    (last.unwrap_or(inv[i]), 1 + inv[i])
+                };
+                let mut order: Vec<usize> = fwd.to_vec();
+                order.sort_by_key(|&i| key(i));
+                let mut order_inv = vec![0; n];
+                for (new, &i) in order.iter().enumerate() {
+                    order_inv[i] = new;
+                }
+                factorize_symbolic_cholesky(
+                    structure(pattern),
+                    faer::Side::Upper,
+                    SymmetricOrdering::Custom(PermRef::new_checked(&order, &order_inv, n)),
+                    params(),
+                )
+                .map_err(failed)?
+            }
+            _ => amd,
+        };
+        let perm = match symbolic.perm() {
+            Some(p) => p.arrays().0.to_vec(),
+            None => (0..n).collect(),
+        };
+        let SymbolicCholeskyRaw::Supernodal(sn) = symbolic.raw() else {
+            return Err(Error::new("symbolic LU: faer gave no supernodal structure"));
+        };
+        let mut begin: Vec<usize> = sn.supernode_begin().to_vec();
+        begin.push(n);
+        let rows = (0..sn.n_supernodes())
+            .map(|s| sn.supernode(s).pattern().to_vec())
+            .collect();
+        Ok(Supernodes { perm, begin, rows })
+    }
+
+    /// Each supernode that `merge` marks (a perturbed pivot in an earlier factorization)
+    /// merged into its parent (the supernode of its first row). The merged supernodes
+    /// are ordered by their topmost member (a topological order of the elimination tree:
+    /// the fill is unchanged but for the merged blocks' zeros). Returns the order, the
+    /// merged supernodes' first places, their rows, their topmost members.
+    fn merged(&self, merge: &[bool]) -> (Vec<usize>, Vec<usize>, Vec<Vec<usize>>, Vec<usize>) {
+        let count = self.rows.len();
+        let n = self.perm.len();
+        let mut sup_of = vec![0; n];
+        for s in 0..count {
+            sup_of[self.begin[s]..self.begin[s + 1]].fill(s);
+        }
+        // into[s]: the supernode s was merged into (itself if none)
+        let mut into: Vec<usize> = (0..count).collect();
+        for s in 0..count {
+            if let Some(&first) = self.rows[s].first() {
+                if merge[s] {
+                    into[s] = sup_of[first];
+                }
+            }
+        }
+        // the root of each supernode's group, members in ascending order
+        let mut root: Vec<usize> = (0..count).collect();
+        for s in (0..count).rev() {
+            root[s] = if into[s] == s { s } else { root[into[s]] };
+        }
+        let mut members: Vec<Vec<usize>> = vec![Vec::new(); count];
+        for s in 0..count {
+            members[root[s]].push(s);
+        }
+        let mut order = Vec::with_capacity(n);
+        let mut begin = Vec::new();
+        let mut roots = Vec::new();
+        for g in 0..count {
+            if root[g] != g {
+                continue;
+            }
+            begin.push(order.len());
+            roots.push(g);
+            for &m in &members[g] {
+                order.extend(self.begin[m]..self.begin[m + 1]);
+            }
+        }
+        begin.push(n);
+        let mut place = vec![0; n];
+        for (new, &q) in order.iter().enumerate() {
+            place[q] = new;
+        }
+        let rows = roots
+            .iter()
+            .map(|&g| {
+                let mut r: Vec<usize> = self.rows[g].iter().map(|&q| place[q]).collect();
+                r.sort_unstable();
+                r
+            })
+            .collect();
+        let perm = order.iter().map(|&q| self.perm[q]).collect();
+        (perm, begin, rows, roots)
+    }
+}
+
+impl SymmetricPatternLu {
+    /// The symbolic analysis of `pattern` (structurally symmetric): AMD ordering,
+    /// supernodes (merged where a diagonal block would be singular, [`Supernodes`]),
+    /// and where each of the pattern's entries goes in the factors. `signs`: +1 on
+    /// velocities, −1 on pressures (or none).
+    pub fn new(pattern: Arc<Pattern>, signs: Option<&[i8]>) -> Result<SymmetricPatternLu, Error> {
+        set_sequential();
+        let t = Instant::now();
+        let supernodes = Supernodes::of(&pattern, signs)?;
+        let merge = vec![false; supernodes.rows.len()];
+        let mut lu = SymmetricPatternLu::with_supernodes(pattern, supernodes, merge)?;
+        lu.stats.symbolic_s = t.elapsed().as_secs_f64();
+        Ok(lu)
+    }
+
+    fn with_supernodes(
+        pattern: Arc<Pattern>,
+        supernodes: Supernodes,
+        merge: Vec<bool>,
+    ) -> Result<SymmetricPatternLu, Error> {
+        let n = pattern.n;
+        let (perm, begin, rows, roots) = supernodes.merged(&merge);
+        let mut inv = vec![0; n];
+        for (new, &old) in perm.iter().enumerate() {
+            inv[old] = new;
+        }
+        let ns_count = rows.len();
+        let mut sup_of = vec![0; n];
+        let (mut l_off, mut u_off) = (Vec::with_capacity(ns_count), Vec::with_capacity(ns_count));
+        let (mut ll, mut ul) = (0, 0);
+        for s in 0..ns_count {
+            let ns = begin[s + 1] - begin[s];
+            let r = rows[s].len();
+            sup_of[begin[s]..begin[s + 1]].fill(s);
+            l_off.push(ll);
+            u_off.push(ul);
+            ll += (ns + r) * ns;
+            ul += r * ns;
+        }
+        let position = |s: usize, row: usize| -> Option<usize> {
+            let (b, e) = (begin[s], begin[s + 1]);
+            if row < b {
+                None
+            } else if row < e {
+                Some(row - b)
+            } else {
+                rows[s].binary_search(&row).ok().map(|k| e - b + k)
+            }
+        };
+        let mut target = vec![0; pattern.nnz()];
+        for i in 0..n {
+            for k in pattern.row_ptr[i]..pattern.row_ptr[i + 1] {
+                let (pi, pj) = (inv[i], inv[pattern.col_idx[k]]);
+                let (s, lo, hi) = (sup_of[pi.min(pj)], pi.min(pj), pi.max(pj));
+                let (b, ns) = (begin[s], begin[s + 1] - begin[s]);
+                let ld = ns + rows[s].len();
+                let local = position(s, hi).ok_or_else(|| {
+                    Error::new(format!(
+                        "symbolic LU: entry ({i}, {}) outside the factor's pattern",
+                        pattern.col_idx[k]
+                    ))
+                })?;
+                target[k] = if pi >= pj || local < ns {
+                    // L (or the diagonal block): row `pi`, column `pj`
+                    let (row, col) = if pi >= pj {
+                        (local, lo - b)
+                    } else {
+                        (pi - b, pj - b)
+                    };
+                    l_off[s] + col * ld + row
+                } else {
+                    // U12ᵀ: row `hi` of the pattern, column `lo`
+                    ll + u_off[s] + (lo - b) * rows[s].len() + (local - ns)
+                };
+            }
+        }
+        Ok(SymmetricPatternLu {
+            pattern,
+            perm,
+            inv,
+            begin,
+            rows,
+            sup_of,
+            l_off,
+            u_off,
+            l: vec![0.0; ll],
+            u: vec![0.0; ul],
+            piv: vec![0; n],
+            target,
+            row_scaling: vec![1.0; n],
+            scaling: vec![1.0; n],
+            scaled: Vec::new(),
+            perturbed: 0,
+            perturbed_in: Vec::new(),
+            roots,
+            supernodes,
+            merge,
+            factored: false,
+            work: Vec::new(),
+            stats: LuStats::default(),
+        })
+    }
+
+    /// The entries of `L` and `U` (their fill), known from the symbolic analysis.
+    pub fn factor_entries(&self) -> usize {
+        self.l.len() + self.u.len()
+    }
+
+    /// Factor `a` (on the pattern); `signs` (+1, −1 per DOF, or none: +1) sets the sign
+    /// of a perturbed pivot. A supernode with a perturbed pivot is merged into its parent
+    /// and the matrix factored again (at most [`MERGE_PASSES`] times; the merges are kept
+    /// for the later factorizations).
+    pub fn factor(&mut self, a: &SparseMatrix, signs: Option<&[i8]>) -> Result<(), Error> {
+        for pass in 0..=MERGE_PASSES {
+            self.factor_once(a, signs)?;
+            if self.perturbed == 0 || pass == MERGE_PASSES {
+                break;
+            }
+            let mut merge = self.merge.clone();
+            for &s in &self.perturbed_in {
+                let g = self.roots[s];
+                if !self.supernodes.rows[g].is_empty() {
+                    merge[g] = true;
+                }
+            }
+            if merge == self.merge {
+                break;
+            }
+            let t = Instant::now();
+            let supernodes = std::mem::replace(
+                &mut self.supernodes,
+                Supernodes {
+                    perm: Vec::new(),
+                    begin: Vec::new(),
+                    rows: Vec::new(),
+                },
+            );
+            let stats = self.stats;
+            *self = SymmetricPatternLu::with_supernodes(self.pattern.clone(), supernodes, merge)?;
+            self.stats = stats;
+            self.stats.symbolic_s += t.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+
+    fn factor_once(&mut self, a: &SparseMatrix, signs: Option<&[i8]>) -> Result<(), Error> {
+        use faer::linalg::matmul::matmul;
+        use faer::linalg::triangular_solve::{
+            solve_lower_triangular_in_place, solve_unit_lower_triangular_in_place,
+        };
+        use faer::{Accum, MatRef};
+        assert!(Arc::ptr_eq(&a.pattern, &self.pattern) || *a.pattern == *self.pattern);
+        check_matrix(a)?;
+        let t = Instant::now();
+        self.factored = false;
+        let p = &*self.pattern;
+        (self.row_scaling, self.scaling) = ruiz(a, &mut self.scaled);
+        // each column's largest entry: a pivot's size before the elimination
+        let mut column = vec![0.0f64; p.n];
+        for (k, &j) in p.col_idx.iter().enumerate() {
+            column[j] = column[j].max(self.scaled[k].abs());
+        }
+        self.l.fill(0.0);
+        self.u.fill(0.0);
+        let ll = self.l.len();
+        for (k, &t) in self.target.iter().enumerate() {
+            if t < ll {
+                self.l[t] += self.scaled[k];
+            } else {
+                self.u[t - ll] += self.scaled[k];
+            }
+        }
+        let mut perturbed = 0;
+        self.perturbed_in.clear();
+        let mut order = Vec::new();
+        let mut loc: Vec<usize> = Vec::new();
+        for s in 0..self.rows.len() {
+            let (b, e) = (self.begin[s], self.begin[s + 1]);
+            let (ns, r) = (e - b, self.rows[s].len());
+            let ld = ns + r;
+            let lblock = &mut self.l[self.l_off[s]..self.l_off[s] + ld * ns];
+            let ublock = &mut self.u[self.u_off[s]..self.u_off[s] + r * ns];
+            order.resize(ns, 0);
+            let perm = &self.perm;
+            let before = perturbed;
+            perturbed += dense_lu(
+                lblock,
+                ns,
+                ld,
+                &mut self.piv[b..e],
+                |k| column[perm[b + k]],
+                |k| match signs {
+                    Some(sg) if sg[perm[b + k]] < 0 => -1.0,
+                    _ => 1.0,
+                },
+                &mut order,
+            );
+            if perturbed > before {
+                self.perturbed_in.push(s);
+            }
+            if r == 0 {
+                continue;
+            }
+            // the same row swaps on U12 (the columns of U12ᵀ)
+            for k in 0..ns {
+                let pk = self.piv[b + k];
+                if pk != k {
+                    for i in 0..r {
+                        ublock.swap(i + k * r, i + pk * r);
+                    }
+                }
+            }
+            let mut lm = MatMut::from_column_major_slice_mut(lblock, ld, ns);
+            let (d, l21) = lm.rb_mut().split_at_row_mut(ns);
+            let d = d.rb();
+            // L21 U11 = A21, L11 U12 = A12
+            solve_lower_triangular_in_place(d.transpose(), l21.transpose_mut(), Par::Seq);
+            let mut ut = MatMut::from_column_major_slice_mut(ublock, r, ns);
+            solve_unit_lower_triangular_in_place(d, ut.rb_mut().transpose_mut(), Par::Seq);
+            // the Schur update S = L21 U12, scattered into the ancestors
+            self.work.resize(r * r, 0.0);
+            let lblock = &self.l[self.l_off[s]..self.l_off[s] + ld * ns];
+            let l21 = MatRef::from_column_major_slice_with_stride(&lblock[ns..], r, ns, ld);
+            let ut = MatRef::from_column_major_slice(
+                &self.u[self.u_off[s]..self.u_off[s] + r * ns],
+                r,
+                ns,
+            );
+            matmul(
+                MatMut::from_column_major_slice_mut(&mut self.work, r, r),
+                Accum::Replace,
+                l21,
+                ut.transpose(),
+                1.0,
+                Par::Seq,
+            );
+            let rs = &self.rows[s];
+            let work = &self.work;
+            let mut j0 = 0;
+            while j0 < r {
+                let tsn = self.sup_of[rs[j0]];
+                let (bt, et) = (self.begin[tsn], self.begin[tsn + 1]);
+                let nst = et - bt;
+                let rt = &self.rows[tsn];
+                let ldt = nst + rt.len();
+                let mut j1 = j0;
+                while j1 < r && rs[j1] < et {
+                    j1 += 1;
+                }
+                // the rows' places in the target: its columns, then its pattern
+                loc.clear();
+                let mut q = 0;
+                for &g in &rs[j0..] {
+                    if g < et {
+                        loc.push(g - bt);
+                    } else {
+                        while rt[q] < g {
+                            q += 1;
+                        }
+                        loc.push(nst + q);
+                    }
+                }
+                let (lt_off, ut_off) = (self.l_off[tsn], self.u_off[tsn]);
+                for j in j0..j1 {
+                    let c = rs[j] - bt;
+                    let lcol = &mut self.l[lt_off + c * ldt..lt_off + (c + 1) * ldt];
+                    let scol = &work[j * r..(j + 1) * r];
+                    for (i, &li) in (j0..r).zip(&loc) {
+                        lcol[li] -= scol[i];
+                    }
+                    let rtl = rt.len();
+                    let ucol = &mut self.u[ut_off + c * rtl..ut_off + (c + 1) * rtl];
+                    for (i, &li) in (j1..r).zip(&loc[j1 - j0..]) {
+                        ucol[li - nst] -= work[j + i * r];
+                    }
+                }
+                j0 = j1;
+            }
+        }
+        self.perturbed = perturbed;
+        self.factored = true;
+        self.stats.factor_s += t.elapsed().as_secs_f64();
+        self.stats.factorizations += 1;
+        Ok(())
+    }
+
+    /// `y ← (R A C)⁻¹ y` in the new numbering, with the factors.
+    fn solve_permuted(&self, y: &mut [f64]) {
+        let ll = |s: usize| {
+            let ns = self.begin[s + 1] - self.begin[s];
+            (ns, self.rows[s].len(), ns + self.rows[s].len())
+        };
+        for s in 0..self.rows.len() {
+            let b = self.begin[s];
+            let (ns, r, ld) = ll(s);
+            let lb = &self.l[self.l_off[s]..self.l_off[s] + ld * ns];
+            for k in 0..ns {
+                y.swap(b + k, b + self.piv[b + k]);
+            }
+            for k in 0..ns {
+                let yk = y[b + k];
+                if yk != 0.0 {
+                    let col = &lb[k * ld..(k + 1) * ld];
+                    for i in k + 1..ns {
+                        y[b + i] -= col[i] * yk;
+                    }
+                    for (i, &g) in self.rows[s].iter().enumerate() {
+                        y[g] -= col[ns + i] * yk;
+                    }
+                }
+            }
+            let _ = r;
+        }
+        for s in (0..self.rows.len()).rev() {
+            let b = self.begin[s];
+            let (ns, r, ld) = ll(s);
+            let lb = &self.l[self.l_off[s]..self.l_off[s] + ld * ns];
+            let ub = &self.u[self.u_off[s]..self.u_off[s] + r * ns];
+            for c in 0..ns {
+                let ucol = &ub[c * r..(c + 1) * r];
+                let mut acc = 0.0;
+                for (i, &g) in self.rows[s].iter().enumerate() {
+                    acc += ucol[i] * y[g];
+                }
+                y[b + c] -= acc;
+            }
+            for k in (0..ns).rev() {
+                let col = &lb[k * ld..];
+                y[b + k] /= col[k];
+                let yk = y[b + k];
+                for i in 0..k {
+                    y[b + i] -= col[i] * yk;
+                }
+            }
+        }
+    }
+
+    /// Solve `A x = b` in place with the last factorization (refined after perturbed
+    /// pivots).
+    pub fn solve_in_place(&mut self, b: &mut [f64]) -> Result<(), Error> {
+        if !self.factored {
+            return Err(Error::new("solve before a successful factorization"));
+        }
+        let t = Instant::now();
+        let n = self.pattern.n;
+        // (R A C) z = R b, x = C z; in the new numbering
+        let rhs: Vec<f64> = (0..n)
+            .map(|i| self.row_scaling[self.perm[i]] * b[self.perm[i]])
+            .collect();
+        let mut z = rhs.clone();
+        self.solve_permuted(&mut z);
+        if self.perturbed > 0 {
+            let p = &*self.pattern;
+            let residual = |z: &[f64], out: &mut [f64]| -> f64 {
+                // out = rhs − (R A C) z, in the new numbering
+                let mut norm = 0.0f64;
+                for inew in 0..n {
+                    let i = self.perm[inew];
+                    let mut acc = rhs[inew];
+                    for k in p.row_ptr[i]..p.row_ptr[i + 1] {
+                        acc -= self.scaled[k] * z[self.inv[p.col_idx[k]]];
+                    }
+                    out[inew] = acc;
+                    norm = norm.max(acc.abs());
+                }
+                norm
+            };
+            let mut d = vec![0.0; n];
+            let mut last = residual(&z, &mut d);
+            for _ in 0..REFINEMENTS {
+                if last == 0.0 {
+                    break;
+                }
+                self.solve_permuted(&mut d);
+                let trial: Vec<f64> = z.iter().zip(&d).map(|(a, b)| a + b).collect();
+                let now = residual(&trial, &mut d);
+                if !(now < 0.5 * last) {
+                    if now < last {
+                        z = trial;
+                    }
+                    break;
+                }
+                z = trial;
+                last = now;
+            }
+        }
+        for inew in 0..n {
+            let i = self.perm[inew];
+            b[i] = self.scaling[i] * z[inew];
+        }
+        self.stats.solve_s += t.elapsed().as_secs_f64();
+        self.stats.solves += 1;
+        check_solution(b)
+    }
+
+    /// [`SymmetricPatternLu::solve_in_place`] for `columns` right-hand sides (`b`
+    /// column-major, `n × columns`).
+    pub fn solve_columns_in_place(&mut self, b: &mut [f64], columns: usize) -> Result<(), Error> {
+        let n = self.pattern.n;
+        if b.len() != n * columns {
+            return Err(Error::new(format!(
+                "solve: {} values for {columns} columns of {n}",
+                b.len()
+            )));
+        }
+        for c in b.chunks_mut(n) {
+            self.solve_in_place(c)?;
+        }
+        Ok(())
+    }
+}
+
+/// The pivoting of an [`Lu`] (scene key `newton.pivoting`).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Default)]
+pub enum Pivoting {
+    /// [`SymmetricPatternLu`]: inside the supernodes of the symmetric pattern
+    #[default]
+    Restricted,
+    /// [`SparseLu`]: faer's partial pivoting
+    Partial,
+}
+
+/// The LU of a Newton Jacobian on a structurally symmetric pattern, with either
+/// pivoting ([`Pivoting`]).
+pub enum Lu {
+    Partial(SparseLu),
+    /// with the sign of each DOF's pivot (for a perturbed one)
+    Restricted(SymmetricPatternLu, Vec<i8>),
+}
+
+impl Lu {
+    /// The symbolic analysis of `pattern`; `signs` as in [`SymmetricPatternLu::factor`],
+    /// `threads` as in [`SparseLu::with_threads`] (the restricted LU runs on one).
+    pub fn new(
+        pivoting: Pivoting,
+        pattern: Arc<Pattern>,
+        signs: Vec<i8>,
+        threads: usize,
+    ) -> Result<Lu, Error> {
+        Ok(match pivoting {
+            Pivoting::Partial => Lu::Partial(SparseLu::new(pattern)?.with_threads(threads)),
+            Pivoting::Restricted => {
+                Lu::Restricted(SymmetricPatternLu::new(pattern, Some(&signs))?, signs)
+            }
+        })
+    }
+
+    pub fn factor(&mut self, a: &SparseMatrix) -> Result<(), Error> {
+        match self {
+            Lu::Partial(lu) => lu.factor(a),
+            Lu::Restricted(lu, signs) => lu.factor(a, Some(signs)),
+        }
+    }
+
+    pub fn solve_in_place(&mut self, b: &mut [f64]) -> Result<(), Error> {
+        match self {
+            Lu::Partial(lu) => lu.solve_in_place(b),
+            Lu::Restricted(lu, _) => lu.solve_in_place(b),
+        }
+    }
+
+    pub fn solve_columns_in_place(&mut self, b: &mut [f64], columns: usize) -> Result<(), Error> {
+        match self {
+            Lu::Partial(lu) => lu.solve_columns_in_place(b, columns),
+            Lu::Restricted(lu, _) => lu.solve_columns_in_place(b, columns),
+        }
+    }
+
+    pub fn stats(&self) -> LuStats {
+        match self {
+            Lu::Partial(lu) => lu.stats,
+            Lu::Restricted(lu, _) => lu.stats,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A pseudo-random number in [-1, 1).
+    fn rand(seed: &mut u64) -> f64 {
+        *seed = seed
+            .wrapping_mul(6364136223846793005)
+            .wrapping_add(1442695040888963407);
+        ((*seed >> 11) as f64 / (1u64 << 53) as f64) * 2.0 - 1.0
+    }
+
+    /// A nonsymmetric matrix on a symmetric pattern: convection–diffusion on an `m × m`
+    /// grid (velocities, 9-point stencil), with `pressures` cells of four velocities each
+    /// coupled through a zero diagonal block when `saddle`.
+    fn matrix(m: usize, saddle: bool, seed: &mut u64) -> (SparseMatrix, Vec<i8>) {
+        let nv = m * m;
+        let cells: Vec<[usize; 4]> = if saddle {
+            (0..m - 1)
+                .step_by(2)
+                .flat_map(|i| (0..m - 1).step_by(2).map(move |j| (i, j)))
+                .map(|(i, j)| {
+                    [
+                        i * m + j,
+                        i * m + j + 1,
+                        (i + 1) * m + j,
+                        (i + 1) * m + j + 1,
+                    ]
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
+        let n = nv + cells.len();
+        let mut entries: Vec<std::collections::BTreeMap<usize, f64>> = vec![Default::default(); n];
+        for i in 0..m {
+            for j in 0..m {
+                let a = i * m + j;
+                for (di, dj) in [
+                    (-1i64, -1i64),
+                    (-1, 0),
+                    (-1, 1),
+                    (0, -1),
+                    (0, 1),
+                    (1, -1),
+                    (1, 0),
+                    (1, 1),
+                ] {
+                    let (ii, jj) = (i as i64 + di, j as i64 + dj);
+                    if ii >= 0 && jj >= 0 && (ii as usize) < m && (jj as usize) < m {
+                        let b = ii as usize * m + jj as usize;
+                        // diffusion plus a convection of either sign
+                        entries[a].insert(b, -1.0 + 0.8 * rand(seed));
+                    }
+                }
+                entries[a].insert(a, 10.0 + rand(seed));
+            }
+        }
+        for (c, cell) in cells.iter().enumerate() {
+            let p = nv + c;
+            entries[p].insert(p, 0.0);
+            for &v in cell {
+                let b = 1.0 + 0.5 * rand(seed);
+                entries[p].insert(v, b);
+                entries[v].insert(p, b);
+            }
+        }
+        let mut row_ptr = vec![0];
+        let (mut col_idx, mut values) = (Vec::new(), Vec::new());
+        for row in &entries {
+            for (&j, &v) in row {
+                col_idx.push(j);
+                values.push(v);
+            }
+            row_ptr.push(col_idx.len());
+        }
+        let pattern = Arc::new(Pattern {
+            n,
+            row_ptr,
+            col_idx,
+        });
+        let signs = (0..n).map(|i| if i < nv { 1 } else { -1 }).collect();
+        (SparseMatrix { pattern, values }, signs)
+    }
+
+    /// Against the partial-pivoting LU and the residual: nonsymmetric (no perturbed
+    /// pivot) and saddle-point matrices (pressures with zero pivots, perturbed and
+    /// refined), several sizes so that supernodes of one and of many columns occur.
+    #[test]
+    fn symmetric_pattern_lu_solves() {
+        let mut seed = 7;
+        for (m, saddle) in [
+            (5, false),
+            (30, false),
+            (9, true),
+            (40, true),
+            (120, false),
+            (120, true),
+        ] {
+            let (a, signs) = matrix(m, saddle, &mut seed);
+            let n = a.n();
+            let b: Vec<f64> = (0..n).map(|_| rand(&mut seed)).collect();
+            let mut reference = b.clone();
+            let mut lu = SparseLu::new(a.pattern.clone()).unwrap();
+            lu.factor(&a).unwrap();
+            lu.solve_in_place(&mut reference).unwrap();
+            let mut x = b.clone();
+            let mut slu = SymmetricPatternLu::new(a.pattern.clone(), Some(&signs)).unwrap();
+            slu.factor(&a, Some(&signs)).unwrap();
+            slu.solve_in_place(&mut x).unwrap();
+            let mut ax = vec![0.0; n];
+            a.mul_vec(&x, &mut ax);
+            let res = ax
+                .iter()
+                .zip(&b)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+            let diff = x
+                .iter()
+                .zip(&reference)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+            let size = reference.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            println!(
+                "m {m} saddle {saddle}: n {n}, perturbed {}, residual {res:.2e}, against LU {:.2e}, fill {} (LU of the pattern)",
+                slu.perturbed, diff / size, slu.factor_entries()
+            );
+            assert!(res < 1e-12 && diff < 1e-11 * size, "{res} {diff}");
+            if !saddle {
+                assert_eq!(slu.perturbed, 0);
+            }
+            // a second factorization of other values on the same pattern
+            let mut a2 = a.clone();
+            for v in a2.values.iter_mut() {
+                *v *= 1.0 + 0.1 * rand(&mut seed);
+            }
+            slu.factor(&a2, Some(&signs)).unwrap();
+            let mut x2 = b.clone();
+            slu.solve_in_place(&mut x2).unwrap();
+            a2.mul_vec(&x2, &mut ax);
+            let res2 = ax
+                .iter()
+                .zip(&b)
+                .map(|(p, q)| (p - q).abs())
+                .fold(0.0, f64::max);
+            assert!(res2 < 1e-12, "{res2}");
+            if saddle {
+                // ordered by AMD alone, a cell's pressures come first: zero pivots,
+                // perturbed, their supernodes merged into their parents, refactored
+                let mut plain = SymmetricPatternLu::new(a.pattern.clone(), None).unwrap();
+                plain.factor(&a, Some(&signs)).unwrap();
+                let mut x3 = b.clone();
+                plain.solve_in_place(&mut x3).unwrap();
+                a.mul_vec(&x3, &mut ax);
+                let res3 = ax
+                    .iter()
+                    .zip(&b)
+                    .map(|(p, q)| (p - q).abs())
+                    .fold(0.0, f64::max);
+                println!(
+                    "  AMD alone: {} pivots perturbed after {} merges, residual {res3:.2e}",
+                    plain.perturbed,
+                    plain.merge.iter().filter(|&&m| m).count()
+                );
+                assert!(plain.merge.iter().any(|&m| m) && res3 < 1e-10, "{res3}");
+            }
+        }
     }
 }

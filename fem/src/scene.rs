@@ -132,6 +132,9 @@ pub struct Newton {
     /// GMRES's tolerance relative to the Newton residual (inexact Newton)
     pub gmres_rtol: Option<f64>,
     pub gmres_iterations: Option<usize>,
+    /// the LU's pivoting: "restricted" (inside the supernodes of the symmetric pattern,
+    /// [`crate::linsolve::SymmetricPatternLu`]) or "partial" (faer's, fill of AᵀA)
+    pub pivoting: Option<String>,
 }
 
 impl Newton {
@@ -151,6 +154,7 @@ impl Newton {
             ("linear", self.linear.is_some()),
             ("gmres_rtol", self.gmres_rtol.is_some()),
             ("gmres_iterations", self.gmres_iterations.is_some()),
+            ("pivoting", self.pivoting.is_some()),
         ]
         .into_iter()
         .filter_map(|(k, set)| set.then_some(k))

@@ -236,6 +236,8 @@ pub struct Newton {
     /// `linear = "gmres"`: the Jacobian corrections by GMRES preconditioned with the last
     /// LU, to the relative tolerance, within the iterations (else a refactorization)
     pub gmres: Option<(f64, usize)>,
+    /// the LU's pivoting ([`fem::linsolve::Pivoting`]; default restricted)
+    pub pivoting: fem::linsolve::Pivoting,
 }
 
 impl TryFrom<fem::scene::Newton> for Newton {
@@ -257,6 +259,15 @@ impl TryFrom<fem::scene::Newton> for Newton {
                 "linear",
                 "gmres_rtol",
                 "gmres_iterations",
+                "pivoting",
+            ],
+        )?;
+        let pivoting = choice(
+            "pivoting",
+            n.pivoting.as_deref(),
+            &[
+                ("restricted", fem::linsolve::Pivoting::Restricted),
+                ("partial", fem::linsolve::Pivoting::Partial),
             ],
         )?;
         let gmres = choice(
@@ -304,6 +315,7 @@ impl TryFrom<fem::scene::Newton> for Newton {
             max_backtracks: n.max_backtracks.unwrap_or(6),
             matrix,
             gmres: gmres.then_some((gmres_rtol, gmres_iterations)),
+            pivoting,
         })
     }
 }

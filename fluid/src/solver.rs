@@ -20,7 +20,7 @@ use fem::assembly::{assemble_cached, assemble_facets, facet_vnodes, nodal_normal
 use fem::constraints::Constraints;
 use fem::fe::{default_degree, CellValues, FacetValues};
 use fem::interface::Interface;
-use fem::linsolve::{SparseLu, SymmetricLdlt};
+use fem::linsolve::{Lu, SymmetricLdlt};
 use fem::mesh::BoundaryFacet;
 use fem::quadrature::Quadrature;
 use fem::sparse::{Pattern, SparseMatrix};
@@ -133,7 +133,7 @@ pub struct FluidSolver {
     /// the cell whose constant pressure coefficient fixes the level, and its centroid
     fix_pressure: Option<(usize, [f64; 3])>,
     matrix: SparseMatrix,
-    lu: SparseLu,
+    lu: Lu,
     factored: bool,
     /// symmetric corrections: the LDLᵀ, the c₀ it was factored for, pivot signs
     ldlt: Option<SymmetricLdlt>,
@@ -439,12 +439,17 @@ impl FluidSolver {
         let pattern = Arc::new(Pattern::with_groups(&dm, &groups));
         let factor_threads =
             fem::linsolve::factor_threads(dim, dm.num_dofs(), scene.scene.threads());
-        let lu = SparseLu::new(pattern.clone())?.with_threads(factor_threads);
         let matrix = SparseMatrix::zeros(pattern.clone());
         let nvel_dofs = dm.num_velocity_dofs();
         let signs: Vec<i8> = (0..dm.num_dofs())
             .map(|i| if i < nvel_dofs { 1 } else { -1 })
             .collect();
+        let lu = Lu::new(
+            f.newton.pivoting,
+            pattern.clone(),
+            signs.clone(),
+            factor_threads,
+        )?;
         let degree = f.quadrature.unwrap_or(fluid_degree(mesh.shape));
         let quad = Quadrature::for_shape(mesh.shape, degree);
         let cv = CellValues::new(&dm.geometry, &dm.element, &quad);
@@ -2377,7 +2382,7 @@ impl FluidSolver {
 
     /// Solver time of the LU and the LDLᵀ together.
     pub fn lu_stats(&self) -> fem::linsolve::LuStats {
-        let mut s = self.lu.stats;
+        let mut s = self.lu.stats();
         if let Some(l) = &self.ldlt {
             s.symbolic_s += l.stats.symbolic_s;
             s.factor_s += l.stats.factor_s;

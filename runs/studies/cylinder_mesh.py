@@ -1,8 +1,9 @@
 """Body-fitted meshes of the Schäfer-Turek cylinder benchmark (channel 2.2 x 0.41, cylinder
 of diameter 0.1 at (0.2, 0.2)) as Gmsh MSH 4.1, quadratic triangles (triangle6: the nodes on
-the cylinder lie on the circle), regions inlet, outlet, ymin, ymax (walls), cylinder.
+the cylinder lie on the circle) or, with --quad, quadratic quadrilaterals (quad9, recombined),
+regions inlet, outlet, ymin, ymax (walls), cylinder.
 
-    .venv/bin/python runs/studies/cylinder_mesh.py OUT.msh SIZE [CYLINDER_SIZE [CX CY]]
+    .venv/bin/python runs/studies/cylinder_mesh.py OUT.msh SIZE [CYLINDER_SIZE [CX CY]] [--quad]
 
 SIZE is the element size away from the cylinder, CYLINDER_SIZE on it (default SIZE / 4);
 CX CY the cylinder's centre (default 0.2 0.2).
@@ -13,7 +14,7 @@ import gmsh
 from gmsh_tools import refine_towards, write_msh41
 
 
-def mesh(path, size, near, centre=(0.2, 0.2)):
+def mesh(path, size, near, centre=(0.2, 0.2), quad=False):
     gmsh.initialize()
     gmsh.option.setNumber("General.Terminal", 0)
     gmsh.model.add("cylinder")
@@ -42,13 +43,21 @@ def mesh(path, size, near, centre=(0.2, 0.2)):
     gmsh.model.setPhysicalName(2, gmsh.model.addPhysicalGroup(2, [surface]), "fluid")
     # finer towards the cylinder
     refine_towards(groups["cylinder"], near, size, 0.02, 0.3)
+    if quad:
+        # quadrilaterals: frontal-Delaunay for quads, recombined (Blossom), all quad9
+        gmsh.option.setNumber("Mesh.Algorithm", 8)
+        gmsh.option.setNumber("Mesh.RecombinationAlgorithm", 1)
+        gmsh.option.setNumber("Mesh.RecombineAll", 1)
+        gmsh.option.setNumber("Mesh.SecondOrderIncomplete", 0)
     gmsh.model.mesh.generate(2)
     gmsh.model.mesh.setOrder(2)
     write_msh41(path)
 
 
 if __name__ == "__main__":
-    size = float(sys.argv[2])
-    near = float(sys.argv[3]) if len(sys.argv) > 3 else size / 4
-    centre = (float(sys.argv[4]), float(sys.argv[5])) if len(sys.argv) > 5 else (0.2, 0.2)
-    mesh(sys.argv[1], size, near, centre)
+    quad = "--quad" in sys.argv
+    args = [a for a in sys.argv if a != "--quad"]
+    size = float(args[2])
+    near = float(args[3]) if len(args) > 3 else size / 4
+    centre = (float(args[4]), float(args[5])) if len(args) > 5 else (0.2, 0.2)
+    mesh(args[1], size, near, centre, quad)
