@@ -415,7 +415,7 @@ pub struct SymmetricPatternLu {
     /// offset of supernode `s`'s `[D; L21]` block, `(ns + r) × ns` column-major (the
     /// diagonal block packs `L11` (unit lower) and `U11`)
     l_off: Vec<usize>,
-    /// offset of supernode `s`'s `U12ᵀ` block, `r × ns` column-major
+    /// offset of supernode `s`'s `U12` block, `ns × r` column-major
     u_off: Vec<usize>,
     l: Vec<f64>,
     u: Vec<f64>,
@@ -783,8 +783,8 @@ impl SymmetricPatternLu {
                     };
                     l_off[s] + col * ld + row
                 } else {
-                    // U12ᵀ: row `hi` of the pattern, column `lo`
-                    ll + u_off[s] + (lo - b) * rows[s].len() + (local - ns)
+                    // U12: row `lo`, column `hi` of the pattern
+                    ll + u_off[s] + (local - ns) * ns + (lo - b)
                 };
             }
         }
@@ -915,12 +915,12 @@ impl SymmetricPatternLu {
             if r == 0 {
                 continue;
             }
-            // the same row swaps on U12 (the columns of U12ᵀ)
+            // the same row swaps on U12
             for k in 0..ns {
                 let pk = self.piv[b + k];
                 if pk != k {
                     for i in 0..r {
-                        ublock.swap(i + k * r, i + pk * r);
+                        ublock.swap(k + i * ns, pk + i * ns);
                     }
                 }
             }
@@ -929,22 +929,22 @@ impl SymmetricPatternLu {
             let d = d.rb();
             // L21 U11 = A21, L11 U12 = A12
             solve_lower_triangular_in_place(d.transpose(), l21.transpose_mut(), Par::Seq);
-            let mut ut = MatMut::from_column_major_slice_mut(ublock, r, ns);
-            solve_unit_lower_triangular_in_place(d, ut.rb_mut().transpose_mut(), Par::Seq);
+            let u12 = MatMut::from_column_major_slice_mut(ublock, ns, r);
+            solve_unit_lower_triangular_in_place(d, u12, Par::Seq);
             // the Schur update S = L21 U12, scattered into the ancestors
             self.work.resize(r * r, 0.0);
             let lblock = &self.l[self.l_off[s]..self.l_off[s] + ld * ns];
             let l21 = MatRef::from_column_major_slice_with_stride(&lblock[ns..], r, ns, ld);
-            let ut = MatRef::from_column_major_slice(
+            let u12 = MatRef::from_column_major_slice(
                 &self.u[self.u_off[s]..self.u_off[s] + r * ns],
-                r,
                 ns,
+                r,
             );
             matmul(
                 MatMut::from_column_major_slice_mut(&mut self.work, r, r),
                 Accum::Replace,
                 l21,
-                ut.transpose(),
+                u12,
                 1.0,
                 Par::Seq,
             );
@@ -982,10 +982,14 @@ impl SymmetricPatternLu {
                     for (i, &li) in (j0..r).zip(&loc) {
                         lcol[li] -= scol[i];
                     }
-                    let rtl = rt.len();
-                    let ucol = &mut self.u[ut_off + c * rtl..ut_off + (c + 1) * rtl];
-                    for (i, &li) in (j1..r).zip(&loc[j1 - j0..]) {
-                        ucol[li - nst] -= work[j + i * r];
+                }
+                // U12 of the target, row by row of S (both contiguous in j)
+                for (i, &li) in (j1..r).zip(&loc[j1 - j0..]) {
+                    let urow =
+                        &mut self.u[ut_off + (li - nst) * nst..ut_off + (li - nst + 1) * nst];
+                    let srow = &work[i * r..(i + 1) * r];
+                    for j in j0..j1 {
+                        urow[rs[j] - bt] -= srow[j];
                     }
                 }
                 j0 = j1;
@@ -999,51 +1003,63 @@ impl SymmetricPatternLu {
     }
 
     /// `y ← (R A C)⁻¹ y` in the new numbering, with the factors.
-    fn solve_permuted(&self, y: &mut [f64]) {
-        let ll = |s: usize| {
+    fn solve_permuted(&self, y: &mut [f64], work: &mut Vec<f64>) {
+        let block = |s: usize| {
             let ns = self.begin[s + 1] - self.begin[s];
-            (ns, self.rows[s].len(), ns + self.rows[s].len())
+            let r = self.rows[s].len();
+            (ns, r, &self.l[self.l_off[s]..self.l_off[s] + (ns + r) * ns])
         };
+        // L z = P y: per supernode its row swaps, L11, then L21's update of the rows
+        // below (gathered in `work`, contiguous column by column, scattered once)
         for s in 0..self.rows.len() {
             let b = self.begin[s];
-            let (ns, r, ld) = ll(s);
-            let lb = &self.l[self.l_off[s]..self.l_off[s] + ld * ns];
+            let (ns, r, lb) = block(s);
+            let ld = ns + r;
             for k in 0..ns {
                 y.swap(b + k, b + self.piv[b + k]);
             }
+            work.clear();
+            work.resize(r, 0.0);
+            let yb = &mut y[b..b + ns];
             for k in 0..ns {
-                let yk = y[b + k];
+                let yk = yb[k];
                 if yk != 0.0 {
                     let col = &lb[k * ld..(k + 1) * ld];
-                    for i in k + 1..ns {
-                        y[b + i] -= col[i] * yk;
+                    for (yi, li) in yb[k + 1..].iter_mut().zip(&col[k + 1..ns]) {
+                        *yi -= li * yk;
                     }
-                    for (i, &g) in self.rows[s].iter().enumerate() {
-                        y[g] -= col[ns + i] * yk;
+                    for (w, li) in work.iter_mut().zip(&col[ns..]) {
+                        *w += li * yk;
                     }
                 }
             }
-            let _ = r;
+            for (&g, w) in self.rows[s].iter().zip(work.iter()) {
+                y[g] -= w;
+            }
         }
+        // U x = z: per supernode, last first, U12's part from the rows below (gathered),
+        // then U11
         for s in (0..self.rows.len()).rev() {
             let b = self.begin[s];
-            let (ns, r, ld) = ll(s);
-            let lb = &self.l[self.l_off[s]..self.l_off[s] + ld * ns];
-            let ub = &self.u[self.u_off[s]..self.u_off[s] + r * ns];
-            for c in 0..ns {
-                let ucol = &ub[c * r..(c + 1) * r];
-                let mut acc = 0.0;
-                for (i, &g) in self.rows[s].iter().enumerate() {
-                    acc += ucol[i] * y[g];
+            let (ns, r, lb) = block(s);
+            let ld = ns + r;
+            let u12 = &self.u[self.u_off[s]..self.u_off[s] + r * ns];
+            work.clear();
+            work.extend(self.rows[s].iter().map(|&g| y[g]));
+            let yb = &mut y[b..b + ns];
+            for (i, &xi) in work.iter().enumerate() {
+                if xi != 0.0 {
+                    for (yc, uc) in yb.iter_mut().zip(&u12[i * ns..(i + 1) * ns]) {
+                        *yc -= uc * xi;
+                    }
                 }
-                y[b + c] -= acc;
             }
             for k in (0..ns).rev() {
-                let col = &lb[k * ld..];
-                y[b + k] /= col[k];
-                let yk = y[b + k];
-                for i in 0..k {
-                    y[b + i] -= col[i] * yk;
+                let col = &lb[k * ld..k * ld + k + 1];
+                yb[k] /= col[k];
+                let yk = yb[k];
+                for (yi, ui) in yb[..k].iter_mut().zip(&col[..k]) {
+                    *yi -= ui * yk;
                 }
             }
         }
@@ -1062,7 +1078,8 @@ impl SymmetricPatternLu {
             .map(|i| self.row_scaling[self.perm[i]] * b[self.perm[i]])
             .collect();
         let mut z = rhs.clone();
-        self.solve_permuted(&mut z);
+        let mut work = Vec::new();
+        self.solve_permuted(&mut z, &mut work);
         if self.perturbed > 0 {
             let p = &*self.pattern;
             let residual = |z: &[f64], out: &mut [f64]| -> f64 {
@@ -1085,7 +1102,7 @@ impl SymmetricPatternLu {
                 if last == 0.0 {
                     break;
                 }
-                self.solve_permuted(&mut d);
+                self.solve_permuted(&mut d, &mut work);
                 let trial: Vec<f64> = z.iter().zip(&d).map(|(a, b)| a + b).collect();
                 let now = residual(&trial, &mut d);
                 if !(now < 0.5 * last) {

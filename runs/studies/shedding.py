@@ -5,11 +5,13 @@ policies, against a finer time step.
 
 1. Spin-up: from rest to t = T0 (default 6) with dt = 0.01, the shedding developed; its last
    frame is the initial state of every variant below (fluid.initial).
-2. Each variant runs one simulated second (default) from that state: the policies at
+2. Each variant runs half a simulated second (default) from that state: the policies at
    dt = 0.01 (and the chosen ones at 0.02 and 0.005), the reference at dt = 0.0025 with the
    implicit step. The time error of a variant is the largest nodal difference of its final
    velocity from the reference's (relative to the reference's largest speed) and the
    difference of its final lift and drag coefficients, C = 2 F / (rho U^2 D), U = 1, D = 0.1.
+   The speed-up is against the faster of the two runs of the first policy (run first and
+   last: this machine's speed drifts by up to 40 % over minutes).
 3. The full run from rest to t = 10 with the default policy gives the benchmark's C_D,max,
    C_L,max and Strouhal number (published: 3.22-3.24, 0.99-1.01, 0.295-0.305).
 
@@ -36,22 +38,21 @@ SCENE = os.path.join(ROOT, "runs", "cylinder-shedding-2d.toml")
 SCALE = 2.0 / (1.0 * 1.0**2 * 0.1)  # C = 2 F / (rho U^2 D)
 
 # (label, dt, extra --set keys)
+BEFORE = ['fluid.newton.pivoting="partial"', 'fluid.newton.matrix="symmetric"',
+          'fluid.newton.reuse_ratio=0.1']
 POLICIES = [
-    ("implicit, partial-pivoting LU (before)", 0.01, ['fluid.newton.pivoting="partial"']),
-    ("implicit, restricted-pivoting LU", 0.01, []),
-    ("implicit, restricted, GMRES on the lagged LU", 0.01, ['fluid.newton.linear="gmres"']),
-    ("extrapolated, restricted", 0.01, ['fluid.convection="extrapolated"']),
-    ("extrapolated, restricted, Jacobian corrections", 0.01,
-     ['fluid.convection="extrapolated"', 'fluid.newton.matrix="jacobian"']),
-    ("implicit, partial-pivoting LU (before)", 0.02, ['fluid.newton.pivoting="partial"']),
-    ("implicit, restricted-pivoting LU", 0.02, []),
-    ("implicit, restricted-pivoting LU", 0.005, []),
-    ("extrapolated, restricted", 0.02, ['fluid.convection="extrapolated"']),
-    ("extrapolated, restricted", 0.005, ['fluid.convection="extrapolated"']),
+    ("before: partial-pivoting LU, refactored below 10x contraction", 0.01, BEFORE),
+    ("restricted-pivoting LU, refactored below 2.5x contraction (the scene's)", 0.01, []),
+    ("restricted-pivoting LU, refactored below 2.5x contraction (the scene's)", 0.005, []),
+    ("restricted-pivoting LU, refactored below 2.5x contraction (the scene's)", 0.02, []),
+    ("the same, extrapolated convection", 0.01, ['fluid.convection="extrapolated"']),
+    # the machine's speed drifts by up to 40 % over minutes: the first policy again, last
+    ("before: partial-pivoting LU, refactored below 10x contraction", 0.01, BEFORE),
 ]
 
 
-def run(out, t_end, dt, sets, initial=None):
+def run(out, t_end, dt, sets, initial=None, reuse=False):
+    """One fluid run (or, with `reuse`, the one already in `out`)."""
     steps = int(round(t_end / dt))
     args = [FLUID, "run", SCENE, "--out", out,
             "--set", f"scene.t_end={t_end!r}", "--set", f"scene.steps={steps}"]
@@ -59,9 +60,10 @@ def run(out, t_end, dt, sets, initial=None):
         args += ["--set", f'fluid.initial="{initial}"']
     for s in sets:
         args += ["--set", s]
-    p = subprocess.run(args, capture_output=True, text=True)
-    if p.returncode != 0:
-        raise SystemExit(f"{' '.join(args)}\n{p.stderr}")
+    if not reuse:
+        p = subprocess.run(args, capture_output=True, text=True)
+        if p.returncode != 0:
+            raise SystemExit(f"{' '.join(args)}\n{p.stderr}")
     summary = json.load(open(os.path.join(out, "summary.json")))
     with open(os.path.join(out, "boundaries.csv")) as f:
         rows = list(csv.DictReader(f))
@@ -82,7 +84,7 @@ def main():
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "shedding"))
     ap.add_argument("--work", help="where the runs go (default: a temporary folder)")
     ap.add_argument("--spin-up", type=float, default=6.0, help="T0 (default 6)")
-    ap.add_argument("--seconds", type=float, default=1.0, help="simulated time per variant")
+    ap.add_argument("--seconds", type=float, default=0.5, help="simulated time per variant")
     ap.add_argument("--skip-full", action="store_true", help="no run from rest to t = 10")
     a = ap.parse_args()
     work = a.work or tempfile.mkdtemp(prefix="shedding-")
@@ -93,9 +95,10 @@ def main():
         run(spin, a.spin_up, 0.01, [])
     initial = os.path.join(spin, f"fluid-{int(round(a.spin_up / 0.01)):05d}.vtu")
 
-    ref_dir = os.path.join(work, "reference")
+    ref_dir = os.path.join(work, f"reference-{a.seconds:g}")
     print("reference, dt = 0.0025 ...", flush=True)
-    rs, rt, rfx, rfy, rframe = run(ref_dir, a.seconds, 0.0025, [], initial)
+    rs, rt, rfx, rfy, rframe = run(ref_dir, a.seconds, 0.0025, [], initial,
+                                   reuse=os.path.exists(os.path.join(ref_dir, "summary.json")))
     uref = velocity(rframe)
     speed = np.abs(uref).max()
 
@@ -136,7 +139,8 @@ def main():
     json.dump({"reference": {"dt": 0.0025, "wall_s": rs["wall_s"]}, "runs": rows,
                "full": full, "seconds": a.seconds, "spin_up": a.spin_up},
               open(os.path.join(a.out, "shedding.json"), "w"), indent=1)
-    base = rows[0]["wall_per_simulated_s"]
+    base = min(r["wall_per_simulated_s"] for r in rows if r["policy"] == rows[0]["policy"]
+               and r["dt"] == rows[0]["dt"])
     lines = [
         "# Vortex shedding behind a cylinder: cost per simulated second",
         "",
