@@ -77,7 +77,8 @@ pub fn set_sequential() {
 /// 6.72 s → 4.44 s for two) and 24 087 on tetrahedra (6.75 s → 4.48 s), the 3D LU 1.2×
 /// (9.03 s → 7.40 s); slower below: the coronary bend's 3D LU at 6 693 DOFs 0.21 s →
 /// 0.34 s per factorization, and the 2D LU 1.8× slower even at 57 090 DOFs (4.15 s →
-/// 7.35 s for eight: its fronts are too small for the threads' overhead).
+/// 7.35 s for eight: its fronts are too small for the threads' overhead). (Measured with
+/// faer's LU; the fluid's default LU, [`SymmetricPatternLu`], runs on one thread.)
 pub fn factor_threads(dim: usize, dofs: usize, threads: usize) -> usize {
     if dim == 3 && dofs >= PARALLEL_DOFS {
         threads.max(1)
@@ -394,7 +395,9 @@ impl SymmetricLdlt {
 /// the [`SymmetricLdlt`]; static pivoting, as in SuperLU_DIST), its supernode merged into
 /// its parent and the matrix factored again ([`SymmetricPatternLu::factor`]); what is
 /// still perturbed after that is refined in each solve (at most [`REFINEMENTS`] steps,
-/// while the residual falls). All on the equilibrated matrix `R A C` ([`ruiz`]).
+/// while each halves the residual) and a solve whose residual stays above
+/// [`REFINED_RESIDUAL`] is an error. A column without any entry is an error too. It runs on
+/// one thread (`scene.threads` does not apply); `stats.factorizations` counts every pass. All on the equilibrated matrix `R A C` ([`ruiz`]).
 ///
 /// Its fill is that of `A + Aᵀ`, where [`SparseLu`]'s partial pivoting is bounded by that
 /// of `AᵀA`. Measured on the Q2P1 channel of 57 090 DOFs (160 × 32 quadrilaterals, the
@@ -480,6 +483,10 @@ fn ruiz(a: &SparseMatrix, scaled: &mut Vec<f64>) -> (Vec<f64>, Vec<f64>) {
     (r, c)
 }
 
+/// The largest residual (relative to the right-hand side's largest entry, equilibrated)
+/// a [`SymmetricPatternLu`] solve after perturbed pivots may leave.
+pub const REFINED_RESIDUAL: f64 = 1e-8;
+
 /// The most re-analyses of a [`SymmetricPatternLu`] factorization with perturbed pivots.
 pub const MERGE_PASSES: usize = 2;
 
@@ -492,7 +499,8 @@ const PANEL: usize = 32;
 /// Dense LU with partial pivoting of the `ns × ns` block `d` (column-major, leading
 /// dimension `ld`); a pivot of column `k` below `1e-13 · size(k)` becomes
 /// `± 1e-10 · size(k)` (the sign of `sign(row)`). Returns the perturbed pivots; `piv[k]`
-/// is the row swapped with row `k`.
+/// is the row swapped with row `k`; `Err(k)` for a column `k` without any entry
+/// (`size(k) = 0`: a structurally singular matrix).
 fn dense_lu(
     d: &mut [f64],
     ns: usize,
@@ -501,7 +509,7 @@ fn dense_lu(
     size: impl Fn(usize) -> f64,
     sign: impl Fn(usize) -> f64,
     order: &mut [usize],
-) -> usize {
+) -> Result<usize, usize> {
     use faer::linalg::matmul::matmul;
     use faer::linalg::triangular_solve::solve_unit_lower_triangular_in_place;
     use faer::{Accum, MatRef};
@@ -526,6 +534,9 @@ fn dense_lu(
                     d.swap(k + j * ld, p + j * ld);
                 }
                 order.swap(k, p);
+            }
+            if !(size(k) > 0.0) {
+                return Err(k);
             }
             if m < 1e-13 * size(k) {
                 d[k + k * ld] = sign(order[k]) * 1e-10 * size(k);
@@ -566,11 +577,12 @@ fn dense_lu(
         }
         k0 = k1;
     }
-    perturbed
+    Ok(perturbed)
 }
 
 /// faer's supernodes of the AMD-ordered pattern: the order (`perm[q]` the DOF at place
 /// `q`), the supernodes' first places (and `n`), their rows below the diagonal block.
+#[derive(Clone)]
 struct Supernodes {
     perm: Vec<usize>,
     begin: Vec<usize>,
@@ -590,6 +602,13 @@ impl Supernodes {
         };
         use faer::sparse::linalg::SupernodalThreshold;
         let n = pattern.n;
+        if n == 0 {
+            return Ok(Supernodes {
+                perm: Vec::new(),
+                begin: vec![0],
+                rows: Vec::new(),
+            });
+        }
         let params = || CholeskySymbolicParams {
             supernodal_flop_ratio_threshold: SupernodalThreshold::FORCE_SUPERNODAL,
             ..Default::default()
@@ -713,9 +732,10 @@ impl Supernodes {
 }
 
 impl SymmetricPatternLu {
-    /// The symbolic analysis of `pattern` (structurally symmetric): AMD ordering,
-    /// supernodes (merged where a diagonal block would be singular, [`Supernodes`]),
-    /// and where each of the pattern's entries goes in the factors. `signs`: +1 on
+    /// The symbolic analysis of `pattern` (structurally symmetric): the ordering and the
+    /// supernodes ([`Supernodes::of`]; merged later where a factorization needs it,
+    /// [`SymmetricPatternLu::factor`]), and where each of the pattern's entries goes in the
+    /// factors. `signs`: +1 on
     /// velocities, −1 on pressures (or none).
     pub fn new(pattern: Arc<Pattern>, signs: Option<&[i8]>) -> Result<SymmetricPatternLu, Error> {
         set_sequential();
@@ -841,14 +861,7 @@ impl SymmetricPatternLu {
                 break;
             }
             let t = Instant::now();
-            let supernodes = std::mem::replace(
-                &mut self.supernodes,
-                Supernodes {
-                    perm: Vec::new(),
-                    begin: Vec::new(),
-                    rows: Vec::new(),
-                },
-            );
+            let supernodes = self.supernodes.clone();
             let stats = self.stats;
             *self = SymmetricPatternLu::with_supernodes(self.pattern.clone(), supernodes, merge)?;
             self.stats = stats;
@@ -908,7 +921,13 @@ impl SymmetricPatternLu {
                     _ => 1.0,
                 },
                 &mut order,
-            );
+            )
+            .map_err(|k| {
+                Error::new(format!(
+                    "LU factorization: DOF {} has no entry in its column (singular matrix)",
+                    perm[b + k]
+                ))
+            })?;
             if perturbed > before {
                 self.perturbed_in.push(s);
             }
@@ -971,6 +990,7 @@ impl SymmetricPatternLu {
                         while rt[q] < g {
                             q += 1;
                         }
+                        debug_assert_eq!(rt[q], g, "a row outside the target's pattern");
                         loc.push(nst + q);
                     }
                 }
@@ -1108,11 +1128,22 @@ impl SymmetricPatternLu {
                 if !(now < 0.5 * last) {
                     if now < last {
                         z = trial;
+                        last = now;
                     }
                     break;
                 }
                 z = trial;
                 last = now;
+            }
+            // a perturbed factorization whose refined solve still misses: an error, not
+            // a result
+            let size = rhs.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+            if !(last <= REFINED_RESIDUAL * size) {
+                return Err(Error::new(format!(
+                    "linear solve: residual {last:.2e} of a right-hand side of {size:.2e} after \
+                     {} perturbed pivots and their refinement (singular or ill-conditioned matrix)",
+                    self.perturbed
+                )));
             }
         }
         for inew in 0..n {
@@ -1134,8 +1165,10 @@ impl SymmetricPatternLu {
                 b.len()
             )));
         }
-        for c in b.chunks_mut(n) {
-            self.solve_in_place(c)?;
+        if n > 0 {
+            for c in b.chunks_mut(n) {
+                self.solve_in_place(c)?;
+            }
         }
         Ok(())
     }
@@ -1372,5 +1405,26 @@ mod tests {
                 assert!(plain.merge.iter().any(|&m| m) && res3 < 1e-10, "{res3}");
             }
         }
+        // a column without any entry: one named error, no NaN in the factors
+        let (mut a, signs) = matrix(5, false, &mut seed);
+        for i in 0..a.n() {
+            for k in a.pattern.row_ptr[i]..a.pattern.row_ptr[i + 1] {
+                if a.pattern.col_idx[k] == 7 {
+                    a.values[k] = 0.0;
+                }
+            }
+        }
+        let mut slu = SymmetricPatternLu::new(a.pattern.clone(), Some(&signs)).unwrap();
+        let e = slu.factor(&a, Some(&signs)).unwrap_err().to_string();
+        assert!(e.contains("DOF 7") && e.contains("singular"), "{e}");
+        // an empty system
+        let empty = Arc::new(Pattern {
+            n: 0,
+            row_ptr: vec![0],
+            col_idx: Vec::new(),
+        });
+        let mut lu0 = SymmetricPatternLu::new(empty.clone(), None).unwrap();
+        lu0.factor(&SparseMatrix::zeros(empty), None).unwrap();
+        lu0.solve_columns_in_place(&mut [], 3).unwrap();
     }
 }

@@ -1478,8 +1478,9 @@ impl FluidSolver {
         Ok(x)
     }
 
-    /// [`response`](Self::response) to several loads at once: one pass through the
-    /// factors for all of them ([`fem::linsolve::SparseLu::solve_columns_in_place`]).
+    /// [`response`](Self::response) to several loads at once ([`fem::linsolve::Lu::solve_columns_in_place`]:
+    /// one pass through the factors for all of them with the partial-pivoting LU, one per
+    /// load with the restricted one).
     pub fn responses(&mut self, loads: &[Vec<f64>]) -> Result<Vec<Vec<f64>>, Error> {
         let (Some(step), true) = (&self.current, self.kept) else {
             return Err(Error::new(
