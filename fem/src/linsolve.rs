@@ -967,59 +967,66 @@ impl SymmetricPatternLu {
                 1.0,
                 Par::Seq,
             );
-            let rs = &self.rows[s];
-            let work = &self.work;
-            let mut j0 = 0;
-            while j0 < r {
-                let tsn = self.sup_of[rs[j0]];
-                let (bt, et) = (self.begin[tsn], self.begin[tsn + 1]);
-                let nst = et - bt;
-                let rt = &self.rows[tsn];
-                let ldt = nst + rt.len();
-                let mut j1 = j0;
-                while j1 < r && rs[j1] < et {
-                    j1 += 1;
-                }
-                // the rows' places in the target: its columns, then its pattern
-                loc.clear();
-                let mut q = 0;
-                for &g in &rs[j0..] {
-                    if g < et {
-                        loc.push(g - bt);
-                    } else {
-                        while rt[q] < g {
-                            q += 1;
-                        }
-                        debug_assert_eq!(rt[q], g, "a row outside the target's pattern");
-                        loc.push(nst + q);
-                    }
-                }
-                let (lt_off, ut_off) = (self.l_off[tsn], self.u_off[tsn]);
-                for j in j0..j1 {
-                    let c = rs[j] - bt;
-                    let lcol = &mut self.l[lt_off + c * ldt..lt_off + (c + 1) * ldt];
-                    let scol = &work[j * r..(j + 1) * r];
-                    for (i, &li) in (j0..r).zip(&loc) {
-                        lcol[li] -= scol[i];
-                    }
-                }
-                // U12 of the target, row by row of S (both contiguous in j)
-                for (i, &li) in (j1..r).zip(&loc[j1 - j0..]) {
-                    let urow =
-                        &mut self.u[ut_off + (li - nst) * nst..ut_off + (li - nst + 1) * nst];
-                    let srow = &work[i * r..(i + 1) * r];
-                    for j in j0..j1 {
-                        urow[rs[j] - bt] -= srow[j];
-                    }
-                }
-                j0 = j1;
-            }
+            self.scatter_schur(s, &mut loc);
         }
         self.perturbed = perturbed;
         self.factored = true;
         self.stats.factor_s += t.elapsed().as_secs_f64();
         self.stats.factorizations += 1;
         Ok(())
+    }
+
+    /// Subtract supernode `s`'s Schur update `S = L21 U12` (in `self.work`, `r × r`) from
+    /// its ancestors: per target supernode the columns of `S` in it, `L` below and on its
+    /// diagonal block, `U12` to the right (`loc`: scratch for the rows' places).
+    fn scatter_schur(&mut self, s: usize, loc: &mut Vec<usize>) {
+        let r = self.rows[s].len();
+        let rs = &self.rows[s];
+        let work = &self.work;
+        let mut j0 = 0;
+        while j0 < r {
+            let tsn = self.sup_of[rs[j0]];
+            let (bt, et) = (self.begin[tsn], self.begin[tsn + 1]);
+            let nst = et - bt;
+            let rt = &self.rows[tsn];
+            let ldt = nst + rt.len();
+            let mut j1 = j0;
+            while j1 < r && rs[j1] < et {
+                j1 += 1;
+            }
+            // the rows' places in the target: its columns, then its pattern
+            loc.clear();
+            let mut q = 0;
+            for &g in &rs[j0..] {
+                if g < et {
+                    loc.push(g - bt);
+                } else {
+                    while rt[q] < g {
+                        q += 1;
+                    }
+                    debug_assert_eq!(rt[q], g, "a row outside the target's pattern");
+                    loc.push(nst + q);
+                }
+            }
+            let (lt_off, ut_off) = (self.l_off[tsn], self.u_off[tsn]);
+            for j in j0..j1 {
+                let c = rs[j] - bt;
+                let lcol = &mut self.l[lt_off + c * ldt..lt_off + (c + 1) * ldt];
+                let scol = &work[j * r..(j + 1) * r];
+                for (i, &li) in (j0..r).zip(loc.iter()) {
+                    lcol[li] -= scol[i];
+                }
+            }
+            // U12 of the target, row by row of S (both contiguous in j)
+            for (i, &li) in (j1..r).zip(&loc[j1 - j0..]) {
+                let urow = &mut self.u[ut_off + (li - nst) * nst..ut_off + (li - nst + 1) * nst];
+                let srow = &work[i * r..(i + 1) * r];
+                for j in j0..j1 {
+                    urow[rs[j] - bt] -= srow[j];
+                }
+            }
+            j0 = j1;
+        }
     }
 
     /// `y ← (R A C)⁻¹ y` in the new numbering, with the factors.
