@@ -192,9 +192,10 @@ pub struct Output {
     pub end: Option<f64>,
     /// the fields to write (default: all the process writes); the geometry always
     pub fields: Option<Vec<String>>,
-    /// `"binary"` (zlib-compressed, the default) or `"ascii"`
+    /// `"binary"` (zlib-compressed inline base64, the default), `"appended"` (the same
+    /// blocks raw in an appended section, a quarter smaller) or `"ascii"`
     pub format: Option<crate::io::vtu::VtuFormat>,
-    /// `"double"` (the default: every bit) or `"single"` field values
+    /// `"double"` (the default: every bit) or `"single"` field values and coordinates
     pub precision: Option<crate::io::vtu::Precision>,
     /// write VTU/PVD at all (default true)
     pub vtu: Option<bool>,

@@ -605,7 +605,7 @@ impl FluidSolver {
             .find(|&n| (0..3).any(|k| (mesh.nodes[n][k] - self.mesh.nodes[n][k]).abs() > tol));
         if let Some(n) = moved {
             return Err(err(format!(
-                "node {n} is at {:?}, the scene's mesh has it at {:?}: not the same mesh",
+                "node {n} is at {:?}, the scene's mesh has it at {:?}: not the same mesh (or a frame written with output.precision = \"single\", whose coordinates are rounded: an initial condition needs \"double\")",
                 mesh.nodes[n], self.mesh.nodes[n]
             )));
         }

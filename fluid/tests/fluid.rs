@@ -1465,18 +1465,25 @@ fn output_by_time_with_chosen_fields_and_the_step_history() {
         "{history}"
     );
     assert!((rows[19][1] - 1.0).abs() < 1e-12);
-    // the encodings: binary double is exact, single is float rounding
+    // the encodings: double is exact, single is float rounding, inline base64 or raw
+    // appended alike
     let mut solver = FluidSolver::new(&scene(TAYLOR_GREEN, &[])).unwrap();
     solver.step(0.1).unwrap();
-    for (precision, tolerance) in [("double", 0.0), ("single", 6e-8)] {
+    let mut sizes = Vec::new();
+    for (format, precision, tolerance) in [
+        ("binary", "double", 0.0),
+        ("binary", "single", 6e-8),
+        ("appended", "double", 0.0),
+        ("appended", "single", 6e-8),
+    ] {
         let sc = scene(
             TAYLOR_GREEN,
             &[(
                 "fluid.output",
-                &format!("{{ precision = \"{precision}\" }}"),
+                &format!("{{ precision = \"{precision}\", format = \"{format}\" }}"),
             )],
         );
-        let dir = out.join(precision);
+        let dir = out.join(format!("{format}-{precision}"));
         std::fs::create_dir_all(&dir).unwrap();
         let mut od = fem::io::OutputDir::create(
             Some(&dir),
@@ -1488,8 +1495,14 @@ fn output_by_time_with_chosen_fields_and_the_step_history() {
         .unwrap();
         od.frame((1, 1), 1, 0.1, |f| solver.write_vtu(f)).unwrap();
         let file = dir.join("fluid-00001.vtu");
-        // the coordinates exact in either precision
-        assert_eq!(fem::io::vtu::read(&file).unwrap().nodes, solver.mesh.nodes);
+        sizes.push(std::fs::metadata(&file).unwrap().len());
+        // the coordinates exact in double precision, rounded to Float32 in single
+        let nodes = fem::io::vtu::read(&file).unwrap().nodes;
+        for (a, b) in nodes.iter().zip(&solver.mesh.nodes) {
+            for k in 0..3 {
+                assert!((a[k] - b[k]).abs() <= tolerance * b[k].abs(), "{a:?} {b:?}");
+            }
+        }
         let v = &fem::io::vtu::read_point_data(&file).unwrap()["velocity"];
         let d = solver.dim;
         let mut worst = 0.0f64;
@@ -1499,9 +1512,12 @@ fn output_by_time_with_chosen_fields_and_the_step_history() {
                 worst = worst.max((x[c] - u).abs() / u.abs().max(1e-300));
             }
         }
-        println!("{precision}: largest relative difference {worst:.2e}");
+        println!("{format} {precision}: largest relative difference {worst:.2e}");
         assert!(worst <= tolerance, "{precision}: {worst}");
     }
+    // bytes: binary double, single; appended double, single (no base64: a quarter less)
+    println!("frame sizes {sizes:?}");
+    assert!(sizes[2] < sizes[0] && sizes[3] < sizes[1] && sizes[1] < sizes[0]);
     // bad settings are named with what is allowed
     for (value, expect) in [
         ("{ every = 0.1, interval = 2 }", "give one"),
@@ -1513,7 +1529,7 @@ fn output_by_time_with_chosen_fields_and_the_step_history() {
         ),
         (
             "{ format = \"hdf5\" }",
-            "unknown variant `hdf5`, expected `binary` or `ascii`",
+            "unknown variant `hdf5`, expected one of `binary`, `ascii`, `appended`",
         ),
     ] {
         let sets = [("fluid.output".to_string(), value.to_string())];

@@ -157,13 +157,9 @@ fn result_vtu_and_pvd_series() {
         let p: Vec<f64> = mesh.nodes.iter().map(|x| x[0] + t).collect();
         let tags: Vec<f64> = mesh.cell_tags.iter().map(|&t| t as f64).collect();
         let name = format!("flow-{step:04}.vtu");
-        // the last frame in the compressed binary form, the others as text
+        // the first frame as text, the second raw appended, the last inline binary
         let format = Encoding {
-            format: if step == 2 {
-                VtuFormat::Binary
-            } else {
-                VtuFormat::Ascii
-            },
+            format: [VtuFormat::Ascii, VtuFormat::Appended, VtuFormat::Binary][step],
             precision: Precision::Double,
         };
         write_fields(
@@ -189,7 +185,7 @@ fn result_vtu_and_pvd_series() {
             format,
         )
         .unwrap();
-        if step == 2 {
+        if step > 0 {
             // our reader gives back every bit of the binary arrays
             let path = dir.join(&name);
             let back = fem::io::vtu::read_point_data(&path).unwrap();
@@ -211,12 +207,25 @@ m = meshio.read(sys.argv[1])
 assert m.cells[0].type == "hexahedron27" and len(m.cells[0].data) == 8
 v, p = m.point_data["velocity"], m.point_data["pressure"]
 assert v.shape == (125, 3) and p.shape == (125,)
-x = m.points
-assert numpy.allclose(v[:, 0], 0.2 * x[:, 1]) and numpy.allclose(v[:, 1], -x[:, 0])
-assert numpy.allclose(p, x[:, 0] + 0.2)
-meshio.write(sys.argv[2], m)  # meshio's own binary: zlib, UInt32 headers
+x, t = m.points, float(sys.argv[3])
+assert numpy.array_equal(v[:, 0], t * x[:, 1]) and numpy.array_equal(v[:, 1], -x[:, 0])
+assert numpy.array_equal(p, x[:, 0] + t)
+if sys.argv[2] != "-":
+    meshio.write(sys.argv[2], m)  # meshio's own binary: zlib, UInt32 headers
 print("ok")
 "#;
+    // meshio reads the raw appended frame
+    let r = std::process::Command::new(fsi_tests::python())
+        .args([
+            "-c",
+            check,
+            dir.join("flow-0001.vtu").to_str().unwrap(),
+            "-",
+            "0.1",
+        ])
+        .output()
+        .expect("python with meshio");
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
     let theirs = dir.join("meshio-binary.vtu");
     let r = std::process::Command::new(fsi_tests::python())
         .args([
@@ -224,6 +233,7 @@ print("ok")
             check,
             dir.join("flow-0002.vtu").to_str().unwrap(),
             theirs.to_str().unwrap(),
+            "0.2",
         ])
         .output()
         .expect("python with meshio");

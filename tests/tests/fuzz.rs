@@ -60,6 +60,15 @@ fn the_vtu_reader_never_panics() {
     fem::io::vtu::write_fields(&path, &mesh, &[field], &[], binary).unwrap();
     assert_eq!(fem::io::vtu::read_point_data(&path).unwrap()["p"], values);
     fuzz("binary VTU", &path, 0xb64);
+    // the same raw appended: offsets, unencoded headers and blocks
+    let path = dir.join("appended.vtu");
+    let appended = fem::io::vtu::Encoding {
+        format: fem::io::vtu::VtuFormat::Appended,
+        ..binary
+    };
+    fem::io::vtu::write_fields(&path, &mesh, &[field], &[], appended).unwrap();
+    assert_eq!(fem::io::vtu::read_point_data(&path).unwrap()["p"], values);
+    fuzz("appended VTU", &path, 0xa99);
 }
 
 #[test]

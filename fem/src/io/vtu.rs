@@ -10,8 +10,11 @@
 //! ([`VtuFormat::Binary`]), as VTK's inline binary: little-endian values in blocks of
 //! [`BLOCK`] bytes, each zlib-compressed, a `UInt64` header `[blocks, block size, last
 //! block's size, compressed sizes…]`, header and blocks each base64-encoded
-//! (`compressor="vtkZLibDataCompressor"`), as ParaView writes and meshio reads. The
-//! readers read both, and uncompressed binary arrays.
+//! (`compressor="vtkZLibDataCompressor"`), as ParaView writes and meshio reads; or
+//! ([`VtuFormat::Appended`]) the same header and blocks unencoded, one after the other in
+//! a raw `<AppendedData encoding="raw">` section after the grid, each array naming its
+//! `offset` there (a quarter smaller: no base64). The readers read all three, and
+//! uncompressed binary arrays.
 
 use crate::element::CellShape;
 use crate::mesh::{Mesh, Region};
@@ -28,17 +31,20 @@ pub enum VtuFormat {
     Binary,
     /// decimal text, every digit of each value
     Ascii,
+    /// the zlib blocks raw in an appended section (a quarter smaller than `Binary`)
+    Appended,
 }
 
-/// The precision of the field values in a result file (`output.precision`): the
-/// coordinates and the connectivity are always exact.
+/// The precision of the field values and coordinates in a result file
+/// (`output.precision`): the connectivity is always exact.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Precision {
     /// Float64: the discrete solution exactly (for initial conditions and analysis)
     #[default]
     Double,
-    /// Float32: relative rounding 6e-8, half the size again (for viewing long runs)
+    /// Float32 values and coordinates: relative rounding 6e-8, half the size again (for
+    /// viewing long runs; not an initial condition, whose mesh must match to 1e-9)
     Single,
 }
 
@@ -127,7 +133,14 @@ impl Raw<'_> {
 /// One `<DataArray>` with its attributes (`name`: empty for none; `ncomp` values per
 /// tuple, written without `NumberOfComponents` when 1 so that readers give scalars one
 /// dimension).
-fn data_array(s: &mut String, name: &str, ncomp: usize, raw: &Raw, format: VtuFormat) {
+fn data_array(
+    s: &mut String,
+    appended: &mut Vec<u8>,
+    name: &str,
+    ncomp: usize,
+    raw: &Raw,
+    format: VtuFormat,
+) {
     let comps = if ncomp == 1 {
         String::new()
     } else {
@@ -139,7 +152,14 @@ fn data_array(s: &mut String, name: &str, ncomp: usize, raw: &Raw, format: VtuFo
         format!(" Name=\"{name}\"")
     };
     let (ty, f) = (raw.type_name(), format_name(format));
-    let _ = writeln!(s, "<DataArray type=\"{ty}\"{name}{comps} format=\"{f}\">");
+    let offset = match format {
+        VtuFormat::Appended => format!(" offset=\"{}\"", appended.len()),
+        _ => String::new(),
+    };
+    let _ = writeln!(
+        s,
+        "<DataArray type=\"{ty}\"{name}{comps} format=\"{f}\"{offset}>"
+    );
     match format {
         VtuFormat::Ascii => {
             for k in 0..raw.len() {
@@ -150,8 +170,15 @@ fn data_array(s: &mut String, name: &str, ncomp: usize, raw: &Raw, format: VtuFo
             }
         }
         VtuFormat::Binary => {
-            s.push_str(&compressed(&raw.bytes()));
+            let (header, data) = compressed(&raw.bytes());
+            s.push_str(&super::base64::encode(&header));
+            s.push_str(&super::base64::encode(&data));
             s.push('\n');
+        }
+        VtuFormat::Appended => {
+            let (header, data) = compressed(&raw.bytes());
+            appended.extend_from_slice(&header);
+            appended.extend_from_slice(&data);
         }
     }
     s.push_str("</DataArray>\n");
@@ -170,13 +197,13 @@ fn format_name(format: VtuFormat) -> &'static str {
     match format {
         VtuFormat::Ascii => "ascii",
         VtuFormat::Binary => "binary",
+        VtuFormat::Appended => "appended",
     }
 }
 
-/// VTK's zlib-compressed inline binary of `bytes`: the base64 of the `UInt64` header
-/// `[blocks, BLOCK, size of the last block if partial else 0, compressed sizes…]`
-/// followed by the base64 of the compressed blocks.
-fn compressed(bytes: &[u8]) -> String {
+/// VTK's zlib-compressed binary of `bytes`: the `UInt64` header `[blocks, BLOCK, size of
+/// the last block if partial else 0, compressed sizes…]` and the compressed blocks.
+fn compressed(bytes: &[u8]) -> (Vec<u8>, Vec<u8>) {
     use std::io::Write as _;
     let mut header: Vec<u64> = vec![0, BLOCK as u64, (bytes.len() % BLOCK) as u64];
     let mut data = Vec::new();
@@ -189,10 +216,7 @@ fn compressed(bytes: &[u8]) -> String {
         data.extend_from_slice(&c);
     }
     header[0] = (header.len() - 3) as u64;
-    let header: Vec<u8> = header.iter().flat_map(|x| x.to_le_bytes()).collect();
-    let mut s = super::base64::encode(&header);
-    s.push_str(&super::base64::encode(&data));
-    s
+    (header.iter().flat_map(|x| x.to_le_bytes()).collect(), data)
 }
 
 /// Serialise cells `(vtk type, nodes)` with point and cell data.
@@ -203,7 +227,7 @@ fn grid(
     cell_data: &[Field],
     comment: &str,
     encoding: Encoding,
-) -> Result<String, Error> {
+) -> Result<Vec<u8>, Error> {
     let format = encoding.format;
     let single = encoding.precision == Precision::Single;
     for f in point_data.iter().chain(cell_data) {
@@ -246,9 +270,10 @@ fn grid(
         let _ = writeln!(s, "<!-- {comment} -->");
     }
     let compressor = match format {
-        VtuFormat::Binary => " compressor=\"vtkZLibDataCompressor\"",
+        VtuFormat::Binary | VtuFormat::Appended => " compressor=\"vtkZLibDataCompressor\"",
         VtuFormat::Ascii => "",
     };
+    let mut appended = Vec::new();
     let _ = writeln!(
         s,
         "<VTKFile type=\"UnstructuredGrid\" version=\"1.0\" byte_order=\"LittleEndian\" header_type=\"UInt64\"{compressor}>\n<UnstructuredGrid>"
@@ -260,17 +285,22 @@ fn grid(
         cells.len()
     );
     s.push_str("<PointData>\n");
+    let a = &mut appended;
     for f in point_data {
-        data_array(&mut s, f.name, f.ncomp, &raw(f, single), format);
+        data_array(&mut s, a, f.name, f.ncomp, &raw(f, single), format);
     }
     s.push_str("</PointData>\n<CellData>\n");
     for f in cell_data {
-        data_array(&mut s, f.name, f.ncomp, &raw(f, single), format);
+        data_array(&mut s, a, f.name, f.ncomp, &raw(f, single), format);
     }
     s.push_str("</CellData>\n<Points>\n");
     let xyz: Vec<f64> = nodes.iter().flatten().copied().collect();
-    // the coordinates always exact (a frame's mesh is checked against the scene's)
-    data_array(&mut s, "", 3, &Raw::Float64(&xyz), format);
+    let points = Field {
+        name: "",
+        ncomp: 3,
+        values: &xyz,
+    };
+    data_array(&mut s, a, "", 3, &raw(&points, single), format);
     s.push_str("</Points>\n<Cells>\n");
     let connectivity: Vec<i64> = cells
         .iter()
@@ -289,11 +319,18 @@ fn grid(
         true => Raw::Int32(v.into_iter().map(|x| x as i32).collect()),
         false => Raw::Int64(v),
     };
-    data_array(&mut s, "connectivity", 1, &index(connectivity), format);
-    data_array(&mut s, "offsets", 1, &index(offsets), format);
-    data_array(&mut s, "types", 1, &Raw::UInt8(types), format);
-    s.push_str("</Cells>\n</Piece>\n</UnstructuredGrid>\n</VTKFile>\n");
-    Ok(s)
+    data_array(&mut s, a, "connectivity", 1, &index(connectivity), format);
+    data_array(&mut s, a, "offsets", 1, &index(offsets), format);
+    data_array(&mut s, a, "types", 1, &Raw::UInt8(types), format);
+    s.push_str("</Cells>\n</Piece>\n</UnstructuredGrid>\n");
+    let mut out = s.into_bytes();
+    if format == VtuFormat::Appended {
+        out.extend_from_slice(b"<AppendedData encoding=\"raw\">\n_");
+        out.extend_from_slice(&appended);
+        out.extend_from_slice(b"\n</AppendedData>\n");
+    }
+    out.extend_from_slice(b"</VTKFile>\n");
+    Ok(out)
 }
 
 fn region_comment(mesh: &Mesh) -> String {
@@ -333,7 +370,7 @@ pub fn write_mesh(path: &Path, mesh: &Mesh) -> Result<(), Error> {
             precision: Precision::Double,
         },
     )?;
-    super::write_atomic(path, text.as_bytes())
+    super::write_atomic(path, &text)
 }
 
 /// Write a result: the mesh cells with point data on the mesh nodes and cell data per
@@ -349,7 +386,7 @@ pub fn write_fields(
         .map(|c| (mesh.shape.vtk_type(), mesh.cell_nodes(c).to_vec()))
         .collect();
     let text = grid(&mesh.nodes, &cells, point_data, cell_data, "", encoding)?;
-    super::write_atomic(path, text.as_bytes())
+    super::write_atomic(path, &text)
 }
 
 /// Write a VTU of the cells given as (VTK cell type, node indices) over `nodes`, with
@@ -363,7 +400,7 @@ pub fn write_cells(
     encoding: Encoding,
 ) -> Result<(), Error> {
     let text = grid(nodes, cells, point_data, cell_data, "", encoding)?;
-    super::write_atomic(path, text.as_bytes())
+    super::write_atomic(path, &text)
 }
 
 /// Write a ParaView collection of `(time, file)` entries (file names relative to the pvd).
@@ -415,15 +452,53 @@ fn attribute<'a>(tag: &'a str, key: &str) -> Option<&'a str> {
     tag[k..].split('"').next()
 }
 
-/// How a file's binary arrays are laid out: its `<VTKFile>` attributes.
+/// How a file's binary arrays are laid out: its `<VTKFile>` attributes, and its raw
+/// appended data (empty when it has none).
 #[derive(Clone, Copy)]
-struct Layout {
+struct Layout<'a> {
     /// bytes of a header item (`header_type`: UInt32, the default, or UInt64)
     header: usize,
     zlib: bool,
+    appended: &'a [u8],
 }
 
-fn layout(text: &str) -> Result<Layout, String> {
+/// A `.vtu` read whole: the XML text before any `<AppendedData>` and the raw bytes of
+/// that section after its `_` marker (the base of the arrays' offsets).
+fn read_vtu(path: &Path) -> Result<(String, Vec<u8>), Error> {
+    let bytes = std::fs::read(path)
+        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    let find = |what: &[u8], from: usize| {
+        bytes[from.min(bytes.len())..]
+            .windows(what.len())
+            .position(|w| w == what)
+            .map(|k| k + from)
+    };
+    let (text, appended) = match find(b"<AppendedData", 0) {
+        None => (&bytes[..], &[][..]),
+        Some(start) => {
+            let tag = &bytes[start..find(b">", start).unwrap_or(bytes.len())];
+            if !tag.windows(14).any(|w| w == b"encoding=\"raw\"") {
+                return Err(Error::new(format!(
+                    "{}: <AppendedData> not raw (allowed: encoding=\"raw\")",
+                    path.display()
+                )));
+            }
+            let mark = find(b"_", start).ok_or_else(|| {
+                Error::new(format!(
+                    "{}: <AppendedData> without its '_' marker",
+                    path.display()
+                ))
+            })?;
+            (&bytes[..start], &bytes[mark + 1..])
+        }
+    };
+    Ok((
+        String::from_utf8_lossy(text).into_owned(),
+        appended.to_vec(),
+    ))
+}
+
+fn layout<'a>(text: &str, appended: &'a [u8]) -> Result<Layout<'a>, String> {
     let tag = text
         .find("<VTKFile")
         .and_then(|k| text[k..].find('>').map(|e| &text[k..k + e]))
@@ -445,41 +520,115 @@ fn layout(text: &str) -> Result<Layout, String> {
             ))
         }
     };
-    Ok(Layout { header, zlib })
+    Ok(Layout {
+        header,
+        zlib,
+        appended,
+    })
+}
+
+/// Header item `k` of `hb` bytes in `b` (which holds it).
+fn item(b: &[u8], k: usize, hb: usize) -> u64 {
+    let mut x = [0u8; 8];
+    x[..hb].copy_from_slice(&b[k * hb..(k + 1) * hb]);
+    u64::from_le_bytes(x)
+}
+
+/// The bytes of a raw appended array at `offset` (its header and blocks unencoded).
+fn appended_bytes(tag: &str, layout: Layout) -> Result<Vec<u8>, String> {
+    let offset: usize = attribute(tag, "offset")
+        .and_then(|o| o.parse().ok())
+        .ok_or("format=\"appended\" without a whole-number offset")?;
+    let hb = layout.header;
+    let raw = layout
+        .appended
+        .get(offset..)
+        .filter(|r| r.len() >= hb)
+        .ok_or(format!(
+            "offset {offset} beyond the {} bytes of appended data",
+            layout.appended.len()
+        ))?;
+    if !layout.zlib {
+        let n = item(raw, 0, hb) as usize;
+        return raw
+            .get(hb..hb.saturating_add(n))
+            .map(<[u8]>::to_vec)
+            .ok_or(format!("an array of {n} bytes runs past the appended data"));
+    }
+    let blocks = item(raw, 0, hb) as usize;
+    let hlen = blocks
+        .checked_add(3)
+        .and_then(|b| b.checked_mul(hb))
+        .filter(|&h| h <= raw.len())
+        .ok_or(format!(
+            "a header of {blocks} blocks runs past the appended data"
+        ))?;
+    inflate(&raw[..hlen], &raw[hlen..], hb)
+}
+
+/// The blocks of a zlib-compressed array: `header` `[blocks, block size, last block's
+/// size, compressed sizes…]` (items of `hb` bytes, all present) over the blocks `data`.
+fn inflate(header: &[u8], data: &[u8], hb: usize) -> Result<Vec<u8>, String> {
+    let blocks = item(header, 0, hb) as usize;
+    let (size, last) = (item(header, 1, hb) as usize, item(header, 2, hb) as usize);
+    let mut out = Vec::new();
+    let mut at = 0usize;
+    for k in 0..blocks {
+        let c = item(header, 3 + k, hb) as usize;
+        let block = data
+            .get(at..at.saturating_add(c))
+            .ok_or(format!("block {k} of {c} bytes runs past the data"))?;
+        at += c;
+        let want = if k + 1 == blocks && last > 0 {
+            last
+        } else {
+            size
+        };
+        let mut inflated = Vec::new();
+        use std::io::Read as _;
+        flate2::read::ZlibDecoder::new(block)
+            .take(want as u64)
+            .read_to_end(&mut inflated)
+            .map_err(|e| format!("block {k}: {e}"))?;
+        if inflated.len() != want {
+            return Err(format!(
+                "block {k} inflates to {} bytes, its header says {want}",
+                inflated.len()
+            ));
+        }
+        out.extend_from_slice(&inflated);
+    }
+    Ok(out)
 }
 
 /// The values of the array with opening tag `tag` and text `body`, as f64: text
-/// (`format="ascii"`) or inline binary (base64, zlib-compressed or not, as `layout`
-/// says). Every size in a binary header is checked against the data it describes, and
-/// a block inflates to at most its stated size, so no length field can make the reader
-/// allocate beyond a bounded multiple of the file's size.
+/// (`format="ascii"`), inline binary (base64, zlib-compressed or not, as `layout`
+/// says) or raw appended (at the tag's `offset` in `layout`'s appended data). Every size
+/// in a binary header is checked against the data it describes, and a block inflates to
+/// at most its stated size, so no length field can make the reader allocate beyond a
+/// bounded multiple of the file's size.
 fn decode(tag: &str, body: &str, layout: Layout) -> Result<Vec<f64>, String> {
     let ty = attribute(tag, "type").unwrap_or("Float64");
-    match attribute(tag, "format").unwrap_or("ascii") {
+    let appended = match attribute(tag, "format").unwrap_or("ascii") {
         "ascii" => {
             return body
                 .split_whitespace()
                 .map(|v| v.parse::<f64>().map_err(|_| format!("bad number '{v}'")))
                 .collect()
         }
-        "binary" => {}
-        f => {
-            return Err(format!(
-                "format=\"{f}\": allowed ascii or binary (not appended)"
-            ))
-        }
-    }
+        "binary" => false,
+        "appended" => true,
+        f => return Err(format!("format=\"{f}\": allowed ascii, binary or appended")),
+    };
     let body = body.trim();
     let hb = layout.header;
     let chars = |bytes: usize| bytes.div_ceil(3) * 4;
-    let item = |b: &[u8], k: usize| -> u64 {
-        let mut x = [0u8; 8];
-        x[..hb].copy_from_slice(&b[k * hb..(k + 1) * hb]);
-        u64::from_le_bytes(x)
-    };
+    let item = |b: &[u8], k: usize| item(b, k, hb);
     let b64 = |t: &str| super::base64::decode(t).map_err(|e| e.0);
     let prefix = |n: usize| body.get(..n.min(body.len())).unwrap_or("");
-    let bytes = if layout.zlib {
+    let bytes = if appended {
+        appended_bytes(tag, layout)?
+    } else if layout.zlib {
         let first = b64(prefix(chars(hb)))?;
         if first.len() < hb {
             return Err("a binary array shorter than its header".into());
@@ -496,36 +645,7 @@ fn decode(tag: &str, body: &str, layout: Layout) -> Result<Vec<f64>, String> {
         if header.len() < hb * (3 + blocks) || body.len() < hchars {
             return Err("a binary array shorter than its header".into());
         }
-        let (size, last) = (item(&header, 1) as usize, item(&header, 2) as usize);
-        let data = b64(&body[hchars..])?;
-        let mut out = Vec::new();
-        let mut at = 0usize;
-        for k in 0..blocks {
-            let c = item(&header, 3 + k) as usize;
-            let block = data
-                .get(at..at.saturating_add(c))
-                .ok_or(format!("block {k} of {c} bytes runs past the data"))?;
-            at += c;
-            let want = if k + 1 == blocks && last > 0 {
-                last
-            } else {
-                size
-            };
-            let mut inflated = Vec::new();
-            use std::io::Read as _;
-            flate2::read::ZlibDecoder::new(block)
-                .take(want as u64)
-                .read_to_end(&mut inflated)
-                .map_err(|e| format!("block {k}: {e}"))?;
-            if inflated.len() != want {
-                return Err(format!(
-                    "block {k} inflates to {} bytes, its header says {want}",
-                    inflated.len()
-                ));
-            }
-            out.extend_from_slice(&inflated);
-        }
-        out
+        inflate(&header, &b64(&body[hchars..])?, hb)?
     } else {
         // the header and the data as separate base64 streams (VTK) or as one
         let head = prefix(chars(hb));
@@ -599,21 +719,22 @@ pub type Arrays = std::collections::HashMap<String, Vec<f64>>;
 /// The mesh, point data and cell data of a result file, read and decoded once.
 pub fn read_frame(path: &Path) -> Result<Frame, Error> {
     let name = path.display().to_string();
-    let text = super::read_text(path)?;
+    let (text, appended) = read_vtu(path)?;
     Ok((
-        parse(&text, &name)?,
-        arrays(&text, &name, "PointData")?,
-        arrays(&text, &name, "CellData")?,
+        parse(&text, &appended, &name)?,
+        arrays(&text, &appended, &name, "PointData")?,
+        arrays(&text, &appended, &name, "CellData")?,
     ))
 }
 
 fn read_arrays(path: &Path, section: &str) -> Result<Arrays, Error> {
-    let text = super::read_text(path)?;
-    arrays(&text, &path.display().to_string(), section)
+    let (text, appended) = read_vtu(path)?;
+    arrays(&text, &appended, &path.display().to_string(), section)
 }
 
-/// The arrays of `section` (PointData, CellData) of file text `text` named `name`.
-fn arrays(text: &str, name: &str, section: &str) -> Result<Arrays, Error> {
+/// The arrays of `section` (PointData, CellData) of file text `text` (with its raw
+/// `appended` data) named `name`.
+fn arrays(text: &str, appended: &[u8], name: &str, section: &str) -> Result<Arrays, Error> {
     let err = |m: &str| Error::new(format!("{name}: {m}"));
     let start = text
         .find(&format!("<{section}"))
@@ -622,7 +743,7 @@ fn arrays(text: &str, name: &str, section: &str) -> Result<Arrays, Error> {
         + text[start..]
             .find(&format!("</{section}>"))
             .ok_or_else(|| err(&format!("no </{section}>")))?;
-    let layout = layout(text).map_err(|e| err(&e))?;
+    let layout = layout(text, appended).map_err(|e| err(&e))?;
     let mut rest = &text[start..end];
     let mut out = std::collections::HashMap::new();
     while let Some(k) = rest.find("<DataArray") {
@@ -646,23 +767,21 @@ fn arrays(text: &str, name: &str, section: &str) -> Result<Arrays, Error> {
     Ok(out)
 }
 
-/// Read a `.vtu` mesh as written by [`write_mesh`] (or by meshio, ASCII or inline
-/// binary): the highest-dimensional quadratic cells become the mesh, facets with a
-/// `region` value become boundary facets.
+/// Read a `.vtu` mesh as written by [`write_mesh`] (or by meshio or ParaView: ASCII,
+/// inline binary or raw appended): the highest-dimensional quadratic cells become the
+/// mesh, facets with a `region` value become boundary facets.
 pub fn read(path: &Path) -> Result<Mesh, Error> {
-    parse(&super::read_text(path)?, &path.display().to_string())
+    let (text, appended) = read_vtu(path)?;
+    parse(&text, &appended, &path.display().to_string())
 }
 
-/// The mesh of file text `text` named `name` ([`read`]).
-fn parse(text: &str, name: &str) -> Result<Mesh, Error> {
+/// The mesh of file text `text` (with its raw `appended` data) named `name` ([`read`]).
+fn parse(text: &str, appended: &[u8], name: &str) -> Result<Mesh, Error> {
     let err = |m: &str| Error::new(format!("{name}: {m}"));
     if !text.contains("<VTKFile") {
         return Err(err("not a VTK XML file (no <VTKFile> element; allowed: a .vtu as ParaView or meshio write it)"));
     }
-    if text.contains("format=\"appended\"") {
-        return Err(err("appended VTU data is not supported (allowed: format=\"ascii\" or \"binary\", inline; with meshio write binary=True or False, not appended)"));
-    }
-    let layout = layout(text).map_err(|e| err(&e))?;
+    let layout = layout(text, appended).map_err(|e| err(&e))?;
     let nums = |key: &str| -> Result<Vec<f64>, Error> {
         let (tag, body) =
             array_text(text, key).ok_or_else(|| err(&format!("no DataArray {key}")))?;
