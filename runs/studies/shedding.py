@@ -40,14 +40,20 @@ SCALE = 2.0 / (1.0 * 1.0**2 * 0.1)  # C = 2 F / (rho U^2 D)
 # (label, dt, extra --set keys)
 BEFORE = ['fluid.newton.pivoting="partial"', 'fluid.newton.matrix="symmetric"',
           'fluid.newton.reuse_ratio=0.1']
+# the fluid's default Newton tolerances (the reference's too)
+TIGHT = ["fluid.newton.rtol=1e-8", "fluid.newton.utol=1e-8"]
 POLICIES = [
-    ("before: partial-pivoting LU, refactored below 10x contraction", 0.01, BEFORE),
-    ("restricted-pivoting LU, refactored below 2.5x contraction (the scene's)", 0.01, []),
-    ("restricted-pivoting LU, refactored below 2.5x contraction (the scene's)", 0.005, []),
-    ("restricted-pivoting LU, refactored below 2.5x contraction (the scene's)", 0.02, []),
+    ("before: partial-pivoting LU, refactored below 10x contraction, tolerances 1e-8", 0.01,
+     BEFORE + TIGHT),
+    ("restricted-pivoting LU, refactored below 2.5x contraction, tolerances 1e-8", 0.01, TIGHT),
+    ("the same, tolerances 1e-3", 0.01, ["fluid.newton.rtol=1e-3", "fluid.newton.utol=1e-3"]),
+    ("the same, tolerances 1e-4 (the scene's)", 0.01, []),
+    ("the same, tolerances 1e-4 (the scene's)", 0.005, []),
+    ("the same, tolerances 1e-4 (the scene's)", 0.02, []),
     ("the same, extrapolated convection", 0.01, ['fluid.convection="extrapolated"']),
     # the machine's speed drifts by up to 40 % over minutes: the first policy again, last
-    ("before: partial-pivoting LU, refactored below 10x contraction", 0.01, BEFORE),
+    ("before: partial-pivoting LU, refactored below 10x contraction, tolerances 1e-8", 0.01,
+     BEFORE + TIGHT),
 ]
 
 
@@ -92,12 +98,12 @@ def main():
     spin = os.path.join(work, "spin-up")
     if not os.path.exists(os.path.join(spin, "summary.json")):
         print(f"spin-up to t = {a.spin_up} ...", flush=True)
-        run(spin, a.spin_up, 0.01, [])
+        run(spin, a.spin_up, 0.01, TIGHT)
     initial = os.path.join(spin, f"fluid-{int(round(a.spin_up / 0.01)):05d}.vtu")
 
     ref_dir = os.path.join(work, f"reference-{a.seconds:g}")
     print("reference, dt = 0.0025 ...", flush=True)
-    rs, rt, rfx, rfy, rframe = run(ref_dir, a.seconds, 0.0025, [], initial,
+    rs, rt, rfx, rfy, rframe = run(ref_dir, a.seconds, 0.0025, TIGHT, initial,
                                    reuse=os.path.exists(os.path.join(ref_dir, "summary.json")))
     uref = velocity(rframe)
     speed = np.abs(uref).max()
