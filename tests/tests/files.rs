@@ -195,6 +195,45 @@ fn result_vtu_and_pvd_series() {
             assert_eq!(m.nodes, mesh.nodes);
             assert_eq!(m.cells, mesh.cells);
         }
+        if step == 1 {
+            let bytes = std::fs::read(dir.join(&name)).unwrap();
+            let (at, _) = bytes
+                .windows(13)
+                .enumerate()
+                .find(|(_, w)| *w == b"<AppendedData")
+                .unwrap();
+            let head = String::from_utf8(bytes[..at].to_vec()).unwrap();
+            let edited = |head: String| [head.as_bytes(), &bytes[at..]].concat();
+            // VTK's empty elements `<DataArray .../>` read the same
+            let empty = dir.join("empty-elements.vtu");
+            std::fs::write(&empty, edited(head.replace(">\n</DataArray>", "/>"))).unwrap();
+            assert_eq!(
+                fem::io::vtu::read_point_data(&empty).unwrap()["velocity"],
+                vel
+            );
+            assert_eq!(fem::io::vtu::read(&empty).unwrap().nodes, mesh.nodes);
+            // two arrays at one offset: refused (a block could be inflated many times)
+            let first = |h: &str| {
+                let k = h.find("offset=\"").unwrap() + 8;
+                h[k..].split('"').next().unwrap().to_string()
+            };
+            let pressure = head.find("Name=\"pressure\"").unwrap();
+            let (a, b) = head.split_at(pressure);
+            let shared = format!(
+                "{a}{}",
+                b.replacen(
+                    &format!("offset=\"{}\"", first(b)),
+                    &format!("offset=\"{}\"", first(&head)),
+                    1,
+                )
+            );
+            let twice = dir.join("shared-offset.vtu");
+            std::fs::write(&twice, edited(shared)).unwrap();
+            let e = fem::io::vtu::read_point_data(&twice)
+                .unwrap_err()
+                .to_string();
+            assert!(e.contains("a second array at appended offset 0"), "{e}");
+        }
         entries.push((t, name));
     }
     write_pvd(&dir.join("flow.pvd"), &entries).unwrap();

@@ -230,7 +230,13 @@ fn grid(
 ) -> Result<Vec<u8>, Error> {
     let format = encoding.format;
     let single = encoding.precision == Precision::Single;
-    for f in point_data.iter().chain(cell_data) {
+    let xyz: Vec<f64> = nodes.iter().flatten().copied().collect();
+    let points = Field {
+        name: "point coordinates",
+        ncomp: 3,
+        values: &xyz,
+    };
+    for f in point_data.iter().chain(cell_data).chain([&points]) {
         if single {
             if let Some(k) = f.values.iter().position(|v| v.abs() > f64::from(f32::MAX)) {
                 return Err(Error::new(format!(
@@ -294,12 +300,6 @@ fn grid(
         data_array(&mut s, a, f.name, f.ncomp, &raw(f, single), format);
     }
     s.push_str("</CellData>\n<Points>\n");
-    let xyz: Vec<f64> = nodes.iter().flatten().copied().collect();
-    let points = Field {
-        name: "",
-        ncomp: 3,
-        values: &xyz,
-    };
     data_array(&mut s, a, "", 3, &raw(&points, single), format);
     s.push_str("</Points>\n<Cells>\n");
     let connectivity: Vec<i64> = cells
@@ -439,6 +439,10 @@ fn array_text<'a>(text: &'a str, key: &str) -> Option<(&'a str, &'a str)> {
     let start = text.find(key)?;
     let tag_start = text[..=start].rfind('<').unwrap_or(start);
     let open_end = start + text[start..].find('>')? + 1;
+    // an empty element `<DataArray .../>` (VTK writes appended arrays so)
+    if text[..open_end].ends_with("/>") {
+        return Some((&text[tag_start..open_end], ""));
+    }
     let close = open_end + text[open_end..].find("</DataArray>")?;
     // (ParaView puts <InformationKey> elements after the values, inside the array)
     let body = &text[open_end..close];
@@ -476,19 +480,26 @@ fn read_vtu(path: &Path) -> Result<(String, Vec<u8>), Error> {
     let (text, appended) = match find(b"<AppendedData", 0) {
         None => (&bytes[..], &[][..]),
         Some(start) => {
-            let tag = &bytes[start..find(b">", start).unwrap_or(bytes.len())];
-            if !tag.windows(14).any(|w| w == b"encoding=\"raw\"") {
+            let end = find(b">", start).unwrap_or(bytes.len());
+            if !bytes[start..end]
+                .windows(14)
+                .any(|w| w == b"encoding=\"raw\"")
+            {
                 return Err(Error::new(format!(
                     "{}: <AppendedData> not raw (allowed: encoding=\"raw\")",
                     path.display()
                 )));
             }
-            let mark = find(b"_", start).ok_or_else(|| {
-                Error::new(format!(
-                    "{}: <AppendedData> without its '_' marker",
-                    path.display()
-                ))
-            })?;
+            // the '_' marker: the first byte after the tag and any white space
+            let mark = (end + 1..bytes.len())
+                .find(|&k| !bytes[k].is_ascii_whitespace())
+                .filter(|&k| bytes[k] == b'_')
+                .ok_or_else(|| {
+                    Error::new(format!(
+                        "{}: <AppendedData> without its '_' marker after the tag",
+                        path.display()
+                    ))
+                })?;
             (&bytes[..start], &bytes[mark + 1..])
         }
     };
@@ -606,7 +617,8 @@ fn inflate(header: &[u8], data: &[u8], hb: usize) -> Result<Vec<u8>, String> {
 /// says) or raw appended (at the tag's `offset` in `layout`'s appended data). Every size
 /// in a binary header is checked against the data it describes, and a block inflates to
 /// at most its stated size, so no length field can make the reader allocate beyond a
-/// bounded multiple of the file's size.
+/// bounded multiple of the file's size (with the arrays of a section each at their own
+/// appended offset: [`arrays`] refuses a repeated one).
 fn decode(tag: &str, body: &str, layout: Layout) -> Result<Vec<f64>, String> {
     let ty = attribute(tag, "type").unwrap_or("Float64");
     let appended = match attribute(tag, "format").unwrap_or("ascii") {
@@ -746,6 +758,9 @@ fn arrays(text: &str, appended: &[u8], name: &str, section: &str) -> Result<Arra
     let layout = layout(text, appended).map_err(|e| err(&e))?;
     let mut rest = &text[start..end];
     let mut out = std::collections::HashMap::new();
+    // each appended array its own bytes: arrays sharing an offset could inflate one
+    // block many times over
+    let mut offsets = std::collections::HashSet::new();
     while let Some(k) = rest.find("<DataArray") {
         rest = &rest[k..];
         let tag_end = rest
@@ -760,6 +775,14 @@ fn arrays(text: &str, appended: &[u8], name: &str, section: &str) -> Result<Arra
             .to_string();
         let (tag, body) =
             array_text(rest, "<DataArray").ok_or_else(|| err("an unclosed DataArray"))?;
+        if attribute(tag, "format") == Some("appended") {
+            let offset = attribute(tag, "offset").unwrap_or("");
+            if !offsets.insert(offset) {
+                return Err(err(&format!(
+                    "{field}: a second array at appended offset {offset} (allowed: one array per offset)"
+                )));
+            }
+        }
         let values = decode(tag, body, layout).map_err(|e| err(&format!("{field}: {e}")))?;
         out.insert(field, values);
         rest = &rest[tag_end..];
@@ -768,8 +791,8 @@ fn arrays(text: &str, appended: &[u8], name: &str, section: &str) -> Result<Arra
 }
 
 /// Read a `.vtu` mesh as written by [`write_mesh`] (or by meshio or ParaView: ASCII,
-/// inline binary or raw appended): the highest-dimensional quadratic cells become the
-/// mesh, facets with a `region` value become boundary facets.
+/// inline binary or raw appended, zlib-compressed or not): the highest-dimensional
+/// quadratic cells become the mesh, facets with a `region` value become boundary facets.
 pub fn read(path: &Path) -> Result<Mesh, Error> {
     let (text, appended) = read_vtu(path)?;
     parse(&text, &appended, &path.display().to_string())
