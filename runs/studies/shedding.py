@@ -20,10 +20,8 @@ Prints and writes runs/results/shedding/shedding.md (and .json, error_vs_time.sv
     .venv/bin/python runs/studies/shedding.py [--out runs/results/shedding] [--seconds 1] [--skip-full]
 """
 import argparse
-import csv
 import json
 import os
-import subprocess
 import sys
 import tempfile
 
@@ -31,9 +29,9 @@ import meshio
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from added_mass import ROOT, BIN  # noqa: E402
+from added_mass import ROOT  # noqa: E402
+from fluid_runs import fluid_run  # noqa: E402
 
-FLUID = os.path.join(BIN, "fluid")
 SCENE = os.path.join(ROOT, "runs", "cylinder-shedding-2d.toml")
 SCALE = 2.0 / (1.0 * 1.0**2 * 0.1)  # C = 2 F / (rho U^2 D)
 
@@ -60,19 +58,8 @@ POLICIES = [
 def run(out, t_end, dt, sets, initial=None, reuse=False):
     """One fluid run (or, with `reuse`, the one already in `out`)."""
     steps = int(round(t_end / dt))
-    args = [FLUID, "run", SCENE, "--out", out,
-            "--set", f"scene.t_end={t_end!r}", "--set", f"scene.steps={steps}"]
-    if initial:
-        args += ["--set", f'fluid.initial="{initial}"']
-    for s in sets:
-        args += ["--set", s]
-    if not reuse:
-        p = subprocess.run(args, capture_output=True, text=True)
-        if p.returncode != 0:
-            raise SystemExit(f"{' '.join(args)}\n{p.stderr}")
-    summary = json.load(open(os.path.join(out, "summary.json")))
-    with open(os.path.join(out, "boundaries.csv")) as f:
-        rows = list(csv.DictReader(f))
+    extra = [f'fluid.initial="{initial}"'] if initial else []
+    summary, rows = fluid_run(SCENE, out, t_end, steps, extra + list(sets), reuse)
     t = np.array([float(r["t"]) for r in rows])
     # the force of the fluid on the cylinder (the region's reaction is the wall's on the fluid)
     fx = np.array([float(r["cylinder.fx"]) for r in rows])

@@ -32,10 +32,10 @@ import meshio
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from added_mass import ROOT, BIN  # noqa: E402
+from added_mass import ROOT  # noqa: E402
 from beltrami_peers import system_python  # noqa: E402
+from fluid_runs import fluid_run  # noqa: E402
 
-FLUID = os.path.join(BIN, "fluid")
 SCENE = os.path.join(ROOT, "runs", "cylinder-shedding-2d.toml")
 MESH = os.path.join(ROOT, "runs", "meshes", "cylinder-shedding.msh")
 PEER = os.path.join(ROOT, "runs", "studies", "shedding_dolfinx.py")
@@ -85,18 +85,7 @@ def dolfinx_result(summary, out):
 def ours(t_end, work, tag, sets, reuse=False):
     """One `fluid run` from rest (or, with `reuse`, the one already in the work folder)."""
     out = os.path.join(work, f"ours-{tag}")
-    steps = int(round(t_end / DT))
-    args = [FLUID, "run", SCENE, "--out", out, "--set", f"scene.t_end={t_end!r}",
-            "--set", f"scene.steps={steps}"]
-    for s in sets:
-        args += ["--set", s]
-    if not (reuse and os.path.exists(os.path.join(out, "summary.json"))):
-        p = subprocess.run(args, capture_output=True, text=True)
-        if p.returncode != 0:
-            raise SystemExit(f"{' '.join(args)}\n{p.stderr[-4000:]}")
-    summary = json.load(open(os.path.join(out, "summary.json")))
-    with open(os.path.join(out, "boundaries.csv")) as f:
-        rows = list(csv.DictReader(f))
+    summary, rows = fluid_run(SCENE, out, t_end, int(round(t_end / DT)), sets, reuse)
     with open(os.path.join(out, "history.csv")) as f:
         hist = list(csv.DictReader(f))
     t = np.array([float(r["t"]) for r in rows])

@@ -23,10 +23,8 @@ Prints and writes runs/results/womersley-re/womersley-re.md (and .json).
         [--cells 3,3,12] [--seconds 0.5]
 """
 import argparse
-import csv
 import json
 import os
-import subprocess
 import sys
 import tempfile
 
@@ -34,9 +32,9 @@ import meshio
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from added_mass import ROOT, BIN  # noqa: E402
+from added_mass import ROOT  # noqa: E402
+from fluid_runs import fluid_run  # noqa: E402
 
-FLUID = os.path.join(BIN, "fluid")
 SCENE = os.path.join(ROOT, "runs", "womersley-pipe.toml")
 A, NU, CURVE_PEAK = 0.5, 0.09817477042468103, 3.0
 
@@ -61,19 +59,8 @@ POLICIES = [
 def run(out, t_end, dt, sets, base, initial=None, reuse=False):
     """One fluid run (or, with `reuse`, the one already in `out`)."""
     steps = int(round(t_end / dt))
-    args = [FLUID, "run", SCENE, "--out", out,
-            "--set", f"scene.t_end={t_end!r}", "--set", f"scene.steps={steps}"] + base
-    if initial:
-        args += ["--set", f'fluid.initial="{initial}"']
-    for s in sets:
-        args += ["--set", s]
-    if not reuse:
-        p = subprocess.run(args, capture_output=True, text=True)
-        if p.returncode != 0:
-            raise SystemExit(f"{' '.join(args)}\n{p.stderr[-4000:]}")
-    summary = json.load(open(os.path.join(out, "summary.json")))
-    with open(os.path.join(out, "boundaries.csv")) as f:
-        rows = list(csv.DictReader(f))
+    extra = [f'fluid.initial="{initial}"'] if initial else []
+    summary, rows = fluid_run(SCENE, out, t_end, steps, base + extra + list(sets), reuse)
     drop = np.array([float(r["inlet.pressure"]) - float(r["outlet.pressure"]) for r in rows])
     frame = os.path.join(out, f"fluid-{steps:05d}.vtu")
     return summary, drop, frame
@@ -95,8 +82,7 @@ def main():
     os.makedirs(a.out, exist_ok=True)
     # the flow scale: peak mean velocity U = scale * CURVE_PEAK / (pi a^2), Re = U 2a / nu
     scale = a.re * NU / (2 * A) * np.pi * A**2 / CURVE_PEAK
-    base = ["--set", f"fluid.boundary[0].value.womersley={scale!r}",
-            "--set", f"fluid.mesh.cells=[{a.cells}]"]
+    base = [f"fluid.boundary[0].value.womersley={scale!r}", f"fluid.mesh.cells=[{a.cells}]"]
     spin = os.path.join(work, "spin-up")
     if not os.path.exists(os.path.join(spin, "summary.json")):
         print(f"spin-up, one period at Re {a.re:g} ...", flush=True)

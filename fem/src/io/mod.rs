@@ -14,12 +14,20 @@ use std::path::Path;
 /// random data) are read lossily, so the reader sees the file's header and names what the
 /// file is and what is allowed, instead of failing on the first byte.
 pub(crate) fn read_text(path: &Path) -> Result<String, Error> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
-    Ok(match String::from_utf8(bytes) {
+    Ok(text_of(read_bytes(path)?))
+}
+
+/// A file's bytes, or an error naming it.
+pub(crate) fn read_bytes(path: &Path) -> Result<Vec<u8>, Error> {
+    std::fs::read(path).map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))
+}
+
+/// `bytes` as text, lossily where they are not UTF-8 ([`read_text`]).
+pub(crate) fn text_of(bytes: Vec<u8>) -> String {
+    match String::from_utf8(bytes) {
         Ok(s) => s,
         Err(e) => String::from_utf8_lossy(e.as_bytes()).into_owned(),
-    })
+    }
 }
 
 /// Read a mesh, choosing the format by extension (`.msh` or `.vtu`).

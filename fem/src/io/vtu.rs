@@ -236,14 +236,13 @@ fn grid(
         ncomp: 3,
         values: &xyz,
     };
-    for f in point_data.iter().chain(cell_data).chain([&points]) {
-        if single {
-            if let Some(k) = f.values.iter().position(|v| v.abs() > f64::from(f32::MAX)) {
-                return Err(Error::new(format!(
-                    "field '{}' has {} at entry {k}, beyond single precision: use output.precision = \"double\"",
-                    f.name, f.values[k]
-                )));
-            }
+    let all = point_data.iter().chain(cell_data).chain([&points]);
+    for f in all.filter(|_| single) {
+        if let Some(k) = f.values.iter().position(|v| v.abs() > f64::from(f32::MAX)) {
+            return Err(Error::new(format!(
+                "field '{}' has {} at entry {k}, beyond single precision: use output.precision = \"double\"",
+                f.name, f.values[k]
+            )));
         }
     }
     for f in point_data {
@@ -469,16 +468,15 @@ struct Layout<'a> {
 /// A `.vtu` read whole: the XML text before any `<AppendedData>` and the raw bytes of
 /// that section after its `_` marker (the base of the arrays' offsets).
 fn read_vtu(path: &Path) -> Result<(String, Vec<u8>), Error> {
-    let bytes = std::fs::read(path)
-        .map_err(|e| Error::new(format!("{}: cannot read: {e}", path.display())))?;
+    let mut bytes = super::read_bytes(path)?;
     let find = |what: &[u8], from: usize| {
         bytes[from.min(bytes.len())..]
             .windows(what.len())
             .position(|w| w == what)
             .map(|k| k + from)
     };
-    let (text, appended) = match find(b"<AppendedData", 0) {
-        None => (&bytes[..], &[][..]),
+    let appended = match find(b"<AppendedData", 0) {
+        None => Vec::new(),
         Some(start) => {
             let end = find(b">", start).unwrap_or(bytes.len());
             if !bytes[start..end]
@@ -500,13 +498,12 @@ fn read_vtu(path: &Path) -> Result<(String, Vec<u8>), Error> {
                         path.display()
                     ))
                 })?;
-            (&bytes[..start], &bytes[mark + 1..])
+            let appended = bytes.split_off(mark + 1);
+            bytes.truncate(start);
+            appended
         }
     };
-    Ok((
-        String::from_utf8_lossy(text).into_owned(),
-        appended.to_vec(),
-    ))
+    Ok((super::text_of(bytes), appended))
 }
 
 fn layout<'a>(text: &str, appended: &'a [u8]) -> Result<Layout<'a>, String> {
