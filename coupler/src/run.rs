@@ -9,7 +9,9 @@
 //! `[coupling]` is a process of that name (`[fluid]`, `[solid]`, `[grid]`, or any name
 //! whose command speaks the protocol). `[coupling]` holds the coupler's own keys:
 //! `scheme` (`"one_way"`: the fluid's interface forces load the solid every step, on a
-//! fixed fluid mesh; `"implicit"`: two-way ALE coupling of `[fluid]`, `[solid]` and
+//! fixed fluid mesh, with `overlap` (default true: the fluid is asked its next step
+//! before the solid answers this one, so the two solve at once; false: one at a time);
+//! `"implicit"`: two-way ALE coupling of `[fluid]`, `[solid]` and
 //! `[grid]` with sub-iterations, [`crate::scheme::implicit`]; `"fictitious_domain"`:
 //! `[fluid]` and the immersed bodies, `[valve]` processes (also `[valve_NAME]`, …), coupled by the multiplier
 //! solve per Newton iteration, [`crate::fictitious`], with `tolerance` (default 1e-8),
@@ -50,7 +52,8 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The keys of `[coupling]` besides `NAME_command` and `NAME_interface`.
-const KEYS: [&str; 14] = [
+const KEYS: [&str; 15] = [
+    "overlap",
     "gauss_points",
     "multiplier_solve",
     "krylov_tolerance",
@@ -81,6 +84,8 @@ pub struct Coupling {
     pub on_nonconvergence: Option<String>,
     pub wall_velocity: Option<String>,
     pub predictor: Option<String>,
+    /// one-way: ask the fluid's next step while the solid solves this one
+    pub overlap: Option<bool>,
     /// fictitious domain: Gauss points per interface segment in the fluid
     pub gauss_points: Option<usize>,
     /// fictitious domain: "dense" or "krylov", and the Krylov solve's relative tolerance
@@ -153,6 +158,13 @@ impl Coupling {
                 "force_tolerance" => c.force_tolerance = Some(number(k, v)?),
                 "absolute_tolerance" => c.absolute_tolerance = Some(number(k, v)?),
                 "scheme" => c.scheme = Some(string(k, v)?),
+                "overlap" => {
+                    c.overlap = Some(v.as_bool().ok_or_else(|| {
+                        Error::new(format!(
+                            "{file}: coupling.overlap = {v}: allowed true (the default: the fluid solves its next step while the solid solves this one) or false (one process at a time)"
+                        ))
+                    })?)
+                }
                 "on_nonconvergence" => {
                     c.on_nonconvergence = Some(choice(
                         k,
@@ -270,6 +282,11 @@ impl Coupling {
                     "{file}: coupling.{k}: only the \"implicit\" and \"fictitious_domain\" schemes iterate (coupling.scheme = {scheme:?})"
                 )));
             }
+        }
+        if c.overlap.is_some() && !matches!(c.scheme.as_deref(), None | Some("one_way")) {
+            return Err(Error::new(format!(
+                "{file}: coupling.overlap: for the \"one_way\" scheme, whose fluid does not wait for the solid (coupling.scheme = {scheme:?} iterates each step through its processes in turn)"
+            )));
         }
         // the fictitious domain's Newton has no fixed point to accelerate and no wall
         if c.scheme.as_deref() == Some("fictitious_domain") {
@@ -530,14 +547,22 @@ fn run_claimed(
     match result {
         Ok((summaries, interface)) => {
             let mut per = serde_json::Map::new();
-            let mut exchange_s = 0.0;
+            let (mut exchange_s, mut wait_s, mut busy_s) = (0.0, 0.0, 0.0);
+            let wall = start.elapsed().as_secs_f64();
             for (p, s) in procs.into_iter().zip(summaries) {
                 exchange_s += p.exchange_s;
+                wait_s += p.wait_s;
+                // the process's own clock (wire::serve); none from a program that does
+                // not report it
+                let busy = s.get(wire::serve::SERVED_BUSY).and_then(|b| b.as_f64());
+                busy_s += busy.unwrap_or(p.wait_s);
                 per.insert(
                     p.name.clone(),
                     json!({
                         "command": p.command,
                         "wait_s": p.wait_s,
+                        "busy_s": busy,
+                        "idle_s": busy.map(|b| (wall - b).max(0.0)),
                         "exchange_s": p.exchange_s,
                         "messages": p.messages,
                         "summary": s,
@@ -549,9 +574,11 @@ fn run_claimed(
             let summary = json!({
                 "scene": plan.header.name,
                 "run_id": format!("{run_id:x}"),
-                "wall_s": start.elapsed().as_secs_f64(),
+                "wall_s": wall,
                 "exchange_s": exchange_s,
-                "exchange_share": exchange_s / start.elapsed().as_secs_f64().max(1e-300),
+                "exchange_share": exchange_s / wall.max(1e-300),
+                "coupler_s": (wall - wait_s).max(0.0),
+                "overlap_s": (busy_s - wait_s).max(0.0),
                 "interface": interface,
                 "coupling_iterations": interface.get("coupling_iterations").cloned().unwrap_or(json!(0)),
                 "messages": rec.messages,
@@ -806,7 +833,8 @@ fn drive(
             &solid.ready.coordinates,
             ("fluid", "solid"),
         )?;
-        crate::scheme::explicit(fluid, solid, &map, rec, run_id, t_end, ck)?
+        let overlap = c.overlap.unwrap_or(true);
+        crate::scheme::explicit(fluid, solid, &map, rec, run_id, t_end, ck, overlap)?
     } else {
         let (f, s, g) = (at("fluid"), at("solid"), at("grid"));
         let [fluid, solid, grid] = procs.get_disjoint_mut([f, s, g]).expect("three processes");

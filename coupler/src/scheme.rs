@@ -5,7 +5,9 @@
 //! * [`explicit`]: staggered one-way coupling, one iteration per step: the force
 //!   provider (the fluid) solves its step and hands its consistent nodal forces on the
 //!   interface to the receiver (the solid), through the [`crate::mapping`]; then both
-//!   commit;
+//!   commit. The provider needs nothing back, so (`coupling.overlap`, the default) it
+//!   commits and is asked its next step as soon as the receiver has its forces: the
+//!   two solve at once;
 //! * [`implicit`]: strong two-way ALE coupling of fluid, solid and grid with
 //!   sub-iterations per step (Rollback and a repeated Solve) and the
 //!   [`crate::acceleration`] of the interface fixed point.
@@ -58,6 +60,12 @@ impl Checkpoints {
         self.start.as_ref().map_or(0, |c| c.step)
     }
 
+    /// Whether the scene asks for a checkpoint after `step`.
+    pub fn due(&self, step: Step) -> bool {
+        let done = step.index as usize + 1;
+        self.schedule.as_ref().is_some_and(|s| s.due(done))
+    }
+
     /// After the commit of `step`, where the scene asks for a checkpoint: every process
     /// writes its own into the step's directory (Checkpoint and its answer), then the
     /// coupler its state (`save`) — the last file, the mark that the directory is whole.
@@ -70,7 +78,7 @@ impl Checkpoints {
         save: impl FnOnce(&mut Checkpoint) -> Result<(), Error>,
     ) -> Result<(), Error> {
         let done = step.index as usize + 1;
-        if !self.schedule.as_ref().is_some_and(|s| s.due(done)) {
+        if !self.due(step) {
             return Ok(());
         }
         let started = std::time::Instant::now();
@@ -146,6 +154,20 @@ pub fn solve_texts(
     k: u32,
     data: &[(Kind, &str, &[f64])],
 ) -> Result<(Message, Vec<Message>), Error> {
+    ask(p, rec, run_id, step, k, data)?;
+    answer(p, rec, step, k)
+}
+
+/// The asking half of [`solve_texts`]: BeginStep (iteration 0), the data, Solve; the
+/// process works on it while the coupler goes on.
+fn ask(
+    p: &mut Process,
+    rec: &mut Recorder,
+    run_id: u64,
+    step: Step,
+    k: u32,
+    data: &[(Kind, &str, &[f64])],
+) -> Result<(), Error> {
     let msg = |kind: Kind, text: &str, numbers: &[f64]| {
         Message::new(kind, run_id, step.index, step.t, text, numbers).iteration(k)
     };
@@ -155,7 +177,17 @@ pub fn solve_texts(
     for (kind, text, values) in data {
         p.send(rec, &msg(*kind, text, values))?;
     }
-    p.send(rec, &msg(Kind::Solve, "", &[]))?;
+    p.send(rec, &msg(Kind::Solve, "", &[]))
+}
+
+/// The answering half of [`solve_texts`]: the StepDone of `step` iteration `k` and the
+/// outputs the process's Ready named.
+fn answer(
+    p: &mut Process,
+    rec: &mut Recorder,
+    step: Step,
+    k: u32,
+) -> Result<(Message, Vec<Message>), Error> {
     let done = p.receive(rec, &[Kind::StepDone])?;
     if done.header.step != step.index || done.header.iteration != k {
         return Err(Error::new(format!(
@@ -315,6 +347,7 @@ pub fn explicit(
     run_id: u64,
     t_end: f64,
     ck: &Checkpoints,
+    overlap: bool,
 ) -> Result<serde_json::Value, Error> {
     if provider.ready.steps != receiver.ready.steps {
         return Err(Error::new(format!(
@@ -328,12 +361,36 @@ pub fn explicit(
         peak = checks.restore(c)?;
     }
     let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-    for step in steps(t_end, provider.ready.steps).skip(ck.first()) {
-        let (done, outputs) = solve(provider, rec, run_id, step, 0, &[])?;
+    let all: Vec<Step> = steps(t_end, provider.ready.steps)
+        .skip(ck.first())
+        .collect();
+    // whether the provider has been asked the step at hand already (overlapped)
+    let mut asked = false;
+    for (i, &step) in all.iter().enumerate() {
+        if !asked {
+            ask(provider, rec, run_id, step, 0, &[])?;
+        }
+        let (done, outputs) = answer(provider, rec, step, 0)?;
         let forces = output(provider, &outputs, Kind::NodalForce, 3 * map.to.len())?;
         let total = total_force(forces);
-        let data = [(Kind::NodalForce, map.forward(forces, 3))];
-        let (sd, _) = solve(receiver, rec, run_id, step, 0, &data)?;
+        let data = map.forward(forces, 3);
+        ask(
+            receiver,
+            rec,
+            run_id,
+            step,
+            0,
+            &[(Kind::NodalForce, "", &data)],
+        )?;
+        // one-way: the provider's next step does not need the receiver's answer, so it
+        // is asked now and both solve at once — not where a checkpoint is due, which
+        // takes both processes after the same commit
+        asked = overlap && i + 1 < all.len() && !ck.due(step);
+        if asked {
+            commit(&mut [provider], rec, run_id, step)?;
+            ask(provider, rec, run_id, all[i + 1], 0, &[])?;
+        }
+        let (sd, _) = answer(receiver, rec, step, 0)?;
         let scale = t_end.abs().max(1.0);
         if (sd.header.time - done.header.time).abs() > 1e-9 * scale {
             return Err(Error::new(format!(
@@ -346,7 +403,11 @@ pub fn explicit(
         if norm(total) > norm(peak) {
             peak = total;
         }
-        commit(&mut [provider, receiver], rec, run_id, step)?;
+        if asked {
+            commit(&mut [receiver], rec, run_id, step)?;
+        } else {
+            commit(&mut [provider, receiver], rec, run_id, step)?;
+        }
         ck.after_commit(&mut [provider, receiver], rec, run_id, step, |c| {
             checks.save(c, peak);
             Ok(())
@@ -354,6 +415,7 @@ pub fn explicit(
     }
     Ok(json!({
         "scheme": "explicit",
+        "overlap": overlap,
         "nodes": map.to.len(),
         "force_mismatch": checks.mismatch,
         "interface_imbalance": checks.imbalance,

@@ -332,6 +332,7 @@ fn bad_coupled_scenes_are_refused_by_name() {
         ("coupling.wall_velocity=\"fluid\"", "allowed \"mesh\""),
         ("coupling.scheme=\"one_way\"", "only the \"implicit\" and \"fictitious_domain\" schemes iterate"),
         ("coupling.scheme=\"monolithic\"", "allowed \"one_way\""),
+        ("coupling.overlap=false", "coupling.overlap: for the \"one_way\" scheme"),
         ("solid.mesh.cells=[10, 2]", "does not conform"),
         (
             "grid.mesh={ generator = \"channel\", shape = \"quad\", cells = [20, 5], size = [5.0, 1.0, 1.0] }",

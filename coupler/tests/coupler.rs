@@ -410,6 +410,11 @@ fn one_way_fsi_transfers_the_wall_force_conservatively() {
     for (set, expect, code) in [
         ("solid.mesh.cells=[2, 3, 4]", "does not conform", 1),
         ("coupling.scheme=\"two_way\"", "allowed \"one_way\"", 2),
+        (
+            "coupling.overlap=1",
+            "coupling.overlap = 1: allowed true",
+            2,
+        ),
     ] {
         let o = coupler(&[
             "run",
@@ -422,6 +427,91 @@ fn one_way_fsi_transfers_the_wall_force_conservatively() {
         let err = String::from_utf8_lossy(&o.stderr);
         assert_eq!(o.status.code(), Some(code), "{set}: {err}");
         assert!(err.contains(expect), "{set}: {err}");
+    }
+}
+
+/// One-way coupling overlaps the processes (`coupling.overlap`, the default): the
+/// fluid is asked its next step before the solid answers this one — the log shows the
+/// fluid's Solve of step 2 before the solid's StepDone of step 1 — and the numbers are
+/// those of the run one process at a time, bit for bit. The summary gives each
+/// process's busy and idle time and the overlap.
+#[test]
+fn one_way_overlap_solves_fluid_and_solid_at_once_with_the_same_numbers() {
+    use coupler::record::{read, Direction};
+    let dir = fsi_tests::scratch("coupler-overlap");
+    let mut runs = Vec::new();
+    for overlap in [true, false] {
+        let out = dir.join(format!("overlap-{overlap}"));
+        let o = coupler(&[
+            "run",
+            "runs/fsi-tube.toml",
+            "--out",
+            out.to_str().unwrap(),
+            "--set",
+            "scene.steps=3",
+            "--set",
+            &format!("coupling.overlap={overlap}"),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let (log, finished) = read(&out.join("exchange.mcap")).unwrap();
+        assert!(finished);
+        let at = |process: &str, dir: Direction, kind: wire::Kind, step: u64| {
+            log.iter()
+                .position(|r| {
+                    r.process == process
+                        && r.direction == dir
+                        && r.message.kind() == Some(kind)
+                        && r.message.header.step == step
+                })
+                .unwrap_or_else(|| panic!("{process} {kind:?} step {step} in the log"))
+        };
+        for step in 0..2 {
+            let fluid_asked = at("fluid", Direction::Down, wire::Kind::Solve, step + 1);
+            let solid_answered = at("solid", Direction::Up, wire::Kind::StepDone, step);
+            assert_eq!(
+                fluid_asked < solid_answered,
+                overlap,
+                "overlap {overlap}: the fluid's Solve of step {} at {fluid_asked}, the solid's StepDone of step {} at {solid_answered}",
+                step + 2,
+                step + 1
+            );
+        }
+        let c = json(&out.join("summary.json"));
+        assert_eq!(c["interface"]["overlap"], overlap);
+        for p in ["fluid", "solid"] {
+            let s = &c["processes"][p];
+            let (busy, idle) = (s["busy_s"].as_f64().unwrap(), s["idle_s"].as_f64().unwrap());
+            assert!(busy > 0.0 && idle >= 0.0, "{p}: {s}");
+        }
+        assert!(c["overlap_s"].as_f64().unwrap() >= 0.0 && c["coupler_s"].as_f64().is_some());
+        runs.push(c);
+    }
+    for (p, keys) in [
+        (
+            "fluid",
+            &["newton_iterations", "factorizations", "steps"][..],
+        ),
+        (
+            "solid",
+            &["newton_iterations", "max_displacement", "max_volume_change"][..],
+        ),
+    ] {
+        for key in keys {
+            let (a, b) = (
+                &runs[0]["processes"][p]["summary"][key],
+                &runs[1]["processes"][p]["summary"][key],
+            );
+            assert!(
+                !a.is_null() && a == b,
+                "{p} {key}: overlapped {a}, in turn {b}"
+            );
+        }
+    }
+    for key in ["peak_wall_force", "force_mismatch", "interface_imbalance"] {
+        assert_eq!(
+            runs[0]["interface"][key], runs[1]["interface"][key],
+            "{key}"
+        );
     }
 }
 

@@ -107,6 +107,13 @@ impl SparseLu {
         let sym = structure(&pattern);
         let symbolic = factorize_symbolic_lu(sym, Default::default())
             .map_err(|e| Error::new(format!("symbolic LU of a {n}x{n} pattern failed: {e:?}")))?;
+        // (the factors' size comes with the pivoting: only the workspace is known here)
+        let scratch = |par| {
+            symbolic
+                .factorize_numeric_lu_scratch::<f64>(par, Default::default())
+                .size_bytes()
+        };
+        crate::size::factors("LU", n, 0, scratch(Par::Seq).max(scratch(par_of(2))))?;
         let factor_scratch = MemBuffer::new(
             symbolic.factorize_numeric_lu_scratch::<f64>(Par::Seq, Default::default()),
         );
@@ -281,6 +288,15 @@ impl SymmetricLdlt {
             Default::default(),
         )
         .map_err(|e| Error::new(format!("symbolic LDLT of a {n}x{n} pattern failed: {e:?}")))?;
+        // the factor and the largest workspace the factorization may ask (two threads
+        // need more), refused by name before anything is allocated
+        let scratch = |par| {
+            symbolic
+                .factorize_numeric_ldlt_scratch::<f64>(par, Default::default())
+                .size_bytes()
+        };
+        let workspace = scratch(Par::Seq).max(scratch(par_of(2)));
+        crate::size::factors("LDLT", n, symbolic.len_val(), workspace)?;
         let factor_scratch = MemBuffer::new(
             symbolic.factorize_numeric_ldlt_scratch::<f64>(Par::Seq, Default::default()),
         );
@@ -771,6 +787,7 @@ impl SymmetricPatternLu {
             ll += (ns + r) * ns;
             ul += r * ns;
         }
+        crate::size::factors("restricted LU", n, ll + ul, 0)?;
         let position = |s: usize, row: usize| -> Option<usize> {
             let (b, e) = (begin[s], begin[s + 1]);
             if row < b {
@@ -1197,6 +1214,8 @@ pub enum Lu {
     Partial(SparseLu),
     /// with the sign of each DOF's pivot (for a perturbed one)
     Restricted(SymmetricPatternLu, Vec<i8>),
+    /// not analysed yet ([`Lu::deferred`]): the arguments of [`Lu::new`]
+    Deferred(Box<(Pivoting, Arc<Pattern>, Vec<i8>, usize)>),
 }
 
 impl Lu {
@@ -1216,10 +1235,29 @@ impl Lu {
         })
     }
 
+    /// [`Lu::new`] at the first factorization: a run whose corrections all come from
+    /// another factorization (the fluid's LDLᵀ of the symmetric part) never pays the LU's
+    /// symbolic analysis and memory (the restricted LU of a 432k-DOF tetrahedral mesh
+    /// needs 45 GiB, its LDLᵀ a fifth of that); a fallback that does not fit is refused
+    /// by name when it is first needed.
+    pub fn deferred(
+        pivoting: Pivoting,
+        pattern: Arc<Pattern>,
+        signs: Vec<i8>,
+        threads: usize,
+    ) -> Lu {
+        Lu::Deferred(Box::new((pivoting, pattern, signs, threads)))
+    }
+
     pub fn factor(&mut self, a: &SparseMatrix) -> Result<(), Error> {
+        if let Lu::Deferred(args) = self {
+            let (pivoting, pattern, signs, threads) = (**args).clone();
+            *self = Lu::new(pivoting, pattern, signs, threads)?;
+        }
         match self {
             Lu::Partial(lu) => lu.factor(a),
             Lu::Restricted(lu, signs) => lu.factor(a, Some(signs)),
+            Lu::Deferred(_) => unreachable!("analysed above"),
         }
     }
 
@@ -1227,6 +1265,7 @@ impl Lu {
         match self {
             Lu::Partial(lu) => lu.solve_in_place(b),
             Lu::Restricted(lu, _) => lu.solve_in_place(b),
+            Lu::Deferred(_) => Err(Error::new("solve before a successful factorization")),
         }
     }
 
@@ -1234,6 +1273,7 @@ impl Lu {
         match self {
             Lu::Partial(lu) => lu.solve_columns_in_place(b, columns),
             Lu::Restricted(lu, _) => lu.solve_columns_in_place(b, columns),
+            Lu::Deferred(_) => Err(Error::new("solve before a successful factorization")),
         }
     }
 
@@ -1241,6 +1281,7 @@ impl Lu {
         match self {
             Lu::Partial(lu) => lu.stats,
             Lu::Restricted(lu, _) => lu.stats,
+            Lu::Deferred(_) => LuStats::default(),
         }
     }
 }

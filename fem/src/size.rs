@@ -76,9 +76,42 @@ pub fn limit(scene_gib: Option<f64>) -> Option<(f64, &'static str)> {
 
 const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
 
+/// The scene's limit (`scene.max_memory_gib`) of the last [`check`], for the
+/// factorizations' own check ([`factors`]).
+static SCENE_LIMIT_GIB: std::sync::Mutex<Option<f64>> = std::sync::Mutex::new(None);
+
+/// Refuse a direct solver's factorization of `n` unknowns whose factors (`entries`
+/// values of 8 bytes) and workspace (`workspace` bytes), as its symbolic analysis gives
+/// them, exceed the limit (the one of [`check`]; the scene's as its last [`check`] was
+/// given it): the estimate of [`system`] is a bound by a fitted fill, this is the
+/// ordering's own — on a 3D mesh it can be several times more (a 432k-DOF tetrahedral
+/// Beltrami system asked one allocation of 33.6 GB, its estimate 16.5 GiB).
+pub fn factors(what: &str, n: usize, entries: usize, workspace: usize) -> Result<(), Error> {
+    let bytes = entries as f64 * 8.0 + workspace as f64;
+    let scene = *SCENE_LIMIT_GIB.lock().unwrap_or_else(|e| e.into_inner());
+    if let Some((max, source)) = limit(scene) {
+        if bytes > max {
+            return Err(Error::new(format!(
+                "the {what} factorization of {n} unknowns needs {:.1} GiB by its symbolic analysis ({entries} factor entries, {:.1} GiB of workspace), more than the {:.1} GiB of {source}: use a coarser mesh, or raise scene.max_memory_gib (or FSI_MAX_MEMORY_GIB) if memory will be freed",
+                bytes / GIB,
+                workspace as f64 / GIB,
+                max / GIB
+            )));
+        }
+    }
+    if bytes > GIB {
+        eprintln!(
+            "{what}: {n} unknowns, {:.1} GiB of factors and workspace",
+            bytes / GIB
+        );
+    }
+    Ok(())
+}
+
 /// Refuse `e` if it exceeds the limit, naming both and the override; print it (as
 /// `process`) when it is large (over 1 GiB) so a long run says what it will take.
 pub fn check(process: &str, e: &Estimate, scene_gib: Option<f64>) -> Result<(), Error> {
+    *SCENE_LIMIT_GIB.lock().unwrap_or_else(|e| e.into_inner()) = scene_gib;
     if let Some((max, source)) = limit(scene_gib) {
         if e.bytes > max {
             return Err(Error::new(format!(
@@ -112,5 +145,45 @@ mod tests {
         // what this machine reports is a positive number of bytes
         let (bytes, _) = limit(None).expect("/proc/meminfo");
         assert!(bytes > 0.0);
+    }
+
+    /// The factorization's own check uses the scene's limit of the last `check`: a
+    /// billion factor entries (7.5 GiB) beyond 4 GiB are refused by name, a small one
+    /// passes; a real LDLᵀ's symbolic analysis is checked before anything is allocated.
+    #[test]
+    fn a_factorization_beyond_the_limit_is_refused_by_its_symbolic_size() {
+        check("fluid", &system(4_000, 100, 85, 3), Some(4.0)).unwrap();
+        let err = factors("LDLT", 300_000, 1_000_000_000, 1 << 30)
+            .unwrap_err()
+            .0;
+        assert!(
+            err.contains("LDLT factorization of 300000 unknowns needs 8.5 GiB")
+                && err.contains("1000000000 factor entries, 1.0 GiB of workspace")
+                && err.contains("4.0 GiB of scene.max_memory_gib"),
+            "{err}"
+        );
+        assert!(factors("LDLT", 1_000, 100_000, 0).is_ok());
+        // a 5x5 grid Laplacian's LDLT: 1e-9 GiB is less than any factor
+        check("fluid", &system(4_000, 100, 85, 3), Some(1e-9)).unwrap_err();
+        let n: usize = 25;
+        let (mut row_ptr, mut col_idx) = (vec![0], Vec::new());
+        for i in 0..n {
+            for j in [i.wrapping_sub(5), i.wrapping_sub(1), i, i + 1, i + 5] {
+                if j < n {
+                    col_idx.push(j);
+                }
+            }
+            row_ptr.push(col_idx.len());
+        }
+        let pattern = std::sync::Arc::new(crate::sparse::Pattern {
+            n,
+            row_ptr,
+            col_idx,
+        });
+        let err = crate::linsolve::SymmetricLdlt::new(pattern)
+            .err()
+            .expect("refused")
+            .0;
+        assert!(err.contains("LDLT factorization of 25 unknowns"), "{err}");
     }
 }

@@ -444,12 +444,14 @@ impl FluidSolver {
         let signs: Vec<i8> = (0..dm.num_dofs())
             .map(|i| if i < nvel_dofs { 1 } else { -1 })
             .collect();
-        let lu = Lu::new(
+        // analysed at its first factorization: the LDLᵀ of the symmetric part may serve
+        // the whole run
+        let lu = Lu::deferred(
             f.newton.pivoting,
             pattern.clone(),
             signs.clone(),
             factor_threads,
-        )?;
+        );
         let degree = f.quadrature.unwrap_or(fluid_degree(mesh.shape));
         let quad = Quadrature::for_shape(mesh.shape, degree);
         let cv = CellValues::new(&dm.geometry, &dm.element, &quad);

@@ -21,6 +21,11 @@ pub struct Row {
 /// `--steps` is given) and write `study.csv` and the plots into `a.out`.
 pub fn study(a: &StudyArgs, angles: &[f64]) -> Result<Vec<Row>, Error> {
     fem::study::create(&a.out)?;
+    // the peers' file read first: a bad one is named before the runs
+    let peers = match &a.peers {
+        Some(p) => fem::study::read_peers(p, &["eps_v", "eps_p"])?,
+        None => Vec::new(),
+    };
     let mut rows = Vec::new();
     let runs = a.shapes.iter().flat_map(|shape| {
         angles.iter().flat_map(move |&angle| {
@@ -58,19 +63,26 @@ pub fn study(a: &StudyArgs, angles: &[f64]) -> Result<Vec<Row>, Error> {
             summary,
         });
     }
-    fem::study::write(&a.out, HEADER, &rows, line, |r| {
-        let (s, e) = (&r.summary, r.summary.errors.unwrap_or_default());
-        let mut series = match angles.len() {
-            1 => r.shape.clone(),
-            _ => format!("{} {}°", r.shape, r.angle),
-        };
-        if let Some(k) = r.steps {
-            series.push_str(&format!(" {k} steps"));
-        }
-        Point::new(series, s.h, s.dofs, s.wall_s)
-            .error("eps_v", e.eps_v)
-            .error("eps_p", e.eps_p)
-    })?;
+    fem::study::write(
+        &a.out,
+        HEADER,
+        &rows,
+        line,
+        |r| {
+            let (s, e) = (&r.summary, r.summary.errors.unwrap_or_default());
+            let mut series = match angles.len() {
+                1 => r.shape.clone(),
+                _ => format!("{} {}°", r.shape, r.angle),
+            };
+            if let Some(k) = r.steps {
+                series.push_str(&format!(" {k} steps"));
+            }
+            Point::new(series, s.h, s.dofs, s.wall_s)
+                .error("eps_v", e.eps_v)
+                .error("eps_p", e.eps_p)
+        },
+        &peers,
+    )?;
     Ok(rows)
 }
 

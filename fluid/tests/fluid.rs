@@ -1056,6 +1056,7 @@ fn study_writes_csv_and_plots() {
         steps: vec![5, 10],
         out: out.clone(),
         sets: vec![("scene.t_end".to_string(), "0.005".to_string())],
+        peers: None,
     };
     let rows = fluid::study::study(&args, &[0.0]).unwrap();
     assert_eq!(rows.len(), 4);

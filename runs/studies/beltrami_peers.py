@@ -7,10 +7,13 @@ libopenblas0-serial, run by the system interpreter) and `fluid study runs/beltra
 
 For each DOLFINx point the table gives our cheapest run at least as accurate (eps_v, the
 largest relative nodal velocity error, eq. 68-69, the same definition in both) and the
-ratio of the wall times; `error_vs_time.svg` puts both on one error-against-run-time plot.
+ratio of the wall times; `error_vs_time.svg` puts both on one error-against-run-time plot,
+and `study-error_vs_time-SHAPE.svg` is `fluid study`'s own plot with the peer's points
+(`--peers`).
 
     .venv/bin/python runs/studies/beltrami_peers.py [--out runs/results/beltrami-peers]
         [--peer-n 6 8] [--tet-cells 6 7 8 9 10 11] [--hex-cells 6 7 8 9 10]
+        [--shapes tet hex] [--set KEY=VALUE ...]
 
 Without DOLFINx (`import dolfinx` fails in the system Python) it says so and stops.
 """
@@ -55,10 +58,23 @@ def dolfinx(cell, ns):
              "element": r["element"]} for r in rows]
 
 
-def ours(shape, cells, work):
+def ours(shape, cells, work, sets=(), peer=()):
+    """`fluid study` of `shape` at `cells`, with the peer's rows on its plots (--peers)."""
     out = os.path.join(work, f"study-{shape}")
     args = [FLUID, "study", SCENE, "--shapes", shape, "--cells", ",".join(map(str, cells)),
             "--out", out]
+    for s in sets:
+        args += ["--set", s]
+    help_text = subprocess.run([FLUID, "study", "--help"], capture_output=True, text=True).stdout
+    if peer and "--peers" in help_text:
+        path = os.path.join(work, f"dolfinx-{shape}.csv")
+        with open(path, "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=["package", "element", "cell", "N", "dofs",
+                                              "wall_s", "eps_v", "eps_p"])
+            w.writeheader()
+            for p in peer:
+                w.writerow({"cell": shape, **{k: p[k] for k in w.fieldnames if k in p}})
+        args += ["--peers", path]
     p = subprocess.run(args, capture_output=True, text=True)
     if p.returncode != 0:
         raise SystemExit(f"{' '.join(args)}\n{p.stderr}")
@@ -77,8 +93,12 @@ def main():
     ap.add_argument("--peer-n", type=int, nargs="+", default=[6, 8])
     ap.add_argument("--tet-cells", type=int, nargs="+", default=[6, 7, 8, 9, 10, 11])
     ap.add_argument("--hex-cells", type=int, nargs="+", default=[6, 7, 8, 9, 10])
+    ap.add_argument("--shapes", nargs="+", default=["tet", "hex"])
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scene key for our runs (repeatable), e.g. fluid.newton.rtol=1e-3")
     a = ap.parse_args()
     work = a.work or tempfile.mkdtemp(prefix="beltrami-peers-")
+    os.makedirs(work, exist_ok=True)
     os.makedirs(a.out, exist_ok=True)
     result = {}
     lines = ["# Beltrami flow against DOLFINx, side by side", "",
@@ -86,16 +106,22 @@ def main():
              "(Taylor-Hood, semi-implicit, MUMPS, one process, one thread) through "
              "`../shared/peers/beltrami/beltrami_dolfinx.py`; ours `fluid study runs/beltrami.toml` "
              "(Newton); one run after the other on this machine. Produced by "
-             "`runs/studies/beltrami_peers.py`.", "",
+             "`runs/studies/beltrami_peers.py`"
+             + (f" with {', '.join(a.set)}" if a.set else "") + ".", "",
              "| cells | DOLFINx N | DOLFINx DOFs | DOLFINx eps_v | DOLFINx wall [s] | our cells "
              "| our DOFs | our eps_v | our wall [s] | faster by |",
              "|---|---|---|---|---|---|---|---|---|---|"]
     for shape, cells in (("tet", a.tet_cells), ("hex", a.hex_cells)):
+        if shape not in a.shapes:
+            continue
         print(f"DOLFINx {shape} N = {a.peer_n} ...", flush=True)
         peer = dolfinx(shape, a.peer_n)
         print(json.dumps(peer), flush=True)
         print(f"fluid study {shape} cells {cells} ...", flush=True)
-        mine = ours(shape, cells, work)
+        mine = ours(shape, cells, work, a.set, peer)
+        # `fluid study`'s own plot, the peer's points on it
+        shutil.copy(os.path.join(work, f"study-{shape}", "error_vs_time.svg"),
+                    os.path.join(a.out, f"study-error_vs_time-{shape}.svg"))
         print(json.dumps(mine), flush=True)
         result[shape] = {"dolfinx": peer, "ours": mine}
         for p in peer:

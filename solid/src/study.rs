@@ -81,6 +81,11 @@ fn one(
 /// `--steps` is given) and write `study.csv` and the plots into `a.out`.
 pub fn study(a: &StudyArgs) -> Result<Vec<Row>, Error> {
     fem::study::create(&a.out)?;
+    // the peers' file read first: a bad one is named before the runs
+    let peers = match &a.peers {
+        Some(p) => fem::study::read_peers(p, &["error"])?,
+        None => Vec::new(),
+    };
     let base = Scene::read(&a.scene, &a.sets)?;
     let mut rows = Vec::new();
     for shape in &a.shapes {
@@ -107,18 +112,25 @@ pub fn study(a: &StudyArgs) -> Result<Vec<Row>, Error> {
         }
     }
     let self_convergence = rows.iter().any(|r| r.error_vs_finest.is_finite());
-    fem::study::write(&a.out, HEADER, &rows, line, |r| {
-        let s = &r.summary;
-        let series = match r.steps {
-            Some(k) => format!("{} {k} steps", r.shape),
-            None => r.shape.clone(),
-        };
-        let p = Point::new(series, s.h, s.dofs, s.wall_s).error("error", r.error);
-        match self_convergence {
-            true => p.error("error_vs_finest", r.error_vs_finest),
-            false => p,
-        }
-    })?;
+    fem::study::write(
+        &a.out,
+        HEADER,
+        &rows,
+        line,
+        |r| {
+            let s = &r.summary;
+            let series = match r.steps {
+                Some(k) => format!("{} {k} steps", r.shape),
+                None => r.shape.clone(),
+            };
+            let p = Point::new(series, s.h, s.dofs, s.wall_s).error("error", r.error);
+            match self_convergence {
+                true => p.error("error_vs_finest", r.error_vs_finest),
+                false => p,
+            }
+        },
+        &peers,
+    )?;
     Ok(rows)
 }
 

@@ -68,6 +68,12 @@ pub struct StudyArgs {
     /// Override a scene key, as for run; repeatable
     #[arg(long = "set", value_name = "KEY=VALUE", value_parser = parse_set)]
     pub sets: Vec<(String, String)>,
+    /// Another package's runs of the same problem, put on the plots beside ours: a CSV
+    /// whose header names `dofs`, `wall_s` and error columns of the study's names (the
+    /// fluid's `eps_v`, `eps_p`; the solid's `error`), and for the legend `package`,
+    /// `element`, `cell`, `steps` where it has them (e.g. ../shared/peers/beltrami/results.csv)
+    #[arg(long, value_name = "CSV")]
+    pub peers: Option<PathBuf>,
 }
 
 impl StudyArgs {

@@ -14,6 +14,10 @@ use crate::{Kind, Link, Message, Side};
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
+/// The key a served process adds to its summary: the seconds it spent on the coupler's
+/// messages of the steps (BeginStep to Commit, Compliance, Checkpoint), on its own clock.
+pub const SERVED_BUSY: &str = "served_busy_s";
+
 /// The `serve` subcommand of every process binary.
 #[derive(clap::Args, Debug)]
 pub struct ServeArgs {
@@ -332,13 +336,15 @@ fn expect(link: &Link, kinds: &[Kind], timeout: Duration) -> Result<Message, Str
     }
 }
 
-/// The steps: the coupler's messages as calls of `p`, until Shutdown.
+/// The steps: the coupler's messages as calls of `p`, until Shutdown; `busy` gathers
+/// the seconds spent on them (from each message's arrival to the wait for the next).
 fn steps<P: Participant>(
     link: &Link,
     run_id: u64,
     name: &str,
     p: &mut P,
     timeout: Duration,
+    busy: &mut f64,
 ) -> Result<(), String> {
     let mut kinds = DATA.to_vec();
     kinds.extend([
@@ -354,8 +360,13 @@ fn steps<P: Participant>(
     let mut data = Vec::new();
     let mut step = None;
     let mut solved = false;
+    let mut arrived: Option<Instant> = None;
     loop {
+        if let Some(t) = arrived {
+            *busy += t.elapsed().as_secs_f64();
+        }
         let m = expect(link, &kinds, timeout)?;
+        arrived = Some(Instant::now());
         let kind = m.kind().expect("validated");
         let h = m.header;
         if !matches!(kind, Kind::Shutdown | Kind::BeginStep | Kind::Checkpoint)
@@ -475,12 +486,19 @@ pub fn serve<P: Participant>(
         restored.map_err(failed)?;
     }
     link.send(&p.ready().message(run_id))?;
-    match steps(&link, run_id, name, &mut p, timeout) {
+    let mut busy = 0.0;
+    match steps(&link, run_id, name, &mut p, timeout, &mut busy) {
         Ok(()) => {}
         Err(e) if e == SHUT_DOWN => {}
         Err(e) => return Err(failed(e)),
     }
     let summary = p.finish().map_err(|e| failed(e.to_string()))?;
+    // the time the coupler's requests kept this process busy (its own clock: the
+    // coupler's summary gives each process's busy and idle time from it)
+    let mut summary = serde_json::to_value(&summary).expect("a summary serializes");
+    if let Some(map) = summary.as_object_mut() {
+        map.insert(SERVED_BUSY.into(), busy.into());
+    }
     let summary = serde_json::to_string_pretty(&summary).expect("a summary serializes");
     send(Kind::Summary, &summary)?;
     // keep the ports alive until the coupler has the summary (a sample sent just before
