@@ -145,6 +145,11 @@ pub fn read_peers(path: &Path, errors: &[&str]) -> Result<Vec<Point>, Error> {
         .collect())
 }
 
+/// The peers of a study's `--peers` file ([`read_peers`]), or none without one.
+pub fn peers(path: Option<&Path>, errors: &[&str]) -> Result<Vec<Point>, Error> {
+    path.map_or(Ok(Vec::new()), |p| read_peers(p, errors))
+}
+
 /// Write `study.csv` (the `header`, comma-separated column names, and the `line` of
 /// each run) and the plots `error_vs_spacing.svg`, `error_vs_dofs.svg`,
 /// `time_vs_dofs.svg`, `error_vs_time.svg` of each run's `point` into `out`, with the

@@ -22,10 +22,7 @@ pub struct Row {
 pub fn study(a: &StudyArgs, angles: &[f64]) -> Result<Vec<Row>, Error> {
     fem::study::create(&a.out)?;
     // the peers' file read first: a bad one is named before the runs
-    let peers = match &a.peers {
-        Some(p) => fem::study::read_peers(p, &["eps_v", "eps_p"])?,
-        None => Vec::new(),
-    };
+    let peers = fem::study::peers(a.peers.as_deref(), &["eps_v", "eps_p"])?;
     let mut rows = Vec::new();
     let runs = a.shapes.iter().flat_map(|shape| {
         angles.iter().flat_map(move |&angle| {

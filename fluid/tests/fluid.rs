@@ -1056,9 +1056,21 @@ fn study_writes_csv_and_plots() {
         steps: vec![5, 10],
         out: out.clone(),
         sets: vec![("scene.t_end".to_string(), "0.005".to_string())],
-        peers: None,
+        peers: Some(out.with_extension("peers.csv")),
     };
+    // another package's runs, on the plots against DOFs and run time (`--peers`)
+    std::fs::create_dir_all(out.parent().unwrap()).unwrap();
+    std::fs::write(
+        out.with_extension("peers.csv"),
+        "package,element,cell,N,dofs,steps,wall_s,eps_v,eps_p\nother,P2-P1,hex,2,400,5,0.5,4e-3,0.3\n",
+    )
+    .unwrap();
     let rows = fluid::study::study(&args, &[0.0]).unwrap();
+    let plot = std::fs::read_to_string(out.join("error_vs_time.svg")).unwrap();
+    assert!(
+        plot.contains("other P2-P1 hex eps_v"),
+        "the peer on the plot"
+    );
     assert_eq!(rows.len(), 4);
     assert_eq!(rows[2].summary.steps, 10);
     assert!(rows[1].summary.errors.unwrap().eps_v < rows[0].summary.errors.unwrap().eps_v);

@@ -82,10 +82,7 @@ fn one(
 pub fn study(a: &StudyArgs) -> Result<Vec<Row>, Error> {
     fem::study::create(&a.out)?;
     // the peers' file read first: a bad one is named before the runs
-    let peers = match &a.peers {
-        Some(p) => fem::study::read_peers(p, &["error"])?,
-        None => Vec::new(),
-    };
+    let peers = fem::study::peers(a.peers.as_deref(), &["error"])?;
     let base = Scene::read(&a.scene, &a.sets)?;
     let mut rows = Vec::new();
     for shape in &a.shapes {
