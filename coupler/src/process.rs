@@ -28,6 +28,11 @@ pub struct Process {
     reader: Option<std::thread::JoinHandle<()>>,
     /// seconds the coupler waited for this process's replies (its compute time)
     pub wait_s: f64,
+    /// the part of `wait_s` between the set-up and the shutdown (the steps), against
+    /// which the process's own busy time is compared
+    pub steps_wait_s: f64,
+    /// whether the steps are under way ([`Process::steps_wait_s`])
+    pub stepping: bool,
     /// seconds in sending, receiving (decode) and recording
     pub exchange_s: f64,
     pub messages: usize,
@@ -103,6 +108,8 @@ impl Process {
             tail,
             reader: Some(reader),
             wait_s: 0.0,
+            steps_wait_s: 0.0,
+            stepping: false,
             exchange_s: 0.0,
             messages: 0,
             timeout,
@@ -194,7 +201,11 @@ impl Process {
             }
             match self.link.receive(Duration::from_millis(50)) {
                 Ok(Some(m)) => {
-                    self.wait_s += start.elapsed().as_secs_f64();
+                    let waited = start.elapsed().as_secs_f64();
+                    self.wait_s += waited;
+                    if self.stepping {
+                        self.steps_wait_s += waited;
+                    }
                     let t = Instant::now();
                     rec.record(&self.name, Direction::Up, &m)?;
                     self.messages += 1;

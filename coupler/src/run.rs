@@ -547,20 +547,22 @@ fn run_claimed(
     match result {
         Ok((summaries, interface)) => {
             let mut per = serde_json::Map::new();
-            let (mut exchange_s, mut wait_s, mut busy_s) = (0.0, 0.0, 0.0);
+            let (mut exchange_s, mut wait_s, mut steps_wait_s, mut busy_s) = (0.0, 0.0, 0.0, 0.0);
             let wall = start.elapsed().as_secs_f64();
             for (p, s) in procs.into_iter().zip(summaries) {
                 exchange_s += p.exchange_s;
                 wait_s += p.wait_s;
+                steps_wait_s += p.steps_wait_s;
                 // the process's own clock (wire::serve); none from a program that does
                 // not report it
                 let busy = s.get(wire::serve::SERVED_BUSY).and_then(|b| b.as_f64());
-                busy_s += busy.unwrap_or(p.wait_s);
+                busy_s += busy.unwrap_or(p.steps_wait_s);
                 per.insert(
                     p.name.clone(),
                     json!({
                         "command": p.command,
                         "wait_s": p.wait_s,
+                        "steps_wait_s": p.steps_wait_s,
                         "busy_s": busy,
                         "idle_s": busy.map(|b| (wall - b).max(0.0)),
                         "exchange_s": p.exchange_s,
@@ -578,7 +580,7 @@ fn run_claimed(
                 "exchange_s": exchange_s,
                 "exchange_share": exchange_s / wall.max(1e-300),
                 "coupler_s": (wall - wait_s).max(0.0),
-                "overlap_s": (busy_s - wait_s).max(0.0),
+                "overlap_s": (busy_s - steps_wait_s).max(0.0),
                 "interface": interface,
                 "coupling_iterations": interface.get("coupling_iterations").cloned().unwrap_or(json!(0)),
                 "messages": rec.messages,
@@ -616,10 +618,14 @@ fn checkpoints(
     let mut sections = vec!["scene", "coupling"];
     sections.extend(plan.names.iter().map(String::as_str));
     let mut identity = wire::checkpoint::identity(table, &sections);
-    // how the processes are run and waited for is not their state
+    // how the processes are run and waited for (and whether one-way steps overlap) is
+    // not their state
     if let Some(toml::Value::Table(c)) = identity.get_mut("coupling") {
         c.retain(|k, _| {
-            !(k == "timeout_s" || k == "handshake_timeout_s" || k.ends_with("_command"))
+            !(k == "timeout_s"
+                || k == "handshake_timeout_s"
+                || k == "overlap"
+                || k.ends_with("_command"))
         });
     }
     let h = &plan.header;
@@ -806,6 +812,9 @@ fn drive(
         )?;
         p.set_up(rec, run_id, &text, &needs)?;
     }
+    for p in procs.iter_mut() {
+        p.stepping = true;
+    }
     let t_end = plan.header.t_end;
     let at = |name: &str| plan.names.iter().position(|n| n == name).expect("planned");
     let interface = if !coupled {
@@ -924,6 +933,9 @@ fn shut_down(
 ) -> Result<Vec<serde_json::Value>, Error> {
     use wire::{Kind, Message};
     let mut summaries = Vec::new();
+    for p in procs.iter_mut() {
+        p.stepping = false;
+    }
     for p in procs.iter_mut() {
         let step = p.ready.steps as u64;
         p.send(

@@ -7,7 +7,8 @@
 //!   interface to the receiver (the solid), through the [`crate::mapping`]; then both
 //!   commit. The provider needs nothing back, so (`coupling.overlap`, the default) it
 //!   commits and is asked its next step as soon as the receiver has its forces: the
-//!   two solve at once;
+//!   two solve at once (not after a step where a checkpoint is due, nor the last; a
+//!   receiver that fails the step leaves the provider's output one step ahead);
 //! * [`implicit`]: strong two-way ALE coupling of fluid, solid and grid with
 //!   sub-iterations per step (Rollback and a repeated Solve) and the
 //!   [`crate::acceleration`] of the interface fixed point.

@@ -267,7 +267,11 @@ fn plot(title: &str, xlabel: &str, ylabel: &str, series: &[Series], log: bool) -
             svg,
             "<text x=\"{}\" y=\"{ly:.1}\">{}</text>",
             lx + 12.0,
+            // a name from a file (a peer's package) may hold XML's special characters
             s.name
+                .replace('&', "&amp;")
+                .replace('<', "&lt;")
+                .replace('>', "&gt;")
         );
     }
     svg.push_str("</svg>\n");

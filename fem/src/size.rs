@@ -76,25 +76,40 @@ pub fn limit(scene_gib: Option<f64>) -> Option<(f64, &'static str)> {
 
 const GIB: f64 = 1024.0 * 1024.0 * 1024.0;
 
-/// The scene's limit (`scene.max_memory_gib`) of the last [`check`], for the
-/// factorizations' own check ([`factors`]).
-static SCENE_LIMIT_GIB: std::sync::Mutex<Option<f64>> = std::sync::Mutex::new(None);
+thread_local! {
+    /// The scene's limit (`scene.max_memory_gib`) for the factorizations' own check on
+    /// this thread ([`factors`], [`set_scene_limit`]).
+    static SCENE_LIMIT_GIB: std::cell::Cell<Option<f64>> = const { std::cell::Cell::new(None) };
+}
+
+/// Set the scene's limit (`scene.max_memory_gib`) the factorizations built on this thread
+/// check against ([`factors`]): the fluid and the solid set it from their scene when
+/// they build their system (one scene per thread: a process, or a test).
+pub fn set_scene_limit(gib: Option<f64>) {
+    SCENE_LIMIT_GIB.with(|c| c.set(gib));
+}
 
 /// Refuse a direct solver's factorization of `n` unknowns whose factors (`entries`
 /// values of 8 bytes) and workspace (`workspace` bytes), as its symbolic analysis gives
-/// them, exceed the limit (the one of [`check`]; the scene's as its last [`check`] was
-/// given it): the estimate of [`system`] is a bound by a fitted fill, this is the
+/// them, exceed the limit (the one of [`check`], with the scene's of
+/// [`set_scene_limit`]): the estimate of [`system`] is a bound by a fitted fill, this is the
 /// ordering's own — on a 3D mesh it can be several times more (a 432k-DOF tetrahedral
 /// Beltrami system asked one allocation of 33.6 GB, its estimate 16.5 GiB).
 pub fn factors(what: &str, n: usize, entries: usize, workspace: usize) -> Result<(), Error> {
     let bytes = entries as f64 * 8.0 + workspace as f64;
-    let scene = *SCENE_LIMIT_GIB.lock().unwrap_or_else(|e| e.into_inner());
-    if let Some((max, source)) = limit(scene) {
+    if let Some((max, source)) = limit(SCENE_LIMIT_GIB.with(|c| c.get())) {
         if bytes > max {
+            // (faer's partial-pivoting LU knows only its workspace before it factors)
+            let parts = match entries {
+                0 => format!("its workspace, {:.1} GiB", workspace as f64 / GIB),
+                _ => format!(
+                    "{entries} factor entries, {:.1} GiB of workspace",
+                    workspace as f64 / GIB
+                ),
+            };
             return Err(Error::new(format!(
-                "the {what} factorization of {n} unknowns needs {:.1} GiB by its symbolic analysis ({entries} factor entries, {:.1} GiB of workspace), more than the {:.1} GiB of {source}: use a coarser mesh, or raise scene.max_memory_gib (or FSI_MAX_MEMORY_GIB) if memory will be freed",
+                "the {what} factorization of {n} unknowns needs {:.1} GiB by its symbolic analysis ({parts}), more than the {:.1} GiB of {source}: use a coarser mesh, or raise scene.max_memory_gib (or FSI_MAX_MEMORY_GIB) if memory will be freed",
                 bytes / GIB,
-                workspace as f64 / GIB,
                 max / GIB
             )));
         }
@@ -111,7 +126,6 @@ pub fn factors(what: &str, n: usize, entries: usize, workspace: usize) -> Result
 /// Refuse `e` if it exceeds the limit, naming both and the override; print it (as
 /// `process`) when it is large (over 1 GiB) so a long run says what it will take.
 pub fn check(process: &str, e: &Estimate, scene_gib: Option<f64>) -> Result<(), Error> {
-    *SCENE_LIMIT_GIB.lock().unwrap_or_else(|e| e.into_inner()) = scene_gib;
     if let Some((max, source)) = limit(scene_gib) {
         if e.bytes > max {
             return Err(Error::new(format!(
@@ -147,12 +161,12 @@ mod tests {
         assert!(bytes > 0.0);
     }
 
-    /// The factorization's own check uses the scene's limit of the last `check`: a
-    /// billion factor entries (7.5 GiB) beyond 4 GiB are refused by name, a small one
-    /// passes; a real LDLᵀ's symbolic analysis is checked before anything is allocated.
+    /// The factorization's own check uses the scene's limit: a billion factor entries
+    /// (7.5 GiB) beyond 4 GiB are refused by name, a small one passes; a real LDLᵀ's
+    /// symbolic analysis is checked before anything is allocated.
     #[test]
     fn a_factorization_beyond_the_limit_is_refused_by_its_symbolic_size() {
-        check("fluid", &system(4_000, 100, 85, 3), Some(4.0)).unwrap();
+        set_scene_limit(Some(4.0));
         let err = factors("LDLT", 300_000, 1_000_000_000, 1 << 30)
             .unwrap_err()
             .0;
@@ -163,8 +177,10 @@ mod tests {
             "{err}"
         );
         assert!(factors("LDLT", 1_000, 100_000, 0).is_ok());
+        let err = factors("LU", 300_000, 0, 5 << 30).unwrap_err().0;
+        assert!(err.contains("(its workspace, 5.0 GiB)"), "{err}");
         // a 5x5 grid Laplacian's LDLT: 1e-9 GiB is less than any factor
-        check("fluid", &system(4_000, 100, 85, 3), Some(1e-9)).unwrap_err();
+        set_scene_limit(Some(1e-9));
         let n: usize = 25;
         let (mut row_ptr, mut col_idx) = (vec![0], Vec::new());
         for i in 0..n {
@@ -185,5 +201,6 @@ mod tests {
             .expect("refused")
             .0;
         assert!(err.contains("LDLT factorization of 25 unknowns"), "{err}");
+        set_scene_limit(None);
     }
 }

@@ -184,7 +184,8 @@ pub fn write<R>(
         .first()
         .map(|p| p.errors.iter().map(|(n, _)| n.as_str()).collect())
         .unwrap_or_default();
-    // a series with nothing to draw (a peer's on the plot against h) is left out
+    // a series with nothing to draw on log axes (a peer's on the plot against h) is left
+    // out
     let series = |f: &dyn Fn(&Point) -> Option<(f64, f64)>, label: &dyn Fn(&str) -> String| {
         names
             .iter()
@@ -194,7 +195,7 @@ pub fn write<R>(
                     .iter()
                     .filter(|p| p.series == *name)
                     .filter_map(f)
-                    .filter(|(x, y)| x.is_finite() && y.is_finite())
+                    .filter(|(x, y)| x.is_finite() && y.is_finite() && *x > 0.0 && *y > 0.0)
                     .collect(),
                 style: Default::default(),
             })

@@ -381,7 +381,9 @@ impl FluidSolver {
         let f = &scene.fluid;
         let dim = mesh.dim();
         let dm = DofMap::new(&mesh);
-        // the system's size before it is built (fem::size)
+        // the system's size before it is built, and the limit its factorizations check
+        // their own size against (fem::size)
+        fem::size::set_scene_limit(scene.scene.max_memory_gib);
         fem::size::check(
             "fluid",
             &fem::size::system(dm.num_dofs(), dm.num_cells, dm.dofs_per_cell(), dim),

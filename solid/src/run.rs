@@ -822,8 +822,10 @@ impl SolidRun {
         // the solid's frames: every load level unless `output.interval` says otherwise
         let out = fem::io::OutputDir::create(out, "solid", &s.output, 1, &FIELDS)?;
         let problem = problem(scene)?;
-        // the system's size before it is built (fem::size)
+        // the system's size before it is built, and the limit its factorizations check
+        // their own size against (fem::size)
         let dm = fem::DofMap::new(&problem.mesh);
+        fem::size::set_scene_limit(scene.scene.max_memory_gib);
         fem::size::check(
             "solid",
             &fem::size::system(dm.num_dofs(), dm.num_cells, dm.dofs_per_cell(), dm.dim),
