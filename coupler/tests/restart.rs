@@ -118,8 +118,14 @@ fn windkessel_sets() -> Vec<String> {
 #[test]
 fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for_bit() {
     // the direct solver's modified Newton and GMRES on it (the LU at hand carried
-    // over); the wall shear stress's window open at the checkpoint, and closed before it
-    for (linear, window) in [("direct", "[0.05, 0.2]"), ("gmres", "[0.02, 0.06]")] {
+    // over), the iterative symmetric corrections (the block preconditioner rebuilt from
+    // the restored state); the wall shear stress's window open at the checkpoint, and
+    // closed before it
+    for (linear, window) in [
+        ("direct", "[0.05, 0.2]"),
+        ("gmres", "[0.02, 0.06]"),
+        ("iterative", "[0.05, 0.2]"),
+    ] {
         let dir = fsi_tests::scratch(&format!("restart-fluid-{linear}"));
         let mut sets = windkessel_sets();
         sets.push(format!("fluid.newton.linear=\"{linear}\""));

@@ -432,3 +432,37 @@ pub fn facet_vnodes(dm: &DofMap, facets: &[BoundaryFacet]) -> Vec<usize> {
     out.dedup();
     out
 }
+
+/// The diagonal of the velocity mass matrix, `∫ φ_i²` per velocity unknown (unit
+/// density), and the pressure mass `∫ ψ_k ψ_l` of every cell (row-major blocks of
+/// `(d+1)²`, cell order): the data of the block preconditioner
+/// ([`crate::saddle::BlockPreconditioner`]).
+pub fn mass_diagonals(
+    mesh: &Mesh,
+    dm: &DofMap,
+    cv: &mut CellValues,
+) -> Result<(Vec<f64>, Vec<f64>), Error> {
+    let (dim, np) = (dm.dim, dm.pressure_per_cell());
+    let mut velocity = vec![0.0; dm.num_velocity_dofs()];
+    let mut pressure = vec![0.0; mesh.num_cells() * np * np];
+    for c in 0..mesh.num_cells() {
+        cv.reinit(mesh, c)?;
+        let nodes = dm.cell_vnodes(c);
+        for q in 0..cv.nq() {
+            for (a, &node) in nodes.iter().enumerate() {
+                let v = cv.jxw[q] * cv.phi(q, a) * cv.phi(q, a);
+                for k in 0..dim {
+                    velocity[dm.velocity_dof(node, k)] += v;
+                }
+            }
+            let psi = &cv.psi[q * np..(q + 1) * np];
+            let block = &mut pressure[c * np * np..(c + 1) * np * np];
+            for a in 0..np {
+                for b in 0..np {
+                    block[a * np + b] += cv.jxw[q] * psi[a] * psi[b];
+                }
+            }
+        }
+    }
+    Ok((velocity, pressure))
+}

@@ -32,6 +32,7 @@ pub mod locate;
 pub mod mesh;
 pub mod plot;
 pub mod quadrature;
+pub mod saddle;
 pub mod scene;
 pub mod size;
 pub mod sparse;

@@ -127,7 +127,9 @@ pub struct Newton {
     pub viscosity: Option<String>,
     /// the linear solve of a Jacobian correction: "direct" (the LU, refactorized when the
     /// contraction slows) or "gmres" (GMRES on the current Jacobian preconditioned by the
-    /// last LU, refactorized only when GMRES needs more than `gmres_iterations`)
+    /// last LU, refactorized only when GMRES needs more than `gmres_iterations`) or, for
+    /// the fluid's symmetric corrections, "iterative" (flexible GMRES with a block
+    /// preconditioner, no factorization: [`crate::saddle`])
     pub linear: Option<String>,
     /// GMRES's tolerance relative to the Newton residual (inexact Newton)
     pub gmres_rtol: Option<f64>,

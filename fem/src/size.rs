@@ -51,6 +51,23 @@ pub fn system(dofs: usize, cells: usize, dofs_per_cell: usize, dim: usize) -> Es
     }
 }
 
+/// The estimate of a system solved without a factorization of it
+/// ([`crate::saddle`]): the matrix, `krylov` pairs of basis vectors (flexible GMRES keeps
+/// two per iteration) and the state vectors. The preconditioner's own factor (the
+/// pressure operator's) checks its size when it is analysed ([`factors`]).
+pub fn system_iterative(
+    dofs: usize,
+    cells: usize,
+    dofs_per_cell: usize,
+    krylov: usize,
+) -> Estimate {
+    let entries = cells as f64 * (dofs_per_cell * dofs_per_cell) as f64;
+    Estimate {
+        what: format!("{dofs} DOFs on {cells} cells (the matrix and {krylov} Krylov iterations)"),
+        bytes: entries * 16.0 + dofs as f64 * 8.0 * (10.0 + 2.0 * krylov as f64),
+    }
+}
+
 /// The memory a run may use, in bytes: `scene.max_memory_gib` if given, else
 /// `FSI_MAX_MEMORY_GIB`, else what /proc/meminfo says is available (None if unknown).
 pub fn limit(scene_gib: Option<f64>) -> Option<(f64, &'static str)> {

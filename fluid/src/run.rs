@@ -30,8 +30,14 @@ pub struct Summary {
     pub dofs: usize,
     pub steps: usize,
     pub newton_iterations: usize,
-    /// GMRES iterations (`newton.linear = "gmres"`; 0 with the direct solves)
+    /// GMRES iterations (`newton.linear = "gmres"` or `"iterative"`; 0 with the
+    /// direct solves)
     pub gmres_iterations: usize,
+    /// `newton.linear = "iterative"`: the block preconditioner's ([`fem::saddle`])
+    /// conjugate-gradient iterations in the velocity block and solves with the
+    /// pressure operator
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub inner_iterations: Option<[usize; 2]>,
     pub factorizations: usize,
     pub wall_s: f64,
     pub assembly_s: f64,
@@ -274,6 +280,10 @@ impl FluidRun {
             steps: self.steps,
             newton_iterations: s.newton_iterations,
             gmres_iterations: s.krylov_iterations,
+            inner_iterations: s.newton.iterative.map(|_| {
+                let it = s.saddle_stats();
+                [it.velocity_iterations, it.pressure_solves]
+            }),
             factorizations: lu.factorizations,
             wall_s,
             assembly_s: s.assembly_s,

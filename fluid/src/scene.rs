@@ -236,6 +236,11 @@ pub struct Newton {
     /// `linear = "gmres"`: the Jacobian corrections by GMRES preconditioned with the last
     /// LU, to the relative tolerance, within the iterations (else a refactorization)
     pub gmres: Option<(f64, usize)>,
+    /// `linear = "iterative"`: the symmetric corrections by flexible GMRES with the block
+    /// preconditioner of [`fem::saddle`] instead of the LDLᵀ (no factor in memory), to
+    /// the relative tolerance (`gmres_rtol`, default 1e-4), within the iterations
+    /// (`gmres_iterations`, default 300)
+    pub iterative: Option<(f64, usize)>,
     /// the LU's pivoting ([`fem::linsolve::Pivoting`]; default restricted)
     pub pivoting: fem::linsolve::Pivoting,
 }
@@ -270,18 +275,26 @@ impl TryFrom<fem::scene::Newton> for Newton {
                 ("partial", fem::linsolve::Pivoting::Partial),
             ],
         )?;
-        let gmres = choice(
+        let linear = choice(
             "linear",
             n.linear.as_deref(),
-            &[("direct", false), ("gmres", true)],
+            &[
+                ("direct", Linear::Direct),
+                ("gmres", Linear::Gmres),
+                ("iterative", Linear::Iterative),
+            ],
         )?;
+        let iterative = linear == Linear::Iterative;
+        let gmres = linear == Linear::Gmres;
         let gmres_rtol = n.gmres_rtol.unwrap_or(1e-4);
         if !(gmres_rtol > 0.0 && gmres_rtol < 1.0) {
             return Err(format!(
                 "fluid.newton.gmres_rtol = {gmres_rtol}: allowed between 0 and 1 (exclusive)"
             ));
         }
-        let gmres_iterations = n.gmres_iterations.unwrap_or(30);
+        let gmres_iterations = n
+            .gmres_iterations
+            .unwrap_or(if iterative { 300 } else { 30 });
         if gmres_iterations == 0 {
             return Err("fluid.newton.gmres_iterations = 0: allowed 1 or more".into());
         }
@@ -301,6 +314,13 @@ impl TryFrom<fem::scene::Newton> for Newton {
                 ("jacobian", CorrectionMatrix::Jacobian),
             ],
         )?;
+        if iterative && matrix != CorrectionMatrix::Symmetric {
+            return Err(
+                "fluid.newton.linear = \"iterative\" solves the symmetric corrections: \
+                 it needs fluid.newton.matrix = \"symmetric\" (the default)"
+                    .into(),
+            );
+        }
         Ok(Newton {
             rtol: n.rtol.unwrap_or(1e-8),
             // no absolute tolerance by default: an absolute number depends on the units;
@@ -315,6 +335,7 @@ impl TryFrom<fem::scene::Newton> for Newton {
             max_backtracks: n.max_backtracks.unwrap_or(6),
             matrix,
             gmres: gmres.then_some((gmres_rtol, gmres_iterations)),
+            iterative: iterative.then_some((gmres_rtol, gmres_iterations)),
             pivoting,
         })
     }
@@ -336,6 +357,13 @@ fn choice<T: Copy>(key: &str, value: Option<&str>, options: &[(&str, T)]) -> Res
             ))
         }
     }
+}
+
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+enum Linear {
+    Direct,
+    Gmres,
+    Iterative,
 }
 
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

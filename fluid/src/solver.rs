@@ -145,11 +145,15 @@ pub struct FluidSolver {
     /// last: the matrix the LU was factored from (for a checkpoint)
     lu_values: Vec<f64>,
     use_symmetric: bool,
+    /// `newton.linear = "iterative"`: the block preconditioner of the symmetric matrix
+    /// in place of the LDLᵀ, its settings, and the counters of those replaced
+    saddle: Option<fem::saddle::BlockPreconditioner>,
+    saddle_stats: fem::saddle::SaddleStats,
     cv: CellValues,
     /// cell values of the (fixed) mesh, computed once
     cache: CellCache,
     fv: FacetValues,
-    newton: crate::scene::Newton,
+    pub(crate) newton: crate::scene::Newton,
     /// current iterate / solution at tⁿ⁺¹, and the previous solutions
     pub u: Vec<f64>,
     pub u_n: Vec<f64>,
@@ -384,11 +388,18 @@ impl FluidSolver {
         // the system's size before it is built, and the limit its factorizations check
         // their own size against (fem::size)
         fem::size::set_scene_limit(scene.scene.max_memory_gib);
-        fem::size::check(
-            "fluid",
-            &fem::size::system(dm.num_dofs(), dm.num_cells, dm.dofs_per_cell(), dim),
-            scene.scene.max_memory_gib,
-        )?;
+        // (the iterative corrections factor no system: the matrix and a Krylov basis of
+        // the iterations a correction typically takes, 50, not the cap)
+        let estimate = match f.newton.iterative {
+            Some((_, max)) => fem::size::system_iterative(
+                dm.num_dofs(),
+                dm.num_cells,
+                dm.dofs_per_cell(),
+                max.min(50),
+            ),
+            None => fem::size::system(dm.num_dofs(), dm.num_cells, dm.dofs_per_cell(), dim),
+        };
+        fem::size::check("fluid", &estimate, scene.scene.max_memory_gib)?;
         let mut outlets = Vec::new();
         for w in &f.windkessel {
             let facets = mesh
@@ -476,7 +487,8 @@ impl FluidSolver {
             body_force_omega: f.body_force_omega,
             bcs,
             fix_pressure,
-            ldlt: if f.newton.matrix == CorrectionMatrix::Symmetric {
+            ldlt: if f.newton.matrix == CorrectionMatrix::Symmetric && f.newton.iterative.is_none()
+            {
                 Some(SymmetricLdlt::new(pattern.clone())?.with_threads(factor_threads))
             } else {
                 None
@@ -486,6 +498,8 @@ impl FluidSolver {
             ldlt_signs: Vec::new(),
             lu_values: Vec::new(),
             use_symmetric: f.newton.matrix == CorrectionMatrix::Symmetric,
+            saddle: None,
+            saddle_stats: Default::default(),
             matrix,
             lu,
             factored: false,
@@ -1167,7 +1181,9 @@ impl FluidSolver {
                 self.last_residuals[1] = norm;
                 backtracked = true;
             }
-            if it > 0 && norm > self.newton.reuse_ratio * prev_norm {
+            // (the iterative symmetric corrections keep their matrix: no factorization)
+            let iterative = self.use_symmetric && self.newton.iterative.is_some();
+            if it > 0 && norm > self.newton.reuse_ratio * prev_norm && !iterative {
                 // slow contraction: the symmetric corrections give way to the Jacobian,
                 // a stale Jacobian is refactored
                 self.use_symmetric = false;
@@ -1182,10 +1198,7 @@ impl FluidSolver {
             prev_norm = norm;
             du.copy_from_slice(&r);
             if self.use_symmetric {
-                self.ldlt
-                    .as_mut()
-                    .expect("symmetric factorization")
-                    .solve_in_place(&mut du)?;
+                self.symmetric_correction(&mut du)?;
             } else {
                 // a Jacobian assembled this iteration: for the refactorization, or as
                 // GMRES's operator; a GMRES that fails or breaks down gives way to the
@@ -1270,6 +1283,24 @@ impl FluidSolver {
         )?;
         self.krylov_iterations += o.iterations;
         Ok(o.converged)
+    }
+
+    /// The symmetric correction: `du` in, the LDLᵀ's or the iterative solve's answer out.
+    /// An iterative solve that does not reach its tolerance leaves its best correction
+    /// (Newton's contraction check decides what follows).
+    fn symmetric_correction(&mut self, du: &mut [f64]) -> Result<(), Error> {
+        let Some((rtol, max)) = self.newton.iterative else {
+            return self
+                .ldlt
+                .as_mut()
+                .expect("symmetric factorization")
+                .solve_in_place(du);
+        };
+        let w = self.row_weight();
+        let prec = self.saddle.as_mut().expect("block preconditioner");
+        let o = fem::saddle::solve(&self.matrix, prec, w, du, rtol, max)?;
+        self.krylov_iterations += o.iterations;
+        Ok(())
     }
 
     /// The constrained right-hand side `−R(u)` (and the Jacobian if `jacobian`).
@@ -1704,6 +1735,37 @@ impl FluidSolver {
         }
     }
 
+    /// The block preconditioner of the symmetric matrix at hand (`newton.linear =
+    /// "iterative"`), in place of its LDLᵀ.
+    fn build_saddle(&mut self, c0: f64, cons: &Constraints) -> Result<(), Error> {
+        let (mass, pressure_mass) =
+            fem::assembly::mass_diagonals(&self.mesh, &self.dm, &mut self.cv)?;
+        let fixed = cons.row_mask(&self.dm);
+        if let Some(old) = self.saddle.take() {
+            self.saddle_stats += old.stats;
+        }
+        self.saddle = Some(fem::saddle::BlockPreconditioner::new(
+            &self.matrix,
+            self.dm.num_velocity_dofs(),
+            &fixed,
+            &mass,
+            &pressure_mass,
+            c0 * self.rho,
+            self.params_visc.eta0,
+            self.threads,
+        )?);
+        Ok(())
+    }
+
+    /// The iterative corrections' counters so far (`newton.linear = "iterative"`).
+    pub fn saddle_stats(&self) -> fem::saddle::SaddleStats {
+        let mut total = self.saddle_stats;
+        if let Some(p) = &self.saddle {
+            total += p.stats;
+        }
+        total
+    }
+
     /// Assemble and factor the symmetric part at the current state.
     fn factor_symmetric(
         &mut self,
@@ -1718,6 +1780,13 @@ impl FluidSolver {
         let mut signs = self.signs.clone();
         for d in cons.cartesian_dofs(&self.dm) {
             signs[d] = 1;
+        }
+        if self.newton.iterative.is_some() {
+            self.build_saddle(c0, cons)?;
+            self.ldlt_signs = signs;
+            self.ldlt_c0 = c0;
+            self.factored = false;
+            return Ok(());
         }
         self.ldlt
             .as_mut()
@@ -2395,6 +2464,11 @@ impl FluidSolver {
             s.factorizations += l.stats.factorizations;
             s.solves += l.stats.solves;
         }
+        let it = self.saddle_stats();
+        s.factor_s += it.setup_s;
+        s.solve_s += it.solve_s;
+        s.factorizations += it.setups;
+        s.solves += it.solves;
         s
     }
 

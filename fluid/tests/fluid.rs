@@ -1805,6 +1805,78 @@ fn gmres_corrections_reach_the_direct_solution_with_fewer_factorizations() {
     }
 }
 
+/// The symmetric corrections without a factorization (`newton.linear = "iterative"`,
+/// issue 13 item 4: flexible GMRES with the block preconditioner of `fem::saddle`): on
+/// Beltrami, hexahedra and tetrahedra, ten steps reach the LDLᵀ run's state to the
+/// Newton tolerance with the same errors, no factorization of the system (the only
+/// factor is the pressure operator's, one per preconditioner), and a bad pairing named.
+#[test]
+fn iterative_symmetric_corrections_reach_the_ldlt_state() {
+    for shape in ["hex", "tet"] {
+        let shape_q = format!("\"{shape}\"");
+        let mut runs = Vec::new();
+        for linear in ["\"direct\"", "\"iterative\""] {
+            let sc = scene(
+                BELTRAMI,
+                &[
+                    ("fluid.mesh.cells", "3"),
+                    ("fluid.mesh.shape", &shape_q),
+                    ("scene.steps", "10"),
+                    ("scene.t_end", "0.01"),
+                    ("fluid.newton.linear", linear),
+                ],
+            );
+            let mut s = FluidSolver::new(&sc).unwrap();
+            for _ in 0..10 {
+                s.step(0.001).unwrap();
+            }
+            let e = s.errors().unwrap().unwrap();
+            println!(
+                "{shape} {linear}: {} Newton, {} GMRES iterations, eps_v {:.6e}, eps_p {:.6e}",
+                s.newton_iterations, s.krylov_iterations, e.eps_v, e.eps_p
+            );
+            runs.push((s, e));
+        }
+        let ((d, ed), (it, ei)) = (&runs[0], &runs[1]);
+        let scale = d.u.iter().fold(0.0f64, |m, v| m.max(v.abs()));
+        let diff =
+            d.u.iter()
+                .zip(&it.u)
+                .fold(0.0f64, |m, (a, b)| m.max((a - b).abs()));
+        println!(
+            "{shape}: largest difference of the states {:.2e} (relative)",
+            diff / scale
+        );
+        assert!(diff / scale < 1e-6, "{shape}: {:e}", diff / scale);
+        assert!(
+            (ed.eps_v - ei.eps_v).abs() < 1e-4 * ed.eps_v,
+            "{shape}: {ed:?} {ei:?}"
+        );
+        let stats = it.saddle_stats();
+        assert!(it.krylov_iterations > 0 && stats.solves > 0);
+        assert_eq!(
+            it.lu_stats().factorizations,
+            stats.setups,
+            "{shape}: a factorization besides the preconditioner's"
+        );
+    }
+    let sets = [
+        (
+            "fluid.newton.linear".to_string(),
+            "\"iterative\"".to_string(),
+        ),
+        (
+            "fluid.newton.matrix".to_string(),
+            "\"jacobian\"".to_string(),
+        ),
+    ];
+    let e = Scene::parse(BELTRAMI, "test.toml", &sets).err().unwrap().0;
+    assert!(
+        e.contains("needs fluid.newton.matrix = \"symmetric\""),
+        "{e}"
+    );
+}
+
 const BACKFLOW_CHANNEL: &str = include_str!("../../runs/backflow-channel.toml");
 
 /// The semi-implicit step (`fluid.convection = "extrapolated"`) where convection matters:

@@ -44,8 +44,19 @@ CASES = {
                   lambda n: ["solid.mesh.shape=\"hex\"", "solid.load_curve=\"linear\"",
                              f"solid.mesh.cells=[{n},{n},{max(1, n // 4)}]"],
                   [4, 8, 12, 16, 20, 24, 28, 32, 40]),
+    # the same fluid runs with the iterative symmetric corrections (fem::saddle: flexible
+    # GMRES, block preconditioner, no factorization of the system), up to ~10^6 DOFs
+    "fluid-hex-iterative": ("fluid", "runs/beltrami.toml", 3,
+                            lambda n: ["fluid.mesh.shape=\"hex\"", f"fluid.mesh.cells={n}",
+                                       "fluid.newton.linear=\"iterative\""],
+                            [4, 6, 8, 10, 13, 16, 20, 24, 28, 32]),
+    "fluid-tet-iterative": ("fluid", "runs/beltrami.toml", 3,
+                            lambda n: ["fluid.mesh.shape=\"tet\"", f"fluid.mesh.cells={n}",
+                                       "fluid.newton.linear=\"iterative\""],
+                            [3, 4, 6, 8, 10, 12, 14, 16, 18, 21]),
 }
-QUICK_SIZES = {"fluid-hex": [3, 4, 6], "fluid-tet": [2, 3, 4], "solid-hex": [4, 6, 8]}
+QUICK_SIZES = {"fluid-hex": [3, 4, 6], "fluid-tet": [2, 3, 4], "solid-hex": [4, 6, 8],
+               "fluid-hex-iterative": [3, 4, 6], "fluid-tet-iterative": [2, 3, 4]}
 
 
 def run_point(case, n, out, reuse=False):
@@ -82,6 +93,8 @@ def run_point(case, n, out, reuse=False):
         # the factorizations and triangular solves the run made, per step
         "floor_per_step_s": (s["factor_s"] + s["solve_s"]) / s["steps"],
         "peak_gb": usage.ru_maxrss / 1024 ** 2,
+        # Krylov iterations (the iterative cases' outer FGMRES iterations)
+        "gmres": s.get("gmres_iterations", 0),
     }
     json.dump(r, open(row, "w"))
     return r
@@ -120,6 +133,36 @@ def fits(case, rows, next_size, max_gb, max_s):
     return True, ""
 
 
+def against(path, rows):
+    """Markdown tables: each '-iterative' case's rows beside the direct case's rows of
+    the same DOFs read from `path`."""
+    direct = {}
+    with open(path) as f:
+        for r in csv.DictReader(f):
+            direct[(r["case"], int(r["dofs"]))] = r
+    md = [f"## Iterative against direct (direct rows from `{os.path.relpath(path, ROOT)}`)", ""]
+    for case in sorted({r["case"] for r in rows if r["case"].endswith("-iterative")}):
+        base = case[: -len("-iterative")]
+        md += [f"### {case} against {base}", "",
+               "| DOFs | wall per step, direct [s] | iterative [s] | direct / iterative"
+               " | peak memory, direct [GB] | iterative [GB] | Newton, direct / iterative"
+               " | GMRES per correction |",
+               "|---|---|---|---|---|---|---|---|"]
+        for r in (r for r in rows if r["case"] == case):
+            d = direct.get((base, r["dofs"]))
+            per = r.get("gmres", 0) / max(1, r["newton"])
+            if d is None:
+                md.append(f"| {r['dofs']} | — | {r['per_step_s']:.3f} | — | — | "
+                          f"{r['peak_gb']:.2f} | — / {r['newton']} | {per:.1f} |")
+                continue
+            ws, gb = float(d["per_step_s"]), float(d["peak_gb"])
+            md.append(f"| {r['dofs']} | {ws:.3f} | {r['per_step_s']:.3f} | "
+                      f"{ws / r['per_step_s']:.2f} | {gb:.2f} | {r['peak_gb']:.2f} | "
+                      f"{d['newton']} / {r['newton']} | {per:.1f} |")
+        md.append("")
+    return md
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "cost-growth"))
@@ -129,6 +172,8 @@ def main():
     ap.add_argument("--fit-from", type=float, default=2e4)
     ap.add_argument("--quick", action="store_true", help="three small meshes per case")
     ap.add_argument("--reuse", action="store_true", help="read back the runs already in --out")
+    ap.add_argument("--against", help="a cost-growth.csv of the direct runs: side-by-side "
+                    "tables of each '-iterative' case against its direct case at equal DOFs")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     rows, stops = [], {}
@@ -188,6 +233,8 @@ def main():
                       f"∝ DOFs^{f['per_factorization_s'][0]:.2f}, peak memory ∝ "
                       f"DOFs^{f['peak_gb'][0]:.2f}.")
         md += ["", f"Stopped: {stops[case]}.", ""]
+    if a.against:
+        md += against(a.against, rows)
     open(os.path.join(a.out, "cost-growth.md"), "w").write("\n".join(md))
     print("\n".join(md))
     try:
