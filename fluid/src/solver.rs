@@ -1098,6 +1098,7 @@ impl FluidSolver {
         self.last_t = t;
         // symmetric corrections need Cartesian constraints (symmetric elimination)
         if self.use_symmetric && !cons.is_cartesian() {
+            self.refuse_iterative("normal or tangential velocity constraints")?;
             self.use_symmetric = false;
         }
         self.current = Some(Step {
@@ -1143,6 +1144,7 @@ impl FluidSolver {
         let mut need_jacobian =
             !self.use_symmetric && (!self.factored || !self.newton.reuse_factorization);
         let mut prev_norm = f64::INFINITY;
+        let mut rebuilt = false;
         let mut du = vec![0.0; n];
         // one unit for the norms: the continuity rows ∫ q div v weighted by η0/h into
         // the momentum rows' force units, the pressure by h/η0 into velocity units, so
@@ -1181,9 +1183,16 @@ impl FluidSolver {
                 self.last_residuals[1] = norm;
                 backtracked = true;
             }
-            // (the iterative symmetric corrections keep their matrix: no factorization)
+            // the iterative symmetric corrections factor nothing: on slow contraction
+            // their matrix and preconditioner are rebuilt at the current state (a moved
+            // mesh, a changed viscosity), once a step
             let iterative = self.use_symmetric && self.newton.iterative.is_some();
-            if it > 0 && norm > self.newton.reuse_ratio * prev_norm && !iterative {
+            let slow = it > 0 && norm > self.newton.reuse_ratio * prev_norm;
+            if iterative && slow && !rebuilt {
+                self.factor_symmetric(t, c0, hist, cons)?;
+                rebuilt = true;
+            }
+            if slow && !iterative {
                 // slow contraction: the symmetric corrections give way to the Jacobian,
                 // a stale Jacobian is refactored
                 self.use_symmetric = false;
@@ -1285,9 +1294,22 @@ impl FluidSolver {
         Ok(o.converged)
     }
 
+    /// `newton.linear = "iterative"` solves the symmetric corrections only: where `what`
+    /// needs the Jacobian's LU instead, one error that says so (not a silent LU).
+    fn refuse_iterative(&self, what: &str) -> Result<(), Error> {
+        if self.newton.iterative.is_none() {
+            return Ok(());
+        }
+        Err(Error::new(format!(
+            "fluid.newton.linear = \"iterative\" solves the symmetric corrections, and {what} \
+             need the Jacobian's LU: use fluid.newton.linear = \"direct\" (or \"gmres\")"
+        )))
+    }
+
     /// The symmetric correction: `du` in, the LDLᵀ's or the iterative solve's answer out.
     /// An iterative solve that does not reach its tolerance leaves its best correction
-    /// (Newton's contraction check decides what follows).
+    /// (Newton's contraction check decides what follows: a rebuild at the current state,
+    /// then the iteration limit).
     fn symmetric_correction(&mut self, du: &mut [f64]) -> Result<(), Error> {
         let Some((rtol, max)) = self.newton.iterative else {
             return self
@@ -1394,6 +1416,7 @@ impl FluidSolver {
     /// The constrained Jacobian (in `self.matrix`) and right-hand side `−R` at the
     /// current iterate, with Newton's norms of the residual; the plain norm.
     fn linearize(&mut self, step: &Step) -> Result<(Vec<f64>, f64), Error> {
+        self.refuse_iterative("the Jacobian iterations of a fictitious-domain coupling")?;
         let mut r = vec![0.0; self.u.len()];
         self.assemble(step.t, step.c0, &step.hist, true, &mut r)?;
         r.iter_mut().for_each(|v| *v = -*v);
@@ -1740,7 +1763,11 @@ impl FluidSolver {
     fn build_saddle(&mut self, c0: f64, cons: &Constraints) -> Result<(), Error> {
         let (mass, pressure_mass) =
             fem::assembly::mass_diagonals(&self.mesh, &self.dm, &mut self.cv)?;
-        let fixed = cons.row_mask(&self.dm);
+        // the constrained rows as the symmetric elimination made them
+        let mut fixed = vec![false; self.dm.num_dofs()];
+        for d in cons.cartesian_dofs(&self.dm) {
+            fixed[d] = true;
+        }
         if let Some(old) = self.saddle.take() {
             self.saddle_stats += old.stats;
         }
@@ -1913,6 +1940,7 @@ impl FluidSolver {
         let cons = self.constraints(t)?;
         cons.set_values(&self.dm, &mut self.u);
         if self.use_symmetric && !cons.is_cartesian() {
+            self.refuse_iterative("normal or tangential velocity constraints")?;
             self.use_symmetric = false;
         }
         if let Some(step) = self.current.as_mut() {
