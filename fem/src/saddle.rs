@@ -80,8 +80,6 @@ pub struct BlockPreconditioner {
     threads: usize,
     /// `1 / K_ii` on the velocity rows
     k_diag_inv: Vec<f64>,
-    /// `1 / (c₀ ρ M_ii)` on the velocity rows (0 on fixed rows)
-    mass_inv: Vec<f64>,
     /// `η M_p⁻¹`, one row-major `np × np` block per cell
     viscous: Vec<f64>,
     /// the Cholesky (LDLᵀ) factor of `L = B (c₀ρ D_M)⁻¹ Bᵀ` on the pressures, the
@@ -191,19 +189,10 @@ impl BlockPreconditioner {
             fixed: fixed.to_vec(),
             threads: threads.max(1),
             k_diag_inv,
-            mass_inv,
             viscous,
             lp: factor,
             stats,
         })
-    }
-
-    /// The bytes it holds beyond the matrix.
-    pub fn bytes(&self) -> usize {
-        8 * (self.k_diag_inv.len() + self.mass_inv.len() + self.viscous.len())
-            + 8 * self.split.len()
-            + self.fixed.len()
-            + 16 * self.lp.as_ref().map_or(0, |f| f.factor_entries())
     }
 
     /// `z = P⁻¹ v` in place, for the matrix `a` it was built from.
