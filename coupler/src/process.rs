@@ -35,6 +35,8 @@ pub struct Process {
     pub stepping: bool,
     /// seconds in sending, receiving (decode) and recording
     pub exchange_s: f64,
+    /// the part of `exchange_s` spent handing the messages to the log ([`Recorder`])
+    pub log_s: f64,
     pub messages: usize,
     pub timeout: Duration,
     /// how long its Hello may take (a program that never speaks the protocol is named
@@ -111,6 +113,7 @@ impl Process {
             steps_wait_s: 0.0,
             stepping: false,
             exchange_s: 0.0,
+            log_s: 0.0,
             messages: 0,
             timeout,
             handshake: timeout.min(Duration::from_secs(HANDSHAKE_S)),
@@ -142,7 +145,13 @@ impl Process {
     pub fn send(&mut self, rec: &mut Recorder, m: &Message) -> Result<(), Error> {
         let t = Instant::now();
         rec.record(&self.name, Direction::Down, m)?;
-        self.link.send(m).map_err(|e| {
+        self.log_s += t.elapsed().as_secs_f64();
+        // interface data and a Rollback wait for the request after them: no wake-up
+        let sent = match m.kind().is_some_and(Kind::wakes) {
+            true => self.link.send(m),
+            false => self.link.post(m),
+        };
+        sent.map_err(|e| {
             Error::new(format!(
                 "{}: sending {}: {e}",
                 self.name,
@@ -209,7 +218,9 @@ impl Process {
                     let t = Instant::now();
                     rec.record(&self.name, Direction::Up, &m)?;
                     self.messages += 1;
-                    self.exchange_s += t.elapsed().as_secs_f64();
+                    let logged = t.elapsed().as_secs_f64();
+                    self.exchange_s += logged;
+                    self.log_s += logged;
                     let k = m.kind().expect("validated");
                     if k == Kind::Error {
                         return Err(Error::new(format!("{}: {}", self.name, m.text)));

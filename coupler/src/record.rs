@@ -7,11 +7,15 @@
 //! When a process fails the coupler finishes the log (summary and index). Against a
 //! crash of the coupler itself the open chunk is closed at the end of a step once a
 //! second has passed since the last (linear readers recover every closed chunk).
+//! A thread of the [`Recorder`]'s own compresses and writes the log: recording a
+//! message is a copy into its queue, stamped with the time it was recorded.
 
 use fem::Error;
 use std::collections::{BTreeMap, HashMap};
 use std::io::BufWriter;
 use std::path::Path;
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex};
 use wire::{Kind, Message};
 
 pub const SCHEMA: &str = "fsi.wire.Message";
@@ -80,136 +84,268 @@ pub const DIAGNOSTICS_SCHEMA: &str = r#"{
 }"#;
 
 pub struct Recorder {
-    writer: Option<mcap::Writer<BufWriter<std::fs::File>>>,
-    schema: u16,
-    /// the diagnostics channel, once used
-    diagnostics: Option<u16>,
-    channels: HashMap<String, u16>,
-    sequence: u32,
+    /// the writer thread's queue, and the thread (its result: the first MCAP error)
+    queue: Option<Arc<Queue>>,
+    writer: Option<std::thread::JoinHandle<Result<(), Error>>>,
     pub messages: usize,
     pub bytes: usize,
     last_flush: std::time::Instant,
 }
 
+/// The jobs recorded and not yet written, the bytes they hold (bounded by
+/// [`QUEUED_MAX`]) and whether the log is to be finished. The writer takes them in
+/// batches every [`POLL`]: recording wakes no thread (a wake-up per message cost as
+/// much as the recording it saved).
+#[derive(Default)]
+struct Queue {
+    jobs: Mutex<Vec<Job>>,
+    bytes: AtomicUsize,
+    done: AtomicBool,
+}
+
+const POLL: std::time::Duration = std::time::Duration::from_millis(2);
+
+/// What the writer thread is asked to write.
+enum Job {
+    Message {
+        process: String,
+        dir: Direction,
+        kind: Kind,
+        bytes: Vec<u8>,
+        time: u64,
+    },
+    Diagnostics {
+        bytes: Vec<u8>,
+        time: u64,
+    },
+    Metadata(mcap::records::Metadata),
+    /// close the open chunk and write it out
+    Flush,
+}
+
+/// At most this many bytes wait for the writer thread; a sender waits beyond it.
+const QUEUED_MAX: usize = 256 << 20;
+
 fn mcap_err(e: mcap::McapError) -> Error {
     Error::new(format!("MCAP: {e}"))
 }
 
+fn now_ns() -> u64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_nanos() as u64)
+        .unwrap_or(0)
+}
+
+/// The writer thread's side: the MCAP writer, its channels and sequence numbers; the
+/// zstd compression and the file writes happen here, off the coupler's exchange path.
+struct LogWriter {
+    w: mcap::Writer<BufWriter<std::fs::File>>,
+    schema: u16,
+    channels: HashMap<String, u16>,
+    diagnostics: Option<u16>,
+    sequence: u32,
+}
+
+impl LogWriter {
+    fn write(&mut self, channel: u16, bytes: &[u8], time: u64) -> Result<(), Error> {
+        self.sequence += 1;
+        self.w
+            .write_to_known_channel(
+                &mcap::records::MessageHeader {
+                    channel_id: channel,
+                    sequence: self.sequence,
+                    log_time: time,
+                    publish_time: time,
+                },
+                bytes,
+            )
+            .map_err(mcap_err)
+    }
+
+    /// One job; the bytes it held.
+    fn job(&mut self, job: Job) -> Result<usize, Error> {
+        match job {
+            Job::Message {
+                process,
+                dir,
+                kind,
+                bytes,
+                time,
+            } => {
+                let topic = topic(&process, dir, kind);
+                let channel = match self.channels.get(&topic) {
+                    Some(&c) => c,
+                    None => {
+                        let meta: BTreeMap<String, String> = [
+                            ("process".to_string(), process),
+                            ("direction".to_string(), dir.name().to_string()),
+                            ("kind".to_string(), kind.name().to_string()),
+                        ]
+                        .into();
+                        let c = self
+                            .w
+                            .add_channel(self.schema, &topic, ENCODING, &meta)
+                            .map_err(mcap_err)?;
+                        self.channels.insert(topic, c);
+                        c
+                    }
+                };
+                self.write(channel, &bytes, time)?;
+                Ok(bytes.len())
+            }
+            Job::Diagnostics { bytes, time } => {
+                let channel = match self.diagnostics {
+                    Some(c) => c,
+                    None => {
+                        let schema = self
+                            .w
+                            .add_schema(
+                                "fsi.coupler.Iteration",
+                                "jsonschema",
+                                DIAGNOSTICS_SCHEMA.as_bytes(),
+                            )
+                            .map_err(mcap_err)?;
+                        let c = self
+                            .w
+                            .add_channel(schema, DIAGNOSTICS_TOPIC, "json", &BTreeMap::new())
+                            .map_err(mcap_err)?;
+                        self.diagnostics = Some(c);
+                        c
+                    }
+                };
+                self.write(channel, &bytes, time)?;
+                Ok(bytes.len())
+            }
+            Job::Metadata(m) => self.w.write_metadata(&m).map_err(mcap_err).map(|_| 0),
+            Job::Flush => self.w.flush().map_err(mcap_err).map(|_| 0),
+        }
+    }
+
+    /// The thread: batches from the queue until it is done, then the summary and index.
+    fn run(mut self, queue: Arc<Queue>) -> Result<(), Error> {
+        loop {
+            let batch = std::mem::take(&mut *queue.jobs.lock().expect("log queue"));
+            if batch.is_empty() {
+                if queue.done.load(Ordering::Acquire) {
+                    break;
+                }
+                std::thread::sleep(POLL);
+                continue;
+            }
+            for job in batch {
+                let n = self.job(job)?;
+                queue.bytes.fetch_sub(n, Ordering::Relaxed);
+            }
+        }
+        self.w.finish().map_err(mcap_err).map(|_| ())
+    }
+}
+
 impl Recorder {
+    /// Create the log at `path`; a thread of its own compresses and writes it (the
+    /// messages are copied and stamped when recorded, in the order recorded).
     pub fn create(path: &Path) -> Result<Recorder, Error> {
         let file = std::fs::File::create(path)
             .map_err(|e| Error::new(format!("{}: cannot create: {e}", path.display())))?;
-        let mut writer = mcap::WriteOptions::new()
+        let mut w = mcap::WriteOptions::new()
             .compression(Some(mcap::Compression::Zstd))
             .chunk_size(Some(1 << 20))
             .profile("fsi")
             .create(BufWriter::new(file))
             .map_err(mcap_err)?;
-        let schema = writer
+        let schema = w
             .add_schema(SCHEMA, ENCODING, SCHEMA_TEXT.as_bytes())
             .map_err(mcap_err)?;
-        Ok(Recorder {
-            writer: Some(writer),
+        let writer = LogWriter {
+            w,
             schema,
-            diagnostics: None,
             channels: HashMap::new(),
+            diagnostics: None,
             sequence: 0,
+        };
+        let queue = Arc::new(Queue::default());
+        let q = queue.clone();
+        let handle = std::thread::Builder::new()
+            .name("mcap-writer".into())
+            .spawn(move || writer.run(q))
+            .map_err(|e| Error::new(format!("{}: the log's writer thread: {e}", path.display())))?;
+        Ok(Recorder {
+            queue: Some(queue),
+            writer: Some(handle),
             messages: 0,
             bytes: 0,
             last_flush: std::time::Instant::now(),
         })
     }
 
-    pub fn record(&mut self, process: &str, dir: Direction, m: &Message) -> Result<(), Error> {
-        let Some(w) = self.writer.as_mut() else {
+    /// Queue a job for the writer thread; the writer's error if it has stopped on one.
+    fn submit(&mut self, job: Job, bytes: usize) -> Result<(), Error> {
+        let Some(queue) = self.queue.as_ref() else {
             return Ok(());
         };
-        let kind = m.kind().expect("validated");
-        let t = topic(process, dir, kind);
-        let channel = match self.channels.get(&t) {
-            Some(&c) => c,
-            None => {
-                let meta: BTreeMap<String, String> = [
-                    ("process".to_string(), process.to_string()),
-                    ("direction".to_string(), dir.name().to_string()),
-                    ("kind".to_string(), kind.name().to_string()),
-                ]
-                .into();
-                let c = w
-                    .add_channel(self.schema, &t, ENCODING, &meta)
-                    .map_err(mcap_err)?;
-                self.channels.insert(t, c);
-                c
-            }
-        };
-        self.write(channel, &m.to_bytes())?;
-        self.messages += 1;
+        let stopped =
+            |w: &Option<std::thread::JoinHandle<_>>| w.as_ref().is_none_or(|h| h.is_finished());
+        while queue.bytes.load(Ordering::Relaxed) > QUEUED_MAX && !stopped(&self.writer) {
+            std::thread::sleep(POLL);
+        }
+        if stopped(&self.writer) {
+            // the writer stopped on an error: that error
+            return self
+                .finish()
+                .and(Err(Error::new("MCAP: the log's writer stopped")));
+        }
+        queue.bytes.fetch_add(bytes, Ordering::Relaxed);
+        queue.jobs.lock().expect("log queue").push(job);
         Ok(())
     }
 
-    /// One message on a channel, stamped now.
-    fn write(&mut self, channel: u16, bytes: &[u8]) -> Result<(), Error> {
-        let Some(w) = self.writer.as_mut() else {
+    pub fn record(&mut self, process: &str, dir: Direction, m: &Message) -> Result<(), Error> {
+        if self.queue.is_none() {
             return Ok(());
-        };
-        let now = std::time::SystemTime::now()
-            .duration_since(std::time::UNIX_EPOCH)
-            .map(|d| d.as_nanos() as u64)
-            .unwrap_or(0);
-        self.sequence += 1;
-        w.write_to_known_channel(
-            &mcap::records::MessageHeader {
-                channel_id: channel,
-                sequence: self.sequence,
-                log_time: now,
-                publish_time: now,
-            },
+        }
+        let kind = m.kind().expect("validated");
+        let bytes = m.to_bytes();
+        let n = bytes.len();
+        let job = Job::Message {
+            process: process.to_string(),
+            dir,
+            kind,
             bytes,
-        )
-        .map_err(mcap_err)?;
-        self.bytes += bytes.len();
+            time: now_ns(),
+        };
+        self.submit(job, n)?;
+        self.bytes += n;
+        self.messages += 1;
         Ok(())
     }
 
     /// Record one JSON diagnostics message on [`DIAGNOSTICS_TOPIC`].
     pub fn diagnostics(&mut self, value: &serde_json::Value) -> Result<(), Error> {
-        let Some(w) = self.writer.as_mut() else {
-            return Ok(());
-        };
-        let channel = match self.diagnostics {
-            Some(c) => c,
-            None => {
-                let schema = w
-                    .add_schema(
-                        "fsi.coupler.Iteration",
-                        "jsonschema",
-                        DIAGNOSTICS_SCHEMA.as_bytes(),
-                    )
-                    .map_err(mcap_err)?;
-                let c = w
-                    .add_channel(schema, DIAGNOSTICS_TOPIC, "json", &BTreeMap::new())
-                    .map_err(mcap_err)?;
-                self.diagnostics = Some(c);
-                c
-            }
-        };
-        self.write(channel, &serde_json::to_vec(value).expect("json"))
+        let bytes = serde_json::to_vec(value).expect("json");
+        let n = bytes.len();
+        self.submit(
+            Job::Diagnostics {
+                bytes,
+                time: now_ns(),
+            },
+            n,
+        )?;
+        self.bytes += n;
+        Ok(())
     }
 
     /// A metadata record `name` with the pairs `entries` (the start of a continued run).
     pub fn metadata(&mut self, name: &str, entries: &[(&str, String)]) -> Result<(), Error> {
-        let Some(w) = self.writer.as_mut() else {
-            return Ok(());
-        };
         let metadata = entries
             .iter()
             .map(|(k, v)| (k.to_string(), v.clone()))
             .collect();
-        w.write_metadata(&mcap::records::Metadata {
+        let m = mcap::records::Metadata {
             name: name.to_string(),
             metadata,
-        })
-        .map_err(mcap_err)
+        };
+        self.submit(Job::Metadata(m), 0)
     }
 
     /// Close the current chunk and write it out if a second has passed since the last
@@ -219,18 +355,20 @@ impl Recorder {
             return Ok(());
         }
         self.last_flush = std::time::Instant::now();
-        match self.writer.as_mut() {
-            Some(w) => w.flush().map_err(mcap_err),
-            None => Ok(()),
-        }
+        self.submit(Job::Flush, 0)
     }
 
-    /// Write the summary and index; the log is complete.
+    /// Write what is queued, the summary and the index; the log is complete.
     pub fn finish(&mut self) -> Result<(), Error> {
-        if let Some(mut w) = self.writer.take() {
-            w.finish().map_err(mcap_err)?;
+        if let Some(q) = self.queue.take() {
+            q.done.store(true, Ordering::Release);
         }
-        Ok(())
+        match self.writer.take() {
+            Some(h) => h
+                .join()
+                .unwrap_or_else(|_| Err(Error::new("MCAP: the log's writer thread panicked"))),
+            None => Ok(()),
+        }
     }
 }
 

@@ -548,9 +548,11 @@ fn run_claimed(
         Ok((summaries, interface)) => {
             let mut per = serde_json::Map::new();
             let (mut exchange_s, mut wait_s, mut steps_wait_s, mut busy_s) = (0.0, 0.0, 0.0, 0.0);
+            let mut log_s = 0.0;
             let wall = start.elapsed().as_secs_f64();
             for (p, s) in procs.into_iter().zip(summaries) {
                 exchange_s += p.exchange_s;
+                log_s += p.log_s;
                 wait_s += p.wait_s;
                 steps_wait_s += p.steps_wait_s;
                 // the process's own clock (wire::serve); none from a program that does
@@ -566,6 +568,7 @@ fn run_claimed(
                         "busy_s": busy,
                         "idle_s": busy.map(|b| (wall - b).max(0.0)),
                         "exchange_s": p.exchange_s,
+                        "log_s": p.log_s,
                         "messages": p.messages,
                         "summary": s,
                     }),
@@ -579,6 +582,7 @@ fn run_claimed(
                 "wall_s": wall,
                 "exchange_s": exchange_s,
                 "exchange_share": exchange_s / wall.max(1e-300),
+                "log_s": log_s,
                 "coupler_s": (wall - wait_s).max(0.0),
                 "overlap_s": (busy_s - steps_wait_s).max(0.0),
                 "interface": interface,

@@ -231,3 +231,53 @@ fn an_ignored_sighup_stays_ignored() {
     assert_eq!(o.status.code(), Some(143));
     assert!(children_of(pid).is_empty());
 }
+
+/// A run stopped and continued (SIGSTOP, SIGCONT: what Ctrl-Z and `fg` do, or a
+/// debugger's attach) goes on: the waits the continue interrupts are taken up again,
+/// where they ended the run with "wait: InterruptSignal" before. Stopped twice, each
+/// time the coupler and the fluid together, then the coupler alone; SIGTERM ends it.
+#[test]
+fn a_run_stopped_and_continued_goes_on() {
+    let dir = fsi_tests::scratch("lifetime-stop");
+    let out = dir.join("run");
+    let mut child = long_run(&out, None);
+    let pid = child.id();
+    let fluid = wait_for_steps(&child, &out);
+    let log = out.join("exchange.mcap");
+    for group in [vec![pid, fluid], vec![pid]] {
+        for p in &group {
+            signal(*p, "STOP");
+        }
+        std::thread::sleep(Duration::from_millis(300));
+        for p in group.iter().rev() {
+            signal(*p, "CONT");
+        }
+        // the run records steps again
+        std::thread::sleep(Duration::from_millis(300));
+        let before = std::fs::metadata(&log).map_or(0, |m| m.len());
+        let start = Instant::now();
+        while std::fs::metadata(&log).map_or(0, |m| m.len()) <= before {
+            assert!(
+                child.try_wait().unwrap().is_none(),
+                "the continued run ended: {:?}",
+                child
+                    .wait_with_output()
+                    .map(|o| String::from_utf8_lossy(&o.stderr).to_string())
+            );
+            assert!(
+                start.elapsed() < Duration::from_secs(30),
+                "the continued run is stuck"
+            );
+            std::thread::sleep(Duration::from_millis(50));
+        }
+    }
+    signal(pid, "TERM");
+    let o = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&o.stderr);
+    println!(
+        "stopped and continued twice; then SIGTERM: exit {:?}",
+        o.status.code()
+    );
+    assert_eq!(o.status.code(), Some(143), "{err}");
+    assert!(!err.contains("InterruptSignal"), "{err}");
+}

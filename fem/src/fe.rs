@@ -265,6 +265,8 @@ pub struct FacetValues {
     ref_normals: Vec<[f64; 3]>,
     ref_area: Vec<f64>,
     pub dim: usize,
+    /// the cell and its local facet of the last [`FacetValues::reinit`]
+    pub cell: usize,
     pub facet: usize,
     pub x: Vec<[f64; 3]>,
     /// Unit outward normals.
@@ -296,6 +298,7 @@ impl FacetValues {
         let nq = fq.len();
         FacetValues {
             dim: shape.dim(),
+            cell: 0,
             facet: 0,
             x: vec![[0.0; 3]; nq],
             normals: vec![[0.0; 3]; nq],
@@ -323,6 +326,7 @@ impl FacetValues {
 
     /// Evaluate on local facet `facet` of cell `c`.
     pub fn reinit(&mut self, mesh: &Mesh, c: usize, facet: usize) -> Result<(), Error> {
+        self.cell = c;
         self.facet = facet;
         let tab = &self.tabs[facet];
         let cn = mesh.cell_nodes(c);

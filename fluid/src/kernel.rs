@@ -25,7 +25,8 @@
 //!
 //! With `fluid.convection = "extrapolated"` the convective velocity is `c = v* − v_g`
 //! with `v*` extrapolated from the last steps (given at the nodes): the momentum
-//! equation is linear in `v` (a semi-implicit, Oseen step).
+//! equation is linear in `v` (a semi-implicit, Oseen step), the outlets' backflow term
+//! ([`backflow_facet`]) with it.
 //!
 //! Jacobian (eq. 11–14): the Newton linearization of the convective term,
 //! `ρ[(c·∇)δv + (δv·∇)v]` (`ρ(c·∇)δv` with the extrapolated `c`), the viscous term with the viscosity of the current iterate
@@ -189,34 +190,45 @@ pub fn element(
 }
 
 /// Backflow stabilization on an outlet facet (Moghadam et al. 2011; Bazilevs et al.
-/// 2009): `R_w += −(β ρ / 2) ∫_Γ (v·n)₋ v·w dΓ`, `(x)₋ = min(x, 0)`. Where fluid enters
-/// through the outlet it is a traction against the velocity that takes out what the
-/// convective term's boundary flux `(ρ/2)(v·n)|v|²` brings in (for β = 1); where the flow
-/// is outward it is zero. Jacobian where `v·n < 0`:
-/// `−(βρ/2) ∫ φ_i φ_j ((v·n) δ_ab + v_a n_b) dΓ`. `fv` holds the cell's basis at the
-/// facet's quadrature points; the element's velocity DOFs are `l.state[i * dim + a]`.
-pub fn backflow_facet(beta_rho: f64, fv: &fem::fe::FacetValues, jacobian: bool, l: &mut Local) {
+/// 2009): `R_w += −(β ρ / 2) ∫_Γ (c·n)₋ v·w dΓ`, `(x)₋ = min(x, 0)`, with `c = v` (the
+/// implicit convection) or `c = v*`, the extrapolated velocity of the semi-implicit step
+/// (`convective`, the element's velocity DOFs like `l.state`): then the term is linear
+/// in `v`, as the Oseen step's convection is. Where fluid enters through the outlet it
+/// is a traction against the velocity that takes out what the convective term's
+/// boundary flux `(ρ/2)(v·n)|v|²` brings in (for β = 1); where the flow is outward it is
+/// zero. Jacobian where `c·n < 0`: `−(βρ/2) ∫ φ_i φ_j ((v·n) δ_ab + v_a n_b) dΓ`
+/// implicit, `−(βρ/2) ∫ φ_i φ_j (v*·n) δ_ab dΓ` extrapolated. `fv` holds the cell's
+/// basis at the facet's quadrature points; the element's velocity DOFs are
+/// `l.state[i * dim + a]`.
+pub fn backflow_facet(
+    beta_rho: f64,
+    fv: &fem::fe::FacetValues,
+    convective: Option<&[f64]>,
+    jacobian: bool,
+    l: &mut Local,
+) {
     let d = fv.dim;
     let nv = fv.tab().nv;
     let n_all = l.re.len();
     let st = l.state;
     for q in 0..fv.nq() {
         let n = fv.normals[q];
-        let mut v = [0.0; 3];
+        let (mut v, mut c) = ([0.0; 3], [0.0; 3]);
         for i in 0..nv {
             for a in 0..d {
                 v[a] += fv.phi(q, i) * st[i * d + a];
+                c[a] += fv.phi(q, i) * convective.map_or(st[i * d + a], |e| e[i * d + a]);
             }
         }
-        let vn: f64 = (0..d).map(|a| v[a] * n[a]).sum();
-        if vn >= 0.0 {
+        let cn: f64 = (0..d).map(|a| c[a] * n[a]).sum();
+        if cn >= 0.0 {
             continue;
         }
-        let c = -0.5 * beta_rho * fv.jxw[q];
+        let w = -0.5 * beta_rho * fv.jxw[q];
         for i in 0..nv {
             let phi = fv.phi(q, i);
             for a in 0..d {
-                l.re[i * d + a] += c * vn * v[a] * phi;
+                l.re[i * d + a] += w * cn * v[a] * phi;
             }
         }
         if !jacobian {
@@ -225,12 +237,14 @@ pub fn backflow_facet(beta_rho: f64, fv: &fem::fe::FacetValues, jacobian: bool, 
         for i in 0..nv {
             let pi = fv.phi(q, i);
             for j in 0..nv {
-                let pij = c * pi * fv.phi(q, j);
+                let pij = w * pi * fv.phi(q, j);
                 for a in 0..d {
                     let row = (i * d + a) * n_all + j * d;
-                    l.ke[row + a] += pij * vn;
-                    for b in 0..d {
-                        l.ke[row + b] += pij * v[a] * n[b];
+                    l.ke[row + a] += pij * cn;
+                    if convective.is_none() {
+                        for b in 0..d {
+                            l.ke[row + b] += pij * v[a] * n[b];
+                        }
                     }
                 }
             }

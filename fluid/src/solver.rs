@@ -1002,15 +1002,27 @@ impl FluidSolver {
             return Ok(());
         };
         let beta_rho = *beta_rho;
+        // the semi-implicit step's v* at the cell's velocity nodes (`l.state`'s layout)
+        let (dm, d) = (&self.dm, self.dim);
+        let ext = (!self.extrapolated.is_empty()).then_some(self.extrapolated.as_slice());
+        let mut local = vec![0.0; dm.nodes_per_cell * d];
         assemble_facets(
             &self.mesh,
-            &self.dm,
+            dm,
             &mut self.fv,
             facets,
             &self.u,
             jacobian.then_some(&mut self.matrix),
             r,
-            |fv, l| crate::kernel::backflow_facet(beta_rho, fv, jacobian, l),
+            |fv, l| {
+                let convective = ext.map(|e| {
+                    for (i, &n) in dm.cell_vnodes(fv.cell).iter().enumerate() {
+                        local[i * d..i * d + d].copy_from_slice(&e[n * d..n * d + d]);
+                    }
+                    &local[..]
+                });
+                crate::kernel::backflow_facet(beta_rho, fv, convective, jacobian, l)
+            },
         )
     }
 
@@ -2719,10 +2731,15 @@ mod tests {
     /// The assembled Jacobian, the Windkessel outlet's `(R_p + a) N Nᵀ` and the backflow
     /// term included, is the derivative of the assembled residual: central differences
     /// along a direction, at a state with convection and fluid entering through the
-    /// outlet, in the middle of a BDF2 run with a capacitor.
+    /// outlet, in the middle of a BDF2 run with a capacitor — with the implicit
+    /// convection, and with the semi-implicit one, whose residual is then linear (the
+    /// backflow term's `(v*·n)₋` extrapolated too): one step along the direction is the
+    /// Jacobian's to round-off.
     #[test]
     fn the_jacobian_with_windkessel_and_backflow_outlets_matches_finite_differences() {
-        let text = r#"
+        for convection in ["implicit", "extrapolated"] {
+            let text = format!(
+                r#"
 [scene]
 name = "wk"
 dim = 2
@@ -2730,9 +2747,10 @@ t_end = 1.0
 steps = 10
 [fluid]
 density = 1.3
-viscosity = { eta0 = 0.1 }
+viscosity = {{ eta0 = 0.1 }}
 time_scheme = "bdf2"
-mesh = { generator = "box", shape = "quad", cells = 3 }
+convection = "{convection}"
+mesh = {{ generator = "box", shape = "quad", cells = 3 }}
 [[fluid.boundary]]
 regions = ["xmin", "ymin", "ymax"]
 type = "velocity"
@@ -2746,50 +2764,76 @@ proximal_resistance = 3.0
 capacitance = 0.4
 distal_resistance = 2.0
 distal_pressure = 0.5
-"#;
-        let s = Scene::parse(text, "wk.toml", &[]).unwrap();
-        let mut f = FluidSolver::new(&s).unwrap();
-        f.outlets[0].pc = 0.7;
-        f.outlets[0].pc_prev = 0.2;
-        f.steps_done = 3;
-        f.begin_step(0.4, 0.1).unwrap();
-        let n = f.u.len();
-        let state: Vec<f64> = (0..n).map(|i| (i as f64 * 0.73).sin()).collect();
-        let dir: Vec<f64> = (0..n).map(|i| (i as f64 * 1.37).cos()).collect();
-        let (c0, hist) = (f.last_c0, f.last_hist.clone());
-        let mut r = vec![0.0; n];
-        f.u.clone_from(&state);
-        f.assemble(0.4, c0, &hist, true, &mut r).unwrap();
-        let mut jd = vec![0.0; n];
-        f.matrix.mul_vec(&dir, &mut jd);
-        let eps = 1e-6;
-        let mut plus = vec![0.0; n];
-        let mut minus = vec![0.0; n];
-        f.u = state.iter().zip(&dir).map(|(u, d)| u + eps * d).collect();
-        f.assemble(0.4, c0, &hist, false, &mut plus).unwrap();
-        f.u = state.iter().zip(&dir).map(|(u, d)| u - eps * d).collect();
-        f.assemble(0.4, c0, &hist, false, &mut minus).unwrap();
-        let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let diff: Vec<f64> = (0..n)
-            .map(|i| (plus[i] - minus[i]) / (2.0 * eps) - jd[i])
-            .collect();
-        let rel = norm(&diff) / norm(&jd);
-        // the outlet term alone is large here (R_p + a = 3.17): dropping it must show
-        let mut without = vec![0.0; n];
-        f.u.clone_from(&state);
-        let outlets = std::mem::take(&mut f.outlets);
-        let backflow = f.backflow.take();
-        f.assemble(0.4, c0, &hist, true, &mut without).unwrap();
-        f.outlets = outlets;
-        f.backflow = backflow;
-        let mut jd0 = vec![0.0; n];
-        f.matrix.mul_vec(&dir, &mut jd0);
-        let gap: Vec<f64> = jd.iter().zip(&jd0).map(|(a, b)| a - b).collect();
-        println!(
-            "windkessel and backflow Jacobian: relative mismatch {rel:.2e}; the outlet's terms {:.2e} of J d",
-            norm(&gap) / norm(&jd)
-        );
-        assert!(rel < 1e-7, "{rel:e}");
-        assert!(norm(&gap) > 1e-2 * norm(&jd));
+"#
+            );
+            let s = Scene::parse(&text, "wk.toml", &[]).unwrap();
+            let mut f = FluidSolver::new(&s).unwrap();
+            f.outlets[0].pc = 0.7;
+            f.outlets[0].pc_prev = 0.2;
+            f.steps_done = 3;
+            f.begin_step(0.4, 0.1).unwrap();
+            let n = f.u.len();
+            let state: Vec<f64> = (0..n).map(|i| (i as f64 * 0.73).sin()).collect();
+            let dir: Vec<f64> = (0..n).map(|i| (i as f64 * 1.37).cos()).collect();
+            if convection == "extrapolated" {
+                // a v* that enters through the outlet at some of its points
+                let nv = f.dm.num_velocity_dofs();
+                f.extrapolated = (0..nv).map(|i| (i as f64 * 0.41).cos()).collect();
+            }
+            let (c0, hist) = (f.last_c0, f.last_hist.clone());
+            let mut r = vec![0.0; n];
+            f.u.clone_from(&state);
+            f.assemble(0.4, c0, &hist, true, &mut r).unwrap();
+            let mut jd = vec![0.0; n];
+            f.matrix.mul_vec(&dir, &mut jd);
+            let eps = 1e-6;
+            let mut plus = vec![0.0; n];
+            let mut minus = vec![0.0; n];
+            f.u = state.iter().zip(&dir).map(|(u, d)| u + eps * d).collect();
+            f.assemble(0.4, c0, &hist, false, &mut plus).unwrap();
+            f.u = state.iter().zip(&dir).map(|(u, d)| u - eps * d).collect();
+            f.assemble(0.4, c0, &hist, false, &mut minus).unwrap();
+            let norm = |v: &[f64]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+            let diff: Vec<f64> = (0..n)
+                .map(|i| (plus[i] - minus[i]) / (2.0 * eps) - jd[i])
+                .collect();
+            let rel = norm(&diff) / norm(&jd);
+            // the outlet terms alone are large here (R_p + a = 3.17): dropping them must show
+            let mut without = vec![0.0; n];
+            f.u.clone_from(&state);
+            let outlets = std::mem::take(&mut f.outlets);
+            let backflow = f.backflow.take();
+            f.assemble(0.4, c0, &hist, true, &mut without).unwrap();
+            let mut jd0 = vec![0.0; n];
+            f.matrix.mul_vec(&dir, &mut jd0);
+            // and the backflow term alone, that it is there
+            f.outlets = outlets;
+            f.assemble(0.4, c0, &hist, true, &mut without).unwrap();
+            f.backflow = backflow;
+            let mut jd1 = vec![0.0; n];
+            f.matrix.mul_vec(&dir, &mut jd1);
+            let gap: Vec<f64> = jd.iter().zip(&jd0).map(|(a, b)| a - b).collect();
+            let gap_backflow: Vec<f64> = jd.iter().zip(&jd1).map(|(a, b)| a - b).collect();
+            println!(
+                "{convection}: windkessel and backflow Jacobian: relative mismatch {rel:.2e}; the outlets' terms {:.2e} of J d, the backflow term's {:.2e}",
+                norm(&gap) / norm(&jd),
+                norm(&gap_backflow) / norm(&jd)
+            );
+            assert!(rel < 1e-7, "{convection}: {rel:e}");
+            assert!(norm(&gap) > 1e-2 * norm(&jd));
+            assert!(norm(&gap_backflow) > 1e-3 * norm(&jd), "{convection}");
+            if convection == "extrapolated" {
+                // linear: a whole step along the direction is J d
+                let mut far = vec![0.0; n];
+                f.u = state.iter().zip(&dir).map(|(u, d)| u + d).collect();
+                f.assemble(0.4, c0, &hist, false, &mut far).unwrap();
+                let step: Vec<f64> = (0..n).map(|i| far[i] - r[i] - jd[i]).collect();
+                println!(
+                    "  r(u + d) − r(u) − J d: {:.2e} of J d",
+                    norm(&step) / norm(&jd)
+                );
+                assert!(norm(&step) < 1e-12 * norm(&jd));
+            }
+        }
     }
 }

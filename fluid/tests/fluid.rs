@@ -1884,9 +1884,10 @@ const BACKFLOW_CHANNEL: &str = include_str!("../../runs/backflow-channel.toml");
 /// Euler to t = 2, the flow reversing). Against a run of 400 implicit steps the velocity
 /// at t = 2 converges with either convection (orders 0.72 and 0.81 from 25 to 50 steps:
 /// the reversal and the backflow term), the extrapolated step's error within a factor
-/// 1.5 of the implicit one's at the same step; and on a Newtonian
-/// flow without backflow (Taylor–Green) with the Jacobian's corrections and no reused
-/// factorization the extrapolated step is one linear solve: one correction a step.
+/// 1.5 of the implicit one's at the same step; and with the Jacobian's corrections and
+/// no reused factorization the extrapolated step is one linear solve, one correction a
+/// step — on Taylor–Green and on the backflow channel, whose backflow term takes the
+/// extrapolated `(v*·n)₋` (fluid enters through the outlet in its reversal).
 #[test]
 fn the_extrapolated_convection_keeps_the_time_error_of_the_implicit_step() {
     let velocity = |steps: usize, convection: &str| -> Vec<f64> {
@@ -1930,17 +1931,20 @@ fn the_extrapolated_convection_keeps_the_time_error_of_the_implicit_step() {
         assert!(errors[1][k] < 1.5 * errors[0][k], "{errors:?}");
     }
     // one linear solve a step
-    let s = scene(
-        TAYLOR_GREEN,
-        &[
-            ("fluid.convection", "\"extrapolated\""),
-            ("fluid.newton.matrix", "\"jacobian\""),
-            ("fluid.newton.reuse_factorization", "false"),
-        ],
-    );
-    let sum = run(&s, None).unwrap();
-    assert_eq!(
-        sum.newton_iterations, s.scene.steps,
-        "one correction a step"
-    );
+    for base in [TAYLOR_GREEN, BACKFLOW_CHANNEL] {
+        let s = scene(
+            base,
+            &[
+                ("fluid.convection", "\"extrapolated\""),
+                ("fluid.newton.matrix", "\"jacobian\""),
+                ("fluid.newton.reuse_factorization", "false"),
+            ],
+        );
+        let sum = run(&s, None).unwrap();
+        assert_eq!(
+            sum.newton_iterations, s.scene.steps,
+            "{}: one correction a step",
+            s.scene.name
+        );
+    }
 }

@@ -38,6 +38,18 @@ def rows(path):
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
+def eta0(sets):
+    """The scene's viscosity eta0, or the one a --set gives."""
+    import tomllib
+
+    for s in sets:
+        key, _, value = s.partition("=")
+        if key.strip() == "fluid.viscosity.eta0":
+            return float(value)
+    with open(SCENE, "rb") as f:
+        return tomllib.load(f)["fluid"]["viscosity"]["eta0"]
+
+
 def diagnostics(log):
     """Per step: (coupling iterations, multiplier-solve seconds) from the MCAP log."""
     from mcap.reader import make_reader
@@ -105,7 +117,11 @@ def main():
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "fd-ventricle"))
     ap.add_argument("--run", help="analyse this run directory instead of running")
     ap.add_argument("--set", action="append", default=[], help="scene override KEY=VALUE")
+    ap.add_argument("--reynolds", type=float,
+                    help="the run's Reynolds number for the table (default: 1/eta0 of the "
+                    "scene and of a --set fluid.viscosity.eta0; rho = 1, peak speed 1, H = 1)")
     a = ap.parse_args()
+    reynolds = a.reynolds or 1.0 / eta0(a.set)
     os.makedirs(a.out, exist_ok=True)
     run = a.run
     if run is None:
@@ -194,7 +210,7 @@ def main():
     lines = [
         "# The two-valve cavity (paper section 5.3), rigid valves, fictitious domain",
         "",
-        f"`coupler run runs/fd-ventricle-2d.toml` (Re 240); fluid {fluid.get('dofs')} DOFs, "
+        f"`coupler run runs/fd-ventricle-2d.toml` (Re {reynolds:.0f}); fluid {fluid.get('dofs')} DOFs, "
         f"{len(steps)} steps of {t[1] - t[0]:.4f} (T = {PERIOD:.4f}), "
         f"multipliers {multipliers}.",
         "",

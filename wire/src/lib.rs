@@ -118,6 +118,26 @@ impl Kind {
         Kind::Checkpoint,
     ];
 
+    /// Whether a message of this kind asks the receiver for something (the coupler's
+    /// requests, a process's last reply): sent with a wake-up. A BeginStep, interface
+    /// data and a Rollback always have a request after them ([`Link::post`]): a
+    /// wake-up costs 30–90 µs on this 2-core machine, more than the solve of a small
+    /// 2D step's grid.
+    pub fn wakes(self) -> bool {
+        !matches!(
+            self,
+            Kind::BeginStep
+                | Kind::Rollback
+                | Kind::Geometry
+                | Kind::Traction
+                | Kind::Velocity
+                | Kind::Displacement
+                | Kind::GridVelocity
+                | Kind::Response
+                | Kind::NodalForce
+        )
+    }
+
     pub fn from_u16(v: u16) -> Option<Kind> {
         Kind::ALL.into_iter().find(|k| *k as u16 == v)
     }
@@ -448,6 +468,19 @@ impl Link {
 
     /// Send a message (zero-copy: written once into shared memory) and wake the peer.
     pub fn send(&self, m: &Message) -> Result<(), String> {
+        self.post(m)?;
+        self.notifier
+            .notify()
+            .map_err(|e| format!("notify: {e:?}"))?;
+        Ok(())
+    }
+
+    /// Send a message without waking the peer: for a message that another follows at
+    /// once (a step's interface data before its Solve, a StepDone before its outputs),
+    /// which the peer takes, in order, when the last one's [`Link::send`] wakes it (or
+    /// while it spins). A wake-up costs a system call and, on a busy machine, a
+    /// context switch: one per request instead of one per message.
+    pub fn post(&self, m: &Message) -> Result<(), String> {
         let payload = pack(&m.text, &m.numbers);
         let mut sample = self
             .publisher
@@ -456,9 +489,6 @@ impl Link {
         *sample.user_header_mut() = m.header;
         let sample = sample.write_from_slice(&payload);
         sample.send().map_err(|e| format!("send: {e:?}"))?;
-        self.notifier
-            .notify()
-            .map_err(|e| format!("notify: {e:?}"))?;
         Ok(())
     }
 
@@ -477,9 +507,14 @@ impl Link {
         if let Some(m) = self.try_receive()? {
             return Ok(Some(m));
         }
-        self.listener
-            .timed_wait(|_| {}, timeout)
-            .map_err(|e| format!("wait: {e:?}"))?;
+        match self.listener.timed_wait(|_| {}, timeout) {
+            Ok(_) => {}
+            // a signal that does not end the run (SIGCONT after a stop: Ctrl-Z, fg)
+            // interrupts the wait: wait again
+            Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal)
+                if lifetime::termination().is_none() => {}
+            Err(e) => return Err(format!("wait: {e:?}")),
+        }
         self.try_receive()
     }
 

@@ -400,10 +400,19 @@ fn steps<P: Participant>(
                 data.clear();
                 let time = p.time();
                 let done = Message::new(Kind::StepDone, run_id, n, time, "", &numbers);
-                link.send(&done.iteration(h.iteration))?;
-                for (k, values) in p.outputs()? {
-                    let out = Message::new(k, run_id, n, time, "", &values);
-                    link.send(&out.iteration(h.iteration))?;
+                let outputs = p.outputs()?;
+                // one wake-up, with the last message of the reply
+                match outputs.is_empty() {
+                    true => link.send(&done.iteration(h.iteration))?,
+                    false => link.post(&done.iteration(h.iteration))?,
+                }
+                let last = outputs.len().saturating_sub(1);
+                for (i, (k, values)) in outputs.into_iter().enumerate() {
+                    let out = Message::new(k, run_id, n, time, "", &values).iteration(h.iteration);
+                    match i == last {
+                        true => link.send(&out)?,
+                        false => link.post(&out)?,
+                    }
                 }
             }
             Kind::Compliance => {
