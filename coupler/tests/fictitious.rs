@@ -797,6 +797,12 @@ fn the_krylov_multiplier_solve_reaches_the_dense_multipliers() {
             &["coupling.multiplier_solve=\"lu\""][..],
             "coupling.multiplier_solve = \"lu\": allowed \"dense\"",
         ),
+        // the fluid's iterative corrections cannot give the coupling's Jacobian
+        // iterations: refused by name, not a silent LU
+        (
+            &["fluid.newton.linear=\"iterative\""][..],
+            "fluid.newton.linear = \"iterative\" solves the symmetric corrections, and the Jacobian iterations of a fictitious-domain coupling need the Jacobian's LU",
+        ),
     ] {
         let mut args = vec!["run", HINGED, "--out", dir.to_str().unwrap()];
         for s in sets {

@@ -173,6 +173,8 @@ fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for
         for k in [
             "newton_iterations",
             "gmres_iterations",
+            "gmres_unconverged",
+            "inner_iterations",
             "t_end",
             "max_speed",
         ] {

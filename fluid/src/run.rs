@@ -33,6 +33,10 @@ pub struct Summary {
     /// GMRES iterations (`newton.linear = "gmres"` or `"iterative"`; 0 with the
     /// direct solves)
     pub gmres_iterations: usize,
+    /// GMRES solves that stopped at `newton.gmres_iterations` short of `gmres_rtol`
+    /// (with `newton.linear = "gmres"` or `"iterative"`)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub gmres_unconverged: Option<usize>,
     /// `newton.linear = "iterative"`: the block preconditioner's ([`fem::saddle`])
     /// conjugate-gradient iterations in the velocity block and solves with the
     /// pressure operator
@@ -280,6 +284,8 @@ impl FluidRun {
             steps: self.steps,
             newton_iterations: s.newton_iterations,
             gmres_iterations: s.krylov_iterations,
+            gmres_unconverged: (s.newton.gmres.is_some() || s.newton.iterative.is_some())
+                .then_some(s.krylov_unconverged),
             inner_iterations: s.newton.iterative.map(|_| {
                 let it = s.saddle_stats();
                 [it.velocity_iterations, it.pressure_solves]

@@ -217,8 +217,10 @@ pub struct FluidSolver {
     iteration_norms: [f64; 2],
     /// the weighted residual norms of the last Newton solve, first and last
     pub last_residuals: [f64; 2],
-    /// GMRES iterations so far (`newton.linear = "gmres"`)
+    /// GMRES iterations so far (`newton.linear = "gmres"` or `"iterative"`)
     pub krylov_iterations: usize,
+    /// GMRES solves that stopped at `newton.gmres_iterations` short of `gmres_rtol`
+    pub krylov_unconverged: usize,
     pub assembly_s: f64,
 }
 
@@ -544,6 +546,7 @@ impl FluidSolver {
             iteration_norms: [0.0; 2],
             last_residuals: [0.0; 2],
             krylov_iterations: 0,
+            krylov_unconverged: 0,
             assembly_s: 0.0,
             mesh,
             dm,
@@ -1303,6 +1306,7 @@ impl FluidSolver {
             max,
         )?;
         self.krylov_iterations += o.iterations;
+        self.count_unconverged(&o, rtol, max);
         Ok(o.converged)
     }
 
@@ -1334,7 +1338,23 @@ impl FluidSolver {
         let prec = self.saddle.as_mut().expect("block preconditioner");
         let o = fem::saddle::solve(&self.matrix, prec, w, du, rtol, max)?;
         self.krylov_iterations += o.iterations;
+        self.count_unconverged(&o, rtol, max);
         Ok(())
+    }
+
+    /// A GMRES solve that stopped at its iteration limit is counted (the summary's
+    /// `gmres_unconverged`), and the first one said on stderr.
+    fn count_unconverged(&mut self, o: &fem::krylov::Outcome, rtol: f64, max: usize) {
+        if o.converged {
+            return;
+        }
+        if self.krylov_unconverged == 0 {
+            eprintln!(
+                "[fluid] warning: in the step from t = {:.4e}: GMRES stopped at fluid.newton.gmres_iterations = {max} with the relative residual {:.2e} (gmres_rtol {rtol:.1e}); Newton goes on with that correction (the summary counts such solves in gmres_unconverged)",
+                self.t, o.relative_residual
+            );
+        }
+        self.krylov_unconverged += 1;
     }
 
     /// The constrained right-hand side `−R(u)` (and the Jacobian if `jacobian`).
@@ -1631,6 +1651,17 @@ impl FluidSolver {
                 self.krylov_iterations as f64,
             ],
         );
+        // the counts the summary gives over the whole run (the times are of the
+        // continued steps only)
+        let st = self.saddle_stats();
+        c.put(
+            "krylov_counts",
+            &[
+                self.krylov_unconverged as f64,
+                st.velocity_iterations as f64,
+                st.pressure_solves as f64,
+            ],
+        );
         Ok(())
     }
 
@@ -1699,6 +1730,15 @@ impl FluidSolver {
         self.moved_this_step = false;
         self.newton_iterations = s[6] as usize;
         self.krylov_iterations = s[7] as usize;
+        // (absent from a checkpoint written before the counts were kept)
+        if let Ok(k) = c.get("krylov_counts", Some(3)) {
+            self.krylov_unconverged = k[0] as usize;
+            self.saddle_stats = fem::saddle::SaddleStats {
+                velocity_iterations: k[1] as usize,
+                pressure_solves: k[2] as usize,
+                ..Default::default()
+            };
+        }
         self.use_symmetric = symmetric;
         self.ldlt_signs = c
             .get("ldlt_signs", None)?

@@ -1854,12 +1854,34 @@ fn iterative_symmetric_corrections_reach_the_ldlt_state() {
         );
         let stats = it.saddle_stats();
         assert!(it.krylov_iterations > 0 && stats.solves > 0);
+        assert_eq!(it.krylov_unconverged, 0, "{shape}");
         assert_eq!(
             it.lu_stats().factorizations,
             stats.setups,
             "{shape}: a factorization besides the preconditioner's"
         );
     }
+    // GMRES held to 2 iterations stops short of gmres_rtol: each such solve is counted,
+    // and Newton still reaches the state with the corrections it gets
+    let sc = scene(
+        BELTRAMI,
+        &[
+            ("fluid.mesh.cells", "3"),
+            ("scene.steps", "10"),
+            ("scene.t_end", "0.01"),
+            ("fluid.newton.linear", "\"iterative\""),
+            ("fluid.newton.gmres_iterations", "2"),
+        ],
+    );
+    let mut s = FluidSolver::new(&sc).unwrap();
+    for _ in 0..2 {
+        s.step(0.001).unwrap();
+    }
+    println!(
+        "GMRES at most 2 iterations: {} Newton, {} GMRES, {} solves unconverged",
+        s.newton_iterations, s.krylov_iterations, s.krylov_unconverged
+    );
+    assert!(s.krylov_unconverged > 0 && s.krylov_unconverged <= s.newton_iterations);
     let sets = [
         (
             "fluid.newton.linear".to_string(),
