@@ -123,6 +123,63 @@ pub fn fgmres(
     })
 }
 
+/// [`fgmres`] restarted every `restart` iterations (FGMRES(m)): the Krylov basis, the
+/// memory, holds at most `restart` pairs of vectors. Each cycle solves for the
+/// correction against the true residual `b − A x` (one product more a cycle) to the
+/// tolerance left, until `‖b − A x‖ ≤ rtol ‖b‖` or `max_iterations` in all. The
+/// outcome's residual is the true one.
+pub fn fgmres_restarted(
+    mut apply: impl FnMut(&[f64], &mut [f64]) -> Result<(), Error>,
+    mut precondition: impl FnMut(&mut [f64]) -> Result<(), Error>,
+    b: &[f64],
+    x: &mut [f64],
+    rtol: f64,
+    max_iterations: usize,
+    restart: usize,
+) -> Result<Outcome, Error> {
+    let n = b.len();
+    let beta = dot(b, b).sqrt();
+    x.fill(0.0);
+    if beta == 0.0 {
+        return Ok(Outcome {
+            iterations: 0,
+            converged: true,
+            relative_residual: 0.0,
+        });
+    }
+    let (mut r, mut e, mut ax) = (b.to_vec(), vec![0.0; n], vec![0.0; n]);
+    let (mut iterations, mut relative) = (0, 1.0);
+    while iterations < max_iterations.max(1) {
+        let budget = restart.max(1).min(max_iterations.max(1) - iterations);
+        let o = fgmres(
+            &mut apply,
+            &mut precondition,
+            &r,
+            &mut e,
+            rtol / relative,
+            budget,
+        )?;
+        iterations += o.iterations;
+        for (xi, ei) in x.iter_mut().zip(&e) {
+            *xi += ei;
+        }
+        apply(x, &mut ax)?;
+        for i in 0..n {
+            r[i] = b[i] - ax[i];
+        }
+        relative = dot(&r, &r).sqrt() / beta;
+        // converged, or a cycle that gained nothing (breakdown: no progress to restart)
+        if relative <= rtol || o.iterations == 0 {
+            break;
+        }
+    }
+    Ok(Outcome {
+        iterations,
+        converged: relative <= rtol,
+        relative_residual: relative,
+    })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -213,5 +270,30 @@ mod tests {
         let short = fgmres(op(0.1), |_| Ok(()), &b, &mut x, 1e-12, 3).unwrap();
         assert!(!short.converged && short.iterations == 3, "{short:?}");
         assert!((true_residual(&x, 0.1) - short.relative_residual).abs() < 1e-9);
+        // restarted every 5 iterations (a basis of 5 pairs): more iterations than the
+        // full basis, the same solution, the true residual reported; and within a
+        // budget too small, unconverged with its true residual
+        let mut xr = vec![0.0; n];
+        let restarted = fgmres_restarted(op(0.1), |_| Ok(()), &b, &mut xr, 1e-10, 2000, 5).unwrap();
+        println!("restarted every 5: {restarted:?}, full basis {plain:?}");
+        assert!(
+            restarted.converged && restarted.iterations > plain.iterations,
+            "{restarted:?}"
+        );
+        assert!(
+            true_residual(&xr, 0.1) < 1e-10
+                && (true_residual(&xr, 0.1) - restarted.relative_residual).abs() < 1e-15
+        );
+        let full = fgmres(op(0.1), |_| Ok(()), &b, &mut x, 1e-10, n).unwrap();
+        assert!(full.converged);
+        let gap = x
+            .iter()
+            .zip(&xr)
+            .fold(0.0f64, |m, (p, q)| m.max((p - q).abs()));
+        let scale = x.iter().fold(0.0f64, |m, p| m.max(p.abs()));
+        assert!(gap < 1e-8 * scale, "{gap:e}");
+        let cut = fgmres_restarted(op(0.1), |_| Ok(()), &b, &mut xr, 1e-10, 12, 5).unwrap();
+        assert!(!cut.converged && cut.iterations == 12, "{cut:?}");
+        assert!((true_residual(&xr, 0.1) - cut.relative_residual).abs() < 1e-14);
     }
 }

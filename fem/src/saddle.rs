@@ -451,8 +451,14 @@ fn pcg(
     })
 }
 
+/// The Krylov basis [`solve`] keeps: FGMRES restarts after this many iterations (so
+/// the memory estimate of the iterative corrections, [`crate::size::system_iterative`],
+/// holds whatever `gmres_iterations` allows).
+pub const KRYLOV_BASIS: usize = 50;
+
 /// Solve `A x = b` by flexible GMRES with `P` on the right, `A` the matrix `P` was
-/// built from, rows weighted by `w` so that the tolerance does not depend on units.
+/// built from, rows weighted by `w` so that the tolerance does not depend on units;
+/// restarted every [`KRYLOV_BASIS`] iterations.
 pub fn solve(
     a: &SparseMatrix,
     prec: &mut BlockPreconditioner,
@@ -465,7 +471,7 @@ pub fn solve(
     let wb: Vec<f64> = b.iter().enumerate().map(|(i, v)| w(i) * v).collect();
     let p = &*a.pattern;
     let threads = prec.threads_for(p.nnz());
-    let o = crate::krylov::fgmres(
+    let o = crate::krylov::fgmres_restarted(
         |x, y| {
             rows_parallel(y, 0, threads, |i| {
                 let mut s = 0.0;
@@ -489,6 +495,7 @@ pub fn solve(
         b,
         rtol,
         max_iterations,
+        KRYLOV_BASIS,
     )?;
     prec.stats.solves += 1;
     prec.stats.outer_iterations += o.iterations;

@@ -390,14 +390,14 @@ impl FluidSolver {
         // the system's size before it is built, and the limit its factorizations check
         // their own size against (fem::size)
         fem::size::set_scene_limit(scene.scene.max_memory_gib);
-        // (the iterative corrections factor no system: the matrix and a Krylov basis of
-        // the iterations a correction typically takes, 50, not the cap)
+        // (the iterative corrections factor no system: the matrix and the Krylov basis
+        // FGMRES keeps between restarts)
         let estimate = match f.newton.iterative {
             Some((_, max)) => fem::size::system_iterative(
                 dm.num_dofs(),
                 dm.num_cells,
                 dm.dofs_per_cell(),
-                max.min(50),
+                max.min(fem::saddle::KRYLOV_BASIS),
             ),
             None => fem::size::system(dm.num_dofs(), dm.num_cells, dm.dofs_per_cell(), dim),
         };
