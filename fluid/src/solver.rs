@@ -1813,6 +1813,8 @@ impl FluidSolver {
     /// The block preconditioner of the symmetric matrix at hand (`newton.linear =
     /// "iterative"`), in place of its LDLᵀ.
     fn build_saddle(&mut self, c0: f64, cons: &Constraints) -> Result<(), Error> {
+        // (on the mesh of the moment: a moved mesh changes them; timed with the setup)
+        let started = Instant::now();
         let (mass, pressure_mass) =
             fem::assembly::mass_diagonals(&self.mesh, &self.dm, &mut self.cv)?;
         // the constrained rows as the symmetric elimination made them
@@ -1833,6 +1835,10 @@ impl FluidSolver {
             self.params_visc.eta0,
             self.threads,
         )?);
+        if let Some(p) = self.saddle.as_mut() {
+            // the setup's time with the masses and the constrained rows before it
+            p.stats.setup_s = started.elapsed().as_secs_f64();
+        }
         Ok(())
     }
 
