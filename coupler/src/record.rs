@@ -8,7 +8,11 @@
 //! crash of the coupler itself the open chunk is closed at the end of a step once a
 //! second has passed since the last (linear readers recover every closed chunk).
 //! A thread of the [`Recorder`]'s own compresses and writes the log: recording a
-//! message is a copy into its queue, stamped with the time it was recorded.
+//! message is a copy into its queue, stamped with the time it was recorded. The
+//! once-a-second chunk close is queued like the messages, so a coupler killed outright
+//! (SIGKILL) loses what was still queued besides the open chunk: the writer keeps up
+//! within milliseconds on the runs measured, and a coupler that ends by a signal it
+//! catches, or an error, finishes the log with everything queued.
 
 use fem::Error;
 use std::collections::{BTreeMap, HashMap};
@@ -104,6 +108,7 @@ struct Queue {
 }
 
 const POLL: std::time::Duration = std::time::Duration::from_millis(2);
+const IDLE_MAX: std::time::Duration = std::time::Duration::from_millis(50);
 
 /// What the writer thread is asked to write.
 enum Job {
@@ -224,15 +229,22 @@ impl LogWriter {
 
     /// The thread: batches from the queue until it is done, then the summary and index.
     fn run(mut self, queue: Arc<Queue>) -> Result<(), Error> {
+        let mut idle = POLL;
         loop {
+            // `done` read before the batch is taken: a job queued before `finish` set it
+            // is in this batch or an earlier one
+            let done = queue.done.load(Ordering::Acquire);
             let batch = std::mem::take(&mut *queue.jobs.lock().expect("log queue"));
             if batch.is_empty() {
-                if queue.done.load(Ordering::Acquire) {
+                if done {
                     break;
                 }
-                std::thread::sleep(POLL);
+                // idle: back off to IDLE_MAX, so a quiet log costs no core
+                std::thread::sleep(idle);
+                idle = (2 * idle).min(IDLE_MAX);
                 continue;
             }
+            idle = POLL;
             for job in batch {
                 let n = self.job(job)?;
                 queue.bytes.fetch_sub(n, Ordering::Relaxed);

@@ -5,9 +5,11 @@
 //! Right preconditioning, `A M⁻¹ y = b`, `x = M⁻¹ y`: the residual that the iteration
 //! minimizes is the true one, `‖b − A x‖`, whatever the preconditioner; the flexible
 //! form keeps the preconditioned vectors `z_j = M⁻¹ v_j`, so `x = Σ y_j z_j` needs no
-//! second application of `M⁻¹`. Modified Gram–Schmidt, Givens rotations, no restart:
-//! a solve that does not converge in `max_iterations` says so, and the caller
-//! factorizes the current matrix instead.
+//! second application of `M⁻¹`. Modified Gram–Schmidt, Givens rotations. [`fgmres`]
+//! keeps its whole basis: a solve that does not converge in `max_iterations` says so,
+//! and the Newton caller factorizes the current matrix instead. [`fgmres_restarted`]
+//! restarts after a fixed basis (the iterative saddle-point solve, `crate::saddle`,
+//! whose memory must stay bounded).
 
 use crate::Error;
 

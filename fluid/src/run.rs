@@ -33,8 +33,8 @@ pub struct Summary {
     /// GMRES iterations (`newton.linear = "gmres"` or `"iterative"`; 0 with the
     /// direct solves)
     pub gmres_iterations: usize,
-    /// GMRES solves that stopped at `newton.gmres_iterations` short of `gmres_rtol`
-    /// (with `newton.linear = "gmres"` or `"iterative"`)
+    /// `newton.linear = "iterative"`: the corrections whose GMRES stopped short of
+    /// `gmres_rtol` (Newton goes on with them)
     #[serde(skip_serializing_if = "Option::is_none")]
     pub gmres_unconverged: Option<usize>,
     /// `newton.linear = "iterative"`: the block preconditioner's ([`fem::saddle`])
@@ -284,8 +284,7 @@ impl FluidRun {
             steps: self.steps,
             newton_iterations: s.newton_iterations,
             gmres_iterations: s.krylov_iterations,
-            gmres_unconverged: (s.newton.gmres.is_some() || s.newton.iterative.is_some())
-                .then_some(s.krylov_unconverged),
+            gmres_unconverged: s.newton.iterative.map(|_| s.krylov_unconverged),
             inner_iterations: s.newton.iterative.map(|_| {
                 let it = s.saddle_stats();
                 [it.velocity_iterations, it.pressure_solves]

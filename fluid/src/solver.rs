@@ -219,7 +219,8 @@ pub struct FluidSolver {
     pub last_residuals: [f64; 2],
     /// GMRES iterations so far (`newton.linear = "gmres"` or `"iterative"`)
     pub krylov_iterations: usize,
-    /// GMRES solves that stopped at `newton.gmres_iterations` short of `gmres_rtol`
+    /// iterative corrections (`newton.linear = "iterative"`) that stopped short of
+    /// `gmres_rtol`
     pub krylov_unconverged: usize,
     pub assembly_s: f64,
 }
@@ -1306,7 +1307,7 @@ impl FluidSolver {
             max,
         )?;
         self.krylov_iterations += o.iterations;
-        self.count_unconverged(&o, rtol, max);
+        // (unconverged, the direct solve follows: the normal signal to refactorize)
         Ok(o.converged)
     }
 
@@ -1342,16 +1343,17 @@ impl FluidSolver {
         Ok(())
     }
 
-    /// A GMRES solve that stopped at its iteration limit is counted (the summary's
-    /// `gmres_unconverged`), and the first one said on stderr.
+    /// An iterative correction that stopped short of its tolerance (at its iteration
+    /// limit, or a breakdown) is counted (the summary's `gmres_unconverged`), and the
+    /// first one said on stderr.
     fn count_unconverged(&mut self, o: &fem::krylov::Outcome, rtol: f64, max: usize) {
         if o.converged {
             return;
         }
         if self.krylov_unconverged == 0 {
             eprintln!(
-                "[fluid] warning: in the step from t = {:.4e}: GMRES stopped at fluid.newton.gmres_iterations = {max} with the relative residual {:.2e} (gmres_rtol {rtol:.1e}); Newton goes on with that correction (the summary counts such solves in gmres_unconverged)",
-                self.t, o.relative_residual
+                "[fluid] warning: in the step from t = {:.4e}: GMRES stopped after {} of fluid.newton.gmres_iterations = {max} with the relative residual {:.2e} (gmres_rtol {rtol:.1e}); Newton goes on with that correction (the summary counts such solves in gmres_unconverged)",
+                self.t, o.iterations, o.relative_residual
             );
         }
         self.krylov_unconverged += 1;
@@ -1730,8 +1732,11 @@ impl FluidSolver {
         self.moved_this_step = false;
         self.newton_iterations = s[6] as usize;
         self.krylov_iterations = s[7] as usize;
-        // (absent from a checkpoint written before the counts were kept)
-        if let Ok(k) = c.get("krylov_counts", Some(3)) {
+        // (absent from a checkpoint written before the counts were kept); the
+        // preconditioner is built again from the restored state
+        self.saddle = None;
+        if c.arrays.contains_key("krylov_counts") {
+            let k = c.get("krylov_counts", Some(3))?;
             self.krylov_unconverged = k[0] as usize;
             self.saddle_stats = fem::saddle::SaddleStats {
                 velocity_iterations: k[1] as usize,

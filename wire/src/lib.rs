@@ -510,7 +510,7 @@ impl Link {
         match self.listener.timed_wait(|_| {}, timeout) {
             Ok(_) => {}
             // a signal that does not end the run (SIGCONT after a stop: Ctrl-Z, fg)
-            // interrupts the wait: wait again
+            // interrupts the wait: nothing arrived (the callers wait again)
             Err(iceoryx2::port::listener::ListenerWaitError::InterruptSignal)
                 if lifetime::termination().is_none() => {}
             Err(e) => return Err(format!("wait: {e:?}")),
