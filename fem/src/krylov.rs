@@ -141,14 +141,11 @@ pub fn fgmres_restarted(
 ) -> Result<Outcome, Error> {
     let n = b.len();
     let beta = dot(b, b).sqrt();
-    x.fill(0.0);
     if beta == 0.0 {
-        return Ok(Outcome {
-            iterations: 0,
-            converged: true,
-            relative_residual: 0.0,
-        });
+        // (x = 0, converged: fgmres's own answer to a zero right-hand side)
+        return fgmres(apply, precondition, b, x, rtol, max_iterations);
     }
+    x.fill(0.0);
     let (mut r, mut e, mut ax) = (b.to_vec(), vec![0.0; n], vec![0.0; n]);
     let (mut iterations, mut relative) = (0, 1.0);
     while iterations < max_iterations.max(1) {

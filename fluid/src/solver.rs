@@ -1816,34 +1816,27 @@ impl FluidSolver {
     }
 
     /// The block preconditioner of the symmetric matrix at hand (`newton.linear =
-    /// "iterative"`), in place of its LDLᵀ.
-    fn build_saddle(&mut self, c0: f64, cons: &Constraints) -> Result<(), Error> {
+    /// "iterative"`), in place of its LDLᵀ; `fixed` the constrained rows.
+    fn build_saddle(&mut self, c0: f64, fixed: &[bool]) -> Result<(), Error> {
         // (on the mesh of the moment: a moved mesh changes them; timed with the setup)
         let started = Instant::now();
         let (mass, pressure_mass) =
             fem::assembly::mass_diagonals(&self.mesh, &self.dm, &mut self.cv)?;
-        // the constrained rows as the symmetric elimination made them
-        let mut fixed = vec![false; self.dm.num_dofs()];
-        for d in cons.cartesian_dofs(&self.dm) {
-            fixed[d] = true;
-        }
         if let Some(old) = self.saddle.take() {
             self.saddle_stats += old.stats;
         }
-        self.saddle = Some(fem::saddle::BlockPreconditioner::new(
+        let mut p = fem::saddle::BlockPreconditioner::new(
             &self.matrix,
             self.dm.num_velocity_dofs(),
-            &fixed,
+            fixed,
             &mass,
             &pressure_mass,
             c0 * self.rho,
             self.params_visc.eta0,
             self.threads,
-        )?);
-        if let Some(p) = self.saddle.as_mut() {
-            // the setup's time with the masses and the constrained rows before it
-            p.stats.setup_s = started.elapsed().as_secs_f64();
-        }
+        )?;
+        p.stats.setup_s = started.elapsed().as_secs_f64();
+        self.saddle = Some(p);
         Ok(())
     }
 
@@ -1867,21 +1860,21 @@ impl FluidSolver {
         let mut r = vec![0.0; self.u.len()];
         self.assemble_with(t, c0, hist, true, true, &mut r)?;
         cons.apply_matrix_symmetric(&self.dm, &mut self.matrix)?;
+        // the constrained rows as the symmetric elimination made them
         let mut signs = self.signs.clone();
+        let mut fixed = vec![false; signs.len()];
         for d in cons.cartesian_dofs(&self.dm) {
             signs[d] = 1;
+            fixed[d] = true;
         }
-        if self.newton.iterative.is_some() {
-            self.build_saddle(c0, cons)?;
-            self.ldlt_signs = signs;
-            self.ldlt_c0 = c0;
-            self.factored = false;
-            return Ok(());
+        match self.newton.iterative {
+            Some(_) => self.build_saddle(c0, &fixed)?,
+            None => self
+                .ldlt
+                .as_mut()
+                .expect("symmetric factorization")
+                .factor(&self.matrix, &signs)?,
         }
-        self.ldlt
-            .as_mut()
-            .expect("symmetric factorization")
-            .factor(&self.matrix, &signs)?;
         self.ldlt_signs = signs;
         self.ldlt_c0 = c0;
         // the Jacobian LU, if any, no longer matches self.matrix
