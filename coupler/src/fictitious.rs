@@ -44,7 +44,8 @@
 //!
 //! The Geometry each body's interface goes to the fluid with at a step's first
 //! iteration carries the body's name, and ` closed` when the body reports (`closed` in
-//! its Ready's report: the valve) that it begins the step held on its closing stop: the
+//! its Ready's report: the valve, and a solid with a seat, `solid::seat`) that it begins
+//! the step held on its closing stop or seat: the
 //! fluid's artificial viscosities that wait for it (`fluid.artificial_viscosity`,
 //! `while_closed`) are on in that step (paper section 5.3).
 //!
@@ -548,8 +549,8 @@ fn one_step(
                 data.push((Kind::Response, dl[first..first + n].to_vec()));
             }
             let (done, out) = solve(b, rec, run_id, step, k, &data)?;
-            // a valve begun held on its closing stop: the fluid's artificial viscosities
-            // that wait for it are on
+            // a valve begun held on its closing stop, a leaflet begun on its seat: the
+            // fluid's artificial viscosities that wait for it are on
             if k == 0 {
                 let closed = b
                     .report_index("closed")

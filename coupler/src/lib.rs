@@ -15,14 +15,14 @@
 //! * [`scheme`]: coupling schemes — the order of BeginStep, data, Solve, StepDone and
 //!   Commit across the participants (single process; explicit one-way staggered;
 //!   implicit two-way ALE with sub-iterations and [`acceleration`]);
-//! * [`fictitious`]: the fictitious-domain scheme — a body immersed in the fluid, the
-//!   multiplier solve of the interface system per Newton iteration;
+//! * [`fictitious`]: the fictitious-domain scheme — bodies immersed in the fluid (rigid
+//!   valves, flexible leaflets of solid processes, black boxes by quasi-Newton), the
+//!   multiplier solve of the interface system per Newton iteration (dense, or Krylov);
 //! * [`run`]: `coupler run` — the scene's processes, launch, set-up, scheme, summary;
 //! * [`record`]: the MCAP log (one channel per process, direction and kind);
 //! * [`replay`]: `coupler inspect` and `coupler replay`.
 //!
-//! Not yet: the fictitious domain for a flexible body (the solid process's `C_s`) and a
-//! Krylov multiplier solve for interfaces too large for dense compliances.
+//! Not yet: a preconditioner for the Krylov multiplier solve, 3D immersed surfaces.
 
 pub mod acceleration;
 pub mod fictitious;

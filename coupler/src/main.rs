@@ -9,7 +9,7 @@ use wire::cli::{Failure, RunArgs};
     name = "coupler",
     version,
     about = "Co-simulation coupler: launches the processes a scene needs, drives them over iceoryx2 shared memory and records every exchange to MCAP",
-    long_about = "Co-simulation coupler: launches the processes a scene needs (a [solid] section: the solid process; [fluid]: the fluid process; [grid]: the grid-deformation process; [valve]: the rigid-valve process), drives the time stepping over the wire protocol on iceoryx2 shared memory with the scene's coupling.scheme (\"one_way\"; \"implicit\": two-way ALE with sub-iterations; \"fictitious_domain\": an immersed valve, the multiplier solve per Newton iteration), and records every message to DIR/exchange.mcap (one channel per process, direction and message kind; zstd chunks). DIR/summary.json holds the process summaries, per-process wait and exchange time and the message counts. `inspect` lists a log's channels; `replay` feeds a process the recorded requests and compares its replies.\n\nExit codes: 0 done, 2 a bad argument, scene or checkpoint (found before any process starts), 1 the run failed (a process crashed, hung, answered wrongly or refused its section; interfaces that do not conform; a replay that differs)."
+    long_about = "Co-simulation coupler: launches the processes a scene needs (a [solid] section: the solid process; [fluid]: the fluid process; [grid]: the grid-deformation process; [valve], [valve_NAME]: the rigid-valve process; [solid_NAME]: more solid processes, immersed leaflets), drives the time stepping over the wire protocol on iceoryx2 shared memory with the scene's coupling.scheme (\"one_way\"; \"implicit\": two-way ALE with sub-iterations; \"fictitious_domain\": immersed valves and leaflets, the multiplier solve per Newton iteration), and records every message to DIR/exchange.mcap (one channel per process, direction and message kind; zstd chunks). DIR/summary.json holds the process summaries, per-process wait and exchange time and the message counts. `inspect` lists a log's channels; `replay` feeds a process the recorded requests and compares its replies.\n\nExit codes: 0 done, 2 a bad argument, scene or checkpoint (found before any process starts), 1 the run failed (a process crashed, hung, answered wrongly or refused its section; interfaces that do not conform; a replay that differs)."
 )]
 struct Cli {
     #[command(subcommand)]
@@ -22,7 +22,7 @@ enum Command {
     Run {
         #[command(flatten)]
         run: RunArgs,
-        /// The command that runs the solid process (default: the `solid` binary next to this one); any program that speaks the protocol. Split as a shell splits it: quote a path with a space ('/my dir/solid')
+        /// The command that runs the solid process, [solid] (default: the `solid` binary next to this one; more solids, [solid_NAME], take --command solid_NAME=…); any program that speaks the protocol. Split as a shell splits it: quote a path with a space ('/my dir/solid')
         #[arg(long)]
         solid_command: Option<String>,
         /// The command of process NAME (a section of the scene), e.g. --command solid=./my-solid, split as a shell splits it; repeatable

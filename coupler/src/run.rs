@@ -13,7 +13,9 @@
 //! before the solid answers this one, so the two solve at once; false: one at a time);
 //! `"implicit"`: two-way ALE coupling of `[fluid]`, `[solid]` and
 //! `[grid]` with sub-iterations, [`crate::scheme::implicit`]; `"fictitious_domain"`:
-//! `[fluid]` and the immersed bodies, `[valve]` processes (also `[valve_NAME]`, …), coupled by the multiplier
+//! `[fluid]` and the immersed bodies, `[valve]` processes (also `[valve_NAME]`, …) and
+//! solid processes (`[solid]`, also `[solid_NAME]`, …, each with its
+//! `NAME_interface`), coupled by the multiplier
 //! solve per Newton iteration, [`crate::fictitious`], with `tolerance` (default 1e-8),
 //! `absolute_tolerance`, `max_iterations` (default 25), `on_nonconvergence`,
 //! `gauss_points` (per interface segment in the fluid, default 3), `multiplier_solve`
@@ -358,12 +360,13 @@ pub fn cli_command(name: &str, line: &str) -> Result<Vec<String>, Error> {
 }
 
 /// The command of a process: the binary of that name next to ours (`grid`: `mesher`;
-/// `valve_NAME`: `valve`).
+/// `valve_NAME`: `valve`; `solid_NAME`: `solid`).
 pub fn default_command(name: &str) -> String {
     let program = match name {
         "grid" => "mesher",
-        // the valves of a fictitious-domain scene: [valve], [valve_in], …
+        // the bodies of a fictitious-domain scene: [valve], [valve_in], …, [solid_in], …
         _ if name.starts_with("valve_") => "valve",
+        _ if name.starts_with("solid_") => "solid",
         _ => name,
     };
     std::env::current_exe()
@@ -452,7 +455,7 @@ fn plan(table: &toml::Table, file: &str) -> Result<Plan, Error> {
             }
             Some("fictitious_domain") => {
                 return Err(Error::new(format!(
-                    "{file}: the fictitious_domain scheme couples [fluid] and the immersed bodies ([valve], [valve_NAME], …, [solid]); the scene has [{}]",
+                    "{file}: the fictitious_domain scheme couples [fluid] and the immersed bodies ([valve], [valve_NAME], …, [solid], [solid_NAME], …); the scene has [{}]",
                     names.join("], [")
                 )));
             }
@@ -691,7 +694,13 @@ fn setup_text(
 ) -> Result<String, Error> {
     let mut section = toml::Table::new();
     section.insert("scene".into(), table["scene"].clone());
-    section.insert(name.into(), table[name].clone());
+    // a second solid, [solid_NAME], is a solid process: its section is its [solid]
+    let key = if name.starts_with("solid_") {
+        "solid"
+    } else {
+        name
+    };
+    section.insert(key.into(), table[name].clone());
     serve.insert(
         "out".into(),
         toml::Value::String(out.join(name).display().to_string()),
@@ -795,13 +804,14 @@ fn drive(
             let gauss = c.gauss_points.unwrap_or(3) as i64;
             serve.insert("gauss".into(), toml::Value::Integer(gauss));
         }
-        if fictitious && p.name == "solid" {
+        if fictitious && (p.name == "solid" || p.name.starts_with("solid_")) {
             // the solid's side coupled to the fluid: a boundary region (one side of a
             // leaflet, section 5.3's one-sided coupling)
-            let region = Coupling::get(&c.interfaces, "solid").ok_or_else(|| {
-                Error::new(
-                    "coupling.solid_interface: an immersed [solid] needs the boundary region coupled to the fluid (one side of a leaflet, e.g. \"outlet\" of a channel-generated strip)",
-                )
+            let region = Coupling::get(&c.interfaces, &p.name).ok_or_else(|| {
+                Error::new(format!(
+                    "coupling.{0}_interface: an immersed [{0}] needs the boundary region coupled to the fluid (one side of a leaflet, e.g. \"outlet\" of a channel-generated strip)",
+                    p.name
+                ))
             })?;
             serve.insert("immersed".into(), region.clone().into());
         }

@@ -859,6 +859,103 @@ fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
     assert_eq!(inflow["on_stop"], 1.0);
 }
 
+/// The two-valve cavity with flexible leaflets (`runs/fd-ventricle-flexible-2d.toml`:
+/// two solid processes, `[solid]` and `[solid_in]`, each a clamped strip coupled on its
+/// downstream side), its first steps: the outflow leaflet bends open; the inflow leaflet
+/// is pressed onto its seat by the cavity's pressure, reported closed (so its channel's
+/// artificial viscosity is on), and sinks into the seat by its load over the penalty;
+/// what flows through the inflow channel's end is the seated leaflet's own motion, to
+/// the coupling tolerance (no leakage past it); in and out balance to round-off; and
+/// `coupler replay` reproduces the inflow leaflet's replies exactly.
+#[test]
+fn flexible_leaflets_open_and_seat_in_the_two_valve_cavity() {
+    let dir = fsi_tests::scratch("fd-ventricle-flexible");
+    let summary = run_scene(
+        "runs/fd-ventricle-flexible-2d.toml",
+        &dir,
+        &["scene.steps=4", "scene.t_end=0.47619047619047616"],
+    );
+    assert_eq!(summary["interface"]["multipliers"], 40);
+    let (msgs, finished) = coupler::record::read(&dir.join("exchange.mcap")).unwrap();
+    assert!(finished);
+    let up = |process: &str, kind: Kind| -> BTreeMap<u64, Vec<f64>> {
+        (msgs.iter())
+            .filter(|r| {
+                r.process == process
+                    && r.direction == coupler::record::Direction::Up
+                    && r.message.kind() == Some(kind)
+            })
+            .map(|r| (r.message.header.step, r.message.numbers.clone()))
+            .collect()
+    };
+    // the last iteration's interface velocity integrals ∫ v dΓ of the inflow leaflet
+    let flux: Vec<f64> = (up("solid_in", Kind::Velocity).values())
+        .map(|g| g.iter().skip(1).step_by(2).sum())
+        .collect();
+    let texts: Vec<String> = (msgs.iter())
+        .filter(|r| r.process == "fluid" && r.message.kind() == Some(Kind::Geometry))
+        .map(|r| r.message.text.clone())
+        .collect();
+    // per step and body: both leaflets begin on their seats, the outflow one lifts off
+    let mut expected = vec!["solid closed", "solid_in closed"];
+    for _ in 1..4 {
+        expected.extend(["solid", "solid_in closed"]);
+    }
+    assert_eq!(texts, expected);
+    assert_eq!(flux.len(), 4);
+    let text = std::fs::read_to_string(dir.join("fluid/boundaries.csv")).unwrap();
+    let mut lines = text.lines();
+    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
+    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
+    let (b, o, i) = (col("bottom.flow"), col("outflow.flow"), col("inflow.flow"));
+    let mut rows = 0;
+    for (line, leaflet) in lines.zip(&flux) {
+        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+        let (q_in, q_out, q_mitral) = (-v[b], v[o], v[i]);
+        println!("pushed in {q_in:.6e}, out {q_out:.6e}, through the inflow channel {q_mitral:.3e}, the seated leaflet's flux {leaflet:.3e}");
+        assert!(q_in > 1e-3, "the plug pushes in: {q_in:e}");
+        // the seat's compliance (k = 1e4) lets the pressed leaflet sink about 1e-5 into
+        // it, and the fluid above moves with it (measured: 7.6e-3 of the flow pushed in
+        // in the first step)
+        assert!(
+            q_mitral.abs() < 2e-2 * q_in,
+            "the seated leaflet moves {q_mitral:e}"
+        );
+        // to the coupling's tolerance: the mismatch's norm at most 1e-8 of the interface's
+        // scale (its largest speed, below 1 here, times its length 2), summed over 10
+        // segments (measured: at most 1.8e-8)
+        assert!(
+            (q_mitral - leaflet).abs() < 1e-7,
+            "through the inflow channel {q_mitral:e}, the leaflet's own flux {leaflet:e}"
+        );
+        assert!(
+            (q_in - q_out - q_mitral).abs() < 1e-11,
+            "in {q_in:e}, out {q_out:e} + {q_mitral:e}"
+        );
+        rows += 1;
+    }
+    assert_eq!(rows, 4);
+    // the reports: [residual, converged, speed, closed, seat_depth]
+    let done = |process: &str| -> Vec<f64> {
+        let last = (msgs.iter())
+            .rfind(|r| r.process == process && r.message.kind() == Some(Kind::StepDone))
+            .expect("a StepDone");
+        last.message.numbers.clone()
+    };
+    let (open, seated) = (done("solid"), done("solid_in"));
+    println!("outflow leaflet {open:?}, inflow leaflet {seated:?}");
+    assert_eq!(open[3], 0.0, "the outflow leaflet is off its seat");
+    assert_eq!(seated[3], 1.0, "the inflow leaflet is on its seat");
+    // sunk by its nodal loads (a pressure difference of order 0.1 over 0.05 of length)
+    // over k = 1e4
+    assert!(seated[4] > 0.0 && seated[4] < 1e-4, "{seated:?}");
+    let tip = up("solid", Kind::Geometry)[&3].clone();
+    let (x, y) = (tip[tip.len() - 3], tip[tip.len() - 2]);
+    println!("the outflow leaflet's tip at the last step's start ({x:.4}, {y:.4})");
+    assert!(y > 0.61, "the outflow leaflet's tip at y = {y}");
+    replays_exactly(&dir.join("exchange.mcap"), "solid_in", &dir.join("replay"));
+}
+
 const FLEXIBLE: &str = "runs/fd-flexible-leaflet-2d.toml";
 
 /// The force `Σ L_j λ_j` and the moment about the root `Σ L_j (x_j − x_0) × λ_j` of

@@ -121,15 +121,22 @@ fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for
     // over), the iterative symmetric corrections (the block preconditioner rebuilt from
     // the restored state); the wall shear stress's window open at the checkpoint, and
     // closed before it
-    for (linear, window) in [
-        ("direct", "[0.05, 0.2]"),
-        ("gmres", "[0.02, 0.06]"),
-        ("iterative", "[0.05, 0.2]"),
+    // (and the iterative corrections held to 2 GMRES iterations: every solve
+    // unconverged, the count carried over)
+    for (linear, window, budget) in [
+        ("direct", "[0.05, 0.2]", None),
+        ("gmres", "[0.02, 0.06]", None),
+        ("iterative", "[0.05, 0.2]", None),
+        ("iterative", "[0.05, 0.2]", Some(2)),
     ] {
-        let dir = fsi_tests::scratch(&format!("restart-fluid-{linear}"));
+        let tag = budget.map_or(String::new(), |b| format!("-{b}"));
+        let dir = fsi_tests::scratch(&format!("restart-fluid-{linear}{tag}"));
         let mut sets = windkessel_sets();
         sets.push(format!("fluid.newton.linear=\"{linear}\""));
         sets.push(format!("fluid.history.wss_average={window}"));
+        if let Some(b) = budget {
+            sets.push(format!("fluid.newton.gmres_iterations={b}"));
+        }
         // continued from the checkpoint after step 7 (not the newest)
         let (a, b, err) = stop_and_continue(
             "fluid",
@@ -144,6 +151,8 @@ fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for
             assert!(f.is_file(), "{}", f.display());
         }
         assert!(err.contains("after step 7 (t = 0.07"), "{err}");
+        // an unconverged GMRES is warned about at the first (in the first part: the
+        // count is carried over)
         assert!(!err.contains("warning"), "{err}");
         // the frames after the checkpoint (every 0.05: t = 0.1, 0.15, 0.2, no other),
         // the Windkessel and boundary rows: the same bytes
@@ -178,8 +187,14 @@ fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for
             "t_end",
             "max_speed",
         ] {
-            assert_eq!(sa[k], sb[k], "{linear}: {k}");
+            assert_eq!(sa[k], sb[k], "{linear}{tag}: {k}");
         }
+        let unconverged = sa["gmres_unconverged"].as_u64().unwrap_or(0);
+        assert_eq!(
+            unconverged > 0,
+            budget.is_some(),
+            "{linear}{tag}: {unconverged}"
+        );
         // the time average: over a window that spans the checkpoint the same bytes;
         // one closed before it keeps its summary (its file is the first run's)
         assert!(sa["wss_average"].is_object());
@@ -368,6 +383,41 @@ fn a_two_way_coupled_run_stopped_and_continued_repeats_every_exchange_bit_for_bi
         sa["interface"]["peak_wall_force"],
         sb["interface"]["peak_wall_force"]
     );
+}
+
+/// The fictitious-domain cavity with two flexible leaflets (`[solid]`, `[solid_in]`, each
+/// with a seat; `runs/fd-ventricle-flexible-2d.toml`), checkpointed after step 2 and
+/// continued: every reply of steps 3 and 4 — the seated leaflet's `closed` and
+/// `seat_depth` among them — the same bits.
+#[test]
+fn a_fictitious_domain_run_with_two_leaflets_continues_bit_for_bit() {
+    let dir = fsi_tests::scratch("restart-fd-flexible");
+    let sets: Vec<String> = ["scene.steps=4", "scene.t_end=0.47619047619047616"]
+        .map(String::from)
+        .to_vec();
+    let (a, b, _) = stop_and_continue(
+        "coupler",
+        "runs/fd-ventricle-flexible-2d.toml",
+        &dir,
+        &sets,
+        "{ at = [2] }",
+        |a| a.join("checkpoints/step-000002"),
+    );
+    for p in ["fluid", "solid", "solid_in", "coupler"] {
+        let f = a.join(format!("checkpoints/step-000002/{p}.ckpt"));
+        assert!(f.is_file(), "{}", f.display());
+    }
+    let (x, y) = (
+        replies(&a.join("exchange.mcap"), 2),
+        replies(&b.join("exchange.mcap"), 0),
+    );
+    assert!(x.keys().any(|k| k.0 == "solid_in" && k.1 == "step_done"));
+    assert_eq!(x.len(), y.len());
+    for (k, v) in &x {
+        assert_eq!(Some(v), y.get(k), "{k:?}");
+    }
+    let csv = "fluid/boundaries.csv";
+    assert_eq!(rows_after(&a.join(csv), 2), rows_after(&b.join(csv), 0));
 }
 
 #[test]

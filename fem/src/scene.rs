@@ -474,7 +474,8 @@ pub fn check_finite(table: &toml::Table, name: &str) -> Result<(), Error> {
 }
 
 /// The top-level sections a scene may have: `[scene]`, `[coupling]`, the processes
-/// `[fluid]`, `[solid]`, `[grid]`, `[valve]` (and `[valve_NAME]`), and any process the scene names a command for
+/// `[fluid]`, `[solid]`, `[grid]`, `[valve]` (and `[valve_NAME]`; in a fictitious-domain
+/// scene `[solid_NAME]`), and any process the scene names a command for
 /// (`coupling.NAME_command`). Anything else — a misspelled section, a `--set` path that
 /// matches no section — is an error naming it and what is allowed (within a section,
 /// each process refuses the keys it does not know). `extra`: more process names (the
@@ -496,12 +497,19 @@ pub fn check_sections(table: &toml::Table, name: &str, extra: &[String]) -> Resu
                 .map(str::to_string),
         );
     }
+    // more solids are bodies of the fictitious domain only ([solid_in], …)
+    let fictitious = table
+        .get("coupling")
+        .and_then(|c| c.get("scheme"))
+        .and_then(|s| s.as_str())
+        == Some("fictitious_domain");
     for k in table.keys() {
-        // valves of the fictitious domain: [valve], [valve_in], [valve_out], …
-        if !allowed.contains(k) && !k.starts_with("valve_") {
+        // bodies of the fictitious domain: [valve], [valve_in], …, [solid], [solid_in], …
+        let body = k.starts_with("valve_") || (fictitious && k.starts_with("solid_"));
+        if !allowed.contains(k) && !body {
             let list: Vec<String> = allowed.iter().map(|a| format!("[{a}]")).collect();
             return Err(Error::new(format!(
-                "{name}: unknown section [{k}] (or a --set path under it): allowed {}, or a process named by coupling.NAME_command",
+                "{name}: unknown section [{k}] (or a --set path under it): allowed {}, [valve_NAME], [solid_NAME] (coupling.scheme = \"fictitious_domain\"), or a process named by coupling.NAME_command",
                 list.join(", ")
             )));
         }

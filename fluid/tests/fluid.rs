@@ -959,6 +959,11 @@ fn unknown_sections_and_set_paths_are_refused() {
         .unwrap_err()
         .0;
     assert!(e.contains("unknown section [solver]"), "{e}");
+    // a second solid is a body of the fictitious domain only: here a misspelt section
+    let e = parse(BELTRAMI, &[("solid_seat.stiffness", "1")])
+        .unwrap_err()
+        .0;
+    assert!(e.contains("unknown section [solid_seat]"), "{e}");
     let e = parse(BELTRAMI, &[("fluid.nosuch", "1")]).unwrap_err().0;
     assert!(e.contains("nosuch"), "{e}");
     // a process of the scene's own
@@ -1895,6 +1900,30 @@ fn iterative_symmetric_corrections_reach_the_ldlt_state() {
     let e = Scene::parse(BELTRAMI, "test.toml", &sets).err().unwrap().0;
     assert!(
         e.contains("needs fluid.newton.matrix = \"symmetric\""),
+        "{e}"
+    );
+    // a tangential condition on a slanted wall (the skewed box's x = 1 side leans by
+    // 20°) is not Cartesian: the symmetric corrections cannot eliminate it, refused
+    let sc = scene(
+        POISEUILLE,
+        &[
+            (
+                "fluid.mesh",
+                "{ generator = \"skewed\", shape = \"quad\", cells = 3, angle = 20.0 }",
+            ),
+            ("fluid.time_scheme", "\"backward_euler\""),
+            ("scene.steps", "2"),
+            ("scene.t_end", "0.1"),
+            ("fluid.newton.linear", "\"iterative\""),
+        ],
+    );
+    let e = FluidSolver::new(&sc)
+        .and_then(|mut s| s.step(0.05))
+        .err()
+        .unwrap()
+        .0;
+    assert!(
+        e.contains("normal or tangential velocity constraints need the Jacobian's LU"),
         "{e}"
     );
 }

@@ -3,9 +3,12 @@
 fictitious domain: run runs/fd-ventricle-2d.toml (two cycles) and plot its second cycle.
 
     .venv/bin/python runs/studies/ventricle.py [--out runs/results/fd-ventricle]
-        [--run DIR] [--set KEY=VALUE ...]
+        [--run DIR] [--set KEY=VALUE ...] [--scene runs/fd-ventricle-flexible-2d.toml]
 
 With --run DIR an existing run directory is analysed instead of running the scene again.
+With the flexible leaflets (--scene runs/fd-ventricle-flexible-2d.toml: the solid
+processes [solid] and [solid_in]) a leaflet's opening angle is that of its chord, root
+to tip, against its closed position, from the polylines the coupler's log recorded.
 Writes to --out: angles.svg (the valves' opening angles against time), flows.svg (the
 flow through each valve: the outflow channel's end for the outflow valve, positive
 forward; the inflow channel's end for the inflow valve, positive forward, i.e. into the
@@ -38,7 +41,7 @@ def rows(path):
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def eta0(sets):
+def eta0(sets, scene=SCENE):
     """The scene's viscosity eta0, or the one a --set gives."""
     import tomllib
 
@@ -46,7 +49,7 @@ def eta0(sets):
         key, _, value = s.partition("=")
         if key.strip() == "fluid.viscosity.eta0":
             return float(value)
-    with open(SCENE, "rb") as f:
+    with open(scene, "rb") as f:
         return tomllib.load(f)["fluid"]["viscosity"]["eta0"]
 
 
@@ -65,12 +68,47 @@ def diagnostics(log):
     return [per[k] for k in sorted(per)]
 
 
+def leaflets(log, valves):
+    """Per flexible leaflet: rows {t, angle_deg, polyline} of each step's start, from the
+    Geometry (x y z per vertex) the leaflet's solid process sent in the step's first
+    iteration; the angle is the chord's, root (the end nearest the hinge) to tip,
+    against the closed position, positive opening."""
+    import struct
+    from mcap.reader import make_reader
+
+    topics = [f"/{name}/up/geometry" for name in valves]
+    out = {name: {} for name in valves}
+    with open(log, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(topics=topics):
+            b = message.data
+            # the wire's header (56 bytes: step at 16, payload words at 40, text bytes
+            # at 48), then the text in whole words, then the numbers
+            step, = struct.unpack_from("<Q", b, 16)
+            words, text = struct.unpack_from("<QQ", b, 40)
+            n = words - (text + 7) // 8
+            xyz = struct.unpack_from(f"<{n}d", b, 56 + 8 * ((text + 7) // 8))
+            name = channel.topic.split("/")[1]
+            out[name].setdefault(step, [xyz[i:i + 2] for i in range(0, n, 3)])
+    rows_ = {}
+    for name, (hinge, sign) in valves.items():
+        rs = []
+        for step, pts in sorted(out[name].items()):
+            if math.dist(pts[0], hinge) > math.dist(pts[-1], hinge):
+                pts = pts[::-1]
+            vx, vy = pts[-1][0] - pts[0][0], pts[-1][1] - pts[0][1]
+            angle = math.degrees(math.atan2(sign * vy, sign * vx))
+            rs.append({"step": step, "angle_deg": angle, "polyline": pts})
+        rows_[name] = rs
+    return rows_
+
+
 def trapezoid(t, f):
     return sum(0.5 * (f[i] + f[i + 1]) * (t[i + 1] - t[i]) for i in range(len(t) - 1))
 
 
-def pictures(run, out, valves):
-    """|v| at the fluid's frames of the second cycle, the valves as lines."""
+def pictures(run, out, valves, polylines=None):
+    """|v| at the fluid's frames of the second cycle, the valves as lines (flexible
+    leaflets: their polylines, `polylines[name]` rows with a "t")."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -86,7 +124,7 @@ def pictures(run, out, valves):
         for d in ET.parse(pvd).getroot().iter("DataSet")
     ]
     frames = [f for f in frames if f[0] >= PERIOD - 1e-9][:6]
-    angle = {name: rows(os.path.join(run, name, "history.csv")) for name in valves}
+    angle = polylines or {name: rows(os.path.join(run, name, "history.csv")) for name in valves}
     written = []
     fig, axes = plt.subplots(1, len(frames), figsize=(2.6 * len(frames), 3.6))
     for ax, (t, path) in zip(np.atleast_1d(axes), frames):
@@ -98,6 +136,9 @@ def pictures(run, out, valves):
         im = ax.tripcolor(tr, speed, shading="gouraud", cmap="viridis", vmin=0.0, vmax=2.0)
         for name, (hinge, sign) in valves.items():
             r = min(angle[name], key=lambda r: abs(r["t"] - t))
+            if "polyline" in r:
+                ax.plot([p[0] for p in r["polyline"]], [p[1] for p in r["polyline"]], "w-", lw=2)
+                continue
             a = math.radians(r["angle_deg"]) + (0.0 if sign > 0 else math.pi)
             ax.plot([hinge[0], hinge[0] + math.cos(a)], [hinge[1], hinge[1] + math.sin(a)],
                     "w-", lw=2)
@@ -120,13 +161,16 @@ def main():
     ap.add_argument("--reynolds", type=float,
                     help="the run's Reynolds number for the table (default: 1/eta0 of the "
                     "scene and of a --set fluid.viscosity.eta0; rho = 1, peak speed 1, H = 1)")
+    ap.add_argument("--scene", default=SCENE,
+                    help="the scene run (default runs/fd-ventricle-2d.toml, rigid valves; "
+                    "runs/fd-ventricle-flexible-2d.toml: flexible leaflets)")
     a = ap.parse_args()
-    reynolds = a.reynolds or 1.0 / eta0(a.set)
+    reynolds = a.reynolds or 1.0 / eta0(a.set, a.scene)
     os.makedirs(a.out, exist_ok=True)
     run = a.run
     if run is None:
         run = tempfile.mkdtemp(prefix="fd-ventricle-")
-        cmd = [COUPLER, "run", SCENE, "--out", run]
+        cmd = [COUPLER, "run", a.scene, "--out", run]
         for s in a.set:
             cmd += ["--set", s]
         print(" ".join(cmd), flush=True)
@@ -151,8 +195,17 @@ def main():
             trapezoid(t2, [max(x, 0.0) for x in q2]),
             trapezoid(t2, [-min(x, 0.0) for x in q2]),
         )
-    valves = {"valve": ([-1.2, 0.6], 1), "valve_in": ([1.2, 0.6], -1)}
-    hist = {name: rows(os.path.join(run, name, "history.csv")) for name in valves}
+    flexible = os.path.isdir(os.path.join(run, "solid"))
+    names = ("solid", "solid_in") if flexible else ("valve", "valve_in")
+    valves = {names[0]: ([-1.2, 0.6], 1), names[1]: ([1.2, 0.6], -1)}
+    if flexible:
+        hist = leaflets(os.path.join(run, "exchange.mcap"), valves)
+        dt = t[1] - t[0]
+        for rs in hist.values():
+            for r in rs:
+                r["t"] = r["step"] * dt
+    else:
+        hist = {name: rows(os.path.join(run, name, "history.csv")) for name in valves}
     diag = diagnostics(os.path.join(run, "exchange.mcap"))
     fluid_summary = os.path.join(run, "fluid", "summary.json")
     fluid = json.load(open(fluid_summary)) if os.path.exists(fluid_summary) else {}
@@ -163,7 +216,7 @@ def main():
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(6, 3.2))
-    for name, label in [("valve", "outflow valve"), ("valve_in", "inflow valve")]:
+    for name, label in zip(names, ["outflow valve", "inflow valve"]):
         h = [r for r in hist[name] if r["t"] >= PERIOD - 1e-9]
         ax.plot([r["t"] / PERIOD - 1 for r in h], [r["angle_deg"] for r in h], label=label)
     ax.set_xlabel("t / T (second cycle)")
@@ -198,7 +251,7 @@ def main():
     fig.tight_layout()
     fig.savefig(os.path.join(a.out, "iterations.svg"))
 
-    pictures(run, a.out, valves)
+    pictures(run, a.out, valves, hist if flexible else None)
 
     s2 = [i for i, r in enumerate(steps) if r["t"] >= PERIOD - 1e-9]
     its2 = [it[i] for i in s2]
@@ -207,10 +260,11 @@ def main():
     solve_s = summary["interface"]["solve_s"] if summary else "(run stopped)"
     multipliers = summary["interface"]["multipliers"] if summary else 40
     ang = {n: [r["angle_deg"] for r in hist[n] if r["t"] >= PERIOD - 1e-9] for n in valves}
+    kind = "flexible leaflets (chord angles)" if flexible else "rigid valves"
     lines = [
-        "# The two-valve cavity (paper section 5.3), rigid valves, fictitious domain",
+        f"# The two-valve cavity (paper section 5.3), {kind}, fictitious domain",
         "",
-        f"`coupler run runs/fd-ventricle-2d.toml` (Re {reynolds:.0f}); fluid {fluid.get('dofs')} DOFs, "
+        f"`coupler run {os.path.relpath(a.scene, ROOT)}` (Re {reynolds:.0f}); fluid {fluid.get('dofs')} DOFs, "
         f"{len(steps)} steps of {t[1] - t[0]:.4f} (T = {PERIOD:.4f}), "
         f"multipliers {multipliers}.",
         "",
@@ -220,8 +274,8 @@ def main():
         f"| regurgitated volume | {vol['outflow'][1]:.4f} | {vol['inflow'][1]:.4f} |",
         f"| regurgitated / forward | {vol['outflow'][1] / max(vol['outflow'][0], 1e-300):.3%} "
         f"| {vol['inflow'][1] / max(vol['inflow'][0], 1e-300):.3%} |",
-        f"| angle min / max [deg] | {min(ang['valve']):.2f} / {max(ang['valve']):.2f} "
-        f"| {min(ang['valve_in']):.2f} / {max(ang['valve_in']):.2f} |",
+        f"| angle min / max [deg] | {min(ang[names[0]]):.2f} / {max(ang[names[0]]):.2f} "
+        f"| {min(ang[names[1]]):.2f} / {max(ang[names[1]]):.2f} |",
         "",
         f"Newton iterations per step (second cycle): mean {sum(its2) / len(its2):.2f}, "
         f"max {max(its2)}; multiplier solve per step: mean {sum(ms2) / len(ms2):.3f} ms, "

@@ -23,7 +23,9 @@
 //! ([`crate::solver::SolidSolver::newton_iteration`]); it reports the residual norm
 //! before the update, whether it is at `solid.newton.rtol` of the step's largest (or at
 //! round-off: of the inertia terms, or stalled at the assembled residual's or below
-//! 1e-8 of the step's largest), and the largest interface speed.
+//! 1e-8 of the step's largest), and the largest interface speed; with seats
+//! ([`crate::seat`]) also whether it began the step closed on them and how deep a node
+//! has sunk into one.
 
 use crate::solver::SolidSolver;
 use fem::mesh::Mesh;
@@ -179,7 +181,8 @@ impl Immersed {
     }
 
     /// One iteration at the multipliers `lambda` after the correction `correction`
-    /// (step `step`, of length `dt`): `[residual, converged, speed]`; the interface
+    /// (step `step`, of length `dt`): `[residual, converged, speed]` (and with seats
+    /// `closed`, `seat_depth`: [`SolidSolver::seat_state`]); the interface
     /// velocity and compliance kept for the outputs.
     pub fn iterate(
         &mut self,
@@ -260,7 +263,11 @@ impl Immersed {
             unit[c] = 0.0;
         }
         self.last = Some((g, compliance));
-        Ok(vec![norm, f64::from(u8::from(converged)), speed])
+        let mut report = vec![norm, f64::from(u8::from(converged)), speed];
+        if let Some((closed, depth)) = solver.seat_state() {
+            report.extend([f64::from(u8::from(closed)), depth]);
+        }
+        Ok(report)
     }
 
     /// After an iteration: its compliance applied to the direction `d`,

@@ -9,6 +9,7 @@
 //!   Jacobian from one routine (eq. 23–31), with an initial deformation `F₀` at the
 //!   integration points for residual stress, 3D or plane strain;
 //! * [`dynamics`]: inertia, the generalized-α integrator, the consistent mass;
+//! * [`seat`]: one-sided supports of nodes (a flexible valve's seat, by penalty);
 //! * [`solver`]: follower pressure, dead tractions, load paths with automatic cutback;
 //! * [`reference`]: uniaxial tension, beam bending, the layered tube with residual
 //!   stress (semi-analytic);
@@ -23,6 +24,7 @@ pub mod material;
 pub mod reference;
 pub mod run;
 pub mod scene;
+pub mod seat;
 pub mod serve;
 pub mod solver;
 pub mod study;

@@ -261,6 +261,16 @@ pub fn problem(scene: &Scene) -> Result<Problem, Error> {
             }),
             None => None,
         },
+        seats: (s.seat.iter().enumerate())
+            .map(|(k, seat)| {
+                crate::seat::Seat::new(&mesh, &seat.regions, seat.direction, seat.stiffness)
+                    .map(|s| crate::seat::Seat {
+                        closes: seat.closes.unwrap_or(true),
+                        ..s
+                    })
+                    .map_err(|e| e.context(format!("solid.seat[{k}].regions")))
+            })
+            .collect::<Result<_, _>>()?,
         ..Problem::new(mesh, s.material.clone(), constraints)
     })
 }

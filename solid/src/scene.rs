@@ -391,6 +391,25 @@ pub struct SolidSection {
     /// keeps its volume, by a uniform pressure on the region that Newton solves for
     /// (an enclosed incompressible fluid; `solid::solver::VolumeConstraint`)
     pub volume_constraint: Option<VolumeConstraintSpec>,
+    /// `[[solid.seat]]`: the nodes of `regions` may move along `direction` but not back
+    /// past where they start (a valve seat, by a penalty of `stiffness` per node;
+    /// `solid::seat`)
+    #[serde(default)]
+    pub seat: Vec<SeatSpec>,
+}
+
+#[derive(Clone, Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct SeatSpec {
+    pub regions: Vec<String>,
+    /// the opening direction: the nodes lift off the seat along it
+    pub direction: [f64; 3],
+    /// the penalty: force per unit sinking, per node (a node pressed by F sinks F/k)
+    pub stiffness: f64,
+    /// whether the leaflet is closed only with these nodes on the seat (default true;
+    /// false for a stop that only bounds the motion, e.g. the wall a leaflet's tip
+    /// must not pass)
+    pub closes: Option<bool>,
 }
 
 #[derive(Clone, Debug, Deserialize)]
@@ -486,6 +505,24 @@ impl Scene {
         self.validate_motion()?;
         self.validate_conditions()?;
         self.validate_reference()?;
+        for (k, seat) in s.seat.iter().enumerate() {
+            if seat.regions.is_empty() {
+                return Err(format!("solid.seat[{k}].regions: at least one region"));
+            }
+            let len = seat.direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(len > 0.0 && len.is_finite()) || (h.dim == 2 && seat.direction[2] != 0.0) {
+                return Err(format!(
+                    "solid.seat[{k}].direction = {:?}: allowed a finite non-zero vector (in plane strain, scene.dim = 2, with third component 0)",
+                    seat.direction
+                ));
+            }
+            if !(seat.stiffness > 0.0 && seat.stiffness.is_finite()) {
+                return Err(format!(
+                    "solid.seat[{k}].stiffness = {}: allowed a finite positive number (force per unit sinking, per node)",
+                    seat.stiffness
+                ));
+            }
+        }
         if !(s.newton.rtol > 0.0 && s.newton.rtol < 1.0) {
             return Err(format!(
                 "solid.newton.rtol = {}: allowed 0 < rtol < 1",

@@ -17,7 +17,7 @@
 //!
 //! With `[serve] immersed = REGION` (the fictitious-domain scheme) the solid is an
 //! immersed body ([`crate::immersed`]): Ready `report = ["residual", "converged",
-//! "speed"]`, `outputs = ["geometry", "velocity", "compliance"]`, `interface =
+//! "speed"]` (and `"closed"`, `"seat_depth"` with `[[solid.seat]]`), `outputs = ["geometry", "velocity", "compliance"]`, `interface =
 //! "polyline"` and the region's vertices; each Solve brings the multipliers (a Traction,
 //! 2 per segment) and, from the second iteration of a step, their correction (a
 //! Response), and the solid does one Newton iteration.
@@ -102,7 +102,12 @@ impl Participant for SolidRun {
         if let Some(im) = &self.immersed {
             return Ready {
                 steps: self.steps(),
-                report: vec!["residual".into(), "converged".into(), "speed".into()],
+                report: match self.solver.problem.seats.is_empty() {
+                    true => vec!["residual".into(), "converged".into(), "speed".into()],
+                    false => ["residual", "converged", "speed", "closed", "seat_depth"]
+                        .map(String::from)
+                        .to_vec(),
+                },
                 outputs: match im.operator {
                     true => vec![Kind::Geometry, Kind::Velocity],
                     false => vec![Kind::Geometry, Kind::Velocity, Kind::Compliance],

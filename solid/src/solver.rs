@@ -203,6 +203,8 @@ pub struct Problem {
     pub dynamics: Option<GeneralizedAlpha>,
     /// a cavity whose volume is held ([`VolumeConstraint`])
     pub volume: Option<VolumeConstraint>,
+    /// one-sided supports of nodes (valve seats, [`crate::seat`])
+    pub seats: Vec<crate::seat::Seat>,
 }
 
 /// Where the time went, in seconds.
@@ -334,6 +336,7 @@ impl Problem {
             density: Vec::new(),
             dynamics: None,
             volume: None,
+            seats: Vec::new(),
         }
     }
 
@@ -578,6 +581,9 @@ impl Problem {
             })?;
         }
         add_nodal_forces(w.dm.dim, nodal, r);
+        for seat in &self.seats {
+            seat.add(w.dm.dim, u, r, if jacobian { Some(&mut w.a) } else { None });
+        }
         if let Some(k) = r.iter().position(|v| !v.is_finite()) {
             return Err(Error::new(format!(
                 "non-finite residual at DOF {k} (an inverted element?)"
@@ -1452,6 +1458,24 @@ impl SolidSolver {
                 [0, 1, 2].map(|a| (u[a] - u_n[a]) / dt)
             })
             .collect()
+    }
+
+    /// With seats ([`crate::seat`]): whether every seat node was on its seat at the
+    /// step's start (the committed state), and the deepest a node has sunk into one in
+    /// the current iterate; None without seats.
+    pub fn seat_state(&self) -> Option<(bool, f64)> {
+        let seats = &self.problem.seats;
+        let d = self.w.dm.dim;
+        (!seats.is_empty()).then(|| {
+            let closed = (seats.iter())
+                .filter(|s| s.closes)
+                .all(|s| s.closed(d, &self.u_n));
+            let depth = seats
+                .iter()
+                .map(|s| s.depth(d, &self.u))
+                .fold(0.0, f64::max);
+            (closed, depth)
+        })
     }
 
     /// The positions of mesh nodes `nodes` in the committed configuration (the
