@@ -815,17 +815,13 @@ fn the_krylov_multiplier_solve_reaches_the_dense_multipliers() {
     }
 }
 
-/// The two-valve cavity of section 5.3 (`runs/fd-ventricle-2d.toml`), its first steps:
-/// the plug flow pushed in at the bottom leaves through the outflow channel only — the
-/// outflow valve opens, the inflow valve is held on its closing stop by the cavity's
-/// pressure and, closed on lines of the mesh, lets nothing through (flow at round-off);
-/// in and out balance to round-off every step (rigid walls, incompressible fluid).
-#[test]
-fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
-    let dir = fsi_tests::scratch("fd-ventricle");
+/// The cavity's first 4 steps (`scene`): the summary, and per step the flows (pushed in at
+/// the bottom, out of the outflow channel, out of the inflow channel's end) from the
+/// fluid's boundary integrals.
+fn cavity_steps(scene: &str, dir: &Path) -> (serde_json::Value, Vec<(f64, f64, f64)>) {
     let summary = run_scene(
-        "runs/fd-ventricle-2d.toml",
-        &dir,
+        scene,
+        dir,
         &["scene.steps=4", "scene.t_end=0.47619047619047616"],
     );
     assert_eq!(summary["interface"]["multipliers"], 40);
@@ -834,10 +830,26 @@ fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
     let (b, o, i) = (col("bottom.flow"), col("outflow.flow"), col("inflow.flow"));
-    let mut rows = 0;
-    for line in lines {
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        let (q_in, q_out, q_mitral) = (-v[b], v[o], v[i]);
+    let flows: Vec<(f64, f64, f64)> = lines
+        .map(|line| {
+            let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
+            (-v[b], v[o], v[i])
+        })
+        .collect();
+    assert_eq!(flows.len(), 4);
+    (summary, flows)
+}
+
+/// The two-valve cavity of section 5.3 (`runs/fd-ventricle-2d.toml`), its first steps:
+/// the plug flow pushed in at the bottom leaves through the outflow channel only — the
+/// outflow valve opens, the inflow valve is held on its closing stop by the cavity's
+/// pressure and, closed on lines of the mesh, lets nothing through (flow at round-off);
+/// in and out balance to round-off every step (rigid walls, incompressible fluid).
+#[test]
+fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
+    let dir = fsi_tests::scratch("fd-ventricle");
+    let (_, flows) = cavity_steps("runs/fd-ventricle-2d.toml", &dir);
+    for (q_in, q_out, q_mitral) in flows {
         println!("pushed in {q_in:.6e}, out of the outflow channel {q_out:.6e}, through the closed inflow valve {q_mitral:.3e}");
         assert!(q_in > 1e-3, "the plug pushes in: {q_in:e}");
         assert!(
@@ -845,9 +857,7 @@ fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
             "the closed inflow valve leaks {q_mitral:e}"
         );
         assert!((q_out - q_in).abs() < 1e-11, "in {q_in:e}, out {q_out:e}");
-        rows += 1;
     }
-    assert_eq!(rows, 4);
     let out = last_row(&dir.join("valve/history.csv"));
     let inflow = last_row(&dir.join("valve_in/history.csv"));
     println!(
@@ -870,12 +880,7 @@ fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
 #[test]
 fn flexible_leaflets_open_and_seat_in_the_two_valve_cavity() {
     let dir = fsi_tests::scratch("fd-ventricle-flexible");
-    let summary = run_scene(
-        "runs/fd-ventricle-flexible-2d.toml",
-        &dir,
-        &["scene.steps=4", "scene.t_end=0.47619047619047616"],
-    );
-    assert_eq!(summary["interface"]["multipliers"], 40);
+    let (_, flows) = cavity_steps("runs/fd-ventricle-flexible-2d.toml", &dir);
     let (msgs, finished) = coupler::record::read(&dir.join("exchange.mcap")).unwrap();
     assert!(finished);
     let up = |process: &str, kind: Kind| -> BTreeMap<u64, Vec<f64>> {
@@ -903,15 +908,7 @@ fn flexible_leaflets_open_and_seat_in_the_two_valve_cavity() {
     }
     assert_eq!(texts, expected);
     assert_eq!(flux.len(), 4);
-    let text = std::fs::read_to_string(dir.join("fluid/boundaries.csv")).unwrap();
-    let mut lines = text.lines();
-    let head: Vec<&str> = lines.next().unwrap().split(',').collect();
-    let col = |name: &str| head.iter().position(|h| *h == name).unwrap();
-    let (b, o, i) = (col("bottom.flow"), col("outflow.flow"), col("inflow.flow"));
-    let mut rows = 0;
-    for (line, leaflet) in lines.zip(&flux) {
-        let v: Vec<f64> = line.split(',').map(|x| x.parse().unwrap()).collect();
-        let (q_in, q_out, q_mitral) = (-v[b], v[o], v[i]);
+    for (&(q_in, q_out, q_mitral), leaflet) in flows.iter().zip(&flux) {
         println!("pushed in {q_in:.6e}, out {q_out:.6e}, through the inflow channel {q_mitral:.3e}, the seated leaflet's flux {leaflet:.3e}");
         assert!(q_in > 1e-3, "the plug pushes in: {q_in:e}");
         // the seat's compliance (k = 1e4) lets the pressed leaflet sink about 1e-5 into
@@ -932,9 +929,7 @@ fn flexible_leaflets_open_and_seat_in_the_two_valve_cavity() {
             (q_in - q_out - q_mitral).abs() < 1e-11,
             "in {q_in:e}, out {q_out:e} + {q_mitral:e}"
         );
-        rows += 1;
     }
-    assert_eq!(rows, 4);
     // the reports: [residual, converged, speed, closed, seat_depth]
     let done = |process: &str| -> Vec<f64> {
         let last = (msgs.iter())
