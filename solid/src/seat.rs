@@ -21,7 +21,10 @@
 //! coupler, for `fluid.artificial_viscosity.while_closed`) when every node of the seat
 //! is on it, `g_a ≤ 0` (to 1e-12 of the seat's extent; seats with `closes = false`, stops
 //! that only bound the motion, left out); a node held by an essential condition (the
-//! clamped root) stays where it is, on the seat.
+//! clamped root) stays where it is, on the seat. A dynamic step of a solid with seats
+//! begins its Newton iteration at the committed state, not at the motion of constant
+//! acceleration: after a landing that extrapolation drives the first iterate deep into
+//! the seat.
 
 use fem::mesh::Mesh;
 use fem::sparse::SparseMatrix;

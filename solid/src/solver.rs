@@ -1064,10 +1064,17 @@ impl SolidSolver {
             )));
         }
         let terms = inertia.step_terms(&self.u_n, dt);
-        // Newton from the motion at constant acceleration, u_n + Δt v_n + Δt²/2 a_n
+        // Newton from the motion at constant acceleration, u_n + Δt v_n + Δt²/2 a_n; with
+        // seats from the committed state: after a leaflet lands on its seat the constant
+        // acceleration carries the first iterate far into it (measured: 0.515 of the
+        // leaflet's length, an element inverted, in the flexible cavity's step 323)
         let nv = self.w.dm.num_velocity_dofs();
+        let seated = !self.problem.seats.is_empty();
         for i in 0..nv {
-            self.u[i] = self.u_n[i] + dt * inertia.v_n[i] + 0.5 * dt * dt * inertia.a_n[i];
+            self.u[i] = match seated {
+                true => self.u_n[i],
+                false => self.u_n[i] + dt * inertia.v_n[i] + 0.5 * dt * dt * inertia.a_n[i],
+            };
         }
         self.begin_step(load_factor)?;
         // the whole step at once: no load increments within a time step
