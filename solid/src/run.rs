@@ -263,11 +263,8 @@ pub fn problem(scene: &Scene) -> Result<Problem, Error> {
         },
         seats: (s.seat.iter().enumerate())
             .map(|(k, seat)| {
-                crate::seat::Seat::new(&mesh, &seat.regions, seat.direction, seat.stiffness)
-                    .map(|s| crate::seat::Seat {
-                        closes: seat.closes.unwrap_or(true),
-                        ..s
-                    })
+                let closes = seat.closes.unwrap_or(true);
+                crate::seat::Seat::new(&mesh, &seat.regions, seat.direction, seat.stiffness, closes)
                     .map_err(|e| e.context(format!("solid.seat[{k}].regions")))
             })
             .collect::<Result<_, _>>()?,

@@ -509,17 +509,12 @@ impl Scene {
             if seat.regions.is_empty() {
                 return Err(format!("solid.seat[{k}].regions: at least one region"));
             }
-            let len = seat.direction.iter().map(|v| v * v).sum::<f64>().sqrt();
-            if !(len > 0.0 && len.is_finite()) || (h.dim == 2 && seat.direction[2] != 0.0) {
+            crate::seat::Seat::check(seat.direction, seat.stiffness)
+                .map_err(|e| format!("solid.seat[{k}].{e}"))?;
+            if h.dim == 2 && seat.direction[2] != 0.0 {
                 return Err(format!(
-                    "solid.seat[{k}].direction = {:?}: allowed a finite non-zero vector (in plane strain, scene.dim = 2, with third component 0)",
+                    "solid.seat[{k}].direction = {:?}: in plane strain (scene.dim = 2) a vector with third component 0",
                     seat.direction
-                ));
-            }
-            if !(seat.stiffness > 0.0 && seat.stiffness.is_finite()) {
-                return Err(format!(
-                    "solid.seat[{k}].stiffness = {}: allowed a finite positive number (force per unit sinking, per node)",
-                    seat.stiffness
                 ));
             }
         }

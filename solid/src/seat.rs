@@ -45,14 +45,34 @@ pub struct Seat {
 }
 
 impl Seat {
+    /// What a seat needs of its opening direction and its stiffness: a finite non-zero
+    /// vector, a finite positive number (the scene's check and [`Seat::new`]'s).
+    pub fn check(direction: [f64; 3], stiffness: f64) -> Result<(), String> {
+        let len = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
+        if !(len > 0.0 && len.is_finite()) {
+            return Err(format!(
+                "direction = {direction:?}: allowed a finite non-zero vector"
+            ));
+        }
+        if !(stiffness > 0.0 && stiffness.is_finite()) {
+            return Err(format!(
+                "stiffness = {stiffness}: allowed a finite positive number (force per unit sinking, per node)"
+            ));
+        }
+        Ok(())
+    }
+
     /// The seat under the nodes of boundary regions `regions` of `mesh`; `direction` the
-    /// opening direction (normalized here).
+    /// opening direction (normalized here); `closes`: whether it counts for
+    /// [`Seat::closed`] of the leaflet.
     pub fn new(
         mesh: &Mesh,
         regions: &[String],
         direction: [f64; 3],
         stiffness: f64,
+        closes: bool,
     ) -> Result<Seat, Error> {
+        Seat::check(direction, stiffness).map_err(|e| Error::new(format!("a seat: {e}")))?;
         let mut nodes = Vec::new();
         for r in regions {
             for f in mesh.facets_of(r)? {
@@ -62,11 +82,6 @@ impl Seat {
         nodes.sort_unstable();
         nodes.dedup();
         let len = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
-        if !(len > 0.0 && len.is_finite() && stiffness > 0.0 && stiffness.is_finite()) {
-            return Err(Error::new(format!(
-                "a seat with direction {direction:?} and stiffness {stiffness}: allowed a finite non-zero direction and a finite positive stiffness"
-            )));
-        }
         let extent = (0..3)
             .map(|k| {
                 let (lo, hi) = nodes
@@ -86,7 +101,7 @@ impl Seat {
             normal: direction.map(|v| v / len),
             stiffness,
             tolerance: 1e-12 * extent,
-            closes: true,
+            closes,
         })
     }
 
@@ -145,7 +160,7 @@ mod tests {
         let mesh =
             mesher::box_mesh(fem::CellShape::Quad, &[2, 1], [0.0; 3], [1.0, 0.1, 1.0]).unwrap();
         let dm = DofMap::new(&mesh);
-        let seat = Seat::new(&mesh, &["ymin".into()], [0.3, 1.0, 0.0], 7.5e3).unwrap();
+        let seat = Seat::new(&mesh, &["ymin".into()], [0.3, 1.0, 0.0], 7.5e3, true).unwrap();
         let pattern = Arc::new(fem::sparse::Pattern::from_dofmap(&dm));
         let n = dm.num_dofs();
         let mut tried = 0;
