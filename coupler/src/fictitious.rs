@@ -505,8 +505,12 @@ impl Recycled {
     }
 }
 
-/// The Newton iterations of one step; λ updated. Returns the iterations: the fluid's
-/// updates (an iteration that only tests its converged residual is not one).
+/// The Newton iterations of one step; λ updated. Returns the iterations: those that
+/// update the coupled state — the fluid's Newton update, or a multiplier correction
+/// sent to every process (an iteration that only tests its converged residuals is not
+/// one). A fluid linear in the step (a Stokes or extrapolated-convection fluid)
+/// updates once; the later updates are the bodies' nonlinearity, which only the
+/// multiplier corrections show.
 #[allow(clippy::too_many_arguments)]
 fn one_step(
     fluid: &mut Process,
@@ -607,7 +611,7 @@ fn one_step(
         stats.solve_s[0] += fluid.wait_s - waited;
         let gap: Vec<f64> = v.iter().zip(&g).map(|(a, b)| a - b).collect();
         let f = &fdone.numbers;
-        updates += fr.1.map_or(1, |i| usize::from(f[i] != 0.0));
+        let fluid_updated = fr.1.is_none_or(|i| f[i] != 0.0);
         let speed = f[fr.0[2]].max(speed);
         let mismatch = norm(&gap);
         let allowed = settings
@@ -657,6 +661,7 @@ fn one_step(
                 correction = Some(dl);
             }
         }
+        updates += usize::from(fluid_updated || !converged);
         rec.diagnostics(&json!({
             "step": step.index,
             "iteration": k,

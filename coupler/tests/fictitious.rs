@@ -880,9 +880,24 @@ fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
 #[test]
 fn flexible_leaflets_open_and_seat_in_the_two_valve_cavity() {
     let dir = fsi_tests::scratch("fd-ventricle-flexible");
-    let (_, flows) = cavity_steps("runs/fd-ventricle-flexible-2d.toml", &dir);
+    let (summary, flows) = cavity_steps("runs/fd-ventricle-flexible-2d.toml", &dir);
     let (msgs, finished) = coupler::record::read(&dir.join("exchange.mcap")).unwrap();
     assert!(finished);
+    // the summary's Newton iterations are the iterations that sent the processes a
+    // multiplier correction — every one but each step's last, the convergence test —
+    // though the fluid (convection extrapolated, linear in the step) updates only once
+    let sent = multipliers(&dir.join("exchange.mcap"));
+    let corrected: Vec<u64> = (0..4)
+        .map(|s| sent.keys().filter(|(step, _)| *step == s).count() as u64 - 1)
+        .collect();
+    let counted: Vec<u64> = (summary["interface"]["newton_iterations"].as_array())
+        .unwrap()
+        .iter()
+        .map(|v| v.as_u64().unwrap())
+        .collect();
+    println!("Newton iterations per step {counted:?}");
+    assert_eq!(counted, corrected);
+    assert!(counted.iter().all(|&n| n > 1), "{counted:?}");
     let up = |process: &str, kind: Kind| -> BTreeMap<u64, Vec<f64>> {
         (msgs.iter())
             .filter(|r| {
