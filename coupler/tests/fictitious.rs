@@ -462,7 +462,7 @@ fn a_hinged_valve_on_its_closing_stop_is_held_closed_by_the_pressure() {
 #[test]
 fn bad_fictitious_domain_scenes_are_refused_by_name() {
     let dir = fsi_tests::scratch("fd-bad");
-    let cases: [(&[&str], &str); 8] = [
+    let cases: [(&[&str], &str); 9] = [
         (
             &["valve.shape.hinge=[5.0, 0.0]"],
             "outside the fluid mesh",
@@ -486,6 +486,11 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         (
             &["valve.shape.segments=2001"],
             "4002 multiplier unknowns (2001 segments); the fluid gives a dense compliance for at most 4000",
+        ),
+        // the fictitious domain's fluid mesh is fixed
+        (
+            &["fluid.mesh_motion={ velocity = [0.2, 0.0, 0.0] }"],
+            "fluid.mesh_motion translates the mesh of a fluid alone",
         ),
     ];
     for (sets, expected) in cases {
@@ -1079,42 +1084,173 @@ fn a_stiff_flexible_leaflet_tends_to_the_rigid_plate() {
 
 /// A rigid cylinder translating through fluid at rest (`runs/fd-moving-cylinder-2d.toml`,
 /// the valve with prescribed motion crossing the fixed fluid mesh), against the
-/// body-fitted steady flow in its frame (`runs/moving-cylinder-frame-2d.toml`, walls and
-/// ends at −U; Galilean invariance): the immersed drag is steady once the start has
-/// decayed and within the coarse mesh's error of the body-fitted drag (5.9 % at h =
-/// 0.04 with 6 segments; 1.4 % at h = 0.02 in runs/studies/fd_moving_cylinder.py), and
+/// body-fitted ALE run (`runs/moving-cylinder-ale-2d.toml`: the body-fitted mesh carried
+/// with the cylinder from rest, `fluid.mesh_motion`), which meets the steady flow in the
+/// cylinder's frame (`runs/moving-cylinder-frame-2d.toml`, walls and ends at −U; Galilean
+/// invariance) to round-off once the start has decayed: the immersed drag is steady and
+/// within the coarse mesh's error of the body-fitted drag (5.9 % at h = 0.04 with 6
+/// segments; 1.4 % at h = 0.02 in runs/studies/fd_moving_body.py), and
 /// the lift is zero by symmetry.
 #[test]
 fn a_translating_cylinder_feels_the_drag_of_the_flow_past_it_at_rest() {
     let dir = fsi_tests::scratch("fd-moving-cylinder");
     let mesh = dir.join("frame.msh");
-    let r = Command::new(fsi_tests::python())
-        .arg(fsi_tests::workspace_root().join("runs/studies/cylinder_mesh.py"))
-        .args([mesh.to_str().unwrap(), "0.04", "0.01", "1.1", "0.205"])
-        .output()
-        .unwrap();
-    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    let mesher = ["cylinder_mesh.py", "0.04", "0.01", "1.1", "0.205"];
+    let frame = body_fitted_run(
+        &mesher,
+        &mesh,
+        "runs/moving-cylinder-frame-2d.toml",
+        &dir.join("frame"),
+    );
+    let frame = frame["cylinder.fx"];
+    // the body-fitted ALE run: the same mesh carried with the cylinder from rest
+    // (fluid.mesh_motion), the conditions of the fixed frame; its steady state is the
+    // frame's flow plus U, its force the frame's (measured: to 1.6e-10)
+    let ale = body_fitted_run(
+        &mesher,
+        &mesh,
+        "runs/moving-cylinder-ale-2d.toml",
+        &dir.join("ale"),
+    );
+    println!(
+        "translating cylinder, body-fitted: ALE {:.10e} at t = {}, its frame's steady {frame:.10e}",
+        ale["cylinder.fx"], ale["t"]
+    );
+    assert_eq!(ale["t"], 2.0);
+    assert!(
+        (ale["cylinder.fx"] - frame).abs() < 1e-8 * frame.abs(),
+        "ALE {} against the frame's {frame}",
+        ale["cylinder.fx"]
+    );
+    let (mean, spread, lift) =
+        immersed_drag("runs/fd-moving-cylinder-2d.toml", &dir.join("immersed"));
+    let error = (mean - ale["cylinder.fx"]).abs() / frame.abs();
+    println!(
+        "translating cylinder: immersed drag {mean:.6e} (spread {spread:.1e}), body-fitted ALE {:.6e}: {:.2} %; lift {lift:.1e}",
+        ale["cylinder.fx"],
+        100.0 * error
+    );
+    assert!(frame < -0.4 && frame > -0.45, "{frame}");
+    assert!(error < 0.08, "{mean} against {frame}");
+    assert!(spread < 0.01 * frame.abs(), "not steady: {spread:e}");
+    assert!(lift < 1e-10 * frame.abs(), "lift {lift:e}");
+}
+
+/// A rigid cylinder fixed in a channel (`runs/fd-cylinder-2d.toml`, Schäfer and Turek's
+/// steady benchmark 2D-1, Re 20: published C_D = 5.57953523384, C_L = 0.010618948146),
+/// immersed — 12 segments on 110 × 20 quadrilaterals that ignore it — against the
+/// body-fitted run of the same geometry (`runs/cylinder-body-fitted-2d.toml`, quadratic
+/// triangles with nodes on the circle, size 0.04): the body-fitted drag and lift meet the
+/// published ones (measured 5.3e-5 and 1.8e-2), the immersed drag the body-fitted one
+/// within the fictitious domain's coarse-mesh error (measured 2.1e-3; its lift, a small
+/// difference of large pressures, has the wrong sign on this mesh and meets the
+/// published one to 1.3 % only at h = 0.005: `runs/studies/fd_cylinder.py`).
+#[test]
+fn a_fixed_cylinder_immersed_meets_the_body_fitted_drag() {
+    let dir = fsi_tests::scratch("fd-cylinder");
+    let (cd, cl) = (5.57953523384, 0.010618948146);
+    let scale = 2.0 / (0.2f64.powi(2) * 0.1);
+    let mesher = ["cylinder_mesh.py", "0.04", "0.01"];
+    let b = body_fitted_run(
+        &mesher,
+        &dir.join("cylinder.msh"),
+        "runs/cylinder-body-fitted-2d.toml",
+        &dir.join("body-fitted"),
+    );
+    let (bd, bl) = (scale * b["cylinder.fx"], scale * b["cylinder.fy"]);
+    run_scene(
+        "runs/fd-cylinder-2d.toml",
+        &dir.join("immersed"),
+        &["fluid.output.vtu=false"],
+    );
+    let v = last_row(&dir.join("immersed/valve/history.csv"));
+    let (id, il) = (scale * v["force_x"], scale * v["force_y"]);
+    println!(
+        "fixed cylinder: body-fitted C_D {bd:.6} C_L {bl:.6} ({:.1e}, {:.1e} from the published), immersed C_D {id:.6} C_L {il:.6} (drag {:.1e} from the body-fitted)",
+        (bd - cd).abs() / cd,
+        (bl - cl).abs() / cl,
+        (id - bd).abs() / bd
+    );
+    assert!((bd - cd).abs() < 1e-4 * cd, "body-fitted C_D {bd}");
+    assert!((bl - cl).abs() < 3e-2 * cl, "body-fitted C_L {bl}");
+    assert!(
+        (id - bd).abs() < 5e-3 * bd,
+        "immersed C_D {id} against {bd}"
+    );
+    assert!(il.abs() < 0.1 * bd, "immersed C_L {il}");
+}
+
+/// A thin rigid plate across the flow translating through fluid at rest
+/// (`runs/fd-moving-plate-2d.toml`, length 0.1, 2 segments on h = 0.04), against the
+/// body-fitted ALE run (`runs/moving-plate-ale-2d.toml`: the plate a crack of a mesh
+/// carried with it): the immersed drag is steady as the plate crosses the cells and
+/// below the body-fitted one by the coarse mesh's error — the pressure, discontinuous
+/// only across cell faces, cannot jump across a plate inside the cells (measured: 10.1 %
+/// at h = 0.04; the refinement in `runs/studies/fd_moving_body.py --body plate`), and
+/// the lift is zero by symmetry.
+#[test]
+fn a_translating_plate_feels_the_drag_of_the_body_fitted_ale_run() {
+    let dir = fsi_tests::scratch("fd-moving-plate");
+    let mesh = dir.join("plate.msh");
+    let mesher = ["translating_plate_mesh.py", "0.04", "0.005"];
+    let ale = body_fitted_run(
+        &mesher,
+        &mesh,
+        "runs/moving-plate-ale-2d.toml",
+        &dir.join("ale"),
+    );
+    let (mean, spread, lift) = immersed_drag("runs/fd-moving-plate-2d.toml", &dir.join("immersed"));
+    let drag = ale["plate.fx"];
+    let error = (mean - drag).abs() / drag.abs();
+    println!(
+        "translating plate: immersed drag {mean:.6e} (spread {spread:.1e}), body-fitted ALE {drag:.6e} (lift {:.1e}): {:.2} %; immersed lift {lift:.1e}",
+        ale["plate.fy"],
+        100.0 * error
+    );
+    assert_eq!(ale["t"], 2.0);
+    // along −x, of the order of the cylinder's −0.4245 of the same diameter (Stokes
+    // flow; measured −0.33736)
+    assert!(drag < -0.3 && drag > -0.4, "{drag}");
+    assert!(
+        mean.abs() < drag.abs(),
+        "the immersed plate drags less: {mean} against {drag}"
+    );
+    assert!(error < 0.15, "{mean} against {drag}");
+    assert!(spread < 0.01 * drag.abs(), "not steady: {spread:e}");
+    assert!(lift < 1e-10 * drag.abs(), "lift {lift:e}");
+}
+
+/// The last row of `boundaries.csv` of the fluid run of `scene` on the body-fitted mesh
+/// `mesh` made by `runs/studies/MESHER[0] MESH MESHER[1..]`.
+fn body_fitted_run(mesher: &[&str], mesh: &Path, scene: &str, out: &Path) -> BTreeMap<String, f64> {
+    if !mesh.exists() {
+        let r = Command::new(fsi_tests::python())
+            .arg(
+                fsi_tests::workspace_root()
+                    .join("runs/studies")
+                    .join(mesher[0]),
+            )
+            .arg(mesh)
+            .args(&mesher[1..])
+            .output()
+            .unwrap();
+        assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    }
     let o = Command::new(env!("CARGO_BIN_EXE_coupler"))
         .current_dir(fsi_tests::workspace_root())
-        .args([
-            "run",
-            "runs/moving-cylinder-frame-2d.toml",
-            "--out",
-            dir.join("frame").to_str().unwrap(),
-            "--set",
-            &format!("fluid.mesh.file={:?}", mesh.to_str().unwrap()),
-        ])
+        .args(["run", scene, "--out", out.to_str().unwrap(), "--set"])
+        .arg(format!("fluid.mesh.file={:?}", mesh.to_str().unwrap()))
         .output()
         .unwrap();
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let frame = last_row(&dir.join("frame/fluid/boundaries.csv"))["cylinder.fx"];
-    // the cylinder from x = 0.7 to 1.1 in 20 steps; the force over t = 1.5..2
-    run_scene(
-        "runs/fd-moving-cylinder-2d.toml",
-        &dir.join("immersed"),
-        &["scene.steps=20", "scene.t_end=2.0"],
-    );
-    let text = std::fs::read_to_string(dir.join("immersed/valve/history.csv")).unwrap();
+    last_row(&out.join("fluid/boundaries.csv"))
+}
+
+/// The immersed body of `scene` moved from x = 0.7 to 1.1 in 20 steps: the mean and the
+/// largest deviation of its drag over t = 1.5..2, and its largest lift there.
+fn immersed_drag(scene: &str, out: &Path) -> (f64, f64, f64) {
+    run_scene(scene, out, &["scene.steps=20", "scene.t_end=2.0"]);
+    let text = std::fs::read_to_string(out.join("valve/history.csv")).unwrap();
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
     let col = |n: &str| head.iter().position(|h| *h == n).unwrap();
@@ -1135,15 +1271,7 @@ fn a_translating_cylinder_feels_the_drag_of_the_flow_past_it_at_rest() {
         .map(|w| (w.0 - mean).abs())
         .fold(0.0, f64::max);
     let lift = window.iter().map(|w| w.1.abs()).fold(0.0, f64::max);
-    let error = (mean - frame).abs() / frame.abs();
-    println!(
-        "translating cylinder: immersed drag {mean:.6e} (spread {spread:.1e}), body-fitted in its frame {frame:.6e}: {:.2} %; lift {lift:.1e}",
-        100.0 * error
-    );
-    assert!(frame < -0.4 && frame > -0.45, "{frame}");
-    assert!(error < 0.08, "{mean} against {frame}");
-    assert!(spread < 0.01 * frame.abs(), "not steady: {window:?}");
-    assert!(lift < 1e-10 * frame.abs(), "lift {lift:e}");
+    (mean, spread, lift)
 }
 
 /// The body-fitted moment about the hinge (1, 0) on the plate of length 0.5 at

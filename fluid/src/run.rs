@@ -174,6 +174,8 @@ pub struct FluidRun {
     /// what a checkpoint must match, and when the scene asks for one
     identity: toml::Table,
     schedule: Option<fem::scene::CheckpointSchedule>,
+    /// `fluid.mesh_motion`: the mesh's velocity and its nodes at t = 0
+    mesh_motion: Option<([f64; 3], Vec<[f64; 3]>)>,
 }
 
 /// The columns of `history.csv`, one row per committed step: the step, its time and
@@ -203,6 +205,7 @@ impl FluidRun {
         let out = fem::io::OutputDir::create(out, "fluid", &scene.fluid.output, 0, &FIELDS)?;
         let history = History::new(&scene.fluid.history, &solver, out.dir())?;
         let data_speed = solver.max_speed();
+        let solver_nodes = solver.mesh.nodes.clone();
         Ok(FluidRun {
             steps_csv: out
                 .dir()
@@ -232,6 +235,7 @@ impl FluidRun {
             max_speed: 0.0,
             start,
             progress: wire::cli::Progress::new(),
+            mesh_motion: (scene.fluid.mesh_motion.as_ref()).map(|m| (m.velocity, solver_nodes)),
         })
     }
 
@@ -359,7 +363,16 @@ impl Lifecycle for FluidRun {
             i.begin_step();
             self.last_iterations = 0;
         }
-        self.solver.begin_step(self.solver.t + self.dt, self.dt)
+        let t = self.solver.t + self.dt;
+        self.solver.begin_step(t, self.dt)?;
+        if let Some((u, x0)) = &self.mesh_motion {
+            let nodes: Vec<[f64; 3]> = x0
+                .iter()
+                .map(|x| [x[0] + u[0] * t, x[1] + u[1] * t, x[2] + u[2] * t])
+                .collect();
+            self.solver.move_mesh(&nodes, self.dt)?;
+        }
+        Ok(())
     }
 
     /// Solve the step begun; the Newton iterations. A failed solve names its likely

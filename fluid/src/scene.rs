@@ -425,6 +425,20 @@ pub struct FluidSection {
     /// closed (paper section 5.3)
     #[serde(default)]
     pub artificial_viscosity: Vec<ArtificialViscosity>,
+    /// the whole mesh translating at a constant velocity (an ALE run in a moving frame)
+    pub mesh_motion: Option<MeshMotion>,
+}
+
+/// `fluid.mesh_motion = { velocity = [U_x, U_y, U_z] }`: every mesh node moves at the
+/// constant velocity U, `x(t) = x(0) + U t`, and the grid velocity U enters the
+/// convective velocity `v − v_g` (eq. 39–41) — a body carried with its body-fitted mesh,
+/// walls parallel to U sliding along themselves, conditions in the fixed frame. A
+/// standalone run's (or a coupler run's of the fluid alone): with an interface the
+/// coupler's grid moves the mesh.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct MeshMotion {
+    pub velocity: [f64; 3],
 }
 
 /// `[[fluid.artificial_viscosity]]`: a constant viscosity `eta` added to the fluid's in
@@ -511,6 +525,19 @@ impl Scene {
         s.validate()?;
         if s.dim != 2 && s.dim != 3 {
             return Err(format!("scene.dim = {}: allowed 2 or 3", s.dim));
+        }
+        if let Some(m) = &f.mesh_motion {
+            let u = m.velocity;
+            if u.iter().any(|x| !x.is_finite()) || (s.dim == 2 && u[2] != 0.0) {
+                return Err(format!(
+                    "fluid.mesh_motion.velocity = {u:?}: allowed finite, its z component 0 in 2D"
+                ));
+            }
+            if f.time_scheme == TimeScheme::Steady {
+                return Err(
+                    "fluid.mesh_motion: a steady flow's mesh has no velocity (fluid.time_scheme = \"backward_euler\" or \"bdf2\")".into(),
+                );
+            }
         }
         if f.convection == Convection::Extrapolated && f.time_scheme == TimeScheme::Steady {
             return Err(

@@ -37,11 +37,17 @@ pub const CAPABILITIES: &str =
 fn setup(text: &str, out: Option<PathBuf>) -> Result<FluidRun, String> {
     let scene = Scene::parse(text, "setup from the coupler", &[]).map_err(|e| e.0)?;
     let region = wire::serve::serve_key(text, "interface");
+    let immersed = wire::serve::serve_key(text, "immersed");
+    if scene.fluid.mesh_motion.is_some() && (region.is_some() || immersed.is_some()) {
+        return Err(
+            "fluid.mesh_motion translates the mesh of a fluid alone; in a coupled scene the coupler moves it (the grid process, or the fixed mesh of a fictitious-domain scene): leave mesh_motion out".into(),
+        );
+    }
     let mut run = FluidRun::new(&scene, out.as_deref())
         .map_err(|e| e.0)?
         .with_interface(region.as_deref())
         .map_err(|e| format!("[serve] {e}"))?;
-    if let Some(kind) = wire::serve::serve_key(text, "immersed") {
+    if let Some(kind) = immersed {
         if kind != "polyline" {
             return Err(format!(
                 "[serve] immersed = {kind:?}: allowed \"polyline\" (a 2D fluid's immersed interface)"

@@ -935,6 +935,32 @@ fn bad_scene_values_name_the_key() {
     fsi_tests::assert_scene_errors("fluid", |sets| {
         Scene::parse(BELTRAMI, "beltrami.toml", sets)
     });
+    // a moving mesh needs a time-dependent flow, a 2D mesh moves in its plane
+    let cases = [
+        (
+            "fluid.time_scheme",
+            "\"steady\"",
+            "fluid.mesh_motion: a steady flow's mesh has no velocity",
+        ),
+        (
+            "scene.dim",
+            "2",
+            "fluid.mesh_motion.velocity = [0.1, 0.0, 0.2]: allowed finite, its z component 0 in 2D",
+        ),
+    ];
+    for (key, value, expected) in cases {
+        let sets = [
+            (
+                "fluid.mesh_motion".to_string(),
+                "{ velocity = [0.1, 0.0, 0.2] }".to_string(),
+            ),
+            (key.to_string(), value.to_string()),
+        ];
+        let e = Scene::parse(BELTRAMI, "beltrami.toml", &sets)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(expected), "{key} = {value}: {e}");
+    }
 }
 
 /// Nothing silently ignored: a misspelled or unknown top-level section, and a `--set`

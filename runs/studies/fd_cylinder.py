@@ -10,7 +10,8 @@ finest body-fitted run, with DOFs and wall time.
 * immersed (runs/fd-cylinder-2d.toml): uniform quadrilaterals [110 l, 20 l] (h = 0.02 / l)
   that ignore the cylinder, the cylinder a circle of 12 l straight segments (segment
   length 1.3 h), its force -sum L_j lambda_j from the valve process;
-* body-fitted: quadratic triangles from runs/studies/cylinder_mesh.py (size 0.04 / l, 0.01 / l
+* body-fitted (runs/cylinder-body-fitted-2d.toml): quadratic triangles from
+  runs/studies/cylinder_mesh.py (size 0.04 / l, 0.01 / l
   on the cylinder, the nodes on the circle), the force on the cylinder from the fluid's
   boundary integral (fluid.history).
 
@@ -34,35 +35,7 @@ CD, CL = 5.57953523384, 0.010618948146
 SCALE = 2.0 / (1.0 * 0.2**2 * 0.1)
 PYTHON = os.path.join(ROOT, ".venv", "bin", "python")
 
-BODY_FITTED = """[scene]
-name = "cylinder-body-fitted"
-dim = 2
-
-[fluid]
-density = 1.0
-viscosity = {{ eta0 = 1e-3 }}
-time_scheme = "steady"
-mesh = {{ file = "{mesh}" }}
-output = {{ vtu = false }}
-
-[fluid.history]
-boundaries = ["cylinder"]
-
-[[fluid.boundary]]
-regions = ["inlet"]
-type = "velocity"
-value = {{ parabolic = 0.3, direction = [1.0, 0.0, 0.0], centre = [0.0, 0.205, 0.0], radius = 0.205 }}
-
-[[fluid.boundary]]
-regions = ["outlet"]
-type = "traction"
-value = {{ pressure = 0.0 }}
-
-[[fluid.boundary]]
-regions = ["ymin", "ymax", "cylinder"]
-type = "velocity"
-value = "zero"
-"""
+BODY_FITTED = os.path.join(ROOT, "runs", "cylinder-body-fitted-2d.toml")
 
 
 def last_row(path):
@@ -94,12 +67,9 @@ def body_fitted(level, out):
     mesh = os.path.join(d, "cylinder.msh")
     subprocess.run([PYTHON, os.path.join(ROOT, "runs", "studies", "cylinder_mesh.py"), mesh,
                     str(0.04 / level), str(0.01 / level)], check=True)
-    scene = os.path.join(d, "cylinder.toml")
-    with open(scene, "w") as f:
-        f.write(BODY_FITTED.format(mesh="cylinder.msh"))
     run = os.path.join(d, "run")
-    subprocess.run([os.path.join(BIN, "fluid"), "run", scene, "--out", run], check=True,
-                   capture_output=True)
+    subprocess.run([os.path.join(BIN, "fluid"), "run", BODY_FITTED, "--out", run,
+                    "--set", f'fluid.mesh.file="{mesh}"'], check=True, capture_output=True)
     s = json.load(open(os.path.join(run, "summary.json")))
     b = last_row(os.path.join(run, "boundaries.csv"))
     return {"method": "body-fitted", "level": level, "h": 0.04 / level, "segments": "",
