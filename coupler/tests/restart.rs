@@ -206,6 +206,42 @@ fn a_standalone_fluid_continued_from_a_checkpoint_gives_the_same_numbers_bit_for
     }
 }
 
+/// A mesh in a moving frame (`fluid.mesh_motion`, the translating cylinder's ALE run)
+/// continued from a checkpoint: its node positions go on from `x(0) + U t` at the
+/// checkpoint's time, every force row after it the same bytes.
+#[test]
+fn a_translating_mesh_continues_bit_for_bit() {
+    let dir = fsi_tests::scratch("restart-mesh-motion");
+    let mesh = dir.join("cylinder.msh");
+    let r = Command::new(fsi_tests::python())
+        .arg(fsi_tests::workspace_root().join("runs/studies/cylinder_mesh.py"))
+        .args([mesh.to_str().unwrap(), "0.08", "0.02", "1.1", "0.205"])
+        .output()
+        .unwrap();
+    ok(&r, "cylinder_mesh.py");
+    let sets = vec![
+        format!("fluid.mesh.file={:?}", mesh.to_str().unwrap()),
+        "scene.steps=8".into(),
+        "scene.t_end=0.8".into(),
+        "fluid.time_scheme=\"bdf2\"".into(),
+    ];
+    let (a, b, err) = stop_and_continue(
+        "fluid",
+        "runs/moving-cylinder-ale-2d.toml",
+        &dir,
+        &sets,
+        "{ at = [3] }",
+        |a| a.join("checkpoints/step-000003"),
+    );
+    assert!(err.contains("after step 3"), "{err}");
+    let (x, y) = (
+        rows_after(&a.join("boundaries.csv"), 3),
+        rows_after(&b.join("boundaries.csv"), 0),
+    );
+    assert_eq!(x.len(), 5);
+    assert_eq!(x, y);
+}
+
 #[test]
 fn a_moving_solid_with_modified_newton_continues_bit_for_bit() {
     let dir = fsi_tests::scratch("restart-solid");
