@@ -205,7 +205,8 @@ impl FluidRun {
         let out = fem::io::OutputDir::create(out, "fluid", &scene.fluid.output, 0, &FIELDS)?;
         let history = History::new(&scene.fluid.history, &solver, out.dir())?;
         let data_speed = solver.max_speed();
-        let solver_nodes = solver.mesh.nodes.clone();
+        let mesh_motion =
+            (scene.fluid.mesh_motion.as_ref()).map(|m| (m.velocity, solver.mesh.nodes.clone()));
         Ok(FluidRun {
             steps_csv: out
                 .dir()
@@ -235,7 +236,7 @@ impl FluidRun {
             max_speed: 0.0,
             start,
             progress: wire::cli::Progress::new(),
-            mesh_motion: (scene.fluid.mesh_motion.as_ref()).map(|m| (m.velocity, solver_nodes)),
+            mesh_motion,
         })
     }
 

@@ -46,8 +46,9 @@ pub struct Seat {
 
 impl Seat {
     /// What a seat needs of its opening direction and its stiffness: a finite non-zero
-    /// vector, a finite positive number (the scene's check and [`Seat::new`]'s).
-    pub fn check(direction: [f64; 3], stiffness: f64) -> Result<(), String> {
+    /// vector, a finite positive number (the scene's check and [`Seat::new`]'s). The
+    /// direction's length.
+    pub fn check(direction: [f64; 3], stiffness: f64) -> Result<f64, String> {
         let len = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
         if !(len > 0.0 && len.is_finite()) {
             return Err(format!(
@@ -59,7 +60,7 @@ impl Seat {
                 "stiffness = {stiffness}: allowed a finite positive number (force per unit sinking, per node)"
             ));
         }
-        Ok(())
+        Ok(len)
     }
 
     /// The seat under the nodes of boundary regions `regions` of `mesh`; `direction` the
@@ -72,7 +73,8 @@ impl Seat {
         stiffness: f64,
         closes: bool,
     ) -> Result<Seat, Error> {
-        Seat::check(direction, stiffness).map_err(|e| Error::new(format!("a seat: {e}")))?;
+        let len =
+            Seat::check(direction, stiffness).map_err(|e| Error::new(format!("a seat: {e}")))?;
         let mut nodes = Vec::new();
         for r in regions {
             for f in mesh.facets_of(r)? {
@@ -81,7 +83,6 @@ impl Seat {
         }
         nodes.sort_unstable();
         nodes.dedup();
-        let len = direction.iter().map(|v| v * v).sum::<f64>().sqrt();
         let extent = (0..3)
             .map(|k| {
                 let (lo, hi) = nodes
