@@ -18,7 +18,12 @@
 //! `NAME_interface`), coupled by the multiplier
 //! solve per Newton iteration, [`crate::fictitious`], with `tolerance` (default 1e-8),
 //! `absolute_tolerance`, `max_iterations` (default 25), `on_nonconvergence`,
-//! `gauss_points` (per interface segment in the fluid, default 3), `multiplier_solve`
+//! `gauss_points` (per interface segment in the fluid, default 3), `quadrature`
+//! (`"segment"`, the default: the Gauss points on each segment; `"cell"`: on each piece
+//! of a segment in one fluid cell, exact across the cells' edges), `solid_segments`
+//! (`"nodes"`, the default: a solid's segments between neighbouring nodes of its coupled
+//! side, two per quadratic edge; `"edges"`: one per edge, half the multipliers),
+//! `multiplier_solve`
 //! (`"dense"`, the default: the processes' dense compliances and one LU; `"krylov"`:
 //! GMRES with the compliances applied to its directions, for interfaces past the dense
 //! limit) and `krylov_tolerance` (the floor of GMRES's residual relative to the velocity
@@ -54,9 +59,11 @@ use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
 /// The keys of `[coupling]` besides `NAME_command` and `NAME_interface`.
-const KEYS: [&str; 15] = [
+const KEYS: [&str; 17] = [
     "overlap",
     "gauss_points",
+    "quadrature",
+    "solid_segments",
     "multiplier_solve",
     "krylov_tolerance",
     "wall_velocity",
@@ -90,6 +97,12 @@ pub struct Coupling {
     pub overlap: Option<bool>,
     /// fictitious domain: Gauss points per interface segment in the fluid
     pub gauss_points: Option<usize>,
+    /// fictitious domain: "segment" (Gauss points per segment) or "cell" (per piece of a
+    /// segment in one fluid cell)
+    pub quadrature: Option<String>,
+    /// fictitious domain: a solid's segments, "nodes" (one between neighbouring nodes) or
+    /// "edges" (one per edge of its mesh)
+    pub solid_segments: Option<String>,
     /// fictitious domain: "dense" or "krylov", and the Krylov solve's relative tolerance
     pub multiplier_solve: Option<String>,
     pub krylov_tolerance: Option<f64>,
@@ -207,6 +220,26 @@ impl Coupling {
                         ],
                     )?)
                 }
+                "quadrature" => {
+                    c.quadrature = Some(choice(
+                        k,
+                        v,
+                        &[
+                            ("segment", "gauss_points per segment: the default"),
+                            ("cell", "gauss_points per piece of a segment in one fluid cell, cut at the cells' edges: exact for the fluid's velocity on a segment across straight cells"),
+                        ],
+                    )?)
+                }
+                "solid_segments" => {
+                    c.solid_segments = Some(choice(
+                        k,
+                        v,
+                        &[
+                            ("nodes", "a segment between neighbouring nodes of the coupled side, two per quadratic edge: the default"),
+                            ("edges", "a segment per edge of the coupled side, its velocity the edge's quadratic trace"),
+                        ],
+                    )?)
+                }
                 "krylov_tolerance" => {
                     let x = number(k, v)?;
                     if x >= 1.0 {
@@ -303,7 +336,7 @@ impl Coupling {
                 .find(|(k, set)| *set && ale_only.contains(k))
             {
                 return Err(Error::new(format!(
-                    "{file}: coupling.{k}: a key of the \"implicit\" ALE scheme (coupling.scheme = \"fictitious_domain\" takes tolerance, absolute_tolerance, max_iterations, on_nonconvergence, gauss_points, multiplier_solve, krylov_tolerance)"
+                    "{file}: coupling.{k}: a key of the \"implicit\" ALE scheme (coupling.scheme = \"fictitious_domain\" takes tolerance, absolute_tolerance, max_iterations, on_nonconvergence, gauss_points, quadrature, solid_segments, multiplier_solve, krylov_tolerance)"
                 )));
             }
             if c.krylov_tolerance.is_some() && c.multiplier_solve.as_deref() != Some("krylov") {
@@ -314,6 +347,8 @@ impl Coupling {
             }
         } else if let Some(k) = [
             ("gauss_points", c.gauss_points.is_some()),
+            ("quadrature", c.quadrature.is_some()),
+            ("solid_segments", c.solid_segments.is_some()),
             ("multiplier_solve", c.multiplier_solve.is_some()),
             ("krylov_tolerance", c.krylov_tolerance.is_some()),
         ]
@@ -803,6 +838,9 @@ fn drive(
             serve.insert("immersed".into(), "polyline".into());
             let gauss = c.gauss_points.unwrap_or(3) as i64;
             serve.insert("gauss".into(), toml::Value::Integer(gauss));
+            if c.quadrature.as_deref() == Some("cell") {
+                serve.insert("quadrature".into(), "cell".into());
+            }
         }
         if fictitious && (p.name == "solid" || p.name.starts_with("solid_")) {
             // the solid's side coupled to the fluid: a boundary region (one side of a
@@ -814,6 +852,9 @@ fn drive(
                 ))
             })?;
             serve.insert("immersed".into(), region.clone().into());
+            if c.solid_segments.as_deref() == Some("edges") {
+                serve.insert("segments".into(), "edges".into());
+            }
         }
         let text = setup_text(
             &table,

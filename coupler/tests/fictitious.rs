@@ -163,8 +163,9 @@ fn against_monolithic(
                 .windows(2)
                 .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
                 .sum::<f64>();
-            parts
-                .push(ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &vertices, 3).unwrap());
+            parts.push(
+                ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &vertices, 3, false).unwrap(),
+            );
         }
         let iface = ImmersedInterface::concat(parts);
         let mut omega: Vec<f64> = bodies.iter().map(|b| b.omega).collect();
@@ -462,7 +463,7 @@ fn a_hinged_valve_on_its_closing_stop_is_held_closed_by_the_pressure() {
 #[test]
 fn bad_fictitious_domain_scenes_are_refused_by_name() {
     let dir = fsi_tests::scratch("fd-bad");
-    let cases: [(&[&str], &str); 9] = [
+    let cases: [(&[&str], &str); 11] = [
         (
             &["valve.shape.hinge=[5.0, 0.0]"],
             "outside the fluid mesh",
@@ -477,6 +478,14 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         ),
         (&["coupling.acceleration={ type = \"aitken\" }"], "coupling.acceleration: a key of the \"implicit\" ALE scheme"),
         (&["coupling.gauss_points=0"], "coupling.gauss_points = 0: allowed an integer 1..=10"),
+        (
+            &["coupling.quadrature=\"exact\""],
+            "coupling.quadrature = \"exact\": allowed \"segment\"",
+        ),
+        (
+            &["coupling.solid_segments=\"faces\""],
+            "coupling.solid_segments = \"faces\": allowed \"nodes\"",
+        ),
         (&["scene.dim=3"], "scene.dim = 3"),
         (
             &["valve.shape.segments=64"],
@@ -505,21 +514,29 @@ fn bad_fictitious_domain_scenes_are_refused_by_name() {
         let line = err.lines().last().unwrap();
         println!("{sets:?}: {line}");
     }
-    // a third process, and the immersed-interface key in the ALE scheme
-    let o = coupler(&[
-        "run",
-        "runs/fsi-channel-2d.toml",
-        "--out",
-        dir.to_str().unwrap(),
-        "--set",
-        "coupling.gauss_points=3",
-    ]);
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert_eq!(o.status.code(), Some(2), "{err}");
-    assert!(
-        err.contains("coupling.gauss_points: only the \"fictitious_domain\" scheme"),
-        "{err}"
-    );
+    // a third process, and the immersed interface's keys in the ALE scheme
+    for (key, set) in [
+        ("gauss_points", "coupling.gauss_points=3"),
+        ("quadrature", "coupling.quadrature=\"cell\""),
+        ("solid_segments", "coupling.solid_segments=\"edges\""),
+    ] {
+        let o = coupler(&[
+            "run",
+            "runs/fsi-channel-2d.toml",
+            "--out",
+            dir.to_str().unwrap(),
+            "--set",
+            set,
+        ]);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(2), "{err}");
+        assert!(
+            err.contains(&format!(
+                "coupling.{key}: only the \"fictitious_domain\" scheme"
+            )),
+            "{err}"
+        );
+    }
     // the solid as an immersed body needs its side coupled to the fluid named
     let three = dir.join("three.toml");
     let text = std::fs::read_to_string(fsi_tests::workspace_root().join(CLOSED)).unwrap();
@@ -820,16 +837,20 @@ fn the_krylov_multiplier_solve_reaches_the_dense_multipliers() {
     }
 }
 
-/// The cavity's first 4 steps (`scene`): the summary, and per step the flows (pushed in at
-/// the bottom, out of the outflow channel, out of the inflow channel's end) from the
-/// fluid's boundary integrals.
-fn cavity_steps(scene: &str, dir: &Path) -> (serde_json::Value, Vec<(f64, f64, f64)>) {
+/// The cavity's first 4 steps (`scene`, of `multipliers` unknowns): the summary, and per
+/// step the flows (pushed in at the bottom, out of the outflow channel, out of the
+/// inflow channel's end) from the fluid's boundary integrals.
+fn cavity_steps(
+    scene: &str,
+    dir: &Path,
+    multipliers: u64,
+) -> (serde_json::Value, Vec<(f64, f64, f64)>) {
     let summary = run_scene(
         scene,
         dir,
         &["scene.steps=4", "scene.t_end=0.47619047619047616"],
     );
-    assert_eq!(summary["interface"]["multipliers"], 40);
+    assert_eq!(summary["interface"]["multipliers"], multipliers);
     let text = std::fs::read_to_string(dir.join("fluid/boundaries.csv")).unwrap();
     let mut lines = text.lines();
     let head: Vec<&str> = lines.next().unwrap().split(',').collect();
@@ -853,7 +874,7 @@ fn cavity_steps(scene: &str, dir: &Path) -> (serde_json::Value, Vec<(f64, f64, f
 #[test]
 fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
     let dir = fsi_tests::scratch("fd-ventricle");
-    let (_, flows) = cavity_steps("runs/fd-ventricle-2d.toml", &dir);
+    let (_, flows) = cavity_steps("runs/fd-ventricle-2d.toml", &dir, 40);
     for (q_in, q_out, q_mitral) in flows {
         println!("pushed in {q_in:.6e}, out of the outflow channel {q_out:.6e}, through the closed inflow valve {q_mitral:.3e}");
         assert!(q_in > 1e-3, "the plug pushes in: {q_in:e}");
@@ -885,7 +906,7 @@ fn the_two_valve_cavity_ejects_through_the_outflow_valve_only() {
 #[test]
 fn flexible_leaflets_open_and_seat_in_the_two_valve_cavity() {
     let dir = fsi_tests::scratch("fd-ventricle-flexible");
-    let (summary, flows) = cavity_steps("runs/fd-ventricle-flexible-2d.toml", &dir);
+    let (summary, flows) = cavity_steps("runs/fd-ventricle-flexible-2d.toml", &dir, 20);
     let (msgs, finished) = coupler::record::read(&dir.join("exchange.mcap")).unwrap();
     assert!(finished);
     // the summary's Newton iterations are the iterations that sent the processes a
@@ -929,18 +950,20 @@ fn flexible_leaflets_open_and_seat_in_the_two_valve_cavity() {
     assert_eq!(texts, expected);
     assert_eq!(flux.len(), 4);
     for (&(q_in, q_out, q_mitral), leaflet) in flows.iter().zip(&flux) {
-        println!("pushed in {q_in:.6e}, out {q_out:.6e}, through the inflow channel {q_mitral:.3e}, the seated leaflet's flux {leaflet:.3e}");
+        println!("pushed in {q_in:.6e}, out {q_out:.6e}, through the inflow channel {q_mitral:.3e}, the seated leaflet's flux {leaflet:.3e} ({:.1e} apart)", (q_mitral - leaflet).abs());
         assert!(q_in > 1e-3, "the plug pushes in: {q_in:e}");
         // the seat's compliance (k = 1e4) lets the pressed leaflet sink about 1e-5 into
-        // it, and the fluid above moves with it (measured: 7.6e-3 of the flow pushed in
+        // it, and the fluid above moves with it (measured: 8.7e-3 of the flow pushed in
         // in the first step)
         assert!(
             q_mitral.abs() < 2e-2 * q_in,
             "the seated leaflet moves {q_mitral:e}"
         );
         // to the coupling's tolerance: the mismatch's norm at most 1e-8 of the interface's
-        // scale (its largest speed, below 1 here, times its length 2), summed over 10
-        // segments (measured: at most 1.8e-8)
+        // scale (its largest speed, below 1 here, times its length 2), summed over 5
+        // segments (a segment per edge, each across two fluid cells' edges, integrated
+        // per cell: with one Gauss rule per segment 1.7e-2 of the 3.1e-2 pushed in
+        // leaked through the closed valve)
         assert!(
             (q_mitral - leaflet).abs() < 1e-7,
             "through the inflow channel {q_mitral:e}, the leaflet's own flux {leaflet:e}"

@@ -6,7 +6,8 @@
 //! is found in the fluid mesh (paper section 2.4: the fluid's velocity and test functions
 //! evaluated on the immersed interface, eq. 46–53). Cells are binned by their node boxes
 //! (padded for the bulge of a curved edge) on a uniform grid; a point is tried in the
-//! cells of its bin.
+//! cells of its bin. A straight segment is cut where it passes from cell to cell
+//! ([`Locator::pieces`]), so a quadrature per piece integrates the fluid's basis exactly.
 
 use crate::element::{CellShape, RefElement};
 use crate::fe::{inverse, isoparametric};
@@ -16,6 +17,24 @@ use crate::mesh::Mesh;
 /// as inside: points on a shared facet are found in either cell.
 pub const INSIDE_TOLERANCE: f64 = 1e-10;
 
+/// How much of a segment's length may lie outside the mesh at either end in
+/// [`Locator::pieces`].
+pub const END_OUTSIDE: f64 = 1e-2;
+
+/// The shortest piece of a segment in one cell that [`Locator::pieces`] keeps (of the
+/// segment's parameter `s`): shorter, it joins the piece before it.
+pub const SHORTEST_PIECE: f64 = 1e-12;
+
+/// Why [`Locator::pieces`] could not cut a segment: at the segment's parameter `s`, the
+/// point is in no cell of the mesh (`Outside`: past the [`END_OUTSIDE`] allowed at an
+/// end), or the walk from cell to cell lost its way in the mesh (`Lost`: a cell whose
+/// exit leads to no neighbour, a cell crossed twice — a strongly curved cell).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub enum Crossing {
+    Outside { s: f64 },
+    Lost { s: f64 },
+}
+
 /// The bins of a mesh's cells, for [`Locator::locate`].
 #[derive(Clone, Debug)]
 pub struct Locator {
@@ -24,6 +43,20 @@ pub struct Locator {
     size: [f64; 3],
     n: [usize; 3],
     bins: Vec<Vec<usize>>,
+}
+
+/// Where `below` changes from true (at `lo`) to false (at `hi`), to 1e-14: the last
+/// point found true and the first found false.
+fn bisect(mut lo: f64, mut hi: f64, below: impl Fn(f64) -> bool) -> (f64, f64) {
+    while hi - lo > 1e-14 {
+        let mid = 0.5 * (lo + hi);
+        if below(mid) {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    (lo, hi)
 }
 
 /// Whether reference point `xi` lies in the reference cell of `shape`, within `tol`.
@@ -88,20 +121,111 @@ impl Locator {
     /// The cell holding `x` and the reference coordinates of `x` in it; none outside the
     /// mesh. A point on a facet shared by cells is given in the first cell found.
     pub fn locate(&self, mesh: &Mesh, x: [f64; 3]) -> Option<(usize, [f64; 3])> {
-        let dim = mesh.dim();
+        self.bin(mesh, x)?.iter().find_map(|&c| {
+            self.reference_point(mesh, c, x)
+                .filter(|xi| inside(mesh.shape, *xi, INSIDE_TOLERANCE))
+                .map(|xi| (c, xi))
+        })
+    }
+
+    /// The cells of the bin of `x`; none outside the bins.
+    fn bin(&self, mesh: &Mesh, x: [f64; 3]) -> Option<&[usize]> {
         let mut idx = [0usize; 3];
-        for k in 0..dim {
+        for k in 0..mesh.dim() {
             let v = ((x[k] - self.lo[k]) / self.size[k]).floor();
             if !(v >= 0.0 && (v as usize) < self.n[k]) {
                 return None;
             }
             idx[k] = v as usize;
         }
-        let bin = &self.bins[(idx[2] * self.n[1] + idx[1]) * self.n[0] + idx[0]];
-        bin.iter().find_map(|&c| {
-            self.reference_point(mesh, c, x)
-                .filter(|xi| inside(mesh.shape, *xi, INSIDE_TOLERANCE))
-                .map(|xi| (c, xi))
+        Some(&self.bins[(idx[2] * self.n[1] + idx[1]) * self.n[0] + idx[0]])
+    }
+
+    /// The straight segment from `a` to `b` cut where it passes from cell to cell: its
+    /// pieces `(s0, s1, cell)` in order, `x(s) = a + s (b − a)` in `cell` for `s0 ≤ s ≤ s1`,
+    /// from `s = 0` to `1`, each piece starting where the last ended. The exits are found
+    /// by bisection on `s` to 1e-14 (a cell is convex along the segment, its straight
+    /// cells exactly, curved ones to the bulge of their edges), so a quadrature rule per
+    /// piece integrates the fluid's basis, a polynomial in each cell, as if the segment
+    /// were one cell's. A segment along a facet is cut at the facets' ends; a piece
+    /// shorter than [`SHORTEST_PIECE`] (a segment through a vertex, touching a cell
+    /// within the inside tolerance) joins the piece before it. An end of the segment may
+    /// lie outside the mesh by up to [`END_OUTSIDE`] of its length (a leaflet's tip
+    /// pressed onto a curved wall, the mesh's chords inside it): that bit belongs to the
+    /// piece next to it, the cell's map extended.
+    pub fn pieces(
+        &self,
+        mesh: &Mesh,
+        a: [f64; 3],
+        b: [f64; 3],
+    ) -> Result<Vec<(f64, f64, usize)>, Crossing> {
+        let at = |s: f64| [0, 1, 2].map(|k| a[k] + s * (b[k] - a[k]));
+        let holds = |c: usize, s: f64| {
+            self.reference_point(mesh, c, at(s))
+                .is_some_and(|xi| inside(mesh.shape, xi, INSIDE_TOLERANCE))
+        };
+        let (mut start, mut cell) = match self.locate(mesh, at(0.0)) {
+            Some((c, _)) => (0.0, c),
+            None if self.locate(mesh, at(END_OUTSIDE)).is_some() => {
+                // the start outside: the walk from where the segment enters the mesh
+                let (_, entry) = bisect(0.0, END_OUTSIDE, |s| self.locate(mesh, at(s)).is_none());
+                match self.locate(mesh, at(entry)) {
+                    Some((c, _)) => (entry, c),
+                    None => return Err(Crossing::Lost { s: entry }),
+                }
+            }
+            None => return Err(Crossing::Outside { s: 0.0 }),
+        };
+        let mut pieces: Vec<(f64, f64, usize)> = Vec::new();
+        let push = |pieces: &mut Vec<(f64, f64, usize)>, s0: f64, s1: f64, c: usize| match pieces
+            .last_mut()
+        {
+            Some(last) if s1 - s0 < SHORTEST_PIECE => last.1 = s1,
+            _ => pieces.push((s0, s1, c)),
+        };
+        // a bound on the pieces: a segment crosses each cell once
+        for _ in 0..=mesh.num_cells() {
+            if holds(cell, 1.0) {
+                push(&mut pieces, start, 1.0, cell);
+                break;
+            }
+            let (lo, hi) = bisect(start, 1.0, |s| holds(cell, s));
+            if lo > start {
+                push(&mut pieces, start, lo, cell);
+            }
+            // the next cell: the one past the exit (beyond the inside tolerance)
+            let probe = (hi + 1e-9).min(1.0);
+            match self.locate_other(mesh, at(probe), cell) {
+                Some(next) => cell = next,
+                None if 1.0 - lo <= END_OUTSIDE && self.locate(mesh, at(1.0)).is_none() => {
+                    // the end outside the mesh
+                    if pieces.is_empty() {
+                        pieces.push((start, lo, cell));
+                    }
+                    pieces.last_mut().expect("a piece").1 = 1.0;
+                    break;
+                }
+                None if self.locate(mesh, at(probe)).is_none() => {
+                    return Err(Crossing::Outside { s: probe })
+                }
+                None => return Err(Crossing::Lost { s: probe }),
+            }
+            start = lo;
+        }
+        if pieces.last().map(|p| p.1) != Some(1.0) {
+            return Err(Crossing::Lost { s: start });
+        }
+        pieces[0].0 = 0.0;
+        Ok(pieces)
+    }
+
+    /// The cell holding `x` other than `not` (a point near a facet of `not`).
+    fn locate_other(&self, mesh: &Mesh, x: [f64; 3], not: usize) -> Option<usize> {
+        self.bin(mesh, x)?.iter().copied().find(|&c| {
+            c != not
+                && self
+                    .reference_point(mesh, c, x)
+                    .is_some_and(|xi| inside(mesh.shape, xi, INSIDE_TOLERANCE))
         })
     }
 

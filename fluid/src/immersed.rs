@@ -22,10 +22,16 @@
 //! Gauss–Legendre, its points located in the fluid mesh by [`fem::locate`] (the inverse
 //! isoparametric map on curved cells); the fluid's basis there is its reference basis at
 //! the located point. A segment that crosses cells is integrated by its own Gauss points
-//! (exact for a segment within one cell or on a cell facet).
+//! (exact for a segment within one cell or on a cell facet) or, per cell
+//! (`coupling.quadrature = "cell"`), cut where it crosses the cells' edges and
+//! integrated piece by piece ([`Locator::pieces`]): exact for any straight segment in
+//! straight (affine) cells with enough Gauss points (the fluid's basis along a line is
+//! of degree 3 on P2+ triangles, 4 on Q2 parallelograms: 2 and 3 points), where the fluid's velocity along the segment has a kink at each edge
+//! that a segment's own rule smears (a closed valve whose segments span two cells'
+//! edges leaks through it).
 
 use crate::solver::FluidSolver;
-use fem::locate::Locator;
+use fem::locate::{Crossing, Locator, END_OUTSIDE};
 use fem::{DofMap, Error, Mesh};
 
 /// One quadrature point of the interface: its segment, weight (the segment's length
@@ -49,14 +55,16 @@ pub struct ImmersedInterface {
 
 impl ImmersedInterface {
     /// The polyline through `vertices` (segment `j` from vertex `j` to `j + 1`), with
-    /// `gauss` Gauss points per segment, located in `mesh` (its `dm`). Fails naming the
-    /// first quadrature point outside the fluid mesh, or a segment of zero length.
+    /// `gauss` Gauss points per segment (`per_cell`: per piece of a segment in one fluid
+    /// cell, [`Locator::pieces`]), located in `mesh` (its `dm`). Fails naming the first
+    /// point outside the fluid mesh, or a segment of zero length.
     pub fn polyline(
         mesh: &Mesh,
         dm: &DofMap,
         locator: &Locator,
         vertices: &[[f64; 3]],
         gauss: usize,
+        per_cell: bool,
     ) -> Result<ImmersedInterface, Error> {
         let dim = mesh.dim();
         if dim != 2 {
@@ -83,22 +91,50 @@ impl ImmersedInterface {
                     "immersed interface: segment {j} from {a:?} to {b:?} has no length"
                 )));
             }
-            for (p, wq) in q.points.iter().zip(&q.weights) {
-                let s = 0.5 * (p[0] + 1.0);
-                let x = [a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), 0.0];
-                let Some((cell, xi)) = locator.locate(mesh, x) else {
-                    return Err(Error::new(format!(
-                        "immersed interface: segment {j}: the point {x:?} is outside the fluid mesh"
-                    )));
-                };
-                element.eval(xi, &mut vals, &mut grads);
-                points.push(Point {
-                    segment: j,
-                    weight: 0.5 * wq * length,
-                    x,
-                    vnodes: dm.cell_vnodes(cell).to_vec(),
-                    phi: vals.clone(),
-                });
+            let pieces = if per_cell {
+                let pieces = locator.pieces(mesh, a, b).map_err(|e| match e {
+                    Crossing::Outside { s } => Error::new(format!(
+                        "immersed interface: segment {j}: the point at {s:.6} of the way from {a:?} to {b:?} is outside the fluid mesh (an end may stick out by {END_OUTSIDE} of its segment's length)"
+                    )),
+                    Crossing::Lost { s } => Error::new(format!(
+                        "immersed interface: segment {j} from {a:?} to {b:?}: cutting it at the fluid cells' edges lost its way at {s:.6} of the way (a strongly curved cell?); coupling.quadrature = \"segment\" integrates it without the cut"
+                    )),
+                })?;
+                pieces
+                    .into_iter()
+                    .map(|(s0, s1, c)| (s0, s1, Some(c)))
+                    .collect()
+            } else {
+                vec![(0.0, 1.0, None)]
+            };
+            for (s0, s1, cell) in pieces {
+                for (p, wq) in q.points.iter().zip(&q.weights) {
+                    let s = s0 + (s1 - s0) * 0.5 * (p[0] + 1.0);
+                    let x = [a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), 0.0];
+                    let (cell, xi) = match cell {
+                        Some(c) => match locator.reference_point(mesh, c, x) {
+                            Some(xi) => (c, xi),
+                            None => {
+                                return Err(Error::new(format!(
+                                    "immersed interface: segment {j}: the point {x:?} of its piece in fluid cell {c} has no reference point there (the inverse map did not converge)"
+                                )))
+                            }
+                        },
+                        None => locator.locate(mesh, x).ok_or_else(|| {
+                            Error::new(format!(
+                                "immersed interface: segment {j}: the point {x:?} is outside the fluid mesh"
+                            ))
+                        })?,
+                    };
+                    element.eval(xi, &mut vals, &mut grads);
+                    points.push(Point {
+                        segment: j,
+                        weight: 0.5 * wq * length * (s1 - s0),
+                        x,
+                        vnodes: dm.cell_vnodes(cell).to_vec(),
+                        phi: vals.clone(),
+                    });
+                }
             }
         }
         Ok(ImmersedInterface {
@@ -285,8 +321,10 @@ pub const MAX_DENSE: usize = 4000;
 /// monolithic Newton of fluid, body and constraint (the elimination of `δv` and of the
 /// body's unknowns is exact).
 pub struct Coupled {
-    /// Gauss points per segment
+    /// Gauss points per segment (per piece of a segment in one cell, with `per_cell`)
     pub gauss: usize,
+    /// the Gauss points per piece of a segment in one cell ([`ImmersedInterface::polyline`])
+    pub per_cell: bool,
     locator: Locator,
     pub iface: Option<ImmersedInterface>,
     /// the weighted residual of the step's first iteration (Newton's relative tolerance)
@@ -302,6 +340,7 @@ impl Coupled {
     pub fn new(mesh: &Mesh, gauss: usize) -> Coupled {
         Coupled {
             gauss,
+            per_cell: false,
             locator: Locator::new(mesh),
             iface: None,
             reference: 0.0,
@@ -350,6 +389,7 @@ impl Coupled {
                     &self.locator,
                     &vertices,
                     self.gauss,
+                    self.per_cell,
                 )
                 .map_err(|e| match geometry.len() {
                     1 => e,

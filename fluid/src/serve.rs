@@ -70,6 +70,15 @@ fn setup(text: &str, out: Option<PathBuf>) -> Result<FluidRun, String> {
             );
         }
         let mut coupled = crate::immersed::Coupled::new(&run.solver.mesh, gauss as usize);
+        coupled.per_cell = match wire::serve::serve_key(text, "quadrature").as_deref() {
+            None | Some("segment") => false,
+            Some("cell") => true,
+            Some(v) => {
+                return Err(format!(
+                    "[serve] quadrature = {v:?}: allowed \"segment\" (Gauss points per segment) or \"cell\" (per piece of a segment in one cell)"
+                ))
+            }
+        };
         coupled.operator = wire::serve::compliance_operator(text)?;
         run.immersed = Some(coupled);
     }

@@ -61,7 +61,7 @@ fn couette(shape: &str, cells: usize, y0: f64, segments: usize) -> Result {
     let vertices: Vec<[f64; 3]> = (0..=segments)
         .map(|k| [k as f64 / segments as f64, y0, 0.0])
         .collect();
-    let iface = ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &vertices, 3).unwrap();
+    let iface = ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &vertices, 3, false).unwrap();
     let g = iface.interface_integral(|_| [U, 0.0, 0.0]);
     let mut lambda = vec![0.0; iface.len()];
     f.begin_step(1.0, 1.0).unwrap();
@@ -177,13 +177,119 @@ fn an_interface_outside_the_fluid_is_refused() {
     let s = Scene::parse(CHANNEL, "couette.toml", &[]).unwrap();
     let f = FluidSolver::new(&s).unwrap();
     let locator = fem::locate::Locator::new(&f.mesh);
-    let e = ImmersedInterface::polyline(
-        &f.mesh,
-        &f.dm,
-        &locator,
-        &[[0.5, 0.5, 0.0], [1.5, 0.5, 0.0]],
-        2,
-    )
-    .unwrap_err();
-    assert!(e.0.contains("outside the fluid mesh"), "{}", e.0);
+    for per_cell in [false, true] {
+        let e = ImmersedInterface::polyline(
+            &f.mesh,
+            &f.dm,
+            &locator,
+            &[[0.5, 0.5, 0.0], [1.5, 0.5, 0.0]],
+            2,
+            per_cell,
+        )
+        .unwrap_err();
+        assert!(e.0.contains("outside the fluid mesh"), "{}", e.0);
+    }
+    // per cell, an end may stick out of the mesh by 1 % of its segment (a leaflet's tip
+    // pressed onto a curved wall), not more
+    let at = |x: f64| [[0.2, 0.5, 0.0], [x, 0.5, 0.0]];
+    for (end, ok) in [(1.004, true), (1.02, false)] {
+        let r = ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &at(end), 2, true);
+        assert_eq!(r.is_ok(), ok, "an end at x = {end}");
+    }
+    let start = [[-0.004, 0.5, 0.0], [0.8, 0.5, 0.0]];
+    let r = ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &start, 2, true);
+    assert!(r.is_ok(), "a start outside by 0.5 %");
+}
+
+/// `C_f` per cell (`per_cell`) integrates the fluid's velocity over a segment that
+/// crosses cells to round-off: against the same segment cut by hand at the cells' edges
+/// (the box's lines `x, y = k/4`), each piece one cell's, for a velocity field of
+/// arbitrary nodal values (a kink at every edge). A segment across the quadrilaterals,
+/// and one along a line of edges (a closed valve spanning several cells' edges) on
+/// quadrilaterals and triangles. A segment's own Gauss rule does not.
+#[test]
+fn a_segment_across_cells_is_integrated_exactly_per_cell() {
+    for (shape, a, b) in [
+        ("quad", [0.13, 0.21], [0.87, 0.64]),
+        ("quad", [0.1, 0.5], [0.9, 0.5]),
+        ("tri", [0.1, 0.5], [0.9, 0.5]),
+        // through the vertices (0.25, 0.25), (0.5, 0.5), (0.75, 0.75)
+        ("quad", [0.1, 0.1], [0.9, 0.9]),
+    ] {
+        let sets = vec![("fluid.mesh.shape".to_string(), format!("\"{shape}\""))];
+        let s = Scene::parse(CHANNEL, "couette.toml", &sets).unwrap();
+        let f = FluidSolver::new(&s).unwrap();
+        let locator = fem::locate::Locator::new(&f.mesh);
+        let u = fem::verify::sample(f.u.len(), 3, -1.0, 1.0);
+        let at = |s: f64| [a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]), 0.0];
+        // the crossings of x = k/4 and y = k/4
+        let mut cuts = vec![0.0, 1.0];
+        for k in 1..4 {
+            let line = k as f64 / 4.0;
+            for d in 0..2 {
+                if (b[d] - a[d]).abs() > 0.0 {
+                    let s = (line - a[d]) / (b[d] - a[d]);
+                    if s > 0.0 && s < 1.0 {
+                        cuts.push(s);
+                    }
+                }
+            }
+        }
+        cuts.sort_by(f64::total_cmp);
+        cuts.dedup_by(|x, y| (*x - *y).abs() < 1e-12);
+        let by_hand: Vec<[f64; 3]> = cuts.iter().map(|&s| at(s)).collect();
+        let pieces =
+            ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &by_hand, 3, false).unwrap();
+        let exact = pieces
+            .apply(&u)
+            .chunks(2)
+            .fold([0.0, 0.0], |acc, g| [acc[0] + g[0], acc[1] + g[1]]);
+        let segment = [at(0.0), at(1.0)];
+        let error = |per_cell: bool| {
+            let one = ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &segment, 3, per_cell)
+                .unwrap();
+            let g = one.apply(&u);
+            (g[0] - exact[0]).abs().max((g[1] - exact[1]).abs())
+                / exact[0].abs().max(exact[1].abs())
+        };
+        let (cell, own) = (error(true), error(false));
+        println!(
+            "{shape} from {a:?} to {b:?}, {} pieces: per cell {cell:.1e}, the segment's own rule {own:.1e}",
+            cuts.len() - 1
+        );
+        assert!(cell < 1e-13, "{shape}: {cell:e}");
+        assert!(own > 1e-3, "{shape}: {own:e}");
+    }
+}
+
+/// The pieces of a segment per cell cover it once: a uniform velocity (1, 1) (every
+/// velocity node 1: the basis is nodal, bubbles included) integrates to the segment's length in each component, to
+/// round-off, for segments across the cells, through vertices, along edges, and across
+/// the triangles' diagonals.
+#[test]
+fn the_pieces_of_a_segment_cover_it_once() {
+    for shape in ["quad", "tri"] {
+        let sets = vec![("fluid.mesh.shape".to_string(), format!("\"{shape}\""))];
+        let s = Scene::parse(CHANNEL, "couette.toml", &sets).unwrap();
+        let f = FluidSolver::new(&s).unwrap();
+        let locator = fem::locate::Locator::new(&f.mesh);
+        let mut u = vec![0.0; f.u.len()];
+        u[..f.dm.num_velocity_dofs()].fill(1.0);
+        let segments: [([f64; 2], [f64; 2]); 5] = [
+            ([0.13, 0.21], [0.87, 0.64]),
+            ([0.1, 0.1], [0.9, 0.9]),
+            ([0.9, 0.1], [0.1, 0.9]),
+            ([0.25, 0.05], [0.25, 0.95]),
+            ([0.0, 0.37], [1.0, 0.37]),
+        ];
+        for (a, b) in segments {
+            let segment = [[a[0], a[1], 0.0], [b[0], b[1], 0.0]];
+            let length = ((b[0] - a[0]).powi(2) + (b[1] - a[1]).powi(2)).sqrt();
+            let g = ImmersedInterface::polyline(&f.mesh, &f.dm, &locator, &segment, 3, true)
+                .unwrap()
+                .apply(&u);
+            let error = (g[0] - length).abs().max((g[1] - length).abs()) / length;
+            assert!(error < 1e-13, "{shape} from {a:?} to {b:?}: {error:e}");
+        }
+    }
 }

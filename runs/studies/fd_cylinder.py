@@ -5,11 +5,13 @@ benchmark 2D-1 (Re 20, steady; C_D = 5.57953523384, C_L = 0.010618948146) and ag
 finest body-fitted run, with DOFs and wall time.
 
     .venv/bin/python runs/studies/fd_cylinder.py [--out runs/results/fd-cylinder]
-        [--levels 1,2,4]
+        [--levels 1,2,4] [--quadrature segment,cell]
 
 * immersed (runs/fd-cylinder-2d.toml): uniform quadrilaterals [110 l, 20 l] (h = 0.02 / l)
   that ignore the cylinder, the cylinder a circle of 12 l straight segments (segment
-  length 1.3 h), its force -sum L_j lambda_j from the valve process;
+  length 1.3 h), its force -sum L_j lambda_j from the valve process; with each
+  --quadrature (coupling.quadrature: "segment", 3 Gauss points per segment, or "cell",
+  3 per piece of a segment in one fluid cell);
 * body-fitted (runs/cylinder-body-fitted-2d.toml): quadratic triangles from
   runs/studies/cylinder_mesh.py (size 0.04 / l, 0.01 / l
   on the cylinder, the nodes on the circle), the force on the cylinder from the fluid's
@@ -44,10 +46,11 @@ def last_row(path):
     return {k: float(v) for k, v in rows[-1].items()}
 
 
-def immersed(level, out):
-    d = os.path.join(out, f"immersed-{level}")
+def immersed(level, out, quadrature):
+    d = os.path.join(out, f"immersed-{quadrature}-{level}")
     sets = [f"fluid.mesh.cells=[{110 * level}, {20 * level}]",
-            f"valve.shape.segments={12 * level}", "fluid.output={ vtu = false }"]
+            f"valve.shape.segments={12 * level}", "fluid.output={ vtu = false }",
+            f'coupling.quadrature="{quadrature}"']
     cmd = [os.path.join(BIN, "coupler"), "run", "runs/fd-cylinder-2d.toml", "--out", d]
     for s in sets:
         cmd += ["--set", s]
@@ -55,7 +58,7 @@ def immersed(level, out):
     s = json.load(open(os.path.join(d, "summary.json")))
     fl = s["processes"]["fluid"]["summary"]
     v = last_row(os.path.join(d, "valve", "history.csv"))
-    return {"method": "immersed", "level": level, "h": 0.02 / level, "segments": 12 * level,
+    return {"method": f"immersed, per {quadrature}", "level": level, "h": 0.02 / level, "segments": 12 * level,
             "dofs": fl["dofs"], "wall_s": s["wall_s"], "newton": sum(s["interface"]["newton_iterations"]),
             "multiplier_s": s["interface"]["multiplier_solve_s"],
             "cd": SCALE * v["force_x"], "cl": SCALE * v["force_y"]}
@@ -81,14 +84,16 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "fd-cylinder"))
     ap.add_argument("--levels", default="1,2,4")
+    ap.add_argument("--quadrature", default="segment,cell",
+                    help="the immersed runs' coupling.quadrature, comma-separated")
     a = ap.parse_args()
+    quadratures = a.quadrature.split(",")
     os.makedirs(a.out, exist_ok=True)
     work = tempfile.mkdtemp(prefix="fd-cylinder-")
     levels = [int(x) for x in a.levels.split(",")]
     rows = []
     for l in levels:
-        for f in (body_fitted, immersed):
-            r = f(l, work)
+        for r in [body_fitted(l, work)] + [immersed(l, work, q) for q in quadratures]:
             rows.append(r)
             print(f"{r['method']:12s} level {l}: {r['dofs']} DOFs, {r['wall_s']:.2f} s, C_D {r['cd']:.6f}, C_L {r['cl']:.6f}", flush=True)
     finest = [r for r in rows if r["method"] == "body-fitted"][-1]
@@ -114,7 +119,7 @@ def main():
         f.write("\n".join(lines) + "\n")
     print("\n".join(lines))
     series = [(m, [(r["wall_s"], max(r["cd_error"], 1e-12)) for r in rows if r["method"] == m])
-              for m in ("body-fitted", "immersed")]
+              for m in ["body-fitted"] + [f"immersed, per {q}" for q in quadratures]]
     loglog(os.path.join(a.out, "drag.svg"), "cylinder drag: error against wall time", series,
            ylabel="relative C_D error against the published value")
 

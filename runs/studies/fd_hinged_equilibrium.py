@@ -7,9 +7,11 @@ body-fitted mesh (runs/studies/plate_mesh.py: the plate a crack of the mesh, ste
 balances the spring, k (theta - theta_rest) = M(theta), found by secant iteration.
 
     .venv/bin/python runs/studies/fd_hinged_equilibrium.py [--out runs/results/fd-hinged-equilibrium]
-        [--levels 1,2]
+        [--levels 1,2] [--quadrature segment,cell]
 
-Immersed: quadrilaterals [24 l, 8 l] (h = 0.125 / l), 6 l segments, 200 steps to t = 10.
+Immersed: quadrilaterals [24 l, 8 l] (h = 0.125 / l), 6 l segments, 200 steps to t = 10,
+with each --quadrature (coupling.quadrature: "segment", 3 Gauss points per segment, or
+"cell", 3 per piece of a segment in one fluid cell).
 Body-fitted: quadratic triangles of size 0.1 / l, 0.025 / l along the plate. Runs
 target/release (or FSI_BIN); writes fd-hinged-equilibrium.csv and .md to --out.
 """
@@ -66,13 +68,13 @@ def rows(path):
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
-def immersed(level, work):
-    d = os.path.join(work, f"immersed-{level}")
+def immersed(level, work, quadrature):
+    d = os.path.join(work, f"immersed-{quadrature}-{level}")
     cmd = [os.path.join(BIN, "coupler"), "run", SCENE, "--out", d,
            "--set", "scene.t_end=10.0", "--set", "scene.steps=200",
            "--set", f"fluid.mesh.cells=[{24 * level}, {8 * level}]",
            "--set", f"valve.shape.segments={6 * level}", "--set", "fluid.output={ vtu = false }",
-           "--set", "valve.output.interval=0"]
+           "--set", "valve.output.interval=0", "--set", f'coupling.quadrature="{quadrature}"']
     subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True)
     s = json.load(open(os.path.join(d, "summary.json")))
     last = rows(os.path.join(d, "valve", "history.csv"))[-1]
@@ -124,16 +126,18 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--out", default=os.path.join(ROOT, "runs", "results", "fd-hinged-equilibrium"))
     ap.add_argument("--levels", default="1,2")
+    ap.add_argument("--quadrature", default="segment,cell",
+                    help="the immersed runs' coupling.quadrature, comma-separated")
     a = ap.parse_args()
     os.makedirs(a.out, exist_ok=True)
     work = tempfile.mkdtemp(prefix="fd-hinged-")
     levels = [int(x) for x in a.levels.split(",")]
     out = []
-    for l in levels:
-        r = immersed(l, work)
-        r["method"] = "immersed"
+    for l, q in [(l, q) for q in a.quadrature.split(",") for l in levels]:
+        r = immersed(l, work, q)
+        r["method"] = f"immersed, per {q}"
         out.append(r)
-        print(f"immersed    level {l}: {r['dofs']} DOFs, {r['wall_s']:.1f} s, angle {r['theta_deg']:.4f} deg, "
+        print(f"{r['method']} level {l}: {r['dofs']} DOFs, {r['wall_s']:.1f} s, angle {r['theta_deg']:.4f} deg, "
               f"omega {r['omega']:.1e}, moment {r['moment']:.6f}", flush=True)
     for l in levels:
         r = body_fitted(l, out[0]["theta_deg"], work)

@@ -6,7 +6,7 @@ frame (Galilean invariance: in the frame moving with the body the walls and the
 channel's ends move at -U and the flow is steady once the start has decayed).
 
     .venv/bin/python runs/studies/fd_moving_body.py [--body cylinder|plate]
-        [--out runs/results/fd-moving-BODY] [--levels 1,2,3]
+        [--out runs/results/fd-moving-BODY] [--levels 1,2,3] [--quadrature segment,cell]
 
 The channel 2.2 x 0.41 closed on all sides (fluid at rest at the walls and ends); the
 body starting at x = 0.7 on the channel's axis and moving at U = 0.2 along x for t =
@@ -17,7 +17,8 @@ the cylinder of diameter D = 0.1 (runs/fd-moving-cylinder-2d.toml, a circle of 6
 straight segments) and the plate of length D = 0.1 across the flow
 (runs/fd-moving-plate-2d.toml, 2 l segments). Immersed: uniform quadrilaterals
 [55 l, 10 l] (h = 0.04 / l), 40 steps of 0.1, the force -sum L_j lambda_j of the valve
-process; compared over t = 1.5..2.5 (the body's centre at x = 1.0..1.2). Body-fitted:
+process (with each --quadrature, coupling.quadrature: "segment", 3 Gauss points per
+segment, or "cell", 3 per piece of a segment in one fluid cell); compared over t = 1.5..2.5 (the body's centre at x = 1.0..1.2). Body-fitted:
 quadratic triangles from gmsh, size 0.04 / l, on the body 0.01 / l (cylinder_mesh.py,
 nodes on the circle) or 0.005 / l (translating_plate_mesh.py, the plate a crack), centre
 (1.1, 0.205); the force from the fluid's boundary integral. ALE
@@ -74,10 +75,11 @@ BODIES = {
 }
 
 
-def immersed(body, level, out):
+def immersed(body, level, out, quadrature):
     b = BODIES[body]
-    run = os.path.join(out, f"immersed-{level}")
+    run = os.path.join(out, f"immersed-{quadrature}-{level}")
     sets, segments = b["sets"](level)
+    sets = sets + ["--set", f'coupling.quadrature="{quadrature}"']
     subprocess.run([os.path.join(BIN, "coupler"), "run", b["immersed"], "--out", run,
                     "--set", f"fluid.mesh.cells=[{55 * level}, {10 * level}]"] + sets,
                    cwd=ROOT, check=True, capture_output=True)
@@ -85,7 +87,8 @@ def immersed(body, level, out):
     h = rows(os.path.join(run, "valve", "history.csv"))
     window = [r for r in h if 1.5 - 1e-9 <= r["t"] <= 2.5 + 1e-9]
     fx = [r["force_x"] for r in window]
-    return {"method": "immersed", "level": level, "h": 0.04 / level, "segments": segments,
+    return {"method": f"immersed, per {quadrature}", "level": level, "h": 0.04 / level,
+            "segments": segments,
             "dofs": s["processes"]["fluid"]["summary"]["dofs"], "wall_s": s["wall_s"],
             "newton": sum(s["interface"]["newton_iterations"]),
             "fx": sum(fx) / len(fx), "fx_spread": max(fx) - min(fx),
@@ -120,6 +123,8 @@ def main():
     ap.add_argument("--body", choices=sorted(BODIES), default="cylinder")
     ap.add_argument("--out")
     ap.add_argument("--levels", default="1,2,3")
+    ap.add_argument("--quadrature", default="segment,cell",
+                    help="the immersed runs' coupling.quadrature, comma-separated")
     a = ap.parse_args()
     out_dir = a.out or os.path.join(ROOT, "runs", "results", f"fd-moving-{a.body}")
     os.makedirs(out_dir, exist_ok=True)
@@ -129,7 +134,7 @@ def main():
     for level in levels:
         methods = (["frame"] if BODIES[a.body]["frame"] else []) + ["ale"]
         runs = [body_fitted(a.body, level, work, m) for m in methods]
-        runs.append(immersed(a.body, level, work))
+        runs += [immersed(a.body, level, work, q) for q in a.quadrature.split(",")]
         for r in runs:
             out.append(r)
             print(f"{r['method']:22s} level {level}: {r['dofs']} DOFs, {r['wall_s']:.2f} s, F_x {r['fx']:.8e} "

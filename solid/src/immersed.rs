@@ -1,16 +1,24 @@
 //! The solid as an immersed body of the fictitious domain (paper eq. 49 and 52; a
 //! flexible leaflet, beyond the paper's rigid valves): one boundary region of the solid
 //! — one side of a thin leaflet, the side the paper couples (section 5.3) — is the
-//! interface Γ_fd, a polyline through the region's mesh nodes in order (for quadratic
-//! cells the mid-edge nodes too: two straight segments per edge). With the multiplier
-//! λ_j constant on segment j (eq. 65) and the nodal velocities interpolated linearly
-//! along the polyline:
+//! interface Γ_fd, a polyline through the region's mesh nodes in order: for quadratic
+//! cells the mid-edge nodes too, two straight segments per edge, the nodal velocities
+//! interpolated linearly along each; or (`coupling.solid_segments = "edges"`, `[serve]
+//! segments = "edges"`) one segment per edge, the chord from corner to corner, the
+//! velocity the edge's quadratic trace (Simpson's rule on the chord: exact for a
+//! straight edge with its mid-edge node at the middle; a region of linear edges keeps
+//! a segment per edge) — half the multipliers, so that the multiplier space stays
+//! coarser than the fluid's velocity on the interface where the fluid's cells are
+//! half the leaflet's edges (the paper's remark against over-constraining, section
+//! 2.4). With the multiplier λ_j constant on segment j (eq. 65):
 //!
-//! * the coupling operator, `g_j = (C_s v_s)_j = ∫_{Γ_j} v_s dΓ = L_j (v_a + v_b)/2` for
-//!   the segment from vertex `a` to `b`, of length `L_j` at the step's start (the
-//!   geometry is explicit per step, as the fluid's and the valve's);
-//! * the fluid's load on the solid, the dead nodal forces `F_a = −Σ_j (L_j/2) λ_j` over
-//!   the segments at vertex `a` (the work `−∫ w · λ dΓ`, `C_sᵀ λ` with the fluid's
+//! * the coupling operator, `g_j = (C_s v_s)_j = ∫_{Γ_j} v_s dΓ = L_j Σ_k w_k v_k` over
+//!   the segment's nodes `k` (`w = (1/2, 1/2)` from vertex to vertex; Simpson's
+//!   `(1/6, 2/3, 1/6)` over an edge's corner, mid-edge node and corner), of length
+//!   `L_j` at the step's start (the geometry is explicit per step, as the fluid's and
+//!   the valve's);
+//! * the fluid's load on the solid, the dead nodal forces `F_k = −Σ_j w_k L_j λ_j` over
+//!   the segments at node `k` (the work `−∫ w · λ dΓ`, `C_sᵀ λ` with the fluid's
 //!   traction on the body `−λ`, as for the valve);
 //! * the compliance `C_s K_s⁻¹ C_sᵀ`: with `N` the nodal loads of unit multipliers and
 //!   `κ = ∂v_{n+1}/∂u_{n+1}` (`γ/(βΔt)` in a dynamic step, `1/Δt` quasi-static), column
@@ -35,8 +43,11 @@ use fem::Error;
 #[derive(Clone, Debug)]
 pub struct Immersed {
     pub region: String,
-    /// the polyline's vertices: mesh (and velocity) nodes along the region, in order
+    /// the mesh (and velocity) nodes along the region, in order
     pub chain: Vec<usize>,
+    /// chain nodes per segment: 1 (a segment between neighbouring nodes) or 2 (a segment
+    /// per quadratic edge, through its mid-edge node)
+    stride: usize,
     /// the step whose geometry `positions`, `lengths` are (steps done when it began)
     step: Option<usize>,
     positions: Vec<[f64; 3]>,
@@ -60,8 +71,8 @@ const D: usize = 2;
 impl Immersed {
     /// The polyline of boundary region `region` of a 2D mesh: its facets (edges) must
     /// form one open chain, walked from its end of the lower node number (for a strip
-    /// from the `channel` generator, the `ymin` end).
-    pub fn new(mesh: &Mesh, region: &str) -> Result<Immersed, Error> {
+    /// from the `channel` generator, the `ymin` end); `per_edge`, a segment per edge.
+    pub fn new(mesh: &Mesh, region: &str, per_edge: bool) -> Result<Immersed, Error> {
         if mesh.dim() != 2 {
             return Err(Error::new(format!(
                 "immersed interface \"{region}\": a {}D solid; the immersed interface is a polyline (2D)",
@@ -124,9 +135,11 @@ impl Immersed {
                 "immersed interface \"{region}\": its edges do not form one connected chain"
             )));
         }
+        let quadratic = edges.iter().all(|e| e.len() == 3);
         Ok(Immersed {
             region: region.into(),
             chain,
+            stride: if per_edge && quadratic { 2 } else { 1 },
             step: None,
             positions: Vec::new(),
             lengths: Vec::new(),
@@ -140,42 +153,75 @@ impl Immersed {
 
     /// Multiplier unknowns: 2 per segment.
     pub fn len(&self) -> usize {
-        D * (self.chain.len() - 1)
+        D * self.segments()
+    }
+
+    fn segments(&self) -> usize {
+        (self.chain.len() - 1) / self.stride
+    }
+
+    /// The segment's chain positions and their weights `w_k` (its trace's integral).
+    fn nodes_of(&self, j: usize) -> impl Iterator<Item = (usize, f64)> {
+        const LINEAR: [f64; 2] = [0.5, 0.5];
+        const SIMPSON: [f64; 3] = [1.0 / 6.0, 2.0 / 3.0, 1.0 / 6.0];
+        let w: &'static [f64] = if self.stride == 1 { &LINEAR } else { &SIMPSON };
+        let first = self.stride * j;
+        w.iter().enumerate().map(move |(k, &w)| (first + k, w))
     }
 
     pub fn is_empty(&self) -> bool {
         self.chain.len() < 2
     }
 
-    /// The vertices at the step's start (x y z each).
+    /// The polyline's vertices at the step's start (x y z each).
     pub fn geometry(&self, solver: &SolidSolver) -> Vec<f64> {
         let p = match self.step {
             Some(_) => self.positions.clone(),
             None => solver.committed_positions(&self.chain),
         };
-        p.concat()
+        p.iter().step_by(self.stride).flatten().copied().collect()
     }
 
-    /// The loads per DOF `N l` of multipliers `l` (`L_j/2` of segment j's at each end).
+    /// The step's geometry: the chain's nodes at `positions`, the segments' lengths
+    /// between every `stride`-th of them (an edge's chord).
+    fn begin_step(&mut self, positions: Vec<[f64; 3]>) {
+        self.positions = positions;
+        self.lengths = self
+            .positions
+            .iter()
+            .step_by(self.stride)
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
+            .collect();
+    }
+
+    /// The loads per DOF `N l` of multipliers `l` (`w_k L_j` of segment j's at its
+    /// node `k`).
     fn load(&self, l: &[f64], dofs: usize) -> Vec<f64> {
         let mut b = vec![0.0; dofs];
-        for (j, w) in self.chain.windows(2).enumerate() {
-            let h = 0.5 * self.lengths[j];
-            for &n in w {
+        for j in 0..self.segments() {
+            for (k, w) in self.nodes_of(j) {
+                let n = self.chain[k];
                 for a in 0..D {
-                    b[n * D + a] += h * l[D * j + a];
+                    b[n * D + a] += w * self.lengths[j] * l[D * j + a];
                 }
             }
         }
         b
     }
 
-    /// `Nᵀ x`: the segment integrals of a field given at the chain's vertices.
+    /// `Nᵀ x`: the segment integrals of a field given at the chain's nodes.
     fn integrals(&self, x: &[[f64; 3]]) -> Vec<f64> {
-        (0..self.chain.len() - 1)
+        (0..self.segments())
             .flat_map(|j| {
-                let h = 0.5 * self.lengths[j];
-                [0, 1].map(|a| h * (x[j][a] + x[j + 1][a]))
+                let mut g = [0.0; D];
+                for (k, w) in self.nodes_of(j) {
+                    for (a, ga) in g.iter_mut().enumerate() {
+                        *ga += w * self.lengths[j] * x[k][a];
+                    }
+                }
+                g
             })
             .collect()
     }
@@ -212,12 +258,7 @@ impl Immersed {
         }
         if self.step != Some(step) {
             self.step = Some(step);
-            self.positions = solver.committed_positions(&self.chain);
-            self.lengths = self
-                .positions
-                .windows(2)
-                .map(|w| ((w[1][0] - w[0][0]).powi(2) + (w[1][1] - w[0][1]).powi(2)).sqrt())
-                .collect();
+            self.begin_step(solver.committed_positions(&self.chain));
             self.reference = 0.0;
             self.previous = f64::INFINITY;
         }
@@ -296,5 +337,92 @@ impl Immersed {
             .map(|&n| [x[n * D], x[n * D + 1], 0.0])
             .collect();
         Ok(self.integrals(&at).iter().map(|s| self.kappa * s).collect())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::run::SolidRun;
+    use crate::scene::Scene;
+
+    /// A strip's downstream side, x = 1.025, y from 0 to 0.5 along 4 quadratic edges.
+    const STRIP: &str = r#"
+[scene]
+name = "strip"
+dim = 2
+t_end = 0.2
+steps = 4
+
+[solid]
+material = { law = "neo_hookean", g = 2000.0 }
+mesh = { generator = "channel", shape = "quad", cells = [1, 4], size = [0.05, 0.5, 1.0], origin = [0.975, 0.0, 0.0] }
+
+[[solid.boundary]]
+regions = ["ymin"]
+value = 0.0
+"#;
+
+    /// The weights integrate the trace: a uniform velocity to `L_j v` on each segment,
+    /// a linear one exactly (2 segments per edge) and a quadratic one exactly (a segment
+    /// per edge, Simpson), against the integrals in closed form; and the loads are the
+    /// transpose, `x · N l = l · Nᵀ x`, their total `Σ_j L_j l_j`.
+    #[test]
+    fn the_segment_weights_integrate_the_trace() {
+        let scene = Scene::parse(STRIP, "strip", &[]).unwrap();
+        let run = SolidRun::new(&scene, None).unwrap();
+        let mesh = &run.solver.problem.mesh;
+        for per_edge in [false, true] {
+            let mut im = Immersed::new(mesh, "outlet", per_edge).unwrap();
+            let positions: Vec<[f64; 3]> = im.chain.iter().map(|&n| mesh.nodes[n]).collect();
+            im.begin_step(positions.clone());
+            let vertices: Vec<f64> = positions.iter().step_by(im.stride).map(|p| p[1]).collect();
+            assert_eq!(im.segments(), if per_edge { 4 } else { 8 });
+            // the exact integral over each segment of a trace f(y) with antiderivative F
+            let check = |f: &dyn Fn(f64) -> f64, big_f: &dyn Fn(f64) -> f64, what: &str| {
+                let x: Vec<[f64; 3]> = positions
+                    .iter()
+                    .map(|p| [f(p[1]), 2.0 * f(p[1]), 0.0])
+                    .collect();
+                let g = im.integrals(&x);
+                for (j, w) in vertices.windows(2).enumerate() {
+                    let exact = big_f(w[1]) - big_f(w[0]);
+                    for a in 0..D {
+                        let e = (g[D * j + a] - (a + 1) as f64 * exact).abs();
+                        assert!(e < 1e-15, "{what}, per edge {per_edge}, segment {j}: {e:e}");
+                    }
+                }
+            };
+            check(&|_| 0.3, &|y| 0.3 * y, "uniform");
+            check(&|y| 1.0 - 2.0 * y, &|y| y - y * y, "linear");
+            if per_edge {
+                check(&|y| y * y, &|y| y * y * y / 3.0, "quadratic");
+            }
+            let dofs = D * mesh.nodes.len();
+            let l: Vec<f64> = (0..im.len()).map(|k| (0.7 * k as f64).sin()).collect();
+            let b = im.load(&l, dofs);
+            let x: Vec<[f64; 3]> = (0..positions.len())
+                .map(|k| [(1.3 * k as f64).cos(), (0.4 * k as f64).sin(), 0.0])
+                .collect();
+            let mut xb = 0.0;
+            for (k, &n) in im.chain.iter().enumerate() {
+                xb += x[k][0] * b[n * D] + x[k][1] * b[n * D + 1];
+            }
+            let lg: f64 = l.iter().zip(im.integrals(&x)).map(|(l, g)| l * g).sum();
+            assert!(
+                (xb - lg).abs() < 1e-14,
+                "per edge {per_edge}: {xb} against {lg}"
+            );
+            for a in 0..D {
+                let total: f64 = (0..mesh.nodes.len()).map(|n| b[n * D + a]).sum();
+                let exact: f64 = (0..im.segments())
+                    .map(|j| im.lengths[j] * l[D * j + a])
+                    .sum();
+                assert!(
+                    (total - exact).abs() < 1e-14,
+                    "per edge {per_edge}: {total} against {exact}"
+                );
+            }
+        }
     }
 }

@@ -18,7 +18,8 @@
 //! With `[serve] immersed = REGION` (the fictitious-domain scheme) the solid is an
 //! immersed body ([`crate::immersed`]): Ready `report = ["residual", "converged",
 //! "speed"]` (and `"closed"`, `"seat_depth"` with `[[solid.seat]]`), `outputs = ["geometry", "velocity", "compliance"]`, `interface =
-//! "polyline"` and the region's vertices; each Solve brings the multipliers (a Traction,
+//! "polyline"` and the region's vertices (`[serve] segments = "edges"`: the corners of
+//! its edges only, [`crate::immersed`]); each Solve brings the multipliers (a Traction,
 //! 2 per segment) and, from the second iteration of a step, their correction (a
 //! Response), and the solid does one Newton iteration.
 
@@ -48,7 +49,16 @@ fn setup(text: &str, out: Option<PathBuf>) -> Result<SolidRun, String> {
         .with_interface(region.as_deref())
         .map_err(|e| format!("[serve] {e}"))?;
     if let Some(r) = immersed {
-        let mut im = crate::immersed::Immersed::new(&run.solver.problem.mesh, &r)
+        let per_edge = match wire::serve::serve_key(text, "segments").as_deref() {
+            None | Some("nodes") => false,
+            Some("edges") => true,
+            Some(v) => {
+                return Err(format!(
+                    "[serve] segments = {v:?}: allowed \"nodes\" (a segment between neighbouring nodes) or \"edges\" (a segment per edge)"
+                ))
+            }
+        };
+        let mut im = crate::immersed::Immersed::new(&run.solver.problem.mesh, &r, per_edge)
             .map_err(|e| format!("[serve] {e}"))?;
         im.operator = wire::serve::compliance_operator(text)?;
         run.immersed = Some(im);

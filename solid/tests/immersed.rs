@@ -28,10 +28,10 @@ regions = ["ymin"]
 value = 0.0
 "#;
 
-fn strip() -> (SolidRun, Immersed) {
+fn strip(per_edge: bool) -> (SolidRun, Immersed) {
     let scene = Scene::parse(STRIP, "strip", &[]).unwrap();
     let run = SolidRun::new(&scene, None).unwrap();
-    let im = Immersed::new(&run.solver.problem.mesh, "outlet").unwrap();
+    let im = Immersed::new(&run.solver.problem.mesh, "outlet", per_edge).unwrap();
     (run, im)
 }
 
@@ -49,10 +49,22 @@ fn converged(run: &mut SolidRun, im: &mut Immersed, lambda: &[f64]) -> (Vec<f64>
 }
 
 /// The polyline runs along the strip's downstream side, root to tip, through the
-/// mid-edge nodes: 9 vertices, 8 segments, at x = 1.025.
+/// mid-edge nodes: 9 vertices, 8 segments, at x = 1.025; with a segment per edge, the
+/// corners only: 5 vertices, 4 segments.
 #[test]
 fn the_polyline_of_a_region_runs_along_it_in_order() {
-    let (run, im) = strip();
+    let (run, edges) = strip(true);
+    assert_eq!(edges.len(), 8);
+    let g = edges.geometry(&run.solver);
+    assert_eq!(g.len(), 15);
+    for (k, v) in g.chunks(3).enumerate() {
+        let expected = [1.025, 0.125 * k as f64, 0.0];
+        assert!(
+            v.iter().zip(expected).all(|(a, b)| (a - b).abs() < 1e-14),
+            "{g:?}"
+        );
+    }
+    let (run, im) = strip(false);
     assert_eq!(im.chain.len(), 9);
     assert_eq!(im.len(), 16);
     let x = &run.solver.problem.mesh.nodes;
@@ -64,7 +76,7 @@ fn the_polyline_of_a_region_runs_along_it_in_order() {
         assert!((x[n][1] - y).abs() < 1e-14, "{ys:?}");
     }
     // a region that is not one chain is named
-    let e = Immersed::new(&run.solver.problem.mesh, "nowhere").unwrap_err();
+    let e = Immersed::new(&run.solver.problem.mesh, "nowhere", false).unwrap_err();
     assert!(e.0.contains("immersed interface \"nowhere\""), "{}", e.0);
 }
 
@@ -72,17 +84,24 @@ fn the_polyline_of_a_region_runs_along_it_in_order() {
 /// minus the derivative of the converged interface velocity `g = ∫ v_s dΓ` with respect
 /// to the multipliers (central differences along random directions, each evaluation
 /// Newton to convergence from the step's start): the nodal loads, their transpose, the
-/// velocity factor γ/(βΔt) and the dynamic scaling c_k consistent.
+/// velocity factor γ/(βΔt) and the dynamic scaling c_k consistent. Both polylines: a
+/// segment between neighbouring nodes, and a segment per edge (Simpson's weights).
 #[test]
 fn the_solid_compliance_is_the_derivative_of_its_interface_velocity() {
-    let (mut run, im) = strip();
+    for per_edge in [false, true] {
+        compliance_against_differences(per_edge);
+    }
+}
+
+fn compliance_against_differences(per_edge: bool) {
+    let (mut run, im) = strip(per_edge);
     Lifecycle::begin_step(&mut run).unwrap();
     let m = im.len();
     // a traction pushing the strip downstream, growing to the tip
     let lambda: Vec<f64> = (0..m)
         .map(|k| {
             if k % 2 == 0 {
-                -4.0 * (1.0 + (k / 2) as f64 / 8.0)
+                -4.0 * (1.0 + (k / 2) as f64 / (m / 2) as f64)
             } else {
                 0.3
             }
@@ -104,7 +123,7 @@ fn the_solid_compliance_is_the_derivative_of_its_interface_velocity() {
         let e = fem::verify::jacobian_mismatch(&lambda, &dir, 1e-3, eval);
         worst = worst.max(e);
     }
-    println!("immersed solid: compliance against central differences of the converged interface velocity: {worst:.2e} (relative to its largest entry)");
+    println!("immersed solid (a segment per edge: {per_edge}): compliance against central differences of the converged interface velocity: {worst:.2e} (relative to its largest entry)");
     assert!(worst < 1e-6, "{worst:e}");
     // symmetric, positive definite on the moving directions: it is C K⁻¹ Cᵀ of a
     // symmetric tangent
