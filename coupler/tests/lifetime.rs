@@ -187,9 +187,18 @@ fn sigkill_to_the_coupler_takes_its_children_and_a_wrappers_children_with_it() {
             gone,
             "wrapper {wrapped}: a process of the killed run lives on"
         );
-        // what the killed run left in shared memory, the next run's node removes
-        wire::remove_dead_nodes();
-        let left = wire::services_of_run(run_id);
+        // what the killed run left in shared memory, the next run's node removes; a
+        // test running beside this one may be removing the same dead nodes at this
+        // moment (its cleaner holds them, this one's pass skips them), so retry a while
+        let start = Instant::now();
+        let left = loop {
+            wire::remove_dead_nodes();
+            let left = wire::services_of_run(run_id);
+            if left.is_empty() || start.elapsed() > Duration::from_secs(10) {
+                break left;
+            }
+            std::thread::sleep(Duration::from_millis(100));
+        };
         assert!(left.is_empty(), "shared memory left: {left:?}");
     }
 }
