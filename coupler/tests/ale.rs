@@ -603,7 +603,16 @@ fn a_process_that_hangs_or_dies_mid_run_stops_the_two_way_run_naming_it() {
                 .and_then(|r| r.split(':').next())
                 .and_then(|h| u64::from_str_radix(h, 16).ok())
                 .expect("the run id on stderr");
-            let left = wire::services_of_run(run_id);
+            // the coupler removed its killed process's ports; a test running beside
+            // this one may hold the same dead node in its own cleanup at this moment
+            let start = Instant::now();
+            let left = loop {
+                let left = wire::services_of_run(run_id);
+                if left.is_empty() || start.elapsed() > Duration::from_secs(10) {
+                    break left;
+                }
+                std::thread::sleep(Duration::from_millis(100));
+            };
             assert!(
                 left.is_empty(),
                 "{name} {fault}: shared memory left: {left:?}"
