@@ -26,9 +26,9 @@
 //! (`coupling.quadrature = "cell"`), cut where it crosses the cells' edges and
 //! integrated piece by piece ([`Locator::pieces`]): exact for any straight segment in
 //! straight (affine) cells with enough Gauss points (the fluid's basis along a line is
-//! of degree 3 on P2+ triangles, 4 on Q2 parallelograms: 2 and 3 points), where the fluid's velocity along the segment has a kink at each edge
-//! that a segment's own rule smears (a closed valve whose segments span two cells'
-//! edges leaks through it).
+//! of degree 3 on P2+ triangles, 4 on Q2 parallelograms: 2 and 3 points), where the
+//! fluid's velocity along the segment has a kink at each edge that a segment's own rule
+//! smears (a closed valve whose segments span two cells' edges leaks through it).
 
 use crate::solver::FluidSolver;
 use fem::locate::{Crossing, Locator, END_OUTSIDE};
